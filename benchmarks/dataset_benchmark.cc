@@ -6,7 +6,6 @@
 //
 // After Google Benchmark's table the program prints each per-image case as a ratio to imdecode.
 #include <benchmark/benchmark.h>
-
 #include <cstdio>
 #include <map>
 #include <opencv2/imgcodecs.hpp>
@@ -32,7 +31,9 @@ const std::string& Jpeg() {
     }
     cv::RNG rng(1);
     for (int i = 0; i < 40; ++i) {
-      cv::circle(image, cv::Point(rng.uniform(0, 640), rng.uniform(0, 480)), rng.uniform(5, 80),
+      cv::circle(image,
+                 cv::Point(rng.uniform(0, 640), rng.uniform(0, 480)),
+                 rng.uniform(5, 80),
                  cv::Scalar(rng.uniform(0, 255), rng.uniform(0, 255), rng.uniform(0, 255)),
                  cv::FILLED);
     }
@@ -45,9 +46,9 @@ const std::string& Jpeg() {
 
 cv::Mat Decoded() {
   const std::string& bytes = Jpeg();
-  return cv::imdecode(cv::Mat(1, static_cast<int>(bytes.size()), CV_8U,
-                              const_cast<char*>(bytes.data())),
-                      cv::IMREAD_COLOR);
+  return cv::imdecode(
+      cv::Mat(1, static_cast<int>(bytes.size()), CV_8U, const_cast<char*>(bytes.data())),
+      cv::IMREAD_COLOR);
 }
 
 void BM_Imdecode(benchmark::State& state) {
@@ -105,7 +106,11 @@ BENCHMARK(BM_Probe)->Unit(benchmark::kMicrosecond)->UseRealTime();
 BENCHMARK(BM_DecodeChecked)->Unit(benchmark::kMicrosecond)->UseRealTime();
 BENCHMARK(BM_PerceptualHash)->Unit(benchmark::kMicrosecond)->UseRealTime();
 BENCHMARK(BM_DifferenceHash)->Unit(benchmark::kMicrosecond)->UseRealTime();
-BENCHMARK(BM_NearDuplicateScan)->Arg(1080)->Arg(10000)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_NearDuplicateScan)
+    ->Arg(1080)
+    ->Arg(10000)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
 
 class RatioReporter : public benchmark::ConsoleReporter {
  public:
@@ -124,8 +129,8 @@ class RatioReporter : public benchmark::ConsoleReporter {
     const auto baseline = seconds_.find("BM_Imdecode");
     if (baseline == seconds_.end()) return;
     std::printf("\nPer image, relative to cv::imdecode of the same 640x480 JPEG (time ratio)\n");
-    for (const char* name : {"BM_Probe", "BM_DecodeChecked", "BM_PerceptualHash",
-                             "BM_DifferenceHash"}) {
+    for (const char* name :
+         {"BM_Probe", "BM_DecodeChecked", "BM_PerceptualHash", "BM_DifferenceHash"}) {
       const auto it = seconds_.find(name);
       if (it != seconds_.end()) {
         std::printf("  %-20s x%.3f\n", name + 3, it->second / baseline->second);

@@ -162,7 +162,8 @@ class DatasetFetchCommand : public Command {
     app.add_option("--timeout", fetch.transfer_timeout_seconds,
                    "Abort a download that takes longer than this many seconds")
         ->capture_default_str();
-    app.add_option("--attempts", fetch.attempts, "Tries per URL for 429, 5xx and dropped connections")
+    app.add_option("--attempts", fetch.attempts,
+                   "Tries per URL for 429, 5xx and dropped connections")
         ->capture_default_str();
     app.add_option("--backoff", fetch.backoff_seconds, "Seconds before the first retry (doubles)")
         ->capture_default_str();

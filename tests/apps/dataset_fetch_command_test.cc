@@ -2,17 +2,16 @@
 // dead links among good ones (exit 3, every failure named), the review pages, a rerun that
 // downloads nothing, `woc features` reading the index, and a fetch killed with SIGKILL midway
 // whose rerun downloads only what was not finished.
-#include <gtest/gtest.h>
-#include <signal.h>
-#include <sys/wait.h>
-#include <unistd.h>
-
 #include <chrono>
 #include <fcntl.h>
 #include <fstream>
+#include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 #include <set>
+#include <signal.h>
+#include <sys/wait.h>
 #include <thread>
+#include <unistd.h>
 
 #include "http_test_server.h"
 #include "synthetic_images.h"
@@ -33,9 +32,25 @@ testing::ProcessResult Woc(std::vector<std::string> args) {
 
 // Options that keep every fault short.
 std::vector<std::string> FastFlags() {
-  return {"--connect-timeout", "2", "--stall-timeout", "1", "--timeout", "3", "--attempts", "2",
-          "--backoff", "0.05", "--min-width", "16", "--min-height", "16", "--train-fraction",
-          "0.5", "--test-fraction", "0.5", "-q"};
+  return {"--connect-timeout",
+          "2",
+          "--stall-timeout",
+          "1",
+          "--timeout",
+          "3",
+          "--attempts",
+          "2",
+          "--backoff",
+          "0.05",
+          "--min-width",
+          "16",
+          "--min-height",
+          "16",
+          "--train-fraction",
+          "0.5",
+          "--test-fraction",
+          "0.5",
+          "-q"};
 }
 
 std::string ReadAll(const fs::path& path) {
@@ -50,7 +65,10 @@ void WriteManifest(const fs::path& path, const std::vector<Json>& records) {
 }
 
 Json UrlRecord(const std::string& id, const std::string& class_name, const std::string& url) {
-  return Json{{"id", id}, {"class", class_name}, {"source", "bing"}, {"url", url},
+  return Json{{"id", id},
+              {"class", class_name},
+              {"source", "bing"},
+              {"url", url},
               {"license", "generated test image"}};
 }
 
@@ -62,13 +80,15 @@ TEST(DatasetFetchCommandTest, DeadLinksAreNamedReviewWorksAndRerunDownloadsNothi
   const char* classes[] = {"forklift", "pallet", "human"};
   for (int i = 0; i < 9; ++i) {
     const std::string path = "/photos/" + std::to_string(i) + ".jpg";
-    server.Route(path, HttpResponse::Ok(testing::EncodeJpeg(testing::PatternImage(i + 1, 128, 96)),
-                                        "image/jpeg"));
+    server.Route(
+        path,
+        HttpResponse::Ok(testing::EncodeJpeg(testing::PatternImage(i + 1, 128, 96)), "image/jpeg"));
     good_paths.push_back(path);
     records.push_back(UrlRecord("img-" + std::to_string(i), classes[i % 3], server.Url(path)));
   }
   server.Route("/gone.jpg", HttpResponse::Status(404));
-  server.Route("/soft-404.jpg", HttpResponse::Ok("<!doctype html><title>Not here</title>", "image/jpeg"));
+  server.Route("/soft-404.jpg",
+               HttpResponse::Ok("<!doctype html><title>Not here</title>", "image/jpeg"));
   server.Route("/down.jpg", HttpResponse::Status(503));
   records.insert(records.begin() + 2, UrlRecord("dead-404", "pallet", server.Url("/gone.jpg")));
   records.insert(records.begin() + 5, UrlRecord("dead-html", "human", server.Url("/soft-404.jpg")));
@@ -76,16 +96,16 @@ TEST(DatasetFetchCommandTest, DeadLinksAreNamedReviewWorksAndRerunDownloadsNothi
   WriteManifest(dir / "manifests/test.jsonl", records);
   const fs::path dataset = dir / "datasets/test";
 
-  std::vector<std::string> args = {"dataset", "fetch", (dir / "manifests/test.jsonl").string(),
-                                   "--out", dataset.string()};
+  std::vector<std::string> args = {
+      "dataset", "fetch", (dir / "manifests/test.jsonl").string(), "--out", dataset.string()};
   for (const std::string& flag : FastFlags()) args.push_back(flag);
   auto result = Woc(args);
   ASSERT_EQ(result.exit_code, 3) << result.out << result.err;
   const std::map<std::string, std::string> expected = {
       {"dead-404", "http_404"}, {"dead-html", "html_page"}, {"dead-503", "http_status"}};
   for (const auto& [id, reason] : expected) {
-    EXPECT_NE(result.out.find("failed " + id + ": " + reason), std::string::npos)
-        << id << "\n" << result.out;
+    EXPECT_NE(result.out.find("failed " + id + ": " + reason), std::string::npos) << id << "\n"
+                                                                                  << result.out;
   }
   EXPECT_NE(result.out.find("9 images"), std::string::npos) << result.out;
   const Json summary = Json::parse(ReadAll(dataset / "summary.json"));
@@ -112,8 +132,13 @@ TEST(DatasetFetchCommandTest, DeadLinksAreNamedReviewWorksAndRerunDownloadsNothi
   EXPECT_NE(result.out.find("0 downloaded"), std::string::npos) << result.out;
   EXPECT_EQ(ReadAll(dataset / "index.jsonl"), index);
 
-  result = Woc({"features", dataset.string(), "--model", "hog", "--out",
-                (dir / "features.h5").string(), "-q"});
+  result = Woc({"features",
+                dataset.string(),
+                "--model",
+                "hog",
+                "--out",
+                (dir / "features.h5").string(),
+                "-q"});
   EXPECT_EQ(result.exit_code, 0) << result.out << result.err;
   EXPECT_TRUE(fs::exists(dir / "features.h5"));
 }
@@ -162,9 +187,14 @@ TEST(DatasetFetchCommandTest, KilledFetchResumesWithoutDownloadingFinishedFilesA
     records.push_back(UrlRecord("slow-" + std::to_string(i), "pallet", server.Url(path)));
   }
   WriteManifest(dir / "m.jsonl", records);
-  std::vector<std::string> args = {testing::WocBinary().string(), "dataset", "fetch",
-                                   (dir / "m.jsonl").string(), "--out", (dir / "set").string(),
-                                   "--transfers", "2"};
+  std::vector<std::string> args = {testing::WocBinary().string(),
+                                   "dataset",
+                                   "fetch",
+                                   (dir / "m.jsonl").string(),
+                                   "--out",
+                                   (dir / "set").string(),
+                                   "--transfers",
+                                   "2"};
   for (const std::string& flag : FastFlags()) args.push_back(flag);
   const pid_t child = Spawn(args);
   ASSERT_GT(child, 0);
@@ -211,12 +241,22 @@ TEST(DatasetFetchCommandTest, UsageErrors) {
   auto result = Woc({"dataset", "fetch", (dir / "m.jsonl").string()});
   EXPECT_EQ(result.exit_code, 2) << result.err;
   EXPECT_NE(result.err.find("--out"), std::string::npos) << result.err;
-  result = Woc({"dataset", "fetch", (dir / "m.jsonl").string(), "--out", (dir / "o").string(),
-                "--train-fraction", "0.5"});
+  result = Woc({"dataset",
+                "fetch",
+                (dir / "m.jsonl").string(),
+                "--out",
+                (dir / "o").string(),
+                "--train-fraction",
+                "0.5"});
   EXPECT_EQ(result.exit_code, 2) << result.err;
   EXPECT_NE(result.err.find("fraction"), std::string::npos) << result.err;
-  result = Woc({"dataset", "fetch", (dir / "m.jsonl").string(), "--out", (dir / "o").string(),
-                "--rejects", (dir / "none.txt").string()});
+  result = Woc({"dataset",
+                "fetch",
+                (dir / "m.jsonl").string(),
+                "--out",
+                (dir / "o").string(),
+                "--rejects",
+                (dir / "none.txt").string()});
   EXPECT_EQ(result.exit_code, 2) << result.err;
   result = Woc({"dataset", "review", (dir / "nothing").string()});
   EXPECT_EQ(result.exit_code, 2) << result.err;

@@ -17,8 +17,8 @@ namespace woc::testing {
 
 struct HttpRequest {
   std::string method;
-  std::string path;  // Without the query.
-  std::string target;  // As sent, with the query.
+  std::string path;                            // Without the query.
+  std::string target;                          // As sent, with the query.
   std::map<std::string, std::string> headers;  // Names in lower case.
 };
 
@@ -26,11 +26,11 @@ struct HttpResponse {
   int status = 200;
   std::vector<std::pair<std::string, std::string>> headers;  // e.g. {"Content-Type", "image/png"}.
   std::string body;
-  long long content_length = -1;   // Announced length; -1 = body.size(). Larger = truncated.
-  bool send_content_length = true; // False: no Content-Length, the end of the body is the close.
-  double delay_seconds = 0;        // Wait before the status line.
-  long long stall_after_bytes = -1;  // >= 0: send that much of the body, then hang until stopped.
-  size_t chunk_bytes = 16384;      // Body is sent in pieces of this size...
+  long long content_length = -1;      // Announced length; -1 = body.size(). Larger = truncated.
+  bool send_content_length = true;    // False: no Content-Length, the end of the body is the close.
+  double delay_seconds = 0;           // Wait before the status line.
+  long long stall_after_bytes = -1;   // >= 0: send that much of the body, then hang until stopped.
+  size_t chunk_bytes = 16384;         // Body is sent in pieces of this size...
   double chunk_interval_seconds = 0;  // ...with this pause between them (a slow trickle).
   bool close_without_response = false;  // Read the request, then close (a reset connection).
 
@@ -44,7 +44,7 @@ class HttpTestServer {
   // Handler for a path: gets the request and how many times the path was asked for before.
   using Handler = std::function<HttpResponse(const HttpRequest& request, int previous_calls)>;
 
-  HttpTestServer();  // Listens on 127.0.0.1, a free port.
+  HttpTestServer();   // Listens on 127.0.0.1, a free port.
   ~HttpTestServer();  // Stops, ending stalled answers, and joins every thread.
   HttpTestServer(const HttpTestServer&) = delete;
   HttpTestServer& operator=(const HttpTestServer&) = delete;

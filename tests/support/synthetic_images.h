@@ -19,8 +19,8 @@ inline cv::Mat PatternImage(uint32_t seed, int width = 160, int height = 120) {
   const auto uniform = [&random](int low, int high) {
     return std::uniform_int_distribution<int>(low, high)(random);
   };
-  cv::Mat image(height, width, CV_8UC3,
-                cv::Scalar(uniform(0, 255), uniform(0, 255), uniform(0, 255)));
+  cv::Mat image(
+      height, width, CV_8UC3, cv::Scalar(uniform(0, 255), uniform(0, 255), uniform(0, 255)));
   for (int i = 0; i < 8; ++i) {
     const cv::Scalar colour(uniform(0, 255), uniform(0, 255), uniform(0, 255));
     const cv::Point a(uniform(0, width - 1), uniform(0, height - 1));
@@ -35,7 +35,8 @@ inline cv::Mat PatternImage(uint32_t seed, int width = 160, int height = 120) {
   return image;
 }
 
-inline std::string Encode(const cv::Mat& image, const std::string& extension,
+inline std::string Encode(const cv::Mat& image,
+                          const std::string& extension,
                           const std::vector<int>& parameters = {}) {
   std::vector<uchar> bytes;
   if (!cv::imencode(extension, image, bytes, parameters)) {

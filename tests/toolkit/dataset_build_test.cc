@@ -3,10 +3,9 @@
 // stratified split, path traversal, the review pages, and reruns that download nothing.
 #include "woc/toolkit/dataset_build.h"
 
-#include <gtest/gtest.h>
-
 #include <algorithm>
 #include <fstream>
+#include <gtest/gtest.h>
 #include <random>
 #include <regex>
 #include <set>
@@ -14,6 +13,7 @@
 #include "http_test_server.h"
 #include "synthetic_images.h"
 #include "test_support.h"
+
 #include "woc/runtime/error.h"
 #include "woc/runtime/sha256.h"
 #include "woc/toolkit/atomic_file.h"
@@ -64,7 +64,8 @@ std::string Octal(uint64_t value, size_t width) {
 }
 
 // A ustar archive of the given members (names up to 100 bytes).
-void WriteTar(const fs::path& path, const std::vector<std::pair<std::string, std::string>>& members) {
+void WriteTar(const fs::path& path,
+              const std::vector<std::pair<std::string, std::string>>& members) {
   std::string tar;
   for (const auto& [name, data] : members) {
     std::string header(512, '\0');
@@ -130,9 +131,9 @@ std::map<std::string, std::string> FailuresById(const DatasetBuildSummary& summa
 }
 
 cv::Mat Decode(const std::string& bytes) {
-  return cv::imdecode(cv::Mat(1, static_cast<int>(bytes.size()), CV_8U,
-                              const_cast<char*>(bytes.data())),
-                      cv::IMREAD_COLOR);
+  return cv::imdecode(
+      cv::Mat(1, static_cast<int>(bytes.size()), CV_8U, const_cast<char*>(bytes.data())),
+      cv::IMREAD_COLOR);
 }
 
 class DatasetBuildTest : public ::testing::Test {
@@ -146,8 +147,8 @@ TEST_F(DatasetBuildTest, BuildsFromUrlsFilesAndArchivesAndNamesEveryFailure) {
   for (int i = 0; i < 6; ++i) {
     const std::string path = "/img/" + std::to_string(i) + ".png";
     server_.Route(path, HttpResponse::Ok(PatternPng(10 + i, 120, 90), "image/png"));
-    records.push_back(UrlRecord("web-" + std::to_string(i), i % 2 ? "pallet" : "forklift",
-                                server_.Url(path)));
+    records.push_back(
+        UrlRecord("web-" + std::to_string(i), i % 2 ? "pallet" : "forklift", server_.Url(path)));
   }
   records.push_back(UrlRecord("dead", "pallet", server_.Url("/dead.png")));
   server_.Route("/page.png", HttpResponse::Ok("<html><body>gone</body></html>", "image/png"));
@@ -167,7 +168,8 @@ TEST_F(DatasetBuildTest, BuildsFromUrlsFilesAndArchivesAndNamesEveryFailure) {
   records.push_back(wrong_hash);
   records.push_back(PathRecord("no-file", "human", "local/none.png"));
   const std::string member = testing::EncodeJpeg(PatternImage(33, 100, 80));
-  WriteTar(dir_ / "m/n0001.tar", {{"n0001/n0001_1.JPEG", member}, {"./n0001/n0001_2.JPEG", member}});
+  WriteTar(dir_ / "m/n0001.tar",
+           {{"n0001/n0001_1.JPEG", member}, {"./n0001/n0001_2.JPEG", member}});
   Json from_tar = Record("n0001_1", "forklift", "imagenet");
   from_tar["archive"] = "n0001.tar";
   from_tar["member"] = "./n0001/n0001_1.JPEG";
@@ -182,9 +184,12 @@ TEST_F(DatasetBuildTest, BuildsFromUrlsFilesAndArchivesAndNamesEveryFailure) {
   options.crop_margin = 0.1;
   const DatasetBuildSummary summary = BuildDataset({dir_ / "m/all.jsonl"}, options);
 
-  const std::map<std::string, std::string> expected_failures = {
-      {"dead", "http_404"},        {"page", "html_page"},        {"tiny", "too_small"},
-      {"wrong-hash", "sha256_mismatch"}, {"no-file", "missing_file"}, {"n0001_9", "missing_file"}};
+  const std::map<std::string, std::string> expected_failures = {{"dead", "http_404"},
+                                                                {"page", "html_page"},
+                                                                {"tiny", "too_small"},
+                                                                {"wrong-hash", "sha256_mismatch"},
+                                                                {"no-file", "missing_file"},
+                                                                {"n0001_9", "missing_file"}};
   EXPECT_EQ(FailuresById(summary), expected_failures);
   EXPECT_EQ(summary.failed_records, expected_failures.size());
   for (const BuildFailure& failure : summary.failures) {
@@ -196,7 +201,7 @@ TEST_F(DatasetBuildTest, BuildsFromUrlsFilesAndArchivesAndNamesEveryFailure) {
   EXPECT_EQ(summary.per_source.at("bing").usable, 7u);
   EXPECT_DOUBLE_EQ(summary.per_source.at("bing").SuccessRate(), 0.7);
   EXPECT_DOUBLE_EQ(summary.per_source.at("imagenet").SuccessRate(), 0.5);
-  EXPECT_EQ(summary.images, 10u);  // 6 web, 2 crops, photo, n0001_1.
+  EXPECT_EQ(summary.images, 10u);          // 6 web, 2 crops, photo, n0001_1.
   EXPECT_EQ(summary.urls_downloaded, 8u);  // Not the 404 and the HTML page.
 
   // The index is what `woc features` reads.
@@ -230,7 +235,8 @@ TEST_F(DatasetBuildTest, BuildsFromUrlsFilesAndArchivesAndNamesEveryFailure) {
   EXPECT_EQ((*tar_line)["origin"]["member"], "./n0001/n0001_1.JPEG");
   EXPECT_EQ((*tar_line)["source"], "imagenet");
   EXPECT_EQ((*tar_line)["license"], "test");
-  EXPECT_EQ(FindLine(lines, "photo")->at("origin").at("path"), (dir_ / "m/local/photo.png").string());
+  EXPECT_EQ(FindLine(lines, "photo")->at("origin").at("path"),
+            (dir_ / "m/local/photo.png").string());
 
   // The summary in the dataset folder names every failure.
   const Json written = Json::parse(ReadFile(dir_ / "data/set/summary.json"));
@@ -268,7 +274,8 @@ TEST_F(DatasetBuildTest, AppliesRejectsAndReportsBadCrops) {
   Json flagged = UrlRecord("flagged", "human", server_.Url("/flagged.png"));
   flagged["rejected"] = true;
   flagged["reject_reason"] = "a drawing, not a photo";
-  const std::vector<Json> records = {boxes, PathRecord("keep", "human", "b.png"),
+  const std::vector<Json> records = {boxes,
+                                     PathRecord("keep", "human", "b.png"),
                                      UrlRecord("dropped", "human", server_.Url("/dropped.png")),
                                      flagged};
   WriteManifestFile(dir_ / "m.jsonl", records);
@@ -304,8 +311,9 @@ TEST_F(DatasetBuildTest, AppliesRejectsAndReportsBadCrops) {
 TEST_F(DatasetBuildTest, ShrinksImagesToTheResizeLimit) {
   testing::WriteTextFile(dir_ / "wide.png", PatternPng(45, 300, 120));
   testing::WriteTextFile(dir_ / "small.png", PatternPng(46, 40, 30));
-  WriteManifestFile(dir_ / "m.jsonl", {PathRecord("wide", "human", "wide.png"),
-                                       PathRecord("small", "human", "small.png")});
+  WriteManifestFile(
+      dir_ / "m.jsonl",
+      {PathRecord("wide", "human", "wide.png"), PathRecord("small", "human", "small.png")});
   DatasetBuildOptions options = FastOptions(dir_ / "out");
   options.resize_max_side_px = 100;
   BuildDataset({dir_ / "m.jsonl"}, options);
@@ -320,8 +328,9 @@ TEST_F(DatasetBuildTest, ShrinksImagesToTheResizeLimit) {
 
 TEST(TarIndexTest, FindsMembersAndRefusesBrokenArchives) {
   TemporaryDirectory dir;
-  WriteTar(dir / "a.tar", {{"x/one.png", "first"}, {"./x/two.png", std::string(700, 'b')},
-                           {"x/one.png", "second"}});
+  WriteTar(
+      dir / "a.tar",
+      {{"x/one.png", "first"}, {"./x/two.png", std::string(700, 'b')}, {"x/one.png", "second"}});
   const TarIndex index(dir / "a.tar");
   EXPECT_EQ(index.size(), 2u);
   const auto one = index.Find("./x/one.png");
@@ -396,17 +405,19 @@ TEST_F(DatasetBuildTest, DropsDuplicatesAndResolvesLeaks) {
   for (int i = 0; i < 6; ++i) {
     testing::WriteTextFile(dir_ / ("other" + std::to_string(i) + ".png"), PatternPng(60 + i));
   }
-  std::vector<Json> records = {
-      PathRecord("dup-a", "pallet", "p.png"),   PathRecord("dup-b", "human", "p-copy.png"),
-      PathRecord("leak-train", "pallet", "q.png"), PathRecord("leak-test", "pallet", "q-web.jpg"),
-      PathRecord("near-1", "pallet", "r.png"),  PathRecord("near-2", "pallet", "r-web.jpg")};
+  std::vector<Json> records = {PathRecord("dup-a", "pallet", "p.png"),
+                               PathRecord("dup-b", "human", "p-copy.png"),
+                               PathRecord("leak-train", "pallet", "q.png"),
+                               PathRecord("leak-test", "pallet", "q-web.jpg"),
+                               PathRecord("near-1", "pallet", "r.png"),
+                               PathRecord("near-2", "pallet", "r-web.jpg")};
   records[2]["split"] = "train";
   records[3]["split"] = "test";
   records.push_back(PathRecord("cross-1", "pallet", "t.png"));
   records.push_back(PathRecord("cross-2", "human", "t-bright.png"));
   for (int i = 0; i < 6; ++i) {
-    records.push_back(PathRecord("other-" + std::to_string(i), "pallet",
-                                 "other" + std::to_string(i) + ".png"));
+    records.push_back(
+        PathRecord("other-" + std::to_string(i), "pallet", "other" + std::to_string(i) + ".png"));
   }
   WriteManifestFile(dir_ / "m.jsonl", records);
   const DatasetBuildSummary summary = BuildDataset({dir_ / "m.jsonl"}, FastOptions(dir_ / "out"));
@@ -433,9 +444,10 @@ TEST_F(DatasetBuildTest, DropsDuplicatesAndResolvesLeaks) {
     EXPECT_EQ(pair.kept_split, pair.other_split) << "near duplicates share a split";
   }
   std::map<std::string, std::string> dropped;
-  for (const DroppedImage& image : summary.dropped) dropped[image.id] = std::string(ToString(image.reason));
-  EXPECT_EQ(dropped, (std::map<std::string, std::string>{{"dup-b", "duplicate"},
-                                                          {"leak-test", "leak"}}));
+  for (const DroppedImage& image : summary.dropped)
+    dropped[image.id] = std::string(ToString(image.reason));
+  EXPECT_EQ(dropped,
+            (std::map<std::string, std::string>{{"dup-b", "duplicate"}, {"leak-test", "leak"}}));
   const std::vector<Json> lines = ReadIndexLines(dir_ / "out");
   EXPECT_EQ(lines.size(), 12u);
   EXPECT_EQ(FindLine(lines, "leak-train")->at("split"), "train");
@@ -453,12 +465,14 @@ TEST_F(DatasetBuildTest, DropsDuplicatesAndResolvesLeaks) {
   EXPECT_EQ(without.duplicates.size(), 1u);
 }
 
-std::vector<SplitUnit> Units(const std::string& class_name, const std::string& source, int count,
+std::vector<SplitUnit> Units(const std::string& class_name,
+                             const std::string& source,
+                             int count,
                              int first = 0) {
   std::vector<SplitUnit> units;
   for (int i = first; i < first + count; ++i) {
-    units.push_back(SplitUnit{class_name + "-" + source + "-" + std::to_string(i), class_name,
-                              source, "", 1});
+    units.push_back(
+        SplitUnit{class_name + "-" + source + "-" + std::to_string(i), class_name, source, "", 1});
   }
   return units;
 }
@@ -479,12 +493,15 @@ TEST(AssignSplitsTest, StratifiesPerClassAndSourceToThePapersCounts) {
   for (const SplitUnit& unit : Units("human", "inria", 400)) units.push_back(unit);
   for (const SplitUnit& unit : Units("pallet", "bing", 100)) units.push_back(unit);
   const std::vector<std::string> splits = AssignSplits(units, SplitOptions{});
-  const std::map<std::string, int> expected = {
-      {"forklift/imagenet/train", 200}, {"forklift/imagenet/test", 100},
-      {"forklift/bing/train", 40},      {"forklift/bing/test", 20},
-      {"human/inria/train", 240},       {"human/inria/test", 120},
-      {"human/inria/", 40},  // Surplus.
-      {"pallet/bing/train", 67},        {"pallet/bing/test", 33}};  // Too few: 2:1 kept.
+  const std::map<std::string, int> expected = {{"forklift/imagenet/train", 200},
+                                               {"forklift/imagenet/test", 100},
+                                               {"forklift/bing/train", 40},
+                                               {"forklift/bing/test", 20},
+                                               {"human/inria/train", 240},
+                                               {"human/inria/test", 120},
+                                               {"human/inria/", 40},  // Surplus.
+                                               {"pallet/bing/train", 67},
+                                               {"pallet/bing/test", 33}};  // Too few: 2:1 kept.
   EXPECT_EQ(Count(units, splits), expected);
 }
 
@@ -533,9 +550,8 @@ TEST(AssignSplitsTest, FractionsAndChecks) {
   options.train_fraction = 0.7;
   options.test_fraction = 0.2;
   EXPECT_EQ(Count(units, AssignSplits(units, options)),
-            (std::map<std::string, int>{{"pallet/bing/train", 70},
-                                        {"pallet/bing/test", 20},
-                                        {"pallet/bing/", 10}}));
+            (std::map<std::string, int>{
+                {"pallet/bing/train", 70}, {"pallet/bing/test", 20}, {"pallet/bing/", 10}}));
   options.test_fraction = 0.5;
   EXPECT_THROW(AssignSplits(units, options), UsageError);
   options = SplitOptions{};
@@ -552,7 +568,8 @@ TEST_F(DatasetBuildTest, ManifestsCannotWriteOutsideTheDataset) {
   const fs::path root = dir_.path();
   const std::string image = PatternPng(70, 64, 64);
   const std::string absolute_member = "/tmp/woc-evil-" + std::to_string(::getpid()) + ".png";
-  WriteTar(root / "m/evil.tar", {{"../../evil.png", image}, {absolute_member, PatternPng(71, 64, 64)}});
+  WriteTar(root / "m/evil.tar",
+           {{"../../evil.png", image}, {absolute_member, PatternPng(71, 64, 64)}});
   testing::WriteTextFile(root / "outside/x.png", PatternPng(72, 64, 64));
   server_.Route("/escape.png", HttpResponse::Ok(PatternPng(73, 64, 64), "image/png"));
   Json dots = Record("dots", "human", "imagenet");
@@ -562,7 +579,9 @@ TEST_F(DatasetBuildTest, ManifestsCannotWriteOutsideTheDataset) {
   absolute["archive"] = "evil.tar";
   absolute["member"] = absolute_member;
   const std::vector<Json> records = {
-      dots, absolute, PathRecord("up", "human", "../outside/x.png"),
+      dots,
+      absolute,
+      PathRecord("up", "human", "../outside/x.png"),
       UrlRecord("url-dots", "human", server_.Url("/a/../../../escape.png"))};
   WriteManifestFile(root / "m/evil.jsonl", records);
 
@@ -585,8 +604,9 @@ TEST_F(DatasetBuildTest, ManifestsCannotWriteOutsideTheDataset) {
     EXPECT_EQ(line["path"], "images/human/" + line["id"].get<std::string>() + ".png");
   }
   // Ids, which name the files, cannot carry a path at all.
-  WriteManifestFile(root / "m/bad-id.jsonl", {PathRecord("ok", "human", "../outside/x.png"),
-                                              PathRecord("../../x", "human", "../outside/x.png")});
+  WriteManifestFile(root / "m/bad-id.jsonl",
+                    {PathRecord("ok", "human", "../outside/x.png"),
+                     PathRecord("../../x", "human", "../outside/x.png")});
   try {
     BuildDataset({root / "m/bad-id.jsonl"}, FastOptions(root / "data/set"));
     FAIL() << "no error";
@@ -601,8 +621,8 @@ TEST_F(DatasetBuildTest, ManifestsCannotWriteOutsideTheDataset) {
 TEST_F(DatasetBuildTest, RefusesAnIdUsedInTwoManifests) {
   testing::WriteTextFile(dir_ / "a.png", PatternPng(80));
   WriteManifestFile(dir_ / "one.jsonl", {PathRecord("same", "human", "a.png")});
-  WriteManifestFile(dir_ / "two.jsonl", {PathRecord("other", "human", "a.png"),
-                                         PathRecord("same", "pallet", "a.png")});
+  WriteManifestFile(dir_ / "two.jsonl",
+                    {PathRecord("other", "human", "a.png"), PathRecord("same", "pallet", "a.png")});
   try {
     BuildDataset({dir_ / "one.jsonl", dir_ / "two.jsonl"}, FastOptions(dir_ / "out"));
     FAIL() << "no error";
@@ -649,8 +669,13 @@ TEST_F(DatasetBuildTest, ReviewPagesShowEveryImageAndHowToRejectIt) {
   const fs::path out = dir_ / "data/set/review";
   ASSERT_TRUE(fs::exists(out / "index.html"));
   const std::string human = ReadFile(out / "human.html");
-  for (const char* text : {"people~0", "people~1", "people~0  # reason", "crop [", "bing",
-                           "my-rejects.txt", "woc dataset fetch"}) {
+  for (const char* text : {"people~0",
+                           "people~1",
+                           "people~0  # reason",
+                           "crop [",
+                           "bing",
+                           "my-rejects.txt",
+                           "woc dataset fetch"}) {
     EXPECT_NE(human.find(text), std::string::npos) << text;
   }
   const std::string pallet = ReadFile(out / "pallet.html");
@@ -659,7 +684,8 @@ TEST_F(DatasetBuildTest, ReviewPagesShowEveryImageAndHowToRejectIt) {
   // Every link and thumbnail points at a file that is there.
   const std::regex link("(href|src)=\"([^\"]+)\"");
   size_t links = 0;
-  for (auto it = std::sregex_iterator(human.begin(), human.end(), link); it != std::sregex_iterator();
+  for (auto it = std::sregex_iterator(human.begin(), human.end(), link);
+       it != std::sregex_iterator();
        ++it) {
     const std::string target = (*it)[2];
     EXPECT_TRUE(fs::exists(out / target)) << target;

@@ -3,20 +3,20 @@
 // transfer may hang, and a rerun (also after a cancellation) downloads nothing twice.
 #include "woc/toolkit/fetch.h"
 
-#include <gtest/gtest.h>
-#include <sys/wait.h>
-#include <unistd.h>
-
 #include <atomic>
 #include <chrono>
 #include <fstream>
+#include <gtest/gtest.h>
 #include <mutex>
 #include <random>
+#include <sys/wait.h>
 #include <thread>
+#include <unistd.h>
 
 #include "http_test_server.h"
 #include "synthetic_images.h"
 #include "test_support.h"
+
 #include "woc/runtime/error.h"
 #include "woc/runtime/sha256.h"
 #include "woc/toolkit/atomic_file.h"
@@ -63,7 +63,8 @@ struct Expectation {
 
 class FetchTest : public ::testing::Test {
  protected:
-  FetchSummary Fetch(const std::vector<std::string>& paths, const FetchOptions& options,
+  FetchSummary Fetch(const std::vector<std::string>& paths,
+                     const FetchOptions& options,
                      const CancellationToken* cancel = nullptr) {
     std::vector<FetchRequest> requests;
     for (const std::string& path : paths) requests.push_back({server_.Url(path), ""});
@@ -99,7 +100,8 @@ TEST_F(FetchTest, EveryGoodImageArrivesAndEveryFaultHasItsReason) {
   bad("/missing.png", FailureReason::kHttp404);  // Not routed: the server answers 404.
 
   const std::string flaky = PatternPng(6);
-  server_.RouteSequence("/flaky.png", {HttpResponse::Status(500), HttpResponse::Ok(flaky, "image/png")});
+  server_.RouteSequence("/flaky.png",
+                        {HttpResponse::Status(500), HttpResponse::Ok(flaky, "image/png")});
   good("/flaky.png", flaky);
 
   std::mutex times_mutex;
@@ -288,9 +290,10 @@ TEST_F(FetchTest, ChecksTheExpectedSha256AndUsesItAsAKey) {
   server_.Route("/b.png", HttpResponse::Ok(PatternPng(201), "image/png"));
   DownloadCache cache(dir_ / "cache");
   const std::string wrong(64, 'a');
-  FetchSummary summary = FetchUrls({{server_.Url("/a.png"), Sha256Hex(png)},
-                                    {server_.Url("/b.png"), wrong}},
-                                   cache, FastOptions());
+  FetchSummary summary =
+      FetchUrls({{server_.Url("/a.png"), Sha256Hex(png)}, {server_.Url("/b.png"), wrong}},
+                cache,
+                FastOptions());
   EXPECT_TRUE(summary.results[0].ok);
   ASSERT_FALSE(summary.results[1].ok);
   EXPECT_EQ(summary.results[1].failure->reason, FailureReason::kSha256Mismatch);
@@ -419,11 +422,14 @@ TEST(DownloadCacheTest, SkipsATornLineAndRemovesPartialsOfDeadRuns) {
     DownloadCache cache(root);
     const fs::path temporary = cache.NewTemporaryPath();
     testing::WriteTextFile(temporary, body);
-    cache.Add("http://a.example/x.png", temporary,
-              DownloadCache::Entry{Sha256Hex(body), static_cast<int64_t>(body.size()), "image/png"});
+    cache.Add(
+        "http://a.example/x.png",
+        temporary,
+        DownloadCache::Entry{Sha256Hex(body), static_cast<int64_t>(body.size()), "image/png"});
   }
   // A run killed in the middle of appending, and one killed in the middle of a download.
-  std::ofstream(root / "urls.jsonl", std::ios::app) << "{\"url\": \"http://a.example/y.png\", \"sha";
+  std::ofstream(root / "urls.jsonl", std::ios::app)
+      << "{\"url\": \"http://a.example/y.png\", \"sha";
   const pid_t child = ::fork();
   if (child == 0) ::_exit(0);
   ::waitpid(child, nullptr, 0);  // Its pid now belongs to no process.

@@ -3,10 +3,10 @@
 #include "woc/toolkit/image_check.h"
 
 #include <gtest/gtest.h>
-
 #include <random>
 
 #include "synthetic_images.h"
+
 #include "woc/runtime/error.h"
 
 namespace woc {
@@ -17,8 +17,10 @@ using testing::EncodePng;
 using testing::PatternImage;
 
 std::string BigEndian32(uint32_t value) {
-  return {static_cast<char>(value >> 24), static_cast<char>(value >> 16),
-          static_cast<char>(value >> 8), static_cast<char>(value)};
+  return {static_cast<char>(value >> 24),
+          static_cast<char>(value >> 16),
+          static_cast<char>(value >> 8),
+          static_cast<char>(value)};
 }
 
 // A PNG that is only an IHDR claiming `width` x `height` and an IEND: valid structure, no pixels.
@@ -155,8 +157,8 @@ TEST(ImageCheckTest, DecodesAndAppliesTheMinimumSize) {
 // end in a failure or a decoded image, never in an exception or a crash.
 TEST(ImageCheckTest, MutatedFilesNeverThrow) {
   const cv::Mat image = PatternImage(8, 96, 64);
-  const std::vector<std::string> originals = {EncodePng(image), EncodeJpeg(image),
-                                              testing::Encode(image, ".bmp")};
+  const std::vector<std::string> originals = {
+      EncodePng(image), EncodeJpeg(image), testing::Encode(image, ".bmp")};
   std::mt19937 random(42);
   size_t decoded = 0, refused = 0;
   for (int round = 0; round < 300; ++round) {
@@ -210,9 +212,12 @@ TEST(ImageCheckTest, LimitsCheckSaysWhatIsWrong) {
 }
 
 TEST(ImageCheckTest, FailureReasonsConvertBothWays) {
-  for (const FailureReason reason :
-       {FailureReason::kHttp404, FailureReason::kStalled, FailureReason::kHtmlPage,
-        FailureReason::kTooLargePixels, FailureReason::kSha256Mismatch, FailureReason::kIoError}) {
+  for (const FailureReason reason : {FailureReason::kHttp404,
+                                     FailureReason::kStalled,
+                                     FailureReason::kHtmlPage,
+                                     FailureReason::kTooLargePixels,
+                                     FailureReason::kSha256Mismatch,
+                                     FailureReason::kIoError}) {
     EXPECT_EQ(FailureReasonFromString(ToString(reason)), reason);
   }
   try {

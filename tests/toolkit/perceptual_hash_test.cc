@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include "synthetic_images.h"
+
 #include "woc/runtime/error.h"
 
 namespace woc {
@@ -13,9 +14,9 @@ namespace {
 using testing::PatternImage;
 
 cv::Mat Decode(const std::string& bytes) {
-  return cv::imdecode(cv::Mat(1, static_cast<int>(bytes.size()), CV_8U,
-                              const_cast<char*>(bytes.data())),
-                      cv::IMREAD_COLOR);
+  return cv::imdecode(
+      cv::Mat(1, static_cast<int>(bytes.size()), CV_8U, const_cast<char*>(bytes.data())),
+      cv::IMREAD_COLOR);
 }
 
 // A copy as the web makes them: shrunk to 70 %, stored as a low-quality JPEG.

@@ -38,8 +38,7 @@ constexpr char kCropSeparator = '~';
 constexpr const char* kSplitPriority[] = {"train", "validation", "test"};
 
 double Now() {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch())
-      .count();
+  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
 }
 
 std::string Trim(std::string_view text) {
@@ -76,8 +75,9 @@ std::vector<size_t> Apportion(size_t total, const std::vector<size_t>& weights) 
     given += shares[i];
     remainders.emplace_back(total * weights[i] % sum, i);
   }
-  std::stable_sort(remainders.begin(), remainders.end(),
-                   [](const auto& a, const auto& b) { return a.first > b.first; });
+  std::stable_sort(remainders.begin(), remainders.end(), [](const auto& a, const auto& b) {
+    return a.first > b.first;
+  });
   for (size_t k = 0; given < total && k < remainders.size(); ++k) {
     ++shares[remainders[k].second];
     ++given;
@@ -106,9 +106,9 @@ SourceBytes ReadLocalFile(const fs::path& path, int64_t max_bytes) {
     return result;
   }
   if (static_cast<int64_t>(size) > max_bytes) {
-    result.failure = Failure{FailureReason::kTooLarge,
-                             std::to_string(size) + " bytes exceeds the cap of " +
-                                 std::to_string(max_bytes)};
+    result.failure =
+        Failure{FailureReason::kTooLarge,
+                std::to_string(size) + " bytes exceeds the cap of " + std::to_string(max_bytes)};
     return result;
   }
   try {
@@ -155,11 +155,11 @@ Json OriginJson(const Record& record) {
 struct ImageOut {
   std::string id;
   size_t record = 0;
-  int box = -1;            // Index into the record's boxes; -1 for the whole image.
-  cv::Rect crop;           // In source pixels; empty for the whole image.
+  int box = -1;   // Index into the record's boxes; -1 for the whole image.
+  cv::Rect crop;  // In source pixels; empty for the whole image.
   int width = 0;
   int height = 0;
-  std::string sha256;      // Of the PNG.
+  std::string sha256;  // Of the PNG.
   uint64_t phash = 0;
   std::string relative_path;
 };
@@ -186,8 +186,8 @@ cv::Rect CropRect(const PixelBox& box, double margin, const cv::Size& size) {
   const cv::Rect inside(0, 0, size.width, size.height);
   const cv::Rect original(box.x_min, box.y_min, box.width(), box.height());
   if ((original & inside).empty()) return {};
-  const cv::Rect widened(box.x_min - dx, box.y_min - dy, box.width() + 2 * dx,
-                         box.height() + 2 * dy);
+  const cv::Rect widened(
+      box.x_min - dx, box.y_min - dy, box.width() + 2 * dx, box.height() + 2 * dy);
   return widened & inside;
 }
 
@@ -198,13 +198,16 @@ void WriteImageFile(const fs::path& path, const std::vector<uchar>& png, const s
       static_cast<size_t>(fs::file_size(path, error)) == png.size() && Sha256OfFile(path) == sha) {
     return;
   }
-  WriteFileAtomically(path, std::string_view(reinterpret_cast<const char*>(png.data()), png.size()));
+  WriteFileAtomically(path,
+                      std::string_view(reinterpret_cast<const char*>(png.data()), png.size()));
 }
 
 class Builder {
  public:
-  Builder(const std::vector<fs::path>& manifests, const DatasetBuildOptions& options,
-          ProgressReporter* progress, const CancellationToken* cancel)
+  Builder(const std::vector<fs::path>& manifests,
+          const DatasetBuildOptions& options,
+          ProgressReporter* progress,
+          const CancellationToken* cancel)
       : manifests_(manifests), options_(options), progress_(progress), cancel_(cancel) {}
 
   DatasetBuildSummary Run() {
@@ -234,10 +237,9 @@ class Builder {
     const std::vector<std::string> splits = GroupAndSplit(images);
     WriteDataset(images, splits);
     summary_.total_seconds = Now() - start;
-    WriteFileAtomically(options_.out_dir / kDatasetSummaryName,
-                        summary_.ToJson().dump(2, ' ', false,
-                                               nlohmann::json::error_handler_t::replace) +
-                            "\n");
+    WriteFileAtomically(
+        options_.out_dir / kDatasetSummaryName,
+        summary_.ToJson().dump(2, ' ', false, nlohmann::json::error_handler_t::replace) + "\n");
     return summary_;
   }
 
@@ -261,7 +263,8 @@ class Builder {
                         : !m.path.empty() ? record.local_path.string()
                                           : record.local_path.string() + ":" + m.member;
         record.rejected = m.rejected;
-        record.reject_reason = m.reject_reason.empty() ? "rejected in the manifest" : m.reject_reason;
+        record.reject_reason =
+            m.reject_reason.empty() ? "rejected in the manifest" : m.reject_reason;
         record.manifest_record = std::move(m);
         index_of_id_[record.manifest_record.id] = records_.size();
         records_.push_back(std::move(record));
@@ -298,23 +301,30 @@ class Builder {
       }
     }
     for (const Record& record : records_) {
-      SourceStats& stats = summary_.per_source[std::string(ToString(record.manifest_record.source))];
+      SourceStats& stats =
+          summary_.per_source[std::string(ToString(record.manifest_record.source))];
       ++stats.records;
       if (record.rejected) {
         ++stats.rejected;
         ++summary_.rejected;
-        Drop(record.manifest_record.id, record.manifest_record.class_name, DropReason::kRejected,
+        Drop(record.manifest_record.id,
+             record.manifest_record.class_name,
+             DropReason::kRejected,
              record.reject_reason);
       } else {
         for (const auto& [box, reason] : record.rejected_box_reasons) {
-          Drop(CropId(record.manifest_record.id, box), record.manifest_record.class_name,
-               DropReason::kRejected, reason);
+          Drop(CropId(record.manifest_record.id, box),
+               record.manifest_record.class_name,
+               DropReason::kRejected,
+               reason);
         }
       }
     }
   }
 
-  void Drop(const std::string& id, const std::string& class_name, DropReason reason,
+  void Drop(const std::string& id,
+            const std::string& class_name,
+            DropReason reason,
             std::string detail) {
     summary_.dropped.push_back(DroppedImage{id, class_name, reason, std::move(detail)});
     ++summary_.dropped_by_reason[std::string(ToString(reason))];
@@ -386,8 +396,8 @@ class Builder {
       const TarIndex& archive = *archives_.at(key);
       const std::optional<TarMember> member = archive.Find(m.member);
       if (!member) {
-        source.failure = Failure{FailureReason::kMissingFile,
-                                 "no member '" + m.member + "' in " + key};
+        source.failure =
+            Failure{FailureReason::kMissingFile, "no member '" + m.member + "' in " + key};
         return source;
       }
       if (static_cast<int64_t>(member->size) > max_bytes) {
@@ -440,8 +450,8 @@ class Builder {
         if (progress_ != nullptr) progress_->Advance();
       }
     };
-    const int workers =
-        std::max(1, std::min<int>(ResolveThreadCount(options_.workers), static_cast<int>(todo.size())));
+    const int workers = std::max(
+        1, std::min<int>(ResolveThreadCount(options_.workers), static_cast<int>(todo.size())));
     std::vector<std::thread> threads;
     for (int i = 1; i < workers; ++i) threads.emplace_back(work);
     work();
@@ -494,18 +504,22 @@ class Builder {
       const cv::Rect box_rect(box.x_min, box.y_min, box.width(), box.height());
       if (rect.empty()) {
         result.crop_failures.emplace_back(
-            id, Failure{FailureReason::kBadCrop, "box " + BoxText(box_rect) + " lies outside the " +
-                                                     std::to_string(decoded.image.cols) + "x" +
-                                                     std::to_string(decoded.image.rows) + " image"});
+            id,
+            Failure{FailureReason::kBadCrop,
+                    "box " + BoxText(box_rect) + " lies outside the " +
+                        std::to_string(decoded.image.cols) + "x" +
+                        std::to_string(decoded.image.rows) + " image"});
         continue;
       }
-      if (rect.width < options_.limits.min_width_px || rect.height < options_.limits.min_height_px) {
+      if (rect.width < options_.limits.min_width_px ||
+          rect.height < options_.limits.min_height_px) {
         result.crop_failures.emplace_back(
-            id, Failure{FailureReason::kTooSmall,
-                        "crop " + BoxText(rect) + " is " + std::to_string(rect.width) + "x" +
-                            std::to_string(rect.height) + ", below the minimum " +
-                            std::to_string(options_.limits.min_width_px) + "x" +
-                            std::to_string(options_.limits.min_height_px)});
+            id,
+            Failure{FailureReason::kTooSmall,
+                    "crop " + BoxText(rect) + " is " + std::to_string(rect.width) + "x" +
+                        std::to_string(rect.height) + ", below the minimum " +
+                        std::to_string(options_.limits.min_width_px) + "x" +
+                        std::to_string(options_.limits.min_height_px)});
         continue;
       }
       Emit(index, id, static_cast<int>(b), rect, decoded.image(rect), result);
@@ -518,7 +532,11 @@ class Builder {
     }
   }
 
-  void Emit(size_t index, const std::string& id, int box, const cv::Rect& crop, const cv::Mat& pixels,
+  void Emit(size_t index,
+            const std::string& id,
+            int box,
+            const cv::Rect& crop,
+            const cv::Mat& pixels,
             RecordResult& result) {
     const ManifestRecord& m = records_[index].manifest_record;
     cv::Mat image = pixels;
@@ -526,10 +544,13 @@ class Builder {
     if (options_.resize_max_side_px > 0 && longer > options_.resize_max_side_px) {
       const double scale = static_cast<double>(options_.resize_max_side_px) / longer;
       cv::Mat resized;
-      cv::resize(image, resized,
+      cv::resize(image,
+                 resized,
                  cv::Size(std::max(1, static_cast<int>(std::lround(image.cols * scale))),
                           std::max(1, static_cast<int>(std::lround(image.rows * scale)))),
-                 0, 0, cv::INTER_AREA);
+                 0,
+                 0,
+                 cv::INTER_AREA);
       image = resized;
     }
     std::vector<uchar> png;
@@ -589,8 +610,9 @@ class Builder {
     for (RecordResult& result : results_) {
       for (ImageOut& image : result.images) images.push_back(std::move(image));
     }
-    std::sort(images.begin(), images.end(),
-              [](const ImageOut& a, const ImageOut& b) { return a.id < b.id; });
+    std::sort(images.begin(), images.end(), [](const ImageOut& a, const ImageOut& b) {
+      return a.id < b.id;
+    });
     return images;
   }
 
@@ -614,8 +636,11 @@ class Builder {
       pair.other = image.id;
       pair.cross_class = ClassOf(original) != ClassOf(image);
       summary_.duplicates.push_back(pair);
-      Drop(image.id, ClassOf(image), DropReason::kDuplicate,
-           "same pixels as " + original.id + (pair.cross_class ? " (class " + ClassOf(original) + ")" : ""));
+      Drop(image.id,
+           ClassOf(image),
+           DropReason::kDuplicate,
+           "same pixels as " + original.id +
+               (pair.cross_class ? " (class " + ClassOf(original) + ")" : ""));
     }
     images = std::move(kept);
   }
@@ -741,10 +766,14 @@ class Builder {
           }
         }
         if (partner.empty()) partner = "the group of " + images[root].id;
-        Drop(images[i].id, ClassOf(images[i]), DropReason::kLeak,
+        Drop(images[i].id,
+             ClassOf(images[i]),
+             DropReason::kLeak,
              "manifest split " + FixedSplit(images[i]) + ", but a near duplicate of " + partner);
       } else if (split[i].empty()) {
-        Drop(images[i].id, ClassOf(images[i]), DropReason::kSurplus,
+        Drop(images[i].id,
+             ClassOf(images[i]),
+             DropReason::kSurplus,
              "beyond the split counts of class " + ClassOf(images[i]));
       }
     }
@@ -806,7 +835,8 @@ class Builder {
     std::vector<fs::path> stale;
     std::vector<fs::path> folders;
     for (auto it = fs::recursive_directory_iterator(images, error);
-         !error && it != fs::recursive_directory_iterator(); it.increment(error)) {
+         !error && it != fs::recursive_directory_iterator();
+         it.increment(error)) {
       if (it->is_directory(error)) {
         folders.push_back(it->path());
         continue;
@@ -857,20 +887,21 @@ std::string Percent(double fraction) {
 
 void SplitOptions::Check() const {
   if (train_count < 0 || test_count < 0) {
-    throw UsageError(ExpectedFound("train and test counts of at least 0",
-                                   std::to_string(train_count) + " and " + std::to_string(test_count)));
+    throw UsageError(
+        ExpectedFound("train and test counts of at least 0",
+                      std::to_string(train_count) + " and " + std::to_string(test_count)));
   }
   const auto in_range = [](double f) { return f >= 0 && f <= 1; };
   if (!in_range(train_fraction) || !in_range(test_fraction) ||
       train_fraction + test_fraction > 1 + 1e-9) {
-    throw UsageError(ExpectedFound("train and test fractions in [0, 1] summing to at most 1",
-                                   std::to_string(train_fraction) + " and " +
-                                       std::to_string(test_fraction)));
+    throw UsageError(
+        ExpectedFound("train and test fractions in [0, 1] summing to at most 1",
+                      std::to_string(train_fraction) + " and " + std::to_string(test_fraction)));
   }
   if ((train_fraction > 0) != (test_fraction > 0)) {
-    throw UsageError(ExpectedFound("both a train and a test fraction (or neither)",
-                                   "only the " + std::string(train_fraction > 0 ? "train" : "test") +
-                                       " fraction"));
+    throw UsageError(ExpectedFound(
+        "both a train and a test fraction (or neither)",
+        "only the " + std::string(train_fraction > 0 ? "train" : "test") + " fraction"));
   }
 }
 
@@ -902,7 +933,8 @@ std::vector<std::string> AssignSplits(const std::vector<SplitUnit>& units,
       const double all = static_cast<double>(fixed_total + free_total);
       train_total = static_cast<size_t>(std::llround(all * options.train_fraction));
       test_total = static_cast<size_t>(std::llround(all * options.test_fraction));
-      test_total = std::min(test_total, fixed_total + free_total - std::min(train_total, fixed_total + free_total));
+      test_total = std::min(
+          test_total, fixed_total + free_total - std::min(train_total, fixed_total + free_total));
     }
     size_t train = train_total > fixed_train ? train_total - fixed_train : 0;
     size_t test = test_total > fixed_test ? test_total - fixed_test : 0;
@@ -923,7 +955,8 @@ std::vector<std::string> AssignSplits(const std::vector<SplitUnit>& units,
     size_t s = 0;
     for (auto& [source, stratum] : strata) {
       std::vector<std::pair<std::string, size_t>> order;
-      for (const size_t i : stratum) order.emplace_back(Sha256Hex(options.seed + "\n" + units[i].key), i);
+      for (const size_t i : stratum)
+        order.emplace_back(Sha256Hex(options.seed + "\n" + units[i].key), i);
       std::sort(order.begin(), order.end());
       size_t train_left = train_shares[s];
       size_t test_left = taken[s] - train_shares[s];
@@ -1014,7 +1047,8 @@ void DatasetBuildOptions::Check() const {
     throw UsageError(ExpectedFound("a near-duplicate distance in -1 (off) .. 64",
                                    std::to_string(near_duplicate_distance)));
   }
-  if (workers < 0) throw UsageError(ExpectedFound("workers of 0 (all cores) or more", std::to_string(workers)));
+  if (workers < 0)
+    throw UsageError(ExpectedFound("workers of 0 (all cores) or more", std::to_string(workers)));
 }
 
 double SourceStats::SuccessRate() const {
@@ -1058,7 +1092,8 @@ std::string DatasetBuildSummary::BriefReport() const {
     for (const auto& [reason, count] : dropped_by_reason) out << ' ' << reason << ' ' << count;
     out << '\n';
   }
-  if (!leaks.empty()) out << "leaks resolved (near duplicates across splits): " << leaks.size() << '\n';
+  if (!leaks.empty())
+    out << "leaks resolved (near duplicates across splits): " << leaks.size() << '\n';
   if (!unknown_rejects.empty()) {
     out << "rejects naming no record: " << unknown_rejects.size() << '\n';
   }
@@ -1136,7 +1171,8 @@ nlohmann::json DatasetBuildSummary::ToJson() const {
 }
 
 DatasetBuildSummary BuildDataset(const std::vector<fs::path>& manifests,
-                                 const DatasetBuildOptions& options, ProgressReporter* progress,
+                                 const DatasetBuildOptions& options,
+                                 ProgressReporter* progress,
                                  const CancellationToken* cancel) {
   options.Check();
   if (manifests.empty()) throw UsageError(ExpectedFound("at least one manifest", "none"));

@@ -24,8 +24,7 @@ namespace {
 namespace fs = std::filesystem;
 
 double Now() {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch())
-      .count();
+  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
 }
 
 std::string Html(std::string_view text) {
@@ -98,7 +97,7 @@ struct Entry {
   std::string id;
   std::string class_name;
   std::string split;
-  fs::path image_path;   // Absolute.
+  fs::path image_path;      // Absolute.
   fs::path thumb_relative;  // Relative to the review folder.
   bool on_source = false;
 };
@@ -150,15 +149,19 @@ cv::Mat Shrink(const cv::Mat& image, int longest, double* scale) {
   *scale = std::min(1.0, static_cast<double>(longest) / std::max(image.cols, image.rows));
   if (*scale >= 1.0) return image.clone();
   cv::Mat small;
-  cv::resize(image, small,
+  cv::resize(image,
+             small,
              cv::Size(std::max(1, static_cast<int>(image.cols * *scale)),
                       std::max(1, static_cast<int>(image.rows * *scale))),
-             0, 0, cv::INTER_AREA);
+             0,
+             0,
+             cv::INTER_AREA);
   return small;
 }
 
 cv::Rect Scaled(const cv::Rect& rect, double scale) {
-  return cv::Rect(static_cast<int>(rect.x * scale), static_cast<int>(rect.y * scale),
+  return cv::Rect(static_cast<int>(rect.x * scale),
+                  static_cast<int>(rect.y * scale),
                   std::max(1, static_cast<int>(rect.width * scale)),
                   std::max(1, static_cast<int>(rect.height * scale)));
 }
@@ -175,7 +178,8 @@ cv::Mat MakeThumbnail(Entry& entry, SourceFinder& sources, int longest) {
       if (source.ok()) {
         double scale = 1;
         cv::Mat thumb = Shrink(source.image, longest, &scale);
-        if (const std::optional<cv::Rect> box = RectField(entry.record, "box"); box && *box != *crop) {
+        if (const std::optional<cv::Rect> box = RectField(entry.record, "box");
+            box && *box != *crop) {
           cv::rectangle(thumb, Scaled(*box, scale), cv::Scalar(0, 200, 0), 1);
         }
         cv::rectangle(thumb, Scaled(*crop, scale), cv::Scalar(0, 0, 255), 2);
@@ -232,7 +236,8 @@ std::string HowToReject(const std::string& rejects_file, bool with_lines) {
 
 void ReviewOptions::Check() const {
   if (thumbnail_px < 16 || thumbnail_px > 2048) {
-    throw UsageError(ExpectedFound("a thumbnail size of 16..2048 pixels", std::to_string(thumbnail_px)));
+    throw UsageError(
+        ExpectedFound("a thumbnail size of 16..2048 pixels", std::to_string(thumbnail_px)));
   }
 }
 
@@ -260,8 +265,10 @@ nlohmann::json ReviewSummary::ToJson() const {
   return json;
 }
 
-ReviewSummary WriteDatasetReview(const fs::path& dataset, const ReviewOptions& options,
-                                 ProgressReporter* progress, const CancellationToken* cancel) {
+ReviewSummary WriteDatasetReview(const fs::path& dataset,
+                                 const ReviewOptions& options,
+                                 ProgressReporter* progress,
+                                 const CancellationToken* cancel) {
   options.Check();
   const double start = Now();
   fs::path root = fs::absolute(dataset).lexically_normal();
@@ -311,8 +318,9 @@ ReviewSummary WriteDatasetReview(const fs::path& dataset, const ReviewOptions& o
   SourceFinder sources(cache_dir);
   std::string index_html =
       "<!doctype html>\n<html><head><meta charset=\"utf-8\"><title>woc dataset review</title>"
-      "<style>" + std::string(kStyle) + "</style></head><body>\n<h1>Dataset " + Html(dataset_name) +
-      "</h1>\n" + HowToReject(rejects_file, false) + "<ul>\n";
+      "<style>" +
+      std::string(kStyle) + "</style></head><body>\n<h1>Dataset " + Html(dataset_name) + "</h1>\n" +
+      HowToReject(rejects_file, false) + "<ul>\n";
   for (auto& [class_name, entries] : by_class) {
     std::sort(entries.begin(), entries.end(), [](const Entry& a, const Entry& b) {
       return a.split != b.split ? a.split > b.split : a.id < b.id;  // train before test.
@@ -331,12 +339,13 @@ ReviewSummary WriteDatasetReview(const fs::path& dataset, const ReviewOptions& o
       counts += (counts.empty() ? "" : ", ") + (split.empty() ? "no split" : split) + " " +
                 std::to_string(count);
     }
-    std::string page = "<!doctype html>\n<html><head><meta charset=\"utf-8\"><title>" +
-                       Html(class_name) + ": woc dataset review</title><style>" + kStyle +
-                       "</style></head><body>\n<p><a href=\"index.html\">all classes</a></p>\n<h1>" +
-                       Html(class_name) + "</h1>\n<p>" + std::to_string(entries.size()) +
-                       " images (" + Html(counts) + ") of dataset " + Html(dataset_name) + "</p>\n" +
-                       HowToReject(rejects_file, true);
+    std::string page =
+        "<!doctype html>\n<html><head><meta charset=\"utf-8\"><title>" + Html(class_name) +
+        ": woc dataset review</title><style>" + kStyle +
+        "</style></head><body>\n<p><a href=\"index.html\">all classes</a></p>\n<h1>" +
+        Html(class_name) + "</h1>\n<p>" + std::to_string(entries.size()) + " images (" +
+        Html(counts) + ") of dataset " + Html(dataset_name) + "</p>\n" +
+        HowToReject(rejects_file, true);
     std::string current_split = "\x01";
     for (Entry& entry : entries) {
       if (cancel != nullptr) cancel->ThrowIfCancelled("the pages were not written");
@@ -354,26 +363,29 @@ ReviewSummary WriteDatasetReview(const fs::path& dataset, const ReviewOptions& o
                           : '_';
       }
       if (thumb_name.empty() || thumb_name[0] == '.') thumb_name.insert(0, "_");
-      entry.thumb_relative = fs::path("thumbs") / page_name.substr(0, page_name.size() - 5) /
-                             (thumb_name + ".jpg");
+      entry.thumb_relative =
+          fs::path("thumbs") / page_name.substr(0, page_name.size() - 5) / (thumb_name + ".jpg");
       const cv::Mat thumb = MakeThumbnail(entry, sources, options.thumbnail_px);
       std::vector<uchar> jpeg;
       cv::imencode(".jpg", thumb, jpeg, {cv::IMWRITE_JPEG_QUALITY, 85});
-      WriteFileAtomically(out_dir / entry.thumb_relative,
-                          std::string_view(reinterpret_cast<const char*>(jpeg.data()), jpeg.size()));
+      WriteFileAtomically(
+          out_dir / entry.thumb_relative,
+          std::string_view(reinterpret_cast<const char*>(jpeg.data()), jpeg.size()));
       const bool has_crop = RectField(entry.record, "crop").has_value();
       if (has_crop) ++(entry.on_source ? summary.crops_on_source : summary.crops_without_source);
       const std::string full = UrlPath(entry.image_path.lexically_relative(out_dir));
       const std::string reject_line = entry.id + "  # reason";
       const auto crop = RectField(entry.record, "crop");
       const std::string width = entry.record.contains("width") ? entry.record["width"].dump() : "?";
-      const std::string height = entry.record.contains("height") ? entry.record["height"].dump() : "?";
+      const std::string height =
+          entry.record.contains("height") ? entry.record["height"].dump() : "?";
       page += "<figure style=\"width:" + std::to_string(options.thumbnail_px) + "px\"><a href=\"" +
               full + "\"><img src=\"" + UrlPath(entry.thumb_relative) + "\" width=\"" +
               std::to_string(thumb.cols) + "\" height=\"" + std::to_string(thumb.rows) +
               "\" alt=\"" + Html(entry.id) + "\" loading=\"lazy\"></a><figcaption><label>" +
-              "<input type=\"checkbox\" data-line=\"" + Html(reject_line) + "\"> reject</label> <b>" +
-              Html(entry.id) + "</b><br>" + Html(StringField(entry.record, "source")) + " &middot; " +
+              "<input type=\"checkbox\" data-line=\"" + Html(reject_line) +
+              "\"> reject</label> <b>" + Html(entry.id) + "</b><br>" +
+              Html(StringField(entry.record, "source")) + " &middot; " +
               Html(entry.split.empty() ? "no split" : entry.split) + " &middot; " + width + "x" +
               height + "<br>" +
               (crop ? "crop " + RectText(*crop) + (entry.on_source ? "" : " (source not at hand)")
@@ -388,8 +400,9 @@ ReviewSummary WriteDatasetReview(const fs::path& dataset, const ReviewOptions& o
     const fs::path page_path = out_dir / page_name;
     WriteFileAtomically(page_path, page);
     summary.class_pages.push_back(page_path);
-    index_html += "<li><a href=\"" + UrlPath(page_name) + "\">" + Html(class_name) + "</a>: " +
-                  std::to_string(entries.size()) + " images (" + Html(counts) + ")</li>\n";
+    index_html += "<li><a href=\"" + UrlPath(page_name) + "\">" + Html(class_name) +
+                  "</a>: " + std::to_string(entries.size()) + " images (" + Html(counts) +
+                  ")</li>\n";
   }
   if (progress != nullptr) progress->Finish();
   index_html += "</ul>\n</body></html>\n";

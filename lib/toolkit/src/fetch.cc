@@ -1,21 +1,20 @@
 #include "woc/toolkit/fetch.h"
 
-#include <curl/curl.h>
-#include <fcntl.h>
-#include <signal.h>
-#include <unistd.h>
-
 #include <algorithm>
 #include <atomic>
 #include <cerrno>
 #include <chrono>
 #include <cmath>
 #include <cstring>
+#include <curl/curl.h>
 #include <deque>
+#include <fcntl.h>
 #include <fstream>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <set>
+#include <signal.h>
+#include <unistd.h>
 
 #include "woc/runtime/build_info.h"
 #include "woc/runtime/error.h"
@@ -32,8 +31,7 @@ constexpr char kUrlMapName[] = "urls.jsonl";
 constexpr size_t kHeadBytes = 64;
 
 double Now() {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch())
-      .count();
+  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
 }
 
 void InitCurlOnce() {
@@ -129,10 +127,10 @@ struct Transfer {
   std::string head;
   bool head_checked = false;
   bool status_known = false;
-  bool bad_status = false;         // A non-2xx answer: its body is not wanted.
-  std::optional<Failure> abort;    // Why a callback stopped the transfer.
-  double started = 0;              // Now() when the transfer began.
-  double last_activity = 0;        // Now() when body bytes last arrived (or it began).
+  bool bad_status = false;       // A non-2xx answer: its body is not wanted.
+  std::optional<Failure> abort;  // Why a callback stopped the transfer.
+  double started = 0;            // Now() when the transfer began.
+  double last_activity = 0;      // Now() when body bytes last arrived (or it began).
   curl_off_t last_received = 0;
   double stall_seconds = 0;
   char error[CURL_ERROR_SIZE] = "";
@@ -154,9 +152,9 @@ size_t OnBody(char* data, size_t size, size_t count, void* user) {
   // An error page's body is of no use; stopping here keeps its status and Retry-After.
   if (transfer.bad_status) return 0;
   if (transfer.bytes + static_cast<int64_t>(bytes) > transfer.max_bytes) {
-    transfer.abort = Failure{FailureReason::kTooLarge,
-                             "body exceeds the cap of " + std::to_string(transfer.max_bytes) +
-                                 " bytes"};
+    transfer.abort =
+        Failure{FailureReason::kTooLarge,
+                "body exceeds the cap of " + std::to_string(transfer.max_bytes) + " bytes"};
     return 0;
   }
   if (!transfer.head_checked) {
@@ -201,9 +199,10 @@ int OnProgress(void* user, curl_off_t, curl_off_t received, curl_off_t, curl_off
   if (connect_us <= 0) return 0;
   const double since = std::max(transfer.last_activity, transfer.started + connect_us * 1e-6);
   if (now - since < transfer.stall_seconds) return 0;
-  transfer.abort = Failure{FailureReason::kStalled,
-                           "nothing received for " + std::to_string(static_cast<long>(now - since)) +
-                               " s after " + std::to_string(received) + " bytes"};
+  transfer.abort =
+      Failure{FailureReason::kStalled,
+              "nothing received for " + std::to_string(static_cast<long>(now - since)) +
+                  " s after " + std::to_string(received) + " bytes"};
   return 1;
 }
 
@@ -255,9 +254,9 @@ Outcome ClassifyCurlCode(CURLcode code, const Transfer& transfer, const FetchOpt
                                    : FailureReason::kTimeout;
       break;
     case CURLE_FILESIZE_EXCEEDED:
-      outcome.failure = {FailureReason::kTooLarge,
-                         "Content-Length exceeds the cap of " + std::to_string(options.max_bytes) +
-                             " bytes"};
+      outcome.failure = {
+          FailureReason::kTooLarge,
+          "Content-Length exceeds the cap of " + std::to_string(options.max_bytes) + " bytes"};
       break;
     case CURLE_PARTIAL_FILE:
       outcome.failure.reason = FailureReason::kTruncated;
@@ -324,8 +323,12 @@ Outcome Classify(CURLcode code, Transfer& transfer, const FetchOptions& options)
 
 class Fetcher {
  public:
-  Fetcher(std::vector<Job>& jobs, DownloadCache& cache, const FetchOptions& options,
-          FetchSummary& summary, ProgressReporter* progress, const CancellationToken* cancel)
+  Fetcher(std::vector<Job>& jobs,
+          DownloadCache& cache,
+          const FetchOptions& options,
+          FetchSummary& summary,
+          ProgressReporter* progress,
+          const CancellationToken* cancel)
       : jobs_(jobs),
         cache_(cache),
         options_(options),
@@ -336,9 +339,10 @@ class Fetcher {
         protocols_(options.allow_file_urls ? "http,https,file" : "http,https") {
     multi_ = curl_multi_init();
     WOC_CHECK(multi_ != nullptr, "curl_multi_init");
-    curl_multi_setopt(multi_, CURLMOPT_MAX_HOST_CONNECTIONS, static_cast<long>(options.max_per_host));
-    curl_multi_setopt(multi_, CURLMOPT_MAX_TOTAL_CONNECTIONS,
-                      static_cast<long>(options.max_transfers));
+    curl_multi_setopt(
+        multi_, CURLMOPT_MAX_HOST_CONNECTIONS, static_cast<long>(options.max_per_host));
+    curl_multi_setopt(
+        multi_, CURLMOPT_MAX_TOTAL_CONNECTIONS, static_cast<long>(options.max_transfers));
   }
 
   ~Fetcher() {
@@ -403,7 +407,8 @@ class Fetcher {
     transfer->job = &job;
     transfer->max_bytes = options_.max_bytes;
     transfer->temporary = cache_.NewTemporaryPath();
-    transfer->fd = ::open(transfer->temporary.c_str(), O_CREAT | O_EXCL | O_WRONLY | O_CLOEXEC, 0644);
+    transfer->fd =
+        ::open(transfer->temporary.c_str(), O_CREAT | O_EXCL | O_WRONLY | O_CLOEXEC, 0644);
     if (transfer->fd < 0) {
       throw IoError("cannot create a download file: " + ErrnoText(),
                     {transfer->temporary.string()});
@@ -420,10 +425,11 @@ class Fetcher {
     curl_easy_setopt(easy, CURLOPT_NOSIGNAL, 1L);
     curl_easy_setopt(easy, CURLOPT_USERAGENT, user_agent_.c_str());
     curl_easy_setopt(easy, CURLOPT_ERRORBUFFER, transfer->error);
-    curl_easy_setopt(easy, CURLOPT_CONNECTTIMEOUT_MS,
+    curl_easy_setopt(easy,
+                     CURLOPT_CONNECTTIMEOUT_MS,
                      static_cast<long>(options_.connect_timeout_seconds * 1000));
-    curl_easy_setopt(easy, CURLOPT_TIMEOUT_MS,
-                     static_cast<long>(options_.transfer_timeout_seconds * 1000));
+    curl_easy_setopt(
+        easy, CURLOPT_TIMEOUT_MS, static_cast<long>(options_.transfer_timeout_seconds * 1000));
     curl_easy_setopt(easy, CURLOPT_LOW_SPEED_LIMIT, 1L);
     curl_easy_setopt(easy, CURLOPT_LOW_SPEED_TIME, options_.stall_timeout_seconds);
     curl_easy_setopt(easy, CURLOPT_MAXFILESIZE_LARGE, static_cast<curl_off_t>(options_.max_bytes));
@@ -462,8 +468,9 @@ class Fetcher {
   void Finish(CURL* easy, CURLcode code) {
     Transfer* raw = nullptr;
     curl_easy_getinfo(easy, CURLINFO_PRIVATE, &raw);
-    const auto it = std::find_if(active_.begin(), active_.end(),
-                                 [raw](const auto& transfer) { return transfer.get() == raw; });
+    const auto it = std::find_if(active_.begin(), active_.end(), [raw](const auto& transfer) {
+      return transfer.get() == raw;
+    });
     WOC_CHECK(it != active_.end(), "finished transfer is not active");
     std::unique_ptr<Transfer> transfer = std::move(*it);
     active_.erase(it);
@@ -477,9 +484,8 @@ class Fetcher {
     Discard(*transfer);
     if (outcome.retryable && job.attempts < options_.attempts) {
       if (outcome.retry_after_seconds <= options_.max_retry_after_seconds) {
-        const double backoff =
-            std::min(options_.max_backoff_seconds,
-                     options_.backoff_seconds * std::pow(2.0, job.attempts - 1));
+        const double backoff = std::min(options_.max_backoff_seconds,
+                                        options_.backoff_seconds * std::pow(2.0, job.attempts - 1));
         const double delay = std::max(backoff, outcome.retry_after_seconds);
         job.not_before = Now() + delay;
         if (outcome.rate_limited) {
@@ -492,7 +498,8 @@ class Fetcher {
     Failure failure = outcome.failure;
     if (job.attempts > 1) failure.detail += " after " + std::to_string(job.attempts) + " attempts";
     if (outcome.retryable && outcome.retry_after_seconds > options_.max_retry_after_seconds) {
-      failure.detail += "; Retry-After " + std::to_string(static_cast<long>(outcome.retry_after_seconds)) +
+      failure.detail += "; Retry-After " +
+                        std::to_string(static_cast<long>(outcome.retry_after_seconds)) +
                         " s exceeds the limit of " +
                         std::to_string(static_cast<long>(options_.max_retry_after_seconds)) + " s";
     }
@@ -535,7 +542,9 @@ class Fetcher {
     Report(job, status, &entry, nullptr);
   }
 
-  void Report(const Job& job, long status, const DownloadCache::Entry* entry,
+  void Report(const Job& job,
+              long status,
+              const DownloadCache::Entry* entry,
               const Failure* failure) {
     const double seconds = Now() - job.first_start;
     for (const size_t index : job.requests) {
@@ -589,31 +598,35 @@ void FetchOptions::Check() const {
     throw UsageError(ExpectedFound("stall_timeout_seconds of at least 1 (whole seconds)",
                                    std::to_string(stall_timeout_seconds)));
   }
-  if (attempts < 1) throw UsageError(ExpectedFound("attempts of at least 1", std::to_string(attempts)));
+  if (attempts < 1)
+    throw UsageError(ExpectedFound("attempts of at least 1", std::to_string(attempts)));
   if (!(backoff_seconds >= 0) || !(max_backoff_seconds >= backoff_seconds)) {
-    throw UsageError(ExpectedFound("0 <= backoff_seconds <= max_backoff_seconds",
-                                   std::to_string(backoff_seconds) + " and " +
-                                       std::to_string(max_backoff_seconds)));
+    throw UsageError(ExpectedFound(
+        "0 <= backoff_seconds <= max_backoff_seconds",
+        std::to_string(backoff_seconds) + " and " + std::to_string(max_backoff_seconds)));
   }
   if (!(max_retry_after_seconds >= 0)) {
     throw UsageError(ExpectedFound("max_retry_after_seconds of at least 0",
                                    std::to_string(max_retry_after_seconds)));
   }
-  if (max_bytes < 1) throw UsageError(ExpectedFound("max_bytes of at least 1", std::to_string(max_bytes)));
+  if (max_bytes < 1)
+    throw UsageError(ExpectedFound("max_bytes of at least 1", std::to_string(max_bytes)));
   if (max_redirects < 0) {
     throw UsageError(ExpectedFound("max_redirects of at least 0", std::to_string(max_redirects)));
   }
 }
 
 std::string DefaultUserAgent() {
-  return "woc/" + GetBuildInfo().version + " (dataset fetch; libcurl/" + curl_version_info(CURLVERSION_NOW)->version + ")";
+  return "woc/" + GetBuildInfo().version + " (dataset fetch; libcurl/" +
+         curl_version_info(CURLVERSION_NOW)->version + ")";
 }
 
 DownloadCache::DownloadCache(fs::path root) : root_(std::move(root)) {
   std::error_code error;
   for (const char* folder : {"sha256", "tmp"}) {
     fs::create_directories(root_ / folder, error);
-    if (error) throw IoError("cannot create cache folder: " + error.message(), {(root_ / folder).string()});
+    if (error)
+      throw IoError("cannot create cache folder: " + error.message(), {(root_ / folder).string()});
   }
   RemoveStalePartials(root_ / "tmp");
   const fs::path map_path = root_ / kUrlMapName;
@@ -629,7 +642,8 @@ DownloadCache::DownloadCache(fs::path root) : root_(std::move(root)) {
       const std::string url = record.at("url").get<std::string>();
       entry.sha256 = record.at("sha256").get<std::string>();
       entry.bytes = record.at("bytes").get<int64_t>();
-      if (record.contains("content_type")) entry.content_type = record["content_type"].get<std::string>();
+      if (record.contains("content_type"))
+        entry.content_type = record["content_type"].get<std::string>();
       if (url.empty() || !IsSha256Hex(entry.sha256)) throw std::runtime_error("bad entry");
       entry.sha256 = ToLower(entry.sha256);
       by_url_[url] = entry;
@@ -674,19 +688,22 @@ void DownloadCache::Add(const std::string& url, const fs::path& temporary, const
   const fs::path blob = BlobPath(entry.sha256);
   std::error_code error;
   fs::create_directories(blob.parent_path(), error);
-  if (error) throw IoError("cannot create cache folder: " + error.message(), {blob.parent_path().string()});
+  if (error)
+    throw IoError("cannot create cache folder: " + error.message(), {blob.parent_path().string()});
   if (fs::is_regular_file(blob, error)) {
     fs::remove(temporary, error);
   } else {
     fs::rename(temporary, blob, error);
-    if (error) throw IoError("cannot move the download into the cache: " + error.message(), {blob.string()});
+    if (error)
+      throw IoError("cannot move the download into the cache: " + error.message(), {blob.string()});
   }
   nlohmann::ordered_json record;
   record["url"] = url;
   record["sha256"] = entry.sha256;
   record["bytes"] = entry.bytes;
   record["content_type"] = entry.content_type;
-  const std::string line = record.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace) + "\n";
+  const std::string line =
+      record.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace) + "\n";
   std::lock_guard<std::mutex> lock(mutex_);
   const fs::path map_path = root_ / kUrlMapName;
   // One append of the whole line: a kill leaves at most a torn last line, which is skipped.
@@ -707,8 +724,10 @@ size_t DownloadCache::entries() const {
   return by_url_.size();
 }
 
-FetchSummary FetchUrls(const std::vector<FetchRequest>& requests, DownloadCache& cache,
-                       const FetchOptions& options, ProgressReporter* progress,
+FetchSummary FetchUrls(const std::vector<FetchRequest>& requests,
+                       DownloadCache& cache,
+                       const FetchOptions& options,
+                       ProgressReporter* progress,
                        const CancellationToken* cancel) {
   options.Check();
   InitCurlOnce();
@@ -728,7 +747,8 @@ FetchSummary FetchUrls(const std::vector<FetchRequest>& requests, DownloadCache&
     std::optional<DownloadCache::Entry> cached;
     if (!request.expected_sha256.empty() && cache.HasBlob(request.expected_sha256)) {
       cached = DownloadCache::Entry{ToLower(request.expected_sha256),
-                                    FileSizeOr(cache.BlobPath(request.expected_sha256), 0), ""};
+                                    FileSizeOr(cache.BlobPath(request.expected_sha256), 0),
+                                    ""};
     } else {
       cached = cache.Find(request.url);
     }
@@ -736,8 +756,7 @@ FetchSummary FetchUrls(const std::vector<FetchRequest>& requests, DownloadCache&
       result.entry = *cached;
       result.from_cache = true;
       ++summary.from_cache;
-      if (!request.expected_sha256.empty() &&
-          ToLower(request.expected_sha256) != cached->sha256) {
+      if (!request.expected_sha256.empty() && ToLower(request.expected_sha256) != cached->sha256) {
         fail(FailureReason::kSha256Mismatch,
              "the cached download of this URL is " +
                  ExpectedFound(ToLower(request.expected_sha256), cached->sha256));
@@ -781,9 +800,9 @@ FetchSummary FetchUrls(const std::vector<FetchRequest>& requests, DownloadCache&
         const std::string& expected = requests[index].expected_sha256;
         if (result.ok && !expected.empty() && ToLower(expected) != result.entry.sha256) {
           result.ok = false;
-          result.failure = Failure{FailureReason::kSha256Mismatch,
-                                   "the download is " + ExpectedFound(ToLower(expected),
-                                                                      result.entry.sha256)};
+          result.failure =
+              Failure{FailureReason::kSha256Mismatch,
+                      "the download is " + ExpectedFound(ToLower(expected), result.entry.sha256)};
         }
         if (!result.ok) ++summary.failed;
       }

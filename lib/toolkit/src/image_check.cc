@@ -42,12 +42,14 @@ ImageProbe Fail(ImageProbe probe, FailureReason reason, std::string detail) {
 }
 
 ImageProbe Truncated(ImageProbe probe, std::string_view where) {
-  return Fail(std::move(probe), FailureReason::kTruncated,
+  return Fail(std::move(probe),
+              FailureReason::kTruncated,
               std::string(ToString(probe.header.format)) + " data ends " + std::string(where));
 }
 
 ImageProbe Damaged(ImageProbe probe, std::string_view what) {
-  return Fail(std::move(probe), FailureReason::kDecodeFailed,
+  return Fail(std::move(probe),
+              FailureReason::kDecodeFailed,
               std::string(ToString(probe.header.format)) + ": " + std::string(what));
 }
 
@@ -299,9 +301,9 @@ ImageProbe ProbeImage(std::string_view bytes) {
 
 void ImageLimits::Check() const {
   if (min_width_px < 1 || min_height_px < 1) {
-    throw UsageError(ExpectedFound("a minimum image size of at least 1x1 pixels",
-                                   std::to_string(min_width_px) + "x" +
-                                       std::to_string(min_height_px)));
+    throw UsageError(
+        ExpectedFound("a minimum image size of at least 1x1 pixels",
+                      std::to_string(min_width_px) + "x" + std::to_string(min_height_px)));
   }
   if (max_pixels < int64_t{min_width_px} * min_height_px) {
     throw UsageError(ExpectedFound("a pixel limit of at least the minimum size's " +
@@ -310,7 +312,8 @@ void ImageLimits::Check() const {
   }
 }
 
-DecodedImage DecodeImageChecked(std::string_view bytes, const ImageLimits& limits,
+DecodedImage DecodeImageChecked(std::string_view bytes,
+                                const ImageLimits& limits,
                                 bool apply_exif_orientation) {
   DecodedImage result;
   const ImageProbe probe = ProbeImage(bytes);
@@ -322,16 +325,15 @@ DecodedImage DecodeImageChecked(std::string_view bytes, const ImageLimits& limit
   const std::string size_text =
       std::to_string(probe.header.width) + "x" + std::to_string(probe.header.height);
   if (probe.header.width * probe.header.height > limits.max_pixels) {
-    result.failure = Failure{FailureReason::kTooLargePixels,
-                             size_text + " pixels exceeds the limit of " +
-                                 std::to_string(limits.max_pixels)};
+    result.failure =
+        Failure{FailureReason::kTooLargePixels,
+                size_text + " pixels exceeds the limit of " + std::to_string(limits.max_pixels)};
     return result;
   }
   int flags = cv::IMREAD_COLOR;
   if (!apply_exif_orientation) flags |= cv::IMREAD_IGNORE_ORIENTATION;
   try {
-    const cv::Mat buffer(1, static_cast<int>(bytes.size()), CV_8U,
-                         const_cast<char*>(bytes.data()));
+    const cv::Mat buffer(1, static_cast<int>(bytes.size()), CV_8U, const_cast<char*>(bytes.data()));
     result.image = cv::imdecode(buffer, flags);
   } catch (const cv::Exception& error) {
     result.image.release();
@@ -351,11 +353,11 @@ DecodedImage DecodeImageChecked(std::string_view bytes, const ImageLimits& limit
     return result;
   }
   if (result.image.cols < limits.min_width_px || result.image.rows < limits.min_height_px) {
-    result.failure = Failure{FailureReason::kTooSmall,
-                             std::to_string(result.image.cols) + "x" +
-                                 std::to_string(result.image.rows) + " is below the minimum " +
-                                 std::to_string(limits.min_width_px) + "x" +
-                                 std::to_string(limits.min_height_px)};
+    result.failure =
+        Failure{FailureReason::kTooSmall,
+                std::to_string(result.image.cols) + "x" + std::to_string(result.image.rows) +
+                    " is below the minimum " + std::to_string(limits.min_width_px) + "x" +
+                    std::to_string(limits.min_height_px)};
     result.image.release();
   }
   return result;

@@ -16,8 +16,8 @@ constexpr int kDctKept = 8;
 
 cv::Mat GreyFloat(const cv::Mat& image, cv::Size size) {
   if (image.empty()) throw InputError(ExpectedFound("an image to hash", "an empty one"));
-  if (image.depth() != CV_8U || (image.channels() != 1 && image.channels() != 3 &&
-                                 image.channels() != 4)) {
+  if (image.depth() != CV_8U ||
+      (image.channels() != 1 && image.channels() != 3 && image.channels() != 4)) {
     throw InputError(ExpectedFound("an 8-bit grey, BGR or BGRA image to hash",
                                    "type " + cv::typeToString(image.type())));
   }

@@ -28,7 +28,8 @@ bool ChecksumMatches(const unsigned char* header) {
   unsigned stored = 0;
   size_t i = 148;
   while (i < 156 && header[i] == ' ') ++i;
-  for (; i < 156 && header[i] >= '0' && header[i] <= '7'; ++i) stored = stored * 8 + (header[i] - '0');
+  for (; i < 156 && header[i] >= '0' && header[i] <= '7'; ++i)
+    stored = stored * 8 + (header[i] - '0');
   return sum == stored;
 }
 
@@ -80,10 +81,10 @@ TarIndex::TarIndex(const std::filesystem::path& archive) : archive_(archive) {
     }
     const std::optional<uint64_t> size = MemberSize(header + 124);
     if (!size || *size > file_size) {
-      throw InputError(ExpectedFound("a member size within the archive at byte " +
-                                         std::to_string(offset),
-                                     "a malformed or absurd size field"),
-                       {archive.string()});
+      throw InputError(
+          ExpectedFound("a member size within the archive at byte " + std::to_string(offset),
+                        "a malformed or absurd size field"),
+          {archive.string()});
     }
     const uint64_t data_offset = offset + kBlock;
     const uint64_t padded = (*size + kBlock - 1) / kBlock * kBlock;
@@ -92,8 +93,7 @@ TarIndex::TarIndex(const std::filesystem::path& archive) : archive_(archive) {
     if (type == 'L') {
       // GNU long name: the data holds the next member's name.
       if (*size > 65536) {
-        throw InputError(ExpectedFound("a long name of at most 65536 bytes",
-                                       std::to_string(*size)),
+        throw InputError(ExpectedFound("a long name of at most 65536 bytes", std::to_string(*size)),
                          {archive.string()});
       }
       long_name.assign(*size, '\0');

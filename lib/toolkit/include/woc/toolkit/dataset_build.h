@@ -54,11 +54,11 @@
 namespace woc {
 
 struct SplitOptions {
-  int train_count = 240;       // Train images per class (the paper's 240), unless fractions are set.
-  int test_count = 120;        // Test images per class (the paper's 120), unless fractions are set.
-  double train_fraction = 0;   // > 0: this fraction of each class's images is train (not counts).
-  double test_fraction = 0;    // > 0: this fraction of each class's images is test (not counts).
-  std::string seed = "woc";    // Mixed into the order of images; another seed, another split.
+  int train_count = 240;      // Train images per class (the paper's 240), unless fractions are set.
+  int test_count = 120;       // Test images per class (the paper's 120), unless fractions are set.
+  double train_fraction = 0;  // > 0: this fraction of each class's images is train (not counts).
+  double test_fraction = 0;   // > 0: this fraction of each class's images is test (not counts).
+  std::string seed = "woc";   // Mixed into the order of images; another seed, another split.
 
   // Throws UsageError for negative counts, fractions outside [0, 1] or summing above 1, or only
   // one of the two fractions set.
@@ -128,27 +128,27 @@ struct DatasetBuildOptions {
 
 // A record (or one crop of it) that could not be used.
 struct BuildFailure {
-  std::string id;          // The record id, or the image id "ID~k" when one crop failed.
+  std::string id;  // The record id, or the image id "ID~k" when one crop failed.
   std::string class_name;
-  std::string source;      // "imagenet", "inria", "bing", "local".
-  std::string manifest;    // File and line of the record.
+  std::string source;    // "imagenet", "inria", "bing", "local".
+  std::string manifest;  // File and line of the record.
   int line = 0;
-  std::string origin;      // The URL, path, or "archive:member".
+  std::string origin;  // The URL, path, or "archive:member".
   Failure failure;
-  long http_status = 0;    // Of the last answer, for URLs.
+  long http_status = 0;  // Of the last answer, for URLs.
 };
 
 struct DroppedImage {
-  std::string id;          // Image id (or record id for a rejected record).
+  std::string id;  // Image id (or record id for a rejected record).
   std::string class_name;
   DropReason reason = DropReason::kRejected;
-  std::string detail;      // e.g. "same pixels as imagenet-1" or the reviewer's reason.
+  std::string detail;  // e.g. "same pixels as imagenet-1" or the reviewer's reason.
 };
 
 struct DuplicatePair {
-  std::string kept;        // The image that stays (smaller id, or the one in the winning split).
-  std::string other;       // Its duplicate.
-  int distance = 0;        // pHash Hamming distance (0 for exact duplicates).
+  std::string kept;   // The image that stays (smaller id, or the one in the winning split).
+  std::string other;  // Its duplicate.
+  int distance = 0;   // pHash Hamming distance (0 for exact duplicates).
   bool cross_class = false;
   std::string kept_split;  // Splits after the build ("" when dropped or not yet known).
   std::string other_split;
@@ -169,22 +169,22 @@ struct DatasetBuildSummary {
   std::filesystem::path cache_dir;
   std::filesystem::path rejects_file;
   std::vector<std::filesystem::path> manifests;
-  size_t records = 0;          // In all manifests.
-  size_t rejected = 0;         // Records rejected on review.
-  size_t failed_records = 0;   // Records with no usable image.
-  size_t images = 0;           // Images in the index.
+  size_t records = 0;         // In all manifests.
+  size_t rejected = 0;        // Records rejected on review.
+  size_t failed_records = 0;  // Records with no usable image.
+  size_t images = 0;          // Images in the index.
   std::map<std::string, SourceStats> per_source;
   std::map<std::string, size_t> failures_by_reason;  // Records and crops.
   std::map<std::string, size_t> dropped_by_reason;   // Images (and rejected records).
   std::map<std::string, std::map<std::string, size_t>> split_counts;  // Class -> split -> images.
-  std::vector<BuildFailure> failures;        // Every failed record and crop.
-  std::vector<DroppedImage> dropped;         // Every dropped image.
-  std::vector<DuplicatePair> duplicates;     // Exact duplicates.
+  std::vector<BuildFailure> failures;          // Every failed record and crop.
+  std::vector<DroppedImage> dropped;           // Every dropped image.
+  std::vector<DuplicatePair> duplicates;       // Exact duplicates.
   std::vector<DuplicatePair> near_duplicates;  // Near-duplicate pairs kept in one group.
-  std::vector<DuplicatePair> leaks;          // Near duplicates across manifest splits.
-  std::vector<std::string> unknown_rejects;  // Ids in the rejects file that no record has.
+  std::vector<DuplicatePair> leaks;            // Near duplicates across manifest splits.
+  std::vector<std::string> unknown_rejects;    // Ids in the rejects file that no record has.
   // Downloading.
-  size_t urls = 0;             // Distinct URLs wanted.
+  size_t urls = 0;  // Distinct URLs wanted.
   size_t urls_from_cache = 0;
   size_t urls_downloaded = 0;
   size_t transfers = 0;

@@ -35,7 +35,7 @@ struct ReviewSummary {
   std::filesystem::path index_page;
   std::vector<std::filesystem::path> class_pages;
   size_t images = 0;
-  size_t crops_on_source = 0;  // Crops drawn on their source image.
+  size_t crops_on_source = 0;       // Crops drawn on their source image.
   size_t crops_without_source = 0;  // Crops whose source is gone (the crop alone is shown).
   double seconds = 0;
 

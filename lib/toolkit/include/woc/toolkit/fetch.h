@@ -33,20 +33,20 @@
 namespace woc {
 
 struct FetchOptions {
-  int max_transfers = 16;                // Transfers at once, over all hosts.
-  int max_per_host = 4;                  // Transfers at once to one host (host:port).
-  double connect_timeout_seconds = 15;   // Give up on a host that does not accept in this time.
-  long stall_timeout_seconds = 30;       // Abort a transfer that gets < 1 byte/s this long.
-  double transfer_timeout_seconds = 300; // Abort a transfer that takes longer than this overall.
-  int attempts = 4;                      // Tries per URL for 429, 5xx and dropped connections.
-  double backoff_seconds = 1;            // Wait before the first retry; doubles per retry...
-  double max_backoff_seconds = 60;       // ...up to this.
-  double max_retry_after_seconds = 120;  // A longer Retry-After fails the URL (rate_limited).
-  int64_t max_bytes = 50 << 20;          // Bodies larger than this are aborted (too_large).
-  long max_redirects = 5;                // Longer redirect chains fail (redirect_loop).
-  bool allow_file_urls = false;          // Also fetch file:// URLs (never via a redirect).
-  bool offline = false;                  // Use the cache only; anything else is not_cached.
-  std::string user_agent;                // "" = "woc/<version> (dataset fetch; libcurl)".
+  int max_transfers = 16;                 // Transfers at once, over all hosts.
+  int max_per_host = 4;                   // Transfers at once to one host (host:port).
+  double connect_timeout_seconds = 15;    // Give up on a host that does not accept in this time.
+  long stall_timeout_seconds = 30;        // Abort a transfer that gets < 1 byte/s this long.
+  double transfer_timeout_seconds = 300;  // Abort a transfer that takes longer than this overall.
+  int attempts = 4;                       // Tries per URL for 429, 5xx and dropped connections.
+  double backoff_seconds = 1;             // Wait before the first retry; doubles per retry...
+  double max_backoff_seconds = 60;        // ...up to this.
+  double max_retry_after_seconds = 120;   // A longer Retry-After fails the URL (rate_limited).
+  int64_t max_bytes = 50 << 20;           // Bodies larger than this are aborted (too_large).
+  long max_redirects = 5;                 // Longer redirect chains fail (redirect_loop).
+  bool allow_file_urls = false;           // Also fetch file:// URLs (never via a redirect).
+  bool offline = false;                   // Use the cache only; anything else is not_cached.
+  std::string user_agent;                 // "" = "woc/<version> (dataset fetch; libcurl)".
 
   // Throws UsageError naming the option that is out of range.
   void Check() const;
@@ -110,12 +110,12 @@ struct FetchRequest {
 struct FetchResult {
   std::string url;
   bool ok = false;
-  DownloadCache::Entry entry;    // When ok.
-  bool from_cache = false;       // Nothing was downloaded for it in this call.
-  int attempts = 0;              // Transfers started for it in this call.
-  long http_status = 0;          // Of the last answer (0 for none, and for file URLs).
+  DownloadCache::Entry entry;      // When ok.
+  bool from_cache = false;         // Nothing was downloaded for it in this call.
+  int attempts = 0;                // Transfers started for it in this call.
+  long http_status = 0;            // Of the last answer (0 for none, and for file URLs).
   std::optional<Failure> failure;  // When not ok.
-  double seconds = 0;            // Time from the first transfer to the end of the last.
+  double seconds = 0;              // Time from the first transfer to the end of the last.
 };
 
 struct FetchSummary {
@@ -123,9 +123,9 @@ struct FetchSummary {
   size_t from_cache = 0;             // Requests the cache answered.
   size_t downloaded = 0;             // Distinct URLs downloaded in this call.
   size_t failed = 0;
-  size_t transfers = 0;              // Transfers started (first tries and retries).
+  size_t transfers = 0;  // Transfers started (first tries and retries).
   size_t retries = 0;
-  int64_t bytes_downloaded = 0;      // Body bytes of the successful downloads.
+  int64_t bytes_downloaded = 0;  // Body bytes of the successful downloads.
   double seconds = 0;
 };
 
@@ -136,8 +136,10 @@ struct FetchSummary {
 // never thrown. `progress` gets a "download" task with one item per URL to download. Throws
 // UsageError for bad options, IoError when the cache cannot be written, CancelledError when
 // `cancel` fires (transfers are aborted; finished downloads stay in the cache).
-FetchSummary FetchUrls(const std::vector<FetchRequest>& requests, DownloadCache& cache,
-                       const FetchOptions& options, ProgressReporter* progress = nullptr,
+FetchSummary FetchUrls(const std::vector<FetchRequest>& requests,
+                       DownloadCache& cache,
+                       const FetchOptions& options,
+                       ProgressReporter* progress = nullptr,
                        const CancellationToken* cancel = nullptr);
 
 }  // namespace woc

@@ -48,9 +48,9 @@ struct ImageProbe {
 ImageProbe ProbeImage(std::string_view bytes);
 
 struct ImageLimits {
-  int min_width_px = 32;             // Narrower images (and crops) are refused as too small.
-  int min_height_px = 32;            // Lower images (and crops) are refused as too small.
-  int64_t max_pixels = 64'000'000;   // Width x height above this is refused before decoding.
+  int min_width_px = 32;            // Narrower images (and crops) are refused as too small.
+  int min_height_px = 32;           // Lower images (and crops) are refused as too small.
+  int64_t max_pixels = 64'000'000;  // Width x height above this is refused before decoding.
 
   // Throws UsageError for a minimum below 1 or a pixel limit below the minimum's area.
   void Check() const;
@@ -69,7 +69,8 @@ struct DecodedImage {
 // `apply_exif_orientation` rotates JPEGs as their EXIF tag says; crop boxes refer to the stored
 // pixels, so callers with boxes pass false. Failures are returned, never thrown: kTooLargePixels,
 // kTooSmall, kUnsupportedFormat (a format this OpenCV cannot decode, e.g. GIF), kDecodeFailed.
-DecodedImage DecodeImageChecked(std::string_view bytes, const ImageLimits& limits,
+DecodedImage DecodeImageChecked(std::string_view bytes,
+                                const ImageLimits& limits,
                                 bool apply_exif_orientation = true);
 
 }  // namespace woc
