@@ -30,6 +30,7 @@ packages=(
   libcli11-dev         # the woc command line
   libgtest-dev libgmock-dev libbenchmark-dev  # tests and benchmarks
   clang libclang-rt-14-dev  # libFuzzer targets (scripts/fuzz.sh)
+  darknet wordnet-base  # ImageNet's synset list and WordNet 3.0 nouns (tests: WNID look-ups)
 )
 missing=()
 for package in "${packages[@]}"; do

@@ -30,6 +30,8 @@ woc_add_test(runtime/pipeline_test SOURCES runtime/pipeline_test.cc LIBS woc::to
 woc_add_test(runtime/linear_classifier_test SOURCES runtime/linear_classifier_test.cc LIBS woc::runtime)
 woc_add_test(runtime/model_bundle_test SOURCES runtime/model_bundle_test.cc LIBS woc::runtime)
 woc_add_test(runtime/classifier_test SOURCES runtime/classifier_test.cc LIBS woc::runtime)
+woc_add_test(runtime/bundle_obstacle_classifier_test SOURCES runtime/bundle_obstacle_classifier_test.cc
+             LIBS woc::toolkit)
 woc_add_test(runtime/model_description_test SOURCES runtime/model_description_test.cc
              LIBS woc_test_networks)
 woc_add_test(runtime/dnn_feature_extractor_test SOURCES runtime/dnn_feature_extractor_test.cc
@@ -43,6 +45,8 @@ woc_add_test(runtime/tiny_darknet_test SOURCES runtime/tiny_darknet_test.cc LIBS
 woc_add_test(toolkit/atomic_file_test SOURCES toolkit/atomic_file_test.cc LIBS woc::toolkit)
 woc_add_test(toolkit/manifest_test SOURCES toolkit/manifest_test.cc LIBS woc::toolkit)
 woc_add_test(toolkit/importers_test SOURCES toolkit/importers_test.cc LIBS woc::toolkit)
+woc_add_test(toolkit/shipped_manifests_test SOURCES toolkit/shipped_manifests_test.cc
+             LIBS woc::toolkit)
 woc_add_test(toolkit/parser_property_test
              SOURCES toolkit/parser_property_test.cc fuzz/parser_fuzz_entries.cc LIBS woc::toolkit)
 target_include_directories(toolkit_parser_property_test PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}/fuzz")
@@ -53,6 +57,8 @@ woc_add_test(toolkit/synthetic_warehouse_test SOURCES toolkit/synthetic_warehous
 woc_add_test(toolkit/svm_training_test SOURCES toolkit/svm_training_test.cc
              LIBS woc::toolkit LIBSVM::LIBSVM opencv_ml)
 woc_add_test(toolkit/evaluation_test SOURCES toolkit/evaluation_test.cc LIBS woc::toolkit)
+woc_add_test(toolkit/reproduction_test SOURCES toolkit/reproduction_test.cc
+             LIBS woc::toolkit woc_test_networks)
 woc_add_test(toolkit/bundle_export_test SOURCES toolkit/bundle_export_test.cc LIBS woc::toolkit)
 woc_add_test(toolkit/real_crops_training_test SOURCES toolkit/real_crops_training_test.cc
              LIBS woc::toolkit)

@@ -7,6 +7,7 @@ add_library(woc_cli STATIC
   json_config.cc
   dataset_command.cc
   calibrate_command.cc
+  demo_command.cc
   detect_command.cc
   synth_command.cc
   features_command.cc
@@ -14,6 +15,7 @@ add_library(woc_cli STATIC
   export_command.cc
   info_command.cc
   model_command.cc
+  reproduce_command.cc
   train_command.cc
 )
 target_include_directories(woc_cli PUBLIC "${CMAKE_CURRENT_SOURCE_DIR}")

@@ -19,9 +19,15 @@ std::unique_ptr<Command> MakeFeaturesMergeCommand();
 std::unique_ptr<Command> MakeTrainCommand();
 std::unique_ptr<Command> MakeEvalCommand();
 std::unique_ptr<Command> MakeExportCommand();
+std::unique_ptr<Command> MakeReproduceCommand();
+std::unique_ptr<Command> MakeDemoCommand();
 
 const std::vector<CommandSpec>& CommandTable() {
   static const std::vector<CommandSpec> table = {
+      {"demo", "Run everything offline on a synthetic warehouse and write the tables (minutes)",
+       MakeDemoCommand, {}},
+      {"reproduce", "The paper's Tables 2-4 from a dataset and a recording, beside its figures",
+       MakeReproduceCommand, {}},
       {"info", "Print versions of woc and its libraries, OpenCV's build and the CPU",
        MakeInfoCommand, {}},
       {"calibrate", "Teach in the ground plane on frames of empty floor (writes calibration.json)",

@@ -2,6 +2,8 @@
 // detection recall and precision.
 #include "command.h"
 
+#include "woc/runtime/bundle_obstacle_classifier.h"
+#include "woc/runtime/feature_extractor_factory.h"
 #include "woc/toolkit/detection_run.h"
 
 namespace woc::cli {
@@ -45,16 +47,35 @@ class DetectCommand : public Command {
         ->capture_default_str();
     app.add_option("--pixel-stride", s.pixel_stride, "Use every n-th depth pixel")
         ->capture_default_str();
-    app.add_option("--size-table", size_table_, "Size table JSON (default: the paper's Table 1)")
+    app.add_option("--size-table",
+                   size_table_,
+                   "Size table JSON (default: the bundle's with --model, else the paper's Table 1)")
         ->check(CLI::ExistingFile);
+    app.add_option("--model",
+                   model_,
+                   "Model bundle (woc export) that classifies each obstacle; without it only "
+                   "segmentation, ROIs and candidate classes")
+        ->check(CLI::ExistingDirectory);
+    app.add_option("--model-dir",
+                   model_dirs_,
+                   "Folder with feature model descriptions and files (repeatable; then models/)");
   }
 
   int Run(Console& console) override {
+    std::shared_ptr<BundleObstacleClassifier> classifier;
+    if (!model_.empty()) {
+      classifier = BundleObstacleClassifier::Load(model_,
+                                                  DefaultModelSearchPath(model_dirs_),
+                                                  ClassifierOptions(),
+                                                  console.common().threads);
+      // The candidates the pipeline reports are then the ones the bundle's classifier allows.
+      options_.pipeline.size_table = classifier->classifier().bundle().size_table;
+    }
     if (!size_table_.empty()) options_.pipeline.size_table = LoadSizeTable(size_table_);
     const Recording recording = Recording::Open(recording_, recording_options_);
     auto progress = console.MakeProgress();
     const DetectionSummary summary =
-        RunDetection(recording, out_, options_, nullptr, progress.get(), &InterruptToken());
+        RunDetection(recording, out_, options_, classifier, progress.get(), &InterruptToken());
     console.out() << summary.BriefReport();
     return summary.failed_frames > 0 ? kExitPartialFailure : kExitSuccess;
   }
@@ -63,6 +84,8 @@ class DetectCommand : public Command {
   std::string recording_;
   std::string out_;
   std::string size_table_;
+  std::string model_;
+  std::vector<std::filesystem::path> model_dirs_;
   RecordingOptions recording_options_;
   DetectionOptions options_;
 };

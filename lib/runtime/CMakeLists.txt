@@ -16,6 +16,7 @@ add_custom_target(woc_build_info
   VERBATIM)
 
 add_library(woc_runtime SHARED
+  src/bundle_obstacle_classifier.cc
   src/camera.cc
   src/depth_segmentation.cc
   src/error.cc

@@ -4,6 +4,7 @@
 add_library(woc_toolkit STATIC
   src/atomic_file.cc
   src/bundle_export.cc
+  src/demo.cc
   src/dataset_build.cc
   src/dataset_review.cc
   src/failure_reason.cc
@@ -22,6 +23,7 @@ add_library(woc_toolkit STATIC
   src/image_dataset.cc
   src/progress.cc
   src/report.cc
+  src/reproduction.cc
   src/svm_training.cc
   src/detection_run.cc
   src/recording.cc

@@ -47,6 +47,24 @@ TEST(DatasetCommandTest, BadManifestFailsNamingFileAndLine) {
   EXPECT_NE(result.err.find("bad.jsonl:2"), std::string::npos) << result.err;
 }
 
+TEST(DatasetCommandTest, ShippedManifestsCheck) {
+  std::vector<std::string> args = {"dataset", "check"};
+  for (const char* name : {"forklift", "pallet", "human"}) {
+    args.push_back((testing::SourceDir() / "manifests" / (std::string(name) + ".jsonl")).string());
+  }
+  const auto result = Woc(args);
+  ASSERT_EQ(result.exit_code, 0) << result.err;
+  for (size_t i = 2; i < args.size(); ++i) {
+    const Manifest manifest = ReadManifest(args[i]);
+    const std::string expected = args[i] + ": " + std::to_string(manifest.records.size()) +
+                                 " records, 0 rejected, 0 without licence";
+    EXPECT_NE(result.out.find(expected), std::string::npos) << expected << "\nin\n" << result.out;
+    const std::string class_count = manifest.records.front().class_name + "=" +
+                                    std::to_string(manifest.records.size());
+    EXPECT_NE(result.out.find(class_count), std::string::npos) << class_count;
+  }
+}
+
 TEST(DatasetCommandTest, UsageErrors) {
   testing::TemporaryDirectory dir;
   auto result = Woc({"dataset"});

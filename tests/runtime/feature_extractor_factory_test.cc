@@ -90,5 +90,41 @@ TEST(FeatureExtractorFactoryTest, DefaultSearchPathIsModelDirsThenModels) {
   EXPECT_EQ(DefaultModelSearchPath({}), (std::vector<std::filesystem::path>{"models"}));
 }
 
+// A bundle stores the identity (blob "relu7"), not the name users ask for ("fc7"): the factory
+// finds the layer back, and refuses features the description cannot give.
+TEST(FeatureExtractorFactoryTest, RecreatesTheExtractorOfAnIdentity) {
+  testing::TemporaryDirectory dir;
+  testing::WriteTinyModel(dir.path(), testing::TinyNetwork::Random(3));
+  FeatureExtractorOptions options;
+  options.model = "tiny";
+  options.model_search_path = {dir.path()};
+  options.threads = 1;
+  for (const char* layer : {"fc7", "conv1_mean", "conv1_max"}) {
+    options.layer = layer;
+    const FeatureIdentity wanted = CreateFeatureExtractor(options)->identity();
+    const auto extractor = CreateFeatureExtractorFor(wanted, {dir.path()}, 2, 1);
+    EXPECT_EQ(extractor->identity(), wanted) << layer;
+  }
+  // conv1_mean and conv1_max read the same blob; only the pooling (in the preprocessing text)
+  // tells them apart.
+  options.layer = "conv1_max";
+  const FeatureIdentity max_pooled = CreateFeatureExtractor(options)->identity();
+  options.layer = "conv1_mean";
+  EXPECT_NE(CreateFeatureExtractor(options)->identity().preprocessing, max_pooled.preprocessing);
+
+  const FeatureIdentity hog = HogFeatureExtractor().identity();
+  EXPECT_NE(dynamic_cast<HogFeatureExtractor*>(CreateFeatureExtractorFor(hog, {}).get()), nullptr);
+
+  options.layer = "fc7";
+  FeatureIdentity changed = CreateFeatureExtractor(options)->identity();
+  changed.model_sha256 = std::string(64, '0');
+  const std::string message = Message([&] { CreateFeatureExtractorFor(changed, {dir.path()}); });
+  EXPECT_NE(message.find("model_sha256"), std::string::npos) << message;
+  changed.layer = "nope";
+  const std::string unknown = Message([&] { CreateFeatureExtractorFor(changed, {dir.path()}); });
+  EXPECT_NE(unknown.find("'nope'"), std::string::npos) << unknown;
+  EXPECT_NE(unknown.find("fc7 (relu7)"), std::string::npos) << unknown;
+}
+
 }  // namespace
 }  // namespace woc

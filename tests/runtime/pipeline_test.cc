@@ -33,7 +33,7 @@ Frame PersonAndPallet() {
 // Takes the first candidate class, as a stand-in for the model bundle's classifier.
 class FirstCandidateClassifier : public ObstacleClassifier {
  public:
-  void Classify(const cv::Mat& rgb, std::vector<Obstacle>& obstacles) override {
+  ClassificationTimings Classify(const cv::Mat& rgb, std::vector<Obstacle>& obstacles) override {
     ++calls;
     EXPECT_EQ(rgb.type(), CV_8UC3);
     for (Obstacle& obstacle : obstacles) {
@@ -41,6 +41,7 @@ class FirstCandidateClassifier : public ObstacleClassifier {
       obstacle.class_name = obstacle.candidate_classes.front();
       obstacle.scores = {{obstacle.class_name, 1.0}};
     }
+    return {1.5, 0.25};  // Distinct values, so the test sees they reach FrameTimings.
   }
   int calls = 0;
 };
@@ -84,6 +85,9 @@ TEST(PipelineTest, AClassifierPlugsInWithoutChangingTheSegmentation) {
   EXPECT_TRUE(pipeline.has_classifier());
   const FrameResult result = pipeline.Process(frame.rendered.rgb, frame.rendered.depth);
   EXPECT_EQ(classifier->calls, 1);
+  EXPECT_EQ(result.timings.feature_ms, 1.5);
+  EXPECT_EQ(result.timings.decision_ms, 0.25);
+  EXPECT_GE(result.timings.classification_ms, 0.0);
   ASSERT_EQ(result.obstacles.size(), before.obstacles.size());
   for (size_t i = 0; i < result.obstacles.size(); ++i) {
     EXPECT_EQ(result.obstacles[i].roi.rect, before.obstacles[i].roi.rect);

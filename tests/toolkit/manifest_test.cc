@@ -38,6 +38,37 @@ TEST(ManifestTest, ParsesAFullRecord) {
   EXPECT_FALSE(record.rejected);
 }
 
+TEST(ManifestTest, WebSourceParsesAndRoundTrips) {
+  const ManifestRecord record = ParseManifestRecord(
+      R"({"id": "fk-ABC-forklift", "class": "forklift", "source": "web",
+          "url": "https://raw.githubusercontent.com/o/r/0123abc/images/a.jpg",
+          "boxes": [[0, 10, 416, 300]], "split": "test", "license": "CC BY 4.0",
+          "attribution": "o/r at 0123abc, images/a.jpg"})",
+      "m.jsonl", 2);
+  EXPECT_EQ(record.source, ImageSource::kWeb);
+  EXPECT_EQ(ToString(record.source), "web");
+  const ManifestRecord copy = ParseManifestRecord(FormatManifestRecord(record), "x", 1);
+  EXPECT_EQ(copy.source, ImageSource::kWeb);
+  EXPECT_EQ(copy.url, record.url);
+  EXPECT_EQ(copy.boxes, record.boxes);
+  EXPECT_NE(FormatManifestRecord(record).find(R"("source":"web")"), std::string::npos);
+}
+
+TEST(ManifestTest, EverySourceNameConvertsBothWays) {
+  for (const ImageSource source : {ImageSource::kImageNet, ImageSource::kInria, ImageSource::kBing,
+                                   ImageSource::kLocal, ImageSource::kWeb}) {
+    EXPECT_EQ(ParseImageSource(ToString(source)), source) << ToString(source);
+  }
+  try {
+    ParseImageSource("Web");
+    FAIL() << "'Web' accepted";
+  } catch (const InputError& error) {
+    EXPECT_NE(std::string(error.what()).find("imagenet, inria, bing, local or web"),
+              std::string::npos)
+        << error.what();
+  }
+}
+
 TEST(ManifestTest, FormatThenParseGivesTheSameRecord) {
   ManifestRecord record;
   record.id = "local-a_1";
@@ -69,7 +100,7 @@ TEST(ManifestTest, RefusesBadRecordsWithLineAndReason) {
   ExpectRefused(R"({"id": "a", "source": "inria", "path": "a.png"})", "'class'");
   ExpectRefused(R"({"id": "a", "class": "../x", "source": "inria", "path": "a.png"})", "'class'");
   ExpectRefused(R"({"id": "a", "class": "human", "source": "flickr", "path": "a.png"})",
-                "imagenet, inria, bing or local");
+                "imagenet, inria, bing, local or web");
   ExpectRefused(R"({"id": "a", "class": "human", "source": "inria"})", "exactly one of");
   ExpectRefused(R"({"id": "a", "class": "human", "source": "bing", "url": "http://x/a.jpg",
                     "path": "a.png"})",

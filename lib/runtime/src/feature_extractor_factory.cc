@@ -1,5 +1,6 @@
 #include "woc/runtime/feature_extractor_factory.h"
 
+#include "woc/runtime/classifier.h"
 #include "woc/runtime/dnn_feature_extractor.h"
 #include "woc/runtime/error.h"
 #include "woc/runtime/hog_feature_extractor.h"
@@ -37,6 +38,49 @@ std::unique_ptr<FeatureExtractor> CreateFeatureExtractor(const FeatureExtractorO
   dnn_options.threads = options.threads;
   return std::make_unique<DnnFeatureExtractor>(
       ResolveModel(description, options.model_search_path), dnn_options);
+}
+
+std::unique_ptr<FeatureExtractor> CreateFeatureExtractorFor(
+    const FeatureIdentity& identity,
+    const std::vector<std::filesystem::path>& model_search_path,
+    int batch_size,
+    int threads) {
+  FeatureExtractorOptions options;
+  options.model = identity.model_name;
+  options.model_search_path = model_search_path;
+  options.batch_size = batch_size;
+  options.threads = threads;
+  std::string mismatches;
+  const auto try_layer = [&](const std::string& layer) -> std::unique_ptr<FeatureExtractor> {
+    options.layer = layer;
+    std::unique_ptr<FeatureExtractor> extractor = CreateFeatureExtractor(options);
+    const std::string mismatch = DescribeIdentityMismatch(identity, extractor->identity());
+    if (mismatch.empty()) return extractor;
+    mismatches += (mismatches.empty() ? "" : "; ") + std::string("layer ") +
+                  (layer.empty() ? "(default)" : layer) + ": " + mismatch;
+    return nullptr;
+  };
+  if (identity.model_name == "hog") {
+    if (auto extractor = try_layer("")) return extractor;
+  } else {
+    const ModelDescription description =
+        LoadModelDescription(FindModelDescription(identity.model_name, model_search_path));
+    for (const LayerDescription& layer : description.layers) {
+      if (layer.name != identity.layer && layer.blob != identity.layer) continue;
+      if (auto extractor = try_layer(layer.name)) return extractor;
+    }
+    if (mismatches.empty()) {
+      std::string names;
+      for (const LayerDescription& layer : description.layers) {
+        names += (names.empty() ? "" : ", ") + layer.name + " (" + layer.blob + ")";
+      }
+      throw InputError(ExpectedFound("a layer named or reading '" + identity.layer + "' in model " +
+                                         identity.model_name,
+                                     "layers " + names));
+    }
+  }
+  throw InputError("no extractor of model " + identity.model_name + " gives the features " +
+                   ToString(identity) + ": " + mismatches);
 }
 
 std::vector<std::filesystem::path> DefaultModelSearchPath(

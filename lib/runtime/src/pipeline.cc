@@ -102,7 +102,9 @@ FrameResult Pipeline::Process(const cv::Mat& rgb, const cv::Mat& depth) {
 
   if (classifier_) {
     const Clock::time_point classify_start = Clock::now();
-    classifier_->Classify(rgb, result.obstacles);
+    const ClassificationTimings timings = classifier_->Classify(rgb, result.obstacles);
+    result.timings.feature_ms = timings.feature_ms;
+    result.timings.decision_ms = timings.decision_ms;
     result.timings.classification_ms = MillisecondsSince(classify_start);
   }
   result.timings.total_ms = MillisecondsSince(start);

@@ -9,6 +9,7 @@
 #include <sstream>
 
 #include "woc/runtime/error.h"
+#include "woc/runtime/sha256.h"
 #include "woc/toolkit/atomic_file.h"
 
 namespace woc {
@@ -20,11 +21,13 @@ double Ratio(size_t numerator, size_t denominator) {
   return denominator == 0 ? 0.0 : static_cast<double>(numerator) / static_cast<double>(denominator);
 }
 
-void WritePng(const fs::path& path, const cv::Mat& image) {
+// Returns the PNG's bytes, so callers can hash what is on disk.
+std::string WritePng(const fs::path& path, const cv::Mat& image) {
   std::vector<uchar> buffer;
   if (!cv::imencode(".png", image, buffer)) throw IoError("cannot encode PNG", {path.string()});
-  WriteFileAtomically(
-      path, std::string_view(reinterpret_cast<const char*>(buffer.data()), buffer.size()));
+  std::string bytes(reinterpret_cast<const char*>(buffer.data()), buffer.size());
+  WriteFileAtomically(path, bytes);
+  return bytes;
 }
 
 std::string Stem(const std::string& rgb_path) { return fs::path(rgb_path).stem().string(); }
@@ -154,8 +157,10 @@ std::string DetectionSummary::BriefReport() const {
       << obstacles_with_candidates << " fitting a class), " << crops << " crop(s); "
       << failed_frames << " frame(s) failed; plane warnings in " << plane_warning_frames.size()
       << " frame(s)\n";
-  out << "time per frame: segmentation " << mean_segmentation_ms << " ms, total " << mean_total_ms
-      << " ms\n";
+  const FrameTimings& t = mean_timings;
+  out << "time per frame: segmentation " << t.segmentation_ms << " ms, ROIs " << t.roi_ms
+      << " ms, features " << t.feature_ms << " ms, SVMs " << t.decision_ms << " ms, total "
+      << t.total_ms << " ms\n";
   for (const auto& [reason, count] : failures)
     out << "  failed: " << count << " x " << reason << "\n";
   if (evaluated) {
@@ -167,7 +172,16 @@ std::string DetectionSummary::BriefReport() const {
     for (const auto& [name, c] : e.per_class) {
       out << "  " << name << ": recall " << c.recall << " (" << c.matched_labels << "/" << c.labels
           << "), size-filter precision " << c.precision << " (" << c.matched_candidates << "/"
-          << c.candidates << ")\n";
+          << c.candidates << ")";
+      if (c.classified > 0) {
+        out << ", classified correctly " << c.classification_accuracy << " ("
+            << c.correctly_classified << "/" << c.classified << ")";
+      }
+      out << "\n";
+    }
+    if (!validation_index.empty()) {
+      out << "labelled crops (validation split): " << validation_index
+          << " (woc features reads it)\n";
     }
     if (e.matches_3d > 0) {
       out << "  3-D boxes: centre error " << e.mean_center_error_m << " m, width error "
@@ -190,8 +204,14 @@ nlohmann::json DetectionSummary::ToJson() const {
                          {"crops", crops},
                          {"plane_warnings", plane_warning_frames.size()},
                          {"plane_warning_frames", plane_warning_frames},
-                         {"mean_segmentation_ms", mean_segmentation_ms},
-                         {"mean_total_ms", mean_total_ms},
+                         {"mean_timings_ms",
+                          {{"segmentation", mean_timings.segmentation_ms},
+                           {"roi", mean_timings.roi_ms},
+                           {"classification", mean_timings.classification_ms},
+                           {"features", mean_timings.feature_ms},
+                           {"decision", mean_timings.decision_ms},
+                           {"total", mean_timings.total_ms}}},
+                         {"validation_index", validation_index},
                          {"seconds", seconds},
                          {"evaluated", evaluated}};
   if (evaluated) {
@@ -203,7 +223,10 @@ nlohmann::json DetectionSummary::ToJson() const {
                          {"recall", c.recall},
                          {"candidates", c.candidates},
                          {"matched_candidates", c.matched_candidates},
-                         {"precision", c.precision}};
+                         {"precision", c.precision},
+                         {"classified", c.classified},
+                         {"correctly_classified", c.correctly_classified},
+                         {"classification_accuracy", c.classification_accuracy}};
     }
     json["evaluation"] = {{"labels", e.labels},
                           {"detections", e.detections},
@@ -241,8 +264,9 @@ DetectionSummary RunDetection(const Recording& recording,
   DetectionEvaluation& evaluation = summary.evaluation;
   double iou_sum = 0;
   double center_error_sum = 0, width_error_sum = 0, height_error_sum = 0;
-  double segmentation_ms_sum = 0, total_ms_sum = 0;
+  FrameTimings timing_sums;
   size_t timed_frames = 0;
+  std::string validation_index;  // index.jsonl lines of the labelled crops.
 
   size_t count = recording.size();
   if (options.max_frames > 0) count = std::min(count, static_cast<size_t>(options.max_frames));
@@ -267,8 +291,12 @@ DetectionSummary RunDetection(const Recording& recording,
     }
     ++summary.frames;
     ++timed_frames;
-    segmentation_ms_sum += result.timings.segmentation_ms;
-    total_ms_sum += result.timings.total_ms;
+    timing_sums.segmentation_ms += result.timings.segmentation_ms;
+    timing_sums.roi_ms += result.timings.roi_ms;
+    timing_sums.classification_ms += result.timings.classification_ms;
+    timing_sums.feature_ms += result.timings.feature_ms;
+    timing_sums.decision_ms += result.timings.decision_ms;
+    timing_sums.total_ms += result.timings.total_ms;
     if (result.plane_check.status != PlaneStatus::kValid) summary.plane_warning_frames.push_back(i);
     summary.obstacles += result.obstacles.size();
 
@@ -301,6 +329,10 @@ DetectionSummary RunDetection(const Recording& recording,
         if (std::find(candidates.begin(), candidates.end(), label.class_name) != candidates.end()) {
           ++per_class.matched_candidates;
         }
+        if (!obstacle.class_name.empty()) {
+          ++per_class.classified;
+          if (obstacle.class_name == label.class_name) ++per_class.correctly_classified;
+        }
         ++evaluation.matched;
         iou_sum += match.iou;
         if (label.box_vehicle) {
@@ -331,10 +363,20 @@ DetectionSummary RunDetection(const Recording& recording,
         const std::string folder = matched_label[k] >= 0
                                        ? labels[static_cast<size_t>(matched_label[k])].class_name
                                        : "unlabelled";
-        const fs::path crop =
-            fs::path("crops") / folder / (stem + "_" + std::to_string(k) + ".png");
-        WritePng(out_dir / crop, rgb(obstacle.roi.rect));
+        const std::string name = stem + "_" + std::to_string(k);
+        const fs::path crop = fs::path("crops") / folder / (name + ".png");
+        const std::string png = WritePng(out_dir / crop, rgb(obstacle.roi.rect));
         entry["crop"] = crop.string();
+        if (matched_label[k] >= 0) {
+          const nlohmann::json record = {{"id", name},
+                                         {"class", folder},
+                                         {"split", kValidationSplit},
+                                         {"path", folder + "/" + name + ".png"},
+                                         {"sha256", Sha256Hex(png)},
+                                         {"frame", i},
+                                         {"distance_m", obstacle.cluster.distance_m}};
+          validation_index += record.dump() + "\n";
+        }
         ++summary.crops;
       }
       obstacles_json.push_back(std::move(entry));
@@ -348,6 +390,8 @@ DetectionSummary RunDetection(const Recording& recording,
                                   {{"segmentation", result.timings.segmentation_ms},
                                    {"roi", result.timings.roi_ms},
                                    {"classification", result.timings.classification_ms},
+                                   {"features", result.timings.feature_ms},
+                                   {"decision", result.timings.decision_ms},
                                    {"total", result.timings.total_ms}}},
                                  {"obstacles", obstacles_json}};
     if (summary.evaluated) frame_json["matches"] = matches_json;
@@ -361,8 +405,17 @@ DetectionSummary RunDetection(const Recording& recording,
   if (progress) progress->Finish();
 
   if (timed_frames > 0) {
-    summary.mean_segmentation_ms = segmentation_ms_sum / static_cast<double>(timed_frames);
-    summary.mean_total_ms = total_ms_sum / static_cast<double>(timed_frames);
+    const double n = static_cast<double>(timed_frames);
+    summary.mean_timings.segmentation_ms = timing_sums.segmentation_ms / n;
+    summary.mean_timings.roi_ms = timing_sums.roi_ms / n;
+    summary.mean_timings.classification_ms = timing_sums.classification_ms / n;
+    summary.mean_timings.feature_ms = timing_sums.feature_ms / n;
+    summary.mean_timings.decision_ms = timing_sums.decision_ms / n;
+    summary.mean_timings.total_ms = timing_sums.total_ms / n;
+  }
+  if (summary.evaluated && options.write_crops) {
+    WriteFileAtomically(out_dir / "crops" / "index.jsonl", validation_index);
+    summary.validation_index = (out_dir / "crops" / "index.jsonl").string();
   }
   if (summary.evaluated) {
     evaluation.unmatched_labels = evaluation.labels - evaluation.matched;
@@ -374,6 +427,7 @@ DetectionSummary RunDetection(const Recording& recording,
     for (auto& [name, c] : evaluation.per_class) {
       c.recall = Ratio(c.matched_labels, c.labels);
       c.precision = Ratio(c.matched_candidates, c.candidates);
+      c.classification_accuracy = Ratio(c.correctly_classified, c.classified);
     }
     if (evaluation.matches_3d > 0) {
       const double n = static_cast<double>(evaluation.matches_3d);

@@ -78,16 +78,19 @@ std::string_view ToString(ImageSource source) {
       return "bing";
     case ImageSource::kLocal:
       return "local";
+    case ImageSource::kWeb:
+      return "web";
   }
   return "unknown";
 }
 
 ImageSource ParseImageSource(std::string_view text) {
-  for (const ImageSource source :
-       {ImageSource::kImageNet, ImageSource::kInria, ImageSource::kBing, ImageSource::kLocal}) {
+  constexpr ImageSource kAll[] = {ImageSource::kImageNet, ImageSource::kInria, ImageSource::kBing,
+                                  ImageSource::kLocal, ImageSource::kWeb};
+  for (const ImageSource source : kAll) {
     if (ToString(source) == text) return source;
   }
-  throw InputError(ExpectedFound("a source of imagenet, inria, bing or local",
+  throw InputError(ExpectedFound("a source of imagenet, inria, bing, local or web",
                                  "'" + std::string(text) + "'"));
 }
 

@@ -28,6 +28,17 @@ struct FeatureExtractorOptions {
 // description or its files are missing, InputError for files that fail verification or loading.
 std::unique_ptr<FeatureExtractor> CreateFeatureExtractor(const FeatureExtractorOptions& options);
 
+// The extractor that computes exactly the features `identity` describes (a model bundle's or a
+// feature cache's): HOG, or the layer of the named description whose name or blob is
+// identity.layer and whose identity then matches in every field. Throws IoError when the
+// description or its files are missing, InputError naming the differing fields when no layer
+// of the description gives these features (e.g. the model files have changed).
+std::unique_ptr<FeatureExtractor> CreateFeatureExtractorFor(
+    const FeatureIdentity& identity,
+    const std::vector<std::filesystem::path>& model_search_path,
+    int batch_size = 8,
+    int threads = 0);
+
 // The search path the CLI uses: each --model-dir, then ./models.
 std::vector<std::filesystem::path> DefaultModelSearchPath(
     const std::vector<std::filesystem::path>& model_dirs);

@@ -35,14 +35,21 @@ struct Obstacle {
   std::vector<ClassScore> scores;
 };
 
+// Where a classification step spent its time, for the paper's Table 4.
+struct ClassificationTimings {
+  double feature_ms = 0;   // Cropping and feature extraction (the CNN).
+  double decision_ms = 0;  // The linear SVMs and the size prior.
+};
+
 // The classification step the Pipeline runs after segmentation, e.g. CNN features + linear SVMs
-// from a model bundle. Implementations set class_name and scores of the obstacles they can
-// classify (visible ROI, at least one candidate class) and leave the rest untouched.
+// from a model bundle (BundleObstacleClassifier). Implementations set class_name and scores of
+// the obstacles they can classify (visible ROI, at least one candidate class) and leave the rest
+// untouched.
 class ObstacleClassifier {
  public:
   virtual ~ObstacleClassifier() = default;
   // `rgb` is the frame's 8-bit BGR image; ROIs refer to it. Not called concurrently.
-  virtual void Classify(const cv::Mat& rgb, std::vector<Obstacle>& obstacles) = 0;
+  virtual ClassificationTimings Classify(const cv::Mat& rgb, std::vector<Obstacle>& obstacles) = 0;
 };
 
 struct PipelineOptions {
@@ -58,7 +65,9 @@ struct PipelineOptions {
 struct FrameTimings {
   double segmentation_ms = 0;    // Depth to clusters, including the plane check.
   double roi_ms = 0;             // Projection and size filter.
-  double classification_ms = 0;  // The classifier, 0 without one.
+  double classification_ms = 0;  // The classifier, 0 without one...
+  double feature_ms = 0;         // ...of which feature extraction, as the classifier reports...
+  double decision_ms = 0;        // ...and the SVM decisions.
   double total_ms = 0;
 };
 

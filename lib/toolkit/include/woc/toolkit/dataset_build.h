@@ -130,7 +130,7 @@ struct DatasetBuildOptions {
 struct BuildFailure {
   std::string id;  // The record id, or the image id "ID~k" when one crop failed.
   std::string class_name;
-  std::string source;    // "imagenet", "inria", "bing", "local".
+  std::string source;    // "imagenet", "inria", "bing", "local", "web".
   std::string manifest;  // File and line of the record.
   int line = 0;
   std::string origin;  // The URL, path, or "archive:member".

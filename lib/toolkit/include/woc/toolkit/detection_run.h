@@ -6,6 +6,9 @@
 //   annotated/<stem>.png    the RGB image with each ROI, its candidate classes and distance
 //   crops/<class>/<stem>_<k>.png  ROI crops; <class> is the matched label's class with labels,
 //                           else "unlabelled"
+//   crops/index.jsonl       with labels: a dataset index of the matched crops, split
+//                           "validation" (id, class, split, path, sha256, frame, distance_m), so
+//                           `woc features OUT/crops` + `woc eval --split validation` give Table 3
 //   summary.json            DetectionSummary::ToJson
 // <stem> is the RGB image's file name without extension.
 #pragma once
@@ -23,6 +26,9 @@
 #include "woc/toolkit/recording.h"
 
 namespace woc {
+
+// The split of the labelled crops that `woc detect` writes: the paper's warehouse validation.
+constexpr const char* kValidationSplit = "validation";
 
 struct DetectionOptions {
   PipelineOptions pipeline;     // Segmentation, plane check, ROIs and size table.
@@ -43,6 +49,11 @@ struct ClassDetection {
   size_t matched_candidates = 0;  // Of those, matched to a label of the class.
   double recall = 0;              // matched_labels / labels.
   double precision = 0;           // matched_candidates / candidates: the size filter's precision.
+  // With a classifier: matched detections of the class that got a class, and of those the ones
+  // classified as the label says.
+  size_t classified = 0;
+  size_t correctly_classified = 0;
+  double classification_accuracy = 0;  // correctly_classified / classified.
 };
 
 struct DetectionEvaluation {
@@ -73,8 +84,8 @@ struct DetectionSummary {
   size_t obstacles_with_candidates = 0;
   size_t crops = 0;
   std::vector<size_t> plane_warning_frames;  // Frames whose plane check was not valid.
-  double mean_segmentation_ms = 0;
-  double mean_total_ms = 0;
+  FrameTimings mean_timings;  // Per stage, averaged over the processed frames.
+  std::string validation_index;  // crops/index.jsonl when written (labels and crops), else "".
   bool evaluated = false;  // labels.json was present.
   DetectionEvaluation evaluation;
   double seconds = 0;

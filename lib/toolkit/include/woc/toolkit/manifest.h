@@ -21,9 +21,12 @@
 
 namespace woc {
 
-enum class ImageSource { kImageNet, kInria, kBing, kLocal };
+// Where an image comes from: the paper's three public sources (ImageNet, the INRIA person
+// dataset, Bing image search), a local file or archive, or kWeb: an image at a public web
+// address that is none of the paper's sources (e.g. a dataset export published on GitHub).
+enum class ImageSource { kImageNet, kInria, kBing, kLocal, kWeb };
 
-// "imagenet", "inria", "bing", "local".
+// "imagenet", "inria", "bing", "local", "web".
 std::string_view ToString(ImageSource source);
 // Throws InputError listing the valid names.
 ImageSource ParseImageSource(std::string_view text);

@@ -1,0 +1,95 @@
+// woc reproduce: the paper's Tables 2, 3 and 4 (and the layer and clutter experiments) from one
+// command or one --config file, each beside the paper's figures.
+#include "command.h"
+
+#include "woc/runtime/feature_extractor_factory.h"
+#include "woc/toolkit/reproduction.h"
+
+namespace woc::cli {
+namespace {
+
+class ReproduceCommand : public Command {
+ public:
+  void Configure(CLI::App& app) override {
+    app.footer(
+        "Example config (--config reproduce.json; keys are the long option names):\n"
+        "  {\"dataset\": \"datasets/paper\", \"validation-recording\": \"recordings/aisle3\",\n"
+        "   \"model\": \"caffenet\", \"compare-layers\": [\"fc6\", \"pool5\"], \"out\": "
+        "\"reports\"}");
+    app.add_option("--dataset",
+                   options_.dataset,
+                   "Train/test images: index.jsonl (woc dataset fetch) or ROOT/SPLIT/CLASS/*")
+        ->required()
+        ->check(CLI::ExistingPath);
+    app.add_option("--validation-recording",
+                   options_.validation_recording,
+                   "Recording with labels.json: Table 3 (validation) and Table 4 (timing)")
+        ->check(CLI::ExistingDirectory);
+    app.add_option("--out", options_.out_dir, "Folder for the tables and reports")
+        ->capture_default_str();
+    app.add_option("--work-dir",
+                   options_.work_dir,
+                   "Feature caches, models, detections (default: OUT/work; reused by reruns)");
+    app.add_option("--model",
+                   options_.feature_model,
+                   "Feature model description name (models/NAME.json), or hog")
+        ->capture_default_str();
+    app.add_option("--layer", options_.layer, "Layer of the main run (default: the description's)");
+    app.add_option("--compare-layers",
+                   options_.compare_layers,
+                   "More layers to train and test for the layer comparison (e.g. fc6 pool5)");
+    app.add_option("--clutter-class",
+                   options_.clutter_class,
+                   "A dataset class left out of the main run and added in a second one");
+    app.add_option("--model-dir",
+                   model_dirs_,
+                   "Folder with model descriptions and files (repeatable; then ./models)");
+    app.add_option("--teach-in-frames",
+                   options_.teach_in_frames,
+                   "Fit the ground plane on the recording's first N frames first (0 = use its "
+                   "calibration.json as it is)")
+        ->capture_default_str();
+    app.add_option("--workers", options_.workers, "Feature workers, one network each (0 = --threads)")
+        ->capture_default_str();
+    app.add_option("--batch", options_.batch_size, "Crops per forward pass")->capture_default_str();
+    app.add_option("--c-grid", options_.training.c_grid, "C values tried by cross-validation")
+        ->capture_default_str();
+    app.add_option("--folds", options_.training.folds, "Cross-validation folds")
+        ->capture_default_str();
+    app.add_option("--seed", options_.training.seed, "Seed of the folds and the bootstrap")
+        ->capture_default_str();
+    app.add_option("--bootstrap",
+                   options_.evaluation.bootstrap_resamples,
+                   "Bootstrap resamples for the confidence intervals")
+        ->capture_default_str();
+    app.add_option("--max-frames",
+                   options_.detection.max_frames,
+                   "Use at most this many frames of the recording (0 = all)")
+        ->capture_default_str();
+    app.add_option("--note", options_.data_note, "A line shown above the tables");
+  }
+
+  int Run(Console& console) override {
+    options_.threads = console.common().threads;
+    options_.training.threads = console.common().threads;
+    options_.evaluation.seed = options_.training.seed;
+    options_.model_search_path = DefaultModelSearchPath(model_dirs_);
+    auto progress = console.MakeProgress();
+    const ReproductionSummary summary =
+        RunReproduction(options_, progress.get(), &InterruptToken());
+    console.out() << summary.BriefReport();
+    const bool partial = summary.main.failed_images > 0 ||
+                         (!options_.validation_recording.empty() && !summary.validation);
+    return partial ? kExitPartialFailure : kExitSuccess;
+  }
+
+ private:
+  ReproductionOptions options_;
+  std::vector<std::filesystem::path> model_dirs_;
+};
+
+}  // namespace
+
+std::unique_ptr<Command> MakeReproduceCommand() { return std::make_unique<ReproduceCommand>(); }
+
+}  // namespace woc::cli

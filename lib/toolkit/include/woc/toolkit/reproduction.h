@@ -1,0 +1,122 @@
+// `woc reproduce`: the paper's experiments in one run, each table beside the paper's figures.
+//
+//   dataset --ExtractFeatures--> cache --TrainModelFromCache--> model --EvaluateModelOnCache-->
+//     Table 2 (test split)
+//   validation recording --RunDetection with the model--> labelled crops --features, eval-->
+//     Table 3 (warehouse validation split), and the detection's stage timings --> Table 4
+//   options: the same chain for other layers (fc6, pool5, ...) in one comparison table, and a
+//   second training with a background/clutter class to show its effect.
+//
+// Files under out_dir:
+//   README.md                 every table, the provenance and how to rerun
+//   table2_test.md, table3_validation.md, table4_timing.md, layers.md, clutter.md
+//   reproduction.json         ReproductionSummary::ToJson: every figure the tables show
+//   <run>/test/, validation/  the full evaluation reports (report.h) of each run
+// and under work_dir the feature caches, trained models and detections, which a rerun reuses
+// (feature caches are incremental; models are retrained, deterministically).
+//
+// Every figure is computed in the run from files on disk; the paper's figures are constants
+// below, printed beside them and never used in a computation.
+#pragma once
+
+#include <filesystem>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "woc/toolkit/detection_run.h"
+#include "woc/toolkit/evaluation.h"
+#include "woc/toolkit/progress.h"
+#include "woc/toolkit/svm_training.h"
+
+namespace woc {
+
+// The published figures (per-class accuracy in percent, times in milliseconds per frame).
+struct PaperFigures {
+  static const std::map<std::string, double>& TestAccuracyPercent();        // Table 2.
+  static const std::map<std::string, double>& ValidationAccuracyPercent();  // Table 3.
+  // Table 4: "segmentation", "features", "classification", "total".
+  static const std::vector<std::pair<std::string, double>>& StageMilliseconds();
+};
+
+struct ReproductionOptions {
+  std::filesystem::path dataset;               // Train and test images: index.jsonl or folders.
+  std::filesystem::path validation_recording;  // Recording with labels.json; "" = no Tables 3, 4.
+  std::filesystem::path out_dir = "reports";   // Tables and reports.
+  std::filesystem::path work_dir;              // Caches, models, detections; "" = out_dir/work.
+  std::string feature_model = "caffenet";      // Model description name, or "hog".
+  std::string layer;                           // Layer of the main run; "" = the description's.
+  std::vector<std::string> compare_layers;     // More layers (e.g. fc6, pool5) to compare.
+  std::string clutter_class;  // A dataset class left out of the main run and added in a second
+                              // one, whose table shows its effect; "" = none.
+  std::vector<std::filesystem::path> model_search_path;  // Where model descriptions are.
+  int teach_in_frames = 0;  // > 0: fit the ground plane on the recording's first N frames first
+                            // (rewrites its calibration.json, as `woc calibrate` does).
+  int workers = 0;          // Feature extraction workers (one network each); 0 = all cores.
+  int batch_size = 8;       // Crops per forward pass.
+  int threads = 0;          // Threads in all; 0 = all cores.
+  TrainingOptions training;      // Its split is the training split ("train").
+  EvaluationOptions evaluation;  // Its split is ignored: "test", then "validation".
+  DetectionOptions detection;    // Segmentation and matching on the validation recording.
+  std::string data_note;  // Shown above the tables, e.g. that the data are synthetic.
+
+  // Throws UsageError naming the option: no dataset, a missing dataset or recording, negative
+  // workers, threads or teach-in frames, a batch below 1, and the nested options' Check().
+  void Check() const;
+};
+
+// One trained and tested configuration.
+struct ReproductionRun {
+  std::string name;  // Folder name under work_dir/models and out_dir, e.g. "caffenet-relu7".
+  std::string layer;
+  std::filesystem::path cache;
+  std::string cache_sha256;
+  std::filesystem::path model;
+  double chosen_c = 0;
+  size_t failed_images = 0;  // Images whose features could not be computed (left out).
+  ModelEvaluation test;
+};
+
+struct ReproductionSummary {
+  ReproductionOptions options;
+  std::string woc_version;
+  std::string woc_commit;
+  std::string cpu;       // The machine the timings come from.
+  ReproductionRun main;  // Table 2.
+  std::vector<ReproductionRun> layer_runs;    // The compared layers (the main run included).
+  std::optional<ReproductionRun> clutter_run;  // With the clutter class.
+  bool validated = false;                      // Table 3 and Table 4 were computed.
+  std::string validation_note;                 // Why not, when a recording was given.
+  std::optional<ModelEvaluation> validation;   // Table 3.
+  std::filesystem::path validation_cache;
+  std::string validation_cache_sha256;
+  DetectionSummary detection;                  // Table 4's timings, detection recall.
+  std::vector<std::filesystem::path> written;  // Files written under out_dir.
+  double seconds = 0;
+
+  std::string BriefReport() const;
+  nlohmann::json ToJson() const;
+};
+
+// The paper's layout: rows = truth, columns = predicted classes (and "unknown" when any row was
+// unknown), then woc's Acc and the paper's Acc for the class (blank where the paper has none).
+std::string FormatAccuracyTable(const std::string& title,
+                                const EvaluationResult& result,
+                                const std::map<std::string, double>& paper_percent);
+// Stage, woc's mean ms per frame, the paper's ms; and per-ROI feature time.
+std::string FormatTimingTable(const DetectionSummary& detection);
+// Layer, dimension, overall, balanced and per-class accuracy of each run.
+std::string FormatLayerTable(const std::vector<ReproductionRun>& runs);
+// Per-class accuracy without and with the clutter class.
+std::string FormatClutterTable(const ReproductionRun& without, const ReproductionRun& with);
+
+// Runs the chain described at the top and writes out_dir. Throws UsageError for bad options,
+// the errors of the stages (InputError/IoError naming the file) and CancelledError; finished
+// caches and models stay in work_dir for the next run.
+ReproductionSummary RunReproduction(const ReproductionOptions& options,
+                                    ProgressReporter* progress = nullptr,
+                                    const CancellationToken* cancel = nullptr);
+
+}  // namespace woc

@@ -1,0 +1,585 @@
+#include "woc/toolkit/reproduction.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <iomanip>
+#include <set>
+#include <sstream>
+
+#include "woc/runtime/build_info.h"
+#include "woc/runtime/bundle_obstacle_classifier.h"
+#include "woc/runtime/error.h"
+#include "woc/runtime/feature_extractor_factory.h"
+#include "woc/runtime/log.h"
+#include "woc/runtime/sha256.h"
+#include "woc/runtime/system_info.h"
+#include "woc/runtime/threading.h"
+#include "woc/toolkit/atomic_file.h"
+#include "woc/toolkit/bundle_export.h"
+#include "woc/toolkit/feature_cache.h"
+#include "woc/toolkit/feature_extraction.h"
+#include "woc/toolkit/recording.h"
+#include "woc/toolkit/report.h"
+#include "woc/toolkit/teach_in.h"
+
+namespace woc {
+namespace {
+
+namespace fs = std::filesystem;
+
+std::string Fixed(double value, int digits) {
+  std::ostringstream out;
+  out << std::fixed << std::setprecision(digits) << value;
+  return out.str();
+}
+
+std::string Percent(double share) { return Fixed(100 * share, 1); }
+
+// File and folder names are made from model and layer names; keep them tame.
+std::string SafeName(std::string text) {
+  for (char& c : text) {
+    const bool ok = (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') ||
+                    c == '-' || c == '_' || c == '.';
+    if (!ok) c = '_';
+  }
+  return text;
+}
+
+std::string ProvenanceMarkdown(const EvaluationProvenance& p) {
+  std::string text;
+  for (const std::string& line : ProvenanceLines(p)) text += "- " + line + "\n";
+  return text;
+}
+
+// The rows of `set` whose class is not `dropped`, relabelled to the remaining classes.
+FeatureSet WithoutClass(const FeatureSet& set, const std::string& dropped) {
+  FeatureSet out;
+  out.identity = set.identity;
+  std::vector<int> new_label(set.class_names.size(), -1);
+  for (size_t i = 0; i < set.class_names.size(); ++i) {
+    if (set.class_names[i] == dropped) continue;
+    new_label[i] = static_cast<int>(out.class_names.size());
+    out.class_names.push_back(set.class_names[i]);
+  }
+  std::vector<int> kept;
+  for (size_t r = 0; r < set.rows.size(); ++r) {
+    if (new_label[static_cast<size_t>(set.rows[r].label)] >= 0) kept.push_back(static_cast<int>(r));
+  }
+  out.features.create(static_cast<int>(kept.size()), set.features.cols, CV_32F);
+  for (size_t k = 0; k < kept.size(); ++k) {
+    set.features.row(kept[k]).copyTo(out.features.row(static_cast<int>(k)));
+    FeatureRow row = set.rows[static_cast<size_t>(kept[k])];
+    row.label = new_label[static_cast<size_t>(row.label)];
+    out.rows.push_back(std::move(row));
+  }
+  return out;
+}
+
+bool HasClass(const FeatureSet& set, const std::string& name) {
+  return std::find(set.class_names.begin(), set.class_names.end(), name) != set.class_names.end();
+}
+
+class Reproduction {
+ public:
+  Reproduction(const ReproductionOptions& options,
+               ProgressReporter* progress,
+               const CancellationToken* cancel)
+      : options_(options), progress_(progress), cancel_(cancel) {
+    work_dir_ = options_.work_dir.empty() ? options_.out_dir / "work" : options_.work_dir;
+    threads_ = ResolveThreadCount(options_.threads);
+    workers_ = options_.workers > 0 ? options_.workers : threads_;
+  }
+
+  ReproductionSummary Run() {
+    const auto start = std::chrono::steady_clock::now();
+    summary_.options = options_;
+    summary_.woc_version = GetBuildInfo().version;
+    summary_.woc_commit = GetBuildInfo().git_commit;
+    const nlohmann::json runtime = DescribeRuntime();
+    if (runtime.contains("cpu") && runtime["cpu"].contains("model")) {
+      summary_.cpu = runtime["cpu"]["model"].get<std::string>() + ", " +
+                     std::to_string(HardwareThreadCount()) + " hardware threads";
+    }
+    fs::create_directories(options_.out_dir);
+    fs::create_directories(work_dir_);
+
+    // The main layer first: its cache and model serve Tables 2-4.
+    std::vector<std::string> layers = {options_.layer};
+    for (const std::string& layer : options_.compare_layers) {
+      if (std::find(layers.begin(), layers.end(), layer) == layers.end()) layers.push_back(layer);
+    }
+    CacheInfo main_cache;
+    for (size_t i = 0; i < layers.size(); ++i) {
+      const CacheInfo cache = ComputeFeatures(options_.dataset, layers[i], "");
+      ReproductionRun run = TrainAndTest(cache, options_.clutter_class);
+      if (i == 0) {
+        summary_.main = run;
+        main_cache = cache;
+      }
+      summary_.layer_runs.push_back(std::move(run));
+    }
+    if (!options_.clutter_class.empty()) {
+      summary_.clutter_run = TrainAndTest(main_cache, "");
+      summary_.clutter_run->name += "-with-" + SafeName(options_.clutter_class);
+    }
+    if (!options_.validation_recording.empty()) Validate();
+    WriteTables();
+    summary_.seconds =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    WriteFileAtomically(options_.out_dir / "reproduction.json", summary_.ToJson().dump(2) + "\n");
+    summary_.written.push_back(options_.out_dir / "reproduction.json");
+    return summary_;
+  }
+
+ private:
+  FeatureExtractorOptions ExtractorOptions(const std::string& layer) const {
+    FeatureExtractorOptions extractor;
+    extractor.model = options_.feature_model;
+    extractor.layer = layer;
+    extractor.model_search_path = options_.model_search_path;
+    extractor.batch_size = options_.batch_size;
+    extractor.threads = std::max(1, threads_ / workers_);
+    return extractor;
+  }
+
+  struct CacheInfo {
+    fs::path path;
+    std::string layer;         // The layer read, as the extractor names it.
+    size_t failed_images = 0;  // Images left out.
+  };
+
+  // Brings work_dir/features/<model>-<layer><suffix>.h5 up to date with `dataset`.
+  CacheInfo ComputeFeatures(const fs::path& dataset, const std::string& layer,
+                           const std::string& suffix) {
+    const FeatureExtractorOptions extractor = ExtractorOptions(layer);
+    const std::string layer_name = layer.empty() ? "default" : layer;
+    FeatureExtractionOptions options;
+    options.dataset = dataset;
+    options.output = work_dir_ / "features" /
+                     (SafeName(options_.feature_model + "-" + layer_name) + suffix + ".h5");
+    options.workers = workers_;
+    options.batch_size = options_.batch_size;
+    // A changed model description makes other features: start that cache afresh.
+    options.replace_mismatched = true;
+    fs::create_directories(options.output.parent_path());
+    LogInfo("reproduce: features of " + dataset.string() + " -> " + options.output.string());
+    const FeatureExtractionSummary result = ExtractFeatures(
+        options, [extractor] { return CreateFeatureExtractor(extractor); }, progress_, cancel_);
+    if (!result.failures.empty()) {
+      LogWarning("reproduce: " + std::to_string(result.failures.size()) + " image(s) of " +
+                 dataset.string() + " have no features and are left out (see " +
+                 options.output.string() + ".summary.json)");
+      WriteFileAtomically(options.output.string() + ".summary.json", result.ToJson().dump(2) + "\n");
+    }
+    return {options.output, result.identity.layer, result.failures.size()};
+  }
+
+  ReproductionRun TrainAndTest(const CacheInfo& info, const std::string& dropped_class) {
+    const fs::path& cache = info.path;
+    ReproductionRun run;
+    run.layer = info.layer;
+    run.failed_images = info.failed_images;
+    run.name = SafeName(options_.feature_model + "-" + run.layer);
+    run.cache = cache;
+    if (!dropped_class.empty()) {
+      const FeatureSet set = LoadFeatureCache(cache);
+      if (!HasClass(set, dropped_class)) {
+        throw InputError(ExpectedFound("a class '" + dropped_class + "' (the clutter class) in " +
+                                           cache.string(),
+                                       "only " + std::to_string(set.class_names.size()) +
+                                           " other classes"),
+                         {options_.dataset.string()});
+      }
+      run.cache = cache.parent_path() /
+                  (cache.stem().string() + "-without-" + SafeName(dropped_class) + ".h5");
+      WriteFeatureCache(run.cache, WithoutClass(set, dropped_class));
+    }
+    run.cache_sha256 = Sha256OfFile(run.cache);
+    run.model = work_dir_ / "models" /
+                (run.name + (dropped_class.empty() && !options_.clutter_class.empty()
+                                 ? "-with-" + SafeName(options_.clutter_class)
+                                 : ""));
+    if (cancel_) cancel_->ThrowIfCancelled("feature caches and models so far are kept");
+    LogInfo("reproduce: training " + run.model.string());
+    const TrainModelSummary trained =
+        TrainModelFromCache(run.cache, run.model, options_.training, progress_, cancel_);
+    run.chosen_c = trained.training.chosen_c;
+    EvaluationOptions evaluation = options_.evaluation;
+    evaluation.split = "test";
+    run.test = EvaluateModelOnCache(run.model, run.cache, evaluation);
+    return run;
+  }
+
+  void Validate() {
+    if (options_.teach_in_frames > 0) {
+      TeachInOptions teach_in;
+      teach_in.frames = options_.teach_in_frames;
+      const TeachInSummary taught =
+          TeachIn(options_.validation_recording, teach_in, progress_, cancel_);
+      LogInfo("reproduce: ground plane taught in on " + std::to_string(taught.frames) +
+              " frame(s) of " + options_.validation_recording.string());
+    }
+    const Recording recording = Recording::Open(options_.validation_recording);
+    if (!recording.has_labels()) {
+      summary_.validation_note = "the recording has no labels.json: no Table 3";
+    }
+    const auto classifier = BundleObstacleClassifier::Load(
+        summary_.main.model, options_.model_search_path, ClassifierOptions(), threads_);
+    DetectionOptions detection = options_.detection;
+    detection.pipeline.size_table = classifier->classifier().bundle().size_table;
+    detection.write_crops = true;
+    const fs::path detect_dir = work_dir_ / "detect";
+    summary_.detection =
+        RunDetection(recording, detect_dir, detection, classifier, progress_, cancel_);
+    summary_.validated = summary_.detection.frames > 0;
+    if (!summary_.detection.evaluated) return;
+    if (summary_.detection.evaluation.matched == 0) {
+      summary_.validation_note =
+          "no detection matched a label on the validation recording: no Table 3";
+      return;
+    }
+    // The matched crops are the warehouse-validation split.
+    summary_.validation_cache =
+        ComputeFeatures(detect_dir / "crops", options_.layer, "-validation").path;
+    summary_.validation_cache_sha256 = Sha256OfFile(summary_.validation_cache);
+    EvaluationOptions evaluation = options_.evaluation;
+    evaluation.split = kValidationSplit;
+    summary_.validation =
+        EvaluateModelOnCache(summary_.main.model, summary_.validation_cache, evaluation);
+  }
+
+  void Write(const std::string& name, const std::string& text) {
+    WriteFileAtomically(options_.out_dir / name, text);
+    summary_.written.push_back(options_.out_dir / name);
+  }
+
+  void WriteReport(const ModelEvaluation& evaluation, const fs::path& folder) {
+    for (fs::path& path : WriteEvaluationReport(evaluation, folder)) {
+      summary_.written.push_back(std::move(path));
+    }
+  }
+
+  void WriteTables() {
+    std::string readme = "# woc reproduce\n\n";
+    if (!options_.data_note.empty()) readme += "**" + options_.data_note + "**\n\n";
+    readme += "Computed by woc " + summary_.woc_version + " (`" + summary_.woc_commit +
+              "`) from `" + options_.dataset.string() + "`" +
+              (options_.validation_recording.empty()
+                   ? std::string()
+                   : " and the recording `" + options_.validation_recording.string() + "`") +
+              ". Every woc figure below was computed in this run; the paper's are its published "
+              "figures, for comparison.\n\n";
+
+    const std::string table2 =
+        FormatAccuracyTable("Table 2: test split", summary_.main.test.result,
+                            PaperFigures::TestAccuracyPercent()) +
+        "\n" + ProvenanceMarkdown(summary_.main.test.provenance);
+    Write("table2_test.md", "# " + table2);
+    WriteReport(summary_.main.test, options_.out_dir / summary_.main.name / "test");
+    readme += "## " + table2 + "\n";
+
+    if (summary_.validation) {
+      const std::string table3 =
+          FormatAccuracyTable("Table 3: warehouse validation split", summary_.validation->result,
+                              PaperFigures::ValidationAccuracyPercent()) +
+          "\n" + ProvenanceMarkdown(summary_.validation->provenance);
+      Write("table3_validation.md", "# " + table3);
+      WriteReport(*summary_.validation, options_.out_dir / summary_.main.name / "validation");
+      readme += "## " + table3 + "\n";
+    } else {
+      readme += "## Table 3: warehouse validation split\n\nNot computed: " +
+                (summary_.validation_note.empty() ? std::string("no validation recording given")
+                                                  : summary_.validation_note) +
+                ".\n\n";
+    }
+    if (summary_.validated) {
+      const std::string table4 =
+          FormatTimingTable(summary_.detection) + "\nMeasured on " + summary_.cpu + " over " +
+          std::to_string(summary_.detection.frames) + " frame(s) of `" +
+          options_.validation_recording.string() + "` with the model `" +
+          summary_.main.model.string() + "`.\n";
+      Write("table4_timing.md", "# " + table4);
+      readme += "## " + table4 + "\n";
+      const DetectionEvaluation& e = summary_.detection.evaluation;
+      if (summary_.detection.evaluated) {
+        readme += "Detection against the labels: recall " + Fixed(e.recall, 3) + " (" +
+                  std::to_string(e.matched) + "/" + std::to_string(e.labels) + "), precision " +
+                  Fixed(e.precision, 3) + " (" + std::to_string(e.matched) + "/" +
+                  std::to_string(e.detections) + "), " + std::to_string(e.unmatched_labels) +
+                  " missed.\n\n";
+      }
+    }
+    if (summary_.layer_runs.size() > 1) {
+      const std::string layers = FormatLayerTable(summary_.layer_runs);
+      Write("layers.md", "# " + layers);
+      readme += "## " + layers + "\n";
+      for (const ReproductionRun& run : summary_.layer_runs) {
+        if (run.name != summary_.main.name) {
+          WriteReport(run.test, options_.out_dir / run.name / "test");
+        }
+      }
+    }
+    if (summary_.clutter_run) {
+      const std::string clutter = FormatClutterTable(summary_.main, *summary_.clutter_run);
+      Write("clutter.md", "# " + clutter);
+      WriteReport(summary_.clutter_run->test,
+                  options_.out_dir / summary_.clutter_run->name / "test");
+      readme += "## " + clutter + "\n";
+    }
+    readme += "## Rerun\n\nThe same command again reuses the feature caches in `" +
+              work_dir_.string() +
+              "` (only new or changed images are computed) and retrains the models "
+              "deterministically. Full summary: `reproduction.json`.\n";
+    Write("README.md", readme);
+  }
+
+  const ReproductionOptions& options_;
+  ProgressReporter* progress_;
+  const CancellationToken* cancel_;
+  fs::path work_dir_;
+  int threads_ = 1;
+  int workers_ = 1;
+  ReproductionSummary summary_;
+};
+
+nlohmann::json RunToJson(const ReproductionRun& run) {
+  return {{"name", run.name},
+          {"layer", run.layer},
+          {"cache", run.cache.string()},
+          {"cache_sha256", run.cache_sha256},
+          {"model", run.model.string()},
+          {"chosen_c", run.chosen_c},
+          {"failed_images", run.failed_images},
+          {"test", EvaluationReportJson(run.test)}};
+}
+
+}  // namespace
+
+const std::map<std::string, double>& PaperFigures::TestAccuracyPercent() {
+  static const std::map<std::string, double> figures = {
+      {"forklift", 90.0}, {"pallet", 97.5}, {"human", 98.3}};
+  return figures;
+}
+
+const std::map<std::string, double>& PaperFigures::ValidationAccuracyPercent() {
+  static const std::map<std::string, double> figures = {
+      {"forklift", 93.0}, {"pallet", 98.0}, {"human", 97.0}};
+  return figures;
+}
+
+const std::vector<std::pair<std::string, double>>& PaperFigures::StageMilliseconds() {
+  static const std::vector<std::pair<std::string, double>> figures = {
+      {"segmentation", 47.26}, {"features", 124.82}, {"classification", 15.61}, {"total", 187.69}};
+  return figures;
+}
+
+void ReproductionOptions::Check() const {
+  if (dataset.empty()) throw UsageError(ExpectedFound("a dataset", "none"));
+  if (!fs::exists(dataset)) {
+    throw UsageError(ExpectedFound("an existing dataset folder", "no such path"), {dataset.string()});
+  }
+  if (!validation_recording.empty() && !fs::is_directory(validation_recording)) {
+    throw UsageError(ExpectedFound("a recording folder", "no such folder"),
+                     {validation_recording.string()});
+  }
+  if (out_dir.empty()) throw UsageError(ExpectedFound("an output folder", "none"));
+  if (feature_model.empty()) throw UsageError(ExpectedFound("a feature model name", "none"));
+  if (workers < 0) throw UsageError(ExpectedFound("workers >= 0", std::to_string(workers)));
+  if (threads < 0) throw UsageError(ExpectedFound("threads >= 0", std::to_string(threads)));
+  if (batch_size < 1) throw UsageError(ExpectedFound("batch size >= 1", std::to_string(batch_size)));
+  if (teach_in_frames < 0) {
+    throw UsageError(ExpectedFound("teach-in frames >= 0", std::to_string(teach_in_frames)));
+  }
+  training.Check();
+  evaluation.Check();
+  detection.Check();
+}
+
+std::string FormatAccuracyTable(const std::string& title,
+                                const EvaluationResult& result,
+                                const std::map<std::string, double>& paper_percent) {
+  const bool any_unknown = result.unknown > 0;
+  std::ostringstream out;
+  out << title << "\n\nRows are the truth, columns the prediction; Acc = correct / row total, in "
+      << "percent, with its " << Fixed(result.options.confidence * 100, 0)
+      << " % bootstrap interval.\n\n| truth \\ prediction |";
+  for (const std::string& name : result.class_names) out << " " << name << " |";
+  if (any_unknown) out << " unknown |";
+  out << " Acc (woc) | Acc (paper) |\n|---|";
+  for (size_t i = 0; i < result.class_names.size() + (any_unknown ? 1 : 0); ++i) out << "---:|";
+  out << "---:|---:|\n";
+  for (size_t i = 0; i < result.class_names.size(); ++i) {
+    const ClassMetrics& metrics = result.classes[i];
+    out << "| " << result.class_names[i] << " |";
+    for (size_t j = 0; j < result.class_names.size(); ++j) out << " " << result.confusion[i][j] << " |";
+    if (any_unknown) out << " " << result.confusion[i].back() << " |";
+    if (metrics.support == 0) {
+      out << " - |";
+    } else {
+      out << " " << Percent(metrics.accuracy);
+      if (std::isfinite(metrics.accuracy_interval.low)) {
+        out << " [" << Percent(metrics.accuracy_interval.low) << ", "
+            << Percent(metrics.accuracy_interval.high) << "]";
+      }
+      out << " |";
+    }
+    const auto paper = paper_percent.find(result.class_names[i]);
+    out << " " << (paper == paper_percent.end() ? std::string() : Fixed(paper->second, 1)) << " |\n";
+  }
+  out << "\nOverall " << Percent(result.accuracy) << " %, balanced " << Percent(result.balanced_accuracy)
+      << " % over " << result.rows << " rows.\n";
+  return out.str();
+}
+
+std::string FormatTimingTable(const DetectionSummary& detection) {
+  const FrameTimings& t = detection.mean_timings;
+  std::ostringstream out;
+  out << "Table 4: run time per frame\n\n| stage | woc (ms) | paper (ms) |\n|---|---:|---:|\n";
+  const std::map<std::string, double> ours = {
+      {"segmentation", t.segmentation_ms + t.roi_ms},
+      {"features", t.feature_ms},
+      {"classification", t.decision_ms},
+      {"total", t.total_ms}};
+  const std::map<std::string, std::string> labels = {
+      {"segmentation", "segmentation (depth to ROIs)"},
+      {"features", "feature extraction (all ROIs)"},
+      {"classification", "classification (SVMs, size prior)"},
+      {"total", "total"}};
+  for (const auto& [stage, paper_ms] : PaperFigures::StageMilliseconds()) {
+    out << "| " << labels.at(stage) << " | " << Fixed(ours.at(stage), 2) << " | "
+        << Fixed(paper_ms, 2) << " |\n";
+  }
+  const double frames = static_cast<double>(std::max<size_t>(detection.frames, 1));
+  const double rois_per_frame = static_cast<double>(detection.obstacles_with_candidates) / frames;
+  out << "\nMeans over " << detection.frames << " frame(s), " << Fixed(rois_per_frame, 2)
+      << " ROI(s) fitting a class per frame";
+  if (detection.obstacles_with_candidates > 0) {
+    out << " (" << Fixed(t.feature_ms / rois_per_frame, 2) << " ms of features per ROI)";
+  }
+  out << "; segmentation includes the ROI projection and size filter ("
+      << Fixed(t.roi_ms, 3) << " ms).\n";
+  return out.str();
+}
+
+std::string FormatLayerTable(const std::vector<ReproductionRun>& runs) {
+  std::ostringstream out;
+  out << "Layer comparison (test split)\n\n| layer | dimension | C |";
+  const std::vector<std::string>& classes = runs.front().test.result.class_names;
+  for (const std::string& name : classes) out << " " << name << " Acc |";
+  out << " overall | balanced |\n|---|---:|---:|";
+  for (size_t i = 0; i < classes.size() + 2; ++i) out << "---:|";
+  out << "\n";
+  for (const ReproductionRun& run : runs) {
+    const EvaluationResult& r = run.test.result;
+    out << "| " << run.layer << " | " << run.test.provenance.feature << " | " << run.chosen_c
+        << " |";
+    for (const std::string& name : classes) {
+      const auto it = std::find(r.class_names.begin(), r.class_names.end(), name);
+      out << " "
+          << (it == r.class_names.end()
+                  ? std::string("-")
+                  : Percent(r.classes[static_cast<size_t>(it - r.class_names.begin())].accuracy))
+          << " |";
+    }
+    out << " " << Percent(r.accuracy) << " | " << Percent(r.balanced_accuracy) << " |\n";
+  }
+  return out.str();
+}
+
+std::string FormatClutterTable(const ReproductionRun& without, const ReproductionRun& with) {
+  const EvaluationResult& a = without.test.result;
+  const EvaluationResult& b = with.test.result;
+  std::ostringstream out;
+  out << "Effect of a clutter class (test split, per-class Acc in percent)\n\n"
+      << "| class | without | with |\n|---|---:|---:|\n";
+  std::set<std::string> seen;
+  const auto accuracy = [](const EvaluationResult& r, const std::string& name) -> std::string {
+    const auto it = std::find(r.class_names.begin(), r.class_names.end(), name);
+    if (it == r.class_names.end()) return "-";
+    return Percent(r.classes[static_cast<size_t>(it - r.class_names.begin())].accuracy);
+  };
+  for (const std::vector<std::string>* names : {&b.class_names, &a.class_names}) {
+    for (const std::string& name : *names) {
+      if (!seen.insert(name).second) continue;
+      out << "| " << name << " | " << accuracy(a, name) << " | " << accuracy(b, name) << " |\n";
+    }
+  }
+  out << "| overall | " << Percent(a.accuracy) << " | " << Percent(b.accuracy) << " |\n";
+  return out.str();
+}
+
+std::string ReproductionSummary::BriefReport() const {
+  std::ostringstream out;
+  const auto line = [&](const std::string& what, const EvaluationResult& r,
+                        const std::map<std::string, double>& paper) {
+    out << what << ": overall " << Percent(r.accuracy) << " %;";
+    for (size_t i = 0; i < r.class_names.size(); ++i) {
+      out << " " << r.class_names[i] << " " << Percent(r.classes[i].accuracy);
+      const auto it = paper.find(r.class_names[i]);
+      if (it != paper.end()) out << " (paper " << Fixed(it->second, 1) << ")";
+    }
+    out << "\n";
+  };
+  line("Table 2 (test)", main.test.result, PaperFigures::TestAccuracyPercent());
+  if (validation) {
+    line("Table 3 (validation)", validation->result, PaperFigures::ValidationAccuracyPercent());
+  } else if (!validation_note.empty()) {
+    out << "Table 3: " << validation_note << "\n";
+  }
+  if (validated) {
+    out << "Table 4: " << Fixed(detection.mean_timings.total_ms, 1) << " ms per frame (paper "
+        << Fixed(PaperFigures::StageMilliseconds().back().second, 2) << ")\n";
+  }
+  for (const ReproductionRun& run : layer_runs) {
+    if (layer_runs.size() > 1) {
+      out << "layer " << run.layer << ": overall " << Percent(run.test.result.accuracy) << " %\n";
+    }
+  }
+  if (clutter_run) {
+    out << "with clutter class: overall " << Percent(clutter_run->test.result.accuracy) << " %\n";
+  }
+  out << "tables in " << options.out_dir.string() << " (" << Fixed(seconds, 1) << " s)\n";
+  return out.str();
+}
+
+nlohmann::json ReproductionSummary::ToJson() const {
+  nlohmann::json layers = nlohmann::json::array();
+  for (const ReproductionRun& run : layer_runs) layers.push_back(RunToJson(run));
+  nlohmann::json paper = {{"table2_test_accuracy_percent", PaperFigures::TestAccuracyPercent()},
+                          {"table3_validation_accuracy_percent",
+                           PaperFigures::ValidationAccuracyPercent()}};
+  for (const auto& [stage, ms] : PaperFigures::StageMilliseconds()) {
+    paper["table4_ms"][stage] = ms;
+  }
+  nlohmann::json json = {{"woc_version", woc_version},
+                         {"woc_commit", woc_commit},
+                         {"cpu", cpu},
+                         {"dataset", options.dataset.string()},
+                         {"validation_recording", options.validation_recording.string()},
+                         {"feature_model", options.feature_model},
+                         {"training", options.training.ToJson()},
+                         {"main", RunToJson(main)},
+                         {"layers", layers},
+                         {"validated", validated},
+                         {"validation_note", validation_note},
+                         {"paper", paper},
+                         {"seconds", seconds}};
+  if (clutter_run) json["clutter"] = RunToJson(*clutter_run);
+  if (validation) {
+    json["validation"] = {{"cache", validation_cache.string()},
+                          {"cache_sha256", validation_cache_sha256},
+                          {"evaluation", EvaluationReportJson(*validation)}};
+  }
+  if (validated) json["detection"] = detection.ToJson();
+  return json;
+}
+
+ReproductionSummary RunReproduction(const ReproductionOptions& options,
+                                    ProgressReporter* progress,
+                                    const CancellationToken* cancel) {
+  options.Check();
+  return Reproduction(options, progress, cancel).Run();
+}
+
+}  // namespace woc

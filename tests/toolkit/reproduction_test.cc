@@ -1,0 +1,203 @@
+// RunReproduction and its tables: the layout beside the paper's figures, figures that match an
+// independent evaluation of the files on disk, the layer and clutter experiments, the
+// validation split from a labelled recording, and refused input.
+#include "woc/toolkit/reproduction.h"
+
+#include <gtest/gtest.h>
+
+#include <opencv2/imgcodecs.hpp>
+
+#include "synthetic_images.h"
+#include "test_support.h"
+#include "tiny_networks.h"
+#include "woc/runtime/error.h"
+#include "woc/runtime/sha256.h"
+#include "woc/toolkit/atomic_file.h"
+#include "woc/toolkit/synthetic_warehouse.h"
+
+namespace woc {
+namespace {
+
+namespace fs = std::filesystem;
+
+// ROOT/{train,test}/<class>/*.png: pattern images tinted per class, so even a tiny random
+// network sees a difference.
+void WriteTintedDataset(const fs::path& root, const std::vector<std::string>& classes,
+                        int train_per_class, int test_per_class) {
+  uint32_t seed = 1;
+  for (size_t c = 0; c < classes.size(); ++c) {
+    const cv::Scalar tint(c == 0 ? 200 : 20, c == 1 ? 200 : 20, c == 2 ? 200 : 20);
+    for (const auto& [split, count] : {std::pair<std::string, int>{"train", train_per_class},
+                                       std::pair<std::string, int>{"test", test_per_class}}) {
+      for (int i = 0; i < count; ++i) {
+        cv::Mat image = testing::PatternImage(seed++, 48, 48);
+        cv::addWeighted(image, 0.4, cv::Mat(image.size(), image.type(), tint), 0.6, 0, image);
+        const fs::path path = root / split / classes[c] / (std::to_string(i) + ".png");
+        fs::create_directories(path.parent_path());
+        ASSERT_TRUE(cv::imwrite(path.string(), image));
+      }
+    }
+  }
+}
+
+EvaluationResult HandMadeResult() {
+  // forklift: 2 right, 1 taken for a pallet; pallet: 1 right; human: 1 right, 1 unknown.
+  return EvaluatePredictions({"forklift", "pallet", "human"},
+                             {0, 0, 0, 1, 2, 2},
+                             {0, 0, 1, 1, 2, -1},
+                             EvaluationOptions{"test", 0, 0.95, 1});
+}
+
+TEST(ReproductionTablesTest, AccuracyTableHasThePapersLayoutAndFigures) {
+  const std::string table =
+      FormatAccuracyTable("Table 2: test split", HandMadeResult(), PaperFigures::TestAccuracyPercent());
+  EXPECT_NE(table.find("| truth \\ prediction | forklift | pallet | human | unknown | Acc (woc) | "
+                       "Acc (paper) |"),
+            std::string::npos)
+      << table;
+  EXPECT_NE(table.find("| forklift | 2 | 1 | 0 | 0 | 66.7 | 90.0 |"), std::string::npos) << table;
+  EXPECT_NE(table.find("| pallet | 0 | 1 | 0 | 0 | 100.0 | 97.5 |"), std::string::npos) << table;
+  EXPECT_NE(table.find("| human | 0 | 0 | 1 | 1 | 50.0 | 98.3 |"), std::string::npos) << table;
+  EXPECT_NE(table.find("Overall 66.7 %"), std::string::npos) << table;
+
+  // A class the paper has no figure for gets an empty paper cell.
+  const EvaluationResult other = EvaluatePredictions({"forklift", "clutter"}, {0, 1}, {0, 1},
+                                                     EvaluationOptions{"test", 0, 0.95, 1});
+  const std::string clutter = FormatAccuracyTable("t", other, PaperFigures::TestAccuracyPercent());
+  EXPECT_NE(clutter.find("| clutter | 0 | 1 | 100.0 |  |"), std::string::npos) << clutter;
+}
+
+TEST(ReproductionTablesTest, TimingTableSumsSegmentationAndRoisAndShowsThePaper) {
+  DetectionSummary detection;
+  detection.frames = 4;
+  detection.obstacles_with_candidates = 8;
+  detection.mean_timings.segmentation_ms = 3.0;
+  detection.mean_timings.roi_ms = 0.5;
+  detection.mean_timings.feature_ms = 20.0;
+  detection.mean_timings.decision_ms = 0.25;
+  detection.mean_timings.total_ms = 24.0;
+  const std::string table = FormatTimingTable(detection);
+  EXPECT_NE(table.find("| segmentation (depth to ROIs) | 3.50 | 47.26 |"), std::string::npos)
+      << table;
+  EXPECT_NE(table.find("| feature extraction (all ROIs) | 20.00 | 124.82 |"), std::string::npos);
+  EXPECT_NE(table.find("| classification (SVMs, size prior) | 0.25 | 15.61 |"), std::string::npos);
+  EXPECT_NE(table.find("| total | 24.00 | 187.69 |"), std::string::npos);
+  EXPECT_NE(table.find("2.00 ROI(s) fitting a class per frame (10.00 ms of features per ROI)"),
+            std::string::npos)
+      << table;
+}
+
+class ReproductionTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    testing::WriteTinyModel(dir_ / "models", testing::TinyNetwork::Random(5));
+    WriteTintedDataset(dir_ / "dataset", {"forklift", "pallet", "human", "clutter"}, 8, 4);
+    SynthOptions synth;
+    synth.frames = 6;
+    synth.seed = 4;
+    synth.crops = false;
+    WriteSyntheticWarehouse(dir_ / "synth", synth);
+  }
+
+  ReproductionOptions Options() const {
+    ReproductionOptions options;
+    options.dataset = dir_ / "dataset";
+    options.validation_recording = dir_ / "synth" / "recording";
+    options.out_dir = dir_ / "reports";
+    options.feature_model = "tiny";
+    options.model_search_path = {dir_ / "models"};
+    options.compare_layers = {"conv1_mean"};
+    options.clutter_class = "clutter";
+    options.training.c_grid = {0.1, 10};
+    options.training.folds = 2;
+    options.evaluation.bootstrap_resamples = 50;
+    options.threads = 1;
+    options.training.threads = 1;
+    return options;
+  }
+
+  testing::TemporaryDirectory dir_;
+};
+
+TEST_F(ReproductionTest, WritesEveryTableFromFilesOnDisk) {
+  const ReproductionSummary summary = RunReproduction(Options());
+  const fs::path reports = dir_ / "reports";
+  for (const char* name : {"README.md", "table2_test.md", "table3_validation.md",
+                           "table4_timing.md", "layers.md", "clutter.md", "reproduction.json"}) {
+    EXPECT_TRUE(fs::exists(reports / name)) << name;
+  }
+
+  // The main run leaves the clutter class out; the clutter run has it.
+  EXPECT_EQ(summary.main.test.result.class_names,
+            (std::vector<std::string>{"forklift", "human", "pallet"}));
+  ASSERT_TRUE(summary.clutter_run.has_value());
+  EXPECT_EQ(summary.clutter_run->test.result.class_names.size(), 4u);
+  EXPECT_EQ(summary.main.test.result.rows, 12);  // 4 test images of each of the three classes.
+  EXPECT_EQ(summary.clutter_run->test.result.rows, 16);
+
+  // Table 2's figures are what evaluating the written model on the written cache gives.
+  EvaluationOptions evaluation = Options().evaluation;
+  evaluation.split = "test";
+  const ModelEvaluation again =
+      EvaluateModelOnCache(summary.main.model, summary.main.cache, evaluation);
+  EXPECT_EQ(again.result.confusion, summary.main.test.result.confusion);
+  EXPECT_EQ(Sha256OfFile(summary.main.cache), summary.main.cache_sha256);
+  const std::string table2 = ReadFile(reports / "table2_test.md");
+  EXPECT_NE(table2.find(FormatAccuracyTable("Table 2: test split", again.result,
+                                            PaperFigures::TestAccuracyPercent())),
+            std::string::npos)
+      << table2;
+  EXPECT_NE(table2.find(summary.main.cache_sha256), std::string::npos) << table2;
+
+  // Two layers of different dimension, the main one first.
+  ASSERT_EQ(summary.layer_runs.size(), 2u);
+  EXPECT_EQ(summary.layer_runs[0].layer, summary.main.layer);
+  EXPECT_NE(summary.layer_runs[0].test.provenance.feature,
+            summary.layer_runs[1].test.provenance.feature);
+
+  // Table 3: every detection matched to a label is a validation row.
+  ASSERT_TRUE(summary.validated);
+  ASSERT_TRUE(summary.validation.has_value());
+  EXPECT_GT(summary.detection.evaluation.matched, 0u);
+  EXPECT_EQ(static_cast<size_t>(summary.validation->result.rows),
+            summary.detection.evaluation.matched);
+  EXPECT_EQ(summary.detection.frames, 6u);
+  EXPECT_GT(summary.detection.mean_timings.feature_ms, 0.0);
+
+  const auto json = nlohmann::json::parse(ReadFile(reports / "reproduction.json"));
+  EXPECT_EQ(json["main"]["test"]["result"]["confusion"].get<std::vector<std::vector<int64_t>>>(),
+            summary.main.test.result.confusion);
+  EXPECT_DOUBLE_EQ(json["paper"]["table4_ms"]["total"].get<double>(), 187.69);
+
+  // A rerun reuses the caches (unchanged bytes) and gives the same tables.
+  const ReproductionSummary rerun = RunReproduction(Options());
+  EXPECT_EQ(rerun.main.cache_sha256, summary.main.cache_sha256);
+  EXPECT_EQ(rerun.main.test.result.confusion, summary.main.test.result.confusion);
+  EXPECT_EQ(rerun.validation->result.confusion, summary.validation->result.confusion);
+}
+
+TEST_F(ReproductionTest, RefusesBadInput) {
+  ReproductionOptions options = Options();
+  options.dataset = dir_ / "no-such-dataset";
+  try {
+    RunReproduction(options);
+    FAIL() << "expected UsageError";
+  } catch (const UsageError& error) {
+    EXPECT_NE(std::string(error.what()).find("no-such-dataset"), std::string::npos) << error.what();
+  }
+  options = Options();
+  options.clutter_class = "boxes";
+  options.validation_recording.clear();
+  try {
+    RunReproduction(options);
+    FAIL() << "expected InputError";
+  } catch (const InputError& error) {
+    EXPECT_NE(std::string(error.what()).find("'boxes'"), std::string::npos) << error.what();
+  }
+  options = Options();
+  options.batch_size = 0;
+  EXPECT_THROW(RunReproduction(options), UsageError);
+}
+
+}  // namespace
+}  // namespace woc
