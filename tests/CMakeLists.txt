@@ -91,6 +91,8 @@ woc_add_test(apps/woc_binary_test SOURCES apps/woc_binary_test.cc LIBS woc::runt
 woc_add_test(apps/model_command_test SOURCES apps/model_command_test.cc LIBS woc_test_networks)
 woc_add_test(apps/train_eval_export_test SOURCES apps/train_eval_export_test.cc LIBS woc::toolkit)
 woc_add_test(apps/detect_command_test SOURCES apps/detect_command_test.cc LIBS woc::toolkit)
+woc_add_test(apps/demo_reproduce_command_test SOURCES apps/demo_reproduce_command_test.cc
+             LIBS woc::toolkit)
 
 # Installs the runtime into a scratch prefix and builds a small vehicle-side project against it.
 add_test(NAME install/consumer_test

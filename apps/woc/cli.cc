@@ -45,6 +45,8 @@ void AddCommonOptions(FrontEnd& front, CLI::App& app, const std::vector<std::str
          [&front, path](const std::string& file) {
            front.config->SetCommandPath(path);
            front.root.get_config_ptr()->add_result(file);
+           // Known before the file is read, so errors while reading it can name it.
+           front.common.config_file = file;
          },
          "Read options from a JSON file (keys = long option names)")
       ->type_name("FILE.json")
@@ -116,7 +118,24 @@ int ReportParseError(const std::vector<CommandSpec>& table, const std::vector<st
   } else if (dynamic_cast<const CLI::ConfigError*>(&error) != nullptr ||
              (dynamic_cast<const CLI::FileError*>(&error) != nullptr &&
               !front.common.config_file.empty())) {
+    // CLI11 words an unknown key as "INI was not able to parse <command>.<key>".
+    const std::string cli11_unknown = "INI was not able to parse ";
+    if (message.rfind(cli11_unknown, 0) == 0) {
+      std::string key = message.substr(cli11_unknown.size());
+      key = key.substr(key.rfind('.') == std::string::npos ? 0 : key.rfind('.') + 1);
+      message = "unknown key '" + key + "': keys are the command's long option names";
+    }
     message = "--config " + front.common.config_file + ": " + message;
+  } else if (!front.common.config_file.empty()) {
+    // The value may come from the file as well as from the command line.
+    message += " (from the command line or --config " + front.common.config_file + ")";
+  }
+  // CLI::NonNegativeNumber words its range with the largest double.
+  const std::string huge_range = " not in range 0.000000 to 1797";
+  if (const size_t at = message.find(huge_range); at != std::string::npos) {
+    const size_t end = message.find(' ', at + huge_range.size());
+    message.replace(at, end == std::string::npos ? std::string::npos : end - at,
+                    ": expected a number >= 0");
   }
   err << CommandName(node) << ": error: " << message << " (see '" << CommandName(node)
       << " --help')\n";

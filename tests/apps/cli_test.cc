@@ -145,7 +145,7 @@ TEST(CliTest, BadConfigFilesAreUsageErrorsNamingTheFile) {
     std::string expected;
   };
   const std::vector<Case> cases = {
-      {R"({"no_such_option": 1})", "no_such_option"},
+      {R"({"no_such_option": 1})", "unknown key 'no_such_option'"},
       {R"({"layer": {"nested": 1}})", "layer"},
       {R"({"count": -4})", "count"},
       {R"([1, 2])", "expected a JSON object"},
@@ -158,6 +158,7 @@ TEST(CliTest, BadConfigFilesAreUsageErrorsNamingTheFile) {
     EXPECT_EQ(outcome.code, kExitUsage) << c.content << "\n" << outcome.err;
     EXPECT_EQ(LineCount(outcome.err), 1u) << outcome.err;
     EXPECT_NE(outcome.err.find(c.expected), std::string::npos) << c.content << "\n" << outcome.err;
+    EXPECT_NE(outcome.err.find("bad.json"), std::string::npos) << c.content << "\n" << outcome.err;
   }
   const Outcome missing = RunCli(ProbeTable(), {"probe", "--config", (dir / "absent.json").string()});
   EXPECT_EQ(missing.code, kExitUsage) << missing.err;

@@ -60,6 +60,19 @@ TEST(ReproductionTablesTest, AccuracyTableHasThePapersLayoutAndFigures) {
   EXPECT_NE(table.find("| human | 0 | 0 | 1 | 1 | 50.0 | 98.3 |"), std::string::npos) << table;
   EXPECT_NE(table.find("Overall 66.7 %"), std::string::npos) << table;
 
+  // Whatever the model's class order, the table follows the paper's.
+  const EvaluationResult sorted = EvaluatePredictions({"forklift", "human", "pallet"},
+                                                      {0, 1, 2, 2},
+                                                      {0, 2, 2, 2},
+                                                      EvaluationOptions{"test", 0, 0.95, 1});
+  const std::string reordered =
+      FormatAccuracyTable("t", sorted, PaperFigures::TestAccuracyPercent());
+  EXPECT_NE(reordered.find("| truth \\ prediction | forklift | pallet | human | Acc"),
+            std::string::npos)
+      << reordered;
+  EXPECT_NE(reordered.find("| pallet | 0 | 2 | 0 | 100.0 | 97.5 |"), std::string::npos) << reordered;
+  EXPECT_NE(reordered.find("| human | 0 | 1 | 0 | 0.0 | 98.3 |"), std::string::npos) << reordered;
+
   // A class the paper has no figure for gets an empty paper cell.
   const EvaluationResult other = EvaluatePredictions({"forklift", "clutter"}, {0, 1}, {0, 1},
                                                      EvaluationOptions{"test", 0, 0.95, 1});
@@ -143,6 +156,7 @@ TEST_F(ReproductionTest, WritesEveryTableFromFilesOnDisk) {
   EXPECT_EQ(again.result.confusion, summary.main.test.result.confusion);
   EXPECT_EQ(Sha256OfFile(summary.main.cache), summary.main.cache_sha256);
   const std::string table2 = ReadFile(reports / "table2_test.md");
+  EXPECT_NE(table2.find("| truth \\ prediction | forklift | pallet | human |"), std::string::npos);
   EXPECT_NE(table2.find(FormatAccuracyTable("Table 2: test split", again.result,
                                             PaperFigures::TestAccuracyPercent())),
             std::string::npos)

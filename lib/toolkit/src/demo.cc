@@ -1,5 +1,6 @@
 #include "woc/toolkit/demo.h"
 
+#include <algorithm>
 #include <chrono>
 #include <iomanip>
 #include <sstream>
@@ -70,7 +71,8 @@ std::string ChooseDemoFeatureModel(const std::string& requested,
       missing += std::string(missing.empty() ? "" : "; ") + name + ": " + error.what();
     }
   }
-  *why = "no CNN weights found (" + missing + ")";
+  LogInfo("demo: no CNN: " + missing);
+  *why = "no CNN weights found for caffenet or tiny-darknet: see 'woc model check NAME'";
   return "hog";
 }
 
@@ -104,6 +106,21 @@ DemoSummary RunDemo(const DemoOptions& options,
   fs::remove_all(dataset);
   CopyCrops(synth / "train", dataset, "train");
   CopyCrops(synth / "test", dataset, "test");
+  // Few frames may give a class only a handful of crops: fewer folds then, and a clear error
+  // when there are too few to train at all.
+  int folds = TrainingOptions().folds;
+  for (const char* class_name : {"forklift", "pallet", "human"}) {
+    const auto found = summary.train.crops.find(class_name);
+    const int crops = found == summary.train.crops.end() ? 0 : static_cast<int>(found->second);
+    if (crops < 2) {
+      throw UsageError("train_frames: " +
+                       ExpectedFound("at least 2 training crops of class " + std::string(class_name),
+                                     std::to_string(crops) + " in " +
+                                         std::to_string(options.train_frames) +
+                                         " frames; render more training frames"));
+    }
+    folds = std::min(folds, crops);
+  }
 
   ReproductionOptions reproduction;
   reproduction.dataset = dataset;
@@ -114,6 +131,7 @@ DemoSummary RunDemo(const DemoOptions& options,
   reproduction.model_search_path = options.model_search_path;
   reproduction.threads = options.threads;
   reproduction.training.threads = options.threads;
+  reproduction.training.folds = folds;
   reproduction.data_note =
       "Synthetic data made by woc demo (a procedural warehouse, seeds " +
       std::to_string(options.seed) + " to " + std::to_string(options.seed + 2) + ", features " +

@@ -356,6 +356,11 @@ nlohmann::json RunToJson(const ReproductionRun& run) {
 
 }  // namespace
 
+const std::vector<std::string>& PaperFigures::Classes() {
+  static const std::vector<std::string> classes = {"forklift", "pallet", "human"};
+  return classes;
+}
+
 const std::map<std::string, double>& PaperFigures::TestAccuracyPercent() {
   static const std::map<std::string, double> figures = {
       {"forklift", 90.0}, {"pallet", 97.5}, {"human", 98.3}};
@@ -400,19 +405,28 @@ std::string FormatAccuracyTable(const std::string& title,
                                 const EvaluationResult& result,
                                 const std::map<std::string, double>& paper_percent) {
   const bool any_unknown = result.unknown > 0;
+  // The paper's classes in its order, then any others as the model has them.
+  std::vector<size_t> order;
+  for (const std::string& name : PaperFigures::Classes()) {
+    const auto it = std::find(result.class_names.begin(), result.class_names.end(), name);
+    if (it != result.class_names.end()) order.push_back(static_cast<size_t>(it - result.class_names.begin()));
+  }
+  for (size_t i = 0; i < result.class_names.size(); ++i) {
+    if (std::find(order.begin(), order.end(), i) == order.end()) order.push_back(i);
+  }
   std::ostringstream out;
   out << title << "\n\nRows are the truth, columns the prediction; Acc = correct / row total, in "
       << "percent, with its " << Fixed(result.options.confidence * 100, 0)
       << " % bootstrap interval.\n\n| truth \\ prediction |";
-  for (const std::string& name : result.class_names) out << " " << name << " |";
+  for (const size_t j : order) out << " " << result.class_names[j] << " |";
   if (any_unknown) out << " unknown |";
   out << " Acc (woc) | Acc (paper) |\n|---|";
   for (size_t i = 0; i < result.class_names.size() + (any_unknown ? 1 : 0); ++i) out << "---:|";
   out << "---:|---:|\n";
-  for (size_t i = 0; i < result.class_names.size(); ++i) {
+  for (const size_t i : order) {
     const ClassMetrics& metrics = result.classes[i];
     out << "| " << result.class_names[i] << " |";
-    for (size_t j = 0; j < result.class_names.size(); ++j) out << " " << result.confusion[i][j] << " |";
+    for (const size_t j : order) out << " " << result.confusion[i][j] << " |";
     if (any_unknown) out << " " << result.confusion[i].back() << " |";
     if (metrics.support == 0) {
       out << " - |";

@@ -25,9 +25,9 @@ struct DemoOptions {
   std::filesystem::path out_dir = "woc-demo";  // Everything goes here.
   std::string feature_model;  // "" = caffenet, then tiny-darknet if their files are there, else hog.
   std::vector<std::filesystem::path> model_search_path;  // Where model descriptions are.
-  int train_frames = 40;       // Synthetic frames whose object crops are the training split.
-  int test_frames = 20;        // ... the test split.
-  int validation_frames = 16;  // Frames of the labelled validation recording.
+  int train_frames = 120;      // Synthetic frames whose object crops are the training split.
+  int test_frames = 60;        // ... the test split.
+  int validation_frames = 40;  // Frames of the labelled validation recording.
   uint64_t seed = 1;           // Seeds seed, seed + 1, seed + 2 for the three parts.
   int threads = 0;             // 0 = all cores.
 
@@ -56,8 +56,10 @@ std::string ChooseDemoFeatureModel(const std::string& requested,
                                    const std::vector<std::filesystem::path>& model_search_path,
                                    std::string* why);
 
-// Runs the demo (see the top of this file) and writes out_dir/demo.json. Fails as
-// WriteSyntheticWarehouse and RunReproduction do.
+// Runs the demo (see the top of this file) and writes out_dir/demo.json. Cross-validation uses
+// fewer folds when a class has fewer than 5 training crops. Throws UsageError when a class has
+// fewer than 2 (too few training frames); otherwise fails as WriteSyntheticWarehouse and
+// RunReproduction do.
 DemoSummary RunDemo(const DemoOptions& options,
                     ProgressReporter* progress = nullptr,
                     const CancellationToken* cancel = nullptr);

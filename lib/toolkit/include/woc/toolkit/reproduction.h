@@ -35,6 +35,7 @@ namespace woc {
 
 // The published figures (per-class accuracy in percent, times in milliseconds per frame).
 struct PaperFigures {
+  static const std::vector<std::string>& Classes();  // In the paper's order.
   static const std::map<std::string, double>& TestAccuracyPercent();        // Table 2.
   static const std::map<std::string, double>& ValidationAccuracyPercent();  // Table 3.
   // Table 4: "segmentation", "features", "classification", "total".
@@ -102,6 +103,7 @@ struct ReproductionSummary {
 
 // The paper's layout: rows = truth, columns = predicted classes (and "unknown" when any row was
 // unknown), then woc's Acc and the paper's Acc for the class (blank where the paper has none).
+// The paper's classes come first in its order (forklift, pallet, human), then any others.
 std::string FormatAccuracyTable(const std::string& title,
                                 const EvaluationResult& result,
                                 const std::map<std::string, double>& paper_percent);
