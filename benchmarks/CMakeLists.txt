@@ -26,3 +26,13 @@ endif()
 # Segmentation per VGA frame on a crowded synthetic scene, against a 3-D radius-search baseline.
 woc_add_benchmark(segmentation_benchmark SOURCES segmentation_benchmark.cc
                   LIBS woc::toolkit nanoflann::nanoflann)
+
+# Table 4: ms per frame of each pipeline stage (woc::Pipeline + BundleObstacleClassifier on the
+# synthetic warehouse) for HOG, CaffeNet with random weights and Tiny Darknet, against
+# segmentation only. Writes its random caffemodel with the tests' protobuf encoder.
+if(TARGET woc_test_networks)
+  woc_add_benchmark(pipeline_benchmark SOURCES pipeline_benchmark.cc
+                    LIBS woc::toolkit woc_test_networks)
+  target_compile_definitions(pipeline_benchmark PRIVATE
+    "WOC_DEFAULT_SOURCE_DIR=\"${PROJECT_SOURCE_DIR}\"")
+endif()

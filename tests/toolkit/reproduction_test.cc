@@ -166,8 +166,14 @@ TEST_F(ReproductionTest, WritesEveryTableFromFilesOnDisk) {
   // Two layers of different dimension, the main one first.
   ASSERT_EQ(summary.layer_runs.size(), 2u);
   EXPECT_EQ(summary.layer_runs[0].layer, summary.main.layer);
-  EXPECT_NE(summary.layer_runs[0].test.provenance.feature,
-            summary.layer_runs[1].test.provenance.feature);
+  EXPECT_EQ(summary.layer_runs[0].dimension, 5);  // The tiny net's fc7.
+  EXPECT_EQ(summary.layer_runs[1].dimension, 4);  // Its conv1, averaged over space.
+  const std::string layers = ReadFile(reports / "layers.md");
+  EXPECT_NE(layers.find("| layer | dimension | C | forklift Acc | pallet Acc | human Acc |"),
+            std::string::npos)
+      << layers;
+  EXPECT_NE(layers.find("| " + summary.layer_runs[1].layer + " | 4 | "), std::string::npos)
+      << layers;
 
   // Table 3: every detection matched to a label is a validation row.
   ASSERT_TRUE(summary.validated);

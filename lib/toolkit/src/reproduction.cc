@@ -205,6 +205,7 @@ class Reproduction {
     const TrainModelSummary trained =
         TrainModelFromCache(run.cache, run.model, options_.training, progress_, cancel_);
     run.chosen_c = trained.training.chosen_c;
+    run.dimension = trained.training.dimension;
     EvaluationOptions evaluation = options_.evaluation;
     evaluation.split = "test";
     run.test = EvaluateModelOnCache(run.model, run.cache, evaluation);
@@ -350,6 +351,7 @@ nlohmann::json RunToJson(const ReproductionRun& run) {
           {"cache_sha256", run.cache_sha256},
           {"model", run.model.string()},
           {"chosen_c", run.chosen_c},
+          {"dimension", run.dimension},
           {"failed_images", run.failed_images},
           {"test", EvaluationReportJson(run.test)}};
 }
@@ -479,15 +481,21 @@ std::string FormatTimingTable(const DetectionSummary& detection) {
 std::string FormatLayerTable(const std::vector<ReproductionRun>& runs) {
   std::ostringstream out;
   out << "Layer comparison (test split)\n\n| layer | dimension | C |";
-  const std::vector<std::string>& classes = runs.front().test.result.class_names;
+  std::vector<std::string> classes;
+  for (const std::string& name : PaperFigures::Classes()) {
+    const std::vector<std::string>& names = runs.front().test.result.class_names;
+    if (std::find(names.begin(), names.end(), name) != names.end()) classes.push_back(name);
+  }
+  for (const std::string& name : runs.front().test.result.class_names) {
+    if (std::find(classes.begin(), classes.end(), name) == classes.end()) classes.push_back(name);
+  }
   for (const std::string& name : classes) out << " " << name << " Acc |";
   out << " overall | balanced |\n|---|---:|---:|";
   for (size_t i = 0; i < classes.size() + 2; ++i) out << "---:|";
   out << "\n";
   for (const ReproductionRun& run : runs) {
     const EvaluationResult& r = run.test.result;
-    out << "| " << run.layer << " | " << run.test.provenance.feature << " | " << run.chosen_c
-        << " |";
+    out << "| " << run.layer << " | " << run.dimension << " | " << run.chosen_c << " |";
     for (const std::string& name : classes) {
       const auto it = std::find(r.class_names.begin(), r.class_names.end(), name);
       out << " "

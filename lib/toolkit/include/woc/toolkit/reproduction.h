@@ -76,6 +76,7 @@ struct ReproductionRun {
   std::string cache_sha256;
   std::filesystem::path model;
   double chosen_c = 0;
+  int dimension = 0;         // Feature dimension.
   size_t failed_images = 0;  // Images whose features could not be computed (left out).
   ModelEvaluation test;
 };
