@@ -13,9 +13,8 @@
 // iteration. After Google Benchmark's table the program prints ms per crop, crops/s, GFLOP/s
 // (2 x multiply-adds) and each case's throughput relative to the baseline measured in the same
 // run: CaffeNet, one network, batch 1, all threads.
-#include <benchmark/benchmark.h>
-
 #include <algorithm>
+#include <benchmark/benchmark.h>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
@@ -29,6 +28,7 @@
 #include <vector>
 
 #include "tiny_networks.h"
+
 #include "woc/runtime/dnn_feature_extractor.h"
 #include "woc/runtime/hog_feature_extractor.h"
 #include "woc/runtime/model_description.h"
@@ -51,10 +51,10 @@ constexpr double kCaffeNetMacs = 55.0 * 55 * 96 * 363 + 27.0 * 27 * 256 * 1200 +
 // Tiny Darknet to leaky_18 (224x224): the 3x3 convolutions 224^2*16*27 + 112^2*32*144 +
 // 2*56^2*128*144 + 2*28^2*256*288 + 2*14^2*512*576 and the 1x1 ones 56^2*16*(32+128) +
 // 28^2*32*(128+256) + 14^2*64*(256+512) = 453.5 M.
-constexpr double kTinyDarknetMacs =
-    224.0 * 224 * 16 * 27 + 112.0 * 112 * 32 * 144 + 2 * 56.0 * 56 * 128 * 144 +
-    2 * 28.0 * 28 * 256 * 288 + 2 * 14.0 * 14 * 512 * 576 + 56.0 * 56 * 16 * (32 + 128) +
-    28.0 * 28 * 32 * (128 + 256) + 14.0 * 14 * 64 * (256 + 512);
+constexpr double kTinyDarknetMacs = 224.0 * 224 * 16 * 27 + 112.0 * 112 * 32 * 144 +
+                                    2 * 56.0 * 56 * 128 * 144 + 2 * 28.0 * 28 * 256 * 288 +
+                                    2 * 14.0 * 14 * 512 * 576 + 56.0 * 56 * 16 * (32 + 128) +
+                                    28.0 * 28 * 32 * (128 + 256) + 14.0 * 14 * 64 * (256 + 512);
 
 fs::path SourceDir() {
   const char* dir = std::getenv("WOC_SOURCE_DIR");
@@ -72,47 +72,6 @@ std::string ReadFile(const fs::path& path) {
   return std::string(std::istreambuf_iterator<char>(in), {});
 }
 
-// A caffemodel for the shipped deploy prototxt with uniform random weights in [-0.01, 0.01].
-std::string RandomCaffeNetWeights() {
-  struct Layer {
-    const char* name;
-    const char* type;
-    std::vector<int64_t> weights;
-    int64_t outputs;
-  };
-  const std::vector<Layer> layers = {
-      {"conv1", "Convolution", {96, 3, 11, 11}, 96},   {"conv2", "Convolution", {256, 48, 5, 5}, 256},
-      {"conv3", "Convolution", {384, 256, 3, 3}, 384}, {"conv4", "Convolution", {384, 192, 3, 3}, 384},
-      {"conv5", "Convolution", {256, 192, 3, 3}, 256}, {"fc6", "InnerProduct", {4096, 9216}, 4096},
-      {"fc7", "InnerProduct", {4096, 4096}, 4096},     {"fc8", "InnerProduct", {1000, 4096}, 1000},
-  };
-  cv::RNG rng(7);
-  const auto blob = [&rng](const std::vector<int64_t>& shape) {
-    int64_t count = 1;
-    for (const int64_t dim : shape) count *= dim;
-    std::vector<float> values(static_cast<size_t>(count));
-    cv::Mat view(1, static_cast<int>(count), CV_32F, values.data());
-    rng.fill(view, cv::RNG::UNIFORM, -0.01, 0.01);
-    testing::ProtoWriter blob_shape;
-    blob_shape.PackedVarints(1, shape);
-    testing::ProtoWriter message;
-    message.Message(7, blob_shape);  // BlobProto.shape
-    message.PackedFloats(5, values);  // BlobProto.data
-    return message;
-  };
-  testing::ProtoWriter net;
-  net.Bytes(1, "CaffeNet");  // NetParameter.name
-  for (const Layer& layer : layers) {
-    testing::ProtoWriter message;
-    message.Bytes(1, layer.name);  // LayerParameter.name
-    message.Bytes(2, layer.type);  // LayerParameter.type
-    message.Message(7, blob(layer.weights));  // LayerParameter.blobs
-    message.Message(7, blob({layer.outputs}));
-    net.Message(100, message);  // NetParameter.layer
-  }
-  return net.str();
-}
-
 ResolvedModel CaffeNetWithRandomWeights() {
   const fs::path models = SourceDir() / "models";
   ResolvedModel model;
@@ -126,7 +85,7 @@ ResolvedModel CaffeNetWithRandomWeights() {
   ResolvedFile weights;
   weights.spec = *variant.File(ModelFileRole::kWeights);
   weights.path = "(random weights)";
-  weights.content = RandomCaffeNetWeights();
+  weights.content = testing::RandomCaffeNetWeights();
   weights.sha256 = Sha256Hex(weights.content);
   model.files = {config, weights};
   model.model_sha256 = ModelSha256(model.files);
@@ -175,8 +134,8 @@ double MacsPerCrop(const std::string& model) {
 
 // `workers` threads, each with its own network of `threads` threads, each extracting 8 crops per
 // iteration in batches of `batch`.
-void RunCase(benchmark::State& state, const std::string& model, int workers, int batch,
-             int threads) {
+void RunCase(
+    benchmark::State& state, const std::string& model, int workers, int batch, int threads) {
   if (model == "tiny-darknet" && !TinyDarknet()) {
     state.SkipWithError("no ../shared/realdata/models/tiny-darknet");
     return;
@@ -252,26 +211,33 @@ class SummaryReporter : public benchmark::ConsoleReporter {
     const std::string baseline_name = "caffenet/workers:1/batch:1/threads:all";
     const auto median = [this](const std::string& name) {
       std::vector<Rate> rates = results_.at(name);
-      std::sort(rates.begin(), rates.end(),
-                [](const Rate& a, const Rate& b) { return a.crops_per_second < b.crops_per_second; });
+      std::sort(rates.begin(), rates.end(), [](const Rate& a, const Rate& b) {
+        return a.crops_per_second < b.crops_per_second;
+      });
       return rates[rates.size() / 2];
     };
     const double baseline =
         results_.count(baseline_name) != 0 ? median(baseline_name).crops_per_second : 0.0;
     std::printf("\n%d hardware threads. Throughput relative to %s (> 1 = faster)\n",
-                HardwareThreadCount(), baseline_name.c_str());
-    std::printf("%-44s %4s %10s %9s %9s %9s\n", "case", "runs", "ms/crop", "crops/s", "GFLOP/s",
-                "ratio");
+                HardwareThreadCount(),
+                baseline_name.c_str());
+    std::printf(
+        "%-44s %4s %10s %9s %9s %9s\n", "case", "runs", "ms/crop", "crops/s", "GFLOP/s", "ratio");
     for (const Case& c : Cases()) {  // In a fixed order, whatever order they ran in.
       const std::string name = c.Name();
       if (results_.count(name) == 0) continue;
       const Rate rate = median(name);
-      std::printf("%-44s %4zu %10.2f %9.1f %9.1f %9.2f\n", name.c_str(), results_.at(name).size(),
-                  1000.0 / rate.crops_per_second, rate.crops_per_second, rate.gflops,
+      std::printf("%-44s %4zu %10.2f %9.1f %9.1f %9.2f\n",
+                  name.c_str(),
+                  results_.at(name).size(),
+                  1000.0 / rate.crops_per_second,
+                  rate.crops_per_second,
+                  rate.gflops,
                   baseline > 0 ? rate.crops_per_second / baseline : 0.0);
     }
-    std::printf("(medians over runs; ms/crop is wall time per crop: with 2 workers, 1 / total "
-                "throughput)\n");
+    std::printf(
+        "(medians over runs; ms/crop is wall time per crop: with 2 workers, 1 / total "
+        "throughput)\n");
   }
 
  private:

@@ -50,6 +50,7 @@
 #include "woc/toolkit/atomic_file.h"
 #include "woc/toolkit/bundle_export.h"
 #include "woc/toolkit/recording.h"
+#include "woc/toolkit/reproduction.h"
 #include "woc/toolkit/synthetic_warehouse.h"
 
 namespace woc {
@@ -60,11 +61,13 @@ namespace fs = std::filesystem;
 constexpr int kFrames = 8;
 constexpr uint64_t kWarehouseSeed = 4;
 
-// The paper's Table 4, ms per frame.
-constexpr double kPaperSegmentationMs = 47.26;
-constexpr double kPaperFeatureMs = 124.82;
-constexpr double kPaperClassificationMs = 15.61;
-constexpr double kPaperTotalMs = 187.69;
+// The paper's Table 4, ms per frame (the toolkit's copy, so there is one).
+double PaperMs(const std::string& stage) {
+  for (const auto& [name, ms] : PaperFigures::StageMilliseconds()) {
+    if (name == stage) return ms;
+  }
+  throw std::logic_error("no paper figure for stage " + stage);
+}
 
 fs::path SourceDir() {
   const char* dir = std::getenv("WOC_SOURCE_DIR");
@@ -135,52 +138,6 @@ const Frames& GetFrames() {
   return frames;
 }
 
-// A caffemodel for the shipped deploy prototxt with uniform random weights in [-0.01, 0.01], as
-// feature_extraction_benchmark writes it.
-std::string RandomCaffeNetWeights() {
-  struct Layer {
-    const char* name;
-    const char* type;
-    std::vector<int64_t> weights;
-    int64_t outputs;
-  };
-  const std::vector<Layer> layers = {
-      {"conv1", "Convolution", {96, 3, 11, 11}, 96},
-      {"conv2", "Convolution", {256, 48, 5, 5}, 256},
-      {"conv3", "Convolution", {384, 256, 3, 3}, 384},
-      {"conv4", "Convolution", {384, 192, 3, 3}, 384},
-      {"conv5", "Convolution", {256, 192, 3, 3}, 256},
-      {"fc6", "InnerProduct", {4096, 9216}, 4096},
-      {"fc7", "InnerProduct", {4096, 4096}, 4096},
-      {"fc8", "InnerProduct", {1000, 4096}, 1000},
-  };
-  cv::RNG rng(7);
-  const auto blob = [&rng](const std::vector<int64_t>& shape) {
-    int64_t count = 1;
-    for (const int64_t dim : shape) count *= dim;
-    std::vector<float> values(static_cast<size_t>(count));
-    cv::Mat view(1, static_cast<int>(count), CV_32F, values.data());
-    rng.fill(view, cv::RNG::UNIFORM, -0.01, 0.01);
-    testing::ProtoWriter blob_shape;
-    blob_shape.PackedVarints(1, shape);
-    testing::ProtoWriter message;
-    message.Message(7, blob_shape);   // BlobProto.shape
-    message.PackedFloats(5, values);  // BlobProto.data
-    return message;
-  };
-  testing::ProtoWriter net;
-  net.Bytes(1, "CaffeNet");  // NetParameter.name
-  for (const Layer& layer : layers) {
-    testing::ProtoWriter message;
-    message.Bytes(1, layer.name);             // LayerParameter.name
-    message.Bytes(2, layer.type);             // LayerParameter.type
-    message.Message(7, blob(layer.weights));  // LayerParameter.blobs
-    message.Message(7, blob({layer.outputs}));
-    net.Message(100, message);  // NetParameter.layer
-  }
-  return net.str();
-}
-
 // A model folder for CaffeNet with random weights: the shipped prototxt, the random caffemodel
 // and models/caffenet.json with the caffemodel's real SHA-256 and size (the published SHA-1
 // belongs to BVLC's weights), so the factory finds and verifies it like any model.
@@ -189,7 +146,7 @@ fs::path WriteCaffeNetModelDir() {
   fs::create_directories(dir);
   const fs::path shipped = SourceDir() / "models";
   nlohmann::json description = nlohmann::json::parse(ReadFile(shipped / "caffenet.json"));
-  const std::string weights = RandomCaffeNetWeights();
+  const std::string weights = testing::RandomCaffeNetWeights();
   for (nlohmann::json& file : description["files"]) {
     const std::string name = file["file"].get<std::string>();
     if (file["role"] == "weights") {
@@ -371,13 +328,13 @@ class SummaryReporter : public benchmark::ConsoleReporter {
                   f->obstacles,
                   f->rois);
       std::printf("  %-36s %14s %10s %10s\n", "stage", "woc ms/frame", "paper ms", "woc/paper");
-      PrintRow("segmentation (depth to ROIs)", f->segmentation_ms, kPaperSegmentationMs);
-      PrintRow("feature extraction (all ROIs)", f->feature_ms, kPaperFeatureMs);
+      PrintRow("segmentation (depth to ROIs)", f->segmentation_ms, PaperMs("segmentation"));
+      PrintRow("feature extraction (all ROIs)", f->feature_ms, PaperMs("features"));
       if (f->rois > 0) {
         std::printf("  %-36s %14.2f %10s %10s\n", "  per ROI", f->feature_ms / f->rois, "-", "-");
       }
-      PrintRow("classification (SVMs + size prior)", f->decision_ms, kPaperClassificationMs);
-      PrintRow("total", f->total_ms, kPaperTotalMs);
+      PrintRow("classification (SVMs + size prior)", f->decision_ms, PaperMs("classification"));
+      PrintRow("total", f->total_ms, PaperMs("total"));
       std::printf("  %-36s %14.2f\n", "(wall time per frame)", f->wall_ms);
       if (baseline != nullptr && baseline->total_ms > 0) {
         std::printf("  total / segmentation-only baseline (%.2f ms): %.2fx\n",

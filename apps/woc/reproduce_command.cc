@@ -49,7 +49,8 @@ class ReproduceCommand : public Command {
                    "Fit the ground plane on the recording's first N frames first (0 = use its "
                    "calibration.json as it is)")
         ->capture_default_str();
-    app.add_option("--workers", options_.workers, "Feature workers, one network each (0 = --threads)")
+    app.add_option(
+           "--workers", options_.workers, "Feature workers, one network each (0 = --threads)")
         ->capture_default_str();
     app.add_option("--batch", options_.batch_size, "Crops per forward pass")->capture_default_str();
     app.add_option("--c-grid", options_.training.c_grid, "C values tried by cross-validation")

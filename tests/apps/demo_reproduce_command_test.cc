@@ -1,10 +1,10 @@
 // `woc demo`, `woc reproduce` and `woc detect --model` as the real binary: the demo's tables
 // agree with the same steps run one command at a time.
 #include <gtest/gtest.h>
-
 #include <nlohmann/json.hpp>
 
 #include "test_support.h"
+
 #include "woc/toolkit/atomic_file.h"
 
 namespace woc {

@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include "test_support.h"
+
 #include "woc/runtime/error.h"
 #include "woc/runtime/hog_feature_extractor.h"
 #include "woc/toolkit/bundle_export.h"
@@ -57,8 +58,7 @@ Obstacle MakeObstacle(cv::Rect rect, double width_m, double height_m, bool visib
   obstacle.roi.visible = visible;
   obstacle.cluster.width_m = width_m;
   obstacle.cluster.height_m = height_m;
-  obstacle.candidate_classes =
-      SizeTable::PaperTable().CandidateClasses(width_m, height_m);
+  obstacle.candidate_classes = SizeTable::PaperTable().CandidateClasses(width_m, height_m);
   return obstacle;
 }
 
@@ -114,7 +114,8 @@ TEST(BundleObstacleClassifierTest, LoadsABundleFolderAndItsHogExtractor) {
   ModelBundle bundle;
   cv::RNG rng(7);
   LinearClassifier::WeightMatrix weights(1, hog.dimension);
-  for (int j = 0; j < hog.dimension; ++j) weights(0, j) = static_cast<float>(rng.uniform(-1.0, 1.0));
+  for (int j = 0; j < hog.dimension; ++j)
+    weights(0, j) = static_cast<float>(rng.uniform(-1.0, 1.0));
   bundle.classifier = LinearClassifier({"forklift", "human"},
                                        ClassifierScheme::kOneVsOne,
                                        FeatureNormalizer(),
@@ -122,7 +123,8 @@ TEST(BundleObstacleClassifierTest, LoadsABundleFolderAndItsHogExtractor) {
                                        Eigen::VectorXd::Zero(1),
                                        {});
   bundle.feature = hog;
-  bundle.size_table = SizeTable(std::vector<SizeRange>{});  // No size ranges: both classes may always win.
+  bundle.size_table =
+      SizeTable(std::vector<SizeRange>{});  // No size ranges: both classes may always win.
   WriteModelBundle(bundle, dir.path() / "bundle");
 
   const auto classifier = BundleObstacleClassifier::Load(dir.path() / "bundle", {});

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstring>
 #include <fstream>
+#include <opencv2/core.hpp>
 #include <random>
 #include <sstream>
 #include <stdexcept>
@@ -80,8 +81,11 @@ ProtoWriter CaffeBlob(const std::vector<int64_t>& shape, const std::vector<float
   return blob;
 }
 
-ProtoWriter CaffeLayer(const std::string& name, const std::string& type, const std::string& bottom,
-                       const std::string& top, const std::vector<ProtoWriter>& blobs) {
+ProtoWriter CaffeLayer(const std::string& name,
+                       const std::string& type,
+                       const std::string& bottom,
+                       const std::string& top,
+                       const std::vector<ProtoWriter>& blobs) {
   ProtoWriter layer;
   layer.Bytes(kLayerName, name);
   layer.Bytes(kLayerType, type);
@@ -91,7 +95,8 @@ ProtoWriter CaffeLayer(const std::string& name, const std::string& type, const s
   return layer;
 }
 
-ProtoWriter OnnxTensor(const std::string& name, const std::vector<int64_t>& dims,
+ProtoWriter OnnxTensor(const std::string& name,
+                       const std::vector<int64_t>& dims,
                        const std::vector<float>& data) {
   ProtoWriter tensor;
   for (const int64_t dim : dims) tensor.Varint(kTensorDims, static_cast<uint64_t>(dim));
@@ -119,8 +124,10 @@ ProtoWriter OnnxIntsAttribute(const std::string& name, const std::vector<int64_t
   return attribute;
 }
 
-ProtoWriter OnnxNode(const std::string& op_type, const std::vector<std::string>& inputs,
-                     const std::string& output, const std::vector<ProtoWriter>& attributes = {}) {
+ProtoWriter OnnxNode(const std::string& op_type,
+                     const std::vector<std::string>& inputs,
+                     const std::string& output,
+                     const std::vector<ProtoWriter>& attributes = {}) {
   ProtoWriter node;
   for (const std::string& input : inputs) node.Bytes(kNodeInput, input);
   node.Bytes(kNodeOutput, output);
@@ -210,21 +217,23 @@ TinyNetwork TinyNetwork::Random(uint32_t seed) {
 
 std::string TinyNetwork::CaffePrototxt(bool with_fc7) const {
   std::ostringstream text;
-  text << "name: \"tiny\"\n"
-       << "input: \"data\"\n"
-       << "input_shape { dim: 1 dim: " << channels << " dim: " << height << " dim: " << width
-       << " }\n"
-       << "layer {\n  name: \"conv1\"\n  type: \"Convolution\"\n  bottom: \"data\"\n"
-       << "  top: \"conv1\"\n  convolution_param { num_output: " << conv_filters
-       << " kernel_size: 3 pad: 1 stride: 1 }\n}\n"
-       << "layer {\n  name: \"relu1\"\n  type: \"ReLU\"\n  bottom: \"conv1\"\n  top: \"conv1\"\n}\n";
+  text
+      << "name: \"tiny\"\n"
+      << "input: \"data\"\n"
+      << "input_shape { dim: 1 dim: " << channels << " dim: " << height << " dim: " << width
+      << " }\n"
+      << "layer {\n  name: \"conv1\"\n  type: \"Convolution\"\n  bottom: \"data\"\n"
+      << "  top: \"conv1\"\n  convolution_param { num_output: " << conv_filters
+      << " kernel_size: 3 pad: 1 stride: 1 }\n}\n"
+      << "layer {\n  name: \"relu1\"\n  type: \"ReLU\"\n  bottom: \"conv1\"\n  top: \"conv1\"\n}\n";
   if (!with_fc7) return text.str();
-  text << "layer {\n  name: \"fc7\"\n  type: \"InnerProduct\"\n  bottom: \"conv1\"\n  top: \"fc7\"\n"
-       << "  inner_product_param { num_output: " << fc7_outputs << " }\n}\n"
-       << "layer {\n  name: \"relu7\"\n  type: \"ReLU\"\n  bottom: \"fc7\"\n  top: \"fc7\"\n}\n"
-       << "layer {\n  name: \"fc8\"\n  type: \"InnerProduct\"\n  bottom: \"fc7\"\n  top: \"fc8\"\n"
-       << "  inner_product_param { num_output: " << fc8_outputs << " }\n}\n"
-       << "layer {\n  name: \"prob\"\n  type: \"Softmax\"\n  bottom: \"fc8\"\n  top: \"prob\"\n}\n";
+  text
+      << "layer {\n  name: \"fc7\"\n  type: \"InnerProduct\"\n  bottom: \"conv1\"\n  top: \"fc7\"\n"
+      << "  inner_product_param { num_output: " << fc7_outputs << " }\n}\n"
+      << "layer {\n  name: \"relu7\"\n  type: \"ReLU\"\n  bottom: \"fc7\"\n  top: \"fc7\"\n}\n"
+      << "layer {\n  name: \"fc8\"\n  type: \"InnerProduct\"\n  bottom: \"fc7\"\n  top: \"fc8\"\n"
+      << "  inner_product_param { num_output: " << fc8_outputs << " }\n}\n"
+      << "layer {\n  name: \"prob\"\n  type: \"Softmax\"\n  bottom: \"fc8\"\n  top: \"prob\"\n}\n";
   return text.str();
 }
 
@@ -232,45 +241,65 @@ std::string TinyNetwork::CaffeModel() const {
   ProtoWriter net;
   net.Bytes(kNetName, "tiny");
   net.Message(kNetLayer,
-              CaffeLayer("conv1", "Convolution", "data", "conv1",
+              CaffeLayer("conv1",
+                         "Convolution",
+                         "data",
+                         "conv1",
                          {CaffeBlob({conv_filters, channels, 3, 3}, conv_weights),
                           CaffeBlob({conv_filters}, conv_bias)}));
   net.Message(kNetLayer, CaffeLayer("relu1", "ReLU", "conv1", "conv1", {}));
-  net.Message(kNetLayer, CaffeLayer("fc7", "InnerProduct", "conv1", "fc7",
-                                    {CaffeBlob({fc7_outputs, fc7_inputs()}, fc7_weights),
-                                     CaffeBlob({fc7_outputs}, fc7_bias)}));
+  net.Message(kNetLayer,
+              CaffeLayer("fc7",
+                         "InnerProduct",
+                         "conv1",
+                         "fc7",
+                         {CaffeBlob({fc7_outputs, fc7_inputs()}, fc7_weights),
+                          CaffeBlob({fc7_outputs}, fc7_bias)}));
   net.Message(kNetLayer, CaffeLayer("relu7", "ReLU", "fc7", "fc7", {}));
-  net.Message(kNetLayer, CaffeLayer("fc8", "InnerProduct", "fc7", "fc8",
-                                    {CaffeBlob({fc8_outputs, fc7_outputs}, fc8_weights),
-                                     CaffeBlob({fc8_outputs}, fc8_bias)}));
+  net.Message(kNetLayer,
+              CaffeLayer("fc8",
+                         "InnerProduct",
+                         "fc7",
+                         "fc8",
+                         {CaffeBlob({fc8_outputs, fc7_outputs}, fc8_weights),
+                          CaffeBlob({fc8_outputs}, fc8_bias)}));
   net.Message(kNetLayer, CaffeLayer("prob", "Softmax", "fc8", "prob", {}));
   return net.str();
 }
 
 std::string TinyNetwork::Onnx() const {
   ProtoWriter graph;
-  graph.Message(kGraphNode, OnnxNode("Conv", {"data", "conv1_w", "conv1_b"}, "conv1_1",
-                                     {OnnxIntsAttribute("kernel_shape", {3, 3}),
-                                      OnnxIntsAttribute("pads", {1, 1, 1, 1}),
-                                      OnnxIntsAttribute("strides", {1, 1})}));
+  graph.Message(kGraphNode,
+                OnnxNode("Conv",
+                         {"data", "conv1_w", "conv1_b"},
+                         "conv1_1",
+                         {OnnxIntsAttribute("kernel_shape", {3, 3}),
+                          OnnxIntsAttribute("pads", {1, 1, 1, 1}),
+                          OnnxIntsAttribute("strides", {1, 1})}));
   graph.Message(kGraphNode, OnnxNode("Relu", {"conv1_1"}, "conv1_2"));
-  graph.Message(kGraphNode, OnnxNode("Flatten", {"conv1_2"}, "flat_1", {OnnxIntAttribute("axis", 1)}));
-  graph.Message(kGraphNode, OnnxNode("Gemm", {"flat_1", "fc7_w", "fc7_b"}, "fc7_1",
-                                     {OnnxIntAttribute("transB", 1)}));
+  graph.Message(kGraphNode,
+                OnnxNode("Flatten", {"conv1_2"}, "flat_1", {OnnxIntAttribute("axis", 1)}));
+  graph.Message(
+      kGraphNode,
+      OnnxNode("Gemm", {"flat_1", "fc7_w", "fc7_b"}, "fc7_1", {OnnxIntAttribute("transB", 1)}));
   graph.Message(kGraphNode, OnnxNode("Relu", {"fc7_1"}, "fc7_2"));
-  graph.Message(kGraphNode, OnnxNode("Gemm", {"fc7_2", "fc8_w", "fc8_b"}, "fc8_1",
-                                     {OnnxIntAttribute("transB", 1)}));
-  graph.Message(kGraphNode, OnnxNode("Softmax", {"fc8_1"}, "prob_1", {OnnxIntAttribute("axis", 1)}));
+  graph.Message(
+      kGraphNode,
+      OnnxNode("Gemm", {"fc7_2", "fc8_w", "fc8_b"}, "fc8_1", {OnnxIntAttribute("transB", 1)}));
+  graph.Message(kGraphNode,
+                OnnxNode("Softmax", {"fc8_1"}, "prob_1", {OnnxIntAttribute("axis", 1)}));
   graph.Bytes(kGraphName, "tiny");
-  graph.Message(kGraphInitializer, OnnxTensor("conv1_w", {conv_filters, channels, 3, 3}, conv_weights));
+  graph.Message(kGraphInitializer,
+                OnnxTensor("conv1_w", {conv_filters, channels, 3, 3}, conv_weights));
   graph.Message(kGraphInitializer, OnnxTensor("conv1_b", {conv_filters}, conv_bias));
   graph.Message(kGraphInitializer, OnnxTensor("fc7_w", {fc7_outputs, fc7_inputs()}, fc7_weights));
   graph.Message(kGraphInitializer, OnnxTensor("fc7_b", {fc7_outputs}, fc7_bias));
   graph.Message(kGraphInitializer, OnnxTensor("fc8_w", {fc8_outputs, fc7_outputs}, fc8_weights));
   graph.Message(kGraphInitializer, OnnxTensor("fc8_b", {fc8_outputs}, fc8_bias));
-  graph.Message(kGraphInput,
-                OnnxValueInfo("data", {"", std::to_string(channels), std::to_string(height),
-                                       std::to_string(width)}));
+  graph.Message(
+      kGraphInput,
+      OnnxValueInfo("data",
+                    {"", std::to_string(channels), std::to_string(height), std::to_string(width)}));
   graph.Message(kGraphOutput, OnnxValueInfo("prob_1", {"", std::to_string(fc8_outputs)}));
 
   ProtoWriter opset;
@@ -314,7 +343,8 @@ TinyNetworkOutputs TinyNetwork::Forward(const std::vector<float>& input_chw) con
   out.fc7.assign(static_cast<size_t>(fc7_outputs), 0.0f);
   for (int o = 0; o < fc7_outputs; ++o) {
     double sum = fc7_bias[o];
-    for (int i = 0; i < fc7_inputs(); ++i) sum += double{fc7_weights[o * fc7_inputs() + i]} * out.relu1[i];
+    for (int i = 0; i < fc7_inputs(); ++i)
+      sum += double{fc7_weights[o * fc7_inputs() + i]} * out.relu1[i];
     out.fc7[o] = static_cast<float>(sum);
   }
   out.relu7 = out.fc7;
@@ -323,7 +353,8 @@ TinyNetworkOutputs TinyNetwork::Forward(const std::vector<float>& input_chw) con
   out.fc8.assign(static_cast<size_t>(fc8_outputs), 0.0f);
   for (int o = 0; o < fc8_outputs; ++o) {
     double sum = fc8_bias[o];
-    for (int i = 0; i < fc7_outputs; ++i) sum += double{fc8_weights[o * fc7_outputs + i]} * out.relu7[i];
+    for (int i = 0; i < fc7_outputs; ++i)
+      sum += double{fc8_weights[o * fc7_outputs + i]} * out.relu7[i];
     out.fc8[o] = static_cast<float>(sum);
   }
   const float max_logit = *std::max_element(out.fc8.begin(), out.fc8.end());
@@ -342,7 +373,8 @@ void WriteBinaryFile(const std::filesystem::path& path, std::string_view content
   if (!out) throw std::runtime_error("cannot write " + path.string());
 }
 
-nlohmann::json TinyModelDescription(const TinyModelFiles& files, const TinyNetwork& net,
+nlohmann::json TinyModelDescription(const TinyModelFiles& files,
+                                    const TinyNetwork& net,
                                     const std::string& name) {
   const auto file_entry = [](const char* role, const std::filesystem::path& path) {
     return nlohmann::json{{"role", role},
@@ -350,11 +382,11 @@ nlohmann::json TinyModelDescription(const TinyModelFiles& files, const TinyNetwo
                           {"sha256", Sha256OfFile(path)},
                           {"size", std::filesystem::file_size(path)}};
   };
-  const auto layer = [](const char* layer_name, const char* blob, const char* pooling,
-                        int dimension) {
-    return nlohmann::json{
-        {"name", layer_name}, {"blob", blob}, {"pooling", pooling}, {"dimension", dimension}};
-  };
+  const auto layer =
+      [](const char* layer_name, const char* blob, const char* pooling, int dimension) {
+        return nlohmann::json{
+            {"name", layer_name}, {"blob", blob}, {"pooling", pooling}, {"dimension", dimension}};
+      };
   nlohmann::json description = {
       {"name", name},
       {"summary", "a tiny test network"},
@@ -388,7 +420,8 @@ nlohmann::json TinyModelDescription(const TinyModelFiles& files, const TinyNetwo
   return description;
 }
 
-TinyModelFiles WriteTinyModel(const std::filesystem::path& dir, const TinyNetwork& net,
+TinyModelFiles WriteTinyModel(const std::filesystem::path& dir,
+                              const TinyNetwork& net,
                               const std::string& name) {
   TinyModelFiles files;
   files.dir = dir;
@@ -401,6 +434,50 @@ TinyModelFiles WriteTinyModel(const std::filesystem::path& dir, const TinyNetwor
   WriteBinaryFile(files.onnx, net.Onnx());
   WriteBinaryFile(files.description, TinyModelDescription(files, net, name).dump(2));
   return files;
+}
+
+std::string RandomCaffeNetWeights() {
+  struct Layer {
+    const char* name;
+    const char* type;
+    std::vector<int64_t> weights;
+    int64_t outputs;
+  };
+  const std::vector<Layer> layers = {
+      {"conv1", "Convolution", {96, 3, 11, 11}, 96},
+      {"conv2", "Convolution", {256, 48, 5, 5}, 256},
+      {"conv3", "Convolution", {384, 256, 3, 3}, 384},
+      {"conv4", "Convolution", {384, 192, 3, 3}, 384},
+      {"conv5", "Convolution", {256, 192, 3, 3}, 256},
+      {"fc6", "InnerProduct", {4096, 9216}, 4096},
+      {"fc7", "InnerProduct", {4096, 4096}, 4096},
+      {"fc8", "InnerProduct", {1000, 4096}, 1000},
+  };
+  cv::RNG rng(7);
+  const auto blob = [&rng](const std::vector<int64_t>& shape) {
+    int64_t count = 1;
+    for (const int64_t dim : shape) count *= dim;
+    std::vector<float> values(static_cast<size_t>(count));
+    cv::Mat view(1, static_cast<int>(count), CV_32F, values.data());
+    rng.fill(view, cv::RNG::UNIFORM, -0.01, 0.01);
+    ProtoWriter blob_shape;
+    blob_shape.PackedVarints(1, shape);
+    ProtoWriter message;
+    message.Message(7, blob_shape);   // BlobProto.shape
+    message.PackedFloats(5, values);  // BlobProto.data
+    return message;
+  };
+  ProtoWriter net;
+  net.Bytes(1, "CaffeNet");  // NetParameter.name
+  for (const Layer& layer : layers) {
+    ProtoWriter message;
+    message.Bytes(1, layer.name);             // LayerParameter.name
+    message.Bytes(2, layer.type);             // LayerParameter.type
+    message.Message(7, blob(layer.weights));  // LayerParameter.blobs
+    message.Message(7, blob({layer.outputs}));
+    net.Message(100, message);  // NetParameter.layer
+  }
+  return net.str();
 }
 
 }  // namespace woc::testing

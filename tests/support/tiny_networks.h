@@ -114,4 +114,9 @@ nlohmann::json TinyModelDescription(const TinyModelFiles& files, const TinyNetwo
 TinyModelFiles WriteTinyModel(const std::filesystem::path& dir, const TinyNetwork& net,
                               const std::string& name = "tiny");
 
+// A caffemodel for models/bvlc_reference_caffenet_deploy.prototxt (the real CaffeNet, ~61 M
+// parameters, 233 MB) with uniform random weights in [-0.01, 0.01] from a fixed seed: what the
+// benchmarks time, since BVLC's weights cannot be downloaded here.
+std::string RandomCaffeNetWeights();
+
 }  // namespace woc::testing

@@ -4,12 +4,12 @@
 #include "woc/toolkit/reproduction.h"
 
 #include <gtest/gtest.h>
-
 #include <opencv2/imgcodecs.hpp>
 
 #include "synthetic_images.h"
 #include "test_support.h"
 #include "tiny_networks.h"
+
 #include "woc/runtime/error.h"
 #include "woc/runtime/sha256.h"
 #include "woc/toolkit/atomic_file.h"
@@ -22,8 +22,10 @@ namespace fs = std::filesystem;
 
 // ROOT/{train,test}/<class>/*.png: pattern images tinted per class, so even a tiny random
 // network sees a difference.
-void WriteTintedDataset(const fs::path& root, const std::vector<std::string>& classes,
-                        int train_per_class, int test_per_class) {
+void WriteTintedDataset(const fs::path& root,
+                        const std::vector<std::string>& classes,
+                        int train_per_class,
+                        int test_per_class) {
   uint32_t seed = 1;
   for (size_t c = 0; c < classes.size(); ++c) {
     const cv::Scalar tint(c == 0 ? 200 : 20, c == 1 ? 200 : 20, c == 2 ? 200 : 20);
@@ -49,8 +51,8 @@ EvaluationResult HandMadeResult() {
 }
 
 TEST(ReproductionTablesTest, AccuracyTableHasThePapersLayoutAndFigures) {
-  const std::string table =
-      FormatAccuracyTable("Table 2: test split", HandMadeResult(), PaperFigures::TestAccuracyPercent());
+  const std::string table = FormatAccuracyTable(
+      "Table 2: test split", HandMadeResult(), PaperFigures::TestAccuracyPercent());
   EXPECT_NE(table.find("| truth \\ prediction | forklift | pallet | human | unknown | Acc (woc) | "
                        "Acc (paper) |"),
             std::string::npos)
@@ -70,12 +72,13 @@ TEST(ReproductionTablesTest, AccuracyTableHasThePapersLayoutAndFigures) {
   EXPECT_NE(reordered.find("| truth \\ prediction | forklift | pallet | human | Acc"),
             std::string::npos)
       << reordered;
-  EXPECT_NE(reordered.find("| pallet | 0 | 2 | 0 | 100.0 | 97.5 |"), std::string::npos) << reordered;
+  EXPECT_NE(reordered.find("| pallet | 0 | 2 | 0 | 100.0 | 97.5 |"), std::string::npos)
+      << reordered;
   EXPECT_NE(reordered.find("| human | 0 | 1 | 0 | 0.0 | 98.3 |"), std::string::npos) << reordered;
 
   // A class the paper has no figure for gets an empty paper cell.
-  const EvaluationResult other = EvaluatePredictions({"forklift", "clutter"}, {0, 1}, {0, 1},
-                                                     EvaluationOptions{"test", 0, 0.95, 1});
+  const EvaluationResult other = EvaluatePredictions(
+      {"forklift", "clutter"}, {0, 1}, {0, 1}, EvaluationOptions{"test", 0, 0.95, 1});
   const std::string clutter = FormatAccuracyTable("t", other, PaperFigures::TestAccuracyPercent());
   EXPECT_NE(clutter.find("| clutter | 0 | 1 | 100.0 |  |"), std::string::npos) << clutter;
 }
@@ -135,8 +138,13 @@ class ReproductionTest : public ::testing::Test {
 TEST_F(ReproductionTest, WritesEveryTableFromFilesOnDisk) {
   const ReproductionSummary summary = RunReproduction(Options());
   const fs::path reports = dir_ / "reports";
-  for (const char* name : {"README.md", "table2_test.md", "table3_validation.md",
-                           "table4_timing.md", "layers.md", "clutter.md", "reproduction.json"}) {
+  for (const char* name : {"README.md",
+                           "table2_test.md",
+                           "table3_validation.md",
+                           "table4_timing.md",
+                           "layers.md",
+                           "clutter.md",
+                           "reproduction.json"}) {
     EXPECT_TRUE(fs::exists(reports / name)) << name;
   }
 
@@ -157,8 +165,8 @@ TEST_F(ReproductionTest, WritesEveryTableFromFilesOnDisk) {
   EXPECT_EQ(Sha256OfFile(summary.main.cache), summary.main.cache_sha256);
   const std::string table2 = ReadFile(reports / "table2_test.md");
   EXPECT_NE(table2.find("| truth \\ prediction | forklift | pallet | human |"), std::string::npos);
-  EXPECT_NE(table2.find(FormatAccuracyTable("Table 2: test split", again.result,
-                                            PaperFigures::TestAccuracyPercent())),
+  EXPECT_NE(table2.find(FormatAccuracyTable(
+                "Table 2: test split", again.result, PaperFigures::TestAccuracyPercent())),
             std::string::npos)
       << table2;
   EXPECT_NE(table2.find(summary.main.cache_sha256), std::string::npos) << table2;

@@ -72,7 +72,8 @@ ClassificationTimings BundleObstacleClassifier::Classify(const cv::Mat& rgb,
   const Clock::time_point feature_start = Clock::now();
   const cv::Mat features = extractor_->Extract(crops);
   timings.feature_ms = MillisecondsSince(feature_start);
-  WOC_CHECK(features.rows == static_cast<int>(crops.size()), "extractor returned another row count");
+  WOC_CHECK(features.rows == static_cast<int>(crops.size()),
+            "extractor returned another row count");
 
   const Clock::time_point decision_start = Clock::now();
   for (size_t k = 0; k < chosen.size(); ++k) {

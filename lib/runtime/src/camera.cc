@@ -3,6 +3,7 @@
 #include <Eigen/LU>
 #include <cmath>
 #include <fstream>
+#include <limits>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/imgproc.hpp>
 #include <sstream>
@@ -49,8 +50,18 @@ int RequireInt(const nlohmann::json& object,
                const std::string& source,
                const std::string& record) {
   const nlohmann::json& value = Require(object, key, source, record);
-  if (!value.is_number_integer()) {
-    throw InputError(ExpectedFound("an integer", value.dump()), {source, 0, Join(record, key)});
+  // get<int>() would silently wrap 4294967297 to 1.
+  const bool fits = value.is_number_unsigned()
+                        ? value.get<uint64_t>() <= uint64_t{std::numeric_limits<int>::max()}
+                        : value.is_number_integer() &&
+                              value.get<int64_t>() >= std::numeric_limits<int>::min() &&
+                              value.get<int64_t>() <= std::numeric_limits<int>::max();
+  if (!fits) {
+    throw InputError(ExpectedFound("an integer in [" +
+                                       std::to_string(std::numeric_limits<int>::min()) + ", " +
+                                       std::to_string(std::numeric_limits<int>::max()) + "]",
+                                   value.dump()),
+                     {source, 0, Join(record, key)});
   }
   return value.get<int>();
 }
@@ -326,16 +337,24 @@ Calibration Calibration::FromJson(const nlohmann::json& json, const std::string&
   return calibration;
 }
 
-Calibration LoadCalibration(const std::filesystem::path& path) {
-  std::ifstream in(path);
-  if (!in) throw IoError("cannot open calibration file", {path.string()});
+Calibration ParseCalibration(std::string_view json_text, const std::string& source) {
   nlohmann::json json;
   try {
-    json = nlohmann::json::parse(in);
-  } catch (const nlohmann::json::parse_error& error) {
-    throw InputError(std::string("not valid JSON: ") + error.what(), {path.string()});
+    json = nlohmann::json::parse(json_text);
+  } catch (const nlohmann::json::exception& error) {
+    // Not only parse_error: a number too large for a double ("1e999") is an out_of_range.
+    throw InputError(std::string("not valid JSON: ") + error.what(), {source});
   }
-  return Calibration::FromJson(json, path.string());
+  return Calibration::FromJson(json, source);
+}
+
+Calibration LoadCalibration(const std::filesystem::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw IoError("cannot open calibration file", {path.string()});
+  std::ostringstream text;
+  text << in.rdbuf();
+  if (in.bad()) throw IoError("cannot read calibration file", {path.string()});
+  return ParseCalibration(text.str(), path.string());
 }
 
 RigidTransform VehicleFromCameraForPlane(const GroundPlane& plane) {

@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <fstream>
+#include <sstream>
 
 #include "woc/runtime/error.h"
 
@@ -105,16 +106,24 @@ SizeTable SizeTable::FromJson(const nlohmann::json& json, const std::string& sou
   return SizeTable(std::move(ranges));
 }
 
-SizeTable LoadSizeTable(const std::filesystem::path& path) {
-  std::ifstream in(path);
-  if (!in) throw IoError("cannot open size table", {path.string()});
+SizeTable ParseSizeTable(std::string_view json_text, const std::string& source) {
   nlohmann::json json;
   try {
-    json = nlohmann::json::parse(in);
-  } catch (const nlohmann::json::parse_error& error) {
-    throw InputError(std::string("not valid JSON: ") + error.what(), {path.string()});
+    json = nlohmann::json::parse(json_text);
+  } catch (const nlohmann::json::exception& error) {
+    // Not only parse_error: a number too large for a double ("1e999") is an out_of_range.
+    throw InputError(std::string("not valid JSON: ") + error.what(), {source});
   }
-  return SizeTable::FromJson(json, path.string());
+  return SizeTable::FromJson(json, source);
+}
+
+SizeTable LoadSizeTable(const std::filesystem::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw IoError("cannot open size table", {path.string()});
+  std::ostringstream text;
+  text << in.rdbuf();
+  if (in.bad()) throw IoError("cannot read size table", {path.string()});
+  return ParseSizeTable(text.str(), path.string());
 }
 
 }  // namespace woc

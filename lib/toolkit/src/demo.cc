@@ -26,8 +26,8 @@ size_t CopyCrops(const fs::path& synth_dir, const fs::path& dataset, const std::
     fs::create_directories(target);
     for (const fs::directory_entry& file : fs::directory_iterator(class_dir.path())) {
       if (!file.is_regular_file()) continue;
-      fs::copy_file(file.path(), target / file.path().filename(),
-                    fs::copy_options::overwrite_existing);
+      fs::copy_file(
+          file.path(), target / file.path().filename(), fs::copy_options::overwrite_existing);
       ++copied;
     }
   }
@@ -83,8 +83,8 @@ DemoSummary RunDemo(const DemoOptions& options,
   const auto start = std::chrono::steady_clock::now();
   DemoSummary summary;
   summary.out_dir = options.out_dir;
-  summary.feature_model =
-      ChooseDemoFeatureModel(options.feature_model, options.model_search_path, &summary.model_choice);
+  summary.feature_model = ChooseDemoFeatureModel(
+      options.feature_model, options.model_search_path, &summary.model_choice);
   LogInfo("demo: features " + summary.feature_model + " (" + summary.model_choice + ")");
 
   const fs::path synth = options.out_dir / "synth";
@@ -93,8 +93,8 @@ DemoSummary RunDemo(const DemoOptions& options,
     synth_options.frames = frames;
     synth_options.seed = seed;
     synth_options.crops = crops;
-    LogInfo(std::string("demo: rendering the ") + part + " warehouse (" +
-            std::to_string(frames) + " frames, seed " + std::to_string(seed) + ")");
+    LogInfo(std::string("demo: rendering the ") + part + " warehouse (" + std::to_string(frames) +
+            " frames, seed " + std::to_string(seed) + ")");
     return WriteSyntheticWarehouse(synth / part, synth_options, progress, cancel);
   };
   summary.train = render("train", options.train_frames, options.seed, true);
@@ -113,11 +113,11 @@ DemoSummary RunDemo(const DemoOptions& options,
     const auto found = summary.train.crops.find(class_name);
     const int crops = found == summary.train.crops.end() ? 0 : static_cast<int>(found->second);
     if (crops < 2) {
-      throw UsageError("train_frames: " +
-                       ExpectedFound("at least 2 training crops of class " + std::string(class_name),
-                                     std::to_string(crops) + " in " +
-                                         std::to_string(options.train_frames) +
-                                         " frames; render more training frames"));
+      throw UsageError(
+          "train_frames: " +
+          ExpectedFound("at least 2 training crops of class " + std::string(class_name),
+                        std::to_string(crops) + " in " + std::to_string(options.train_frames) +
+                            " frames; render more training frames"));
     }
     folds = std::min(folds, crops);
   }
@@ -132,11 +132,12 @@ DemoSummary RunDemo(const DemoOptions& options,
   reproduction.threads = options.threads;
   reproduction.training.threads = options.threads;
   reproduction.training.folds = folds;
-  reproduction.data_note =
-      "Synthetic data made by woc demo (a procedural warehouse, seeds " +
-      std::to_string(options.seed) + " to " + std::to_string(options.seed + 2) + ", features " +
-      summary.feature_model + "): the paper's figures stand beside woc's for the layout only; "
-      "they were measured on real photos and are not comparable.";
+  reproduction.data_note = "Synthetic data made by woc demo (a procedural warehouse, seeds " +
+                           std::to_string(options.seed) + " to " +
+                           std::to_string(options.seed + 2) + ", features " +
+                           summary.feature_model +
+                           "): the paper's figures stand beside woc's for the layout only; "
+                           "they were measured on real photos and are not comparable.";
   summary.reproduction = RunReproduction(reproduction, progress, cancel);
   summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   WriteFileAtomically(options.out_dir / "demo.json", summary.ToJson().dump(2) + "\n");

@@ -150,8 +150,9 @@ class Reproduction {
   };
 
   // Brings work_dir/features/<model>-<layer><suffix>.h5 up to date with `dataset`.
-  CacheInfo ComputeFeatures(const fs::path& dataset, const std::string& layer,
-                           const std::string& suffix) {
+  CacheInfo ComputeFeatures(const fs::path& dataset,
+                            const std::string& layer,
+                            const std::string& suffix) {
     const FeatureExtractorOptions extractor = ExtractorOptions(layer);
     const std::string layer_name = layer.empty() ? "default" : layer;
     FeatureExtractionOptions options;
@@ -170,7 +171,8 @@ class Reproduction {
       LogWarning("reproduce: " + std::to_string(result.failures.size()) + " image(s) of " +
                  dataset.string() + " have no features and are left out (see " +
                  options.output.string() + ".summary.json)");
-      WriteFileAtomically(options.output.string() + ".summary.json", result.ToJson().dump(2) + "\n");
+      WriteFileAtomically(options.output.string() + ".summary.json",
+                          result.ToJson().dump(2) + "\n");
     }
     return {options.output, result.identity.layer, result.failures.size()};
   }
@@ -185,11 +187,11 @@ class Reproduction {
     if (!dropped_class.empty()) {
       const FeatureSet set = LoadFeatureCache(cache);
       if (!HasClass(set, dropped_class)) {
-        throw InputError(ExpectedFound("a class '" + dropped_class + "' (the clutter class) in " +
-                                           cache.string(),
-                                       "only " + std::to_string(set.class_names.size()) +
-                                           " other classes"),
-                         {options_.dataset.string()});
+        throw InputError(
+            ExpectedFound(
+                "a class '" + dropped_class + "' (the clutter class) in " + cache.string(),
+                "only " + std::to_string(set.class_names.size()) + " other classes"),
+            {options_.dataset.string()});
       }
       run.cache = cache.parent_path() /
                   (cache.stem().string() + "-without-" + SafeName(dropped_class) + ".h5");
@@ -273,18 +275,18 @@ class Reproduction {
               "figures, for comparison.\n\n";
 
     const std::string table2 =
-        FormatAccuracyTable("Table 2: test split", summary_.main.test.result,
-                            PaperFigures::TestAccuracyPercent()) +
+        FormatAccuracyTable(
+            "Table 2: test split", summary_.main.test.result, PaperFigures::TestAccuracyPercent()) +
         "\n" + ProvenanceMarkdown(summary_.main.test.provenance);
     Write("table2_test.md", "# " + table2);
     WriteReport(summary_.main.test, options_.out_dir / summary_.main.name / "test");
     readme += "## " + table2 + "\n";
 
     if (summary_.validation) {
-      const std::string table3 =
-          FormatAccuracyTable("Table 3: warehouse validation split", summary_.validation->result,
-                              PaperFigures::ValidationAccuracyPercent()) +
-          "\n" + ProvenanceMarkdown(summary_.validation->provenance);
+      const std::string table3 = FormatAccuracyTable("Table 3: warehouse validation split",
+                                                     summary_.validation->result,
+                                                     PaperFigures::ValidationAccuracyPercent()) +
+                                 "\n" + ProvenanceMarkdown(summary_.validation->provenance);
       Write("table3_validation.md", "# " + table3);
       WriteReport(*summary_.validation, options_.out_dir / summary_.main.name / "validation");
       readme += "## " + table3 + "\n";
@@ -295,11 +297,11 @@ class Reproduction {
                 ".\n\n";
     }
     if (summary_.validated) {
-      const std::string table4 =
-          FormatTimingTable(summary_.detection) + "\nMeasured on " + summary_.cpu + " over " +
-          std::to_string(summary_.detection.frames) + " frame(s) of `" +
-          options_.validation_recording.string() + "` with the model `" +
-          summary_.main.model.string() + "`.\n";
+      const std::string table4 = FormatTimingTable(summary_.detection) + "\nMeasured on " +
+                                 summary_.cpu + " over " +
+                                 std::to_string(summary_.detection.frames) + " frame(s) of `" +
+                                 options_.validation_recording.string() + "` with the model `" +
+                                 summary_.main.model.string() + "`.\n";
       Write("table4_timing.md", "# " + table4);
       readme += "## " + table4 + "\n";
       const DetectionEvaluation& e = summary_.detection.evaluation;
@@ -384,7 +386,8 @@ const std::vector<std::pair<std::string, double>>& PaperFigures::StageMillisecon
 void ReproductionOptions::Check() const {
   if (dataset.empty()) throw UsageError(ExpectedFound("a dataset", "none"));
   if (!fs::exists(dataset)) {
-    throw UsageError(ExpectedFound("an existing dataset folder", "no such path"), {dataset.string()});
+    throw UsageError(ExpectedFound("an existing dataset folder", "no such path"),
+                     {dataset.string()});
   }
   if (!validation_recording.empty() && !fs::is_directory(validation_recording)) {
     throw UsageError(ExpectedFound("a recording folder", "no such folder"),
@@ -394,7 +397,8 @@ void ReproductionOptions::Check() const {
   if (feature_model.empty()) throw UsageError(ExpectedFound("a feature model name", "none"));
   if (workers < 0) throw UsageError(ExpectedFound("workers >= 0", std::to_string(workers)));
   if (threads < 0) throw UsageError(ExpectedFound("threads >= 0", std::to_string(threads)));
-  if (batch_size < 1) throw UsageError(ExpectedFound("batch size >= 1", std::to_string(batch_size)));
+  if (batch_size < 1)
+    throw UsageError(ExpectedFound("batch size >= 1", std::to_string(batch_size)));
   if (teach_in_frames < 0) {
     throw UsageError(ExpectedFound("teach-in frames >= 0", std::to_string(teach_in_frames)));
   }
@@ -411,7 +415,8 @@ std::string FormatAccuracyTable(const std::string& title,
   std::vector<size_t> order;
   for (const std::string& name : PaperFigures::Classes()) {
     const auto it = std::find(result.class_names.begin(), result.class_names.end(), name);
-    if (it != result.class_names.end()) order.push_back(static_cast<size_t>(it - result.class_names.begin()));
+    if (it != result.class_names.end())
+      order.push_back(static_cast<size_t>(it - result.class_names.begin()));
   }
   for (size_t i = 0; i < result.class_names.size(); ++i) {
     if (std::find(order.begin(), order.end(), i) == order.end()) order.push_back(i);
@@ -441,10 +446,11 @@ std::string FormatAccuracyTable(const std::string& title,
       out << " |";
     }
     const auto paper = paper_percent.find(result.class_names[i]);
-    out << " " << (paper == paper_percent.end() ? std::string() : Fixed(paper->second, 1)) << " |\n";
+    out << " " << (paper == paper_percent.end() ? std::string() : Fixed(paper->second, 1))
+        << " |\n";
   }
-  out << "\nOverall " << Percent(result.accuracy) << " %, balanced " << Percent(result.balanced_accuracy)
-      << " % over " << result.rows << " rows.\n";
+  out << "\nOverall " << Percent(result.accuracy) << " %, balanced "
+      << Percent(result.balanced_accuracy) << " % over " << result.rows << " rows.\n";
   return out.str();
 }
 
@@ -452,11 +458,10 @@ std::string FormatTimingTable(const DetectionSummary& detection) {
   const FrameTimings& t = detection.mean_timings;
   std::ostringstream out;
   out << "Table 4: run time per frame\n\n| stage | woc (ms) | paper (ms) |\n|---|---:|---:|\n";
-  const std::map<std::string, double> ours = {
-      {"segmentation", t.segmentation_ms + t.roi_ms},
-      {"features", t.feature_ms},
-      {"classification", t.decision_ms},
-      {"total", t.total_ms}};
+  const std::map<std::string, double> ours = {{"segmentation", t.segmentation_ms + t.roi_ms},
+                                              {"features", t.feature_ms},
+                                              {"classification", t.decision_ms},
+                                              {"total", t.total_ms}};
   const std::map<std::string, std::string> labels = {
       {"segmentation", "segmentation (depth to ROIs)"},
       {"features", "feature extraction (all ROIs)"},
@@ -473,8 +478,8 @@ std::string FormatTimingTable(const DetectionSummary& detection) {
   if (detection.obstacles_with_candidates > 0) {
     out << " (" << Fixed(t.feature_ms / rois_per_frame, 2) << " ms of features per ROI)";
   }
-  out << "; segmentation includes the ROI projection and size filter ("
-      << Fixed(t.roi_ms, 3) << " ms).\n";
+  out << "; segmentation includes the ROI projection and size filter (" << Fixed(t.roi_ms, 3)
+      << " ms).\n";
   return out.str();
 }
 
@@ -533,7 +538,8 @@ std::string FormatClutterTable(const ReproductionRun& without, const Reproductio
 
 std::string ReproductionSummary::BriefReport() const {
   std::ostringstream out;
-  const auto line = [&](const std::string& what, const EvaluationResult& r,
+  const auto line = [&](const std::string& what,
+                        const EvaluationResult& r,
                         const std::map<std::string, double>& paper) {
     out << what << ": overall " << Percent(r.accuracy) << " %;";
     for (size_t i = 0; i < r.class_names.size(); ++i) {
@@ -568,9 +574,9 @@ std::string ReproductionSummary::BriefReport() const {
 nlohmann::json ReproductionSummary::ToJson() const {
   nlohmann::json layers = nlohmann::json::array();
   for (const ReproductionRun& run : layer_runs) layers.push_back(RunToJson(run));
-  nlohmann::json paper = {{"table2_test_accuracy_percent", PaperFigures::TestAccuracyPercent()},
-                          {"table3_validation_accuracy_percent",
-                           PaperFigures::ValidationAccuracyPercent()}};
+  nlohmann::json paper = {
+      {"table2_test_accuracy_percent", PaperFigures::TestAccuracyPercent()},
+      {"table3_validation_accuracy_percent", PaperFigures::ValidationAccuracyPercent()}};
   for (const auto& [stage, ms] : PaperFigures::StageMilliseconds()) {
     paper["table4_ms"][stage] = ms;
   }

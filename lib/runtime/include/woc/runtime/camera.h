@@ -16,6 +16,7 @@
 #include <opencv2/core.hpp>
 #include <optional>
 #include <string>
+#include <string_view>
 
 namespace woc {
 
@@ -140,8 +141,12 @@ struct Calibration {
   static Calibration FromJson(const nlohmann::json& json, const std::string& source);
 };
 
-// Reads and checks calibration.json. Throws IoError when the file cannot be read, InputError
-// naming the file and key when it is malformed or invalid.
+// Parses and checks the text of calibration.json; InputError naming `source` and the key when
+// it is malformed or invalid, never another exception.
+Calibration ParseCalibration(std::string_view json_text, const std::string& source);
+
+// Reads and checks calibration.json (ParseCalibration). Throws IoError when the file cannot be
+// read, InputError naming the file and key when it is malformed or invalid.
 Calibration LoadCalibration(const std::filesystem::path& path);
 
 // The vehicle frame of a camera looking at `plane` (in the camera frame): z = the plane's

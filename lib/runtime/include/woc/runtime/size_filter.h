@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <nlohmann/json.hpp>
 #include <string>
+#include <string_view>
 #include <vector>
 
 namespace woc {
@@ -48,8 +49,12 @@ class SizeTable {
   std::vector<SizeRange> ranges_;
 };
 
-// Reads a size table from a JSON file (SizeTable::ToJson's form). Throws IoError / InputError
-// naming the file and the class.
+// Parses the text of a size table file (SizeTable::ToJson's form); InputError naming `source`
+// and the class for malformed JSON or a bad range, never another exception.
+SizeTable ParseSizeTable(std::string_view json_text, const std::string& source);
+
+// Reads a size table from a JSON file (ParseSizeTable). Throws IoError / InputError naming the
+// file and the class.
 SizeTable LoadSizeTable(const std::filesystem::path& path);
 
 }  // namespace woc

@@ -23,7 +23,8 @@ namespace woc {
 
 struct DemoOptions {
   std::filesystem::path out_dir = "woc-demo";  // Everything goes here.
-  std::string feature_model;  // "" = caffenet, then tiny-darknet if their files are there, else hog.
+  std::string
+      feature_model;  // "" = caffenet, then tiny-darknet if their files are there, else hog.
   std::vector<std::filesystem::path> model_search_path;  // Where model descriptions are.
   int train_frames = 120;      // Synthetic frames whose object crops are the training split.
   int test_frames = 60;        // ... the test split.

@@ -35,7 +35,7 @@ namespace woc {
 
 // The published figures (per-class accuracy in percent, times in milliseconds per frame).
 struct PaperFigures {
-  static const std::vector<std::string>& Classes();  // In the paper's order.
+  static const std::vector<std::string>& Classes();                         // In the paper's order.
   static const std::map<std::string, double>& TestAccuracyPercent();        // Table 2.
   static const std::map<std::string, double>& ValidationAccuracyPercent();  // Table 3.
   // Table 4: "segmentation", "features", "classification", "total".
@@ -53,15 +53,15 @@ struct ReproductionOptions {
   std::string clutter_class;  // A dataset class left out of the main run and added in a second
                               // one, whose table shows its effect; "" = none.
   std::vector<std::filesystem::path> model_search_path;  // Where model descriptions are.
-  int teach_in_frames = 0;  // > 0: fit the ground plane on the recording's first N frames first
-                            // (rewrites its calibration.json, as `woc calibrate` does).
-  int workers = 0;          // Feature extraction workers (one network each); 0 = all cores.
-  int batch_size = 8;       // Crops per forward pass.
-  int threads = 0;          // Threads in all; 0 = all cores.
-  TrainingOptions training;      // Its split is the training split ("train").
+  int teach_in_frames = 0;   // > 0: fit the ground plane on the recording's first N frames first
+                             // (rewrites its calibration.json, as `woc calibrate` does).
+  int workers = 0;           // Feature extraction workers (one network each); 0 = all cores.
+  int batch_size = 8;        // Crops per forward pass.
+  int threads = 0;           // Threads in all; 0 = all cores.
+  TrainingOptions training;  // Its split is the training split ("train").
   EvaluationOptions evaluation;  // Its split is ignored: "test", then "validation".
   DetectionOptions detection;    // Segmentation and matching on the validation recording.
-  std::string data_note;  // Shown above the tables, e.g. that the data are synthetic.
+  std::string data_note;         // Shown above the tables, e.g. that the data are synthetic.
 
   // Throws UsageError naming the option: no dataset, a missing dataset or recording, negative
   // workers, threads or teach-in frames, a batch below 1, and the nested options' Check().
@@ -85,9 +85,9 @@ struct ReproductionSummary {
   ReproductionOptions options;
   std::string woc_version;
   std::string woc_commit;
-  std::string cpu;       // The machine the timings come from.
-  ReproductionRun main;  // Table 2.
-  std::vector<ReproductionRun> layer_runs;    // The compared layers (the main run included).
+  std::string cpu;                             // The machine the timings come from.
+  ReproductionRun main;                        // Table 2.
+  std::vector<ReproductionRun> layer_runs;     // The compared layers (the main run included).
   std::optional<ReproductionRun> clutter_run;  // With the clutter class.
   bool validated = false;                      // Table 3 and Table 4 were computed.
   std::string validation_note;                 // Why not, when a recording was given.
