@@ -14,10 +14,13 @@ CC=clang CXX=clang++ cmake -S . -B build-fuzz -G Ninja -DCMAKE_BUILD_TYPE=RelWit
   "-DCMAKE_CXX_FLAGS=-fsanitize=address,undefined,fuzzer-no-link -fno-omit-frame-pointer" \
   "-DCMAKE_EXE_LINKER_FLAGS=-fsanitize=address,undefined" \
   "-DCMAKE_SHARED_LINKER_FLAGS=-fsanitize=address,undefined"
-parsers=(manifest inria voc bing)
+parsers=(manifest inria voc bing dataset_index model_description calibration labels
+         recording_lists size_table model_bundle rejects url_map)
 cmake --build build-fuzz -j "$(nproc)" --target "${parsers[@]/%/_fuzzer}"
 
 export ASAN_OPTIONS=detect_leaks=0
+# An undefined-behaviour report (e.g. an out-of-range float-to-integer conversion) is a crash too.
+export UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1
 status=0
 for parser in "${parsers[@]}"; do
   corpus=build-fuzz/corpus/$parser

@@ -35,7 +35,7 @@ std::vector<CLI::ConfigItem> JsonConfig::from_config(std::istream& input) const 
   nlohmann::json document;
   try {
     document = nlohmann::json::parse(input);
-  } catch (const nlohmann::json::parse_error& error) {
+  } catch (const nlohmann::json::exception& error) {  // parse_error, and out_of_range for 1e999.
     throw CLI::ConfigError(std::string("not valid JSON: ") + error.what());
   }
   if (!document.is_object()) {

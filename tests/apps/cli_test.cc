@@ -150,6 +150,7 @@ TEST(CliTest, BadConfigFilesAreUsageErrorsNamingTheFile) {
       {R"({"count": -4})", "count"},
       {R"([1, 2])", "expected a JSON object"},
       {R"({"layer": )", "not valid JSON"},
+      {R"({"count": 1e999})", "not valid JSON"},
   };
   for (const Case& c : cases) {
     const auto config = dir / "bad.json";

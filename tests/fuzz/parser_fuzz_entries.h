@@ -1,7 +1,10 @@
 // Entry points shared by the libFuzzer targets (tests/fuzz/*_fuzzer.cc, built with clang by
 // scripts/fuzz.sh) and the mutation property test that ctest runs with any compiler. Each one
 // feeds bytes to a parser and accepts only two outcomes: a result, or woc::InputError. Anything
-// else (another exception, a crash, a sanitizer report) is a bug.
+// else (another exception, a crash, a sanitizer report) is a bug. Where a parser has a writer,
+// what parses must also survive a write and a second parse.
+//
+// Seed inputs are in tests/fuzz/corpus/<target>/, <target> being the name in the comment.
 #pragma once
 
 #include <cstddef>
@@ -9,9 +12,34 @@
 
 namespace woc::fuzz {
 
-void FuzzManifestRecord(const uint8_t* data, size_t size);
-void FuzzInriaAnnotation(const uint8_t* data, size_t size);
-void FuzzVocAnnotation(const uint8_t* data, size_t size);
-void FuzzBingResponse(const uint8_t* data, size_t size);
+void FuzzManifestRecord(const uint8_t* data, size_t size);   // manifest: one manifest line.
+void FuzzInriaAnnotation(const uint8_t* data, size_t size);  // inria: an INRIA annotation.
+void FuzzVocAnnotation(const uint8_t* data, size_t size);    // voc: a VOC XML annotation.
+void FuzzBingResponse(const uint8_t* data, size_t size);     // bing: a Bing search response.
+
+// dataset_index: the text of a dataset's index.jsonl (ParseDatasetIndex).
+void FuzzDatasetIndex(const uint8_t* data, size_t size);
+// model_description: a models/<name>.json (ParseModelDescription).
+void FuzzModelDescription(const uint8_t* data, size_t size);
+// calibration: a recording's calibration.json (ParseCalibration).
+void FuzzCalibration(const uint8_t* data, size_t size);
+// labels: a recording's labels.json (ParseLabels) for the frames whose RGB images are
+// rgb/0001.png, rgb/0002.png and rgb/0003.png.
+void FuzzRecordingLabels(const uint8_t* data, size_t size);
+// recording_lists: the same bytes as rgb.txt / depth.txt (ParseTimestampList) and as
+// associations.txt (ParseAssociations).
+void FuzzRecordingLists(const uint8_t* data, size_t size);
+// size_table: a size table JSON file (ParseSizeTable).
+void FuzzSizeTable(const uint8_t* data, size_t size);
+// model_bundle: a bundle's manifest.json followed directly by its weights.bin (split where the
+// weights' magic "WOCLINW" first appears; no magic = no weights). Parsed as given, then once
+// more with the manifest's weights.sha256 and weights.bytes set to match the weights, so that
+// mutated weights get past the digest check into the decoder.
+void FuzzModelBundle(const uint8_t* data, size_t size);
+// rejects: a dataset rejects file (ParseRejects).
+void FuzzRejects(const uint8_t* data, size_t size);
+// url_map: the download cache's urls.jsonl (DownloadCache::ParseUrlMap, which skips bad lines
+// and must never throw at all).
+void FuzzDownloadCacheIndex(const uint8_t* data, size_t size);
 
 }  // namespace woc::fuzz

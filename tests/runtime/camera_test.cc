@@ -221,5 +221,42 @@ TEST(CameraTest, BadCalibrationsNameTheFileAndKey) {
   EXPECT_THROW(LoadCalibration(dir / "absent.json"), IoError);
 }
 
+// Regressions: a number beyond double made nlohmann throw out_of_range, which escaped as a
+// non-InputError; an integer beyond int wrapped silently (4294967297 pixels became 1).
+TEST(CameraTest, NumbersOutOfRangeAreInputErrorsNamingTheFileAndKey) {
+  testing::TemporaryDirectory dir;
+  const auto path = dir / "calibration.json";
+  const std::string good = LevelCalibration().ToJson().dump();
+  EXPECT_EQ(ParseCalibration(good, "text").depth.fx, LevelCalibration().depth.fx);
+
+  std::string huge = good;
+  const std::string scale = "\"depth_scale_per_m\":1000.0";
+  ASSERT_NE(huge.find(scale), std::string::npos) << huge;
+  huge.replace(huge.find(scale), scale.size(), "\"depth_scale_per_m\":1e999");
+  testing::WriteTextFile(path, huge);
+  try {
+    LoadCalibration(path);
+    ADD_FAILURE() << "no error for 1e999";
+  } catch (const InputError& error) {
+    EXPECT_NE(std::string(error.what()).find("calibration.json"), std::string::npos)
+        << error.what();
+    EXPECT_NE(std::string(error.what()).find("not valid JSON"), std::string::npos) << error.what();
+  }
+
+  for (const int64_t width : {int64_t{4294967297}, int64_t{2147483648}, int64_t{-2147483649}}) {
+    nlohmann::json j = LevelCalibration().ToJson();
+    j["depth"]["width"] = width;
+    testing::WriteTextFile(path, j.dump());
+    try {
+      LoadCalibration(path);
+      ADD_FAILURE() << "no error for width " << width;
+    } catch (const InputError& error) {
+      EXPECT_EQ(error.context().file, path.string());
+      EXPECT_EQ(error.context().record, "depth.width") << error.what();
+      EXPECT_NE(error.reason().find(std::to_string(width)), std::string::npos) << error.what();
+    }
+  }
+}
+
 }  // namespace
 }  // namespace woc

@@ -164,6 +164,24 @@ TEST(ModelBundleTest, RefusesTruncatedWeightsEvenWithAMatchingDigest) {
   EXPECT_NE(message.find("bytes"), std::string::npos) << message;
 }
 
+// Regression: nlohmann throws out_of_range (not parse_error) for a number beyond double.
+TEST(ModelBundleTest, NumberBeyondDoubleIsAnInputErrorNamingTheManifest) {
+  const SerializedModelBundle good =
+      SerializeModelBundle(MakeBundle(FeatureNormalization::kNone, false));
+  nlohmann::json manifest = nlohmann::json::parse(good.manifest);
+  manifest["training"]["loss"] = 12345.5;
+  std::string text = manifest.dump();
+  ASSERT_NE(text.find("12345.5"), std::string::npos);
+  text.replace(text.find("12345.5"), 7, "1e999");
+  try {
+    ParseModelBundle(text, good.weights, "bundle");
+    ADD_FAILURE() << "no error for 1e999";
+  } catch (const InputError& error) {
+    EXPECT_NE(std::string(error.what()).find("manifest.json"), std::string::npos) << error.what();
+    EXPECT_NE(error.reason().find("JSON"), std::string::npos) << error.what();
+  }
+}
+
 TEST(ModelBundleTest, MissingFilesAreIoErrors) {
   testing::TemporaryDirectory dir;
   EXPECT_THROW(LoadModelBundle(dir / "absent"), IoError);

@@ -185,6 +185,23 @@ TEST_F(ModelDescriptionTest, InvalidJsonNamesTheFile) {
   EXPECT_NE(message.find("JSON"), std::string::npos) << message;
 }
 
+// Regression: nlohmann throws out_of_range (not parse_error) for a number beyond double.
+TEST_F(ModelDescriptionTest, NumberBeyondDoubleIsAnInputErrorNamingTheFile) {
+  Json description = Description();
+  description["preprocessing"]["scale"] = 12345.5;
+  std::string text = description.dump();
+  ASSERT_NE(text.find("12345.5"), std::string::npos);
+  text.replace(text.find("12345.5"), 7, "1e999");
+  testing::WriteTextFile(files_.description, text);
+  try {
+    LoadModelDescription(files_.description);
+    ADD_FAILURE() << "no error for 1e999";
+  } catch (const InputError& error) {
+    EXPECT_EQ(error.context().file, files_.description.string());
+    EXPECT_NE(error.reason().find("JSON"), std::string::npos) << error.what();
+  }
+}
+
 TEST(ModelEnumsTest, RoundTripAndListValidValues) {
   for (const auto value : {ModelFramework::kCaffe, ModelFramework::kOnnx,
                            ModelFramework::kTensorflow, ModelFramework::kDarknet}) {

@@ -56,6 +56,8 @@ TEST(SizeFilterTest, BadTablesNameFileAndClass) {
       {R"({"human": {"width_m": [-1, 0.7], "height_m": [1, 2]}})", "human"},
       {R"([1, 2])", "sizes.json"},
       {R"({"a": )", "not valid JSON"},
+      // Regression: nlohmann throws out_of_range (not parse_error) for this.
+      {R"({"pallet": {"width_m": [1e999, 2], "height_m": [0.1, 0.9]}})", "not valid JSON"},
   };
   for (const auto& [content, expected] : cases) {
     testing::WriteTextFile(path, content);
@@ -69,6 +71,21 @@ TEST(SizeFilterTest, BadTablesNameFileAndClass) {
     }
   }
   EXPECT_THROW(LoadSizeTable(dir / "absent.json"), IoError);
+}
+
+TEST(SizeFilterTest, ParsesTextLikeTheFile) {
+  const SizeTable table =
+      ParseSizeTable(R"({"cart": {"width_m": [0.5, 1], "height_m": [0.2, 0.4]}})", "t.json");
+  ASSERT_EQ(table.ranges().size(), 1u);
+  EXPECT_EQ(table.ranges()[0].class_name, "cart");
+  EXPECT_EQ(table.ranges()[0].max_height_m, 0.4);
+  try {
+    ParseSizeTable(R"({"cart": {"width_m": [1, 0.5], "height_m": [0.2, 0.4]}})", "t.json");
+    ADD_FAILURE() << "no error for min > max";
+  } catch (const InputError& error) {
+    EXPECT_EQ(error.context().file, "t.json");
+    EXPECT_EQ(error.context().record, "class 'cart'");
+  }
 }
 
 }  // namespace

@@ -384,6 +384,21 @@ TEST(ReadRejectsTest, ReadsIdsAndReasonsAndRefusesBadIds) {
   EXPECT_THROW(ReadRejects(dir / "none.txt"), IoError);
 }
 
+TEST(ReadRejectsTest, ParsesTextLikeTheFile) {
+  const std::vector<RejectEntry> entries = ParseRejects("a-1 dark\r\n\r\nb~12 # why\r\n", "r.txt");
+  ASSERT_EQ(entries.size(), 2u);
+  EXPECT_EQ(entries[0].reason, "dark");
+  EXPECT_EQ(entries[1].id, "b~12");
+  EXPECT_EQ(entries[1].line, 3);
+  try {
+    ParseRejects("a-1\nb~1234567\n", "r.txt");  // The crop number is at most 6 digits.
+    ADD_FAILURE() << "7-digit crop number accepted";
+  } catch (const InputError& error) {
+    EXPECT_EQ(error.context().file, "r.txt");
+    EXPECT_EQ(error.context().line, 2);
+  }
+}
+
 TEST_F(DatasetBuildTest, DropsDuplicatesAndResolvesLeaks) {
   const cv::Mat p = PatternImage(50, 160, 120);
   const cv::Mat q = PatternImage(51, 160, 120);

@@ -452,6 +452,26 @@ TEST(DownloadCacheTest, SkipsATornLineAndRemovesPartialsOfDeadRuns) {
   EXPECT_FALSE(cache.Find("http://a.example/x.png").has_value());
 }
 
+// Regression: "bytes": 1e300 went through get<int64_t>(), an undefined float-to-integer
+// conversion, and negative sizes were accepted.
+TEST(DownloadCacheTest, UrlMapSkipsLinesWithoutAUsableSize) {
+  const std::string sha = Sha256Hex("x");
+  auto line = [&](const std::string& url, const std::string& bytes) {
+    return "{\"url\": \"" + url + "\", \"sha256\": \"" + sha + "\", \"bytes\": " + bytes + "}\n";
+  };
+  size_t skipped = 0;
+  const auto entries = DownloadCache::ParseUrlMap(
+      line("http://a/1", "12") + line("http://a/2", "1e300") + line("http://a/3", "-1") +
+          line("http://a/4", "1.5") + line("http://a/5", "18446744073709551615") +
+          line("http://a/6", "\"7\"") + "\r\n" + line("http://a/7", "0"),
+      &skipped);
+  EXPECT_EQ(skipped, 5u);
+  ASSERT_EQ(entries.size(), 2u);
+  EXPECT_EQ(entries.at("http://a/1").bytes, 12);
+  EXPECT_EQ(entries.at("http://a/7").bytes, 0);
+  EXPECT_EQ(entries.at("http://a/7").sha256, sha);
+}
+
 TEST(FetchOptionsTest, CheckNamesTheBadOption) {
   EXPECT_NO_THROW(FetchOptions{}.Check());
   const auto message = [](FetchOptions options) {

@@ -130,6 +130,9 @@ TEST(BingTest, KeepsUsableResultsAndReportsTheRest) {
   EXPECT_NE(skipped[1].reason.find("not http"), std::string::npos);
   EXPECT_THROW(ParseBingResponse("{\"value\": 3}", "x.json", nullptr), InputError);
   EXPECT_THROW(ParseBingResponse("{", "x.json", nullptr), InputError);
+  // Regression: nlohmann throws out_of_range (not parse_error) for a number beyond double.
+  EXPECT_THROW(ParseBingResponse(R"({"value": [{"width": 1e999}]})", "x.json", nullptr),
+               InputError);
 }
 
 TEST(ImportImageNetTest, UrlListWithBoxesAndSkips) {

@@ -91,6 +91,8 @@ TEST(ManifestTest, FormatThenParseGivesTheSameRecord) {
 TEST(ManifestTest, RefusesBadRecordsWithLineAndReason) {
   const std::string base = R"("class": "human", "source": "inria", "path": "a.png")";
   ExpectRefused("{", "not valid JSON");
+  // Regression: nlohmann throws out_of_range (not parse_error) for a number beyond double.
+  ExpectRefused(R"({"id": "a", )" + base + R"(, "boxes": [[1e999, 2, 3, 4]]})", "not valid JSON");
   ExpectRefused("[1]", "expected a JSON object");
   ExpectRefused(R"({"id": "a", )" + base + R"(, "colour": 1})", "unknown key 'colour'");
   ExpectRefused(R"({"id": "../../etc/passwd", )" + base + "}", "'id'");

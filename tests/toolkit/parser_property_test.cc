@@ -1,24 +1,52 @@
 // Property test for every parser: thousands of random mutations of valid inputs (the fuzz
 // corpus) must each end in a result or an InputError, never in another exception or a crash.
 // Under scripts/test.sh --sanitize this also catches memory errors.
-#include <gtest/gtest.h>
-
+#include <algorithm>
+#include <filesystem>
 #include <fstream>
 #include <functional>
+#include <gtest/gtest.h>
+#include <iterator>
 #include <random>
 #include <sstream>
+#include <string>
+#include <vector>
 
 #include "parser_fuzz_entries.h"
 #include "test_support.h"
 
+#include "woc/runtime/camera.h"
+#include "woc/runtime/error.h"
+#include "woc/runtime/model_bundle.h"
+#include "woc/runtime/model_description.h"
+#include "woc/runtime/size_filter.h"
+#include "woc/toolkit/dataset_build.h"
+#include "woc/toolkit/fetch.h"
+#include "woc/toolkit/image_dataset.h"
+#include "woc/toolkit/recording.h"
+
 namespace woc {
 namespace {
 
-std::string ReadCorpusFile(const std::string& relative) {
-  std::ifstream in(testing::SourceDir() / "tests/fuzz/corpus" / relative, std::ios::binary);
+std::string ReadFileBytes(const std::filesystem::path& path) {
+  std::ifstream in(path, std::ios::binary);
   std::ostringstream content;
   content << in.rdbuf();
   return content.str();
+}
+
+// The seed files of one fuzz target, sorted by name.
+std::vector<std::string> ReadCorpus(const std::string& target) {
+  const std::filesystem::path folder = testing::SourceDir() / "tests/fuzz/corpus" / target;
+  std::vector<std::filesystem::path> files;
+  std::error_code error;
+  for (const auto& entry : std::filesystem::directory_iterator(folder, error)) {
+    if (entry.is_regular_file()) files.push_back(entry.path());
+  }
+  std::sort(files.begin(), files.end());
+  std::vector<std::string> seeds;
+  for (const auto& file : files) seeds.push_back(ReadFileBytes(file));
+  return seeds;
 }
 
 std::string Mutate(const std::string& seed, std::mt19937& random) {
@@ -45,34 +73,103 @@ std::string Mutate(const std::string& seed, std::mt19937& random) {
         text.insert(random() % (text.size() + 1), chunk);
         break;
       }
-      default:  // Replace a digit run by a huge or negative number.
-        text.insert(position, random() % 2 ? "-99999999999" : "4294967296");
+      default: {  // Insert a number out of the range of int, int64, uint64 or double.
+        static const char* const kNumbers[] = {"-99999999999",
+                                               "4294967296",
+                                               "4294967297",
+                                               "18446744073709551616",
+                                               "-9223372036854775809",
+                                               "1e999",
+                                               "-1e400",
+                                               "1.5",
+                                               "-0"};
+        text.insert(position, kNumbers[random() % std::size(kNumbers)]);
         break;
+      }
     }
   }
   return text;
 }
 
-void RunMutations(const std::string& corpus_file,
+// Each seed of `target` as it is, then mutations of the seeds in turn: 3000 inputs in all.
+void RunMutations(const std::string& target,
                   const std::function<void(const uint8_t*, size_t)>& entry) {
-  const std::string seed = ReadCorpusFile(corpus_file);
-  ASSERT_FALSE(seed.empty()) << "corpus file missing: " << corpus_file;
+  const std::vector<std::string> seeds = ReadCorpus(target);
+  ASSERT_FALSE(seeds.empty()) << "no seed inputs in tests/fuzz/corpus/" << target;
   std::mt19937 random(12345);
   for (int i = 0; i < 3000; ++i) {
-    const std::string input = i == 0 ? seed : Mutate(seed, random);
+    const std::string& seed = seeds[static_cast<size_t>(i) % seeds.size()];
+    const std::string input = static_cast<size_t>(i) < seeds.size() ? seed : Mutate(seed, random);
     EXPECT_NO_THROW(entry(reinterpret_cast<const uint8_t*>(input.data()), input.size()))
         << "input: " << input;
   }
 }
 
-TEST(ParserPropertyTest, ManifestRecord) {
-  RunMutations("manifest/record.jsonl", fuzz::FuzzManifestRecord);
+TEST(ParserPropertyTest, ManifestRecord) { RunMutations("manifest", fuzz::FuzzManifestRecord); }
+TEST(ParserPropertyTest, InriaAnnotation) { RunMutations("inria", fuzz::FuzzInriaAnnotation); }
+TEST(ParserPropertyTest, VocAnnotation) { RunMutations("voc", fuzz::FuzzVocAnnotation); }
+TEST(ParserPropertyTest, BingResponse) { RunMutations("bing", fuzz::FuzzBingResponse); }
+TEST(ParserPropertyTest, DatasetIndex) { RunMutations("dataset_index", fuzz::FuzzDatasetIndex); }
+TEST(ParserPropertyTest, ModelDescription) {
+  RunMutations("model_description", fuzz::FuzzModelDescription);
 }
-TEST(ParserPropertyTest, InriaAnnotation) {
-  RunMutations("inria/annotation.txt", fuzz::FuzzInriaAnnotation);
+TEST(ParserPropertyTest, Calibration) { RunMutations("calibration", fuzz::FuzzCalibration); }
+TEST(ParserPropertyTest, RecordingLabels) { RunMutations("labels", fuzz::FuzzRecordingLabels); }
+TEST(ParserPropertyTest, RecordingLists) {
+  RunMutations("recording_lists", fuzz::FuzzRecordingLists);
 }
-TEST(ParserPropertyTest, VocAnnotation) { RunMutations("voc/annotation.xml", fuzz::FuzzVocAnnotation); }
-TEST(ParserPropertyTest, BingResponse) { RunMutations("bing/response.json", fuzz::FuzzBingResponse); }
+TEST(ParserPropertyTest, SizeTable) { RunMutations("size_table", fuzz::FuzzSizeTable); }
+TEST(ParserPropertyTest, ModelBundle) { RunMutations("model_bundle", fuzz::FuzzModelBundle); }
+TEST(ParserPropertyTest, Rejects) { RunMutations("rejects", fuzz::FuzzRejects); }
+TEST(ParserPropertyTest, DownloadCacheIndex) {
+  RunMutations("url_map", fuzz::FuzzDownloadCacheIndex);
+}
+
+// The seeds must be accepted, or the mutations would only ever test the first error check.
+TEST(ParserPropertyTest, SeedsParse) {
+  for (const std::string& seed : ReadCorpus("calibration")) {
+    EXPECT_NO_THROW(ParseCalibration(seed, "seed")) << seed;
+  }
+  for (const std::string& seed : ReadCorpus("size_table")) {
+    EXPECT_NO_THROW(ParseSizeTable(seed, "seed")) << seed;
+  }
+  for (const std::string& seed : ReadCorpus("model_description")) {
+    EXPECT_NO_THROW(ParseModelDescription(seed, "seed")) << seed;
+  }
+  for (const std::string& seed : ReadCorpus("dataset_index")) {
+    EXPECT_FALSE(ParseDatasetIndex(seed, "seed").empty()) << seed;
+  }
+  for (const std::string& seed : ReadCorpus("rejects")) {
+    EXPECT_FALSE(ParseRejects(seed, "seed").empty()) << seed;
+  }
+  for (const std::string& seed : ReadCorpus("url_map")) {
+    size_t skipped = 0;
+    EXPECT_FALSE(DownloadCache::ParseUrlMap(seed, &skipped).empty()) << seed;
+  }
+  std::vector<RecordingFrame> frames(3);
+  for (size_t i = 0; i < frames.size(); ++i) {
+    frames[i].rgb_path = "rgb/000" + std::to_string(i + 1) + ".png";
+  }
+  for (const std::string& seed : ReadCorpus("labels")) {
+    EXPECT_NO_THROW(ParseLabels(seed, "seed", frames)) << seed;
+  }
+  for (const std::string& seed : ReadCorpus("recording_lists")) {
+    // A seed is either an rgb.txt / depth.txt or an associations.txt.
+    size_t entries = 0;
+    try {
+      entries = ParseTimestampList(seed, "seed").size();
+    } catch (const InputError&) {
+      entries = ParseAssociations(seed, "seed").size();
+    }
+    EXPECT_GT(entries, 0u) << seed;
+  }
+  for (const std::string& seed : ReadCorpus("model_bundle")) {
+    const size_t magic = seed.find("WOCLINW");
+    ASSERT_NE(magic, std::string::npos);
+    EXPECT_NO_THROW(ParseModelBundle(
+        std::string_view(seed).substr(0, magic), std::string_view(seed).substr(magic), "seed"));
+  }
+}
 
 }  // namespace
 }  // namespace woc

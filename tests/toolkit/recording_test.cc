@@ -173,11 +173,49 @@ TEST(RecordingTest, BadLabelsNameTheKey) {
           "box_vehicle_m": {"min": [1, 1, 1], "max": [0, 2, 2]}}]}]})",
        "frames[0].objects[0].box_vehicle_m"},
       {R"([])", "labels.json"},
+      // Regression: nlohmann throws out_of_range (not parse_error) for 1e999.
+      {R"({"frames": [{"rgb": "rgb/1.png", "objects": [{"class": "human", "box_rgb": [1, 2, 1e999, 4]}]}]})",
+       "not valid JSON"},
   };
   for (const auto& [content, key] : cases) {
     testing::WriteTextFile(dir / "labels.json", content);
     ExpectInputError([&] { Recording::Open(dir.path()); }, "labels.json", 0, key);
   }
+}
+
+TEST(RecordingTest, ParsersReadTextAsOpenReadsFiles) {
+  const std::vector<RecordingListEntry> list =
+      ParseTimestampList("# c\r\n1.5 rgb/a.png\r\n\n  2.25\trgb/b.png  \n", "rgb.txt");
+  ASSERT_EQ(list.size(), 2u);
+  EXPECT_EQ(list[1].timestamp_s, 2.25);
+  EXPECT_EQ(list[1].path, "rgb/b.png");
+  EXPECT_EQ(list[1].line, 4);
+  ExpectInputError([] { ParseTimestampList("1 a.png\n1 b.png\n", "rgb.txt"); },
+                   "rgb.txt",
+                   2,
+                   "increasing order");
+  ExpectInputError(
+      [] { ParseTimestampList("1e999 a.png\n", "rgb.txt"); }, "rgb.txt", 1, "timestamp");
+
+  const std::vector<RecordingAssociation> pairs =
+      ParseAssociations("1 rgb/a.png 1.01 depth/a.png\n2 rgb/b.png 1.9 depth/b.png\n", "a.txt");
+  ASSERT_EQ(pairs.size(), 2u);
+  EXPECT_EQ(pairs[1].depth.timestamp_s, 1.9);
+  EXPECT_EQ(pairs[1].depth.path, "depth/b.png");
+  ExpectInputError(
+      [] { ParseAssociations("1 rgb/a.png nan depth/a.png\n", "a.txt"); }, "a.txt", 1, "timestamp");
+
+  std::vector<RecordingFrame> frames(2);
+  frames[0].rgb_path = "rgb/a.png";
+  frames[1].rgb_path = "rgb/b.png";
+  const auto labels = ParseLabels(
+      R"({"frames": [{"rgb": "rgb/b.png", "objects": [{"class": "human", "box_rgb": [1, 2, 3, 4]}]}]})",
+      "labels.json",
+      frames);
+  ASSERT_EQ(labels.size(), 2u);
+  EXPECT_TRUE(labels[0].empty());
+  ASSERT_EQ(labels[1].size(), 1u);
+  EXPECT_EQ(labels[1][0].box_rgb->height, 4);
 }
 
 TEST(RecordingTest, SaveCalibrationWritesACheckedFile) {

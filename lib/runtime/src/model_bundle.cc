@@ -217,7 +217,10 @@ LinearClassifier DecodeLinearWeights(std::string_view bytes, std::vector<std::st
   const FeatureNormalization normalization = normalization_code == 0   ? FeatureNormalization::kNone
                                              : normalization_code == 1 ? FeatureNormalization::kL2
                                                  : FeatureNormalization::kStandardize;
-  const size_t expected_m = LinearClassifier::BinaryProblems(scheme, static_cast<int>(k)).size();
+  // Counted, not listed: a forged class count must not cost k^2 memory before the size check.
+  const size_t expected_m = scheme == ClassifierScheme::kOneVsOne
+                                ? static_cast<size_t>(k) * (static_cast<size_t>(k) - 1) / 2
+                                : static_cast<size_t>(k);
   if (m != expected_m) {
     throw InputError(ExpectedFound(std::to_string(expected_m) + " binary classifiers for " +
                                        std::to_string(k) + " classes",
@@ -311,7 +314,8 @@ ModelBundle ParseModelBundle(std::string_view manifest_text, std::string_view we
   nlohmann::json root;
   try {
     root = nlohmann::json::parse(manifest_text);
-  } catch (const nlohmann::json::parse_error& error) {
+  } catch (const nlohmann::json::exception& error) {
+    // Not only parse_error: a number too large for a double ("1e999") is an out_of_range.
     throw InputError(ExpectedFound("JSON", std::string("a parse error: ") + error.what()),
                      {manifest_file});
   }

@@ -477,7 +477,8 @@ ModelDescription ParseModelDescription(std::string_view json_text, const std::st
   Json json;
   try {
     json = Json::parse(json_text.begin(), json_text.end());
-  } catch (const Json::parse_error& error) {
+  } catch (const Json::exception& error) {
+    // Not only parse_error: a number too large for a double ("1e999") is an out_of_range.
     throw InputError(std::string("not valid JSON: ") + error.what(), {source});
   }
   ObjectReader top(json, "", source,

@@ -72,13 +72,12 @@ std::vector<std::string> SizeTable::CandidateClasses(double width_m, double heig
 }
 
 nlohmann::json SizeTable::ToJson() const {
-  nlohmann::ordered_json json = nlohmann::ordered_json::object();
+  nlohmann::json json = nlohmann::json::object();
   for (const SizeRange& range : ranges_) {
     json[range.class_name] = {{"width_m", {range.min_width_m, range.max_width_m}},
                               {"height_m", {range.min_height_m, range.max_height_m}}};
   }
-  // ordered_json keeps table order when written; convert through text for the plain type.
-  return nlohmann::json::parse(json.dump());
+  return json;
 }
 
 SizeTable SizeTable::FromJson(const nlohmann::json& json, const std::string& source) {

@@ -976,14 +976,22 @@ std::vector<std::string> AssignSplits(const std::vector<SplitUnit>& units,
 }
 
 std::vector<RejectEntry> ReadRejects(const fs::path& path) {
-  std::ifstream in(path);
+  std::ifstream in(path, std::ios::binary);
   if (!in) throw IoError("cannot open rejects file", {path.string()});
+  std::ostringstream text;
+  text << in.rdbuf();
+  if (in.bad()) throw IoError("cannot read rejects file", {path.string()});
+  return ParseRejects(text.str(), path.string());
+}
+
+std::vector<RejectEntry> ParseRejects(std::string_view text, const std::string& source) {
+  std::istringstream in{std::string(text)};
   std::vector<RejectEntry> entries;
-  std::string text;
+  std::string line_text;
   int line = 0;
-  while (std::getline(in, text)) {
+  while (std::getline(in, line_text)) {
     ++line;
-    std::string content = Trim(text);
+    std::string content = Trim(line_text);
     if (content.empty() || content[0] == '#') continue;
     for (size_t i = 1; i < content.size(); ++i) {
       if (content[i] == '#' && std::isspace(static_cast<unsigned char>(content[i - 1]))) {
@@ -999,11 +1007,10 @@ std::vector<RejectEntry> ReadRejects(const fs::path& path) {
     if (!IsValidImageId(entry.id)) {
       throw InputError(ExpectedFound("a record id or image id (ID~N) at the start of the line",
                                      "'" + entry.id + "'"),
-                       {path.string(), line});
+                       {source, line});
     }
     entries.push_back(std::move(entry));
   }
-  if (in.bad()) throw IoError("cannot read rejects file", {path.string(), line});
   return entries;
 }
 

@@ -10,10 +10,12 @@
 #include <deque>
 #include <fcntl.h>
 #include <fstream>
+#include <limits>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <set>
 #include <signal.h>
+#include <sstream>
 #include <unistd.h>
 
 #include "woc/runtime/build_info.h"
@@ -633,25 +635,46 @@ DownloadCache::DownloadCache(fs::path root) : root_(std::move(root)) {
   if (!fs::exists(map_path, error)) return;
   std::ifstream in(map_path, std::ios::binary);
   if (!in) throw IoError("cannot open the cache's URL map", {map_path.string()});
-  std::string line;
-  while (std::getline(in, line)) {
-    if (line.find_first_not_of(" \t\r") == std::string::npos) continue;
+  std::ostringstream text;
+  text << in.rdbuf();
+  if (in.bad()) throw IoError("cannot read the cache's URL map", {map_path.string()});
+  by_url_ = ParseUrlMap(text.str(), &skipped_lines_);
+}
+
+std::map<std::string, DownloadCache::Entry> DownloadCache::ParseUrlMap(std::string_view text,
+                                                                       size_t* skipped_lines) {
+  std::map<std::string, Entry> by_url;
+  size_t start = 0;
+  while (start < text.size()) {
+    size_t end = text.find('\n', start);
+    if (end == std::string_view::npos) end = text.size();
+    const std::string_view line = text.substr(start, end - start);
+    start = end + 1;
+    if (line.find_first_not_of(" \t\r") == std::string_view::npos) continue;
     try {
       const nlohmann::json record = nlohmann::json::parse(line);
       Entry entry;
       const std::string url = record.at("url").get<std::string>();
       entry.sha256 = record.at("sha256").get<std::string>();
-      entry.bytes = record.at("bytes").get<int64_t>();
+      // get<int64_t>() on 1e300 would be an undefined conversion, on -1 a nonsense size.
+      const nlohmann::json& bytes = record.at("bytes");
+      const bool valid_size =
+          bytes.is_number_unsigned()
+              ? bytes.get<uint64_t>() <= uint64_t{std::numeric_limits<int64_t>::max()}
+              : bytes.is_number_integer() && bytes.get<int64_t>() >= 0;
+      if (!valid_size) throw std::runtime_error("bad size");
+      entry.bytes = bytes.get<int64_t>();
       if (record.contains("content_type"))
         entry.content_type = record["content_type"].get<std::string>();
       if (url.empty() || !IsSha256Hex(entry.sha256)) throw std::runtime_error("bad entry");
       entry.sha256 = ToLower(entry.sha256);
-      by_url_[url] = entry;
+      by_url[url] = entry;
     } catch (const std::exception&) {
-      ++skipped_lines_;  // A torn line of a killed run, or a hand edit gone wrong.
+      // A torn line of a killed run, or a hand edit gone wrong.
+      if (skipped_lines != nullptr) ++*skipped_lines;
     }
   }
-  if (in.bad()) throw IoError("cannot read the cache's URL map", {map_path.string()});
+  return by_url;
 }
 
 fs::path CacheBlobPath(const fs::path& cache_root, std::string_view sha256) {

@@ -290,7 +290,8 @@ std::vector<BingImage> ParseBingResponse(std::string_view json, const std::strin
   nlohmann::json document;
   try {
     document = nlohmann::json::parse(json);
-  } catch (const nlohmann::json::parse_error& error) {
+  } catch (const nlohmann::json::exception& error) {
+    // Not only parse_error: a number too large for a double ("1e999") is an out_of_range.
     throw InputError(std::string("not valid JSON: ") + error.what(), {source});
   }
   if (!document.is_object() || !document.contains("value") || !document["value"].is_array()) {

@@ -110,7 +110,8 @@ ManifestRecord ParseManifestRecord(std::string_view json_line, const std::string
   nlohmann::json object;
   try {
     object = nlohmann::json::parse(json_line);
-  } catch (const nlohmann::json::parse_error& error) {
+  } catch (const nlohmann::json::exception& error) {
+    // Not only parse_error: a number too large for a double ("1e999") is an out_of_range.
     throw InputError(std::string("not valid JSON: ") + error.what(), where);
   }
   if (!object.is_object()) {

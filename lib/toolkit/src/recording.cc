@@ -17,16 +17,8 @@ namespace {
 
 namespace fs = std::filesystem;
 
-struct ListEntry {
-  double timestamp_s = 0;
-  std::string path;
-  int64_t line = 0;
-};
-
-struct AssociationEntry {
-  ListEntry rgb;
-  ListEntry depth;
-};
+using ListEntry = RecordingListEntry;
+using AssociationEntry = RecordingAssociation;
 
 std::vector<std::string> SplitFields(const std::string& line) {
   std::vector<std::string> fields;
@@ -45,11 +37,10 @@ double ParseTimestamp(const std::string& text, const std::string& file, int64_t 
   return value;
 }
 
-// Calls parse(fields, line) for each non-comment line of a list file.
+// Calls parse(fields, line) for each non-comment line of a list file's text.
 template <class Parse>
-void ReadListFile(const fs::path& path, Parse&& parse) {
-  std::ifstream in(path);
-  if (!in) throw IoError("cannot open list file", {path.string()});
+void ParseListText(std::string_view content, Parse&& parse) {
+  std::istringstream in{std::string(content)};
   std::string text;
   int64_t line = 0;
   while (std::getline(in, text)) {
@@ -61,6 +52,15 @@ void ReadListFile(const fs::path& path, Parse&& parse) {
   }
 }
 
+std::string ReadInputFile(const fs::path& path, const char* what) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw IoError(std::string("cannot open ") + what, {path.string()});
+  std::ostringstream content;
+  content << in.rdbuf();
+  if (in.bad()) throw IoError(std::string("cannot read ") + what, {path.string()});
+  return content.str();
+}
+
 void CheckIncreasing(
     double previous, double current, bool have_previous, const std::string& file, int64_t line) {
   if (have_previous && !(current > previous)) {
@@ -68,47 +68,6 @@ void CheckIncreasing(
     found << std::setprecision(17) << current << " after " << previous;
     throw InputError(ExpectedFound("timestamps in increasing order", found.str()), {file, line});
   }
-}
-
-std::vector<ListEntry> ReadTimestampList(const fs::path& path) {
-  std::vector<ListEntry> entries;
-  const std::string file = path.string();
-  ReadListFile(path, [&](const std::vector<std::string>& fields, int64_t line) {
-    if (fields.size() != 2) {
-      throw InputError(
-          ExpectedFound("\"timestamp path\"", std::to_string(fields.size()) + " fields"),
-          {file, line});
-    }
-    ListEntry entry{ParseTimestamp(fields[0], file, line), fields[1], line};
-    CheckIncreasing(entries.empty() ? 0 : entries.back().timestamp_s,
-                    entry.timestamp_s,
-                    !entries.empty(),
-                    file,
-                    line);
-    entries.push_back(std::move(entry));
-  });
-  return entries;
-}
-
-std::vector<AssociationEntry> ReadAssociations(const fs::path& path) {
-  std::vector<AssociationEntry> entries;
-  const std::string file = path.string();
-  ReadListFile(path, [&](const std::vector<std::string>& fields, int64_t line) {
-    if (fields.size() != 4) {
-      throw InputError(ExpectedFound("\"rgb_timestamp rgb_path depth_timestamp depth_path\"",
-                                     std::to_string(fields.size()) + " fields"),
-                       {file, line});
-    }
-    AssociationEntry entry{{ParseTimestamp(fields[0], file, line), fields[1], line},
-                           {ParseTimestamp(fields[2], file, line), fields[3], line}};
-    CheckIncreasing(entries.empty() ? 0 : entries.back().rgb.timestamp_s,
-                    entry.rgb.timestamp_s,
-                    !entries.empty(),
-                    file,
-                    line);
-    entries.push_back(std::move(entry));
-  });
-  return entries;
 }
 
 void CheckImageExists(const fs::path& folder,
@@ -156,15 +115,73 @@ Eigen::Vector3d ParsePoint(const nlohmann::json& value,
   return {value[0].get<double>(), value[1].get<double>(), value[2].get<double>()};
 }
 
-std::vector<std::vector<LabelledObject>> ReadLabels(const fs::path& path,
-                                                    const std::vector<RecordingFrame>& frames) {
-  const std::string file = path.string();
-  std::ifstream in(path);
-  if (!in) throw IoError("cannot open labels file", {file});
+std::string FormatTimestamp(double seconds) {
+  std::ostringstream text;
+  text << std::fixed << std::setprecision(6) << seconds;
+  return text.str();
+}
+
+}  // namespace
+
+void RecordingOptions::Check() const {
+  if (!(max_time_difference_s >= 0) || !std::isfinite(max_time_difference_s)) {
+    throw InputError(ExpectedFound("a time >= 0 s", std::to_string(max_time_difference_s)),
+                     {"", 0, "max_time_difference_s"});
+  }
+}
+
+std::vector<RecordingListEntry> ParseTimestampList(std::string_view text,
+                                                   const std::string& source) {
+  std::vector<ListEntry> entries;
+  const std::string& file = source;
+  ParseListText(text, [&](const std::vector<std::string>& fields, int64_t line) {
+    if (fields.size() != 2) {
+      throw InputError(
+          ExpectedFound("\"timestamp path\"", std::to_string(fields.size()) + " fields"),
+          {file, line});
+    }
+    ListEntry entry{ParseTimestamp(fields[0], file, line), fields[1], line};
+    CheckIncreasing(entries.empty() ? 0 : entries.back().timestamp_s,
+                    entry.timestamp_s,
+                    !entries.empty(),
+                    file,
+                    line);
+    entries.push_back(std::move(entry));
+  });
+  return entries;
+}
+
+std::vector<RecordingAssociation> ParseAssociations(std::string_view text,
+                                                    const std::string& source) {
+  std::vector<AssociationEntry> entries;
+  const std::string& file = source;
+  ParseListText(text, [&](const std::vector<std::string>& fields, int64_t line) {
+    if (fields.size() != 4) {
+      throw InputError(ExpectedFound("\"rgb_timestamp rgb_path depth_timestamp depth_path\"",
+                                     std::to_string(fields.size()) + " fields"),
+                       {file, line});
+    }
+    AssociationEntry entry{{ParseTimestamp(fields[0], file, line), fields[1], line},
+                           {ParseTimestamp(fields[2], file, line), fields[3], line}};
+    CheckIncreasing(entries.empty() ? 0 : entries.back().rgb.timestamp_s,
+                    entry.rgb.timestamp_s,
+                    !entries.empty(),
+                    file,
+                    line);
+    entries.push_back(std::move(entry));
+  });
+  return entries;
+}
+
+std::vector<std::vector<LabelledObject>> ParseLabels(std::string_view json_text,
+                                                     const std::string& source,
+                                                     const std::vector<RecordingFrame>& frames) {
+  const std::string& file = source;
   nlohmann::json json;
   try {
-    json = nlohmann::json::parse(in);
-  } catch (const nlohmann::json::parse_error& error) {
+    json = nlohmann::json::parse(json_text);
+  } catch (const nlohmann::json::exception& error) {
+    // Not only parse_error: a number too large for a double ("1e999") is an out_of_range.
     throw InputError(std::string("not valid JSON: ") + error.what(), {file});
   }
   if (!json.is_object() || !json.contains("frames") || !json["frames"].is_array()) {
@@ -230,21 +247,6 @@ std::vector<std::vector<LabelledObject>> ReadLabels(const fs::path& path,
   return labels;
 }
 
-std::string FormatTimestamp(double seconds) {
-  std::ostringstream text;
-  text << std::fixed << std::setprecision(6) << seconds;
-  return text.str();
-}
-
-}  // namespace
-
-void RecordingOptions::Check() const {
-  if (!(max_time_difference_s >= 0) || !std::isfinite(max_time_difference_s)) {
-    throw InputError(ExpectedFound("a time >= 0 s", std::to_string(max_time_difference_s)),
-                     {"", 0, "max_time_difference_s"});
-  }
-}
-
 Recording Recording::Open(const fs::path& folder, const RecordingOptions& options) {
   options.Check();
   if (!fs::is_directory(folder)) {
@@ -257,7 +259,8 @@ Recording Recording::Open(const fs::path& folder, const RecordingOptions& option
   const fs::path associations = folder / "associations.txt";
   if (fs::exists(associations)) {
     const std::string list = associations.string();
-    for (const AssociationEntry& entry : ReadAssociations(associations)) {
+    for (const AssociationEntry& entry :
+         ParseAssociations(ReadInputFile(associations, "list file"), list)) {
       recording.frames_.push_back({entry.rgb.timestamp_s,
                                    entry.depth.timestamp_s,
                                    entry.rgb.path,
@@ -270,8 +273,10 @@ Recording Recording::Open(const fs::path& folder, const RecordingOptions& option
   } else {
     const fs::path rgb_list = folder / "rgb.txt";
     const fs::path depth_list = folder / "depth.txt";
-    const std::vector<ListEntry> rgb = ReadTimestampList(rgb_list);
-    const std::vector<ListEntry> depth = ReadTimestampList(depth_list);
+    const std::vector<ListEntry> rgb =
+        ParseTimestampList(ReadInputFile(rgb_list, "list file"), rgb_list.string());
+    const std::vector<ListEntry> depth =
+        ParseTimestampList(ReadInputFile(depth_list, "list file"), depth_list.string());
     for (const ListEntry& colour : rgb) {
       // Depth timestamps are increasing: the nearest one is beside the insertion point.
       const auto after = std::lower_bound(
@@ -309,7 +314,8 @@ Recording Recording::Open(const fs::path& folder, const RecordingOptions& option
   recording.labels_.assign(recording.frames_.size(), {});
   const fs::path labels = folder / "labels.json";
   if (fs::exists(labels)) {
-    recording.labels_ = ReadLabels(labels, recording.frames_);
+    recording.labels_ =
+        ParseLabels(ReadInputFile(labels, "labels file"), labels.string(), recording.frames_);
     recording.has_labels_ = true;
   }
   return recording;

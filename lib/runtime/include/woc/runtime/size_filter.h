@@ -40,7 +40,8 @@ class SizeTable {
   // Classes, in table order, whose range contains the size.
   std::vector<std::string> CandidateClasses(double width_m, double height_m) const;
 
-  // {"forklift": {"width_m": [1.0, 4.0], "height_m": [1.0, 3.0]}, ...} in table order.
+  // {"forklift": {"width_m": [1.0, 4.0], "height_m": [1.0, 3.0]}, ...}. A JSON object has no
+  // order: its keys (and a table read back with FromJson) come sorted by class name.
   nlohmann::json ToJson() const;
   // Parses ToJson()'s form; `source` names the file for error messages.
   static SizeTable FromJson(const nlohmann::json& json, const std::string& source);

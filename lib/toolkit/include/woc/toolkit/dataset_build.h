@@ -96,6 +96,8 @@ struct RejectEntry {
 // Throws IoError when it cannot be read, InputError naming the file and line for an id that is
 // not a valid record or image id.
 std::vector<RejectEntry> ReadRejects(const std::filesystem::path& path);
+// ReadRejects on the file's text; `source` names it in errors. Throws only InputError.
+std::vector<RejectEntry> ParseRejects(std::string_view text, const std::string& source);
 
 // Why a good image was left out.
 enum class DropReason {

@@ -74,6 +74,11 @@ class DownloadCache {
   // IoError when the folders cannot be made or the map cannot be read.
   explicit DownloadCache(std::filesystem::path root);
 
+  // The entries of urls.jsonl's text by URL (a later line wins). A line that is not an object
+  // with a non-empty "url", a 64-hex-digit "sha256", an integer "bytes" >= 0 and optionally a
+  // string "content_type" is skipped and counted in `*skipped_lines`; never throws.
+  static std::map<std::string, Entry> ParseUrlMap(std::string_view text, size_t* skipped_lines);
+
   const std::filesystem::path& root() const { return root_; }
 
   std::filesystem::path BlobPath(std::string_view sha256) const {

@@ -22,6 +22,7 @@
 #include <opencv2/core.hpp>
 #include <optional>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "woc/runtime/camera.h"
@@ -89,6 +90,34 @@ class Recording {
   bool has_labels_ = false;
   size_t unpaired_rgb_frames_ = 0;
 };
+
+// One "timestamp path" line of rgb.txt or depth.txt.
+struct RecordingListEntry {
+  double timestamp_s = 0;
+  std::string path;  // As listed, relative to the recording folder.
+  int64_t line = 0;  // 1-based line in the list.
+};
+
+// One "rgb_timestamp rgb_path depth_timestamp depth_path" line of associations.txt.
+struct RecordingAssociation {
+  RecordingListEntry rgb;
+  RecordingListEntry depth;
+};
+
+// The parsers Recording::Open uses, on a file's text; `source` names the file in errors. Each
+// throws InputError naming source and line (or key) and never another exception.
+// rgb.txt / depth.txt: a line that is not two fields or timestamps that do not increase.
+std::vector<RecordingListEntry> ParseTimestampList(std::string_view text,
+                                                   const std::string& source);
+// associations.txt: a line that is not four fields or RGB timestamps that do not increase.
+std::vector<RecordingAssociation> ParseAssociations(std::string_view text,
+                                                    const std::string& source);
+// labels.json for `frames` (matched by RGB path): the labels of frame i at [i]. Throws for
+// malformed JSON, a frame that is not in `frames`, an object without a class or box, or an
+// empty box.
+std::vector<std::vector<LabelledObject>> ParseLabels(std::string_view json_text,
+                                                     const std::string& source,
+                                                     const std::vector<RecordingFrame>& frames);
 
 // Writes calibration.json atomically (a crash leaves the old file), after Check().
 void SaveCalibration(const Calibration& calibration, const std::filesystem::path& path);
