@@ -14,13 +14,7 @@ namespace {
 constexpr double kPi = 3.14159265358979323846;
 
 CameraIntrinsics MakeIntrinsics() {
-  CameraIntrinsics camera;
-  camera.fx = 500;
-  camera.fy = 400;
-  camera.cx = 320;
-  camera.cy = 240;
-  camera.width = 640;
-  camera.height = 480;
+  CameraIntrinsics camera{500, 400, 320, 240, 640, 480, {}};
   return camera;
 }
 

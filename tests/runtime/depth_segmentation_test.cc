@@ -249,13 +249,7 @@ TEST(DepthSegmentationTest, RealKinectFrameGivesPlausibleClusters) {
   const cv::Mat depth = cv::imread((folder / "depth.png").string(), cv::IMREAD_UNCHANGED);
   ASSERT_EQ(depth.type(), CV_16UC1);
   Calibration calibration;
-  CameraIntrinsics camera;  // TUM freiburg3 (undistorted).
-  camera.fx = 535.4;
-  camera.fy = 539.2;
-  camera.cx = 320.1;
-  camera.cy = 247.6;
-  camera.width = 640;
-  camera.height = 480;
+  CameraIntrinsics camera{535.4, 539.2, 320.1, 247.6, 640, 480, {}};  // TUM freiburg3 (undistorted).
   calibration.depth = camera;
   calibration.rgb = camera;
   calibration.depth_scale_per_m = 5000;

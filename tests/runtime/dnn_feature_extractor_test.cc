@@ -2,14 +2,15 @@
 // pass: preprocessing, Caffe's in-place ReLU, pooling, ONNX == Caffe, batching, refused inputs.
 #include "woc/runtime/dnn_feature_extractor.h"
 
-#include <gtest/gtest.h>
-
 #include <functional>
+#include <gtest/gtest.h>
 #include <opencv2/imgproc.hpp>
 #include <random>
 
+#include "error_message.h"
 #include "test_support.h"
 #include "tiny_networks.h"
+
 #include "woc/runtime/error.h"
 #include "woc/runtime/sha256.h"
 
@@ -17,15 +18,6 @@ namespace woc {
 namespace {
 
 using Json = nlohmann::json;
-
-std::string Message(const std::function<void()>& action) {
-  try {
-    action();
-  } catch (const std::exception& error) {
-    return error.what();
-  }
-  return "(no exception)";
-}
 
 std::vector<cv::Mat> RandomCrops(int count, int width, int height, uint32_t seed) {
   cv::RNG rng(seed);
@@ -45,18 +37,23 @@ std::vector<float> ExpectedInput(const cv::Mat& crop) {
   for (int c = 0; c < 3; ++c) {
     for (int y = 0; y < crop.rows; ++y) {
       for (int x = 0; x < crop.cols; ++x) {
-        input.push_back((crop.at<cv::Vec3b>(y, x)[c] - testing::kTinyMean[c]) * testing::kTinyScale);
+        input.push_back((crop.at<cv::Vec3b>(y, x)[c] - testing::kTinyMean[c]) *
+                        testing::kTinyScale);
       }
     }
   }
   return input;
 }
 
-void ExpectRowNear(const cv::Mat& features, int row, const std::vector<float>& expected,
-                   double tolerance, const std::string& what) {
+void ExpectRowNear(const cv::Mat& features,
+                   int row,
+                   const std::vector<float>& expected,
+                   double tolerance,
+                   const std::string& what) {
   ASSERT_EQ(features.cols, static_cast<int>(expected.size())) << what;
   for (int j = 0; j < features.cols; ++j) {
-    EXPECT_NEAR(features.at<float>(row, j), expected[j], tolerance) << what << " row " << row << " col " << j;
+    EXPECT_NEAR(features.at<float>(row, j), expected[j], tolerance)
+        << what << " row " << row << " col " << j;
   }
 }
 
@@ -102,7 +99,8 @@ TEST(PreprocessTest, StretchSubtractsMeanScalesAndOrdersChannels) {
       for (int y = 0; y < 4; ++y) {
         for (int x = 0; x < 5; ++x) {
           const float expected =
-              (crop.at<cv::Vec3b>(y, x)[bgr_channel] - static_cast<float>(preprocessing.mean[c])) * 0.5f;
+              (crop.at<cv::Vec3b>(y, x)[bgr_channel] - static_cast<float>(preprocessing.mean[c])) *
+              0.5f;
           EXPECT_FLOAT_EQ(blob.ptr<float>(0, c)[y * 5 + x], expected);
         }
       }
@@ -139,7 +137,9 @@ TEST(PreprocessTest, AcceptsGrayAndBgraAndRefusesOtherCrops) {
 
   for (const cv::Mat& bad : {cv::Mat(), cv::Mat(6, 6, CV_16UC3), cv::Mat(6, 6, CV_8UC2)}) {
     EXPECT_THROW(PreprocessCrops({gray, bad}, Preprocessing{}, 6, 6), InputError);
-    const std::string message = Message([&] { PreprocessCrops({gray, bad}, Preprocessing{}, 6, 6); });
+    const std::string message = testing::ErrorMessage([&] {
+      PreprocessCrops({gray, bad}, Preprocessing{}, 6, 6);
+    });
     EXPECT_NE(message.find("crop 1"), std::string::npos) << message;
   }
 }
@@ -292,12 +292,13 @@ TEST_F(DnnFeatureExtractorTest, BadOptionsAreUsageErrors) {
 
 TEST_F(DnnFeatureExtractorTest, TruncatedCaffemodelNamesTheFile) {
   const std::string model = net_.CaffeModel();
-  testing::WriteBinaryFile(files_.caffemodel, std::string_view(model).substr(0, model.size() - 100));
+  testing::WriteBinaryFile(files_.caffemodel,
+                           std::string_view(model).substr(0, model.size() - 100));
   // A description that matches the truncated file, so OpenCV itself has to refuse it.
   Json json = testing::TinyModelDescription(files_, net_);
   WriteDescription(json);
   EXPECT_THROW(Make({}), InputError);
-  const std::string message = Message([&] { Make({}); });
+  const std::string message = testing::ErrorMessage([&] { Make({}); });
   EXPECT_NE(message.find(files_.caffemodel.string()), std::string::npos) << message;
   EXPECT_NE(message.find("cannot read"), std::string::npos) << message;
 }
@@ -306,7 +307,7 @@ TEST_F(DnnFeatureExtractorTest, PrototxtWithoutTheLayerNamesFileAndBlob) {
   testing::WriteBinaryFile(files_.prototxt, net_.CaffePrototxt(/*with_fc7=*/false));
   WriteDescription(testing::TinyModelDescription(files_, net_));
   EXPECT_THROW(Make({"fc7"}), InputError);
-  const std::string message = Message([&] { Make({"fc7"}); });
+  const std::string message = testing::ErrorMessage([&] { Make({"fc7"}); });
   EXPECT_NE(message.find(files_.prototxt.string()), std::string::npos) << message;
   EXPECT_NE(message.find("\"relu7\" (tiny.json layers[0].blob)"), std::string::npos) << message;
   EXPECT_NE(message.find("relu1"), std::string::npos) << message;  // What the network has.
@@ -319,7 +320,7 @@ TEST_F(DnnFeatureExtractorTest, DimensionNotAsDescribedNamesBoth) {
   json["layers"][0]["dimension"] = 6;
   WriteDescription(json);
   EXPECT_THROW(Make({}), InputError);
-  const std::string message = Message([&] { Make({}); });
+  const std::string message = testing::ErrorMessage([&] { Make({}); });
   EXPECT_NE(message.find("expected 6 values"), std::string::npos) << message;
   EXPECT_NE(message.find("found 5"), std::string::npos) << message;
   EXPECT_NE(message.find("tiny.json layers[0].dimension"), std::string::npos) << message;
@@ -331,7 +332,7 @@ TEST_F(DnnFeatureExtractorTest, InputSizeTheNetworkCannotTakeNamesTheFile) {
   json["input"]["width"] = 7;  // fc7 expects 4 x 6 x 6 inputs.
   WriteDescription(json);
   EXPECT_THROW(Make({}), InputError);
-  const std::string message = Message([&] { Make({}); });
+  const std::string message = testing::ErrorMessage([&] { Make({}); });
   EXPECT_NE(message.find("7x6"), std::string::npos) << message;
   EXPECT_NE(message.find(files_.prototxt.string()), std::string::npos) << message;
 }

@@ -1,27 +1,19 @@
 // The factory: "hog" by default, any described network by name through the search path.
 #include "woc/runtime/feature_extractor_factory.h"
 
+#include <functional>
 #include <gtest/gtest.h>
 
-#include <functional>
-
+#include "error_message.h"
 #include "test_support.h"
 #include "tiny_networks.h"
+
 #include "woc/runtime/dnn_feature_extractor.h"
 #include "woc/runtime/error.h"
 #include "woc/runtime/hog_feature_extractor.h"
 
 namespace woc {
 namespace {
-
-std::string Message(const std::function<void()>& action) {
-  try {
-    action();
-  } catch (const std::exception& error) {
-    return error.what();
-  }
-  return "(no exception)";
-}
 
 TEST(FeatureExtractorFactoryTest, DefaultIsHog) {
   const FeatureExtractorOptions options;
@@ -76,7 +68,7 @@ TEST(FeatureExtractorFactoryTest, MakesDescribedNetworksFromTheSearchPath) {
   options.layer = "";
   options.model = "caffenet";
   EXPECT_THROW(CreateFeatureExtractor(options), IoError);
-  const std::string message = Message([&] { CreateFeatureExtractor(options); });
+  const std::string message = testing::ErrorMessage([&] { CreateFeatureExtractor(options); });
   EXPECT_NE(message.find("caffenet.json"), std::string::npos) << message;
   EXPECT_NE(message.find(dir.path().string()), std::string::npos) << message;
 }
@@ -118,10 +110,12 @@ TEST(FeatureExtractorFactoryTest, RecreatesTheExtractorOfAnIdentity) {
   options.layer = "fc7";
   FeatureIdentity changed = CreateFeatureExtractor(options)->identity();
   changed.model_sha256 = std::string(64, '0');
-  const std::string message = Message([&] { CreateFeatureExtractorFor(changed, {dir.path()}); });
+  const std::string message =
+      testing::ErrorMessage([&] { CreateFeatureExtractorFor(changed, {dir.path()}); });
   EXPECT_NE(message.find("model_sha256"), std::string::npos) << message;
   changed.layer = "nope";
-  const std::string unknown = Message([&] { CreateFeatureExtractorFor(changed, {dir.path()}); });
+  const std::string unknown =
+      testing::ErrorMessage([&] { CreateFeatureExtractorFor(changed, {dir.path()}); });
   EXPECT_NE(unknown.find("'nope'"), std::string::npos) << unknown;
   EXPECT_NE(unknown.find("fc7 (relu7)"), std::string::npos) << unknown;
 }

@@ -1,25 +1,18 @@
 // HOG features: the OpenCV descriptor on one stretched window, options checks, identity.
 #include "woc/runtime/hog_feature_extractor.h"
 
-#include <gtest/gtest.h>
-
 #include <functional>
+#include <gtest/gtest.h>
 #include <opencv2/imgproc.hpp>
 #include <opencv2/objdetect.hpp>
+
+#include "error_message.h"
+#include "test_support.h"
 
 #include "woc/runtime/error.h"
 
 namespace woc {
 namespace {
-
-std::string Message(const std::function<void()>& action) {
-  try {
-    action();
-  } catch (const std::exception& error) {
-    return error.what();
-  }
-  return "(no exception)";
-}
 
 cv::Mat RandomImage(int width, int height, int type, uint32_t seed) {
   cv::Mat image(height, width, type);
@@ -51,7 +44,7 @@ TEST(HogOptionsTest, CheckRefusesWindowsThatDoNotTile) {
     HogOptions options;
     edit(options);
     EXPECT_THROW(options.Check(), UsageError) << expected;
-    const std::string message = Message([&] { options.Check(); });
+    const std::string message = testing::ErrorMessage([&] { options.Check(); });
     EXPECT_NE(message.find(expected), std::string::npos) << message;
     EXPECT_THROW(HogFeatureExtractor{options}, UsageError) << expected;
   }
@@ -95,7 +88,7 @@ TEST(HogFeatureExtractorTest, GrayscaleOptionAndPixelTypes) {
 
   for (const cv::Mat& bad : {cv::Mat(), cv::Mat(10, 10, CV_32FC3), cv::Mat(10, 10, CV_8UC2)}) {
     EXPECT_THROW(color.Extract({bgr, bad}), InputError);
-    const std::string message = Message([&] { color.Extract({bgr, bad}); });
+    const std::string message = testing::ErrorMessage([&] { color.Extract({bgr, bad}); });
     EXPECT_NE(message.find("crop 1"), std::string::npos) << message;
   }
 }

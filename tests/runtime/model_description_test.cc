@@ -2,13 +2,14 @@
 // path, file verification by size and digest, and the variant chosen.
 #include "woc/runtime/model_description.h"
 
-#include <gtest/gtest.h>
-
 #include <fstream>
 #include <functional>
+#include <gtest/gtest.h>
 
+#include "error_message.h"
 #include "test_support.h"
 #include "tiny_networks.h"
+
 #include "woc/runtime/error.h"
 #include "woc/runtime/sha256.h"
 
@@ -16,15 +17,6 @@ namespace woc {
 namespace {
 
 using Json = nlohmann::json;
-
-std::string Message(const std::function<void()>& action) {
-  try {
-    action();
-  } catch (const std::exception& error) {
-    return error.what();
-  }
-  return "(no exception)";
-}
 
 class ModelDescriptionTest : public ::testing::Test {
  protected:
@@ -81,7 +73,7 @@ TEST_F(ModelDescriptionTest, ParsesEveryField) {
 TEST_F(ModelDescriptionTest, UnknownLayerIsAUsageErrorListingLayers) {
   const ModelDescription description = LoadModelDescription(files_.description);
   EXPECT_THROW(description.Layer("fc9"), UsageError);
-  const std::string message = Message([&] { description.Layer("fc9"); });
+  const std::string message = testing::ErrorMessage([&] { description.Layer("fc9"); });
   EXPECT_NE(message.find("fc9"), std::string::npos) << message;
   EXPECT_NE(message.find("fc7_pre_relu"), std::string::npos) << message;
 }
@@ -136,7 +128,8 @@ TEST_F(ModelDescriptionTest, BadDescriptionsNameFileAndKey) {
       {"bad framework", [](Json& j) { j["framework"] = "torch"; }, "framework"},
       {"bad sha256", [](Json& j) { j["files"][1]["sha256"] = "abc"; }, "files[1].sha256"},
       {"bad role", [](Json& j) { j["files"][0]["role"] = "model"; }, "files[0].role"},
-      {"folder in file name", [](Json& j) { j["files"][0]["file"] = "a/b.prototxt"; },
+      {"folder in file name",
+       [](Json& j) { j["files"][0]["file"] = "a/b.prototxt"; },
        "files[0].file"},
       {"unknown file key", [](Json& j) { j["files"][0]["md5"] = "x"; }, "files[0].md5"},
       {"negative size", [](Json& j) { j["files"][1]["size"] = -3; }, "files[1].size"},
@@ -144,20 +137,28 @@ TEST_F(ModelDescriptionTest, BadDescriptionsNameFileAndKey) {
       {"caffe without config", [](Json& j) { j["files"].erase(0); }, "files"},
       {"bad pooling", [](Json& j) { j["layers"][3]["pooling"] = "avg"; }, "layers[3].pooling"},
       {"zero dimension", [](Json& j) { j["layers"][1]["dimension"] = 0; }, "layers[1].dimension"},
-      {"dimension not an integer", [](Json& j) { j["layers"][1]["dimension"] = "5"; },
+      {"dimension not an integer",
+       [](Json& j) { j["layers"][1]["dimension"] = "5"; },
        "layers[1].dimension"},
       {"duplicate layer", [](Json& j) { j["layers"][1]["name"] = "fc7"; }, "layers[1].name"},
       {"no layers", [](Json& j) { j["layers"] = Json::array(); }, "layers"},
       {"default layer not listed", [](Json& j) { j["default_layer"] = "fc8"; }, "default_layer"},
-      {"mean of two values", [](Json& j) { j["preprocessing"]["mean"] = {1, 2}; },
+      {"mean of two values",
+       [](Json& j) {
+         j["preprocessing"]["mean"] = {1, 2};
+       },
        "preprocessing.mean"},
       {"negative scale", [](Json& j) { j["preprocessing"]["scale"] = -1; }, "preprocessing.scale"},
-      {"bad resize", [](Json& j) { j["preprocessing"]["resize"] = "crop"; }, "preprocessing.resize"},
-      {"bad channel order", [](Json& j) { j["preprocessing"]["channel_order"] = "gbr"; },
+      {"bad resize",
+       [](Json& j) { j["preprocessing"]["resize"] = "crop"; },
+       "preprocessing.resize"},
+      {"bad channel order",
+       [](Json& j) { j["preprocessing"]["channel_order"] = "gbr"; },
        "preprocessing.channel_order"},
       {"zero input width", [](Json& j) { j["input"]["width"] = 0; }, "input.width"},
       {"alternative blob for unknown layer",
-       [](Json& j) { j["alternatives"][0]["blobs"]["fc9"] = "x"; }, "alternatives[0].blobs.fc9"},
+       [](Json& j) { j["alternatives"][0]["blobs"]["fc9"] = "x"; },
+       "alternatives[0].blobs.fc9"},
       {"onnx with a config",
        [](Json& j) {
          j["alternatives"][0]["files"].push_back(
@@ -171,7 +172,8 @@ TEST_F(ModelDescriptionTest, BadDescriptionsNameFileAndKey) {
     test_case.edit(json);
     WriteDescription(json);
     EXPECT_THROW(LoadModelDescription(files_.description), InputError) << test_case.what;
-    const std::string message = Message([&] { LoadModelDescription(files_.description); });
+    const std::string message =
+        testing::ErrorMessage([&] { LoadModelDescription(files_.description); });
     EXPECT_NE(message.find(files_.description.string()), std::string::npos)
         << test_case.what << ": " << message;
     EXPECT_NE(message.find(test_case.key), std::string::npos) << test_case.what << ": " << message;
@@ -180,7 +182,8 @@ TEST_F(ModelDescriptionTest, BadDescriptionsNameFileAndKey) {
 
 TEST_F(ModelDescriptionTest, InvalidJsonNamesTheFile) {
   testing::WriteTextFile(files_.description, "{\"name\": \"tiny\",");
-  const std::string message = Message([&] { LoadModelDescription(files_.description); });
+  const std::string message =
+      testing::ErrorMessage([&] { LoadModelDescription(files_.description); });
   EXPECT_NE(message.find(files_.description.string()), std::string::npos) << message;
   EXPECT_NE(message.find("JSON"), std::string::npos) << message;
 }
@@ -203,18 +206,20 @@ TEST_F(ModelDescriptionTest, NumberBeyondDoubleIsAnInputErrorNamingTheFile) {
 }
 
 TEST(ModelEnumsTest, RoundTripAndListValidValues) {
-  for (const auto value : {ModelFramework::kCaffe, ModelFramework::kOnnx,
-                           ModelFramework::kTensorflow, ModelFramework::kDarknet}) {
+  for (const auto value : {ModelFramework::kCaffe,
+                           ModelFramework::kOnnx,
+                           ModelFramework::kTensorflow,
+                           ModelFramework::kDarknet}) {
     EXPECT_EQ(ParseModelFramework(ToString(value)), value);
   }
-  for (const auto value : {FeaturePooling::kNone, FeaturePooling::kSpatialMean,
-                           FeaturePooling::kSpatialMax}) {
+  for (const auto value :
+       {FeaturePooling::kNone, FeaturePooling::kSpatialMean, FeaturePooling::kSpatialMax}) {
     EXPECT_EQ(ParseFeaturePooling(ToString(value)), value);
   }
   EXPECT_EQ(ParseResizePolicy("shorter_side_center_crop"), ResizePolicy::kShorterSideCenterCrop);
   EXPECT_EQ(ParseChannelOrder("rgb"), ChannelOrder::kRgb);
   EXPECT_EQ(ParseModelFileRole("labels"), ModelFileRole::kLabels);
-  const std::string message = Message([] { ParseFeaturePooling("mean"); });
+  const std::string message = testing::ErrorMessage([] { ParseFeaturePooling("mean"); });
   EXPECT_NE(message.find("none | spatial_mean | spatial_max"), std::string::npos) << message;
   EXPECT_NE(message.find("\"mean\""), std::string::npos) << message;
 }
@@ -229,7 +234,9 @@ TEST_F(ModelDescriptionTest, SearchPathFindsTheFirstDescription) {
 
   testing::TemporaryDirectory empty;
   EXPECT_THROW(FindModelDescription("caffenet", {empty.path(), dir_.path()}), IoError);
-  const std::string message = Message([&] { FindModelDescription("caffenet", {empty.path(), dir_.path()}); });
+  const std::string message = testing::ErrorMessage([&] {
+    FindModelDescription("caffenet", {empty.path(), dir_.path()});
+  });
   EXPECT_NE(message.find("caffenet.json"), std::string::npos) << message;
   EXPECT_NE(message.find(empty.path().string()), std::string::npos) << message;
   EXPECT_NE(message.find("tiny"), std::string::npos) << message;  // What is there instead.
@@ -267,7 +274,8 @@ TEST_F(ModelDescriptionTest, Sha256MismatchNamesTheFileAndKey) {
   WriteDescription(json);
   const ModelDescription description = LoadModelDescription(files_.description);
   EXPECT_THROW(ResolveModel(description, {dir_.path()}), InputError);
-  const std::string message = Message([&] { ResolveModel(description, {dir_.path()}); });
+  const std::string message =
+      testing::ErrorMessage([&] { ResolveModel(description, {dir_.path()}); });
   EXPECT_NE(message.find(files_.caffemodel.string()), std::string::npos) << message;
   EXPECT_NE(message.find("files[1].sha256"), std::string::npos) << message;
   EXPECT_NE(message.find(Sha256OfFile(files_.caffemodel)), std::string::npos) << message;
@@ -278,10 +286,12 @@ TEST_F(ModelDescriptionTest, TruncatedFileFailsTheSizeCheck) {
   testing::WriteBinaryFile(files_.caffemodel, std::string_view(model).substr(0, model.size() / 2));
   const ModelDescription description = LoadModelDescription(files_.description);
   EXPECT_THROW(ResolveModel(description, {dir_.path()}), InputError);
-  const std::string message = Message([&] { ResolveModel(description, {dir_.path()}); });
+  const std::string message =
+      testing::ErrorMessage([&] { ResolveModel(description, {dir_.path()}); });
   EXPECT_NE(message.find(files_.caffemodel.string()), std::string::npos) << message;
   EXPECT_NE(message.find("files[1].size"), std::string::npos) << message;
-  EXPECT_NE(message.find(std::to_string(model.size() / 2) + " bytes"), std::string::npos) << message;
+  EXPECT_NE(message.find(std::to_string(model.size() / 2) + " bytes"), std::string::npos)
+      << message;
 }
 
 TEST_F(ModelDescriptionTest, MissingFileNamesItAndTheFoldersSearched) {
@@ -289,7 +299,8 @@ TEST_F(ModelDescriptionTest, MissingFileNamesItAndTheFoldersSearched) {
   std::filesystem::remove(files_.onnx);
   const ModelDescription description = LoadModelDescription(files_.description);
   EXPECT_THROW(ResolveModel(description, {dir_.path()}), IoError);
-  const std::string message = Message([&] { ResolveModel(description, {dir_.path()}); });
+  const std::string message =
+      testing::ErrorMessage([&] { ResolveModel(description, {dir_.path()}); });
   EXPECT_NE(message.find("tiny.caffemodel not found"), std::string::npos) << message;
   EXPECT_NE(message.find("tiny.onnx not found"), std::string::npos) << message;
   EXPECT_NE(message.find(dir_.path().string()), std::string::npos) << message;
@@ -307,7 +318,8 @@ TEST_F(ModelDescriptionTest, MissingPrimaryFilesFallBackToTheAlternative) {
 
 TEST_F(ModelDescriptionTest, LabelsAreVerifiedWhenFoundAndOptionalOtherwise) {
   Json json = Description();
-  json["files"].push_back({{"role", "labels"}, {"file", "tiny.names"}, {"sha256", Sha256Hex("a\nb\nc\n")}});
+  json["files"].push_back(
+      {{"role", "labels"}, {"file", "tiny.names"}, {"sha256", Sha256Hex("a\nb\nc\n")}});
   WriteDescription(json);
   EXPECT_EQ(ResolveModel(LoadModelDescription(files_.description), {dir_.path()}).files.size(), 2u);
   testing::WriteTextFile(dir_ / "tiny.names", "a\nb\nc\n");
@@ -337,7 +349,7 @@ TEST_F(ModelDescriptionTest, UnknownSha256IsCheckedBySha1AndReported) {
   json["files"][1]["sha1"] = std::string(40, '0');
   WriteDescription(json);
   const ModelDescription wrong = LoadModelDescription(files_.description);
-  const std::string message = Message([&] { ResolveModel(wrong, {dir_.path()}); });
+  const std::string message = testing::ErrorMessage([&] { ResolveModel(wrong, {dir_.path()}); });
   EXPECT_NE(message.find("files[1].sha1"), std::string::npos) << message;
   EXPECT_NE(message.find(files_.caffemodel.string()), std::string::npos) << message;
 }

@@ -9,13 +9,7 @@ namespace {
 // 640x480, f = 500, centre (319.5, 239.5).
 Calibration LevelCalibration() {
   Calibration calibration;
-  CameraIntrinsics camera;
-  camera.fx = 500;
-  camera.fy = 500;
-  camera.cx = 319.5;
-  camera.cy = 239.5;
-  camera.width = 640;
-  camera.height = 480;
+  CameraIntrinsics camera{500, 500, 319.5, 239.5, 640, 480, {}};
   calibration.depth = camera;
   calibration.rgb = camera;
   calibration.vehicle_from_camera.rotation << 0, 0, 1, -1, 0, 0, 0, -1, 0;

@@ -15,6 +15,7 @@
 #include <thread>
 #include <unistd.h>
 
+#include "error_message.h"
 #include "fake_feature_extractor.h"
 #include "test_support.h"
 
@@ -29,16 +30,6 @@ namespace {
 namespace fs = std::filesystem;
 using testing::FakeFeatureExtractor;
 using testing::TemporaryDirectory;
-
-template <typename Function>
-std::string ErrorMessage(Function&& function) {
-  try {
-    function();
-  } catch (const Error& error) {
-    return error.what();
-  }
-  return "(no error)";
-}
 
 FeatureSet RandomSet(size_t rows, int dimension, uint64_t seed) {
   FeatureSet set;
@@ -290,7 +281,7 @@ TEST(FeatureCacheTest, RefusesWrongCachesNamingTheFileAndTheProblem) {
   }
   TemporaryDirectory dir;
   EXPECT_THROW(LoadFeatureCache(dir / "missing.h5"), IoError);
-  const std::string message = ErrorMessage([&] { LoadFeatureCache(dir / "missing.h5"); });
+  const std::string message = testing::ErrorMessage([&] { LoadFeatureCache(dir / "missing.h5"); });
   EXPECT_NE(message.find("missing.h5"), std::string::npos) << message;
 }
 
@@ -305,7 +296,7 @@ TEST(FeatureCacheTest, RefusesOutOfRangeLabels) {
     H5Dwrite(dataset, H5T_NATIVE_INT32, H5S_ALL, H5S_ALL, H5P_DEFAULT, labels);
     H5Dclose(dataset);
   });
-  const std::string message = ErrorMessage([&] { LoadFeatureCache(path); });
+  const std::string message = testing::ErrorMessage([&] { LoadFeatureCache(path); });
   EXPECT_NE(message.find(path.string()), std::string::npos) << message;
   EXPECT_NE(message.find("found 9"), std::string::npos) << message;
   EXPECT_NE(message.find("img-1003"), std::string::npos) << message;
@@ -342,7 +333,7 @@ TEST(FeatureCacheTest, MergeJoinsSortsAndChecksAgreement) {
   FeatureSet other_layer = second;
   other_layer.identity.layer = "fc6";
   WriteFeatureCache(dir / "fc6.h5", other_layer);
-  std::string message = ErrorMessage([&] {
+  std::string message = testing::ErrorMessage([&] {
     MergeFeatureCaches({dir / "b.h5", dir / "fc6.h5"}, dir / "m.h5");
   });
   EXPECT_NE(message.find("fc6.h5"), std::string::npos) << message;
@@ -351,7 +342,7 @@ TEST(FeatureCacheTest, MergeJoinsSortsAndChecksAgreement) {
   FeatureSet other_classes = second;
   other_classes.class_names = {"forklift", "pallet", "human"};
   WriteFeatureCache(dir / "classes.h5", other_classes);
-  message = ErrorMessage([&] {
+  message = testing::ErrorMessage([&] {
     MergeFeatureCaches({dir / "b.h5", dir / "classes.h5"}, dir / "m.h5");
   });
   EXPECT_NE(message.find("classes.h5"), std::string::npos) << message;
@@ -361,7 +352,7 @@ TEST(FeatureCacheTest, MergeJoinsSortsAndChecksAgreement) {
   conflicting.features = second.features.clone();
   conflicting.features.at<float>(2, 0) += 1.0f;  // Row 4, which `first` also has.
   WriteFeatureCache(dir / "conflict.h5", conflicting);
-  message = ErrorMessage([&] {
+  message = testing::ErrorMessage([&] {
     MergeFeatureCaches({dir / "b.h5", dir / "conflict.h5"}, dir / "m.h5");
   });
   EXPECT_NE(message.find("img-1004"), std::string::npos) << message;
@@ -369,7 +360,7 @@ TEST(FeatureCacheTest, MergeJoinsSortsAndChecksAgreement) {
   conflicting = second;
   conflicting.rows[2].split = "validation";
   WriteFeatureCache(dir / "conflict.h5", conflicting);
-  message = ErrorMessage([&] {
+  message = testing::ErrorMessage([&] {
     MergeFeatureCaches({dir / "b.h5", dir / "conflict.h5"}, dir / "m.h5");
   });
   EXPECT_NE(message.find("split 'test' vs 'validation'"), std::string::npos) << message;
@@ -483,7 +474,8 @@ TEST(FeatureExtractionTest, NeverMixesOtherFeatures) {
 
   testing::WriteTextFile(dir / "notes.h5", "my notes");
   options = Options(dir / "data", dir / "notes.h5");
-  const std::string message = ErrorMessage([&] { ExtractFeatures(options, FakeFactory()); });
+  const std::string message =
+      testing::ErrorMessage([&] { ExtractFeatures(options, FakeFactory()); });
   EXPECT_NE(message.find("not a readable feature cache"), std::string::npos) << message;
   EXPECT_EQ(ReadFile(dir / "notes.h5"), "my notes");
 }
@@ -644,7 +636,7 @@ TEST(FeatureExtractionTest, RefusesAJournalLockedByAnotherRun) {
     ::_exit(0);
   }
   ::close(fd);
-  const std::string message = ErrorMessage(
+  const std::string message = testing::ErrorMessage(
       [&] { ExtractFeatures(Options(dir / "data", dir / "cache.h5"), FakeFactory()); });
   ::kill(child, SIGKILL);
   ::waitpid(child, nullptr, 0);

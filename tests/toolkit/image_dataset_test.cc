@@ -6,6 +6,7 @@
 #include <random>
 #include <set>
 
+#include "error_message.h"
 #include "fake_feature_extractor.h"
 #include "test_support.h"
 
@@ -18,16 +19,6 @@ namespace {
 namespace fs = std::filesystem;
 using testing::TemporaryDirectory;
 using testing::WriteTextFile;
-
-template <typename Function>
-std::string ErrorMessage(Function&& function) {
-  try {
-    function();
-  } catch (const Error& error) {
-    return error.what();
-  }
-  return "(no error)";
-}
 
 TEST(ImageDatasetTest, ReadsClassFoldersSortedWithIdsFromPaths) {
   TemporaryDirectory dir;
@@ -70,7 +61,7 @@ TEST(ImageDatasetTest, ReadsSplitFoldersAndHonoursClassOrder) {
   EXPECT_EQ(dataset.images[2].label, 0);
 
   options.class_names = {"forklift", "human"};
-  const std::string message = ErrorMessage([&] { ReadImageDataset(dir.path(), options); });
+  const std::string message = testing::ErrorMessage([&] { ReadImageDataset(dir.path(), options); });
   EXPECT_NE(message.find("'pallet'"), std::string::npos) << message;
   EXPECT_NE(message.find("train/pallet/2.jpg"), std::string::npos) << message;
 }
@@ -78,23 +69,23 @@ TEST(ImageDatasetTest, ReadsSplitFoldersAndHonoursClassOrder) {
 TEST(ImageDatasetTest, RefusesEmptyMixedAndMissingDatasets) {
   TemporaryDirectory dir;
   EXPECT_THROW(ReadImageDataset(dir / "missing"), IoError);
-  std::string message = ErrorMessage([&] { ReadImageDataset(dir / "missing"); });
+  std::string message = testing::ErrorMessage([&] { ReadImageDataset(dir / "missing"); });
   EXPECT_NE(message.find("missing"), std::string::npos) << message;
 
   fs::create_directories(dir / "empty/forklift");
   EXPECT_THROW(ReadImageDataset(dir / "empty"), InputError);
-  message = ErrorMessage([&] { ReadImageDataset(dir / "empty"); });
+  message = testing::ErrorMessage([&] { ReadImageDataset(dir / "empty"); });
   EXPECT_NE(message.find("at least one image"), std::string::npos) << message;
 
   testing::WriteRandomPng(dir / "flat/a.png", 1);
-  message = ErrorMessage([&] { ReadImageDataset(dir / "flat"); });
+  message = testing::ErrorMessage([&] { ReadImageDataset(dir / "flat"); });
   EXPECT_NE(message.find("flat"), std::string::npos) << message;
   EXPECT_NE(message.find("no sub-folders"), std::string::npos) << message;
 
   testing::WriteRandomPng(dir / "mixed/pallet/a.png", 1);
   testing::WriteRandomPng(dir / "mixed/train/human/b.png", 2);
   EXPECT_THROW(ReadImageDataset(dir / "mixed"), InputError);
-  message = ErrorMessage([&] { ReadImageDataset(dir / "mixed"); });
+  message = testing::ErrorMessage([&] { ReadImageDataset(dir / "mixed"); });
   EXPECT_NE(message.find("'pallet' holds images"), std::string::npos) << message;
 
   ImageDatasetOptions bad;
@@ -182,17 +173,17 @@ TEST(ImageDatasetTest, RefusesBadIndexRecordsNamingTheLine) {
   }
   const std::string duplicate_id =
       record("a", "a.png", sha) + "\n" + record("a", "b.png", sha) + "\n";
-  std::string message = ErrorMessage([&] { ParseDatasetIndex(duplicate_id, "i.jsonl"); });
+  std::string message = testing::ErrorMessage([&] { ParseDatasetIndex(duplicate_id, "i.jsonl"); });
   EXPECT_NE(message.find("i.jsonl:2"), std::string::npos) << message;
   EXPECT_NE(message.find("also on line 1"), std::string::npos) << message;
   const std::string duplicate_path =
       record("a", "x/a.png", sha) + "\n" + record("b", "x//a.png", sha) + "\n";
-  message = ErrorMessage([&] { ParseDatasetIndex(duplicate_path, "i.jsonl"); });
+  message = testing::ErrorMessage([&] { ParseDatasetIndex(duplicate_path, "i.jsonl"); });
   EXPECT_NE(message.find("each path once"), std::string::npos) << message;
 
   TemporaryDirectory dir;
   WriteTextFile(dir / "index.jsonl", "\n\n");
-  message = ErrorMessage([&] { ReadImageDataset(dir.path()); });
+  message = testing::ErrorMessage([&] { ReadImageDataset(dir.path()); });
   EXPECT_NE(message.find("index.jsonl"), std::string::npos) << message;
   EXPECT_NE(message.find("at least one image"), std::string::npos) << message;
 }

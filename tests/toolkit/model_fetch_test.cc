@@ -4,22 +4,23 @@
 #include "woc/toolkit/model_fetch.h"
 
 #include <arpa/inet.h>
-#include <gtest/gtest.h>
-#include <netinet/in.h>
-#include <poll.h>
-#include <sys/socket.h>
-#include <unistd.h>
-
 #include <atomic>
 #include <cstdlib>
 #include <fstream>
 #include <functional>
+#include <gtest/gtest.h>
 #include <mutex>
+#include <netinet/in.h>
 #include <nlohmann/json.hpp>
+#include <poll.h>
 #include <random>
+#include <sys/socket.h>
 #include <thread>
+#include <unistd.h>
 
+#include "error_message.h"
 #include "test_support.h"
+
 #include "woc/runtime/error.h"
 #include "woc/runtime/sha256.h"
 
@@ -27,15 +28,6 @@ namespace woc {
 namespace {
 
 using Json = nlohmann::json;
-
-std::string Message(const std::function<void()>& action) {
-  try {
-    action();
-  } catch (const std::exception& error) {
-    return error.what();
-  }
-  return "(no exception)";
-}
 
 std::string RandomBytes(size_t size, uint32_t seed) {
   std::mt19937 random(seed);
@@ -143,7 +135,8 @@ class LoopbackServer {
     size_t from = 0;
     const auto range = request.find("Range: bytes=");
     if (range != std::string::npos) {
-      const std::string value = request.substr(range + 13, request.find("\r\n", range) - range - 13);
+      const std::string value =
+          request.substr(range + 13, request.find("\r\n", range) - range - 13);
       {
         std::lock_guard<std::mutex> lock(mutex_);
         ranges_.push_back(value);
@@ -153,12 +146,13 @@ class LoopbackServer {
     std::string headers;
     if (from > 0) {
       headers = "HTTP/1.1 206 Partial Content\r\nContent-Range: bytes " + std::to_string(from) +
-                "-" + std::to_string(body_.size() - 1) + "/" + std::to_string(body_.size()) + "\r\n";
+                "-" + std::to_string(body_.size() - 1) + "/" + std::to_string(body_.size()) +
+                "\r\n";
     } else {
       headers = "HTTP/1.1 200 OK\r\n";
     }
-    headers += "Content-Length: " + std::to_string(body_.size() - from) +
-               "\r\nConnection: close\r\n\r\n";
+    headers +=
+        "Content-Length: " + std::to_string(body_.size() - from) + "\r\nConnection: close\r\n\r\n";
     Send(client, headers);
     const std::string_view rest = std::string_view(body_).substr(from);
     if (mode_ == Mode::kDropAfter || mode_ == Mode::kStallAfter) {
@@ -205,8 +199,10 @@ TEST_F(ModelFetchTest, FileUrlDownloadsAndVerifies) {
   const std::string content = RandomBytes(200000, 1);
   testing::WriteTextFile(dir_ / "source" / "net.weights", content);
   const auto target = dir_ / "out" / "net.weights";
-  const DownloadResult result = DownloadFile(FileUrl(dir_ / "source" / "net.weights"), target,
-                                             Expected("net.weights", content), QuickOptions());
+  const DownloadResult result = DownloadFile(FileUrl(dir_ / "source" / "net.weights"),
+                                             target,
+                                             Expected("net.weights", content),
+                                             QuickOptions());
   EXPECT_EQ(ReadAll(target), content);
   EXPECT_EQ(result.bytes_downloaded, 200000);
   EXPECT_EQ(result.resumed_from, 0);
@@ -220,8 +216,8 @@ TEST_F(ModelFetchTest, PartialFileIsResumedFromAFileUrl) {
   testing::WriteTextFile(dir_ / "net.weights", content);
   const auto target = dir_ / "out" / "copy.weights";
   testing::WriteTextFile(dir_ / "out" / "copy.weights.part", content.substr(0, 30000));
-  const DownloadResult result = DownloadFile(FileUrl(dir_ / "net.weights"), target,
-                                             Expected("copy.weights", content), QuickOptions());
+  const DownloadResult result = DownloadFile(
+      FileUrl(dir_ / "net.weights"), target, Expected("copy.weights", content), QuickOptions());
   EXPECT_EQ(result.resumed_from, 30000);
   EXPECT_EQ(result.bytes_downloaded, 70000);
   EXPECT_EQ(ReadAll(target), content);
@@ -232,10 +228,10 @@ TEST_F(ModelFetchTest, DroppedHttpTransferKeepsThePartAndTheNextRunResumesIt) {
   const auto target = dir_ / "tiny.weights";
   {
     LoopbackServer dropping(content, LoopbackServer::Mode::kDropAfter, 120000);
-    EXPECT_THROW(DownloadFile(dropping.Url(), target, Expected("tiny.weights", content),
-                              QuickOptions()),
-                 IoError);
-    const std::string message = Message([&] {
+    EXPECT_THROW(
+        DownloadFile(dropping.Url(), target, Expected("tiny.weights", content), QuickOptions()),
+        IoError);
+    const std::string message = testing::ErrorMessage([&] {
       DownloadFile(dropping.Url(), target, Expected("tiny.weights", content), QuickOptions());
     });
     EXPECT_NE(message.find("run again to resume"), std::string::npos) << message;
@@ -283,7 +279,8 @@ TEST_F(ModelFetchTest, DigestMismatchDeletesTheDownloadAndNamesTheUrl) {
   expected.sha256 = Sha256Hex("something else");
   const std::string url = FileUrl(dir_ / "src");
   EXPECT_THROW(DownloadFile(url, dir_ / "f", expected, QuickOptions()), InputError);
-  const std::string message = Message([&] { DownloadFile(url, dir_ / "f", expected, QuickOptions()); });
+  const std::string message =
+      testing::ErrorMessage([&] { DownloadFile(url, dir_ / "f", expected, QuickOptions()); });
   EXPECT_NE(message.find(url), std::string::npos) << message;
   EXPECT_NE(message.find(expected.sha256), std::string::npos) << message;
   EXPECT_NE(message.find(Sha256Hex(content)), std::string::npos) << message;
@@ -324,7 +321,8 @@ TEST_F(ModelFetchTest, UnreachableHostSaysThereMayBeNoNetwork) {
   const std::string url = "http://127.0.0.1:" + std::to_string(port) + "/file";
   const ModelFile expected = Expected("f", "x");
   EXPECT_THROW(DownloadFile(url, dir_ / "f", expected, QuickOptions()), IoError);
-  const std::string message = Message([&] { DownloadFile(url, dir_ / "f", expected, QuickOptions()); });
+  const std::string message =
+      testing::ErrorMessage([&] { DownloadFile(url, dir_ / "f", expected, QuickOptions()); });
   EXPECT_NE(message.find("cannot reach 127.0.0.1"), std::string::npos) << message;
   EXPECT_NE(message.find("network connection"), std::string::npos) << message;
   EXPECT_NE(message.find("--model-dir"), std::string::npos) << message;
@@ -333,7 +331,7 @@ TEST_F(ModelFetchTest, UnreachableHostSaysThereMayBeNoNetwork) {
 
 TEST_F(ModelFetchTest, HttpErrorStatusIsReported) {
   LoopbackServer server("abc", LoopbackServer::Mode::kNormal);
-  const std::string message = Message([&] {
+  const std::string message = testing::ErrorMessage([&] {
     DownloadFile(server.Url("/missing"), dir_ / "f", Expected("f", "abc"), QuickOptions());
   });
   EXPECT_NE(message.find("HTTP 404"), std::string::npos) << message;
@@ -343,8 +341,12 @@ TEST_F(ModelFetchTest, CancelledBeforeStartIsCancelledError) {
   testing::WriteTextFile(dir_ / "src", "abc");
   CancellationToken cancel;
   cancel.Cancel();
-  EXPECT_THROW(DownloadFile(FileUrl(dir_ / "src"), dir_ / "f", Expected("f", "abc"),
-                            QuickOptions(), nullptr, &cancel),
+  EXPECT_THROW(DownloadFile(FileUrl(dir_ / "src"),
+                            dir_ / "f",
+                            Expected("f", "abc"),
+                            QuickOptions(),
+                            nullptr,
+                            &cancel),
                CancelledError);
 }
 
@@ -391,7 +393,8 @@ TEST_F(ModelFetchTest, FetchModelKeepsPresentFilesDownloadsMissingOnesAndReports
   EXPECT_EQ(summary.files[1].status, "downloaded");
   EXPECT_EQ(ReadAll(dir_ / "downloads" / "net.weights"), weights);
   EXPECT_EQ(summary.files[2].status, "failed");
-  EXPECT_NE(summary.files[2].error.find("no download URL"), std::string::npos) << summary.files[2].error;
+  EXPECT_NE(summary.files[2].error.find("no download URL"), std::string::npos)
+      << summary.files[2].error;
   EXPECT_EQ(summary.failed, 1);
   EXPECT_NE(summary.BriefReport().find("1 present, 1 downloaded, 1 failed"), std::string::npos)
       << summary.BriefReport();

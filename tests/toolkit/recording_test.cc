@@ -14,13 +14,7 @@ namespace fs = std::filesystem;
 
 Calibration SmallCalibration() {
   Calibration calibration;
-  CameraIntrinsics camera;
-  camera.fx = 50;
-  camera.fy = 50;
-  camera.cx = 31.5;
-  camera.cy = 23.5;
-  camera.width = 64;
-  camera.height = 48;
+  CameraIntrinsics camera{50, 50, 31.5, 23.5, 64, 48, {}};
   calibration.depth = camera;
   calibration.rgb = camera;
   calibration.depth_scale_per_m = 5000;

@@ -2,15 +2,16 @@
 // cross-validation's determinism, one-vs-rest, Platt scaling, and every refused input.
 #include "woc/toolkit/svm_training.h"
 
-#include <gtest/gtest.h>
-#include <libsvm/svm.h>
-
 #include <cmath>
+#include <gtest/gtest.h>
 #include <iostream>
+#include <libsvm/svm.h>
 #include <memory>
 #include <opencv2/ml.hpp>
 
+#include "error_message.h"
 #include "generated_features.h"
+
 #include "woc/runtime/error.h"
 
 namespace woc {
@@ -74,15 +75,6 @@ double Agreement(const std::vector<int>& a, const std::vector<int>& b) {
   int same = 0;
   for (size_t i = 0; i < a.size(); ++i) same += a[i] == b[i];
   return static_cast<double>(same) / a.size();
-}
-
-std::string MessageOf(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const Error& error) {
-    return error.what();
-  }
-  return "(no error)";
 }
 
 TrainingOptions FastOptions() {
@@ -150,8 +142,9 @@ TEST(SvmTrainingTest, CollapsedDecisionsEqualLibsvmsOwn) {
       }
       EXPECT_EQ(predicted[r], static_cast<int>(label)) << "row " << r;
     }
-    std::cout << ToString(normalization) << ": largest |collapsed - svm_predict_values| = "
-              << largest_difference << " over " << split.test.rows << " rows\n";
+    std::cout << ToString(normalization)
+              << ": largest |collapsed - svm_predict_values| = " << largest_difference << " over "
+              << split.test.rows << " rows\n";
     svm_free_and_destroy_model(&reference);
   }
 }
@@ -168,7 +161,8 @@ TEST(SvmTrainingTest, OpencvCollapseEqualsOpencvsPredictions) {
   svm->setType(cv::ml::SVM::C_SVC);
   svm->setKernel(cv::ml::SVM::LINEAR);
   svm->setC(0.05);
-  svm->setTermCriteria(cv::TermCriteria(cv::TermCriteria::COUNT + cv::TermCriteria::EPS, 10000000, 1e-3));
+  svm->setTermCriteria(
+      cv::TermCriteria(cv::TermCriteria::COUNT + cv::TermCriteria::EPS, 10000000, 1e-3));
   svm->train(split.train, cv::ml::ROW_SAMPLE, cv::Mat(split.train_labels, true));
   cv::Mat reference;
   svm->predict(split.test, reference);
@@ -237,7 +231,8 @@ TEST(SvmTrainingTest, CrossValidationPicksAReasonableC) {
   // C = 1e-6 barely fits anything (accuracy near chance); 1e-2 separates these blobs.
   EXPECT_EQ(trained.summary.chosen_c, 1e-2);
   EXPECT_GT(trained.summary.cross_validation[1].accuracy, 0.9);
-  EXPECT_LT(trained.summary.cross_validation[0].accuracy, trained.summary.cross_validation[1].accuracy);
+  EXPECT_LT(trained.summary.cross_validation[0].accuracy,
+            trained.summary.cross_validation[1].accuracy);
   EXPECT_EQ(trained.summary.rows, 180);
   EXPECT_EQ(trained.summary.rows_per_class, (std::vector<int64_t>{60, 60, 60}));
   EXPECT_GT(trained.summary.support_vectors, 0);
@@ -351,8 +346,8 @@ TEST(SvmTrainingTest, CouplingMatchesLibsvmsProbabilities) {
     int p = 0;
     for (int i = 0; i < 3; ++i) {
       for (int j = i + 1; j < 3; ++j, ++p) {
-        const double q = std::clamp(SigmoidProbability(decisions[p], {model->probA[p], model->probB[p]}),
-                                    1e-7, 1 - 1e-7);
+        const double q = std::clamp(
+            SigmoidProbability(decisions[p], {model->probA[p], model->probB[p]}), 1e-7, 1 - 1e-7);
         pairwise[i][j] = q;
         pairwise[j][i] = 1 - q;
       }
@@ -397,7 +392,9 @@ TEST(SvmTrainingTest, StratifiedFoldsAreBalancedAndSeeded) {
                   *std::min_element(per_fold.begin(), per_fold.end()),
               1);
   }
-  EXPECT_LE(*std::max_element(sizes.begin(), sizes.end()) - *std::min_element(sizes.begin(), sizes.end()), 1);
+  EXPECT_LE(
+      *std::max_element(sizes.begin(), sizes.end()) - *std::min_element(sizes.begin(), sizes.end()),
+      1);
   EXPECT_EQ(StratifiedFolds(labels, 3, 5, 42), folds);
   EXPECT_NE(StratifiedFolds(labels, 3, 5, 43), folds);
 }
@@ -406,13 +403,14 @@ TEST(SvmTrainingTest, RefusesBadInputNamingTheSource) {
   const FeatureSet good = testing::GeneratedFeatures();
   const TrainingOptions options = FastOptions();
   const auto train = [&](const FeatureSet& set) {
-    return MessageOf([&] { TrainLinearSvm(set, options, "cache.h5"); });
+    return testing::ErrorMessage([&] { TrainLinearSvm(set, options, "cache.h5"); });
   };
   {  // A class without training rows.
     FeatureSet set = good;
     set.class_names.push_back("clutter");
     const std::string message = train(set);
-    EXPECT_NE(message.find("class 'clutter' has no rows in split 'train'"), std::string::npos) << message;
+    EXPECT_NE(message.find("class 'clutter' has no rows in split 'train'"), std::string::npos)
+        << message;
     EXPECT_NE(message.find("cache.h5"), std::string::npos) << message;
   }
   {  // One class only.
@@ -450,7 +448,8 @@ TEST(SvmTrainingTest, RefusesBadInputNamingTheSource) {
   {  // Fewer rows of a class than folds.
     FeatureSet set = good;
     for (size_t i = 0; i < set.rows.size(); ++i) {
-      if (set.rows[i].label == 1 && set.rows[i].split == "train" && set.rows[i].id != "train-pallet-0") {
+      if (set.rows[i].label == 1 && set.rows[i].split == "train" &&
+          set.rows[i].id != "train-pallet-0") {
         set.rows[i].split = "test";
       }
     }
@@ -471,18 +470,27 @@ TEST(SvmTrainingTest, OptionsCheckNamesTheProblem) {
     return std::string("(accepted)");
   };
   EXPECT_EQ(message([](TrainingOptions&) {}), "(accepted)");
-  EXPECT_NE(message([](TrainingOptions& o) { o.c_grid.clear(); }).find("c_grid"), std::string::npos);
-  EXPECT_NE(message([](TrainingOptions& o) { o.c_grid = {1, -1}; }).find("C values > 0"), std::string::npos);
-  EXPECT_NE(message([](TrainingOptions& o) { o.c_grid = {1, 1}; }).find("twice"), std::string::npos);
+  EXPECT_NE(message([](TrainingOptions& o) { o.c_grid.clear(); }).find("c_grid"),
+            std::string::npos);
+  EXPECT_NE(message([](TrainingOptions& o) {
+              o.c_grid = {1, -1};
+            }).find("C values > 0"),
+            std::string::npos);
+  EXPECT_NE(message([](TrainingOptions& o) {
+              o.c_grid = {1, 1};
+            }).find("twice"),
+            std::string::npos);
   EXPECT_NE(message([](TrainingOptions& o) { o.folds = 1; }).find("folds"), std::string::npos);
-  EXPECT_NE(message([](TrainingOptions& o) { o.folds = 0; }).find("one C value"), std::string::npos);
+  EXPECT_NE(message([](TrainingOptions& o) { o.folds = 0; }).find("one C value"),
+            std::string::npos);
   EXPECT_NE(message([](TrainingOptions& o) {
               o.folds = 0;
               o.c_grid = {1};
               o.probability = true;
             }).find("probability"),
             std::string::npos);
-  EXPECT_NE(message([](TrainingOptions& o) { o.tolerance = 0; }).find("tolerance"), std::string::npos);
+  EXPECT_NE(message([](TrainingOptions& o) { o.tolerance = 0; }).find("tolerance"),
+            std::string::npos);
   for (const auto trainer : {SvmTrainer::kLibsvm, SvmTrainer::kOpencv}) {
     EXPECT_EQ(ParseSvmTrainer(ToString(trainer)), trainer);
   }

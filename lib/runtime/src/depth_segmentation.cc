@@ -15,14 +15,6 @@ namespace {
 // Cells either side of the vehicle origin; bounds the grid's memory (40 k cells by default).
 constexpr int kMaxCellsPerHalfSide = 1000;
 
-void RequireOption(bool ok, const std::string& option, const std::string& expected, double found) {
-  if (!ok) {
-    std::ostringstream text;
-    text << found;
-    throw InputError(ExpectedFound(expected, text.str()), {"", 0, option});
-  }
-}
-
 std::string DescribeMatType(const cv::Mat& mat) {
   if (mat.empty()) return "an empty image";
   const int depth = mat.depth();

@@ -1,9 +1,8 @@
 #include "woc/runtime/error.h"
 
+#include <cstdlib>
 #include <cxxabi.h>
 #include <execinfo.h>
-
-#include <cstdlib>
 #include <memory>
 #include <sstream>
 
@@ -75,13 +74,23 @@ std::string ExpectedFound(std::string_view expected, std::string_view found) {
   return text;
 }
 
+void RequireOption(bool ok, const std::string& option, const std::string& expected, double found) {
+  if (!ok) {
+    std::ostringstream text;
+    text << found;
+    throw InputError(ExpectedFound(expected, text.str()), {"", 0, option});
+  }
+}
+
 namespace internal {
 
-void ThrowCheckFailure(const char* condition, const char* file, int line,
+void ThrowCheckFailure(const char* condition,
+                       const char* file,
+                       int line,
                        const std::string& message) {
   throw InternalError("internal error (a bug in woc, please report it): check '" +
-                      std::string(condition) + "' failed at " + file + ":" +
-                      std::to_string(line) + (message.empty() ? "" : ": " + message));
+                      std::string(condition) + "' failed at " + file + ":" + std::to_string(line) +
+                      (message.empty() ? "" : ": " + message));
 }
 
 }  // namespace internal

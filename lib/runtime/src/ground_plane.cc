@@ -10,14 +10,6 @@
 namespace woc {
 namespace {
 
-void RequireOption(bool ok, const std::string& option, const std::string& expected, double found) {
-  if (!ok) {
-    std::ostringstream text;
-    text << found;
-    throw InputError(ExpectedFound(expected, text.str()), {"", 0, option});
-  }
-}
-
 size_t CountInliers(const std::vector<Eigen::Vector3f>& points,
                     const Eigen::Vector3f& normal,
                     float offset,

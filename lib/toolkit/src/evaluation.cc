@@ -29,8 +29,10 @@ struct Counts {
   int64_t rows = 0, total_correct = 0;
 };
 
-Counts Count(const std::vector<int>& truth, const std::vector<int>& predicted,
-             const std::vector<size_t>& sample, int k) {
+Counts Count(const std::vector<int>& truth,
+             const std::vector<int>& predicted,
+             const std::vector<size_t>& sample,
+             int k) {
   Counts counts;
   counts.support.assign(k, 0);
   counts.correct.assign(k, 0);
@@ -78,23 +80,13 @@ nlohmann::json IntervalJson(const ConfidenceInterval& interval) {
   return {interval.low, interval.high};
 }
 
-std::string SplitList(const FeatureSet& set) {
-  std::map<std::string, int> counts;
-  for (const FeatureRow& row : set.rows) ++counts[row.split];
-  std::string list;
-  for (const auto& [split, count] : counts) {
-    list += (list.empty() ? "" : ", ") + ("'" + split + "' x " + std::to_string(count));
-  }
-  return list.empty() ? "no rows" : list;
-}
-
 }  // namespace
 
 void EvaluationOptions::Check() const {
   if (split.empty()) throw UsageError(ExpectedFound("a split name (e.g. test)", "\"\""));
   if (bootstrap_resamples < 0 || bootstrap_resamples > 1000000) {
-    throw UsageError(ExpectedFound("bootstrap_resamples in 0..1000000",
-                                   std::to_string(bootstrap_resamples)));
+    throw UsageError(
+        ExpectedFound("bootstrap_resamples in 0..1000000", std::to_string(bootstrap_resamples)));
   }
   if (!(confidence > 0 && confidence < 1)) {
     throw UsageError(ExpectedFound("confidence in (0, 1)", std::to_string(confidence)));
@@ -172,9 +164,8 @@ EvaluationResult EvaluatePredictions(const std::vector<std::string>& class_names
       overall.push_back(Ratio(resampled.total_correct, resampled.rows));
       balanced.push_back(BalancedAccuracy(resampled));
       for (int c = 0; c < k; ++c) {
-        per_class[c].push_back(resampled.support[c] > 0
-                                   ? Ratio(resampled.correct[c], resampled.support[c])
-                                   : kNaN);
+        per_class[c].push_back(
+            resampled.support[c] > 0 ? Ratio(resampled.correct[c], resampled.support[c]) : kNaN);
       }
     }
     result.accuracy_interval = Percentiles(overall, options.confidence);
@@ -197,7 +188,8 @@ std::string EvaluationResult::BriefReport() const {
   out << std::setw(static_cast<int>(width)) << "";
   for (const std::string& name : class_names) out << std::setw(static_cast<int>(width)) << name;
   if (unknown > 0) out << std::setw(static_cast<int>(width)) << "unknown";
-  out << std::setw(10) << "Acc" << "\n";
+  out << std::setw(10) << "Acc"
+      << "\n";
   for (int t = 0; t < k; ++t) {
     out << std::setw(static_cast<int>(width)) << class_names[t];
     for (int p = 0; p < k; ++p) out << std::setw(static_cast<int>(width)) << confusion[t][p];
@@ -248,14 +240,16 @@ nlohmann::json EvaluationResult::ToJson() const {
           {"per_class", per_class}};
 }
 
-ModelEvaluation EvaluateModel(const ModelBundle& bundle, const FeatureSet& set,
-                              const EvaluationOptions& options, const std::string& source) {
+ModelEvaluation EvaluateModel(const ModelBundle& bundle,
+                              const FeatureSet& set,
+                              const EvaluationOptions& options,
+                              const std::string& source) {
   options.Check();
   const std::string mismatch = DescribeIdentityMismatch(bundle.feature, set.identity);
   if (!mismatch.empty()) {
     throw InputError("these features are not the ones the model was trained on (" +
-                         ToString(bundle.feature) + " vs " + ToString(set.identity) + "): " +
-                         mismatch,
+                         ToString(bundle.feature) + " vs " + ToString(set.identity) +
+                         "): " + mismatch,
                      {source});
   }
   CheckFeatureSet(set, source);
@@ -269,7 +263,8 @@ ModelEvaluation EvaluateModel(const ModelBundle& bundle, const FeatureSet& set,
     if (set.rows[i].split != options.split) continue;
     if (to_model[set.rows[i].label] < 0) {
       std::string known;
-      for (const std::string& name : classifier.class_names()) known += (known.empty() ? "" : ", ") + name;
+      for (const std::string& name : classifier.class_names())
+        known += (known.empty() ? "" : ", ") + name;
       throw InputError("class '" + set.class_names[set.rows[i].label] +
                            "' is not one of the model's classes (" + known + ")",
                        {source, 0, "row '" + set.rows[i].id + "'"});
@@ -278,7 +273,7 @@ ModelEvaluation EvaluateModel(const ModelBundle& bundle, const FeatureSet& set,
   }
   if (rows.empty()) {
     throw InputError(ExpectedFound("rows of split '" + options.split + "'",
-                                   "none (splits present: " + SplitList(set) + ")"),
+                                   "none (splits present: " + DescribeSplits(set) + ")"),
                      {source});
   }
   cv::Mat features(static_cast<int>(rows.size()), set.features.cols, CV_32F);

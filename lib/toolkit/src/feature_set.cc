@@ -1,6 +1,7 @@
 #include "woc/toolkit/feature_set.h"
 
 #include <cmath>
+#include <map>
 
 #include "woc/runtime/error.h"
 
@@ -44,12 +45,22 @@ void CheckFeatureSet(const FeatureSet& set, const std::string& source) {
     const float* values = set.features.ptr<float>(static_cast<int>(i));
     for (int j = 0; j < set.features.cols; ++j) {
       if (!std::isfinite(values[j])) {
-        throw InputError("feature " + std::to_string(j) + " is not finite (" +
-                             std::to_string(values[j]) + ")",
-                         {source, 0, "row '" + row.id + "'"});
+        throw InputError(
+            "feature " + std::to_string(j) + " is not finite (" + std::to_string(values[j]) + ")",
+            {source, 0, "row '" + row.id + "'"});
       }
     }
   }
+}
+
+std::string DescribeSplits(const FeatureSet& set) {
+  std::map<std::string, int> counts;
+  for (const FeatureRow& row : set.rows) ++counts[row.split];
+  std::string list;
+  for (const auto& [split, count] : counts) {
+    list += (list.empty() ? "" : ", ") + ("'" + split + "' x " + std::to_string(count));
+  }
+  return list.empty() ? "no rows" : list;
 }
 
 }  // namespace woc

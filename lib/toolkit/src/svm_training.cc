@@ -1,7 +1,5 @@
 #include "woc/toolkit/svm_training.h"
 
-#include <libsvm/svm.h>
-
 #include <algorithm>
 #include <atomic>
 #include <chrono>
@@ -9,6 +7,7 @@
 #include <exception>
 #include <functional>
 #include <iomanip>
+#include <libsvm/svm.h>
 #include <map>
 #include <mutex>
 #include <opencv2/ml.hpp>
@@ -38,7 +37,9 @@ void SilenceLibsvm() {
 
 // Runs body(0..count-1) on `threads` threads; the first exception is rethrown after all
 // threads have stopped. Cancellation is checked before each task.
-void ParallelFor(size_t count, int threads, const std::function<void(size_t)>& body,
+void ParallelFor(size_t count,
+                 int threads,
+                 const std::function<void(size_t)>& body,
                  const CancellationToken* cancel) {
   std::atomic<size_t> next{0};
   std::atomic<bool> failed{false};
@@ -76,7 +77,8 @@ void DeterministicShuffle(std::vector<int>& values, std::mt19937_64& rng) {
 }
 
 // Per-class weights multiplying C: n / (K * n_class) for "balanced", 1 otherwise.
-std::vector<double> ClassWeights(const std::vector<int>& labels, int num_classes,
+std::vector<double> ClassWeights(const std::vector<int>& labels,
+                                 int num_classes,
                                  ClassWeighting weighting) {
   std::vector<double> weights(num_classes, 1.0);
   if (weighting == ClassWeighting::kNone) return weights;
@@ -132,9 +134,12 @@ struct LibsvmModelDeleter {
 
 // Trains libsvm on rows `x` with integer labels; returns one function per pair of the model's
 // labels, in the model's order, decision > 0 meaning the first label of the pair.
-std::vector<CollapsedFunction> TrainLibsvm(const cv::Mat& x, const std::vector<int>& labels,
-                                           const std::map<int, double>& weight_by_label, double c,
-                                           const TrainingOptions& options, int* support_vectors) {
+std::vector<CollapsedFunction> TrainLibsvm(const cv::Mat& x,
+                                           const std::vector<int>& labels,
+                                           const std::map<int, double>& weight_by_label,
+                                           double c,
+                                           const TrainingOptions& options,
+                                           int* support_vectors) {
   SilenceLibsvm();
   // Rows grouped by label in label order, so libsvm's label order is ascending and its
   // tie-breaking matches LinearClassifier's; libsvm groups rows by class internally anyway.
@@ -209,17 +214,20 @@ std::vector<CollapsedFunction> TrainLibsvm(const cv::Mat& x, const std::vector<i
 
 // ---- OpenCV ----
 
-std::vector<CollapsedFunction> TrainOpencv(const cv::Mat& x, const std::vector<int>& labels,
-                                           const std::map<int, double>& weight_by_label, double c,
-                                           const TrainingOptions& options, int* support_vectors) {
+std::vector<CollapsedFunction> TrainOpencv(const cv::Mat& x,
+                                           const std::vector<int>& labels,
+                                           const std::map<int, double>& weight_by_label,
+                                           double c,
+                                           const TrainingOptions& options,
+                                           int* support_vectors) {
   cv::Ptr<cv::ml::SVM> svm = cv::ml::SVM::create();
   svm->setType(cv::ml::SVM::C_SVC);
   svm->setKernel(cv::ml::SVM::LINEAR);
   svm->setC(c);
   // OpenCV's default stops after 1000 iterations, long before convergence on real features;
   // stop on the tolerance alone, like libsvm.
-  svm->setTermCriteria(
-      cv::TermCriteria(cv::TermCriteria::COUNT + cv::TermCriteria::EPS, 10000000, options.tolerance));
+  svm->setTermCriteria(cv::TermCriteria(
+      cv::TermCriteria::COUNT + cv::TermCriteria::EPS, 10000000, options.tolerance));
   // OpenCV orders its classes by ascending label; class weights follow that order.
   std::vector<int> sorted_labels;
   for (const auto& [label, weight] : weight_by_label) sorted_labels.push_back(label);
@@ -263,9 +271,12 @@ std::vector<CollapsedFunction> TrainOpencv(const cv::Mat& x, const std::vector<i
   return functions;
 }
 
-std::vector<CollapsedFunction> TrainSolver(const cv::Mat& x, const std::vector<int>& labels,
-                                           const std::map<int, double>& weight_by_label, double c,
-                                           const TrainingOptions& options, int* support_vectors) {
+std::vector<CollapsedFunction> TrainSolver(const cv::Mat& x,
+                                           const std::vector<int>& labels,
+                                           const std::map<int, double>& weight_by_label,
+                                           double c,
+                                           const TrainingOptions& options,
+                                           int* support_vectors) {
   return options.trainer == SvmTrainer::kLibsvm
              ? TrainLibsvm(x, labels, weight_by_label, c, options, support_vectors)
              : TrainOpencv(x, labels, weight_by_label, c, options, support_vectors);
@@ -273,8 +284,12 @@ std::vector<CollapsedFunction> TrainSolver(const cv::Mat& x, const std::vector<i
 
 // Chooses the function for (positive, negative) among a solver's pairs, flipping its sign when
 // the solver has the pair the other way round.
-void StoreFunction(const std::vector<CollapsedFunction>& functions, int positive, int negative,
-                   LinearClassifier::WeightMatrix& weights, Eigen::VectorXd& bias, int row) {
+void StoreFunction(const std::vector<CollapsedFunction>& functions,
+                   int positive,
+                   int negative,
+                   LinearClassifier::WeightMatrix& weights,
+                   Eigen::VectorXd& bias,
+                   int row) {
   for (const CollapsedFunction& f : functions) {
     double sign = 0;
     if (f.positive == positive && f.negative == negative) sign = 1;
@@ -285,16 +300,6 @@ void StoreFunction(const std::vector<CollapsedFunction>& functions, int positive
     return;
   }
   WOC_CHECK(false, "the solver returned no function for a pair");
-}
-
-std::string SplitList(const FeatureSet& set) {
-  std::map<std::string, int> counts;
-  for (const FeatureRow& row : set.rows) ++counts[row.split];
-  std::string list;
-  for (const auto& [split, count] : counts) {
-    list += (list.empty() ? "" : ", ") + ("'" + split + "' x " + std::to_string(count));
-  }
-  return list.empty() ? "no rows" : list;
 }
 
 std::string FormatC(double c) {
@@ -310,7 +315,8 @@ double Accuracy(const std::vector<int>& truth, const std::vector<int>& predicted
   return static_cast<double>(correct) / truth.size();
 }
 
-double BalancedAccuracy(const std::vector<int>& truth, const std::vector<int>& predicted,
+double BalancedAccuracy(const std::vector<int>& truth,
+                        const std::vector<int>& predicted,
                         int num_classes) {
   std::vector<double> correct(num_classes, 0), total(num_classes, 0);
   for (size_t i = 0; i < truth.size(); ++i) {
@@ -365,8 +371,8 @@ std::string_view ToString(CvMetric metric) {
 CvMetric ParseCvMetric(std::string_view text) {
   if (text == "accuracy") return CvMetric::kAccuracy;
   if (text == "balanced_accuracy") return CvMetric::kBalancedAccuracy;
-  throw InputError(ExpectedFound("a CV metric (accuracy, balanced_accuracy)",
-                                 "'" + std::string(text) + "'"));
+  throw InputError(
+      ExpectedFound("a CV metric (accuracy, balanced_accuracy)", "'" + std::string(text) + "'"));
 }
 
 void TrainingOptions::Check() const {
@@ -379,17 +385,20 @@ void TrainingOptions::Check() const {
     if (!seen.insert(c).second) throw UsageError("c_grid lists C = " + FormatC(c) + " twice");
   }
   if (folds < 0 || folds == 1 || folds > 1000) {
-    throw UsageError(ExpectedFound("folds 0 (no cross-validation) or 2..1000", std::to_string(folds)));
+    throw UsageError(
+        ExpectedFound("folds 0 (no cross-validation) or 2..1000", std::to_string(folds)));
   }
   if (folds == 0 && c_grid.size() != 1) {
     throw UsageError(ExpectedFound("one C value when folds is 0 (nothing to choose between)",
                                    std::to_string(c_grid.size()) + " values"));
   }
   if (folds == 0 && probability) {
-    throw UsageError("probability needs cross-validation (folds >= 2): the Platt sigmoids are "
-                     "fitted to out-of-fold decision values");
+    throw UsageError(
+        "probability needs cross-validation (folds >= 2): the Platt sigmoids are "
+        "fitted to out-of-fold decision values");
   }
-  if (threads < 0) throw UsageError(ExpectedFound("threads >= 0 (0 = all cores)", std::to_string(threads)));
+  if (threads < 0)
+    throw UsageError(ExpectedFound("threads >= 0 (0 = all cores)", std::to_string(threads)));
   if (!(tolerance > 0) || !std::isfinite(tolerance)) {
     throw UsageError(ExpectedFound("tolerance > 0", FormatC(tolerance)));
   }
@@ -415,7 +424,9 @@ nlohmann::json TrainingOptions::ToJson() const {
           {"split", split}};
 }
 
-std::vector<int> StratifiedFolds(const std::vector<int>& labels, int num_classes, int folds,
+std::vector<int> StratifiedFolds(const std::vector<int>& labels,
+                                 int num_classes,
+                                 int folds,
                                  uint64_t seed) {
   WOC_CHECK(folds >= 1, "folds must be positive");
   std::vector<int> fold(labels.size(), 0);
@@ -437,7 +448,8 @@ std::vector<int> StratifiedFolds(const std::vector<int>& labels, int num_classes
 
 PlattSigmoid FitPlattSigmoid(const std::vector<double>& decision_values,
                              const std::vector<char>& is_positive) {
-  WOC_CHECK(decision_values.size() == is_positive.size(), "decision values and labels differ in length");
+  WOC_CHECK(decision_values.size() == is_positive.size(),
+            "decision values and labels differ in length");
   const size_t n = decision_values.size();
   double prior1 = 0, prior0 = 0;
   for (const char positive : is_positive) (positive ? prior1 : prior0) += 1;
@@ -451,7 +463,8 @@ PlattSigmoid FitPlattSigmoid(const std::vector<double>& decision_values,
     double f = 0;
     for (size_t i = 0; i < n; ++i) {
       const double z = decision_values[i] * a + b;
-      f += z >= 0 ? target[i] * z + std::log1p(std::exp(-z)) : (target[i] - 1) * z + std::log1p(std::exp(z));
+      f += z >= 0 ? target[i] * z + std::log1p(std::exp(-z))
+                  : (target[i] - 1) * z + std::log1p(std::exp(z));
     }
     return f;
   };
@@ -505,9 +518,12 @@ PlattSigmoid FitPlattSigmoid(const std::vector<double>& decision_values,
   return {a, b};
 }
 
-LinearClassifier TrainLinearSvmAtC(const cv::Mat& features, const std::vector<int>& labels,
-                                   const std::vector<std::string>& class_names, double c,
-                                   const TrainingOptions& options, int* support_vectors) {
+LinearClassifier TrainLinearSvmAtC(const cv::Mat& features,
+                                   const std::vector<int>& labels,
+                                   const std::vector<std::string>& class_names,
+                                   double c,
+                                   const TrainingOptions& options,
+                                   int* support_vectors) {
   const int k = static_cast<int>(class_names.size());
   WOC_CHECK(features.type() == CV_32F && features.rows == static_cast<int>(labels.size()),
             "features and labels disagree");
@@ -532,7 +548,11 @@ LinearClassifier TrainLinearSvmAtC(const cv::Mat& features, const std::vector<in
     for (int cls = 0; cls < k; ++cls) weight_by_label[cls] = class_weight[cls];
     const auto functions = TrainSolver(x, labels, weight_by_label, c, options, support_vectors);
     for (size_t p = 0; p < problems.size(); ++p) {
-      StoreFunction(functions, problems[p].positive, problems[p].negative, weights, bias,
+      StoreFunction(functions,
+                    problems[p].positive,
+                    problems[p].negative,
+                    weights,
+                    bias,
                     static_cast<int>(p));
     }
   } else {
@@ -557,21 +577,24 @@ LinearClassifier TrainLinearSvmAtC(const cv::Mat& features, const std::vector<in
     // distinct ones and what matters for the kernel-evaluation cost comparison.
     if (support_vectors != nullptr) *support_vectors = total_support_vectors;
   }
-  return LinearClassifier(class_names, options.scheme, std::move(normalizer), std::move(weights),
-                          std::move(bias));
+  return LinearClassifier(
+      class_names, options.scheme, std::move(normalizer), std::move(weights), std::move(bias));
 }
 
-TrainedClassifier TrainLinearSvm(const FeatureSet& set, const TrainingOptions& options,
-                                 const std::string& source, ProgressReporter* progress,
+TrainedClassifier TrainLinearSvm(const FeatureSet& set,
+                                 const TrainingOptions& options,
+                                 const std::string& source,
+                                 ProgressReporter* progress,
                                  const CancellationToken* cancel) {
   const Clock::time_point start = Clock::now();
   options.Check();
   CheckFeatureSet(set, source);
   const int k = static_cast<int>(set.class_names.size());
   if (k < 2) {
-    throw InputError(ExpectedFound("at least 2 classes to train a classifier",
-                                   std::to_string(k) + (k == 1 ? " ('" + set.class_names[0] + "')" : "")),
-                     {source});
+    throw InputError(
+        ExpectedFound("at least 2 classes to train a classifier",
+                      std::to_string(k) + (k == 1 ? " ('" + set.class_names[0] + "')" : "")),
+        {source});
   }
   std::vector<int> rows;
   for (size_t i = 0; i < set.rows.size(); ++i) {
@@ -579,7 +602,7 @@ TrainedClassifier TrainLinearSvm(const FeatureSet& set, const TrainingOptions& o
   }
   if (rows.empty()) {
     throw InputError(ExpectedFound("rows of split '" + options.split + "'",
-                                   "none (splits present: " + SplitList(set) + ")"),
+                                   "none (splits present: " + DescribeSplits(set) + ")"),
                      {source});
   }
   const cv::Mat features = SelectRows(set.features, rows);
@@ -595,17 +618,17 @@ TrainedClassifier TrainLinearSvm(const FeatureSet& set, const TrainingOptions& o
   for (const int label : labels) ++summary.rows_per_class[label];
   for (int c = 0; c < k; ++c) {
     if (summary.rows_per_class[c] == 0) {
-      throw InputError("class '" + set.class_names[c] + "' has no rows in split '" +
-                           options.split + "': every class needs training examples",
+      throw InputError("class '" + set.class_names[c] + "' has no rows in split '" + options.split +
+                           "': every class needs training examples",
                        {source, 0, "class '" + set.class_names[c] + "'"});
     }
     if (options.folds > 0 && summary.rows_per_class[c] < options.folds) {
-      throw InputError(ExpectedFound("at least " + std::to_string(options.folds) +
-                                         " rows per class for " + std::to_string(options.folds) +
-                                         "-fold cross-validation",
-                                     std::to_string(summary.rows_per_class[c]) + " rows of '" +
-                                         set.class_names[c] + "'"),
-                       {source, 0, "class '" + set.class_names[c] + "'"});
+      throw InputError(
+          ExpectedFound(
+              "at least " + std::to_string(options.folds) + " rows per class for " +
+                  std::to_string(options.folds) + "-fold cross-validation",
+              std::to_string(summary.rows_per_class[c]) + " rows of '" + set.class_names[c] + "'"),
+          {source, 0, "class '" + set.class_names[c] + "'"});
     }
   }
   const int threads = ResolveThreadCount(options.threads);
@@ -618,20 +641,23 @@ TrainedClassifier TrainLinearSvm(const FeatureSet& set, const TrainingOptions& o
   std::vector<std::vector<int>> predictions(grid, std::vector<int>(rows.size(), -1));
   std::vector<Eigen::MatrixXd> out_of_fold(grid, Eigen::MatrixXd(rows.size(), problems.size()));
   std::vector<std::vector<double>> task_seconds(grid, std::vector<double>(std::max(folds, 1), 0.0));
-  std::vector<std::vector<double>> fold_accuracy(grid, std::vector<double>(std::max(folds, 1), 0.0));
+  std::vector<std::vector<double>> fold_accuracy(grid,
+                                                 std::vector<double>(std::max(folds, 1), 0.0));
   double chosen_c = options.c_grid.front();
   if (folds >= 2) {
     const std::vector<int> fold_of = StratifiedFolds(labels, k, folds, options.seed);
     // Larger C trains longer: start those first so the pool ends together.
     std::vector<size_t> c_order(grid);
     for (size_t g = 0; g < grid; ++g) c_order[g] = g;
-    std::sort(c_order.begin(), c_order.end(),
-              [&](size_t a, size_t b) { return options.c_grid[a] > options.c_grid[b]; });
+    std::sort(c_order.begin(), c_order.end(), [&](size_t a, size_t b) {
+      return options.c_grid[a] > options.c_grid[b];
+    });
     const size_t tasks = grid * folds;
     if (progress != nullptr) progress->Start("cross-validation", tasks);
     const Clock::time_point cv_start = Clock::now();
     ParallelFor(
-        tasks, threads,
+        tasks,
+        threads,
         [&](size_t task) {
           const size_t g = c_order[task / folds];
           const int fold = static_cast<int>(task % folds);
@@ -643,9 +669,11 @@ TrainedClassifier TrainLinearSvm(const FeatureSet& set, const TrainingOptions& o
           for (const int i : train_index) train_labels.push_back(labels[i]);
           for (const int i : test_index) test_labels.push_back(labels[i]);
           const Clock::time_point task_start = Clock::now();
-          const LinearClassifier model = TrainLinearSvmAtC(
-              SelectRows(features, train_index), train_labels, set.class_names,
-              options.c_grid[g], options);
+          const LinearClassifier model = TrainLinearSvmAtC(SelectRows(features, train_index),
+                                                           train_labels,
+                                                           set.class_names,
+                                                           options.c_grid[g],
+                                                           options);
           task_seconds[g][fold] = SecondsSince(task_start);
           const cv::Mat test = SelectRows(features, test_index);
           const Eigen::MatrixXd decisions = model.DecisionValues(test);
@@ -684,8 +712,8 @@ TrainedClassifier TrainLinearSvm(const FeatureSet& set, const TrainingOptions& o
   // Final model on all training rows.
   if (progress != nullptr) progress->Start("final training", 1);
   const Clock::time_point final_start = Clock::now();
-  LinearClassifier model = TrainLinearSvmAtC(features, labels, set.class_names, chosen_c, options,
-                                             &summary.support_vectors);
+  LinearClassifier model = TrainLinearSvmAtC(
+      features, labels, set.class_names, chosen_c, options, &summary.support_vectors);
   if (options.probability) {
     const size_t g = static_cast<size_t>(
         std::find(options.c_grid.begin(), options.c_grid.end(), chosen_c) - options.c_grid.begin());
@@ -697,13 +725,18 @@ TrainedClassifier TrainLinearSvm(const FeatureSet& set, const TrainingOptions& o
         const bool in_pair = problems[p].negative < 0 || labels[i] == problems[p].positive ||
                              labels[i] == problems[p].negative;
         if (!in_pair) continue;
-        decisions.push_back(out_of_fold[g](static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(p)));
+        decisions.push_back(
+            out_of_fold[g](static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(p)));
         positive.push_back(labels[i] == problems[p].positive);
       }
       sigmoids.push_back(FitPlattSigmoid(decisions, positive));
     }
-    model = LinearClassifier(model.class_names(), model.scheme(), model.normalizer(),
-                             model.weights(), model.bias(), std::move(sigmoids));
+    model = LinearClassifier(model.class_names(),
+                             model.scheme(),
+                             model.normalizer(),
+                             model.weights(),
+                             model.bias(),
+                             std::move(sigmoids));
   }
   summary.final_training_seconds = SecondsSince(final_start);
   if (progress != nullptr) {
@@ -717,15 +750,15 @@ TrainedClassifier TrainLinearSvm(const FeatureSet& set, const TrainingOptions& o
 std::string TrainingSummary::BriefReport() const {
   std::ostringstream out;
   out << "trained " << ToString(options.scheme) << " linear SVMs (" << ToString(options.trainer)
-      << ", " << ToString(options.normalization) << " features, " << dimension << "-d) on "
-      << rows << " rows:";
+      << ", " << ToString(options.normalization) << " features, " << dimension << "-d) on " << rows
+      << " rows:";
   for (size_t c = 0; c < class_names.size(); ++c) {
     out << (c ? ", " : " ") << class_names[c] << " " << rows_per_class[c];
   }
   out << "\n";
   if (!cross_validation.empty()) {
-    out << options.folds << "-fold cross-validation (seed " << options.seed << ", "
-        << threads_used << (threads_used == 1 ? " thread, " : " threads, ") << std::fixed << std::setprecision(1)
+    out << options.folds << "-fold cross-validation (seed " << options.seed << ", " << threads_used
+        << (threads_used == 1 ? " thread, " : " threads, ") << std::fixed << std::setprecision(1)
         << cross_validation_seconds << " s):\n";
     out << "         C   accuracy   balanced\n";
     for (const CrossValidationPoint& point : cross_validation) {

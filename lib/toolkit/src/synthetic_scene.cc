@@ -197,13 +197,7 @@ RenderedFrame RenderScene(const SyntheticScene& scene,
 
 Calibration MakeTruckCalibration(double height_m, double pitch_down_deg) {
   Calibration calibration;
-  CameraIntrinsics camera;
-  camera.fx = 525;
-  camera.fy = 525;
-  camera.cx = 319.5;
-  camera.cy = 239.5;
-  camera.width = 640;
-  camera.height = 480;
+  CameraIntrinsics camera{525, 525, 319.5, 239.5, 640, 480, {}};
   calibration.depth = camera;
   calibration.rgb = camera;
   calibration.rgb_from_depth.translation = Eigen::Vector3d(-0.025, 0, 0);

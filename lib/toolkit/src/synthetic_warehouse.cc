@@ -20,14 +20,6 @@ namespace fs = std::filesystem;
 
 constexpr double kPi = 3.14159265358979323846;
 
-void RequireOption(bool ok, const std::string& option, const std::string& expected, double found) {
-  if (!ok) {
-    std::ostringstream text;
-    text << found;
-    throw InputError(ExpectedFound(expected, text.str()), {"", 0, option});
-  }
-}
-
 void WritePng(const fs::path& path, const cv::Mat& image) {
   std::vector<uchar> buffer;
   if (!cv::imencode(".png", image, buffer)) throw IoError("cannot encode PNG", {path.string()});

@@ -13,14 +13,6 @@ namespace {
 
 constexpr double kPi = 3.14159265358979323846;
 
-void RequireOption(bool ok, const std::string& option, const std::string& expected, double found) {
-  if (!ok) {
-    std::ostringstream text;
-    text << found;
-    throw InputError(ExpectedFound(expected, text.str()), {"", 0, option});
-  }
-}
-
 }  // namespace
 
 void TeachInOptions::Check() const {

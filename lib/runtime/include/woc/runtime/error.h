@@ -82,8 +82,14 @@ std::string FormatErrorLocation(const ErrorContext& context);
 // "expected <expected>, found <found>", the phrase every input error ends with.
 std::string ExpectedFound(std::string_view expected, std::string_view found);
 
+// The check of an Options::Check(): unless `ok`, throws InputError "expected <expected>, found
+// <found>" with the option's name as the record.
+void RequireOption(bool ok, const std::string& option, const std::string& expected, double found);
+
 namespace internal {
-[[noreturn]] void ThrowCheckFailure(const char* condition, const char* file, int line,
+[[noreturn]] void ThrowCheckFailure(const char* condition,
+                                    const char* file,
+                                    int line,
                                     const std::string& message);
 }  // namespace internal
 
@@ -91,9 +97,9 @@ namespace internal {
 
 // Checks an internal invariant; on failure throws woc::InternalError naming the source line.
 // Use only for conditions that input cannot violate.
-#define WOC_CHECK(condition, message)                                                  \
-  do {                                                                                 \
-    if (!(condition)) {                                                                \
-      ::woc::internal::ThrowCheckFailure(#condition, __FILE__, __LINE__, (message));   \
-    }                                                                                  \
+#define WOC_CHECK(condition, message)                                                \
+  do {                                                                               \
+    if (!(condition)) {                                                              \
+      ::woc::internal::ThrowCheckFailure(#condition, __FILE__, __LINE__, (message)); \
+    }                                                                                \
   } while (false)

@@ -27,6 +27,10 @@ struct FeatureSet {
   size_t size() const { return rows.size(); }
 };
 
+// "'test' x 120, 'train' x 240": the splits present and their row counts, for messages; "no
+// rows" for an empty set.
+std::string DescribeSplits(const FeatureSet& set);
+
 // The rows whose split equals `split`, in order, with their features copied.
 FeatureSet SelectSplit(const FeatureSet& set, const std::string& split);
 
