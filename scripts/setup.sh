@@ -1,10 +1,11 @@
-#!/usr/bin/env bash
+#!/bin/sh
 # Set-up for a fresh Debian bookworm machine: installs the Debian packages woc needs (skipping
-# those already there), then configures and builds a Release tree in build/.
+# those already there), then configures and builds a Release tree in build/. POSIX sh: it runs
+# where bash is not installed.
 #
-#   bash scripts/setup.sh            # packages + build
-#   bash scripts/setup.sh --no-build # packages only
-set -euo pipefail
+#   sh scripts/setup.sh            # packages + build
+#   sh scripts/setup.sh --no-build # packages only
+set -eu
 cd "$(dirname "$0")/.."
 
 build=1
@@ -17,43 +18,53 @@ for arg in "$@"; do
 done
 
 # One line per need, so a reader sees why each package is here.
-packages=(
-  build-essential cmake ninja-build pkg-config git  # compiler and build tools
-  libopencv-dev        # OpenCV 4.6: core, imgproc, imgcodecs, dnn, objdetect (HOG), ml
-  libeigen3-dev        # linear algebra (plane fit, linear classifier)
-  nlohmann-json3-dev   # JSON for manifests, model descriptions, bundles, reports
-  libnanoflann-dev     # kd-tree for clustering on the floor plane
-  libhdf5-dev          # feature caches (toolkit only)
-  libsvm-dev           # SVM training (toolkit only)
-  libcurl4-openssl-dev # dataset fetching (toolkit only)
-  libpugixml-dev       # ImageNet / PASCAL VOC XML annotations (toolkit only)
-  libcli11-dev         # the woc command line
-  libgtest-dev libgmock-dev libbenchmark-dev  # tests and benchmarks
-  clang libclang-rt-14-dev  # libFuzzer targets (scripts/fuzz.sh)
-  darknet wordnet-base  # ImageNet's synset list and WordNet 3.0 nouns (tests: WNID look-ups)
-)
-missing=()
-for package in "${packages[@]}"; do
+packages="
+  build-essential cmake ninja-build pkg-config git
+  libopencv-dev
+  libeigen3-dev
+  nlohmann-json3-dev
+  libnanoflann-dev
+  libhdf5-dev
+  libsvm-dev
+  libcurl4-openssl-dev
+  libpugixml-dev
+  libcli11-dev
+  libgtest-dev libgmock-dev libbenchmark-dev
+  clang libclang-rt-14-dev
+  darknet wordnet-base
+"
+# Why: compiler and build tools; OpenCV 4.6 (core, imgproc, imgcodecs, dnn, objdetect for HOG,
+# ml); linear algebra (plane fit, linear classifier); JSON (manifests, model descriptions,
+# bundles, reports); kd-tree for clustering on the floor plane; feature caches, SVM training,
+# dataset fetching and ImageNet/VOC XML (toolkit only); the command line; tests and
+# benchmarks; libFuzzer targets (scripts/fuzz.sh); ImageNet's synset list and WordNet 3.0
+# nouns (tests: WNID look-ups).
+
+total=0
+missing=""
+for package in $packages; do
+  total=$((total + 1))
   if ! dpkg-query -W -f='${Status}' "$package" 2>/dev/null | grep -q "install ok installed"; then
-    missing+=("$package")
+    missing="$missing $package"
   fi
 done
 
-if [ ${#missing[@]} -gt 0 ]; then
-  echo "setup.sh: installing ${#missing[@]} Debian package(s): ${missing[*]}"
+if [ -n "$missing" ]; then
+  echo "setup.sh: installing Debian package(s):$missing"
   if [ "$(id -u)" -eq 0 ]; then
-    sudo=()
+    sudo=""
   elif command -v sudo >/dev/null 2>&1; then
-    sudo=(sudo)
+    sudo="sudo"
   else
-    echo "setup.sh: need root or sudo to install: ${missing[*]}" >&2
+    echo "setup.sh: need root or sudo to install:$missing" >&2
     exit 1
   fi
   export DEBIAN_FRONTEND=noninteractive
-  "${sudo[@]}" apt-get update -qq
-  "${sudo[@]}" apt-get install -y -qq --no-install-recommends "${missing[@]}"
+  # $sudo and $missing are word lists on purpose.
+  $sudo apt-get update -qq
+  $sudo apt-get install -y -qq --no-install-recommends $missing
 else
-  echo "setup.sh: all ${#packages[@]} Debian packages are installed"
+  echo "setup.sh: all $total Debian packages are installed"
 fi
 
 if [ "$build" -eq 1 ]; then
@@ -62,5 +73,5 @@ if [ "$build" -eq 1 ]; then
   cmake --build build -j "$jobs"
   echo
   echo "woc is built: build/apps/woc/woc"
-  echo "Next: build/apps/woc/woc info      (then: bash scripts/test.sh)"
+  echo "Next: build/apps/woc/woc info      (then: sh scripts/test.sh)"
 fi
