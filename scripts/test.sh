@@ -13,7 +13,7 @@ while [ $# -gt 0 ]; do
   case "$1" in
     --sanitize) dir=build-sanitize; sanitize=1 ;;
     --) shift; break ;;
-    -h|--help) sed -n '2,7p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,6p' "$0"; exit 0 ;;
     *) echo "test.sh: unknown option '$1' (try --help)" >&2; exit 2 ;;
   esac
   shift
