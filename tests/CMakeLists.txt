@@ -19,6 +19,8 @@ woc_set_warnings(woc_test_http)
 woc_add_test(runtime/error_test SOURCES runtime/error_test.cc LIBS woc::runtime)
 woc_add_test(runtime/threading_test SOURCES runtime/threading_test.cc LIBS woc::runtime)
 woc_add_test(runtime/sha256_test SOURCES runtime/sha256_test.cc LIBS woc::runtime)
+woc_add_test(runtime/json_input_test SOURCES runtime/json_input_test.cc LIBS woc::runtime)
+woc_add_test(runtime/names_test SOURCES runtime/names_test.cc LIBS woc::runtime)
 woc_add_test(runtime/size_filter_test SOURCES runtime/size_filter_test.cc LIBS woc::runtime)
 woc_add_test(runtime/camera_test SOURCES runtime/camera_test.cc LIBS woc::runtime)
 woc_add_test(runtime/ground_plane_test SOURCES runtime/ground_plane_test.cc LIBS woc::runtime)
@@ -41,9 +43,11 @@ woc_add_test(runtime/hog_feature_extractor_test SOURCES runtime/hog_feature_extr
 woc_add_test(runtime/feature_extractor_factory_test
              SOURCES runtime/feature_extractor_factory_test.cc LIBS woc_test_networks)
 woc_add_test(runtime/tiny_darknet_test SOURCES runtime/tiny_darknet_test.cc LIBS woc::runtime)
+woc_add_test(runtime/utf8_for_json_test SOURCES runtime/utf8_for_json_test.cc LIBS woc::runtime)
 
 woc_add_test(toolkit/atomic_file_test SOURCES toolkit/atomic_file_test.cc LIBS woc::toolkit)
 woc_add_test(toolkit/manifest_test SOURCES toolkit/manifest_test.cc LIBS woc::toolkit)
+woc_add_test(toolkit/deep_json_test SOURCES toolkit/deep_json_test.cc LIBS woc::toolkit)
 woc_add_test(toolkit/importers_test SOURCES toolkit/importers_test.cc LIBS woc::toolkit)
 woc_add_test(toolkit/shipped_manifests_test SOURCES toolkit/shipped_manifests_test.cc
              LIBS woc::toolkit)
@@ -52,6 +56,7 @@ woc_add_test(toolkit/parser_property_test
 target_include_directories(toolkit_parser_property_test PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}/fuzz")
 woc_add_test(toolkit/progress_test SOURCES toolkit/progress_test.cc LIBS woc::toolkit)
 woc_add_test(toolkit/recording_test SOURCES toolkit/recording_test.cc LIBS woc::toolkit)
+woc_add_test(toolkit/teach_in_test SOURCES toolkit/teach_in_test.cc LIBS woc::toolkit)
 woc_add_test(toolkit/synthetic_warehouse_test SOURCES toolkit/synthetic_warehouse_test.cc
              LIBS woc::toolkit)
 woc_add_test(toolkit/svm_training_test SOURCES toolkit/svm_training_test.cc
@@ -93,6 +98,8 @@ woc_add_test(apps/train_eval_export_test SOURCES apps/train_eval_export_test.cc 
 woc_add_test(apps/detect_command_test SOURCES apps/detect_command_test.cc LIBS woc::toolkit)
 woc_add_test(apps/demo_reproduce_command_test SOURCES apps/demo_reproduce_command_test.cc
              LIBS woc::toolkit)
+woc_add_test(apps/non_utf8_paths_test SOURCES apps/non_utf8_paths_test.cc LIBS woc::toolkit)
+woc_add_test(apps/hostile_input_test SOURCES apps/hostile_input_test.cc LIBS woc::toolkit)
 
 # Installs the runtime into a scratch prefix and builds a small vehicle-side project against it.
 add_test(NAME install/consumer_test

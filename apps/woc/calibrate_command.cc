@@ -21,11 +21,18 @@ class CalibrateCommand : public Command {
         ->capture_default_str();
     app.add_option("--max-depth", options_.max_depth_m, "Leave out readings beyond this (m)")
         ->capture_default_str();
+    app.add_option("--min-inliers",
+                   options_.min_inliers,
+                   "Refuse the plane (calibration.json unchanged) with fewer inliers")
+        ->capture_default_str();
     app.add_option("--inlier-threshold",
                    options_.ransac.inlier_threshold_m,
                    "RANSAC: largest point-to-plane distance of an inlier (m)")
         ->capture_default_str();
-    app.add_option("--iterations", options_.ransac.iterations, "RANSAC: plane hypotheses")
+    app.add_option("--iterations",
+                   options_.ransac.iterations,
+                   "RANSAC: plane hypotheses (1 to " +
+                       std::to_string(PlaneFitOptions::kMaxIterations) + ")")
         ->capture_default_str();
     app.add_option("--min-inlier-share",
                    options_.ransac.min_inlier_share,

@@ -1,7 +1,14 @@
 #include "cli.h"
 
+#include <algorithm>
+#include <charconv>
+#include <cstdint>
+#include <filesystem>
+#include <map>
 #include <opencv2/core.hpp>
+#include <optional>
 #include <sstream>
+#include <string_view>
 
 #include "command.h"
 #include "json_config.h"
@@ -32,6 +39,16 @@ struct FrontEnd {
   std::vector<Node> nodes;
 };
 
+// CLI11's own check of the file names neither the flag nor, for a missing file, the problem.
+void CheckConfigFile(const std::string& file) {
+  std::error_code error;
+  const std::filesystem::file_status status = std::filesystem::status(file, error);
+  if (!std::filesystem::exists(status)) throw CLI::ValidationError("--config " + file, "no such file");
+  if (std::filesystem::is_directory(status)) {
+    throw CLI::ValidationError("--config " + file, "a folder, not a JSON file");
+  }
+}
+
 void AddCommonOptions(FrontEnd& front, CLI::App& app, const std::vector<std::string>& path) {
   app.add_flag("-v,--verbose", front.common.verbose, "More detail; stack traces with errors");
   app.add_flag("-q,--quiet", front.common.quiet, "Only errors and warnings; no progress");
@@ -43,6 +60,7 @@ void AddCommonOptions(FrontEnd& front, CLI::App& app, const std::vector<std::str
   app.add_option_function<std::string>(
          "--config",
          [&front, path](const std::string& file) {
+           CheckConfigFile(file);
            front.config->SetCommandPath(path);
            front.root.get_config_ptr()->add_result(file);
            // Known before the file is read, so errors while reading it can name it.
@@ -54,6 +72,92 @@ void AddCommonOptions(FrontEnd& front, CLI::App& app, const std::vector<std::str
       ->trigger_on_parse();
 }
 
+// ---- Integer options ----
+// CLI11 2.1 converts integers with strtoll/strtoull in base 0: a value beyond 64 bits is clamped
+// (--seed 99999999999999999999 becomes 2^64 - 1), "-1" wraps around to 2^64 - 1 for an unsigned
+// option, and "010" is octal. So every integer option gets one check before CLI11 converts it:
+// decimal digits with an optional sign, within the range of the option's type.
+
+// The values an integer type holds.
+struct IntegerRange {
+  int64_t min = 0;
+  uint64_t max = 0;
+};
+
+IntegerRange RangeOfBits(int bits, bool is_signed) {
+  if (!is_signed) return {0, bits == 64 ? UINT64_MAX : (uint64_t{1} << bits) - 1};
+  const uint64_t max = (uint64_t{1} << (bits - 1)) - 1;
+  return {-static_cast<int64_t>(max) - 1, max};
+}
+
+// CLI11 does not tell which type an option is bound to, but its conversion refuses a value that
+// does not fit, so the widest range it accepts is the type's. A probe stores into the option's
+// variable: this is asked only while a value of the option is checked, which CLI11 then stores
+// (or the parse fails and nothing runs).
+IntegerRange RangeOfOption(const CLI::Option& option, bool is_signed) {
+  for (const int bits : {64, 32, 16}) {
+    const IntegerRange range = RangeOfBits(bits, is_signed);
+    if (option.get_callback()({std::to_string(range.max)})) return range;
+  }
+  return RangeOfBits(8, is_signed);
+}
+
+struct Decimal {
+  bool negative = false;
+  uint64_t magnitude = 0;
+};
+
+// Digits with an optional sign, up to 64 bits of them; nullopt for anything else ("0x10",
+// "1e20", "2.5", "").
+std::optional<Decimal> ParseDecimal(std::string_view text) {
+  Decimal value;
+  if (!text.empty() && (text[0] == '-' || text[0] == '+')) {
+    value.negative = text[0] == '-';
+    text.remove_prefix(1);
+  }
+  if (text.empty() || text.find_first_not_of("0123456789") != std::string_view::npos) {
+    return std::nullopt;
+  }
+  const auto parsed = std::from_chars(text.data(), text.data() + text.size(), value.magnitude);
+  if (parsed.ec != std::errc()) return std::nullopt;
+  value.negative = value.negative && value.magnitude > 0;
+  return value;
+}
+
+bool Fits(const Decimal& value, const IntegerRange& range) {
+  if (!value.negative) return value.magnitude <= range.max;
+  return range.min < 0 && value.magnitude - 1 <= static_cast<uint64_t>(-(range.min + 1));
+}
+
+// The check an integer option runs first (a CLI11 transform): refuses a value that does not fit
+// the option's type, naming the range, and hands CLI11 the plain decimal text.
+std::string CheckIntegerText(const CLI::Option& option, bool is_signed, std::string& text) {
+  const std::optional<Decimal> value = ParseDecimal(text);
+  // woc binds no integer narrower than 32 bits: only a larger value needs the option's range.
+  if (!value || !Fits(*value, RangeOfBits(32, is_signed))) {
+    const IntegerRange range = RangeOfOption(option, is_signed);
+    if (!value || !Fits(*value, range)) {
+      return ExpectedFound("a decimal integer from " + std::to_string(range.min) + " to " +
+                               std::to_string(range.max),
+                           text.empty() ? "nothing" : text);
+    }
+  }
+  text = (value->negative ? "-" : "") + std::to_string(value->magnitude);
+  return {};
+}
+
+void CheckIntegerOptions(CLI::App& app) {
+  for (CLI::Option* option : app.get_options()) {
+    const std::string type = option->get_type_name();
+    const std::string base = type.substr(0, type.find(':'));  // Validators add ":<what>".
+    if (base != "INT" && base != "UINT") continue;
+    const bool is_signed = base == "INT";
+    option->transform(CLI::Validator(
+        [option, is_signed](std::string& text) { return CheckIntegerText(*option, is_signed, text); },
+        ""));
+  }
+}
+
 void AddCommand(FrontEnd& front, CLI::App& parent, const CommandSpec& spec,
                 std::vector<std::string> path) {
   path.push_back(spec.name);
@@ -62,6 +166,7 @@ void AddCommand(FrontEnd& front, CLI::App& parent, const CommandSpec& spec,
   AddCommonOptions(front, *app, path);
   Node node{app, spec.make ? spec.make() : nullptr, path};
   if (node.command) node.command->Configure(*app);
+  CheckIntegerOptions(*app);
   if (!spec.children.empty()) app->require_subcommand(node.command ? 0 : 1, 1);
   front.nodes.push_back(std::move(node));
   for (const CommandSpec& child : spec.children) AddCommand(front, *app, child, path);
@@ -142,6 +247,44 @@ int ReportParseError(const std::vector<CommandSpec>& table, const std::vector<st
   return kExitUsage;
 }
 
+// The flag of `node` that sets the options field `field` ("segmentation.max_range_m"), as
+// Command::FlagsOfFields describes; empty when no option of the command sets it.
+std::string FlagForField(const Node& node, std::string field) {
+  if (field.rfind("--", 0) == 0) return {};  // Already a flag.
+  field = field.substr(field.rfind('.') + 1);
+  if (node.command) {
+    const std::map<std::string, std::string> declared = node.command->FlagsOfFields();
+    if (const auto it = declared.find(field); it != declared.end()) return it->second;
+  }
+  std::replace(field.begin(), field.end(), '_', '-');
+  std::vector<std::string> names = {field};
+  for (const char* unit : {"-m", "-s", "-seconds", "-deg", "-px"}) {
+    const std::string suffix = unit;
+    if (field.size() > suffix.size() &&
+        field.compare(field.size() - suffix.size(), suffix.size(), suffix) == 0) {
+      names.push_back(field.substr(0, field.size() - suffix.size()));
+    }
+  }
+  for (const std::string& name : names) {
+    if (node.app->get_option_no_throw("--" + name) != nullptr) return "--" + name;
+  }
+  return {};
+}
+
+// What an error says, with the flag in place of the field when an options Check() names one
+// (its record is the field, and it has no file or line).
+std::string DescribeError(const Error& error, const Node& node, const CommonOptions& common) {
+  const ErrorContext& context = error.context();
+  if (!context.file.empty() || context.line != 0 || context.record.empty()) return error.what();
+  const std::string flag = FlagForField(node, context.record);
+  if (flag.empty()) return error.what();
+  std::string text = flag + ": " + error.reason();
+  if (!common.config_file.empty()) {
+    text += " (from the command line or --config " + common.config_file + ")";
+  }
+  return text;
+}
+
 int RunSelected(FrontEnd& front, Node& node, std::ostream& out, std::ostream& err,
                 bool err_is_terminal) {
   const CommonOptions& common = front.common;
@@ -157,10 +300,11 @@ int RunSelected(FrontEnd& front, Node& node, std::ostream& out, std::ostream& er
     }
     return node.command->Run(console);
   } catch (const UsageError& error) {
-    err << name << ": error: " << error.what() << " (see '" << name << " --help')\n";
+    err << name << ": error: " << DescribeError(error, node, common) << " (see '" << name
+        << " --help')\n";
     return kExitUsage;
   } catch (const Error& error) {
-    err << name << ": error: " << error.what() << '\n';
+    err << name << ": error: " << DescribeError(error, node, common) << '\n';
     if (common.verbose) err << "stack where the error was raised:\n" << error.Backtrace();
     return kExitFailure;
   } catch (const cv::Exception& error) {

@@ -5,6 +5,7 @@
 
 #include <CLI/CLI.hpp>
 #include <functional>
+#include <map>
 #include <memory>
 #include <ostream>
 #include <string>
@@ -63,6 +64,10 @@ class Command {
   // Runs the command after a successful parse; returns an ExitCode. Errors are thrown as
   // woc::Error and turned into messages and exit codes by the front end.
   virtual int Run(Console& console) = 0;
+  // When an options Check() fails, the front end names the flag that sets the field: the field's
+  // name with '-' for '_', with or without its unit (max_depth_m is --max-depth). A flag named
+  // otherwise is listed here, field to flag, e.g. {"sigma_per_m2", "--noise"}.
+  virtual std::map<std::string, std::string> FlagsOfFields() const { return {}; }
 };
 
 struct CommandSpec {

@@ -1,5 +1,6 @@
 // woc dataset check | import | fetch | review: manifests of public images, and the datasets
 // built from them.
+#include <algorithm>
 #include <filesystem>
 #include <iostream>
 
@@ -65,6 +66,8 @@ class DatasetImportCommand : public Command {
   }
 
   int Run(Console& console) override {
+    const std::vector<std::filesystem::path> inputs(inputs_.begin(), inputs_.end());
+    CheckImportOutput(inputs, {}, out_);  // Before the work, for the plain mistake.
     ImportResult result;
     if (format_ == "imagenet-urls" || format_ == "imagenet-local") {
       if (!class_name_.empty()) imagenet_.class_name = class_name_;
@@ -86,16 +89,23 @@ class DatasetImportCommand : public Command {
     } else {
       PlainImportOptions options;
       options.class_name = RequireClass();
-      options.source = format_ == "urls" ? ImageSource::kBing : ImageSource::kLocal;
+      // A URL list says nothing of where its images came from: "web", not one of the paper's.
+      options.source = format_ == "urls" ? ImageSource::kWeb : ImageSource::kLocal;
       options.license = license_;
       for (const std::string& input : inputs_) {
         result.Append(format_ == "urls" ? ImportUrlList(input, options)
                                         : ImportFolder(input, options));
       }
     }
+    CheckImportOutput(inputs, result.records, out_);
     WriteManifest(out_, result.records);
     console.out() << "wrote " << result.records.size() << " records to " << out_ << "; skipped "
                   << result.skipped.size() << '\n';
+    const size_t outside = CountPathsOutside(result.records);
+    if (outside > 0) {
+      console.out() << "note: " << outside << " records name files outside the manifest's folder; "
+                    << "`woc dataset fetch` reads them only with --allow-outside-paths\n";
+    }
     constexpr size_t kShown = 20;
     for (size_t i = 0; i < result.skipped.size() && i < kShown; ++i) {
       console.out() << "  skipped " << result.skipped[i].where << ": "
@@ -115,6 +125,13 @@ class DatasetImportCommand : public Command {
   }
 
  private:
+  size_t CountPathsOutside(const std::vector<ManifestRecord>& records) const {
+    return std::count_if(records.begin(), records.end(), [this](const ManifestRecord& record) {
+      const std::string& path = record.path.empty() ? record.archive : record.path;
+      return !path.empty() && !IsInsideManifestFolder(out_, path);
+    });
+  }
+
   std::string RequireClass() const {
     if (class_name_.empty()) throw UsageError("--class is required with --from " + format_);
     return class_name_;
@@ -147,6 +164,11 @@ class DatasetFetchCommand : public Command {
     FetchOptions& fetch = options_.fetch;
     app.add_flag("--offline", fetch.offline, "Build from the download cache only");
     app.add_flag("--allow-file-urls", fetch.allow_file_urls, "Also fetch file:// URLs");
+    app.add_flag("--allow-outside-paths", options_.allow_outside_paths,
+                 "Also read local files (path, archive) outside the manifest's folder");
+    app.add_flag("--force", options_.force,
+                 "Build in a non-empty folder that is no woc dataset, beside its files (woc "
+                 "deletes no file it did not write)");
     app.add_option("--transfers", fetch.max_transfers, "Downloads at once")
         ->check(CLI::Range(1, 256))
         ->capture_default_str();

@@ -1,5 +1,7 @@
 // woc detect: the runtime pipeline over a recording, with pictures, crops and (with labels)
 // detection recall and precision.
+#include <limits>
+
 #include "command.h"
 
 #include "woc/runtime/bundle_obstacle_classifier.h"
@@ -29,6 +31,12 @@ class DetectCommand : public Command {
     app.add_option("--max-time-difference",
                    recording_options_.max_time_difference_s,
                    "Largest RGB-depth time difference when pairing frames (s)")
+        ->capture_default_str();
+    app.add_option("--max-pixels",
+                   recording_options_.max_frame_pixels,
+                   "Refuse frames whose header announces more pixels (width x height) than this, "
+                   "before decoding them")
+        ->check(CLI::Range(int64_t{1}, std::numeric_limits<int64_t>::max()))
         ->capture_default_str();
     SegmentationOptions& s = options_.pipeline.segmentation;
     app.add_option("--max-range", s.max_range_m, "r_m: drop points farther on the floor plane (m)")

@@ -1,6 +1,7 @@
 // woc features: a dataset's CNN (or HOG) features into an HDF5 cache; `info` describes a cache,
 // `merge` joins shard caches.
 #include <algorithm>
+#include <limits>
 
 #include "command.h"
 
@@ -48,6 +49,12 @@ class FeaturesCommand : public Command {
         ->delimiter(',');
     app.add_option(
            "--layout", layout_, "Dataset form: auto, index, class-folders, split-class-folders")
+        ->capture_default_str();
+    app.add_option("--max-pixels",
+                   options_.max_pixels,
+                   "Refuse images whose header announces more pixels (width x height) than this, "
+                   "before decoding them")
+        ->check(CLI::Range(int64_t{1}, std::numeric_limits<int64_t>::max()))
         ->capture_default_str();
     app.add_flag("--replace",
                  options_.replace_mismatched,

@@ -1,6 +1,10 @@
 #include "json_config.h"
 
+#include <iterator>
 #include <nlohmann/json.hpp>
+
+#include "woc/runtime/error.h"
+#include "woc/runtime/json_input.h"
 
 namespace woc::cli {
 namespace {
@@ -34,9 +38,10 @@ std::string JsonConfig::to_config(const CLI::App* app, bool default_also, bool /
 std::vector<CLI::ConfigItem> JsonConfig::from_config(std::istream& input) const {
   nlohmann::json document;
   try {
-    document = nlohmann::json::parse(input);
-  } catch (const nlohmann::json::exception& error) {  // parse_error, and out_of_range for 1e999.
-    throw CLI::ConfigError(std::string("not valid JSON: ") + error.what());
+    const std::string text(std::istreambuf_iterator<char>(input), {});
+    document = ParseJson(text, {});
+  } catch (const InputError& error) {
+    throw CLI::ConfigError(error.reason());
   }
   if (!document.is_object()) {
     throw CLI::ConfigError(std::string("expected a JSON object of option names and values, found ") +

@@ -30,6 +30,10 @@ class SynthCommand : public Command {
     app.add_flag("!--no-crops", options_.crops, "Do not write per-class crops");
   }
 
+  std::map<std::string, std::string> FlagsOfFields() const override {
+    return {{"pitch_down_deg", "--pitch"}, {"sigma_per_m2", "--noise"}};
+  }
+
   int Run(Console& console) override {
     auto progress = console.MakeProgress();
     const SynthSummary summary =

@@ -27,11 +27,13 @@ add_library(woc_runtime SHARED
   src/dnn_feature_extractor.cc
   src/feature_extractor_factory.cc
   src/hog_feature_extractor.cc
+  src/json_input.cc
   src/model_description.cc
   src/classifier.cc
   src/linear_classifier.cc
   src/log.cc
   src/model_bundle.cc
+  src/names.cc
   src/sha256.cc
   src/size_filter.cc
   src/system_info.cc

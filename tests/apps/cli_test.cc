@@ -3,6 +3,8 @@
 
 #include <gtest/gtest.h>
 
+#include <filesystem>
+#include <map>
 #include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
 #include <sstream>
@@ -61,6 +63,56 @@ std::vector<CommandSpec> ProbeTable() {
   return {{"probe", "Test command", [] { return std::make_unique<ProbeCommand>(); }, {}},
           {"group", "Only children", nullptr,
            {{"child", "Nested", [] { return std::make_unique<ProbeCommand>(); }, {}}}}};
+}
+
+// Integer options of each width, to see how values outside their type are refused.
+class IntegerProbeCommand : public Command {
+ public:
+  void Configure(CLI::App& app) override {
+    app.add_option("--count", count_, "int");
+    app.add_option("--bytes", bytes_, "int64_t");
+    app.add_option("--seed", seed_, "uint64_t");
+    app.add_option("--size", size_, "unsigned");
+  }
+  int Run(Console& console) override {
+    console.out() << count_ << ' ' << bytes_ << ' ' << seed_ << ' ' << size_ << '\n';
+    return kExitSuccess;
+  }
+
+ private:
+  int count_ = 0;
+  int64_t bytes_ = 0;
+  uint64_t seed_ = 0;
+  unsigned size_ = 0;
+};
+
+// A command whose options Check() fails on a field, as a library stage's does.
+class CheckedCommand : public Command {
+ public:
+  void Configure(CLI::App& app) override {
+    app.add_option("--max-depth", max_depth_m_, "A field with a unit");
+    app.add_option("--noise", sigma_per_m2_, "A field whose flag is named otherwise");
+    app.add_option("--record", record_, "The record of an error that is no field");
+  }
+  std::map<std::string, std::string> FlagsOfFields() const override {
+    return {{"sigma_per_m2", "--noise"}};
+  }
+  int Run(Console&) override {
+    RequireOption(max_depth_m_ > 0, "stage.max_depth_m", "a depth > 0 m", max_depth_m_);
+    RequireOption(sigma_per_m2_ < 0.1, "sigma_per_m2", "a sigma below 0.1", sigma_per_m2_);
+    if (!record_.empty()) throw UsageError("expected more", {"", 0, record_});
+    return kExitSuccess;
+  }
+
+ private:
+  double max_depth_m_ = 6;
+  double sigma_per_m2_ = 0;
+  std::string record_;
+};
+
+std::vector<CommandSpec> OptionTable() {
+  return {{"ints", "Integer options", [] { return std::make_unique<IntegerProbeCommand>(); }, {}},
+          {"checked", "Check() fails", [] { return std::make_unique<CheckedCommand>(); }, {}}};
 }
 
 TEST(CliTest, HelpListsExistingCommands) {
@@ -161,9 +213,166 @@ TEST(CliTest, BadConfigFilesAreUsageErrorsNamingTheFile) {
     EXPECT_NE(outcome.err.find(c.expected), std::string::npos) << c.content << "\n" << outcome.err;
     EXPECT_NE(outcome.err.find("bad.json"), std::string::npos) << c.content << "\n" << outcome.err;
   }
-  const Outcome missing = RunCli(ProbeTable(), {"probe", "--config", (dir / "absent.json").string()});
+  const std::string absent = (dir / "absent.json").string();
+  const Outcome missing = RunCli(ProbeTable(), {"probe", "--config", absent});
   EXPECT_EQ(missing.code, kExitUsage) << missing.err;
-  EXPECT_NE(missing.err.find("absent.json"), std::string::npos) << missing.err;
+  EXPECT_EQ(missing.err,
+            "woc probe: error: --config " + absent + ": no such file (see 'woc probe --help')\n");
+  const Outcome folder = RunCli(ProbeTable(), {"probe", "--config", dir.path().string()});
+  EXPECT_EQ(folder.code, kExitUsage) << folder.err;
+  EXPECT_EQ(folder.err,
+            "woc probe: error: --config " + dir.path().string() +
+                ": a folder, not a JSON file (see 'woc probe --help')\n");
+}
+
+// CLI11 alone clamps 99999999999999999999 to 2^64 - 1 and wraps -1 around for an unsigned
+// option; every integer option refuses a value outside its type, naming the flag and the range.
+TEST(CliTest, IntegerOutsideItsTypeIsAUsageErrorNamingTheRange) {
+  struct Case {
+    std::string flag;
+    std::string value;
+    std::string range;
+  };
+  const std::string int32 = "-2147483648 to 2147483647";
+  const std::string int64 = "-9223372036854775808 to 9223372036854775807";
+  const std::string uint64 = "0 to 18446744073709551615";
+  const std::string uint32 = "0 to 4294967295";
+  const std::vector<Case> cases = {
+      {"--count", "3000000000", int32},         {"--count", "-2147483649", int32},
+      {"--count", "1e3", int32},                {"--count", "0x10", int32},
+      {"--count", "2.5", int32},                {"--bytes", "99999999999999999999", int64},
+      {"--bytes", "1e20", int64},               {"--bytes", "-9223372036854775809", int64},
+      {"--seed", "99999999999999999999", uint64}, {"--seed", "18446744073709551616", uint64},
+      {"--seed", "-1", uint64},                 {"--size", "4294967296", uint32},
+      {"--size", "-1", uint32},
+  };
+  for (const Case& c : cases) {
+    const Outcome outcome = RunCli(OptionTable(), {"ints", c.flag, c.value});
+    EXPECT_EQ(outcome.code, kExitUsage) << c.flag << " " << c.value;
+    EXPECT_EQ(outcome.err,
+              "woc ints: error: " + c.flag + ": expected a decimal integer from " + c.range +
+                  ", found " + c.value + " (see 'woc ints --help')\n");
+  }
+}
+
+TEST(CliTest, IntegerBoundsAreAcceptedAndDigitsAreDecimal) {
+  Outcome outcome = RunCli(OptionTable(),
+                           {"ints", "--count", "-2147483648", "--bytes", "9223372036854775807",
+                            "--seed", "18446744073709551615", "--size", "4294967295"});
+  ASSERT_EQ(outcome.code, 0) << outcome.err;
+  EXPECT_EQ(outcome.out, "-2147483648 9223372036854775807 18446744073709551615 4294967295\n");
+  // CLI11 alone reads "010" as octal 8.
+  outcome = RunCli(OptionTable(), {"ints", "--count", "010", "--seed", "+7", "--bytes", "-0"});
+  ASSERT_EQ(outcome.code, 0) << outcome.err;
+  EXPECT_EQ(outcome.out, "10 0 7 0\n");
+}
+
+TEST(CliTest, IntegerFromConfigOutsideItsTypeNamesTheFile) {
+  testing::TemporaryDirectory dir;
+  const auto config = dir / "ints.json";
+  testing::WriteTextFile(config, R"({"seed": 99999999999999999999})");
+  const Outcome outcome = RunCli(OptionTable(), {"ints", "--config", config.string()});
+  EXPECT_EQ(outcome.code, kExitUsage) << outcome.err;
+  // JSON reads a number beyond 64 bits as a double.
+  EXPECT_NE(outcome.err.find("--seed: expected a decimal integer from 0 to 18446744073709551615, "
+                             "found 1e+20 (from the command line or --config " +
+                             config.string() + ")"),
+            std::string::npos)
+      << outcome.err;
+}
+
+// One mechanism covers every integer option of every command.
+void ExpectIntegerOptionsRefuseHugeValues(const CommandSpec& spec, std::vector<std::string> path) {
+  path.push_back(spec.name);
+  for (const CommandSpec& child : spec.children) ExpectIntegerOptionsRefuseHugeValues(child, path);
+  if (!spec.make) return;
+  CLI::App scratch;
+  spec.make()->Configure(scratch);
+  for (const CLI::Option* option : scratch.get_options()) {
+    const std::string type = option->get_type_name();
+    const std::string base = type.substr(0, type.find(':'));
+    if (option->get_lnames().empty() || (base != "INT" && base != "UINT")) continue;
+    std::vector<std::string> args = path;
+    args.push_back("--" + option->get_lnames().front());
+    args.push_back("99999999999999999999");
+    const Outcome outcome = RunCli(args);
+    EXPECT_EQ(outcome.code, kExitUsage) << args[0] << " " << args[args.size() - 2];
+    EXPECT_NE(outcome.err.find(args[args.size() - 2] + ": expected a decimal integer from "),
+              std::string::npos)
+        << outcome.err;
+  }
+}
+
+TEST(CliTest, EveryIntegerOptionOfEveryCommandRefusesValuesBeyondItsType) {
+  for (const CommandSpec& spec : CommandTable()) ExpectIntegerOptionsRefuseHugeValues(spec, {});
+  const Outcome outcome = RunCli({"info", "--threads", "99999999999999999999"});
+  EXPECT_EQ(outcome.code, kExitUsage);
+  EXPECT_NE(outcome.err.find("--threads: expected a decimal integer from -2147483648 to "
+                             "2147483647, found 99999999999999999999"),
+            std::string::npos)
+      << outcome.err;
+}
+
+// A Check() names the field it refuses; the front end names the flag that set it.
+TEST(CliTest, CheckFailureNamesTheFlag) {
+  Outcome outcome = RunCli(OptionTable(), {"checked", "--max-depth", "-1"});
+  EXPECT_EQ(outcome.code, kExitFailure);
+  EXPECT_EQ(outcome.err, "woc checked: error: --max-depth: expected a depth > 0 m, found -1\n");
+
+  outcome = RunCli(OptionTable(), {"checked", "--noise", "1e308"});
+  EXPECT_EQ(outcome.code, kExitFailure);
+  EXPECT_EQ(outcome.err, "woc checked: error: --noise: expected a sigma below 0.1, found 1e+308\n");
+
+  // A record that no flag sets is left as it is.
+  outcome = RunCli(OptionTable(), {"checked", "--record", "row 3"});
+  EXPECT_EQ(outcome.code, kExitUsage);
+  EXPECT_EQ(outcome.err, "woc checked: error: row 3: expected more (see 'woc checked --help')\n");
+
+  testing::TemporaryDirectory dir;
+  const auto config = dir / "checked.json";
+  testing::WriteTextFile(config, R"({"noise": 5})");
+  outcome = RunCli(OptionTable(), {"checked", "--config", config.string()});
+  EXPECT_EQ(outcome.code, kExitFailure);
+  EXPECT_EQ(outcome.err,
+            "woc checked: error: --noise: expected a sigma below 0.1, found 5 (from the command "
+            "line or --config " +
+                config.string() + ")\n");
+}
+
+// std::to_string(1e308) is 309 digits and six decimals.
+TEST(CliTest, NumbersInOptionErrorsAreCompact) {
+  testing::TemporaryDirectory dir;
+  testing::WriteTextFile(dir / "m.jsonl", "{}\n");
+  const Outcome outcome = RunCli({"dataset", "fetch", (dir / "m.jsonl").string(), "--out",
+                                  (dir / "out").string(), "--margin", "1e308"});
+  EXPECT_EQ(outcome.code, kExitUsage);
+  EXPECT_NE(outcome.err.find("expected a crop margin in [0, 1] (a fraction of the box), found "
+                             "1e+308 (see"),
+            std::string::npos)
+      << outcome.err;
+}
+
+TEST(CliTest, SynthErrorsNameTheFlags) {
+  testing::TemporaryDirectory dir;
+  const std::string out = (dir / "synth").string();
+  struct Case {
+    std::string flag;
+    std::string value;
+    std::string expected;
+  };
+  const std::vector<Case> cases = {
+      {"--max-objects", "0", "expected 1 to 20, found 0"},
+      {"--noise", "5", "expected a sigma in [0, 0.1) m per squared metre of depth, found 5"},
+      {"--pitch", "70", "expected an angle in [0, 60) degrees, found 70"},
+      {"--camera-height", "1e308", "expected a height in (0.2, 5) m, found 1e+308"},
+      {"--empty-frames", "21", "expected 0 to the number of frames (20), found 21"},
+  };
+  for (const Case& c : cases) {
+    const Outcome outcome = RunCli({"synth", "--out", out, c.flag, c.value, "-q"});
+    EXPECT_EQ(outcome.code, kExitFailure) << c.flag;
+    EXPECT_EQ(outcome.err, "woc synth: error: " + c.flag + ": " + c.expected + "\n");
+  }
+  EXPECT_FALSE(std::filesystem::exists(out));
 }
 
 TEST(CliTest, OutcomesMapToExitCodes) {

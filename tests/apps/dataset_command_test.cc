@@ -1,4 +1,5 @@
 // woc dataset import / check through the real binary.
+#include <fstream>
 #include <gtest/gtest.h>
 
 #include "test_support.h"
@@ -63,6 +64,57 @@ TEST(DatasetCommandTest, ShippedManifestsCheck) {
                                     std::to_string(manifest.records.size());
     EXPECT_NE(result.out.find(class_count), std::string::npos) << class_count;
   }
+}
+
+TEST(DatasetCommandTest, ImportRefusesToOverwriteItsInput) {
+  testing::TemporaryDirectory dir;
+  const std::string urls = "https://a.example/x.jpg\n";
+  testing::WriteTextFile(dir / "urls.txt", urls);
+  for (const std::string& out : {(dir / "urls.txt").string(), (dir / "sub/../urls.txt").string()}) {
+    const auto result = Woc({"dataset", "import", "--from", "urls", (dir / "urls.txt").string(),
+                             "--class", "pallet", "--out", out});
+    EXPECT_EQ(result.exit_code, 2) << result.out << result.err;
+    EXPECT_NE(result.err.find("overwrite"), std::string::npos) << result.err;
+    std::ifstream in(dir / "urls.txt");
+    EXPECT_EQ(std::string(std::istreambuf_iterator<char>(in), {}), urls) << "the input changed";
+  }
+  testing::WriteTextFile(dir / "photos/a.png", "photo");
+  const auto result = Woc({"dataset", "import", "--from", "folder", (dir / "photos").string(),
+                           "--class", "pallet", "--out", (dir / "photos/../photos/a.png").string()});
+  EXPECT_EQ(result.exit_code, 2) << result.out << result.err;
+  std::ifstream in(dir / "photos/a.png");
+  EXPECT_EQ(std::string(std::istreambuf_iterator<char>(in), {}), "photo") << "the photo changed";
+}
+
+TEST(DatasetCommandTest, ImportedUrlsAreFromTheWebAndBinaryLinesAreQuoted) {
+  testing::TemporaryDirectory dir;
+  testing::WriteTextFile(dir / "urls.txt", "https://a.example/x.jpg\n\x89PNG\x01\x02\xff\x1b[2J" +
+                                               std::string(3000, 'z') + "\n");
+  const auto result = Woc({"dataset", "import", "--from", "urls", (dir / "urls.txt").string(),
+                           "--class", "pallet", "--out", (dir / "m.jsonl").string()});
+  ASSERT_EQ(result.exit_code, 0) << result.err;
+  const Manifest manifest = ReadManifest(dir / "m.jsonl");
+  ASSERT_EQ(manifest.records.size(), 1u);
+  EXPECT_EQ(manifest.records[0].source, ImageSource::kWeb);
+  EXPECT_NE(result.out.find("urls.txt:2: not an http(s) URL"), std::string::npos) << result.out;
+  for (const char raw : {'\x01', '\x02', '\xff', '\x1b'}) {
+    EXPECT_EQ(result.out.find(raw), std::string::npos) << "a raw byte in\n" << result.out;
+  }
+  EXPECT_LT(result.out.size(), 500u) << result.out;
+}
+
+TEST(DatasetCommandTest, ImportNotesPathsOutsideTheManifestsFolder) {
+  testing::TemporaryDirectory dir;
+  testing::WriteTextFile(dir / "photos/a.png", "x");
+  auto result = Woc({"dataset", "import", "--from", "folder", (dir / "photos").string(), "--class",
+                     "pallet", "--out", (dir / "manifests/m.jsonl").string()});
+  ASSERT_EQ(result.exit_code, 0) << result.err;
+  EXPECT_NE(result.out.find("1 records name files outside"), std::string::npos) << result.out;
+  EXPECT_NE(result.out.find("--allow-outside-paths"), std::string::npos) << result.out;
+  result = Woc({"dataset", "import", "--from", "folder", (dir / "photos").string(), "--class",
+                "pallet", "--out", (dir / "m.jsonl").string()});
+  ASSERT_EQ(result.exit_code, 0) << result.err;
+  EXPECT_EQ(result.out.find("outside"), std::string::npos) << result.out;
 }
 
 TEST(DatasetCommandTest, UsageErrors) {

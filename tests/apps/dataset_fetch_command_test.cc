@@ -6,6 +6,7 @@
 #include <fcntl.h>
 #include <fstream>
 #include <gtest/gtest.h>
+#include <map>
 #include <nlohmann/json.hpp>
 #include <set>
 #include <signal.h>
@@ -233,6 +234,75 @@ TEST(DatasetFetchCommandTest, KilledFetchResumesWithoutDownloadingFinishedFilesA
     ++partials;
   }
   EXPECT_EQ(partials, 0u) << "the killed run's partial download was not cleaned up";
+}
+
+// Issue 10, D5, as reported: the photos a manifest was imported from sit in OUT/images.
+TEST(DatasetFetchCommandTest, FetchIntoAFolderOfPhotosDeletesNone) {
+  testing::TemporaryDirectory dir;
+  const fs::path photos = dir / "P/images";
+  std::map<fs::path, std::string> originals;
+  for (int i = 0; i < 4; ++i) {
+    const fs::path path = photos / ("photo" + std::to_string(i) + ".png");
+    originals[path] = testing::PatternPng(120 + i, 64, 64);
+    testing::WriteTextFile(path, originals[path]);
+  }
+  auto result = Woc({"dataset", "import", "--from", "folder", photos.string(), "--class", "human",
+                     "--out", (dir / "M.jsonl").string()});
+  ASSERT_EQ(result.exit_code, 0) << result.err;
+  const std::vector<std::string> fetch = {"dataset", "fetch", (dir / "M.jsonl").string(),
+                                          "--out", (dir / "P").string(), "--train-fraction",
+                                          "0.5", "--test-fraction", "0.5", "-q"};
+  const auto originals_intact = [&] {
+    for (const auto& [path, content] : originals) {
+      if (ReadAll(path) != content) return false;
+    }
+    return true;
+  };
+  result = Woc(fetch);
+  EXPECT_EQ(result.exit_code, 2) << result.out << result.err;
+  EXPECT_NE(result.err.find("no woc dataset"), std::string::npos) << result.err;
+  EXPECT_NE(result.err.find("--force"), std::string::npos) << result.err;
+  EXPECT_TRUE(originals_intact());
+
+  std::vector<std::string> forced = fetch;
+  forced.push_back("--force");
+  result = Woc(forced);
+  EXPECT_EQ(result.exit_code, 0) << result.out << result.err;
+  EXPECT_TRUE(originals_intact());
+  EXPECT_EQ(Json::parse(ReadAll(dir / "P/summary.json"))["images"], 4);
+  result = Woc(fetch);  // Now a woc dataset: no --force needed, and still nothing deleted.
+  EXPECT_EQ(result.exit_code, 0) << result.out << result.err;
+  EXPECT_TRUE(originals_intact());
+}
+
+// Issue 10, D8: a path to any readable file used to put its first bytes, as hex, in the summary.
+TEST(DatasetFetchCommandTest, LocalPathsOutsideTheManifestsFolderAreRefused) {
+  testing::TemporaryDirectory dir;
+  const std::string secret = "PRIVATE KEY 0123456789\n";
+  testing::WriteTextFile(dir / "home/secret", secret);
+  const Json record = {{"id", "grab"},
+                       {"class", "human"},
+                       {"source", "local"},
+                       {"path", (dir / "home/secret").string()}};
+  WriteManifest(dir / "m/m.jsonl", {record});
+  std::vector<std::string> args = {"dataset", "fetch", (dir / "m/m.jsonl").string(), "--out",
+                                   (dir / "set").string(), "-q"};
+  auto result = Woc(args);
+  EXPECT_EQ(result.exit_code, 1) << result.out << result.err;
+  EXPECT_NE(result.err.find("m.jsonl:1"), std::string::npos) << result.err;
+  EXPECT_NE(result.err.find("grab"), std::string::npos) << result.err;
+  EXPECT_NE(result.err.find("--allow-outside-paths"), std::string::npos) << result.err;
+  EXPECT_FALSE(fs::exists(dir / "set"));
+
+  args.push_back("--allow-outside-paths");
+  result = Woc(args);
+  EXPECT_EQ(result.exit_code, 3) << result.out << result.err;
+  const std::string summary = ReadAll(dir / "set/summary.json");
+  EXPECT_NE(summary.find("not_an_image"), std::string::npos) << summary;
+  for (const std::string& leak : {std::string("5052495641544520"), std::string("PRIVATE")}) {
+    EXPECT_EQ(summary.find(leak), std::string::npos) << leak << " in\n" << summary;
+    EXPECT_EQ(result.out.find(leak), std::string::npos) << leak << " in\n" << result.out;
+  }
 }
 
 TEST(DatasetFetchCommandTest, UsageErrors) {

@@ -4,6 +4,7 @@
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 
+#include "image_bombs.h"
 #include "test_support.h"
 
 #include "woc/runtime/camera.h"
@@ -173,6 +174,46 @@ TEST(DetectCommandTest, MovedSensorIsReportedAndBadInputFails) {
   EXPECT_NE(result.err.find("frames"), std::string::npos) << result.err;
 }
 
+// Bombs as an RGB and a depth frame: each would take gigabytes decoded. They are refused from
+// the header, the frames are counted as failed, and the run stays small (its address space is
+// capped, so a regression fails the allocation instead of the machine).
+TEST(DetectCommandTest, DecompressionBombFramesAreRefusedBeforeDecoding) {
+  testing::TemporaryDirectory dir;
+  auto result = Woc({"synth", "--out", (dir / "synth").string(), "--frames", "2", "-q"});
+  ASSERT_EQ(result.exit_code, 0) << result.err;
+  const fs::path recording = dir / "synth" / "recording";
+  const Recording frames = Recording::Open(recording);
+  ASSERT_EQ(frames.size(), 2u);
+  testing::WriteTextFile(recording / frames.frames()[1].rgb_path, testing::PngBomb(30000, 30000));
+  testing::WriteTextFile(recording / frames.frames()[0].depth_path, testing::PngBomb(30000, 30000));
+  result = testing::RunProcessWithMemoryLimit({testing::WocBinary().string(),
+                                               "detect",
+                                               recording.string(),
+                                               "--out",
+                                               (dir / "out").string(),
+                                               "--threads",
+                                               "1",
+                                               "-q"},
+                                              int64_t{1} << 30);
+  EXPECT_EQ(result.exit_code, 3) << result.err;
+  const std::string message =
+      "image is 30000x30000 (900 Mpx), above the limit of 64 Mpx (--max-pixels)";
+  EXPECT_NE(result.err.find(frames.frames()[1].rgb_path + ": " + message), std::string::npos)
+      << result.err;
+  EXPECT_NE(result.err.find(frames.frames()[0].depth_path + ": " + message), std::string::npos)
+      << result.err;
+  EXPECT_LT(result.peak_rss_kb, 200 * 1024) << "peak RSS " << result.peak_rss_kb << " KB";
+  const auto summary = nlohmann::json::parse(ReadFile(dir / "out" / "summary.json"));
+  EXPECT_EQ(summary["frames"], 0);
+  EXPECT_EQ(summary["failed_frames"], 2);
+  EXPECT_EQ(summary["failures"][message], 2) << summary["failures"].dump();
+
+  result =
+      Woc({"detect", recording.string(), "--out", (dir / "out2").string(), "--max-pixels", "0"});
+  EXPECT_EQ(result.exit_code, 2) << result.err;
+  EXPECT_NE(result.err.find("--max-pixels"), std::string::npos) << result.err;
+}
+
 TEST(DetectCommandTest, SynthCalibrateDetectFindsTheLabelledObjects) {
   testing::TemporaryDirectory dir;
   auto result =
@@ -192,6 +233,46 @@ TEST(DetectCommandTest, SynthCalibrateDetectFindsTheLabelledObjects) {
   EXPECT_GE(evaluation["recall"].get<double>(), 0.8) << evaluation.dump(2);
   EXPECT_GE(evaluation["precision"].get<double>(), 0.7) << evaluation.dump(2);
   EXPECT_GE(evaluation["mean_iou"].get<double>(), 0.7) << evaluation.dump(2);
+}
+
+// A plane through a few readings fits them all: calibrate refuses to write it, and refuses
+// option values beyond their limits, naming the flag.
+TEST(DetectCommandTest, CalibrateRefusesTooFewInliersAndOutOfRangeOptions) {
+  testing::TemporaryDirectory dir;
+  const fs::path recording = dir / "recording";
+  WriteSyntheticRecording(recording, MakeTruckCalibration(1.2, 15));
+  const std::string before = ReadFile(recording / "calibration.json");
+
+  auto result = Woc({"calibrate", recording.string(), "--pixel-stride", "100000", "-q"});
+  EXPECT_EQ(result.exit_code, 1) << result.err;
+  EXPECT_NE(result.err.find("woc calibrate: error: " + recording.string() +
+                            ": too few points to trust a floor plane, calibration.json is "
+                            "unchanged (use a smaller --pixel-stride or more --frames): expected "
+                            "at least 1000 inliers, found "),
+            std::string::npos)
+      << result.err;
+  EXPECT_EQ(ReadFile(recording / "calibration.json"), before);
+  EXPECT_FALSE(fs::exists(recording / "teach_in.json"));
+
+  result = Woc({"calibrate", recording.string(), "--iterations", "2000000000"});
+  EXPECT_EQ(result.exit_code, 1);
+  EXPECT_EQ(result.err,
+            "woc calibrate: error: --iterations: expected 1 to 100000, found 2000000000\n");
+  result = Woc({"calibrate", recording.string(), "--min-inliers", "2"});
+  EXPECT_EQ(result.exit_code, 1);
+  EXPECT_EQ(result.err,
+            "woc calibrate: error: --min-inliers: expected at least 3 (a plane needs 3 points), "
+            "found 2\n");
+  result = Woc({"calibrate", recording.string(), "--seed", "99999999999999999999"});
+  EXPECT_EQ(result.exit_code, 2);
+  EXPECT_EQ(result.err,
+            "woc calibrate: error: --seed: expected a decimal integer from 0 to "
+            "18446744073709551615, found 99999999999999999999 (see 'woc calibrate --help')\n");
+  EXPECT_EQ(ReadFile(recording / "calibration.json"), before);
+
+  result = Woc({"calibrate", "--help"});
+  EXPECT_NE(result.out.find("plane hypotheses (1 to 100000)"), std::string::npos) << result.out;
+  EXPECT_NE(result.out.find("--min-inliers INT=1000"), std::string::npos) << result.out;
 }
 
 }  // namespace

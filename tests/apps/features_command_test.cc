@@ -6,6 +6,7 @@
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 
+#include "image_bombs.h"
 #include "test_support.h"
 
 #include "woc/toolkit/atomic_file.h"
@@ -118,6 +119,42 @@ TEST(FeaturesCommandTest, FailedImagesExitWithThreeAndTheCacheIsWritten) {
   ASSERT_EQ(summary["failures"].size(), 1u);
   EXPECT_EQ(summary["failures"][0]["reason"], "undecodable");
   EXPECT_EQ(LoadFeatureCache(cache).size(), 12u);
+}
+
+// Decoding either bomb would take 2.7 GB; refused from the header, the run stays small. The
+// child's address space is capped, so a regression fails the allocation instead of the machine.
+TEST(FeaturesCommandTest, DecompressionBombsAreRefusedBeforeDecoding) {
+  TemporaryDirectory dir;
+  MakeDataset(dir / "data", 4);
+  testing::WriteTextFile(dir / "data/train/human/bomb.png", testing::PngBomb(30000, 30000));
+  testing::WriteTextFile(dir / "data/test/pallet/bomb.jpg", testing::JpegBomb(30000, 30000));
+  const std::string cache = (dir / "cache.h5").string();
+  const auto result = testing::RunProcessWithMemoryLimit({testing::WocBinary().string(),
+                                                          "features",
+                                                          (dir / "data").string(),
+                                                          "--out",
+                                                          cache,
+                                                          "--model",
+                                                          "hog",
+                                                          "--threads",
+                                                          "1"},
+                                                         int64_t{1} << 30);
+  EXPECT_EQ(result.exit_code, 3) << result.err;
+  EXPECT_NE(result.out.find("2 too_large_pixels"), std::string::npos) << result.out;
+  EXPECT_NE(result.out.find("train/human/bomb.png: too_large_pixels: image is 30000x30000 (900 "
+                            "Mpx), above the limit of 64 Mpx (--max-pixels)"),
+            std::string::npos)
+      << result.out;
+  EXPECT_LT(result.peak_rss_kb, 200 * 1024) << "peak RSS " << result.peak_rss_kb << " KB";
+  const auto summary = nlohmann::json::parse(ReadFile(cache + ".summary.json"));
+  EXPECT_EQ(summary["failures_by_reason"]["too_large_pixels"], 2);
+  EXPECT_EQ(summary["rows_written"], 12);
+  EXPECT_EQ(LoadFeatureCache(cache).size(), 12u);
+
+  const auto refused =
+      Woc({"features", (dir / "data").string(), "--out", cache, "--max-pixels", "0"});
+  EXPECT_EQ(refused.exit_code, 2) << refused.err;
+  EXPECT_NE(refused.err.find("--max-pixels"), std::string::npos) << refused.err;
 }
 
 TEST(FeaturesCommandTest, RealCropsGiveOneRowPerImage) {

@@ -102,5 +102,41 @@ TEST(TrainEvalExportTest, AlteredBundleAndBadOptionsExitWithTheirCodes) {
   EXPECT_EQ(result.exit_code, 2);
 }
 
+// A flipped bit in a stored feature value: train and eval stop with woc's message naming the
+// cache, and HDF5 prints no error stack of its own.
+TEST(TrainEvalExportTest, ACorruptFeatureValueIsRefusedWithAClearMessage) {
+  testing::TemporaryDirectory dir;
+  FeatureSet set = testing::GeneratedFeatures();
+  const float marker = 4321.125f;  // Bytes that occur once in the file.
+  set.features.at<float>(3, 2) = marker;
+  FeatureCacheWriteOptions plain;
+  plain.deflate_level = 0;  // The values are then stored as they are.
+  const std::filesystem::path cache = dir / "features.h5";
+  WriteFeatureCache(cache, set, plain);
+  const std::string model = (dir / "model").string();
+  auto result = Woc({"train", cache.string(), "--out", model, "--c-grid", "0.01", "--folds", "0",
+                     "-q"});
+  ASSERT_EQ(result.exit_code, 0) << result.err;
+
+  std::string bytes = ReadFile(cache);
+  const size_t at = bytes.find(std::string(reinterpret_cast<const char*>(&marker), 4));
+  ASSERT_NE(at, std::string::npos);
+  bytes[at] ^= 0x01;
+  testing::WriteTextFile(cache, bytes);
+  for (const std::vector<std::string>& args :
+       {std::vector<std::string>{"train", cache.string(), "--out", (dir / "m2").string()},
+        std::vector<std::string>{"eval", model, cache.string(), "--out", (dir / "r").string()}}) {
+    result = Woc(args);
+    EXPECT_EQ(result.exit_code, 1) << args[0] << ": " << result.err;
+    EXPECT_NE(result.err.find(cache.string() + ": /features: feature values fail their checksum: "
+                              "the cache is corrupt; delete it and rerun woc features"),
+              std::string::npos)
+        << args[0] << ": " << result.err;
+    EXPECT_EQ(result.err.find("HDF5-DIAG"), std::string::npos) << args[0] << ": " << result.err;
+  }
+  EXPECT_FALSE(std::filesystem::exists(dir / "m2"));
+  EXPECT_FALSE(std::filesystem::exists(dir / "r"));
+}
+
 }  // namespace
 }  // namespace woc

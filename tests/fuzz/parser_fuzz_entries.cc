@@ -4,18 +4,21 @@
 #include <cctype>
 #include <cmath>
 #include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
 #include <optional>
 #include <string>
 #include <string_view>
 
 #include "woc/runtime/camera.h"
 #include "woc/runtime/error.h"
+#include "woc/runtime/json_input.h"
 #include "woc/runtime/model_bundle.h"
 #include "woc/runtime/model_description.h"
 #include "woc/runtime/sha256.h"
 #include "woc/runtime/size_filter.h"
 #include "woc/toolkit/dataset_build.h"
 #include "woc/toolkit/fetch.h"
+#include "woc/toolkit/image_check.h"
 #include "woc/toolkit/image_dataset.h"
 #include "woc/toolkit/importers.h"
 #include "woc/toolkit/manifest.h"
@@ -233,13 +236,13 @@ void FuzzModelBundle(const uint8_t* data, size_t size) {
 
   std::string matching;
   try {
-    nlohmann::json root = nlohmann::json::parse(manifest);
+    nlohmann::json root = ParseJson(manifest, {});
     if (!root.is_object() || !root.contains("weights") || !root["weights"].is_object()) return;
     root["weights"]["sha256"] = Sha256Hex(weights);
     root["weights"]["bytes"] = weights.size();
     matching = root.dump();
-  } catch (const nlohmann::json::exception&) {
-    return;  // Not JSON: the first parse covered it.
+  } catch (const InputError&) {
+    return;  // Not JSON, or too deep: the first parse covered it.
   }
   CheckModelBundle(matching, weights);
 }
@@ -265,6 +268,25 @@ void FuzzDownloadCacheIndex(const uint8_t* data, size_t size) {
     WOC_CHECK(!url.empty() && IsLowerHex(entry.sha256) && entry.bytes >= 0,
               "invalid cache entry accepted");
     (void)CacheBlobPath("cache", entry.sha256);  // WOC_CHECKs the hash.
+  }
+}
+
+void FuzzImageHeader(const uint8_t* data, size_t size) {
+  // Small enough that a fuzzer's run decodes quickly; large enough for the seeds.
+  constexpr int64_t kMaxPixels = 64 * 64;
+  const std::string_view bytes = AsText(data, size);
+  const ImageProbe probe = ProbeImageWithin(bytes, kMaxPixels);
+  WOC_CHECK(probe.failure || (probe.header.width > 0 && probe.header.height > 0 &&
+                              probe.header.width <= kMaxPixels / probe.header.height),
+            "a header over the pixel limit passed the probe");
+  for (const int flags : {cv::IMREAD_COLOR, cv::IMREAD_UNCHANGED}) {
+    const DecodedImage decoded = DecodeImageWithin(bytes, kMaxPixels, flags);
+    WOC_CHECK(decoded.ok() != decoded.image.empty(), "an image and a failure, or neither");
+    WOC_CHECK(!probe.failure || !decoded.ok(), "decoded what the probe refused");
+    if (decoded.ok()) {
+      WOC_CHECK(static_cast<int64_t>(decoded.image.total()) <= kMaxPixels,
+                "decoded more pixels than the limit allows");
+    }
   }
 }
 

@@ -41,5 +41,9 @@ void FuzzRejects(const uint8_t* data, size_t size);
 // url_map: the download cache's urls.jsonl (DownloadCache::ParseUrlMap, which skips bad lines
 // and must never throw at all).
 void FuzzDownloadCacheIndex(const uint8_t* data, size_t size);
+// image_header: an image file's bytes (ProbeImageWithin and DecodeImageWithin with a small
+// pixel limit, which must never throw): nothing the probe refuses decodes, and whatever decodes
+// is within the limit, so no header can make a reader decode more pixels than it allows.
+void FuzzImageHeader(const uint8_t* data, size_t size);
 
 }  // namespace woc::fuzz

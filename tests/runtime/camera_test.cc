@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 #include <opencv2/calib3d.hpp>
 
+#include "error_message.h"
 #include "test_support.h"
 
 #include "woc/runtime/error.h"
@@ -199,6 +200,36 @@ TEST(CameraTest, BadCalibrationsNameTheFileAndKey) {
     j["ground_plane"] = {{"normal", {0, 0, 1}}, {"offset_m", 1.2}};
     cases.push_back({"plane disagrees with vehicle frame", j, "ground_plane"});
   }
+  // Implausible intrinsics (issue 10, D2 and D3): each once crashed woc detect / calibrate.
+  for (const int side : {65536, 100000}) {
+    nlohmann::json j = good;
+    j["depth"]["width"] = side;
+    j["depth"]["height"] = side;
+    cases.push_back({"image side " + std::to_string(side), j, "depth.width"});
+  }
+  {
+    nlohmann::json j = good;
+    j["depth"]["width"] = 16000;
+    j["depth"]["height"] = 16000;
+    j["depth"]["fx"] = 8000;
+    j["depth"]["fy"] = 8000;
+    cases.push_back({"256 M pixels", j, "depth.width"});
+  }
+  for (const double fx : {1e-100, 1.0, 1e6}) {
+    nlohmann::json j = good;
+    j["depth"]["fx"] = fx;
+    cases.push_back({"fx " + std::to_string(fx), j, "depth.fx"});
+  }
+  {
+    nlohmann::json j = good;
+    j["rgb"]["fy"] = 1e-300;
+    cases.push_back({"tiny fy", j, "rgb.fy"});
+  }
+  {
+    nlohmann::json j = good;
+    j["depth"]["cx"] = 1e12;
+    cases.push_back({"principal point far away", j, "depth.cx"});
+  }
   for (const Case& c : cases) {
     testing::WriteTextFile(path, c.json.dump());
     try {
@@ -212,6 +243,14 @@ TEST(CameraTest, BadCalibrationsNameTheFileAndKey) {
   }
   testing::WriteTextFile(path, "{\"depth\": ");
   EXPECT_THROW(LoadCalibration(path), InputError);
+  {
+    // The value is quoted the way a user wrote it, not as "0.000000".
+    nlohmann::json j = good;
+    j["depth"]["fx"] = 1e-100;
+    const std::string message = testing::ErrorMessage([&] { ParseCalibration(j.dump(), "c"); });
+    EXPECT_NE(message.find("found 1e-100"), std::string::npos) << message;
+    EXPECT_NE(message.find("field of view"), std::string::npos) << message;
+  }
   EXPECT_THROW(LoadCalibration(dir / "absent.json"), IoError);
 }
 

@@ -43,6 +43,15 @@ TEST(ErrorTest, CheckThrowsInternalErrorWithSourceLine) {
   EXPECT_NO_THROW(WOC_CHECK(true, ""));
 }
 
+TEST(ErrorTest, NumberTextIsCompactAndKeepsWholeNumbers) {
+  EXPECT_EQ(NumberText(2000000000), "2000000000");
+  EXPECT_EQ(NumberText(-1), "-1");
+  EXPECT_EQ(NumberText(0.0016), "0.0016");
+  EXPECT_EQ(NumberText(1e308), "1e+308");
+  EXPECT_EQ(NumberText(1e-100), "1e-100");
+  EXPECT_EQ(NumberText(1e15), "1e+15");
+}
+
 TEST(ErrorTest, BacktraceListsFrames) {
   const Error error("something");
   const std::string trace = error.Backtrace();

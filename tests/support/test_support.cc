@@ -1,5 +1,6 @@
 #include "test_support.h"
 
+#include <sys/resource.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -12,6 +13,18 @@
 
 namespace woc::testing {
 namespace {
+
+#if defined(__SANITIZE_ADDRESS__)
+constexpr bool kAddressSanitizer = true;
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer)
+constexpr bool kAddressSanitizer = true;
+#else
+constexpr bool kAddressSanitizer = false;
+#endif
+#else
+constexpr bool kAddressSanitizer = false;
+#endif
 
 std::string EnvOrEmpty(const char* name) {
   const char* value = std::getenv(name);
@@ -67,6 +80,11 @@ std::filesystem::path WocBinary() {
 }
 
 ProcessResult RunProcess(const std::vector<std::string>& args) {
+  return RunProcessWithMemoryLimit(args, 0);
+}
+
+ProcessResult RunProcessWithMemoryLimit(const std::vector<std::string>& args,
+                                        int64_t max_address_space_bytes) {
   TemporaryDirectory capture;
   const std::filesystem::path out_path = capture / "stdout";
   const std::filesystem::path err_path = capture / "stderr";
@@ -77,6 +95,11 @@ ProcessResult RunProcess(const std::vector<std::string>& args) {
         std::freopen(err_path.c_str(), "w", stderr) == nullptr) {
       ::_exit(127);
     }
+    if (max_address_space_bytes > 0 && !kAddressSanitizer) {
+      const rlimit limit{static_cast<rlim_t>(max_address_space_bytes),
+                         static_cast<rlim_t>(max_address_space_bytes)};
+      if (::setrlimit(RLIMIT_AS, &limit) != 0) ::_exit(126);
+    }
     std::vector<char*> argv;
     for (const std::string& arg : args) argv.push_back(const_cast<char*>(arg.c_str()));
     argv.push_back(nullptr);
@@ -84,11 +107,13 @@ ProcessResult RunProcess(const std::vector<std::string>& args) {
     ::_exit(127);
   }
   int status = 0;
-  ::waitpid(pid, &status, 0);
+  rusage usage{};
+  ::wait4(pid, &status, 0, &usage);
   ProcessResult result;
   result.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
   result.out = ReadAll(out_path);
   result.err = ReadAll(err_path);
+  result.peak_rss_kb = usage.ru_maxrss;  // Kilobytes on Linux.
   return result;
 }
 

@@ -2,6 +2,7 @@
 // environment, and running a child process.
 #pragma once
 
+#include <cstdint>
 #include <filesystem>
 #include <optional>
 #include <string>
@@ -39,10 +40,17 @@ struct ProcessResult {
   int exit_code = -1;  // Exit status, or 128 + signal number when killed by a signal.
   std::string out;
   std::string err;
+  int64_t peak_rss_kb = 0;  // The child's peak resident memory, from wait4's rusage.
 };
 
 // Runs `args` (args[0] is the program) with stdout and stderr captured, waiting for it to end.
 ProcessResult RunProcess(const std::vector<std::string>& args);
+
+// RunProcess with the child's address space limited (RLIMIT_AS), so that a runaway allocation
+// fails inside the child instead of taking the machine's memory. Under AddressSanitizer, which
+// reserves terabytes of address space, no limit is set; peak_rss_kb still tells.
+ProcessResult RunProcessWithMemoryLimit(const std::vector<std::string>& args,
+                                        int64_t max_address_space_bytes);
 
 // Writes `content` to `path`, creating parent folders.
 void WriteTextFile(const std::filesystem::path& path, const std::string& content);

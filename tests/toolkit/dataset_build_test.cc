@@ -10,6 +10,7 @@
 #include <regex>
 #include <set>
 
+#include "error_message.h"
 #include "http_test_server.h"
 #include "synthetic_images.h"
 #include "test_support.h"
@@ -602,8 +603,9 @@ TEST_F(DatasetBuildTest, ManifestsCannotWriteOutsideTheDataset) {
 
   std::set<fs::path> before;
   for (const auto& entry : fs::recursive_directory_iterator(root)) before.insert(entry.path());
-  const DatasetBuildSummary summary =
-      BuildDataset({root / "m/evil.jsonl"}, FastOptions(root / "data/set"));
+  DatasetBuildOptions options = FastOptions(root / "data/set");
+  options.allow_outside_paths = true;  // "up" reads ../outside; what is written is under test.
+  const DatasetBuildSummary summary = BuildDataset({root / "m/evil.jsonl"}, options);
   EXPECT_TRUE(summary.failures.empty()) << summary.BriefReport();
   EXPECT_EQ(summary.images, 4u);
   for (const auto& entry : fs::recursive_directory_iterator(root)) {
@@ -623,14 +625,155 @@ TEST_F(DatasetBuildTest, ManifestsCannotWriteOutsideTheDataset) {
                     {PathRecord("ok", "human", "../outside/x.png"),
                      PathRecord("../../x", "human", "../outside/x.png")});
   try {
-    BuildDataset({root / "m/bad-id.jsonl"}, FastOptions(root / "data/set"));
+    BuildDataset({root / "m/bad-id.jsonl"}, options);
     FAIL() << "no error";
   } catch (const InputError& error) {
     EXPECT_NE(std::string(error.what()).find("bad-id.jsonl:3"), std::string::npos) << error.what();
   }
   WriteManifestFile(root / "m/bad-class.jsonl", {PathRecord("ok", "../up", "../outside/x.png")});
-  EXPECT_THROW(BuildDataset({root / "m/bad-class.jsonl"}, FastOptions(root / "data/set")),
-               InputError);
+  EXPECT_THROW(BuildDataset({root / "m/bad-class.jsonl"}, options), InputError);
+}
+
+std::map<fs::path, std::string> FilesUnder(const fs::path& folder) {
+  std::map<fs::path, std::string> files;
+  for (const auto& entry : fs::recursive_directory_iterator(folder)) {
+    if (entry.is_regular_file()) files[entry.path()] = ReadFile(entry.path());
+  }
+  return files;
+}
+
+// The reproduction of issue 10, D5: the source photos sit in OUT/images of a folder that is no
+// dataset; a fetch into it used to delete them.
+TEST_F(DatasetBuildTest, NeverDeletesOrOverwritesFilesItDidNotWrite) {
+  const fs::path out = dir_ / "P";
+  testing::WriteTextFile(out / "images/a.png", PatternPng(100, 64, 64));
+  testing::WriteTextFile(out / "images/b.png", PatternPng(101, 64, 64));
+  testing::WriteTextFile(out / "images/human/c.png", "someone else's file, where c would go");
+  testing::WriteTextFile(out / "images/human/.notes.tmp-1-0", "a foreign dot file");
+  testing::WriteTextFile(out / "notes.txt", "mine");
+  testing::WriteTextFile(dir_ / "c-source.png", PatternPng(102, 64, 64));
+  WriteManifestFile(dir_ / "m.jsonl",
+                    {PathRecord("a", "human", "P/images/a.png"),
+                     PathRecord("b", "human", "P/images/b.png"),
+                     PathRecord("c", "human", "c-source.png")});
+  const std::map<fs::path, std::string> foreign = FilesUnder(out);
+
+  DatasetBuildOptions options = FastOptions(out);
+  EXPECT_THROW(BuildDataset({dir_ / "m.jsonl"}, options), UsageError);
+  const std::string refusal =
+      testing::ErrorMessage([&] { BuildDataset({dir_ / "m.jsonl"}, options); });
+  EXPECT_NE(refusal.find(out.string()), std::string::npos) << refusal;
+  EXPECT_NE(refusal.find("no woc dataset"), std::string::npos) << refusal;
+  EXPECT_NE(refusal.find("--force"), std::string::npos) << refusal;
+  EXPECT_EQ(FilesUnder(out), foreign) << "a refused build writes nothing";
+
+  options.force = true;
+  const DatasetBuildSummary forced = BuildDataset({dir_ / "m.jsonl"}, options);
+  for (const auto& [path, content] : foreign) {
+    ASSERT_TRUE(fs::exists(path)) << path << " was deleted";
+    EXPECT_EQ(ReadFile(path), content) << path << " was overwritten";
+  }
+  EXPECT_EQ(forced.images, 2u);
+  ASSERT_EQ(forced.failures.size(), 1u) << forced.BriefReport();
+  EXPECT_EQ(forced.failures[0].id, "c");
+  EXPECT_EQ(forced.failures[0].failure.reason, FailureReason::kIoError);
+  EXPECT_NE(forced.failures[0].failure.detail.find("did not write"), std::string::npos)
+      << forced.failures[0].failure.detail;
+  EXPECT_TRUE(fs::exists(out / "images/human/a.png"));
+
+  // Now a dataset: no --force needed; what the last index listed and the new one does not
+  // (and a temporary file of it) is removed, and only that.
+  testing::WriteTextFile(out / "images/human/.b.png.tmp-99-0", "left by a killed run");
+  WriteManifestFile(dir_ / "m.jsonl", {PathRecord("a", "human", "P/images/a.png")});
+  options.force = false;
+  const DatasetBuildSummary again = BuildDataset({dir_ / "m.jsonl"}, options);
+  EXPECT_EQ(again.images, 1u);
+  EXPECT_FALSE(fs::exists(out / "images/human/b.png")) << "stale images are still removed";
+  EXPECT_FALSE(fs::exists(out / "images/human/.b.png.tmp-99-0"));
+  EXPECT_TRUE(fs::exists(out / "images/human/a.png"));
+  for (const auto& [path, content] : foreign) {
+    ASSERT_TRUE(fs::exists(path)) << path << " was deleted";
+    EXPECT_EQ(ReadFile(path), content) << path << " was overwritten";
+  }
+}
+
+TEST_F(DatasetBuildTest, RefusesDatasetFoldersItMayNotWrite) {
+  testing::WriteTextFile(dir_ / "a.png", PatternPng(103, 64, 64));
+  WriteManifestFile(dir_ / "m.jsonl", {PathRecord("a", "human", "a.png")});
+  // An index.jsonl or summary.json woc did not write is not overwritten, even with force.
+  for (const char* name : {"index.jsonl", "summary.json"}) {
+    const fs::path out = dir_ / (std::string("with-") + name);
+    testing::WriteTextFile(out / name, "{\"not\": \"woc's\"}\n");
+    DatasetBuildOptions options = FastOptions(out);
+    options.force = true;
+    EXPECT_THROW(BuildDataset({dir_ / "m.jsonl"}, options), UsageError) << name;
+    EXPECT_EQ(ReadFile(out / name), "{\"not\": \"woc's\"}\n");
+    EXPECT_FALSE(fs::exists(out / "images"));
+  }
+  testing::WriteTextFile(dir_ / "a-file", "x");
+  EXPECT_THROW(BuildDataset({dir_ / "m.jsonl"}, FastOptions(dir_ / "a-file")), UsageError);
+  // Missing and empty folders are fine.
+  fs::create_directories(dir_ / "empty");
+  EXPECT_EQ(BuildDataset({dir_ / "m.jsonl"}, FastOptions(dir_ / "empty")).images, 1u);
+  EXPECT_EQ(BuildDataset({dir_ / "m.jsonl"}, FastOptions(dir_ / "new/set")).images, 1u);
+}
+
+std::string Hex(const std::string& bytes) {
+  static const char kDigits[] = "0123456789abcdef";
+  std::string hex;
+  for (const char c : bytes) {
+    hex += kDigits[static_cast<unsigned char>(c) >> 4];
+    hex += kDigits[static_cast<unsigned char>(c) & 15];
+  }
+  return hex;
+}
+
+// Issue 10, D8: a manifest naming any readable file used to copy its first bytes into the summary.
+TEST_F(DatasetBuildTest, RefusesLocalPathsOutsideTheManifestsFolder) {
+  const std::string secret = "SECRET-KEY-material\n";
+  testing::WriteTextFile(dir_ / "outside/secret.txt", secret);
+  WriteTar(dir_ / "outside/a.tar", {{"x.png", PatternPng(104, 64, 64)}});
+  testing::WriteTextFile(dir_ / "m/inside.png", PatternPng(105, 64, 64));
+  fs::create_directory_symlink(dir_ / "outside", dir_ / "m/link");
+  Json archive = Record("archive", "human", "imagenet");
+  archive["archive"] = "../outside/a.tar";
+  archive["member"] = "x.png";
+  const std::vector<std::pair<Json, std::string>> cases = {
+      {PathRecord("absolute", "human", (dir_ / "outside/secret.txt").string()), "absolute"},
+      {PathRecord("dots", "human", "../outside/secret.txt"), "dots"},
+      {PathRecord("dots-inside", "human", "sub/../../outside/secret.txt"), "dots-inside"},
+      {PathRecord("link", "human", "link/secret.txt"), "link"},
+      {archive, "archive"}};
+  for (const auto& [record, id] : cases) {
+    WriteManifestFile(dir_ / "m/m.jsonl", {PathRecord("inside", "human", "inside.png"), record});
+    EXPECT_THROW(BuildDataset({dir_ / "m/m.jsonl"}, FastOptions(dir_ / "out")), InputError) << id;
+    const std::string message =
+        testing::ErrorMessage([&] { BuildDataset({dir_ / "m/m.jsonl"}, FastOptions(dir_ / "out")); });
+    EXPECT_NE(message.find("m.jsonl:3"), std::string::npos) << message;
+    EXPECT_NE(message.find("record '" + id + "'"), std::string::npos) << message;
+    EXPECT_NE(message.find("--allow-outside-paths"), std::string::npos) << message;
+    EXPECT_FALSE(fs::exists(dir_ / "out")) << id;
+  }
+  EXPECT_TRUE(IsInsideManifestFolder(dir_ / "m/m.jsonl", "inside.png"));
+  EXPECT_TRUE(IsInsideManifestFolder(dir_ / "m/m.jsonl", (dir_ / "m/sub/x.png").string()));
+  EXPECT_FALSE(IsInsideManifestFolder(dir_ / "m/m.jsonl", "link/secret.txt"));
+  EXPECT_FALSE(IsInsideManifestFolder(dir_ / "m/m.jsonl", "/etc/hostname"));
+
+  // Allowed, the file is read, but no byte of it reaches a report.
+  WriteManifestFile(dir_ / "m/m.jsonl",
+                    {PathRecord("inside", "human", "inside.png"),
+                     PathRecord("absolute", "human", (dir_ / "outside/secret.txt").string())});
+  DatasetBuildOptions options = FastOptions(dir_ / "out");
+  options.allow_outside_paths = true;
+  const DatasetBuildSummary summary = BuildDataset({dir_ / "m/m.jsonl"}, options);
+  ASSERT_EQ(summary.failures.size(), 1u);
+  EXPECT_EQ(summary.failures[0].failure.reason, FailureReason::kNotAnImage);
+  const std::string written = ReadFile(dir_ / "out/summary.json") + summary.BriefReport();
+  for (const std::string& leak : {Hex(secret.substr(0, 8)), Hex(secret.substr(0, 4)),
+                                  secret.substr(0, 6)}) {
+    EXPECT_EQ(written.find(leak), std::string::npos) << leak << " in\n" << written;
+  }
+  EXPECT_NE(written.find("unknown signature"), std::string::npos) << written;
 }
 
 TEST_F(DatasetBuildTest, RefusesAnIdUsedInTwoManifests) {

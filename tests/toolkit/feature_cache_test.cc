@@ -17,6 +17,7 @@
 
 #include "error_message.h"
 #include "fake_feature_extractor.h"
+#include "image_bombs.h"
 #include "test_support.h"
 
 #include "woc/runtime/build_info.h"
@@ -502,6 +503,33 @@ TEST(FeatureExtractionTest, RecordsFailedImagesAndKeepsTheRest) {
   for (const FeatureRow& row : set.rows) EXPECT_EQ(reasons.count(row.path), 0u) << row.path;
 }
 
+TEST(FeatureExtractionTest, DecompressionBombsAreFailedRowsNotDecoded) {
+  TemporaryDirectory dir;
+  MakeDataset(dir / "data", 3);
+  testing::WriteTextFile(dir / "data/train/human/bomb.png", testing::PngBomb(30000, 30000));
+  testing::WriteTextFile(dir / "data/train/pallet/bomb.jpg", testing::JpegBomb(30000, 30000));
+  FeatureExtractionOptions options = Options(dir / "data", dir / "cache.h5");
+  const FeatureExtractionSummary summary = ExtractFeatures(options, FakeFactory());
+  EXPECT_EQ(summary.rows_written, 9u);
+  ASSERT_EQ(summary.failures.size(), 2u);
+  EXPECT_EQ(summary.failures_by_reason.at("too_large_pixels"), 2u);
+  for (const FailedImage& failure : summary.failures) {
+    EXPECT_EQ(failure.message,
+              "image is 30000x30000 (900 Mpx), above the limit of 64 Mpx (--max-pixels)");
+  }
+  const FeatureSet cache = LoadFeatureCache(dir / "cache.h5");
+  for (const FeatureRow& row : cache.rows) EXPECT_EQ(row.id.find("bomb"), std::string::npos);
+  EXPECT_NE(summary.BriefReport().find("2 too_large_pixels"), std::string::npos)
+      << summary.BriefReport();
+
+  // The limit is an option: below the dataset's largest image, those are refused too.
+  options.output = dir / "strict.h5";
+  options.max_pixels = 20 * 18;
+  const FeatureExtractionSummary strict = ExtractFeatures(options, FakeFactory());
+  EXPECT_GT(strict.failures_by_reason.at("too_large_pixels"), 2u);
+  EXPECT_LT(strict.rows_written, 9u);
+}
+
 TEST(FeatureExtractionTest, ReadsTheIndexAndChecksItsDigests) {
   TemporaryDirectory dir;
   std::string index;
@@ -659,6 +687,9 @@ TEST(FeatureExtractionTest, RefusesBadOptions) {
   options.batch_size = 1;
   options.workers = -1;
   EXPECT_THROW(options.Check(), UsageError);
+  options.workers = 0;
+  options.max_pixels = 0;
+  EXPECT_THROW(options.Check(), UsageError);
 }
 
 // --- A real kill ------------------------------------------------------------------------------
@@ -780,6 +811,107 @@ TEST(FeatureExtractionKillTest, SigkillAtAnyMomentLeavesAValidCache) {
     const std::string name = entry.path().filename().string();
     EXPECT_EQ(name.find(".tmp-"), std::string::npos) << name << " left behind";
   }
+}
+
+// --- Checksums over the values --------------------------------------------------------------
+
+// Where the first stored chunk of /features lies in the file, and its size (with the checksum).
+std::pair<haddr_t, hsize_t> FirstFeatureChunk(const fs::path& path) {
+  const hid_t file = H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
+  const hid_t dataset = H5Dopen2(file, "features", H5P_DEFAULT);
+  const hid_t space = H5Dget_space(dataset);
+  haddr_t address = 0;
+  hsize_t size = 0;
+  EXPECT_GE(H5Dget_chunk_info(dataset, space, 0, nullptr, nullptr, &address, &size), 0);
+  H5Sclose(space);
+  H5Dclose(dataset);
+  H5Fclose(file);
+  return {address, size};
+}
+
+void FlipBit(const fs::path& path, size_t offset, int bit) {
+  std::string bytes = ReadFile(path);
+  ASSERT_LT(offset, bytes.size());
+  bytes[offset] = static_cast<char>(bytes[offset] ^ (1 << bit));
+  std::ofstream(path, std::ios::binary | std::ios::trunc) << bytes;
+}
+
+void ExpectChecksumFailure(const fs::path& path) {
+  const std::string message = testing::ErrorMessage([&] { LoadFeatureCache(path); });
+  EXPECT_NE(message.find(path.string()), std::string::npos) << message;
+  EXPECT_NE(message.find("/features"), std::string::npos) << message;
+  EXPECT_NE(message.find("feature values fail their checksum: the cache is corrupt; delete it "
+                         "and rerun woc features"),
+            std::string::npos)
+      << message;
+}
+
+TEST(FeatureCacheTest, AFlippedBitInACompressedChunkFailsTheChecksum) {
+  TemporaryDirectory dir;
+  const fs::path path = dir / "cache.h5";
+  WriteFeatureCache(path, RandomSet(40, 16, 9));
+  const FeatureCacheInfo info = ReadFeatureCacheInfo(path);
+  EXPECT_TRUE(info.checksummed);
+  EXPECT_EQ(ToJson(info)["checksum"], "fletcher32");
+  EXPECT_NE(FormatFeatureCacheInfo(info).find("fletcher32"), std::string::npos);
+  const auto [address, size] = FirstFeatureChunk(path);
+  ASSERT_GT(size, 8u);
+  FlipBit(path, static_cast<size_t>(address + size / 2), 3);
+  ExpectChecksumFailure(path);
+  EXPECT_EQ(ReadFeatureCacheInfo(path).rows, 40u);  // Only the values are damaged.
+}
+
+TEST(FeatureCacheTest, AFlippedBitInAStoredFloatFailsTheChecksum) {
+  TemporaryDirectory dir;
+  FeatureSet set = RandomSet(30, 8, 10);
+  const float marker = 12345.678f;  // Bytes that occur once in the file.
+  set.features.at<float>(17, 5) = marker;
+  FeatureCacheWriteOptions plain;
+  plain.deflate_level = 0;  // The float's bytes are then stored as they are.
+  const fs::path path = dir / "cache.h5";
+  WriteFeatureCache(path, set, plain);
+  const std::string bytes = ReadFile(path);
+  const std::string pattern(reinterpret_cast<const char*>(&marker), sizeof(marker));
+  const size_t at = bytes.find(pattern);
+  ASSERT_NE(at, std::string::npos);
+  ASSERT_EQ(bytes.find(pattern, at + 1), std::string::npos);
+  FlipBit(path, at, 0);  // The lowest mantissa bit: a plausible, silently wrong value.
+  ExpectChecksumFailure(path);
+}
+
+// Replaces /features by an unfiltered copy of its values, as woc wrote caches before checksums.
+void RemoveChecksum(const fs::path& path) {
+  const FeatureSet set = LoadFeatureCache(path);
+  Edit(path, [&](hid_t file) {
+    H5Ldelete(file, "features", H5P_DEFAULT);
+    const hsize_t dims[2] = {static_cast<hsize_t>(set.features.rows),
+                             static_cast<hsize_t>(set.features.cols)};
+    const hid_t space = H5Screate_simple(2, dims, nullptr);
+    const hid_t dataset =
+        H5Dcreate2(file, "features", H5T_IEEE_F32LE, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
+    H5Dwrite(dataset, H5T_NATIVE_FLOAT, H5S_ALL, H5S_ALL, H5P_DEFAULT, set.features.ptr<float>());
+    H5Dclose(dataset);
+    H5Sclose(space);
+  });
+}
+
+TEST(FeatureExtractionTest, CachesWithoutChecksumStillReadAndGainOneOnTheNextRun) {
+  TemporaryDirectory dir;
+  MakeDataset(dir / "data", 4);
+  const fs::path cache = dir / "cache.h5";
+  ExtractFeatures(Options(dir / "data", cache), FakeFactory());
+  const FeatureSet before = LoadFeatureCache(cache);
+  RemoveChecksum(cache);
+  ASSERT_FALSE(ReadFeatureCacheInfo(cache).checksummed);
+  EXPECT_TRUE(SameFeatureSet(LoadFeatureCache(cache), before));
+
+  const FeatureExtractionSummary summary =
+      ExtractFeatures(Options(dir / "data", cache), FakeFactory());
+  EXPECT_EQ(summary.rows_computed, 0u);
+  EXPECT_EQ(summary.rows_reused, before.size());
+  EXPECT_TRUE(summary.cache_written);
+  EXPECT_TRUE(ReadFeatureCacheInfo(cache).checksummed);
+  EXPECT_TRUE(SameFeatureSet(LoadFeatureCache(cache), before));
 }
 
 }  // namespace

@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 #include <random>
 
+#include "image_bombs.h"
 #include "synthetic_images.h"
 
 #include "woc/runtime/error.h"
@@ -59,7 +60,10 @@ TEST(ImageCheckTest, TellsHtmlPagesFromOtherText) {
   failure = CheckImageMagic("{\"error\": 1}");
   ASSERT_TRUE(failure.has_value());
   EXPECT_EQ(failure->reason, FailureReason::kNotAnImage);
-  EXPECT_NE(failure->detail.find("7b226572"), std::string::npos) << failure->detail;
+  // No byte of the input in the message (issue 10, D8: it went into reports, as hex).
+  EXPECT_EQ(failure->detail.find("7b226572"), std::string::npos) << failure->detail;
+  EXPECT_EQ(failure->detail.find("error"), std::string::npos) << failure->detail;
+  EXPECT_NE(failure->detail.find("unknown signature"), std::string::npos) << failure->detail;
   failure = CheckImageMagic("");
   ASSERT_TRUE(failure.has_value());
   EXPECT_EQ(failure->reason, FailureReason::kNotAnImage);
@@ -129,6 +133,95 @@ TEST(ImageCheckTest, RefusesADecompressionBombFromItsHeader) {
   const DecodedImage real = DecodeImageChecked(EncodeJpeg(PatternImage(6, 101, 100)), small_limit);
   ASSERT_FALSE(real.ok());
   EXPECT_EQ(real.failure->reason, FailureReason::kTooLargePixels);
+}
+
+TEST(ImageCheckTest, ReadsTheSizeOfPngAndJpegBombsFromTheHeader) {
+  const ImageProbe png = ProbeImage(testing::PngBomb(30000, 30000));
+  ASSERT_FALSE(png.failure.has_value()) << png.failure->detail;
+  EXPECT_EQ(png.header.format, ImageFormat::kPng);
+  EXPECT_EQ(png.header.width, 30000);
+  EXPECT_EQ(png.header.height, 30000);
+  const ImageProbe jpeg = ProbeImage(testing::JpegBomb(65535, 40000));
+  ASSERT_FALSE(jpeg.failure.has_value()) << jpeg.failure->detail;
+  EXPECT_EQ(jpeg.header.format, ImageFormat::kJpeg);
+  EXPECT_EQ(jpeg.header.width, 65535);
+  EXPECT_EQ(jpeg.header.height, 40000);
+}
+
+TEST(ImageCheckTest, PixelLimitMessageNamesSizeLimitAndOption) {
+  const std::optional<Failure> failure =
+      CheckPixelLimit({ImageFormat::kPng, 30000, 30000}, kDefaultMaxPixels);
+  ASSERT_TRUE(failure.has_value());
+  EXPECT_EQ(failure->reason, FailureReason::kTooLargePixels);
+  EXPECT_EQ(failure->detail,
+            "image is 30000x30000 (900 Mpx), above the limit of 64 Mpx (--max-pixels)");
+  EXPECT_FALSE(CheckPixelLimit({ImageFormat::kPng, 8000, 8000}, kDefaultMaxPixels));
+  // Just above the limit, megapixels would read as equal: the message gives pixels.
+  const std::optional<Failure> close =
+      CheckPixelLimit({ImageFormat::kPng, 64'000'001, 1}, kDefaultMaxPixels);
+  ASSERT_TRUE(close.has_value());
+  EXPECT_NE(close->detail.find("(64000001 pixels), above the limit of 64000000 pixels"),
+            std::string::npos)
+      << close->detail;
+}
+
+TEST(ImageCheckTest, PixelLimitHoldsForDimensionsWhoseProductOverflows) {
+  // 4294967295^2 wraps around in 64 bits; the limit must still refuse it.
+  const std::string png = testing::PngBomb(0xFFFFFFFFu, 0xFFFFFFFFu);
+  const ImageProbe probe = ProbeImageWithin(png, kDefaultMaxPixels);
+  ASSERT_TRUE(probe.failure.has_value());
+  EXPECT_EQ(probe.failure->reason, FailureReason::kTooLargePixels) << probe.failure->detail;
+  EXPECT_EQ(DecodeImageChecked(png, ImageLimits{}).failure->reason, FailureReason::kTooLargePixels);
+  EXPECT_EQ(DecodeImageWithin(png, kDefaultMaxPixels, cv::IMREAD_UNCHANGED).failure->reason,
+            FailureReason::kTooLargePixels);
+}
+
+TEST(ImageCheckTest, ProbeWithinRefusesTruncatedAndGarbageHeaders) {
+  const std::string png = testing::PngBomb(30000, 30000);
+  const std::string jpeg = testing::JpegBomb(30000, 30000);
+  for (const std::string& cut : {png.substr(0, 20),
+                                 png.substr(0, png.size() - 6),
+                                 jpeg.substr(0, 5),
+                                 jpeg.substr(0, jpeg.size() / 2)}) {
+    const ImageProbe probe = ProbeImageWithin(cut, kDefaultMaxPixels);
+    ASSERT_TRUE(probe.failure.has_value()) << cut.size();
+    EXPECT_EQ(probe.failure->reason, FailureReason::kTruncated) << probe.failure->detail;
+  }
+  std::string not_ihdr = png;
+  not_ihdr[12] = 'X';
+  EXPECT_EQ(ProbeImageWithin(not_ihdr, kDefaultMaxPixels).failure->reason,
+            FailureReason::kDecodeFailed);
+  for (const std::string& garbage :
+       {std::string("\0\1\2\3garbage", 11), std::string(), std::string("<html>no image</html>")}) {
+    const DecodedImage decoded = DecodeImageWithin(garbage, kDefaultMaxPixels, cv::IMREAD_COLOR);
+    ASSERT_FALSE(decoded.ok());
+    EXPECT_TRUE(decoded.failure->reason == FailureReason::kNotAnImage ||
+                decoded.failure->reason == FailureReason::kHtmlPage)
+        << decoded.failure->detail;
+  }
+}
+
+TEST(ImageCheckTest, DecodeWithinKeepsDepthImagesAndHidesOpenCvMessages) {
+  const cv::Mat depth(30, 40, CV_16UC1, cv::Scalar(4321));
+  DecodedImage decoded =
+      DecodeImageWithin(EncodePng(depth), kDefaultMaxPixels, cv::IMREAD_UNCHANGED);
+  ASSERT_TRUE(decoded.ok()) << decoded.failure->detail;
+  EXPECT_EQ(decoded.image.type(), CV_16UC1);
+  EXPECT_EQ(decoded.image.at<uint16_t>(5, 5), 4321);
+  EXPECT_EQ(decoded.header.width, 40);
+
+  decoded = DecodeImageWithin(EncodePng(depth), 40 * 30 - 1, cv::IMREAD_UNCHANGED);
+  ASSERT_FALSE(decoded.ok());
+  EXPECT_EQ(decoded.failure->reason, FailureReason::kTooLargePixels);
+  EXPECT_TRUE(decoded.image.empty());
+
+  // The header is fine, the data is not: woc's words, not an OpenCV exception text.
+  decoded = DecodeImageWithin(testing::PngBomb(64, 64), kDefaultMaxPixels, cv::IMREAD_COLOR);
+  ASSERT_FALSE(decoded.ok());
+  EXPECT_EQ(decoded.failure->reason, FailureReason::kDecodeFailed);
+  EXPECT_EQ(decoded.failure->detail.find("OpenCV("), std::string::npos) << decoded.failure->detail;
+  EXPECT_NE(decoded.failure->detail.find("png 64x64"), std::string::npos)
+      << decoded.failure->detail;
 }
 
 TEST(ImageCheckTest, DecodesAndAppliesTheMinimumSize) {

@@ -141,7 +141,7 @@ TEST(ImageDatasetTest, RefusesBadIndexRecordsNamingTheLine) {
            "\",\"sha256\":\"" + digest + "\"}";
   };
   const std::vector<BadLine> bad = {
-      {"{not json", "a JSON object"},
+      {"{not json", "not valid JSON: parse error at line 1, column 3"},
       {"[1, 2]", "found array"},
       {"{\"class\":\"pallet\",\"split\":\"\",\"path\":\"a.png\",\"sha256\":\"" + sha + "\"}",
        "field \"id\""},

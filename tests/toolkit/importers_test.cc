@@ -5,6 +5,7 @@
 #include <cstdlib>
 #include <fstream>
 
+#include "error_message.h"
 #include "test_support.h"
 #include "woc/runtime/error.h"
 
@@ -230,7 +231,7 @@ TEST(ImportInriaTest, ReadsTheDatasetLayout) {
   EXPECT_EQ(result.records[0].class_name, "human");
   EXPECT_EQ(result.records[0].source, ImageSource::kInria);
   EXPECT_EQ(result.records[0].boxes.size(), 2u);
-  EXPECT_TRUE(IsValidRecordId(result.records[0].id));
+  EXPECT_TRUE(IsSafeName(result.records[0].id));
   EXPECT_TRUE(Skipped(result, "person_9.txt", "image not found")) << SkipList(result);
   EXPECT_TRUE(Skipped(result, "broken.txt", "PASCAL Annotation")) << SkipList(result);
   EXPECT_TRUE(Skipped(result, "Test", "no annotations folder")) << SkipList(result);
@@ -260,9 +261,11 @@ TEST(ImportPlainTest, UrlListAndFolder) {
                          "not a url\nhttps://a.example/1.jpg\n");
   PlainImportOptions options;
   options.class_name = "forklift";
-  options.source = ImageSource::kBing;
+  options.source = ImageSource::kWeb;  // What `woc dataset import --from urls` gives them.
   ImportResult result = ImportUrlList(dir / "urls.txt", options);
   ASSERT_EQ(result.records.size(), 1u);
+  EXPECT_EQ(result.records[0].source, ImageSource::kWeb);
+  EXPECT_EQ(result.records[0].id.rfind("web-", 0), 0u) << result.records[0].id;
   EXPECT_TRUE(Skipped(result, "urls.txt:3", "not an http(s) URL"));
   EXPECT_TRUE(Skipped(result, "urls.txt:4", "listed again"));
 
@@ -277,10 +280,82 @@ TEST(ImportPlainTest, UrlListAndFolder) {
   EXPECT_TRUE(Skipped(result, "notes.md", "not an image"));
 }
 
+// A short, printable rendering: no control byte, no byte that is not UTF-8, no long run of text.
+bool IsShortAndPrintable(const std::string& text, size_t max_size) {
+  if (text.size() > max_size) return false;
+  for (size_t i = 0; i < text.size(); ++i) {
+    const auto byte = static_cast<unsigned char>(text[i]);
+    if (byte < 0x20 || byte == 0x7F) return false;
+    if (byte < 0x80) continue;
+    // Only the replacement character U+FFFD (EF BF BD) stands for the bytes that were not UTF-8.
+    if (text.compare(i, 3, "\xEF\xBF\xBD") != 0) return false;
+    i += 2;
+  }
+  return true;
+}
+
+TEST(ImportMessagesTest, QuoteAShortPrintablePrefixOfBinaryInput) {
+  testing::TemporaryDirectory dir;
+  std::string binary = "\x89PNG\r\x1A\x01\x02\xff\xfe\x1b[31m";
+  binary += std::string(5000, '\xC3');
+  testing::WriteTextFile(dir / "urls.txt", binary + "\nhttps://a.example/1.jpg\n");
+  PlainImportOptions options;
+  options.class_name = "forklift";
+  options.source = ImageSource::kWeb;
+  ImportResult result = ImportUrlList(dir / "urls.txt", options);
+  ASSERT_EQ(result.skipped.size(), 1u);
+  EXPECT_TRUE(Skipped(result, "urls.txt:1", "not an http(s) URL")) << SkipList(result);
+  EXPECT_TRUE(IsShortAndPrintable(result.skipped[0].reason, 120)) << result.skipped[0].reason;
+  EXPECT_NE(result.skipped[0].reason.find("PNG"), std::string::npos) << result.skipped[0].reason;
+
+  testing::WriteTextFile(dir / "imagenet.txt", binary + "\tftp://x\nn1_1\t" + binary + "\n");
+  result = ImportImageNetUrls(dir / "imagenet.txt", ImageNetImportOptions{});
+  ASSERT_EQ(result.skipped.size(), 2u) << SkipList(result);
+  for (const ImportSkip& skip : result.skipped) {
+    EXPECT_TRUE(IsShortAndPrintable(skip.reason, 120)) << skip.reason;
+  }
+
+  std::string inria = kInria;
+  inria.replace(inria.find("200 x 300 x 3"), 13, binary);
+  const std::string message = testing::ErrorMessage([&] { ParseInriaAnnotation(inria, "bin.txt"); });
+  EXPECT_NE(message.find("bin.txt:4"), std::string::npos) << message;
+  EXPECT_TRUE(IsShortAndPrintable(message, 200)) << message;
+}
+
+TEST(CheckImportOutputTest, RefusesToOverwriteAnInput) {
+  testing::TemporaryDirectory dir;
+  testing::WriteTextFile(dir / "urls.txt", "https://a.example/1.jpg\n");
+  std::filesystem::create_symlink(dir / "urls.txt", dir / "link.txt");
+  for (const std::filesystem::path& out :
+       {dir / "urls.txt", dir / "sub/../urls.txt", dir / "./urls.txt", dir / "link.txt"}) {
+    EXPECT_THROW(CheckImportOutput({dir / "other.txt", dir / "urls.txt"}, {}, out), UsageError)
+        << out;
+  }
+  // Not written yet: the resolved names still tell.
+  EXPECT_THROW(CheckImportOutput({dir / "later.jsonl"}, {}, dir / "x/../later.jsonl"), UsageError);
+  const std::string message =
+      testing::ErrorMessage([&] { CheckImportOutput({dir / "urls.txt"}, {}, dir / "urls.txt"); });
+  EXPECT_NE(message.find("overwrite"), std::string::npos) << message;
+  EXPECT_NO_THROW(CheckImportOutput({dir / "urls.txt"}, {}, dir / "m.jsonl"));
+
+  // A folder may hold the manifest, but not in place of one of the images it lists.
+  testing::WriteTextFile(dir / "photos/a.png", "x");
+  PlainImportOptions options;
+  options.class_name = "pallet";
+  const ImportResult photos = ImportFolder(dir / "photos", options);
+  EXPECT_NO_THROW(CheckImportOutput({dir / "photos"}, photos.records, dir / "photos/m.jsonl"));
+  EXPECT_THROW(CheckImportOutput({dir / "photos"}, photos.records, dir / "photos/./a.png"),
+               UsageError);
+  ManifestRecord relative;
+  relative.id = "r";
+  relative.path = "a.png";  // Relative to the manifest's folder.
+  EXPECT_THROW(CheckImportOutput({}, {relative}, dir / "photos/a.png"), UsageError);
+}
+
 TEST(SanitizeIdTest, AlwaysGivesValidUniqueIds) {
   EXPECT_EQ(SanitizeIdPart("a/b c"), "a_b_c");
-  EXPECT_TRUE(IsValidRecordId(SanitizeIdPart("...")));
-  EXPECT_TRUE(IsValidRecordId(SanitizeIdPart(std::string(300, '/'))));
+  EXPECT_TRUE(IsSafeName(SanitizeIdPart("...")));
+  EXPECT_TRUE(IsSafeName(SanitizeIdPart(std::string(300, '/'))));
   EXPECT_NE(SanitizeIdPart(std::string(100, 'a') + "1"), SanitizeIdPart(std::string(100, 'a') + "2"));
 }
 

@@ -172,12 +172,12 @@ TEST(ManifestTest, WriteThenReadRoundTrips) {
 }
 
 TEST(ManifestTest, ValidIdsAreSafeFileNames) {
-  EXPECT_TRUE(IsValidRecordId("imagenet-n03384352_1"));
-  EXPECT_FALSE(IsValidRecordId(""));
-  EXPECT_FALSE(IsValidRecordId(".."));
-  EXPECT_FALSE(IsValidRecordId("a/b"));
-  EXPECT_FALSE(IsValidRecordId("a\\b"));
-  EXPECT_FALSE(IsValidRecordId(std::string(129, 'a')));
+  EXPECT_TRUE(IsSafeName("imagenet-n03384352_1"));
+  EXPECT_FALSE(IsSafeName(""));
+  EXPECT_FALSE(IsSafeName(".."));
+  EXPECT_FALSE(IsSafeName("a/b"));
+  EXPECT_FALSE(IsSafeName("a\\b"));
+  EXPECT_FALSE(IsSafeName(std::string(129, 'a')));
 }
 
 }  // namespace

@@ -7,6 +7,7 @@
 #include <functional>
 #include <gtest/gtest.h>
 #include <iterator>
+#include <opencv2/imgcodecs.hpp>
 #include <random>
 #include <sstream>
 #include <string>
@@ -22,6 +23,7 @@
 #include "woc/runtime/size_filter.h"
 #include "woc/toolkit/dataset_build.h"
 #include "woc/toolkit/fetch.h"
+#include "woc/toolkit/image_check.h"
 #include "woc/toolkit/image_dataset.h"
 #include "woc/toolkit/recording.h"
 
@@ -35,13 +37,15 @@ std::string ReadFileBytes(const std::filesystem::path& path) {
   return content.str();
 }
 
-// The seed files of one fuzz target, sorted by name.
-std::vector<std::string> ReadCorpus(const std::string& target) {
+// The seed files of one fuzz target, sorted by name. Seeds named hostile-* (deep nesting and
+// the like) are meant to be refused; `valid_only` leaves them out.
+std::vector<std::string> ReadCorpus(const std::string& target, bool valid_only = false) {
   const std::filesystem::path folder = testing::SourceDir() / "tests/fuzz/corpus" / target;
   std::vector<std::filesystem::path> files;
   std::error_code error;
   for (const auto& entry : std::filesystem::directory_iterator(folder, error)) {
-    if (entry.is_regular_file()) files.push_back(entry.path());
+    const bool hostile = entry.path().filename().string().rfind("hostile-", 0) == 0;
+    if (entry.is_regular_file() && !(valid_only && hostile)) files.push_back(entry.path());
   }
   std::sort(files.begin(), files.end());
   std::vector<std::string> seeds;
@@ -105,6 +109,38 @@ void RunMutations(const std::string& target,
   }
 }
 
+// Each seed of `target` with 100,000 levels of nesting put in place of a value: after each of
+// its first 20 colons and opening brackets (issue 10: such input once overflowed the stack).
+void RunDeepNesting(const std::string& target,
+                    const std::function<void(const uint8_t*, size_t)>& entry) {
+  const std::vector<std::string> seeds = ReadCorpus(target);
+  ASSERT_FALSE(seeds.empty()) << "no seed inputs in tests/fuzz/corpus/" << target;
+  const std::string deep = std::string(100000, '[') + std::string(100000, ']');
+  for (const std::string& seed : seeds) {
+    int places = 0;
+    for (size_t i = 0; i < seed.size() && places < 20; ++i) {
+      if (seed[i] != ':' && seed[i] != '[') continue;
+      ++places;
+      const std::string input = seed.substr(0, i + 1) + deep + seed.substr(i + 1);
+      EXPECT_NO_THROW(entry(reinterpret_cast<const uint8_t*>(input.data()), input.size()))
+          << target << ": nesting after byte " << i;
+    }
+    EXPECT_NO_THROW(entry(reinterpret_cast<const uint8_t*>(deep.data()), deep.size())) << target;
+  }
+}
+
+TEST(ParserPropertyTest, DeepNestingInEveryJsonParser) {
+  RunDeepNesting("manifest", fuzz::FuzzManifestRecord);
+  RunDeepNesting("bing", fuzz::FuzzBingResponse);
+  RunDeepNesting("dataset_index", fuzz::FuzzDatasetIndex);
+  RunDeepNesting("model_description", fuzz::FuzzModelDescription);
+  RunDeepNesting("calibration", fuzz::FuzzCalibration);
+  RunDeepNesting("labels", fuzz::FuzzRecordingLabels);
+  RunDeepNesting("size_table", fuzz::FuzzSizeTable);
+  RunDeepNesting("model_bundle", fuzz::FuzzModelBundle);
+  RunDeepNesting("url_map", fuzz::FuzzDownloadCacheIndex);
+}
+
 TEST(ParserPropertyTest, ManifestRecord) { RunMutations("manifest", fuzz::FuzzManifestRecord); }
 TEST(ParserPropertyTest, InriaAnnotation) { RunMutations("inria", fuzz::FuzzInriaAnnotation); }
 TEST(ParserPropertyTest, VocAnnotation) { RunMutations("voc", fuzz::FuzzVocAnnotation); }
@@ -124,25 +160,26 @@ TEST(ParserPropertyTest, Rejects) { RunMutations("rejects", fuzz::FuzzRejects); 
 TEST(ParserPropertyTest, DownloadCacheIndex) {
   RunMutations("url_map", fuzz::FuzzDownloadCacheIndex);
 }
+TEST(ParserPropertyTest, ImageHeader) { RunMutations("image_header", fuzz::FuzzImageHeader); }
 
 // The seeds must be accepted, or the mutations would only ever test the first error check.
 TEST(ParserPropertyTest, SeedsParse) {
-  for (const std::string& seed : ReadCorpus("calibration")) {
+  for (const std::string& seed : ReadCorpus("calibration", /*valid_only=*/true)) {
     EXPECT_NO_THROW(ParseCalibration(seed, "seed")) << seed;
   }
-  for (const std::string& seed : ReadCorpus("size_table")) {
+  for (const std::string& seed : ReadCorpus("size_table", /*valid_only=*/true)) {
     EXPECT_NO_THROW(ParseSizeTable(seed, "seed")) << seed;
   }
-  for (const std::string& seed : ReadCorpus("model_description")) {
+  for (const std::string& seed : ReadCorpus("model_description", /*valid_only=*/true)) {
     EXPECT_NO_THROW(ParseModelDescription(seed, "seed")) << seed;
   }
-  for (const std::string& seed : ReadCorpus("dataset_index")) {
+  for (const std::string& seed : ReadCorpus("dataset_index", /*valid_only=*/true)) {
     EXPECT_FALSE(ParseDatasetIndex(seed, "seed").empty()) << seed;
   }
-  for (const std::string& seed : ReadCorpus("rejects")) {
+  for (const std::string& seed : ReadCorpus("rejects", /*valid_only=*/true)) {
     EXPECT_FALSE(ParseRejects(seed, "seed").empty()) << seed;
   }
-  for (const std::string& seed : ReadCorpus("url_map")) {
+  for (const std::string& seed : ReadCorpus("url_map", /*valid_only=*/true)) {
     size_t skipped = 0;
     EXPECT_FALSE(DownloadCache::ParseUrlMap(seed, &skipped).empty()) << seed;
   }
@@ -150,10 +187,10 @@ TEST(ParserPropertyTest, SeedsParse) {
   for (size_t i = 0; i < frames.size(); ++i) {
     frames[i].rgb_path = "rgb/000" + std::to_string(i + 1) + ".png";
   }
-  for (const std::string& seed : ReadCorpus("labels")) {
+  for (const std::string& seed : ReadCorpus("labels", /*valid_only=*/true)) {
     EXPECT_NO_THROW(ParseLabels(seed, "seed", frames)) << seed;
   }
-  for (const std::string& seed : ReadCorpus("recording_lists")) {
+  for (const std::string& seed : ReadCorpus("recording_lists", /*valid_only=*/true)) {
     // A seed is either an rgb.txt / depth.txt or an associations.txt.
     size_t entries = 0;
     try {
@@ -163,7 +200,17 @@ TEST(ParserPropertyTest, SeedsParse) {
     }
     EXPECT_GT(entries, 0u) << seed;
   }
-  for (const std::string& seed : ReadCorpus("model_bundle")) {
+  // Small images that decode within the fuzz target's limit, and bombs that it refuses.
+  size_t decoded = 0;
+  size_t too_large = 0;
+  for (const std::string& seed : ReadCorpus("image_header", /*valid_only=*/true)) {
+    const DecodedImage image = DecodeImageWithin(seed, 64 * 64, cv::IMREAD_UNCHANGED);
+    decoded += image.ok() ? 1 : 0;
+    too_large += !image.ok() && image.failure->reason == FailureReason::kTooLargePixels ? 1 : 0;
+  }
+  EXPECT_GE(decoded, 2u);
+  EXPECT_GE(too_large, 2u);
+  for (const std::string& seed : ReadCorpus("model_bundle", /*valid_only=*/true)) {
     const size_t magic = seed.find("WOCLINW");
     ASSERT_NE(magic, std::string::npos);
     EXPECT_NO_THROW(ParseModelBundle(

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 #include <opencv2/imgcodecs.hpp>
 
+#include "image_bombs.h"
 #include "test_support.h"
 
 #include "woc/runtime/error.h"
@@ -149,7 +150,37 @@ TEST(RecordingTest, BadImagesNameTheListLineAndImage) {
   ExpectInputError([&] { recording.ReadDepth(2); }, "depth.txt", 5, "64x48");
   ExpectInputError([&] { recording.ReadRgb(2); }, "rgb.txt", 5, "60x48");
   testing::WriteTextFile(dir / "depth" / "0.png", "not a png");
+  ExpectInputError([&] { recording.ReadDepth(0); }, "depth.txt", 3, "expected an image file");
+  fs::remove(dir / "depth" / "0.png");
   EXPECT_THROW(recording.ReadDepth(0), IoError);
+}
+
+TEST(RecordingTest, FramesAreRefusedFromTheirHeaderBeforeDecoding) {
+  testing::TemporaryDirectory dir;
+  WriteRecording(dir.path(), 3);
+  // 2.7 GB (RGB) and 1.8 GB (depth) decoded; the files are a few dozen bytes.
+  testing::WriteTextFile(dir / "rgb" / "0.png", testing::PngBomb(30000, 30000));
+  testing::WriteTextFile(dir / "depth" / "1.png", testing::PngBomb(30000, 30000));
+  // Within the pixel limit but not the calibration's size: refused before decoding too (the
+  // data of this file is too short to decode at all).
+  testing::WriteTextFile(dir / "rgb" / "2.png", testing::JpegBomb(4000, 3000));
+  const Recording recording = Recording::Open(dir.path());
+  const std::string over_limit =
+      "image is 30000x30000 (900 Mpx), above the limit of 64 Mpx (--max-pixels)";
+  ExpectInputError([&] { recording.ReadRgb(0); }, "rgb.txt", 3, over_limit);
+  ExpectInputError([&] { recording.ReadDepth(1); }, "depth.txt", 4, over_limit);
+  ExpectInputError([&] { recording.ReadRgb(2); },
+                   "rgb.txt",
+                   5,
+                   "expected 64x48 (calibration.json rgb size), found a 4000x3000 jpeg image");
+  EXPECT_EQ(recording.ReadDepth(2).cols, 64);
+
+  RecordingOptions strict;
+  strict.max_frame_pixels = 64 * 48 - 1;
+  const Recording small = Recording::Open(dir.path(), strict);
+  ExpectInputError([&] { small.ReadDepth(2); }, "depth.txt", 5, "above the limit");
+  strict.max_frame_pixels = 0;
+  EXPECT_THROW(Recording::Open(dir.path(), strict), InputError);
 }
 
 TEST(RecordingTest, BadLabelsNameTheKey) {

@@ -7,9 +7,11 @@
 #include <opencv2/calib3d.hpp>
 #include <opencv2/imgproc.hpp>
 #include <sstream>
+#include <tuple>
 #include <vector>
 
 #include "woc/runtime/error.h"
+#include "woc/runtime/json_input.h"
 
 namespace woc {
 namespace {
@@ -40,7 +42,7 @@ double RequireNumber(const nlohmann::json& object,
                      const std::string& record) {
   const nlohmann::json& value = Require(object, key, source, record);
   if (!value.is_number()) {
-    throw InputError(ExpectedFound("a number", value.dump()), {source, 0, Join(record, key)});
+    throw InputError(ExpectedFound("a number", DescribeJson(value)), {source, 0, Join(record, key)});
   }
   return value.get<double>();
 }
@@ -60,7 +62,7 @@ int RequireInt(const nlohmann::json& object,
     throw InputError(ExpectedFound("an integer in [" +
                                        std::to_string(std::numeric_limits<int>::min()) + ", " +
                                        std::to_string(std::numeric_limits<int>::max()) + "]",
-                                   value.dump()),
+                                   DescribeJson(value)),
                      {source, 0, Join(record, key)});
   }
   return value.get<int>();
@@ -70,12 +72,12 @@ Eigen::Vector3d ParseVector3(const nlohmann::json& value,
                              const std::string& source,
                              const std::string& record) {
   if (!value.is_array() || value.size() != 3) {
-    throw InputError(ExpectedFound("[x, y, z]", value.dump()), {source, 0, record});
+    throw InputError(ExpectedFound("[x, y, z]", DescribeJson(value)), {source, 0, record});
   }
   Eigen::Vector3d result;
   for (int i = 0; i < 3; ++i) {
     if (!value[i].is_number()) {
-      throw InputError(ExpectedFound("[x, y, z] of numbers", value.dump()), {source, 0, record});
+      throw InputError(ExpectedFound("[x, y, z] of numbers", DescribeJson(value)), {source, 0, record});
     }
     result[i] = value[i].get<double>();
   }
@@ -107,12 +109,12 @@ CameraIntrinsics IntrinsicsFromJson(const nlohmann::json& json,
   if (const auto it = json.find("distortion"); it != json.end()) {
     const std::string key = Join(record, "distortion");
     if (!it->is_array() || it->size() != 5) {
-      throw InputError(ExpectedFound("[k1, k2, p1, p2, k3]", it->dump()), {source, 0, key});
+      throw InputError(ExpectedFound("[k1, k2, p1, p2, k3]", DescribeJson(*it)), {source, 0, key});
     }
     double values[5];
     for (int i = 0; i < 5; ++i) {
       if (!(*it)[i].is_number()) {
-        throw InputError(ExpectedFound("five numbers", it->dump()), {source, 0, key});
+        throw InputError(ExpectedFound("five numbers", DescribeJson(*it)), {source, 0, key});
       }
       values[i] = (*it)[i].get<double>();
     }
@@ -125,34 +127,47 @@ CameraIntrinsics IntrinsicsFromJson(const nlohmann::json& json,
 }  // namespace
 
 void CameraIntrinsics::Check(const std::string& source, const std::string& record) const {
-  const std::pair<const char*, double> focal[] = {{"fx", fx}, {"fy", fy}};
-  for (const auto& [key, value] : focal) {
-    if (!std::isfinite(value) || value <= 0) {
-      throw InputError(ExpectedFound(std::string(key) + " > 0", std::to_string(value)),
-                       {source, 0, Join(record, key)});
-    }
-  }
-  const std::pair<const char*, double> centre[] = {{"cx", cx}, {"cy", cy}};
-  for (const auto& [key, value] : centre) {
-    if (!std::isfinite(value)) {
-      throw InputError(ExpectedFound("a finite number", std::to_string(value)),
-                       {source, 0, Join(record, key)});
-    }
-  }
+  const auto fail = [&](const std::string& key, const std::string& expected, double found) {
+    throw InputError(ExpectedFound(expected, NumberText(found)), {source, 0, Join(record, key)});
+  };
+  // Sizes first, in 64 bits: the focal and centre limits below are relative to them.
   const std::pair<const char*, int> size[] = {{"width", width}, {"height", height}};
   for (const auto& [key, value] : size) {
-    if (value <= 0) {
-      throw InputError(ExpectedFound("an image size > 0 pixels", std::to_string(value)),
-                       {source, 0, Join(record, key)});
+    if (value <= 0 || value > kMaxImageSide) {
+      fail(key, "an image size of 1 to " + std::to_string(kMaxImageSide) + " pixels", value);
+    }
+  }
+  const int64_t pixels = int64_t{width} * height;
+  if (pixels > kMaxImagePixels) {
+    throw InputError(ExpectedFound("at most " + std::to_string(kMaxImagePixels) + " pixels",
+                                   std::to_string(width) + " x " + std::to_string(height) + " = " +
+                                       std::to_string(pixels)),
+                     {source, 0, Join(record, "width")});
+  }
+  // A focal length outside these bounds is a field of view below 1 degree or above 170 degrees:
+  // no RGB-D sensor has one, and rays from it overflow floats downstream.
+  const std::tuple<const char*, double, int> focal[] = {{"fx", fx, width}, {"fy", fy, height}};
+  for (const auto& [key, value, side] : focal) {
+    const double low = kMinFocalPerSide * side, high = kMaxFocalPerSide * side;
+    if (!(value >= low && value <= high)) {
+      fail(key,
+           "a focal length of " + NumberText(low) + " to " + NumberText(high) +
+               " pixels (a field of view of 1 to 170 degrees)",
+           value);
+    }
+  }
+  const std::tuple<const char*, double, int> centre[] = {{"cx", cx, width}, {"cy", cy, height}};
+  for (const auto& [key, value, side] : centre) {
+    // The principal point lies near the image centre; one image size beyond an edge is generous.
+    if (!(value >= -side && value <= 2.0 * side)) {
+      fail(key, "a principal point within " + NumberText(-side) + " to " + NumberText(2.0 * side),
+           value);
     }
   }
   const double coefficients[] = {
       distortion.k1, distortion.k2, distortion.p1, distortion.p2, distortion.k3};
   for (const double value : coefficients) {
-    if (!std::isfinite(value)) {
-      throw InputError(ExpectedFound("finite distortion coefficients", std::to_string(value)),
-                       {source, 0, Join(record, "distortion")});
-    }
+    if (!std::isfinite(value)) fail("distortion", "finite distortion coefficients", value);
   }
 }
 
@@ -190,6 +205,8 @@ Eigen::Vector3d CameraIntrinsics::BackProject(double u, double v, double depth_m
 }
 
 cv::Mat CameraIntrinsics::UndistortedRays() const {
+  // The limits of Check() keep height * width within an int and the memory bounded.
+  Check("camera intrinsics", "");
   cv::Mat pixels(height * width, 1, CV_32FC2);
   for (int v = 0; v < height; ++v) {
     for (int u = 0; u < width; ++u) {
@@ -253,7 +270,7 @@ RigidTransform RigidTransform::FromJson(const nlohmann::json& json,
   const nlohmann::json& rows = Require(json, "rotation", source, record);
   const std::string rotation_key = Join(record, "rotation");
   if (!rows.is_array() || rows.size() != 3) {
-    throw InputError(ExpectedFound("3 rows of 3 numbers", rows.dump()), {source, 0, rotation_key});
+    throw InputError(ExpectedFound("3 rows of 3 numbers", DescribeJson(rows)), {source, 0, rotation_key});
   }
   for (int r = 0; r < 3; ++r) {
     transform.rotation.row(r) = ParseVector3(rows[r], source, rotation_key).transpose();
@@ -338,14 +355,7 @@ Calibration Calibration::FromJson(const nlohmann::json& json, const std::string&
 }
 
 Calibration ParseCalibration(std::string_view json_text, const std::string& source) {
-  nlohmann::json json;
-  try {
-    json = nlohmann::json::parse(json_text);
-  } catch (const nlohmann::json::exception& error) {
-    // Not only parse_error: a number too large for a double ("1e999") is an out_of_range.
-    throw InputError(std::string("not valid JSON: ") + error.what(), {source});
-  }
-  return Calibration::FromJson(json, source);
+  return Calibration::FromJson(ParseJson(json_text, {source}), source);
 }
 
 Calibration LoadCalibration(const std::filesystem::path& path) {

@@ -23,7 +23,7 @@ std::string DescribeIdentityMismatch(const FeatureIdentity& expected, const Feat
 
 void ClassifierOptions::Check() const {
   if (!(min_probability >= 0 && min_probability < 1)) {
-    throw UsageError(ExpectedFound("min_probability in [0, 1)", std::to_string(min_probability)));
+    throw UsageError(ExpectedFound("min_probability in [0, 1)", NumberText(min_probability)));
   }
 }
 

@@ -144,8 +144,9 @@ struct DepthSegmenter::State {
           ++region;
           if (std::abs(z) <= near_plane) ++floor;
         }
-        if (z <= ground || z > top) continue;
-        if (x * x + y * y > range2) continue;
+        // Written so that a NaN (from a degenerate ray) fails the test and is dropped.
+        if (!(z > ground && z <= top)) continue;
+        if (!(x * x + y * y <= range2)) continue;
         visit(x, y, z);
       }
     }

@@ -9,6 +9,7 @@
 #include <sstream>
 
 #include "woc/runtime/error.h"
+#include "woc/runtime/json_input.h"
 #include "woc/runtime/threading.h"
 
 namespace woc {
@@ -379,7 +380,7 @@ std::string ModelCheckSummary::BriefReport() const {
 std::string ModelCheckSummary::ToJson() const {
   nlohmann::json json;
   json["model"] = model;
-  json["description"] = description.string();
+  json["description"] = Utf8ForJson(description.string());
   json["variant"] = variant;
   json["framework"] = framework;
   json["model_sha256"] = model_sha256;
@@ -388,7 +389,7 @@ std::string ModelCheckSummary::ToJson() const {
   for (const File& file : files) {
     json["files"].push_back({{"role", file.role},
                              {"file", file.file_name},
-                             {"path", file.path.string()},
+                             {"path", Utf8ForJson(file.path.string())},
                              {"size", file.size_bytes},
                              {"sha256", file.sha256},
                              {"verified_by", file.verified_by}});
@@ -401,7 +402,8 @@ std::string ModelCheckSummary::ToJson() const {
                               {"blob_shape", layer.blob_shape},
                               {"dimension", layer.dimension}});
   }
-  json["warnings"] = warnings;
+  json["warnings"] = nlohmann::json::array();
+  for (const std::string& warning : warnings) json["warnings"].push_back(Utf8ForJson(warning));
   json["verify_seconds"] = verify_seconds;
   json["load_seconds"] = load_seconds;
   json["forward_seconds"] = forward_seconds;

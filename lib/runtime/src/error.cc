@@ -1,5 +1,6 @@
 #include "woc/runtime/error.h"
 
+#include <cmath>
 #include <cstdlib>
 #include <cxxabi.h>
 #include <execinfo.h>
@@ -74,12 +75,18 @@ std::string ExpectedFound(std::string_view expected, std::string_view found) {
   return text;
 }
 
-void RequireOption(bool ok, const std::string& option, const std::string& expected, double found) {
-  if (!ok) {
-    std::ostringstream text;
-    text << found;
-    throw InputError(ExpectedFound(expected, text.str()), {"", 0, option});
+std::string NumberText(double value) {
+  // A count such as 2000000000 is quoted as the user typed it, not as 2e+09.
+  if (std::abs(value) < 1e15 && value == std::trunc(value)) {
+    return std::to_string(static_cast<int64_t>(value));
   }
+  std::ostringstream text;
+  text << value;
+  return text.str();
+}
+
+void RequireOption(bool ok, const std::string& option, const std::string& expected, double found) {
+  if (!ok) throw InputError(ExpectedFound(expected, NumberText(found)), {"", 0, option});
 }
 
 namespace internal {

@@ -58,7 +58,10 @@ void PlaneFitOptions::Check() const {
                 "inlier_threshold_m",
                 "a distance > 0 m",
                 inlier_threshold_m);
-  RequireOption(iterations >= 1, "iterations", "at least 1", iterations);
+  RequireOption(iterations >= 1 && iterations <= kMaxIterations,
+                "iterations",
+                "1 to " + std::to_string(kMaxIterations),
+                iterations);
   RequireOption(min_inlier_share >= 0 && min_inlier_share <= 1,
                 "min_inlier_share",
                 "a share in [0, 1]",

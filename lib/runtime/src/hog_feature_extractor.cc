@@ -43,7 +43,7 @@ void HogOptions::Check() const {
                   block_stride);
   if (!(l2_hys_threshold > 0 && l2_hys_threshold <= 1)) {
     throw UsageError("HOG l2_hys_threshold: " +
-                     ExpectedFound("a value in (0, 1]", std::to_string(l2_hys_threshold)));
+                     ExpectedFound("a value in (0, 1]", NumberText(l2_hys_threshold)));
   }
 }
 

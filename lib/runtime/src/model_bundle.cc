@@ -8,6 +8,7 @@
 
 #include "woc/runtime/build_info.h"
 #include "woc/runtime/error.h"
+#include "woc/runtime/json_input.h"
 #include "woc/runtime/sha256.h"
 
 namespace woc {
@@ -107,21 +108,21 @@ class ManifestReader {
   std::string String(const nlohmann::json& object, const std::string& key,
                      const std::string& path) const {
     const nlohmann::json& value = Field(object, key, path);
-    if (!value.is_string()) throw InputError(ExpectedFound("a string", value.dump()), Where(path));
+    if (!value.is_string()) throw InputError(ExpectedFound("a string", DescribeJson(value)), Where(path));
     return value.get<std::string>();
   }
   int64_t Integer(const nlohmann::json& object, const std::string& key,
                   const std::string& path) const {
     const nlohmann::json& value = Field(object, key, path);
     if (!value.is_number_integer()) {
-      throw InputError(ExpectedFound("an integer", value.dump()), Where(path));
+      throw InputError(ExpectedFound("an integer", DescribeJson(value)), Where(path));
     }
     return value.get<int64_t>();
   }
   bool Boolean(const nlohmann::json& object, const std::string& key,
                const std::string& path) const {
     const nlohmann::json& value = Field(object, key, path);
-    if (!value.is_boolean()) throw InputError(ExpectedFound("true or false", value.dump()), Where(path));
+    if (!value.is_boolean()) throw InputError(ExpectedFound("true or false", DescribeJson(value)), Where(path));
     return value.get<bool>();
   }
   ErrorContext Where(const std::string& path) const { return {file_, 0, path}; }
@@ -311,16 +312,9 @@ SerializedModelBundle SerializeModelBundle(const ModelBundle& bundle) {
 ModelBundle ParseModelBundle(std::string_view manifest_text, std::string_view weights,
                              const std::filesystem::path& folder) {
   const std::string manifest_file = (folder / ModelBundle::kManifestFileName).string();
-  nlohmann::json root;
-  try {
-    root = nlohmann::json::parse(manifest_text);
-  } catch (const nlohmann::json::exception& error) {
-    // Not only parse_error: a number too large for a double ("1e999") is an out_of_range.
-    throw InputError(ExpectedFound("JSON", std::string("a parse error: ") + error.what()),
-                     {manifest_file});
-  }
+  const nlohmann::json root = ParseJson(manifest_text, {manifest_file});
   const ManifestReader reader(root, manifest_file);
-  if (!root.is_object()) throw InputError(ExpectedFound("a JSON object", root.dump()), {manifest_file});
+  if (!root.is_object()) throw InputError(ExpectedFound("a JSON object", DescribeJson(root)), {manifest_file});
   if (const std::string format = reader.String(root, "format", "format"); format != kFormatName) {
     throw InputError(ExpectedFound(std::string("'") + kFormatName + "'", "'" + format + "'"),
                      reader.Where("format"));
@@ -334,9 +328,9 @@ ModelBundle ParseModelBundle(std::string_view manifest_text, std::string_view we
   }
   const nlohmann::json& classes = reader.Field(root, "classes", "classes");
   std::vector<std::string> class_names;
-  if (!classes.is_array()) throw InputError(ExpectedFound("an array", classes.dump()), reader.Where("classes"));
+  if (!classes.is_array()) throw InputError(ExpectedFound("an array", DescribeJson(classes)), reader.Where("classes"));
   for (const nlohmann::json& name : classes) {
-    if (!name.is_string()) throw InputError(ExpectedFound("class names", name.dump()), reader.Where("classes"));
+    if (!name.is_string()) throw InputError(ExpectedFound("class names", DescribeJson(name)), reader.Where("classes"));
     class_names.push_back(name.get<std::string>());
   }
 
@@ -398,7 +392,7 @@ ModelBundle ParseModelBundle(std::string_view manifest_text, std::string_view we
     const auto problems = classifier.binary_problems();
     if (!listed.is_array() || listed.size() != problems.size()) {
       throw InputError(ExpectedFound(std::to_string(problems.size()) + " pairs (the weights')",
-                                     listed.dump()),
+                                     DescribeJson(listed)),
                        reader.Where("binary_classifiers"));
     }
     for (size_t i = 0; i < problems.size(); ++i) {
@@ -406,7 +400,7 @@ ModelBundle ParseModelBundle(std::string_view manifest_text, std::string_view we
           class_names[problems[i].positive],
           problems[i].negative < 0 ? std::string("rest") : class_names[problems[i].negative]};
       if (listed[i] != expected) {
-        throw InputError(ExpectedFound(expected.dump(), listed[i].dump()),
+        throw InputError(ExpectedFound(DescribeJson(expected), DescribeJson(listed[i])),
                          reader.Where("binary_classifiers[" + std::to_string(i) + "]"));
       }
     }
@@ -429,12 +423,12 @@ ModelBundle LoadModelBundle(const std::filesystem::path& folder) {
   // The weights file's name comes from the manifest; parse just enough to find it.
   std::string weights_name = ModelBundle::kWeightsFileName;
   try {
-    const nlohmann::json root = nlohmann::json::parse(manifest);
+    const nlohmann::json root = ParseJson(manifest, {});
     if (root.is_object() && root.contains("weights") && root["weights"].is_object() &&
         root["weights"].contains("file") && root["weights"]["file"].is_string()) {
       weights_name = root["weights"]["file"].get<std::string>();
     }
-  } catch (const nlohmann::json::exception&) {
+  } catch (const std::exception&) {
     // ParseModelBundle reports the parse error with its location.
   }
   std::string weights;

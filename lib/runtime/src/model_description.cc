@@ -11,6 +11,8 @@
 #include <sstream>
 
 #include "woc/runtime/error.h"
+#include "woc/runtime/names.h"
+#include "woc/runtime/json_input.h"
 #include "woc/runtime/log.h"
 #include "woc/runtime/sha256.h"
 
@@ -59,12 +61,6 @@ constexpr EnumNames<FeaturePooling, 3> kPoolingNames{{{FeaturePooling::kNone, "n
                                                       {FeaturePooling::kSpatialMean, "spatial_mean"},
                                                       {FeaturePooling::kSpatialMax, "spatial_max"}}};
 
-std::string Shorten(const Json& value) {
-  std::string text = value.dump();
-  if (text.size() > 60) text = text.substr(0, 57) + "...";
-  return text;
-}
-
 std::string TypeName(const Json& value) {
   switch (value.type()) {
     case Json::value_t::null: return "null";
@@ -77,14 +73,6 @@ std::string TypeName(const Json& value) {
     case Json::value_t::number_float: return "a number";
     default: return "a value";
   }
-}
-
-bool IsPlainName(std::string_view name) {
-  if (name.empty() || name.front() == '.') return false;
-  return std::all_of(name.begin(), name.end(), [](char c) {
-    return (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') || c == '.' ||
-           c == '_' || c == '-';
-  });
 }
 
 bool IsHex(std::string_view text, size_t length) {
@@ -140,7 +128,7 @@ class ObjectReader {
   int64_t Integer(const std::string& name, int64_t min, int64_t max) const {
     const Json& value = Required(name);
     if (!value.is_number_integer()) {
-      Fail(Child(name), ExpectedFound("an integer", TypeName(value) + " " + Shorten(value)));
+      Fail(Child(name), ExpectedFound("an integer", TypeName(value) + " " + DescribeJson(value)));
     }
     const int64_t number = value.get<int64_t>();
     if (number < min || number > max) {
@@ -153,7 +141,7 @@ class ObjectReader {
 
   double Number(const std::string& name, const Json& value) const {
     if (!value.is_number() || !std::isfinite(value.get<double>())) {
-      Fail(name, ExpectedFound("a finite number", TypeName(value) + " " + Shorten(value)));
+      Fail(name, ExpectedFound("a finite number", TypeName(value) + " " + DescribeJson(value)));
     }
     return value.get<double>();
   }
@@ -195,7 +183,7 @@ ModelFile ParseFile(const Json& value, const std::string& key, const std::string
   ModelFile file;
   file.role = reader.ParseEnum("role", kRoleNames, "a file role");
   file.file_name = reader.String("file", true);
-  if (!IsPlainName(file.file_name)) {
+  if (!IsSafeName(file.file_name)) {
     reader.Fail(reader.Child("file"),
                 ExpectedFound("a bare file name (letters, digits, '.', '_', '-'; no folders)",
                               "\"" + file.file_name + "\""));
@@ -271,7 +259,7 @@ Preprocessing ParsePreprocessing(const ObjectReader& parent) {
   const Json& mean = reader.Required("mean");
   if (!mean.is_array() || mean.size() != 3) {
     reader.Fail("preprocessing.mean", ExpectedFound("an array of 3 numbers (one per channel)",
-                                                    Shorten(mean)));
+                                                    DescribeJson(mean)));
   }
   for (size_t c = 0; c < 3; ++c) {
     preprocessing.mean[c] = reader.Number(Indexed("preprocessing.mean", c), mean[c]);
@@ -279,7 +267,7 @@ Preprocessing ParsePreprocessing(const ObjectReader& parent) {
   preprocessing.scale = reader.Number("preprocessing.scale", reader.Required("scale"));
   if (preprocessing.scale <= 0) {
     reader.Fail("preprocessing.scale",
-                ExpectedFound("a number > 0", Shorten(reader.Required("scale"))));
+                ExpectedFound("a number > 0", DescribeJson(reader.Required("scale"))));
   }
   return preprocessing;
 }
@@ -305,7 +293,7 @@ ModelVariant ParseAlternative(const Json& value, const std::string& key,
   ModelVariant variant;
   variant.json_key = key;
   variant.name = reader.String("name", true);
-  if (!IsPlainName(variant.name) || variant.name == "primary") {
+  if (!IsSafeName(variant.name) || variant.name == "primary") {
     reader.Fail(reader.Child("name"),
                 ExpectedFound("a plain name other than \"primary\"", "\"" + variant.name + "\""));
   }
@@ -327,7 +315,7 @@ ModelVariant ParseAlternative(const Json& value, const std::string& key,
                                             "\"" + item.key() + "\""));
       }
       if (!item.value().is_string() || item.value().get<std::string>().empty()) {
-        reader.Fail(item_key, ExpectedFound("a blob name", Shorten(item.value())));
+        reader.Fail(item_key, ExpectedFound("a blob name", DescribeJson(item.value())));
       }
       variant.blobs[item.key()] = item.value().get<std::string>();
     }
@@ -474,20 +462,14 @@ const LayerDescription& ModelDescription::Layer(std::string_view layer_name) con
 }
 
 ModelDescription ParseModelDescription(std::string_view json_text, const std::string& source) {
-  Json json;
-  try {
-    json = Json::parse(json_text.begin(), json_text.end());
-  } catch (const Json::exception& error) {
-    // Not only parse_error: a number too large for a double ("1e999") is an out_of_range.
-    throw InputError(std::string("not valid JSON: ") + error.what(), {source});
-  }
+  const Json json = ParseJson(json_text, {source});
   ObjectReader top(json, "", source,
                    {"name", "summary", "note", "framework", "files", "input", "preprocessing",
                     "layers", "default_layer", "alternatives"});
   ModelDescription description;
   description.source = source;
   description.name = top.String("name", true);
-  if (!IsPlainName(description.name)) {
+  if (!IsSafeName(description.name)) {
     top.Fail("name", ExpectedFound("a plain name (letters, digits, '.', '_', '-')",
                                    "\"" + description.name + "\""));
   }
@@ -550,7 +532,7 @@ ModelDescription LoadModelDescription(const std::filesystem::path& path) {
 
 std::filesystem::path FindModelDescription(const std::string& name,
                                            const std::vector<std::filesystem::path>& search_dirs) {
-  if (!IsPlainName(name)) {
+  if (!IsSafeName(name)) {
     throw InputError(ExpectedFound("a model name such as \"caffenet\" (letters, digits, '.', '_', '-')",
                                    "\"" + name + "\""));
   }

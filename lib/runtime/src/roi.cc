@@ -12,7 +12,7 @@ namespace woc {
 
 void RoiOptions::Check() const {
   if (!(near_plane_m > 0) || !std::isfinite(near_plane_m)) {
-    throw InputError(ExpectedFound("a depth > 0 m", std::to_string(near_plane_m)),
+    throw InputError(ExpectedFound("a depth > 0 m", NumberText(near_plane_m)),
                      {"", 0, "near_plane_m"});
   }
   if (border_margin_px < 0) {

@@ -5,6 +5,7 @@
 #include <sstream>
 
 #include "woc/runtime/error.h"
+#include "woc/runtime/json_input.h"
 
 namespace woc {
 namespace {
@@ -12,7 +13,7 @@ namespace {
 std::pair<double, double> ParseInterval(const nlohmann::json& value, const std::string& source,
                                         const std::string& record) {
   if (!value.is_array() || value.size() != 2 || !value[0].is_number() || !value[1].is_number()) {
-    throw InputError(ExpectedFound("[min, max] in metres", value.dump()), {source, 0, record});
+    throw InputError(ExpectedFound("[min, max] in metres", DescribeJson(value)), {source, 0, record});
   }
   return {value[0].get<double>(), value[1].get<double>()};
 }
@@ -90,7 +91,7 @@ SizeTable SizeTable::FromJson(const nlohmann::json& json, const std::string& sou
     const std::string record = "class '" + name + "'";
     if (!entry.is_object() || !entry.contains("width_m") || !entry.contains("height_m")) {
       throw InputError(ExpectedFound("{\"width_m\": [min, max], \"height_m\": [min, max]}",
-                                     entry.dump()),
+                                     DescribeJson(entry)),
                        {source, 0, record});
     }
     SizeRange range;
@@ -106,14 +107,7 @@ SizeTable SizeTable::FromJson(const nlohmann::json& json, const std::string& sou
 }
 
 SizeTable ParseSizeTable(std::string_view json_text, const std::string& source) {
-  nlohmann::json json;
-  try {
-    json = nlohmann::json::parse(json_text);
-  } catch (const nlohmann::json::exception& error) {
-    // Not only parse_error: a number too large for a double ("1e999") is an out_of_range.
-    throw InputError(std::string("not valid JSON: ") + error.what(), {source});
-  }
-  return SizeTable::FromJson(json, source);
+  return SizeTable::FromJson(ParseJson(json_text, {source}), source);
 }
 
 SizeTable LoadSizeTable(const std::filesystem::path& path) {

@@ -10,6 +10,7 @@
 
 #include "woc/runtime/build_info.h"
 #include "woc/runtime/error.h"
+#include "woc/runtime/json_input.h"
 #include "woc/runtime/sha256.h"
 #include "woc/toolkit/atomic_file.h"
 #include "woc/toolkit/feature_cache.h"
@@ -54,6 +55,34 @@ void MoveIntoPlace(const std::filesystem::path& temporary, const std::filesystem
   std::filesystem::remove_all(old, error);
 }
 
+bool IsUtf8(const std::string& text) {
+  try {
+    nlohmann::json(text).dump();
+    return true;
+  } catch (const nlohmann::json::type_error&) {
+    return false;
+  }
+}
+
+// The manifest is JSON and must name the classes and features exactly as the cache does (an
+// escaped name would match nothing), so a name that is not UTF-8 is refused before training.
+void RequireUtf8Names(const FeatureSet& set, const std::filesystem::path& cache) {
+  const auto require = [&](const std::string& name, const std::string& what,
+                           const std::string& remedy) {
+    if (IsUtf8(name)) return;
+    throw InputError(what + " \"" + Utf8ForJson(name) +
+                         "\" is not valid UTF-8 (each such byte shown as \\xHH), which a model's "
+                         "manifest.json needs" + remedy,
+                     {cache.string()});
+  };
+  for (const std::string& name : set.class_names) {
+    require(name, "class name", ": rename its folder and run woc features again");
+  }
+  require(set.identity.model_name, "feature model name", "");
+  require(set.identity.layer, "feature layer", "");
+  require(set.identity.preprocessing, "feature preprocessing", "");
+}
+
 std::string Join(const std::vector<std::string>& parts) {
   std::string text;
   for (const std::string& part : parts) text += (text.empty() ? "" : ", ") + part;
@@ -65,7 +94,7 @@ std::string Join(const std::vector<std::string>& parts) {
 nlohmann::json TrainingRecord(const TrainingSummary& summary, const DataSource& data) {
   nlohmann::json per_class = nlohmann::json::object();
   for (size_t c = 0; c < summary.class_names.size(); ++c) {
-    per_class[summary.class_names[c]] = summary.rows_per_class[c];
+    per_class[Utf8ForJson(summary.class_names[c])] = summary.rows_per_class[c];
   }
   nlohmann::json cv = nlohmann::json::array();
   for (const CrossValidationPoint& point : summary.cross_validation) {
@@ -75,9 +104,9 @@ nlohmann::json TrainingRecord(const TrainingSummary& summary, const DataSource& 
   }
   const BuildInfo& build = GetBuildInfo();
   return {{"data",
-           {{"path", data.path},
+           {{"path", Utf8ForJson(data.path)},
             {"sha256", data.sha256},
-            {"split", summary.options.split},
+            {"split", Utf8ForJson(summary.options.split)},
             {"rows", summary.rows},
             {"rows_per_class", per_class}}},
           {"trainer", ToString(summary.options.trainer)},
@@ -142,9 +171,9 @@ void WriteModelBundle(const ModelBundle& bundle, const std::filesystem::path& fo
 }
 
 nlohmann::json TrainModelSummary::ToJson() const {
-  return {{"cache", cache.string()},
+  return {{"cache", Utf8ForJson(cache.string())},
           {"cache_sha256", cache_sha256},
-          {"model", model.string()},
+          {"model", Utf8ForJson(model.string())},
           {"training", training.ToJson()}};
 }
 
@@ -154,6 +183,7 @@ TrainModelSummary TrainModelFromCache(const std::filesystem::path& cache,
                                       const CancellationToken* cancel) {
   options.Check();
   const FeatureSet set = LoadFeatureCache(cache);
+  RequireUtf8Names(set, cache);
   TrainModelSummary summary;
   summary.cache = cache;
   summary.cache_sha256 = Sha256OfFile(cache);
@@ -210,7 +240,7 @@ std::string BundleDescription::BriefReport() const {
 }
 
 nlohmann::json BundleDescription::ToJson() const {
-  return {{"folder", folder.string()},
+  return {{"folder", Utf8ForJson(folder.string())},
           {"classes", classes},
           {"feature",
            {{"model_name", feature.model_name},

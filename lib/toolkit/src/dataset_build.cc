@@ -12,6 +12,7 @@
 #include <memory>
 #include <mutex>
 #include <numeric>
+#include <optional>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <set>
@@ -20,6 +21,8 @@
 
 #include "woc/runtime/build_info.h"
 #include "woc/runtime/error.h"
+#include "woc/runtime/json_input.h"
+#include "woc/runtime/names.h"
 #include "woc/runtime/sha256.h"
 #include "woc/runtime/threading.h"
 #include "woc/toolkit/atomic_file.h"
@@ -54,9 +57,9 @@ std::string CropId(const std::string& record_id, size_t box) {
 
 bool IsValidImageId(std::string_view id) {
   const auto separator = id.find(kCropSeparator);
-  if (separator == std::string_view::npos) return IsValidRecordId(id);
+  if (separator == std::string_view::npos) return IsSafeName(id);
   const std::string_view digits = id.substr(separator + 1);
-  return IsValidRecordId(id.substr(0, separator)) && !digits.empty() && digits.size() <= 6 &&
+  return IsSafeName(id.substr(0, separator)) && !digits.empty() && digits.size() <= 6 &&
          std::all_of(digits.begin(), digits.end(), [](char c) { return c >= '0' && c <= '9'; });
 }
 
@@ -125,6 +128,129 @@ fs::path ResolveLocal(const fs::path& manifest, const std::string& path) {
   return (fs::absolute(manifest).parent_path() / given).lexically_normal();
 }
 
+// Symbolic links are resolved on both sides: a link inside the folder that points out of it
+// reads a file outside, which is what the check is for.
+bool IsInsideFolder(const fs::path& folder, const fs::path& file) {
+  std::error_code error;
+  const fs::path real_folder = fs::weakly_canonical(folder, error);
+  if (error) return false;
+  const fs::path real_file = fs::weakly_canonical(file, error);
+  if (error) return false;
+  return std::mismatch(real_folder.begin(), real_folder.end(), real_file.begin(), real_file.end())
+             .first == real_folder.end();
+}
+
+void RequireInsideManifestFolder(const fs::path& manifest,
+                                 const fs::path& resolved,
+                                 const ManifestRecord& m) {
+  const fs::path folder = fs::absolute(manifest).parent_path();
+  if (IsInsideFolder(folder, resolved)) return;
+  const std::string& given = m.path.empty() ? m.archive : m.path;
+  throw InputError(
+      ExpectedFound("a local file inside the manifest's folder " + folder.string() +
+                        " (files elsewhere are read only with --allow-outside-paths)",
+                    DescribeJson(nlohmann::json(given))),
+      {manifest.string(), m.line, "record '" + m.id + "'"});
+}
+
+// ---- What an earlier build left in the dataset folder ----
+
+struct EarlierDataset {
+  std::set<std::string> listed;  // The image files ("images/CLASS/ID.png") its index lists.
+};
+
+// "images/CLASS/ID.png" with a valid class and image id: the only files a build deletes.
+bool IsImagePathWocWrites(const std::string& relative) {
+  const std::string prefix = std::string(kImagesFolder) + "/";
+  const std::string suffix = ".png";
+  if (relative.rfind(prefix, 0) != 0 || relative.size() < prefix.size() + suffix.size() ||
+      relative.compare(relative.size() - suffix.size(), suffix.size(), suffix) != 0) {
+    return false;
+  }
+  const std::string rest =
+      relative.substr(prefix.size(), relative.size() - prefix.size() - suffix.size());
+  const auto slash = rest.find('/');
+  return slash != std::string::npos && IsSafeName(rest.substr(0, slash)) &&
+         IsValidImageId(rest.substr(slash + 1));
+}
+
+// The image paths of an index woc wrote, or nullopt for a missing file or one that is not such
+// an index (a line that is not an object with a string "id" and a "path" woc writes).
+std::optional<std::set<std::string>> ReadEarlierIndex(const fs::path& index) {
+  std::error_code error;
+  if (!fs::is_regular_file(index, error)) return std::nullopt;
+  std::set<std::string> listed;
+  try {
+    std::istringstream lines(ReadFile(index));
+    std::string line;
+    while (std::getline(lines, line)) {
+      if (line.empty()) continue;
+      const nlohmann::json entry = ParseJson(line, {index.string()});
+      if (!entry.is_object() || !entry.contains("id") || !entry["id"].is_string() ||
+          !entry.contains("path") || !entry["path"].is_string() ||
+          !IsImagePathWocWrites(entry["path"].get<std::string>())) {
+        return std::nullopt;
+      }
+      listed.insert(entry["path"].get<std::string>());
+    }
+  } catch (const Error&) {
+    return std::nullopt;
+  }
+  return listed;
+}
+
+bool IsSummaryWocWrote(const fs::path& summary) {
+  std::error_code error;
+  if (!fs::is_regular_file(summary, error)) return false;
+  try {
+    const nlohmann::json json = ReadJsonFile(summary);
+    return json.is_object() && json.contains("woc_version") && json.contains("dataset");
+  } catch (const Error&) {
+    return false;
+  }
+}
+
+// Reads what an earlier build left, and refuses a folder the build may not write in.
+EarlierDataset InspectDatasetFolder(const fs::path& out, bool force) {
+  EarlierDataset earlier;
+  std::error_code error;
+  if (!fs::exists(out, error)) return earlier;
+  if (!fs::is_directory(out, error)) {
+    throw UsageError(ExpectedFound("a folder for the dataset", "a file that is no folder"),
+                     {out.string()});
+  }
+  if (fs::is_empty(out, error)) return earlier;
+  const fs::path index = out / kIndexName;
+  const fs::path summary = out / kDatasetSummaryName;
+  std::optional<std::set<std::string>> listed = ReadEarlierIndex(index);
+  if (listed) earlier.listed = std::move(*listed);
+  if (listed || IsSummaryWocWrote(summary)) return earlier;
+  if (!force) {
+    throw UsageError("the folder is not empty and is no woc dataset (it has no " +
+                         std::string(kIndexName) + " or " + kDatasetSummaryName +
+                         " written by woc); to add the dataset beside its files, pass --force "
+                         "(woc deletes no file it did not write)",
+                     {out.string()});
+  }
+  for (const fs::path& own : {index, summary}) {
+    if (fs::exists(own, error)) {
+      throw UsageError("exists but was not written by woc, and even --force does not overwrite "
+                       "it: move it away first",
+                       {own.string()});
+    }
+  }
+  return earlier;
+}
+
+// For a temporary file of WriteAtomically, "DIR/.NAME.tmp-PID-N", the file it was for, "DIR/NAME".
+std::optional<std::string> TargetOfTemporary(const std::string& relative) {
+  const fs::path path(relative);
+  const std::string name = path.filename().string();
+  const auto tmp = name.rfind(".tmp-");
+  if (name.empty() || name[0] != '.' || tmp == std::string::npos || tmp < 2) return std::nullopt;
+  return (path.parent_path() / name.substr(1, tmp - 1)).generic_string();
+}
+
 struct Record {
   ManifestRecord manifest_record;
   fs::path manifest;
@@ -191,15 +317,16 @@ cv::Rect CropRect(const PixelBox& box, double margin, const cv::Size& size) {
   return widened & inside;
 }
 
-// Writes the PNG unless the file already holds exactly these bytes.
-void WriteImageFile(const fs::path& path, const std::vector<uchar>& png, const std::string& sha) {
+// Writes the PNG unless the file already holds exactly these bytes; returns whether it wrote.
+bool WriteImageFile(const fs::path& path, const std::vector<uchar>& png, const std::string& sha) {
   std::error_code error;
   if (fs::is_regular_file(path, error) &&
       static_cast<size_t>(fs::file_size(path, error)) == png.size() && Sha256OfFile(path) == sha) {
-    return;
+    return false;
   }
   WriteFileAtomically(path,
                       std::string_view(reinterpret_cast<const char*>(png.data()), png.size()));
+  return true;
 }
 
 class Builder {
@@ -224,6 +351,7 @@ class Builder {
     summary_.manifests = manifests_;
     ReadInputs();
     ApplyRejects();
+    earlier_ = InspectDatasetFolder(options_.out_dir, options_.force);
     const double fetch_start = Now();
     Fetch();
     summary_.fetch_seconds = Now() - fetch_start;
@@ -259,6 +387,9 @@ class Builder {
         record.manifest = path;
         if (!m.path.empty()) record.local_path = ResolveLocal(path, m.path);
         if (!m.archive.empty()) record.local_path = ResolveLocal(path, m.archive);
+        if (!record.local_path.empty() && !options_.allow_outside_paths) {
+          RequireInsideManifestFolder(path, record.local_path, m);
+        }
         record.origin = !m.url.empty()    ? m.url
                         : !m.path.empty() ? record.local_path.string()
                                           : record.local_path.string() + ":" + m.member;
@@ -493,7 +624,7 @@ class Builder {
       return;
     }
     if (m.boxes.empty()) {
-      Emit(index, m.id, -1, cv::Rect(), decoded.image, result);
+      result.failure = Emit(index, m.id, -1, cv::Rect(), decoded.image, result);
       return;
     }
     for (size_t b = 0; b < m.boxes.size(); ++b) {
@@ -522,7 +653,9 @@ class Builder {
                         std::to_string(options_.limits.min_height_px)});
         continue;
       }
-      Emit(index, id, static_cast<int>(b), rect, decoded.image(rect), result);
+      if (auto failure = Emit(index, id, static_cast<int>(b), rect, decoded.image(rect), result)) {
+        result.crop_failures.emplace_back(id, std::move(*failure));
+      }
     }
     if (result.images.empty() && !result.crop_failures.empty()) {
       // No box gave an image: the record itself failed, for the first box's reason.
@@ -532,12 +665,14 @@ class Builder {
     }
   }
 
-  void Emit(size_t index,
-            const std::string& id,
-            int box,
-            const cv::Rect& crop,
-            const cv::Mat& pixels,
-            RecordResult& result) {
+  // Writes one image and adds it to `result`; returns the failure when a file woc did not write
+  // is in its place.
+  std::optional<Failure> Emit(size_t index,
+                              const std::string& id,
+                              int box,
+                              const cv::Rect& crop,
+                              const cv::Mat& pixels,
+                              RecordResult& result) {
     const ManifestRecord& m = records_[index].manifest_record;
     cv::Mat image = pixels;
     const int longer = std::max(image.cols, image.rows);
@@ -568,10 +703,29 @@ class Builder {
     out.phash = PerceptualHash(image);
     // Both parts were validated (record ids and class names by the manifest parser); the check
     // keeps it so if that ever changes.
-    WOC_CHECK(IsValidRecordId(m.class_name) && IsValidImageId(id), "unsafe output name " + id);
+    WOC_CHECK(IsSafeName(m.class_name) && IsValidImageId(id), "unsafe output name " + id);
     out.relative_path = std::string(kImagesFolder) + "/" + m.class_name + "/" + id + ".png";
-    WriteImageFile(options_.out_dir / out.relative_path, png, out.sha256);
+    const fs::path target = options_.out_dir / out.relative_path;
+    if (IsForeignFile(target, out.relative_path, out.sha256)) {
+      return Failure{FailureReason::kIoError,
+                     target.string() + " is a file woc did not write (no earlier " +
+                         std::string(kIndexName) + " lists it); it was left alone"};
+    }
+    if (WriteImageFile(target, png, out.sha256)) {
+      std::lock_guard<std::mutex> lock(written_mutex_);
+      written_.insert(out.relative_path);
+    }
     result.images.push_back(std::move(out));
+    return std::nullopt;
+  }
+
+  // A file other than this image that no earlier index listed is not woc's to overwrite.
+  bool IsForeignFile(const fs::path& target, const std::string& relative, const std::string& sha) {
+    std::error_code error;
+    if (!fs::exists(fs::symlink_status(target, error)) || earlier_.listed.count(relative) != 0) {
+      return false;
+    }
+    return !fs::is_regular_file(fs::symlink_status(target, error)) || Sha256OfFile(target) != sha;
   }
 
   void CollectFailures() {
@@ -826,26 +980,37 @@ class Builder {
     RemoveStaleImages(kept_paths);
   }
 
-  // Deletes files under DATASET/images that the index does not list (dropped images, images of
-  // records that left the manifests, temporary files of killed runs).
+  // Deletes the files under DATASET/images that the new index does not list but the earlier
+  // one did or this build wrote (dropped images, images of records that left the manifests),
+  // and temporary files of killed runs for woc's files; then the class folders this left
+  // empty. Whatever else is there, woc did not write, so it stays.
   void RemoveStaleImages(const std::set<std::string>& kept_paths) {
     const fs::path images = options_.out_dir / kImagesFolder;
     std::error_code error;
     if (!fs::is_directory(images, error)) return;
+    const auto is_ours = [&](const std::string& relative) {
+      return kept_paths.count(relative) != 0 || earlier_.listed.count(relative) != 0 ||
+             written_.count(relative) != 0;
+    };
+    const auto is_stale = [&](const std::string& relative) {
+      if (kept_paths.count(relative) != 0) return false;
+      if (is_ours(relative)) return true;
+      const std::optional<std::string> target = TargetOfTemporary(relative);
+      return target && is_ours(*target);
+    };
     std::vector<fs::path> stale;
-    std::vector<fs::path> folders;
     for (auto it = fs::recursive_directory_iterator(images, error);
          !error && it != fs::recursive_directory_iterator();
          it.increment(error)) {
-      if (it->is_directory(error)) {
-        folders.push_back(it->path());
-        continue;
+      if (it->is_directory(error)) continue;
+      if (is_stale(it->path().lexically_relative(options_.out_dir).generic_string())) {
+        stale.push_back(it->path());
       }
-      const std::string relative = it->path().lexically_relative(options_.out_dir).generic_string();
-      if (kept_paths.count(relative) == 0) stale.push_back(it->path());
     }
-    for (const fs::path& path : stale) fs::remove(path, error);
-    std::sort(folders.rbegin(), folders.rend());  // Deepest first.
+    std::set<fs::path> folders;
+    for (const fs::path& path : stale) {
+      if (fs::remove(path, error)) folders.insert(path.parent_path());
+    }
     for (const fs::path& folder : folders) {
       if (fs::is_empty(folder, error)) fs::remove(folder, error);
     }
@@ -856,6 +1021,9 @@ class Builder {
   ProgressReporter* progress_;
   const CancellationToken* cancel_;
   DatasetBuildSummary summary_;
+  EarlierDataset earlier_;
+  std::mutex written_mutex_;
+  std::set<std::string> written_;  // Image files this build wrote (relative to DATASET).
   std::vector<Record> records_;
   std::map<std::string, size_t> index_of_id_;
   std::map<size_t, size_t> request_of_record_;
@@ -896,7 +1064,7 @@ void SplitOptions::Check() const {
       train_fraction + test_fraction > 1 + 1e-9) {
     throw UsageError(
         ExpectedFound("train and test fractions in [0, 1] summing to at most 1",
-                      std::to_string(train_fraction) + " and " + std::to_string(test_fraction)));
+                      NumberText(train_fraction) + " and " + NumberText(test_fraction)));
   }
   if ((train_fraction > 0) != (test_fraction > 0)) {
     throw UsageError(ExpectedFound(
@@ -1044,7 +1212,7 @@ void DatasetBuildOptions::Check() const {
   split.Check();
   if (!(crop_margin >= 0 && crop_margin <= 1)) {
     throw UsageError(ExpectedFound("a crop margin in [0, 1] (a fraction of the box)",
-                                   std::to_string(crop_margin)));
+                                   NumberText(crop_margin)));
   }
   if (resize_max_side_px < 0) {
     throw UsageError(ExpectedFound("a resize limit of 0 (off) or more pixels",
@@ -1175,6 +1343,14 @@ nlohmann::json DatasetBuildSummary::ToJson() const {
                        {"bytes", bytes_downloaded}};
   json["seconds"] = {{"fetch", fetch_seconds}, {"images", image_seconds}, {"total", total_seconds}};
   return json;
+}
+
+bool IsInsideManifestFolder(const fs::path& manifest, const std::string& path) {
+  try {
+    return IsInsideFolder(fs::absolute(manifest).parent_path(), ResolveLocal(manifest, path));
+  } catch (const std::exception&) {
+    return false;
+  }
 }
 
 DatasetBuildSummary BuildDataset(const std::vector<fs::path>& manifests,

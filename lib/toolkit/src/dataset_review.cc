@@ -10,6 +10,7 @@
 #include <sstream>
 
 #include "woc/runtime/error.h"
+#include "woc/runtime/json_input.h"
 #include "woc/runtime/sha256.h"
 #include "woc/toolkit/atomic_file.h"
 #include "woc/toolkit/dataset_build.h"
@@ -188,13 +189,22 @@ cv::Mat MakeThumbnail(Entry& entry, SourceFinder& sources, int longest) {
       }
     }
   }
-  const cv::Mat image = cv::imread(entry.image_path.string(), cv::IMREAD_COLOR);
-  if (image.empty()) {
-    // A missing image shows as a grey square; the page still lists it.
+  // Decoded only after its header is checked: the file may have been replaced by a bomb.
+  ImageLimits limits;
+  limits.min_width_px = 1;
+  limits.min_height_px = 1;
+  DecodedImage image;
+  try {
+    image = DecodeImageChecked(ReadFile(entry.image_path), limits);
+  } catch (const IoError&) {
+    image.failure = Failure{FailureReason::kMissingFile, entry.image_path.string()};
+  }
+  if (!image.ok()) {
+    // A missing or refused image shows as a grey square; the page still lists it.
     return cv::Mat(longest, longest, CV_8UC3, cv::Scalar(128, 128, 128));
   }
   double scale = 1;
-  return Shrink(image, longest, &scale);
+  return Shrink(image.image, longest, &scale);
 }
 
 constexpr char kStyle[] =
@@ -254,10 +264,12 @@ std::string ReviewSummary::BriefReport() const {
 
 nlohmann::json ReviewSummary::ToJson() const {
   nlohmann::json json;
-  json["out_dir"] = out_dir.string();
-  json["index_page"] = index_page.string();
+  json["out_dir"] = Utf8ForJson(out_dir.string());
+  json["index_page"] = Utf8ForJson(index_page.string());
   json["class_pages"] = nlohmann::json::array();
-  for (const fs::path& page : class_pages) json["class_pages"].push_back(page.string());
+  for (const fs::path& page : class_pages) {
+    json["class_pages"].push_back(Utf8ForJson(page.string()));
+  }
   json["images"] = images;
   json["crops_on_source"] = crops_on_source;
   json["crops_without_source"] = crops_without_source;
@@ -284,7 +296,7 @@ ReviewSummary WriteDatasetReview(const fs::path& dataset,
   std::error_code error;
   if (fs::is_regular_file(root / kDatasetSummaryName, error)) {
     try {
-      const nlohmann::json build = nlohmann::json::parse(ReadFile(root / kDatasetSummaryName));
+      const nlohmann::json build = ReadJsonFile(root / kDatasetSummaryName);
       if (cache_dir.empty()) cache_dir = StringField(build, "cache");
       if (rejects_file.empty()) rejects_file = StringField(build, "rejects_file");
     } catch (const std::exception&) {
@@ -302,7 +314,7 @@ ReviewSummary WriteDatasetReview(const fs::path& dataset,
   while (std::getline(lines, line)) {
     if (line.find_first_not_of(" \t\r") == std::string::npos) continue;
     Entry entry;
-    entry.record = nlohmann::json::parse(line);
+    entry.record = ParseJson(line, {index_path.string()});  // Already checked above.
     entry.id = StringField(entry.record, "id");
     entry.class_name = StringField(entry.record, "class");
     entry.split = StringField(entry.record, "split");

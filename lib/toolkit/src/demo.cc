@@ -7,6 +7,7 @@
 
 #include "woc/runtime/error.h"
 #include "woc/runtime/feature_extractor_factory.h"
+#include "woc/runtime/json_input.h"
 #include "woc/runtime/log.h"
 #include "woc/toolkit/atomic_file.h"
 
@@ -161,8 +162,8 @@ std::string DemoSummary::BriefReport() const {
 }
 
 nlohmann::json DemoSummary::ToJson() const {
-  return {{"out_dir", out_dir.string()},
-          {"feature_model", feature_model},
+  return {{"out_dir", Utf8ForJson(out_dir.string())},
+          {"feature_model", Utf8ForJson(feature_model)},
           {"model_choice", model_choice},
           {"train", train.ToJson()},
           {"test", test.ToJson()},

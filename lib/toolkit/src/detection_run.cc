@@ -9,6 +9,9 @@
 #include <sstream>
 
 #include "woc/runtime/error.h"
+#include "woc/runtime/json_input.h"
+#include "woc/runtime/log.h"
+#include "woc/runtime/names.h"
 #include "woc/runtime/sha256.h"
 #include "woc/toolkit/atomic_file.h"
 
@@ -30,7 +33,10 @@ std::string WritePng(const fs::path& path, const cv::Mat& image) {
   return bytes;
 }
 
-std::string Stem(const std::string& rgb_path) { return fs::path(rgb_path).stem().string(); }
+// In UTF-8, because it names files that frame JSON and crops/index.jsonl refer to.
+std::string Stem(const std::string& rgb_path) {
+  return Utf8ForJson(fs::path(rgb_path).stem().string());
+}
 
 std::string Join(const std::vector<std::string>& words, const std::string& separator) {
   std::string text;
@@ -97,7 +103,7 @@ nlohmann::json PlaneCheckToJson(const PlaneCheck& check) {
 void DetectionOptions::Check() const {
   pipeline.Check();
   if (!(match_iou > 0 && match_iou <= 1)) {
-    throw InputError(ExpectedFound("an IoU in (0, 1]", std::to_string(match_iou)),
+    throw InputError(ExpectedFound("an IoU in (0, 1]", NumberText(match_iou)),
                      {"", 0, "match_iou"});
   }
   if (max_frames < 0) {
@@ -194,11 +200,14 @@ std::string DetectionSummary::BriefReport() const {
 }
 
 nlohmann::json DetectionSummary::ToJson() const {
-  nlohmann::json json = {{"recording", recording},
-                         {"out_dir", out_dir},
+  // Failure reasons quote file names from the recording's lists.
+  nlohmann::json failure_counts = nlohmann::json::object();
+  for (const auto& [reason, count] : failures) failure_counts[Utf8ForJson(reason)] = count;
+  nlohmann::json json = {{"recording", Utf8ForJson(recording)},
+                         {"out_dir", Utf8ForJson(out_dir)},
                          {"frames", frames},
                          {"failed_frames", failed_frames},
-                         {"failures", failures},
+                         {"failures", failure_counts},
                          {"obstacles", obstacles},
                          {"obstacles_with_candidates", obstacles_with_candidates},
                          {"crops", crops},
@@ -211,14 +220,14 @@ nlohmann::json DetectionSummary::ToJson() const {
                            {"features", mean_timings.feature_ms},
                            {"decision", mean_timings.decision_ms},
                            {"total", mean_timings.total_ms}}},
-                         {"validation_index", validation_index},
+                         {"validation_index", Utf8ForJson(validation_index)},
                          {"seconds", seconds},
                          {"evaluated", evaluated}};
   if (evaluated) {
     const DetectionEvaluation& e = evaluation;
     nlohmann::json per_class = nlohmann::json::object();
     for (const auto& [name, c] : e.per_class) {
-      per_class[name] = {{"labels", c.labels},
+      per_class[Utf8ForJson(name)] = {{"labels", c.labels},
                          {"matched_labels", c.matched_labels},
                          {"recall", c.recall},
                          {"candidates", c.candidates},
@@ -284,6 +293,8 @@ DetectionSummary RunDetection(const Recording& recording,
       depth = recording.ReadDepth(i);
       result = pipeline.Process(rgb, depth);
     } catch (const Error& error) {
+      // The summary counts reasons; the log says which file and list line to look at.
+      LogWarning("frame " + std::to_string(i) + " skipped: " + error.what());
       ++summary.failed_frames;
       ++summary.failures[error.reason()];
       if (progress) progress->Advance();
@@ -364,6 +375,8 @@ DetectionSummary RunDetection(const Recording& recording,
                                        ? labels[static_cast<size_t>(matched_label[k])].class_name
                                        : "unlabelled";
         const std::string name = stem + "_" + std::to_string(k);
+        // LoadRecording checks label classes; this also covers labels made in memory.
+        RequireSafeName(folder, "label class", {"labels", 0, "frame " + std::to_string(i)});
         const fs::path crop = fs::path("crops") / folder / (name + ".png");
         const std::string png = WritePng(out_dir / crop, rgb(obstacle.roi.rect));
         entry["crop"] = crop.string();
@@ -382,8 +395,8 @@ DetectionSummary RunDetection(const Recording& recording,
       obstacles_json.push_back(std::move(entry));
     }
     nlohmann::json frame_json = {{"frame", i},
-                                 {"rgb", frame.rgb_path},
-                                 {"depth", frame.depth_path},
+                                 {"rgb", Utf8ForJson(frame.rgb_path)},
+                                 {"depth", Utf8ForJson(frame.depth_path)},
                                  {"rgb_timestamp_s", frame.rgb_timestamp_s},
                                  {"plane_check", PlaneCheckToJson(result.plane_check)},
                                  {"timings_ms",

@@ -11,6 +11,7 @@
 #include "woc/runtime/build_info.h"
 #include "woc/runtime/classifier.h"
 #include "woc/runtime/error.h"
+#include "woc/runtime/json_input.h"
 #include "woc/runtime/sha256.h"
 #include "woc/toolkit/feature_cache.h"
 
@@ -89,12 +90,12 @@ void EvaluationOptions::Check() const {
         ExpectedFound("bootstrap_resamples in 0..1000000", std::to_string(bootstrap_resamples)));
   }
   if (!(confidence > 0 && confidence < 1)) {
-    throw UsageError(ExpectedFound("confidence in (0, 1)", std::to_string(confidence)));
+    throw UsageError(ExpectedFound("confidence in (0, 1)", NumberText(confidence)));
   }
 }
 
 nlohmann::json EvaluationOptions::ToJson() const {
-  return {{"split", split},
+  return {{"split", Utf8ForJson(split)},
           {"bootstrap_resamples", bootstrap_resamples},
           {"confidence", confidence},
           {"seed", seed}};

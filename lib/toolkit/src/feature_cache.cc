@@ -2,6 +2,7 @@
 
 #include <H5Cpp.h>
 #include <algorithm>
+#include <cctype>
 #include <cstring>
 #include <iomanip>
 #include <mutex>
@@ -11,6 +12,8 @@
 
 #include "woc/runtime/build_info.h"
 #include "woc/runtime/error.h"
+#include "woc/runtime/json_input.h"
+#include "woc/runtime/log.h"
 #include "woc/toolkit/atomic_file.h"
 
 namespace woc {
@@ -48,6 +51,27 @@ std::string LastHdf5Error() {
       },
       &message);
   return message.empty() ? "failed" : message;
+}
+
+// True when a message on HDF5's error stack contains `text` (lower case), in any case.
+bool Hdf5ErrorMentions(const std::string& text) {
+  struct Search {
+    const std::string& text;
+    bool found = false;
+  } search{text};
+  H5Ewalk2(
+      H5E_DEFAULT,
+      H5E_WALK_UPWARD,
+      [](unsigned, const H5E_error2_t* error, void* data) -> herr_t {
+        auto* search = static_cast<Search*>(data);
+        if (error->desc == nullptr) return 0;
+        std::string desc = error->desc;
+        for (char& c : desc) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+        if (desc.find(search->text) != std::string::npos) search->found = true;
+        return 0;
+      },
+      &search);
+  return search.found;
 }
 
 H5::StrType VariableStringType() {
@@ -181,6 +205,9 @@ void WriteFeatures(hid_t parent,
     Check(H5Pset_deflate(properties.get(), static_cast<unsigned>(options.deflate_level)),
           "H5Pset_deflate");
   }
+  // Last in the pipeline, so it covers the bytes as stored: a flipped bit anywhere in a chunk
+  // fails the read instead of becoming a wrong feature value.
+  Check(H5Pset_fletcher32(properties.get()), "H5Pset_fletcher32");
   const Handle dataset(H5Dcreate2(parent,
                                   "features",
                                   H5T_IEEE_F32LE,
@@ -371,7 +398,9 @@ class CacheReader {
     return dataset;
   }
 
-  std::string Compression(H5::DataSet& dataset) {
+  // The compression filters on /features as text; the checksum filter is reported apart.
+  std::string Compression(H5::DataSet& dataset, bool& checksummed) {
+    checksummed = false;
     const H5::DSetCreatPropList properties = dataset.getCreatePlist();
     const int count = H5Pget_nfilters(properties.getId());
     std::string text;
@@ -388,6 +417,10 @@ class CacheReader {
                                                  sizeof(name),
                                                  name,
                                                  &config);
+      if (filter == H5Z_FILTER_FLETCHER32) {
+        checksummed = true;
+        continue;
+      }
       std::string part = filter == H5Z_FILTER_DEFLATE   ? "deflate"
                          : filter == H5Z_FILTER_SHUFFLE ? "shuffle"
                                                         : std::string(name);
@@ -434,7 +467,7 @@ class CacheReader {
   H5::DataSet ReadRows(FeatureCacheInfo& info, FeatureSet& set) {
     ReadHeader(info);
     H5::DataSet features = Features(info.identity.dimension, info.rows);
-    info.compression = Compression(features);
+    info.compression = Compression(features, info.checksummed);
     const std::vector<std::string> ids = Strings("/rows/id", info.rows, true);
     const std::vector<std::string> paths = Strings("/rows/path", info.rows, true);
     const std::vector<std::string> splits = Strings("/rows/split", info.rows, true);
@@ -520,6 +553,22 @@ std::string RowDifference(const FeatureRow& a,
   return "";
 }
 
+// The C API, not DataSet::read: the error stack must still be there to tell a checksum
+// failure from other damage.
+void ReadValues(H5::DataSet& dataset, cv::Mat& values, const CacheReader& reader) {
+  const herr_t status = H5Dread(
+      dataset.getId(), H5T_NATIVE_FLOAT, H5S_ALL, H5S_ALL, H5P_DEFAULT, values.ptr<float>());
+  if (status >= 0) return;
+  if (Hdf5ErrorMentions("fletcher32")) {
+    throw InputError(
+        "feature values fail their checksum: the cache is corrupt; delete it and rerun woc "
+        "features",
+        reader.Context("/features"));
+  }
+  throw InputError("cannot read the values (damaged file?): " + LastHdf5Error(),
+                   reader.Context("/features"));
+}
+
 bool SameRowBytes(const cv::Mat& a, int row_a, const cv::Mat& b, int row_b) {
   return std::memcmp(a.ptr(row_a), b.ptr(row_b), static_cast<size_t>(a.cols) * sizeof(float)) == 0;
 }
@@ -564,13 +613,11 @@ FeatureSet LoadFeatureCache(const fs::path& path) {
     FeatureSet result;
     H5::DataSet features = reader.ReadRows(info, result);
     result.features.create(static_cast<int>(info.rows), info.identity.dimension, CV_32F);
-    if (info.rows > 0) {
-      try {
-        features.read(result.features.ptr<float>(), H5::PredType::NATIVE_FLOAT);
-      } catch (const H5::Exception& e) {
-        throw InputError("cannot read the values (damaged file?): " + Hdf5Detail(e),
-                         reader.Context("/features"));
-      }
+    if (info.rows > 0) ReadValues(features, result.features, reader);
+    if (info.rows > 0 && !info.checksummed) {
+      LogWarning(path.string() + ": /features has no checksum (the cache was written before woc " +
+                 "added one), so its values are read unverified; woc features on this cache " +
+                 "rewrites it with one");
     }
     return result;
   });
@@ -601,6 +648,8 @@ std::string FormatFeatureCacheInfo(const FeatureCacheInfo& info) {
       << "  rows         " << info.rows << '\n'
       << "  shard        " << (info.shard.empty() ? "all images" : info.shard) << '\n'
       << "  compression  " << info.compression << '\n'
+      << "  checksum     "
+      << (info.checksummed ? "fletcher32 per chunk" : "none (written by an older woc)") << '\n'
       << "  file size    " << info.file_size_bytes << " bytes\n"
       << "  written by   woc " << info.woc_version << " (" << info.woc_commit << ")\n"
       << "  format       " << kFeatureCacheFormat << " v" << info.format_version << '\n';
@@ -639,24 +688,29 @@ std::string FormatFeatureCacheInfo(const FeatureCacheInfo& info) {
 }
 
 nlohmann::json ToJson(const FeatureCacheInfo& info) {
+  // Every string here was read from the file, which may hold any bytes.
   nlohmann::json counts = nlohmann::json::object();
   for (const auto& [name, by_split] : info.counts) {
-    for (const auto& [split, count] : by_split) counts[name][split] = count;
+    nlohmann::json& by_name = counts[Utf8ForJson(name)];
+    for (const auto& [split, count] : by_split) by_name[Utf8ForJson(split)] = count;
   }
+  nlohmann::json class_names = nlohmann::json::array();
+  for (const std::string& name : info.class_names) class_names.push_back(Utf8ForJson(name));
   return {
-      {"path", info.path.string()},
+      {"path", Utf8ForJson(info.path.string())},
       {"format", kFeatureCacheFormat},
       {"format_version", info.format_version},
-      {"model_name", info.identity.model_name},
-      {"model_sha256", info.identity.model_sha256},
-      {"layer", info.identity.layer},
-      {"preprocessing", info.identity.preprocessing},
+      {"model_name", Utf8ForJson(info.identity.model_name)},
+      {"model_sha256", Utf8ForJson(info.identity.model_sha256)},
+      {"layer", Utf8ForJson(info.identity.layer)},
+      {"preprocessing", Utf8ForJson(info.identity.preprocessing)},
       {"dimension", info.identity.dimension},
-      {"class_names", info.class_names},
-      {"woc_version", info.woc_version},
-      {"woc_commit", info.woc_commit},
-      {"shard", info.shard},
-      {"compression", info.compression},
+      {"class_names", class_names},
+      {"woc_version", Utf8ForJson(info.woc_version)},
+      {"woc_commit", Utf8ForJson(info.woc_commit)},
+      {"shard", Utf8ForJson(info.shard)},
+      {"compression", Utf8ForJson(info.compression)},
+      {"checksum", info.checksummed ? "fletcher32" : "none"},
       {"rows", info.rows},
       {"file_size_bytes", info.file_size_bytes},
       {"counts", counts},

@@ -20,10 +20,12 @@
 #include "feature_journal.h"
 
 #include "woc/runtime/error.h"
+#include "woc/runtime/json_input.h"
 #include "woc/runtime/log.h"
 #include "woc/runtime/sha256.h"
 #include "woc/runtime/threading.h"
 #include "woc/toolkit/atomic_file.h"
+#include "woc/toolkit/image_check.h"
 
 namespace woc {
 namespace {
@@ -93,7 +95,7 @@ void RemoveStaleTemporaries(const fs::path& output) {
   }
 }
 
-FailedImage Failure(const DatasetImage& image, std::string reason, std::string message) {
+FailedImage ImageFailure(const DatasetImage& image, std::string reason, std::string message) {
   return {image.id, image.relative_path, std::move(reason), std::move(message)};
 }
 
@@ -126,7 +128,8 @@ cv::Mat CheckedExtract(FeatureExtractor& extractor,
 // Reads, decodes and extracts one batch. Bad images become failures; the rest become rows.
 BatchResult RunBatch(FeatureExtractor& extractor,
                      const std::vector<const DatasetImage*>& images,
-                     int dimension) {
+                     int dimension,
+                     int64_t max_pixels) {
   BatchResult result;
   result.images = images.size();
   std::vector<cv::Mat> crops;
@@ -137,7 +140,7 @@ BatchResult RunBatch(FeatureExtractor& extractor,
     try {
       bytes = ReadFile(image->path);
     } catch (const Error& error) {
-      result.failures.push_back(Failure(*image, "unreadable", error.reason()));
+      result.failures.push_back(ImageFailure(*image, "unreadable", error.reason()));
       continue;
     }
     internal::JournalRow row;
@@ -145,26 +148,20 @@ BatchResult RunBatch(FeatureExtractor& extractor,
     row.sha256 = Sha256Hex(bytes);
     if (!image->sha256.empty() && image->sha256 != row.sha256) {
       result.failures.push_back(
-          Failure(*image,
-                  "sha256_mismatch",
-                  ExpectedFound("sha256 " + image->sha256 + " (the index)", row.sha256)));
+          ImageFailure(*image,
+                       "sha256_mismatch",
+                       ExpectedFound("sha256 " + image->sha256 + " (the index)", row.sha256)));
       continue;
     }
-    cv::Mat crop;
-    try {
-      const cv::Mat raw(1, static_cast<int>(bytes.size()), CV_8U, bytes.data());
-      crop = cv::imdecode(raw, cv::IMREAD_COLOR);
-    } catch (const cv::Exception& error) {
-      crop.release();
-    }
-    if (crop.empty()) {
-      result.failures.push_back(
-          Failure(*image,
-                  "undecodable",
-                  "not an image OpenCV can decode (" + std::to_string(bytes.size()) + " bytes)"));
+    // The header is checked before decoding: a small file can announce gigabytes of pixels.
+    DecodedImage decoded_image = DecodeImageWithin(bytes, max_pixels, cv::IMREAD_COLOR);
+    if (!decoded_image.ok()) {
+      const bool too_large = decoded_image.failure->reason == FailureReason::kTooLargePixels;
+      result.failures.push_back(ImageFailure(
+          *image, too_large ? "too_large_pixels" : "undecodable", decoded_image.failure->detail));
       continue;
     }
-    crops.push_back(crop);
+    crops.push_back(std::move(decoded_image.image));
     pending.push_back(std::move(row));
     decoded.push_back(image);
   }
@@ -172,7 +169,8 @@ BatchResult RunBatch(FeatureExtractor& extractor,
 
   auto take_row = [&](size_t i, const cv::Mat& values) {
     if (!AllFinite(values)) {
-      result.failures.push_back(Failure(*decoded[i], "non_finite", "a feature is NaN or infinite"));
+      result.failures.push_back(
+          ImageFailure(*decoded[i], "non_finite", "a feature is NaN or infinite"));
       return;
     }
     pending[i].values.assign(values.ptr<float>(), values.ptr<float>() + dimension);
@@ -203,7 +201,7 @@ BatchResult RunBatch(FeatureExtractor& extractor,
       for (char& c : message) {
         if (c == '\n') c = ' ';
       }
-      result.failures.push_back(Failure(*decoded[i], "extractor", message));
+      result.failures.push_back(ImageFailure(*decoded[i], "extractor", message));
     }
   }
   return result;
@@ -216,9 +214,11 @@ class BatchPipeline {
   BatchPipeline(std::vector<std::unique_ptr<FeatureExtractor>>& extractors,
                 const std::vector<std::vector<const DatasetImage*>>& batches,
                 int dimension,
+                int64_t max_pixels,
                 const CancellationToken* cancel)
       : batches_(batches),
         dimension_(dimension),
+        max_pixels_(max_pixels),
         cancel_(cancel),
         capacity_(2 * extractors.size()),
         running_(extractors.size()) {
@@ -259,7 +259,7 @@ class BatchPipeline {
         if (cancel_ != nullptr && cancel_->IsCancelled()) break;
         const size_t index = next_++;
         if (index >= batches_.size()) break;
-        BatchResult result = RunBatch(extractor, batches_[index], dimension_);
+        BatchResult result = RunBatch(extractor, batches_[index], dimension_, max_pixels_);
         std::unique_lock<std::mutex> lock(mutex_);
         space_ready_.wait(lock, [&] { return stop_ || results_.size() < capacity_; });
         if (stop_) break;
@@ -279,6 +279,7 @@ class BatchPipeline {
 
   const std::vector<std::vector<const DatasetImage*>>& batches_;
   const int dimension_;
+  const int64_t max_pixels_;
   const CancellationToken* cancel_;
   const size_t capacity_;
   std::atomic<size_t> next_{0};
@@ -345,6 +346,10 @@ void FeatureExtractionOptions::Check() const {
   if (batch_size < 1) {
     throw UsageError(ExpectedFound("a batch size of at least 1", std::to_string(batch_size)));
   }
+  if (max_pixels < 1) {
+    throw UsageError(
+        ExpectedFound("a pixel limit (--max-pixels) of at least 1", std::to_string(max_pixels)));
+  }
   dataset_options.Check();
   write_options.Check();
 }
@@ -379,7 +384,8 @@ std::string FeatureExtractionSummary::BriefReport() const {
                 hash_seconds,
                 extract_seconds,
                 write_seconds,
-                workers, workers == 1 ? "" : "s");
+                workers,
+                workers == 1 ? "" : "s");
   out << seconds;
   return out.str();
 }
@@ -387,19 +393,19 @@ std::string FeatureExtractionSummary::BriefReport() const {
 nlohmann::json FeatureExtractionSummary::ToJson() const {
   nlohmann::json failed = nlohmann::json::array();
   for (const FailedImage& failure : failures) {
-    failed.push_back({{"id", failure.id},
-                      {"path", failure.path},
+    failed.push_back({{"id", Utf8ForJson(failure.id)},
+                      {"path", Utf8ForJson(failure.path)},
                       {"reason", failure.reason},
-                      {"message", failure.message}});
+                      {"message", Utf8ForJson(failure.message)}});
   }
   return {
-      {"dataset", dataset.string()},
-      {"output", output.string()},
+      {"dataset", Utf8ForJson(dataset.string())},
+      {"output", Utf8ForJson(output.string())},
       {"features",
-       {{"model_name", identity.model_name},
-        {"model_sha256", identity.model_sha256},
-        {"layer", identity.layer},
-        {"preprocessing", identity.preprocessing},
+       {{"model_name", Utf8ForJson(identity.model_name)},
+        {"model_sha256", Utf8ForJson(identity.model_sha256)},
+        {"layer", Utf8ForJson(identity.layer)},
+        {"preprocessing", Utf8ForJson(identity.preprocessing)},
         {"dimension", identity.dimension}}},
       {"shard", shard},
       {"workers", workers},
@@ -459,10 +465,13 @@ FeatureExtractionSummary ExtractFeatures(const FeatureExtractionOptions& options
 
   std::optional<FeatureSet> existing;
   std::string existing_shard;
+  bool existing_checksummed = false;
   std::error_code fs_error;
   if (fs::exists(options.output, fs_error)) {
     try {
-      existing_shard = ReadFeatureCacheInfo(options.output).shard;
+      const FeatureCacheInfo info = ReadFeatureCacheInfo(options.output);
+      existing_shard = info.shard;
+      existing_checksummed = info.checksummed;
       existing = LoadFeatureCache(options.output);
     } catch (const InputError& error) {
       if (!options.replace_mismatched) {
@@ -512,13 +521,13 @@ FeatureExtractionSummary ExtractFeatures(const FeatureExtractionOptions& options
         try {
           digests[i] = Sha256OfFile(image.path);
         } catch (const Error& error) {
-          hash_failures[i] = Failure(image, "unreadable", error.reason());
+          hash_failures[i] = ImageFailure(image, "unreadable", error.reason());
         }
         if (!hash_failures[i] && !image.sha256.empty() && image.sha256 != digests[i]) {
           hash_failures[i] =
-              Failure(image,
-                      "sha256_mismatch",
-                      ExpectedFound("sha256 " + image.sha256 + " (the index)", digests[i]));
+              ImageFailure(image,
+                           "sha256_mismatch",
+                           ExpectedFound("sha256 " + image.sha256 + " (the index)", digests[i]));
         }
         if (progress != nullptr) progress->Advance();
       },
@@ -567,7 +576,7 @@ FeatureExtractionSummary ExtractFeatures(const FeatureExtractionOptions& options
     }
     if (progress != nullptr) progress->Start("features", to_compute.size());
     {
-      BatchPipeline pipeline(extractors, batches, identity.dimension, cancel);
+      BatchPipeline pipeline(extractors, batches, identity.dimension, options.max_pixels, cancel);
       while (std::optional<BatchResult> result = pipeline.Next()) {
         if (!result->rows.empty()) journal.Append(result->rows);
         for (internal::JournalRow& row : result->rows) {
@@ -616,8 +625,8 @@ FeatureExtractionSummary ExtractFeatures(const FeatureExtractionOptions& options
       ++(resumable.count(key) > 0 ? summary.rows_resumed : summary.rows_computed);
     } else {
       // The file changed between hashing and extraction; its new row is under another key.
-      summary.failures.push_back(
-          Failure(image, "changed_during_run", "the file changed while features were computed"));
+      summary.failures.push_back(ImageFailure(
+          image, "changed_during_run", "the file changed while features were computed"));
       continue;
     }
     FeatureRow row;
@@ -645,9 +654,11 @@ FeatureExtractionSummary ExtractFeatures(const FeatureExtractionOptions& options
   for (const FailedImage& failure : summary.failures) summary.failures_by_reason[failure.reason]++;
   summary.rows_written = result.rows.size();
 
-  // Write only when something changed, so an up-to-date cache keeps its bytes.
+  // Write only when something changed, so an up-to-date cache keeps its bytes; a cache of an
+  // older woc gains the checksum over its values.
   step = Clock::now();
-  if (!existing || !SameFeatureSet(result, *existing) || existing_shard != summary.shard) {
+  if (!existing || !SameFeatureSet(result, *existing) || existing_shard != summary.shard ||
+      !existing_checksummed) {
     FeatureCacheWriteOptions write_options = options.write_options;
     write_options.shard = summary.shard;
     WriteFeatureCache(options.output, result, write_options);

@@ -8,6 +8,7 @@
 #include <unistd.h>
 
 #include "woc/runtime/error.h"
+#include "woc/runtime/json_input.h"
 #include "woc/runtime/log.h"
 #include "woc/runtime/sha256.h"
 
@@ -92,11 +93,12 @@ std::string Record(uint32_t type, const std::string& payload) {
   return record;
 }
 
+// Utf8ForJson is lossless, so equal identities still give equal records.
 std::string IdentityJson(const FeatureIdentity& identity) {
-  return nlohmann::json{{"model_name", identity.model_name},
-                        {"model_sha256", identity.model_sha256},
-                        {"layer", identity.layer},
-                        {"preprocessing", identity.preprocessing},
+  return nlohmann::json{{"model_name", Utf8ForJson(identity.model_name)},
+                        {"model_sha256", Utf8ForJson(identity.model_sha256)},
+                        {"layer", Utf8ForJson(identity.layer)},
+                        {"preprocessing", Utf8ForJson(identity.preprocessing)},
                         {"dimension", identity.dimension}}
       .dump();
 }

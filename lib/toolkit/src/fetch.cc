@@ -20,6 +20,7 @@
 
 #include "woc/runtime/build_info.h"
 #include "woc/runtime/error.h"
+#include "woc/runtime/json_input.h"
 #include "woc/runtime/sha256.h"
 #include "woc/toolkit/image_check.h"
 
@@ -581,7 +582,7 @@ class Fetcher {
 
 void CheckPositive(double value, const char* name) {
   if (!(value > 0) || !std::isfinite(value)) {
-    throw UsageError(ExpectedFound(std::string(name) + " above 0", std::to_string(value)));
+    throw UsageError(ExpectedFound(std::string(name) + " above 0", NumberText(value)));
   }
 }
 
@@ -605,11 +606,11 @@ void FetchOptions::Check() const {
   if (!(backoff_seconds >= 0) || !(max_backoff_seconds >= backoff_seconds)) {
     throw UsageError(ExpectedFound(
         "0 <= backoff_seconds <= max_backoff_seconds",
-        std::to_string(backoff_seconds) + " and " + std::to_string(max_backoff_seconds)));
+        NumberText(backoff_seconds) + " and " + NumberText(max_backoff_seconds)));
   }
   if (!(max_retry_after_seconds >= 0)) {
     throw UsageError(ExpectedFound("max_retry_after_seconds of at least 0",
-                                   std::to_string(max_retry_after_seconds)));
+                                   NumberText(max_retry_after_seconds)));
   }
   if (max_bytes < 1)
     throw UsageError(ExpectedFound("max_bytes of at least 1", std::to_string(max_bytes)));
@@ -652,7 +653,7 @@ std::map<std::string, DownloadCache::Entry> DownloadCache::ParseUrlMap(std::stri
     start = end + 1;
     if (line.find_first_not_of(" \t\r") == std::string_view::npos) continue;
     try {
-      const nlohmann::json record = nlohmann::json::parse(line);
+      const nlohmann::json record = ParseJson(line, {});
       Entry entry;
       const std::string url = record.at("url").get<std::string>();
       entry.sha256 = record.at("sha256").get<std::string>();

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cctype>
+#include <limits>
 #include <opencv2/imgcodecs.hpp>
 #include <string>
 
@@ -275,14 +276,9 @@ std::optional<Failure> CheckImageMagic(std::string_view head) {
   if (SniffImageFormat(head) != ImageFormat::kUnknown) return std::nullopt;
   if (head.empty()) return Failure{FailureReason::kNotAnImage, "empty"};
   if (LooksLikeHtml(head)) return Failure{FailureReason::kHtmlPage, "an HTML page, not an image"};
-  std::string shown;
-  for (const char c : head.substr(0, 8)) {
-    static const char kHex[] = "0123456789abcdef";
-    const auto byte = static_cast<unsigned char>(c);
-    shown += kHex[byte >> 4];
-    shown += kHex[byte & 15];
-  }
-  return Failure{FailureReason::kNotAnImage, "unknown format, first bytes " + shown};
+  // No byte of the file goes into the message: reports are shared, and the file may be any file.
+  return Failure{FailureReason::kNotAnImage,
+                 "unknown signature: not a JPEG, PNG, GIF, BMP, WebP, TIFF or PNM file"};
 }
 
 ImageProbe ProbeImage(std::string_view bytes) {
@@ -312,34 +308,56 @@ void ImageLimits::Check() const {
   }
 }
 
-DecodedImage DecodeImageChecked(std::string_view bytes,
-                                const ImageLimits& limits,
-                                bool apply_exif_orientation) {
+std::optional<Failure> CheckPixelLimit(const ImageHeader& header, int64_t max_pixels) {
+  // Division, not width * height: header dimensions up to 2^32 would overflow the product.
+  if (header.width <= 0 || header.height <= 0 || header.width <= max_pixels / header.height) {
+    return std::nullopt;
+  }
+  const double pixels = static_cast<double>(header.width) * static_cast<double>(header.height);
+  std::string size = NumberText(pixels / 1e6) + " Mpx";
+  std::string limit = NumberText(static_cast<double>(max_pixels) / 1e6) + " Mpx";
+  constexpr int64_t k32Bits = int64_t{1} << 32;  // As in every format's header: no overflow.
+  if (size == limit && header.width < k32Bits && header.height < k32Bits) {
+    // Just above the limit, megapixels read as equal.
+    const uint64_t exact =
+        static_cast<uint64_t>(header.width) * static_cast<uint64_t>(header.height);
+    size = std::to_string(exact) + " pixels";
+    limit = std::to_string(max_pixels) + " pixels";
+  }
+  return Failure{FailureReason::kTooLargePixels,
+                 "image is " + std::to_string(header.width) + "x" + std::to_string(header.height) +
+                     " (" + size + "), above the limit of " + limit + " (--max-pixels)"};
+}
+
+ImageProbe ProbeImageWithin(std::string_view bytes, int64_t max_pixels) {
+  ImageProbe probe = ProbeImage(bytes);
+  if (!probe.failure) probe.failure = CheckPixelLimit(probe.header, max_pixels);
+  return probe;
+}
+
+DecodedImage DecodeImageWithin(std::string_view bytes, int64_t max_pixels, int imread_flags) {
   DecodedImage result;
-  const ImageProbe probe = ProbeImage(bytes);
+  const ImageProbe probe = ProbeImageWithin(bytes, max_pixels);
   result.header = probe.header;
   if (probe.failure) {
     result.failure = probe.failure;
     return result;
   }
-  const std::string size_text =
-      std::to_string(probe.header.width) + "x" + std::to_string(probe.header.height);
-  if (probe.header.width * probe.header.height > limits.max_pixels) {
-    result.failure =
-        Failure{FailureReason::kTooLargePixels,
-                size_text + " pixels exceeds the limit of " + std::to_string(limits.max_pixels)};
+  const std::string described = std::string(ToString(probe.header.format)) + " " +
+                                std::to_string(probe.header.width) + "x" +
+                                std::to_string(probe.header.height);
+  if (bytes.size() > static_cast<size_t>(std::numeric_limits<int>::max())) {
+    result.failure = Failure{FailureReason::kTooLarge,
+                             described + ": " + std::to_string(bytes.size()) +
+                                 " bytes, more than OpenCV can decode from memory"};
     return result;
   }
-  int flags = cv::IMREAD_COLOR;
-  if (!apply_exif_orientation) flags |= cv::IMREAD_IGNORE_ORIENTATION;
   try {
     const cv::Mat buffer(1, static_cast<int>(bytes.size()), CV_8U, const_cast<char*>(bytes.data()));
-    result.image = cv::imdecode(buffer, flags);
-  } catch (const cv::Exception& error) {
+    result.image = cv::imdecode(buffer, imread_flags);
+  } catch (const cv::Exception&) {
+    // OpenCV's message names its own source lines; the user needs to know the file is bad.
     result.image.release();
-    result.failure = Failure{FailureReason::kDecodeFailed,
-                             std::string(ToString(probe.header.format)) + ": " + error.what()};
-    return result;
   }
   if (result.image.empty()) {
     if (probe.header.format == ImageFormat::kGif) {
@@ -347,12 +365,20 @@ DecodedImage DecodeImageChecked(std::string_view bytes,
                                "this OpenCV (" CV_VERSION ") cannot decode GIF"};
     } else {
       result.failure = Failure{FailureReason::kDecodeFailed,
-                               std::string(ToString(probe.header.format)) + " " + size_text +
-                                   ": OpenCV could not decode it (corrupt data?)"};
+                               described + ": OpenCV could not decode it (corrupt data?)"};
     }
-    return result;
   }
-  if (result.image.cols < limits.min_width_px || result.image.rows < limits.min_height_px) {
+  return result;
+}
+
+DecodedImage DecodeImageChecked(std::string_view bytes,
+                                const ImageLimits& limits,
+                                bool apply_exif_orientation) {
+  int flags = cv::IMREAD_COLOR;
+  if (!apply_exif_orientation) flags |= cv::IMREAD_IGNORE_ORIENTATION;
+  DecodedImage result = DecodeImageWithin(bytes, limits.max_pixels, flags);
+  if (result.ok() &&
+      (result.image.cols < limits.min_width_px || result.image.rows < limits.min_height_px)) {
     result.failure =
         Failure{FailureReason::kTooSmall,
                 std::to_string(result.image.cols) + "x" + std::to_string(result.image.rows) +

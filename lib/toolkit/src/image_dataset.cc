@@ -9,6 +9,7 @@
 #include <unordered_map>
 
 #include "woc/runtime/error.h"
+#include "woc/runtime/json_input.h"
 #include "woc/runtime/sha256.h"
 #include "woc/toolkit/atomic_file.h"
 
@@ -195,12 +196,7 @@ DatasetIndexRecord ParseRecord(std::string_view line,
                       std::to_string(line.size()) + " bytes"),
         context);
   }
-  nlohmann::json record;
-  try {
-    record = nlohmann::json::parse(line);
-  } catch (const nlohmann::json::exception& error) {
-    throw InputError(ExpectedFound("a JSON object", error.what()), context);
-  }
+  const nlohmann::json record = ParseJson(line, context);
   if (!record.is_object())
     throw InputError(ExpectedFound("a JSON object", record.type_name()), context);
   DatasetIndexRecord result;

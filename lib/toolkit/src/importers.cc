@@ -10,6 +10,8 @@
 #include <sstream>
 
 #include "woc/runtime/error.h"
+#include "woc/runtime/json_input.h"
+#include "woc/runtime/names.h"
 #include "woc/runtime/sha256.h"
 #include "woc/toolkit/atomic_file.h"
 
@@ -23,6 +25,21 @@ bool HasImageExtension(const std::filesystem::path& path) {
   static const std::set<std::string> kExtensions = {".jpg", ".jpeg", ".png", ".bmp",
                                                      ".ppm", ".pgm",  ".tif", ".tiff", ".webp"};
   return kExtensions.count(extension) > 0;
+}
+
+// Input text as messages quote it: a short, printable JSON string, whatever bytes it holds.
+std::string Quoted(std::string_view text, size_t max_chars = 60) {
+  return DescribeJson(nlohmann::json(std::string(text.substr(0, 4 * max_chars))), max_chars);
+}
+
+// Also for files not written yet: equivalent() needs both to exist, the resolved names do not.
+bool IsSameFile(const std::filesystem::path& a, const std::filesystem::path& b) {
+  std::error_code error;
+  if (std::filesystem::equivalent(a, b, error)) return true;
+  const std::filesystem::path real_a = std::filesystem::weakly_canonical(a, error);
+  if (error) return false;
+  const std::filesystem::path real_b = std::filesystem::weakly_canonical(b, error);
+  return !error && real_a == real_b;
 }
 
 std::string Location(const std::filesystem::path& file, int line) {
@@ -59,8 +76,7 @@ int VocInt(const pugi::xml_node& node, const char* child, const std::string& sou
   int value = 0;
   if (!value_node || !ParseInt(value_node.child_value(), &value)) {
     throw InputError(element + "/" + child + ": " +
-                         ExpectedFound("an integer", "'" + std::string(value_node.child_value()) +
-                                                         "'"),
+                         ExpectedFound("an integer", Quoted(value_node.child_value())),
                      {source});
   }
   return value;
@@ -129,7 +145,7 @@ bool SplitImageNetName(const std::string& name, std::string* wnid) {
     if (name[i] < '0' || name[i] > '9') return false;
   }
   *wnid = name.substr(0, underscore);
-  return IsValidRecordId(name);
+  return IsSafeName(name);
 }
 
 uint64_t ParseTarSize(const unsigned char* field) {
@@ -250,7 +266,7 @@ InriaAnnotation ParseInriaAnnotation(std::string_view text, const std::string& s
     if (key == "Image filename") {
       annotation.image_filename = QuotedValue(value);
       if (annotation.image_filename.empty()) {
-        throw InputError(ExpectedFound("a quoted file name", value), where);
+        throw InputError(ExpectedFound("a quoted file name", Quoted(value)), where);
       }
     } else if (key.rfind("Image size", 0) == 0) {
       int channels = 0;
@@ -258,12 +274,12 @@ InriaAnnotation ParseInriaAnnotation(std::string_view text, const std::string& s
       if (std::sscanf(value.c_str(), " %d x %d x %d %c", &annotation.width, &annotation.height,
                       &channels, &trailing) != 3 ||
           annotation.width <= 0 || annotation.height <= 0) {
-        throw InputError(ExpectedFound("'W x H x C' with positive sizes", value), where);
+        throw InputError(ExpectedFound("'W x H x C' with positive sizes", Quoted(value)), where);
       }
     } else if (key.rfind("Bounding box for object", 0) == 0) {
       int corners[4];
       if (!ParseCornerPair(value, corners)) {
-        throw InputError(ExpectedFound("'(Xmin, Ymin) - (Xmax, Ymax)'", value), where);
+        throw InputError(ExpectedFound("'(Xmin, Ymin) - (Xmax, Ymax)'", Quoted(value)), where);
       }
       // INRIA corners are 0-based and inclusive.
       PixelBox box{std::max(0, corners[0]), std::max(0, corners[1]), corners[2] + 1,
@@ -271,7 +287,7 @@ InriaAnnotation ParseInriaAnnotation(std::string_view text, const std::string& s
       if (annotation.width > 0) box.x_max = std::min(box.x_max, annotation.width);
       if (annotation.height > 0) box.y_max = std::min(box.y_max, annotation.height);
       if (box.width() <= 0 || box.height() <= 0) {
-        throw InputError("empty box " + value, where);
+        throw InputError("empty box " + Quoted(value), where);
       }
       annotation.boxes.push_back(box);
     }
@@ -287,13 +303,7 @@ InriaAnnotation ParseInriaAnnotation(std::string_view text, const std::string& s
 
 std::vector<BingImage> ParseBingResponse(std::string_view json, const std::string& source,
                                          std::vector<ImportSkip>* skipped) {
-  nlohmann::json document;
-  try {
-    document = nlohmann::json::parse(json);
-  } catch (const nlohmann::json::exception& error) {
-    // Not only parse_error: a number too large for a double ("1e999") is an out_of_range.
-    throw InputError(std::string("not valid JSON: ") + error.what(), {source});
-  }
+  nlohmann::json document = ParseJson(json, {source});
   if (!document.is_object() || !document.contains("value") || !document["value"].is_array()) {
     throw InputError(ExpectedFound("a Bing Image Search response with a \"value\" list",
                                    document.is_object() ? "an object without it"
@@ -326,7 +336,7 @@ std::vector<BingImage> ParseBingResponse(std::string_view json, const std::strin
       if (skipped) {
         skipped->push_back({where, image.content_url.empty()
                                        ? "no contentUrl"
-                                       : "contentUrl is not http(s): " + image.content_url});
+                                       : "contentUrl is not http(s): " + Quoted(image.content_url)});
       }
       continue;
     }
@@ -357,12 +367,13 @@ ImportResult ImportImageNetUrls(const std::filesystem::path& url_list,
     std::string wnid;
     if (!SplitImageNetName(name, &wnid)) {
       result.skipped.push_back(
-          {Location(url_list, line_number), "not an ImageNet image name: '" + name + "'"});
+          {Location(url_list, line_number), "not an ImageNet image name: " + Quoted(name)});
       continue;
     }
     if (!WnidWanted(options, wnid)) continue;
     if (!IsHttpUrl(url)) {
-      result.skipped.push_back({Location(url_list, line_number), "not an http(s) URL: " + url});
+      result.skipped.push_back(
+          {Location(url_list, line_number), "not an http(s) URL: " + Quoted(url)});
       continue;
     }
     ManifestRecord record;
@@ -403,7 +414,7 @@ ImportResult ImportImageNetLocal(const std::filesystem::path& folder_or_tar,
   std::set<std::string> used_ids;
   for (const std::string& member : names) {
     const std::filesystem::path member_path(member);
-    const std::string where = folder_or_tar.string() + ":" + member;
+    const std::string where = folder_or_tar.string() + ":" + Quoted(member, 120);
     if (!HasImageExtension(member_path)) {
       result.skipped.push_back({where, "not an image file name"});
       continue;
@@ -411,7 +422,7 @@ ImportResult ImportImageNetLocal(const std::filesystem::path& folder_or_tar,
     const std::string name = member_path.stem().string();
     std::string wnid;
     if (!SplitImageNetName(name, &wnid)) {
-      result.skipped.push_back({where, "not an ImageNet image name: '" + name + "'"});
+      result.skipped.push_back({where, "not an ImageNet image name: " + Quoted(name)});
       continue;
     }
     if (!WnidWanted(options, wnid)) continue;
@@ -464,7 +475,7 @@ ImportResult ImportInria(const std::filesystem::path& root, const InriaImportOpt
       const std::filesystem::path image = root / annotation.image_filename;
       if (!std::filesystem::is_regular_file(image)) {
         result.skipped.push_back(
-            {file.string(), "image not found: " + annotation.image_filename});
+            {file.string(), "image not found: " + Quoted(annotation.image_filename, 120)});
         continue;
       }
       if (annotation.boxes.empty()) {
@@ -502,7 +513,8 @@ ImportResult ImportBingResponses(const std::vector<std::filesystem::path>& respo
     for (BingImage& image : ParseBingResponse(ReadFile(response), response.string(),
                                               &result.skipped)) {
       if (!seen_urls.insert(image.content_url).second) {
-        result.skipped.push_back({response.string(), "URL listed again: " + image.content_url});
+        result.skipped.push_back(
+            {response.string(), "URL listed again: " + Quoted(image.content_url, 120)});
         continue;
       }
       const std::string key = image.image_id.empty() ? image.content_url : image.image_id;
@@ -535,7 +547,8 @@ ImportResult ImportUrlList(const std::filesystem::path& url_list,
     const std::string url = Trim(line);
     if (url.empty() || url[0] == '#') continue;
     if (!IsHttpUrl(url)) {
-      result.skipped.push_back({Location(url_list, line_number), "not an http(s) URL: " + url});
+      result.skipped.push_back(
+          {Location(url_list, line_number), "not an http(s) URL: " + Quoted(url)});
       continue;
     }
     if (!seen_urls.insert(url).second) {
@@ -579,6 +592,24 @@ ImportResult ImportFolder(const std::filesystem::path& folder, const PlainImport
     result.records.push_back(std::move(record));
   }
   return result;
+}
+
+void CheckImportOutput(const std::vector<std::filesystem::path>& inputs,
+                       const std::vector<ManifestRecord>& records,
+                       const std::filesystem::path& out) {
+  const auto refuse_if_same = [&out](const std::filesystem::path& read, const std::string& what) {
+    if (IsSameFile(read, out)) {
+      throw UsageError("--out " + out.string() + " is " + what + " " + read.string() +
+                       ": the import would overwrite what it reads; write the manifest elsewhere");
+    }
+  };
+  for (const std::filesystem::path& input : inputs) refuse_if_same(input, "the input");
+  const std::filesystem::path folder = std::filesystem::absolute(out).parent_path();
+  for (const ManifestRecord& record : records) {
+    for (const std::string* file : {&record.path, &record.archive}) {
+      if (!file->empty()) refuse_if_same(folder / *file, "the image file of record " + record.id);
+    }
+  }
 }
 
 std::vector<std::string> ListTarMembers(const std::filesystem::path& tar) {
@@ -633,7 +664,9 @@ std::vector<std::string> ListTarMembers(const std::filesystem::path& tar) {
     if (type == '0' || type == '\0') members.push_back(name);
     in.seekg(static_cast<std::streamoff>(padded), std::ios::cur);
     offset += 512 + padded;
-    if (!in) throw InputError("truncated tar archive in member '" + name + "'", {tar.string()});
+    if (!in) {
+      throw InputError("truncated tar archive in member " + Quoted(name, 120), {tar.string()});
+    }
   }
   return members;
 }

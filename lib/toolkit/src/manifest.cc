@@ -6,6 +6,7 @@
 #include <set>
 
 #include "woc/runtime/error.h"
+#include "woc/runtime/json_input.h"
 #include "woc/runtime/sha256.h"
 #include "woc/toolkit/atomic_file.h"
 
@@ -32,25 +33,25 @@ std::string GetString(const nlohmann::json& object, const char* key, const Error
 PixelBox ParseBox(const nlohmann::json& value, size_t index, const ErrorContext& where) {
   const std::string name = "boxes[" + std::to_string(index) + "]";
   if (!value.is_array() || value.size() != 4) {
-    throw InputError(name + ": " + ExpectedFound("[x_min, y_min, x_max, y_max]", value.dump()),
+    throw InputError(name + ": " + ExpectedFound("[x_min, y_min, x_max, y_max]", DescribeJson(value)),
                      where);
   }
   int coordinates[4];
   for (int i = 0; i < 4; ++i) {
     if (!value[i].is_number_integer()) {
-      throw InputError(name + ": " + ExpectedFound("integer pixel coordinates", value.dump()),
+      throw InputError(name + ": " + ExpectedFound("integer pixel coordinates", DescribeJson(value)),
                        where);
     }
     const int64_t coordinate = value[i].get<int64_t>();
     if (coordinate < 0 || coordinate > 1'000'000) {
-      throw InputError(name + ": " + ExpectedFound("coordinates in 0..1000000", value.dump()),
+      throw InputError(name + ": " + ExpectedFound("coordinates in 0..1000000", DescribeJson(value)),
                        where);
     }
     coordinates[i] = static_cast<int>(coordinate);
   }
   const PixelBox box{coordinates[0], coordinates[1], coordinates[2], coordinates[3]};
   if (box.width() <= 0 || box.height() <= 0) {
-    throw InputError(name + ": " + ExpectedFound("x_min < x_max and y_min < y_max", value.dump()),
+    throw InputError(name + ": " + ExpectedFound("x_min < x_max and y_min < y_max", DescribeJson(value)),
                      where);
   }
   return box;
@@ -94,26 +95,10 @@ ImageSource ParseImageSource(std::string_view text) {
                                  "'" + std::string(text) + "'"));
 }
 
-bool IsValidRecordId(std::string_view id) {
-  if (id.empty() || id.size() > 128 || id.front() == '.') return false;
-  for (const char c : id) {
-    const bool ok = (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') ||
-                    c == '.' || c == '_' || c == '-';
-    if (!ok) return false;
-  }
-  return true;
-}
-
 ManifestRecord ParseManifestRecord(std::string_view json_line, const std::string& source,
                                    int line) {
   ErrorContext where(source, line);
-  nlohmann::json object;
-  try {
-    object = nlohmann::json::parse(json_line);
-  } catch (const nlohmann::json::exception& error) {
-    // Not only parse_error: a number too large for a double ("1e999") is an out_of_range.
-    throw InputError(std::string("not valid JSON: ") + error.what(), where);
-  }
+  nlohmann::json object = ParseJson(json_line, where);
   if (!object.is_object()) {
     throw InputError(ExpectedFound("a JSON object", object.type_name()), where);
   }
@@ -127,7 +112,7 @@ ManifestRecord ParseManifestRecord(std::string_view json_line, const std::string
   ManifestRecord record;
   record.line = line;
   record.id = GetString(object, "id", where);
-  if (!IsValidRecordId(record.id)) {
+  if (!IsSafeName(record.id)) {
     throw InputError("'id': " + ExpectedFound("1-128 characters of A-Z a-z 0-9 . _ - not "
                                               "starting with '.'",
                                               "'" + record.id + "'"),
@@ -136,7 +121,7 @@ ManifestRecord ParseManifestRecord(std::string_view json_line, const std::string
   where.record = "record '" + record.id + "'";
   record.class_name = GetString(object, "class", where);
   if (record.class_name.empty()) throw InputError("'class' is missing or empty", where);
-  if (!IsValidRecordId(record.class_name)) {
+  if (!IsSafeName(record.class_name)) {
     throw InputError("'class': " + ExpectedFound("a name of A-Z a-z 0-9 . _ -",
                                                  "'" + record.class_name + "'"),
                      where);
@@ -189,7 +174,7 @@ ManifestRecord ParseManifestRecord(std::string_view json_line, const std::string
   record.attribution = GetString(object, "attribution", where);
   if (object.contains("rejected")) {
     if (!object["rejected"].is_boolean()) {
-      throw InputError("'rejected': " + ExpectedFound("true or false", object["rejected"].dump()),
+      throw InputError("'rejected': " + ExpectedFound("true or false", DescribeJson(object["rejected"])),
                        where);
     }
     record.rejected = object["rejected"].get<bool>();

@@ -15,6 +15,7 @@
 
 #include "woc/runtime/build_info.h"
 #include "woc/runtime/error.h"
+#include "woc/runtime/json_input.h"
 #include "woc/runtime/sha256.h"
 
 namespace woc {
@@ -457,7 +458,7 @@ std::string ModelFetchSummary::BriefReport() const {
 std::string ModelFetchSummary::ToJson() const {
   nlohmann::json json;
   json["model"] = model;
-  json["description"] = description.string();
+  json["description"] = Utf8ForJson(description.string());
   json["variant"] = variant;
   json["failed"] = failed;
   json["seconds"] = seconds;
@@ -465,14 +466,14 @@ std::string ModelFetchSummary::ToJson() const {
   for (const FetchedFile& file : files) {
     json["files"].push_back({{"file", file.file_name},
                              {"url", file.url},
-                             {"path", file.path.string()},
+                             {"path", Utf8ForJson(file.path.string())},
                              {"status", file.status},
                              {"bytes_downloaded", file.bytes_downloaded},
                              {"resumed_from", file.resumed_from},
                              {"sha256", file.sha256},
                              {"verified_by", file.verified_by},
                              {"seconds", file.seconds},
-                             {"error", file.error}});
+                             {"error", Utf8ForJson(file.error)}});
   }
   return json.dump(2);
 }

@@ -10,7 +10,10 @@
 #include <sstream>
 
 #include "woc/runtime/error.h"
+#include "woc/runtime/json_input.h"
+#include "woc/runtime/names.h"
 #include "woc/toolkit/atomic_file.h"
+#include "woc/toolkit/image_check.h"
 
 namespace woc {
 namespace {
@@ -86,12 +89,48 @@ std::string DescribeImage(const cv::Mat& image) {
          std::to_string(image.cols) + "x" + std::to_string(image.rows);
 }
 
+// A frame's image, decoded only after its header is within the pixel limit and of the
+// calibration's size: a small file can announce gigabytes of pixels.
+cv::Mat ReadFrameImage(const fs::path& path,
+                       const CameraIntrinsics& camera,
+                       const std::string& camera_name,
+                       int64_t max_pixels,
+                       const ErrorContext& context) {
+  std::string bytes;
+  try {
+    bytes = ReadFile(path);
+  } catch (const IoError& error) {
+    throw IoError(error.reason(), context);
+  }
+  const ImageProbe probe = ProbeImageWithin(bytes, max_pixels);
+  if (probe.failure && probe.failure->reason == FailureReason::kTooLargePixels) {
+    throw InputError(probe.failure->detail, context);
+  }
+  if (probe.failure) {
+    throw InputError(ExpectedFound("an image file", probe.failure->detail), context);
+  }
+  if (probe.header.width != camera.width || probe.header.height != camera.height) {
+    throw InputError(
+        ExpectedFound(std::to_string(camera.width) + "x" + std::to_string(camera.height) +
+                          " (calibration.json " + camera_name + " size)",
+                      "a " + std::to_string(probe.header.width) + "x" +
+                          std::to_string(probe.header.height) + " " +
+                          std::string(ToString(probe.header.format)) + " image"),
+        context);
+  }
+  DecodedImage decoded = DecodeImageWithin(bytes, max_pixels, cv::IMREAD_UNCHANGED);
+  if (!decoded.ok()) {
+    throw InputError(ExpectedFound("an image file", decoded.failure->detail), context);
+  }
+  return std::move(decoded.image);
+}
+
 cv::Rect2d ParseRect(const nlohmann::json& value,
                      const std::string& file,
                      const std::string& record) {
   if (!value.is_array() || value.size() != 4 ||
       !std::all_of(value.begin(), value.end(), [](const auto& v) { return v.is_number(); })) {
-    throw InputError(ExpectedFound("[x, y, width, height] in pixels", value.dump()),
+    throw InputError(ExpectedFound("[x, y, width, height] in pixels", DescribeJson(value)),
                      {file, 0, record});
   }
   const cv::Rect2d rect(value[0].get<double>(),
@@ -99,7 +138,7 @@ cv::Rect2d ParseRect(const nlohmann::json& value,
                         value[2].get<double>(),
                         value[3].get<double>());
   if (!(rect.width > 0) || !(rect.height > 0)) {
-    throw InputError(ExpectedFound("a box of positive width and height", value.dump()),
+    throw InputError(ExpectedFound("a box of positive width and height", DescribeJson(value)),
                      {file, 0, record});
   }
   return rect;
@@ -110,7 +149,7 @@ Eigen::Vector3d ParsePoint(const nlohmann::json& value,
                            const std::string& record) {
   if (!value.is_array() || value.size() != 3 ||
       !std::all_of(value.begin(), value.end(), [](const auto& v) { return v.is_number(); })) {
-    throw InputError(ExpectedFound("[x, y, z] in metres", value.dump()), {file, 0, record});
+    throw InputError(ExpectedFound("[x, y, z] in metres", DescribeJson(value)), {file, 0, record});
   }
   return {value[0].get<double>(), value[1].get<double>(), value[2].get<double>()};
 }
@@ -127,6 +166,10 @@ void RecordingOptions::Check() const {
   if (!(max_time_difference_s >= 0) || !std::isfinite(max_time_difference_s)) {
     throw InputError(ExpectedFound("a time >= 0 s", std::to_string(max_time_difference_s)),
                      {"", 0, "max_time_difference_s"});
+  }
+  if (max_frame_pixels < 1) {
+    throw InputError(ExpectedFound("a pixel limit of at least 1", std::to_string(max_frame_pixels)),
+                     {"", 0, "--max-pixels"});
   }
 }
 
@@ -177,13 +220,7 @@ std::vector<std::vector<LabelledObject>> ParseLabels(std::string_view json_text,
                                                      const std::string& source,
                                                      const std::vector<RecordingFrame>& frames) {
   const std::string& file = source;
-  nlohmann::json json;
-  try {
-    json = nlohmann::json::parse(json_text);
-  } catch (const nlohmann::json::exception& error) {
-    // Not only parse_error: a number too large for a double ("1e999") is an out_of_range.
-    throw InputError(std::string("not valid JSON: ") + error.what(), {file});
-  }
+  nlohmann::json json = ParseJson(json_text, {file});
   if (!json.is_object() || !json.contains("frames") || !json["frames"].is_array()) {
     throw InputError(ExpectedFound("{\"frames\": [...]}", json.type_name()), {file});
   }
@@ -195,7 +232,7 @@ std::vector<std::vector<LabelledObject>> ParseLabels(std::string_view json_text,
     const std::string record = "frames[" + std::to_string(f) + "]";
     const nlohmann::json& entry = list[f];
     if (!entry.is_object() || !entry.contains("rgb") || !entry["rgb"].is_string()) {
-      throw InputError(ExpectedFound("{\"rgb\": path, \"objects\": [...]}", entry.dump()),
+      throw InputError(ExpectedFound("{\"rgb\": path, \"objects\": [...]}", DescribeJson(entry)),
                        {file, 0, record});
     }
     const std::string rgb = entry["rgb"].get<std::string>();
@@ -214,11 +251,13 @@ std::vector<std::vector<LabelledObject>> ParseLabels(std::string_view json_text,
       const nlohmann::json& object = objects[o];
       if (!object.is_object() || !object.contains("class") || !object["class"].is_string() ||
           object["class"].get<std::string>().empty()) {
-        throw InputError(ExpectedFound("an object with a \"class\"", object.dump()),
+        throw InputError(ExpectedFound("an object with a \"class\"", DescribeJson(object)),
                          {file, 0, object_record});
       }
       LabelledObject label;
       label.class_name = object["class"].get<std::string>();
+      // Class names become folders of validation crops (woc detect): the name rule applies.
+      RequireSafeName(label.class_name, "class", {file, 0, object_record + ".class"});
       if (object.contains("box_rgb")) {
         label.box_rgb = ParseRect(object["box_rgb"], file, object_record + ".box_rgb");
       }
@@ -226,19 +265,19 @@ std::vector<std::vector<LabelledObject>> ParseLabels(std::string_view json_text,
         const nlohmann::json& box = object["box_vehicle_m"];
         const std::string box_record = object_record + ".box_vehicle_m";
         if (!box.is_object() || !box.contains("min") || !box.contains("max")) {
-          throw InputError(ExpectedFound("{\"min\": [x, y, z], \"max\": [x, y, z]}", box.dump()),
+          throw InputError(ExpectedFound("{\"min\": [x, y, z], \"max\": [x, y, z]}", DescribeJson(box)),
                            {file, 0, box_record});
         }
         Box3d box3d{ParsePoint(box["min"], file, box_record + ".min"),
                     ParsePoint(box["max"], file, box_record + ".max")};
         if (!(box3d.min.array() < box3d.max.array()).all()) {
-          throw InputError(ExpectedFound("min below max on every axis", box.dump()),
+          throw InputError(ExpectedFound("min below max on every axis", DescribeJson(box)),
                            {file, 0, box_record});
         }
         label.box_vehicle = box3d;
       }
       if (!label.box_rgb && !label.box_vehicle) {
-        throw InputError(ExpectedFound("\"box_rgb\" or \"box_vehicle_m\"", object.dump()),
+        throw InputError(ExpectedFound("\"box_rgb\" or \"box_vehicle_m\"", DescribeJson(object)),
                          {file, 0, object_record});
       }
       labels[it->second].push_back(std::move(label));
@@ -254,6 +293,7 @@ Recording Recording::Open(const fs::path& folder, const RecordingOptions& option
   }
   Recording recording;
   recording.folder_ = folder;
+  recording.max_frame_pixels_ = options.max_frame_pixels;
   recording.calibration_ = LoadCalibration(folder / "calibration.json");
 
   const fs::path associations = folder / "associations.txt";
@@ -330,10 +370,11 @@ cv::Mat Recording::ReadRgb(size_t i) const {
   WOC_CHECK(i < frames_.size(), "frame index out of range");
   const RecordingFrame& frame = frames_[i];
   const fs::path path = folder_ / frame.rgb_path;
-  cv::Mat image = cv::imread(path.string(), cv::IMREAD_UNCHANGED);
-  if (image.empty()) {
-    throw IoError("cannot decode image", {frame.rgb_list, frame.rgb_line, frame.rgb_path});
-  }
+  cv::Mat image = ReadFrameImage(path,
+                                 calibration_.rgb,
+                                 "rgb",
+                                 max_frame_pixels_,
+                                 {frame.rgb_list, frame.rgb_line, frame.rgb_path});
   if (image.depth() != CV_8U ||
       (image.channels() != 3 && image.channels() != 4 && image.channels() != 1)) {
     throw InputError(ExpectedFound("an 8-bit colour image", DescribeImage(image)),
@@ -355,10 +396,11 @@ cv::Mat Recording::ReadDepth(size_t i) const {
   WOC_CHECK(i < frames_.size(), "frame index out of range");
   const RecordingFrame& frame = frames_[i];
   const fs::path path = folder_ / frame.depth_path;
-  cv::Mat image = cv::imread(path.string(), cv::IMREAD_UNCHANGED);
-  if (image.empty()) {
-    throw IoError("cannot decode image", {frame.depth_list, frame.depth_line, frame.depth_path});
-  }
+  cv::Mat image = ReadFrameImage(path,
+                                 calibration_.depth,
+                                 "depth",
+                                 max_frame_pixels_,
+                                 {frame.depth_list, frame.depth_line, frame.depth_path});
   if (image.type() != CV_16UC1) {
     throw InputError(ExpectedFound("a 16-bit single-channel depth image", DescribeImage(image)),
                      {frame.depth_list, frame.depth_line, frame.depth_path});

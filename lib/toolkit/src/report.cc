@@ -8,6 +8,7 @@
 #include <sstream>
 
 #include "woc/runtime/error.h"
+#include "woc/runtime/json_input.h"
 #include "woc/toolkit/atomic_file.h"
 
 namespace woc {
@@ -44,8 +45,9 @@ std::string CsvHeader(const EvaluationProvenance& provenance) {
 }  // namespace
 
 std::vector<std::string> ProvenanceLines(const EvaluationProvenance& p) {
-  return {"data: " + p.data_path + " (sha256 " + p.data_sha256 + "), split '" + p.split + "'",
-          "model: " + p.model_path + " (weights sha256 " + p.model_sha256 + ")",
+  return {"data: " + Utf8ForJson(p.data_path) + " (sha256 " + p.data_sha256 + "), split '" +
+              Utf8ForJson(p.split) + "'",
+          "model: " + Utf8ForJson(p.model_path) + " (weights sha256 " + p.model_sha256 + ")",
           "model written by woc " + p.model_commit + ", features " + p.feature,
           "evaluated by woc " + p.woc_version + " (" + p.woc_commit + ")"};
 }
@@ -56,9 +58,9 @@ std::string FormatEvaluationMarkdown(const ModelEvaluation& evaluation) {
   const int k = static_cast<int>(r.class_names.size());
   const std::string level = Fixed(r.options.confidence * 100, 0) + " %";
   std::ostringstream out;
-  out << "# Evaluation on split '" << p.split << "'\n\n";
-  out << "- data: `" << p.data_path << "` (SHA-256 `" << p.data_sha256 << "`)\n";
-  out << "- model: `" << p.model_path << "` (weights SHA-256 `" << p.model_sha256
+  out << "# Evaluation on split '" << Utf8ForJson(p.split) << "'\n\n";
+  out << "- data: `" << Utf8ForJson(p.data_path) << "` (SHA-256 `" << p.data_sha256 << "`)\n";
+  out << "- model: `" << Utf8ForJson(p.model_path) << "` (weights SHA-256 `" << p.model_sha256
       << "`, written by woc `" << p.model_commit << "`)\n";
   out << "- features: " << p.feature << "\n";
   out << "- evaluated by woc " << p.woc_version << " (`" << p.woc_commit << "`)\n\n";
@@ -137,7 +139,7 @@ std::string FormatPredictionsCsv(const ModelEvaluation& evaluation) {
   for (const std::string& name : r.class_names) csv += ",score_" + CsvField(name);
   csv += "\n";
   for (const RowPrediction& row : evaluation.rows) {
-    csv += CsvField(row.id) + "," + CsvField(r.class_names[row.truth]) + "," +
+    csv += CsvField(Utf8ForJson(row.id)) + "," + CsvField(r.class_names[row.truth]) + "," +
            (row.predicted < 0 ? std::string("unknown") : CsvField(r.class_names[row.predicted]));
     for (const double score : row.scores) {
       std::ostringstream value;
@@ -152,10 +154,10 @@ std::string FormatPredictionsCsv(const ModelEvaluation& evaluation) {
 nlohmann::json EvaluationReportJson(const ModelEvaluation& evaluation) {
   const EvaluationProvenance& p = evaluation.provenance;
   return {{"provenance",
-           {{"data_path", p.data_path},
+           {{"data_path", Utf8ForJson(p.data_path)},
             {"data_sha256", p.data_sha256},
-            {"split", p.split},
-            {"model_path", p.model_path},
+            {"split", Utf8ForJson(p.split)},
+            {"model_path", Utf8ForJson(p.model_path)},
             {"model_sha256", p.model_sha256},
             {"model_commit", p.model_commit},
             {"feature", p.feature},
@@ -236,29 +238,32 @@ cv::Mat DrawConfusionHeatmap(const EvaluationResult& r, const std::vector<std::s
 
 std::vector<std::filesystem::path> WriteEvaluationReport(const ModelEvaluation& evaluation,
                                                          const std::filesystem::path& folder) {
-  std::error_code error;
-  std::filesystem::create_directories(folder, error);
-  if (error) throw IoError("cannot create the report folder: " + error.message(), {folder.string()});
-  std::vector<std::filesystem::path> written;
-  const auto write = [&](const char* name, const std::string& content) {
-    const std::filesystem::path path = folder / name;
-    WriteFileAtomically(path, content);
-    written.push_back(path);
-  };
-  write(EvaluationReportFiles::kMarkdown, FormatEvaluationMarkdown(evaluation));
-  write(EvaluationReportFiles::kJson, EvaluationReportJson(evaluation).dump(2) + "\n");
-  write(EvaluationReportFiles::kConfusionCsv, FormatConfusionCsv(evaluation));
-  write(EvaluationReportFiles::kMetricsCsv, FormatMetricsCsv(evaluation));
-  write(EvaluationReportFiles::kPredictionsCsv, FormatPredictionsCsv(evaluation));
-
-  const cv::Mat heatmap = DrawConfusionHeatmap(evaluation.result, ProvenanceLines(evaluation.provenance));
+  // Every file is rendered before the first is written, so a failure leaves no partial report.
+  const cv::Mat heatmap =
+      DrawConfusionHeatmap(evaluation.result, ProvenanceLines(evaluation.provenance));
   std::vector<uchar> png;
   if (!cv::imencode(".png", heatmap, png)) {
     throw IoError("cannot encode the heat-map as PNG",
                   {(folder / EvaluationReportFiles::kHeatmapPng).string()});
   }
-  write(EvaluationReportFiles::kHeatmapPng,
-        std::string(reinterpret_cast<const char*>(png.data()), png.size()));
+  const std::vector<std::pair<const char*, std::string>> files = {
+      {EvaluationReportFiles::kMarkdown, FormatEvaluationMarkdown(evaluation)},
+      {EvaluationReportFiles::kJson, EvaluationReportJson(evaluation).dump(2) + "\n"},
+      {EvaluationReportFiles::kConfusionCsv, FormatConfusionCsv(evaluation)},
+      {EvaluationReportFiles::kMetricsCsv, FormatMetricsCsv(evaluation)},
+      {EvaluationReportFiles::kPredictionsCsv, FormatPredictionsCsv(evaluation)},
+      {EvaluationReportFiles::kHeatmapPng,
+       std::string(reinterpret_cast<const char*>(png.data()), png.size())}};
+  std::error_code error;
+  std::filesystem::create_directories(folder, error);
+  if (error) {
+    throw IoError("cannot create the report folder: " + error.message(), {folder.string()});
+  }
+  std::vector<std::filesystem::path> written;
+  for (const auto& [name, content] : files) {
+    WriteFileAtomically(folder / name, content);
+    written.push_back(folder / name);
+  }
   return written;
 }
 

@@ -11,6 +11,7 @@
 #include "woc/runtime/bundle_obstacle_classifier.h"
 #include "woc/runtime/error.h"
 #include "woc/runtime/feature_extractor_factory.h"
+#include "woc/runtime/json_input.h"
 #include "woc/runtime/log.h"
 #include "woc/runtime/sha256.h"
 #include "woc/runtime/system_info.h"
@@ -267,10 +268,11 @@ class Reproduction {
     std::string readme = "# woc reproduce\n\n";
     if (!options_.data_note.empty()) readme += "**" + options_.data_note + "**\n\n";
     readme += "Computed by woc " + summary_.woc_version + " (`" + summary_.woc_commit +
-              "`) from `" + options_.dataset.string() + "`" +
+              "`) from `" + Utf8ForJson(options_.dataset.string()) + "`" +
               (options_.validation_recording.empty()
                    ? std::string()
-                   : " and the recording `" + options_.validation_recording.string() + "`") +
+                   : " and the recording `" +
+                         Utf8ForJson(options_.validation_recording.string()) + "`") +
               ". Every woc figure below was computed in this run; the paper's are its published "
               "figures, for comparison.\n\n";
 
@@ -300,8 +302,9 @@ class Reproduction {
       const std::string table4 = FormatTimingTable(summary_.detection) + "\nMeasured on " +
                                  summary_.cpu + " over " +
                                  std::to_string(summary_.detection.frames) + " frame(s) of `" +
-                                 options_.validation_recording.string() + "` with the model `" +
-                                 summary_.main.model.string() + "`.\n";
+                                 Utf8ForJson(options_.validation_recording.string()) +
+                                 "` with the model `" +
+                                 Utf8ForJson(summary_.main.model.string()) + "`.\n";
       Write("table4_timing.md", "# " + table4);
       readme += "## " + table4 + "\n";
       const DetectionEvaluation& e = summary_.detection.evaluation;
@@ -331,7 +334,7 @@ class Reproduction {
       readme += "## " + clutter + "\n";
     }
     readme += "## Rerun\n\nThe same command again reuses the feature caches in `" +
-              work_dir_.string() +
+              Utf8ForJson(work_dir_.string()) +
               "` (only new or changed images are computed) and retrains the models "
               "deterministically. Full summary: `reproduction.json`.\n";
     Write("README.md", readme);
@@ -347,11 +350,11 @@ class Reproduction {
 };
 
 nlohmann::json RunToJson(const ReproductionRun& run) {
-  return {{"name", run.name},
-          {"layer", run.layer},
-          {"cache", run.cache.string()},
+  return {{"name", Utf8ForJson(run.name)},
+          {"layer", Utf8ForJson(run.layer)},
+          {"cache", Utf8ForJson(run.cache.string())},
           {"cache_sha256", run.cache_sha256},
-          {"model", run.model.string()},
+          {"model", Utf8ForJson(run.model.string())},
           {"chosen_c", run.chosen_c},
           {"dimension", run.dimension},
           {"failed_images", run.failed_images},
@@ -583,19 +586,20 @@ nlohmann::json ReproductionSummary::ToJson() const {
   nlohmann::json json = {{"woc_version", woc_version},
                          {"woc_commit", woc_commit},
                          {"cpu", cpu},
-                         {"dataset", options.dataset.string()},
-                         {"validation_recording", options.validation_recording.string()},
-                         {"feature_model", options.feature_model},
+                         {"dataset", Utf8ForJson(options.dataset.string())},
+                         {"validation_recording",
+                          Utf8ForJson(options.validation_recording.string())},
+                         {"feature_model", Utf8ForJson(options.feature_model)},
                          {"training", options.training.ToJson()},
                          {"main", RunToJson(main)},
                          {"layers", layers},
                          {"validated", validated},
-                         {"validation_note", validation_note},
+                         {"validation_note", Utf8ForJson(validation_note)},
                          {"paper", paper},
                          {"seconds", seconds}};
   if (clutter_run) json["clutter"] = RunToJson(*clutter_run);
   if (validation) {
-    json["validation"] = {{"cache", validation_cache.string()},
+    json["validation"] = {{"cache", Utf8ForJson(validation_cache.string())},
                           {"cache_sha256", validation_cache_sha256},
                           {"evaluation", EvaluationReportJson(*validation)}};
   }

@@ -17,6 +17,7 @@
 #include <thread>
 
 #include "woc/runtime/error.h"
+#include "woc/runtime/json_input.h"
 #include "woc/runtime/threading.h"
 
 namespace woc {
@@ -421,7 +422,7 @@ nlohmann::json TrainingOptions::ToJson() const {
           {"probability", probability},
           {"tolerance", tolerance},
           {"cache_mb", cache_mb},
-          {"split", split}};
+          {"split", Utf8ForJson(split)}};
 }
 
 std::vector<int> StratifiedFolds(const std::vector<int>& labels,
@@ -775,8 +776,12 @@ std::string TrainingSummary::BriefReport() const {
 }
 
 nlohmann::json TrainingSummary::ToJson() const {
+  nlohmann::json classes = nlohmann::json::array();
   nlohmann::json per_class = nlohmann::json::object();
-  for (size_t c = 0; c < class_names.size(); ++c) per_class[class_names[c]] = rows_per_class[c];
+  for (size_t c = 0; c < class_names.size(); ++c) {
+    classes.push_back(Utf8ForJson(class_names[c]));
+    per_class[Utf8ForJson(class_names[c])] = rows_per_class[c];
+  }
   nlohmann::json cv = nlohmann::json::array();
   for (const CrossValidationPoint& point : cross_validation) {
     cv.push_back({{"c", point.c},
@@ -786,7 +791,7 @@ nlohmann::json TrainingSummary::ToJson() const {
                   {"train_seconds", point.train_seconds}});
   }
   return {{"options", options.ToJson()},
-          {"classes", class_names},
+          {"classes", classes},
           {"rows", rows},
           {"rows_per_class", per_class},
           {"dimension", dimension},

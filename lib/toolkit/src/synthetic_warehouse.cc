@@ -8,6 +8,7 @@
 #include <sstream>
 
 #include "woc/runtime/error.h"
+#include "woc/runtime/json_input.h"
 #include "woc/runtime/roi.h"
 #include "woc/toolkit/atomic_file.h"
 #include "woc/toolkit/recording.h"
@@ -247,7 +248,7 @@ void SynthOptions::Check() const {
   RequireOption(frames >= 1, "frames", "at least 1", frames);
   RequireOption(empty_frames >= 0 && empty_frames <= frames,
                 "empty_frames",
-                "between 0 and frames",
+                "0 to the number of frames (" + std::to_string(frames) + ")",
                 empty_frames);
   RequireOption(max_objects >= 1 && max_objects <= 20, "max_objects", "1 to 20", max_objects);
   RequireOption(camera_height_m > 0.2 && camera_height_m < 5,
@@ -260,10 +261,12 @@ void SynthOptions::Check() const {
                 pitch_down_deg);
   RequireOption(min_distance_m > 0.5 && min_distance_m < max_distance_m,
                 "min_distance_m",
-                "a distance in (0.5 m, max_distance_m)",
+                "a distance in (0.5, " + NumberText(max_distance_m) + ") m",
                 min_distance_m);
-  RequireOption(
-      sigma_per_m2 >= 0 && sigma_per_m2 < 0.1, "sigma_per_m2", "in [0, 0.1)", sigma_per_m2);
+  RequireOption(sigma_per_m2 >= 0 && sigma_per_m2 < 0.1,
+                "sigma_per_m2",
+                "a sigma in [0, 0.1) m per squared metre of depth",
+                sigma_per_m2);
   RequireOption(
       edge_dropout >= 0 && edge_dropout <= 1, "edge_dropout", "a chance in [0, 1]", edge_dropout);
   RequireOption(
@@ -283,7 +286,7 @@ std::string SynthSummary::BriefReport() const {
 }
 
 nlohmann::json SynthSummary::ToJson() const {
-  return {{"out_dir", out_dir},
+  return {{"out_dir", Utf8ForJson(out_dir)},
           {"frames", frames},
           {"labels", labels},
           {"crops", crops},

@@ -6,12 +6,23 @@
 #include <sstream>
 
 #include "woc/runtime/error.h"
+#include "woc/runtime/json_input.h"
 #include "woc/toolkit/recording.h"
 
 namespace woc {
 namespace {
 
 constexpr double kPi = 3.14159265358979323846;
+
+// A plane through a handful of points fits them all and says nothing about the floor.
+[[noreturn]] void ThrowTooFewInliers(const std::filesystem::path& folder,
+                                     int min_inliers,
+                                     const std::string& found) {
+  throw InputError("too few points to trust a floor plane, calibration.json is unchanged (use a "
+                   "smaller --pixel-stride or more --frames): " +
+                       ExpectedFound("at least " + std::to_string(min_inliers) + " inliers", found),
+                   {folder.string()});
+}
 
 }  // namespace
 
@@ -21,6 +32,8 @@ void TeachInOptions::Check() const {
   RequireOption(pixel_stride >= 1, "pixel_stride", "at least 1", pixel_stride);
   RequireOption(
       max_depth_m > 0 && std::isfinite(max_depth_m), "max_depth_m", "a depth > 0 m", max_depth_m);
+  RequireOption(
+      min_inliers >= 3, "min_inliers", "at least 3 (a plane needs 3 points)", min_inliers);
   ransac.Check();
 }
 
@@ -37,7 +50,7 @@ std::string TeachInSummary::BriefReport() const {
 }
 
 nlohmann::json TeachInSummary::ToJson() const {
-  return {{"calibration_file", calibration_file},
+  return {{"calibration_file", Utf8ForJson(calibration_file)},
           {"frames", frames},
           {"points", fit.points},
           {"inliers", fit.inliers},
@@ -92,9 +105,13 @@ TeachInSummary TeachIn(const std::filesystem::path& folder,
   if (progress) progress->Finish();
   if (points.empty()) {
     throw InputError(
-        ExpectedFound("valid depth readings within " + std::to_string(options.max_depth_m) + " m",
+        ExpectedFound("valid depth readings within " + NumberText(options.max_depth_m) + " m",
                       "none"),
         {folder.string()});
+  }
+  if (points.size() < static_cast<size_t>(options.min_inliers)) {
+    ThrowTooFewInliers(
+        folder, options.min_inliers, std::to_string(points.size()) + " depth readings in all");
   }
 
   TeachInSummary summary;
@@ -103,6 +120,12 @@ TeachInSummary TeachIn(const std::filesystem::path& folder,
     summary.fit = FitPlane(points, options.ransac);
   } catch (const InputError& error) {
     throw InputError("teach-in failed: " + error.reason(), {folder.string()});
+  }
+  if (summary.fit.inliers < static_cast<size_t>(options.min_inliers)) {
+    ThrowTooFewInliers(folder,
+                       options.min_inliers,
+                       std::to_string(summary.fit.inliers) + " of " +
+                           std::to_string(summary.fit.points) + " depth readings");
   }
   summary.fit.plane.frames = summary.frames;
   summary.vehicle_from_camera = VehicleFromCameraForPlane(summary.fit.plane);

@@ -11,6 +11,7 @@
 
 #include <Eigen/Core>
 #include <Eigen/Geometry>
+#include <cstdint>
 #include <filesystem>
 #include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
@@ -33,6 +34,12 @@ struct Distortion {
 
 // Pinhole intrinsics in pixels. Pixel (u, v) = (0, 0) is the centre of the top-left pixel.
 struct CameraIntrinsics {
+  // Plausible limits, checked by Check() before any per-pixel memory is spent.
+  static constexpr int kMaxImageSide = 16384;              // Pixels, width and height each.
+  static constexpr int64_t kMaxImagePixels = 50'000'000;  // width * height (an 8K frame is 33 M).
+  static constexpr double kMinFocalPerSide = 0.044;        // fx / width: 170 degree field of view.
+  static constexpr double kMaxFocalPerSide = 57.3;         // fx / width: 1 degree field of view.
+
   double fx = 0;
   double fy = 0;
   double cx = 0;
@@ -41,8 +48,10 @@ struct CameraIntrinsics {
   int height = 0;
   Distortion distortion;
 
-  // Throws InputError naming `source` and the key ("<record>.fx" ...) for fx or fy <= 0, a
-  // missing or non-positive size, or a non-finite value.
+  // Throws InputError naming `source` and the key ("<record>.fx" ...) for a size outside 1 to
+  // kMaxImageSide or above kMaxImagePixels in all, a focal length outside kMinFocalPerSide to
+  // kMaxFocalPerSide times the image side (fx with the width, fy with the height), a principal
+  // point more than one image size beyond the image, or a non-finite value.
   void Check(const std::string& source, const std::string& record) const;
 
   cv::Matx33d CameraMatrix() const;
@@ -59,7 +68,8 @@ struct CameraIntrinsics {
   Eigen::Vector3d BackProject(double u, double v, double depth_m) const;
 
   // Per pixel the ray (x/z, y/z) of the point seen there, distortion removed with OpenCV:
-  // a height x width CV_32FC2 image. Multiply by a depth to get the point.
+  // a height x width CV_32FC2 image. Multiply by a depth to get the point. Throws InputError
+  // when the intrinsics fail Check().
   cv::Mat UndistortedRays() const;
 };
 

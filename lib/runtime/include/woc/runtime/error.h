@@ -82,6 +82,10 @@ std::string FormatErrorLocation(const ErrorContext& context);
 // "expected <expected>, found <found>", the phrase every input error ends with.
 std::string ExpectedFound(std::string_view expected, std::string_view found);
 
+// A number as messages quote it: whole numbers below 1e15 in full ("2000000000"), others with at
+// most 6 significant digits ("0.0016", "1e-100", "1e+308").
+std::string NumberText(double value);
+
 // The check of an Options::Check(): unless `ok`, throws InputError "expected <expected>, found
 // <found>" with the option's name as the record.
 void RequireOption(bool ok, const std::string& option, const std::string& expected, double found);

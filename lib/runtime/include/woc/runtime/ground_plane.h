@@ -14,8 +14,13 @@
 namespace woc {
 
 struct PlaneFitOptions {
+  // Each hypothesis scans every point, so more take minutes and gain nothing: even at a 10 %
+  // inlier share, 10,000 hypotheses miss the floor less than once in 10,000 fits.
+  static constexpr int kMaxIterations = 100000;
+
   double inlier_threshold_m = 0.02;  // Largest point-to-plane distance of an inlier.
-  int iterations = 300;              // RANSAC hypotheses (three random points each).
+  int iterations = 300;              // RANSAC hypotheses (three random points each), at most
+                                     // kMaxIterations.
   double min_inlier_share = 0.3;     // Fail when the best plane explains fewer points than this.
   uint64_t seed = 1;                 // Seed of the random sampling: same seed, same plane.
 

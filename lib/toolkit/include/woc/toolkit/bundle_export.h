@@ -56,7 +56,9 @@ struct TrainModelSummary {
 };
 
 // LoadFeatureCache(cache) -> TrainLinearSvm -> WriteModelBundle(out) with the paper's size
-// table and training_summary.json. Fails as those do.
+// table and training_summary.json. Fails as those do, and with InputError before training when
+// a class name or the feature identity is not valid UTF-8 (manifest.json must hold it exactly).
+// Paths in the JSON files are written as Utf8ForJson (woc/runtime/json_input.h) gives them.
 TrainModelSummary TrainModelFromCache(const std::filesystem::path& cache,
                                       const std::filesystem::path& out,
                                       const TrainingOptions& options,

@@ -16,11 +16,18 @@
 // path is made of a validated class name and image id only, so a manifest cannot write outside
 // DATASET, whatever its URLs, paths or archive member names say.
 //
+// The dataset folder must be missing, empty, or a woc dataset (an index.jsonl or summary.json
+// that woc wrote); any other folder is refused unless `force`. Either way woc deletes only the
+// image files an earlier index of DATASET listed or the build itself wrote, never overwrites an
+// image file it did not write (that image fails with io_error), and never overwrites an
+// index.jsonl or summary.json it did not write: with `force`, the dataset goes beside the rest.
+//
 // The steps, in order:
 //  1. Records with "rejected": true and ids in the rejects file are dropped (not fetched).
 //  2. URLs are fetched into the download cache (fetch.h); "path" records are read from disk and
 //     "archive" + "member" records from their tar; relative paths are relative to the manifest's
-//     folder. A manifest SHA-256 is checked.
+//     folder. A path or archive outside that folder (once ".." and symbolic links are resolved)
+//     is refused, naming the record, unless `allow_outside_paths`. A manifest SHA-256 is checked.
 //  3. Each image is checked and decoded (image_check.h), each crop cut with the margin, checked
 //     against the minimum size, optionally shrunk, encoded as PNG and hashed (SHA-256 and pHash).
 //  4. Exact duplicates (same pixels, by SHA-256 of the PNG) keep the smallest id.
@@ -31,8 +38,9 @@
 //  6. The split (AssignSplits): records with a manifest split keep it; the rest are split per
 //     class, stratified by source, to the counts or fractions of SplitOptions. What is left over
 //     is dropped as surplus.
-//  7. index.jsonl is written atomically, then images/ is cleared of files it does not list, then
-//     summary.json is written atomically.
+//  7. index.jsonl is written atomically; then the files under images/ that the new index does
+//     not list but the earlier index did or this build wrote (and woc's temporary files of
+//     those) are removed, and nothing else; then summary.json is written atomically.
 // A record that fails (download, read, decode, size, SHA-256) is listed with its reason and the
 // others go on. Rerunning downloads nothing that is in the cache and yields the same dataset.
 #pragma once
@@ -123,6 +131,8 @@ struct DatasetBuildOptions {
   int near_duplicate_distance = 6;     // Max pHash Hamming distance of near duplicates; -1 = off.
   SplitOptions split;                  // Train / test counts or fractions.
   int workers = 0;                     // Threads decoding and writing images; 0 = all cores.
+  bool allow_outside_paths = false;    // Also read local files outside the manifest's folder.
+  bool force = false;                  // Also build in a non-empty folder that is no woc dataset.
 
   // Throws UsageError for an empty out_dir and for values out of range (and via the parts').
   void Check() const;
@@ -206,14 +216,20 @@ struct DatasetBuildSummary {
 
 // Builds (or brings up to date) the dataset at options.out_dir from the manifests (see the top
 // of this file). `progress` gets a "download" task, then an "images" task. Throws UsageError for
-// bad options; InputError for a malformed manifest or rejects file or an id used in two
-// manifests; IoError when the dataset or cache cannot be written; CancelledError when `cancel`
+// bad options and for a dataset folder that may not be written (see the top of this file);
+// InputError for a malformed manifest or rejects file, an id used in two manifests, or a local
+// path outside its manifest's folder; IoError when the dataset or cache cannot be written; CancelledError when `cancel`
 // fires (downloads and images finished so far are kept; the index is left as it was). Records
 // that fail are reported in the summary, not thrown.
 DatasetBuildSummary BuildDataset(const std::vector<std::filesystem::path>& manifests,
                                  const DatasetBuildOptions& options,
                                  ProgressReporter* progress = nullptr,
                                  const CancellationToken* cancel = nullptr);
+
+// True when a manifest's local `path` (or `archive`), relative to the manifest's folder unless
+// absolute, names a file inside that folder once ".." and symbolic links are resolved: what
+// BuildDataset requires unless allow_outside_paths. Never throws; false when it cannot tell.
+bool IsInsideManifestFolder(const std::filesystem::path& manifest, const std::string& path);
 
 // The name of the summary BuildDataset writes into the dataset folder.
 inline constexpr char kDatasetSummaryName[] = "summary.json";

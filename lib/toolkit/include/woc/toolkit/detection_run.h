@@ -10,7 +10,9 @@
 //                           "validation" (id, class, split, path, sha256, frame, distance_m), so
 //                           `woc features OUT/crops` + `woc eval --split validation` give Table 3
 //   summary.json            DetectionSummary::ToJson
-// <stem> is the RGB image's file name without extension.
+// <stem> is the RGB image's file name without extension, made UTF-8 by Utf8ForJson (a byte that
+// is not UTF-8 becomes the text \xHH) so that the JSON files can name it. Paths and messages in
+// the JSON files are written the same way.
 #pragma once
 
 #include <filesystem>

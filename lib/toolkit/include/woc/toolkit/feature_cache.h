@@ -3,7 +3,8 @@
 //
 // Layout of a cache file (format "woc-feature-cache", version 1):
 //   /features        float32 N x D, chunked, deflate-compressed (shuffle + deflate when the
-//                    HDF5 library has deflate), row i = features of image i
+//                    HDF5 library has deflate), then a Fletcher32 checksum per chunk (over the
+//                    stored bytes); row i = features of image i
 //   /rows/id         N variable-length UTF-8 strings: the image id (rows are sorted by id)
 //   /rows/path       N strings: path relative to the dataset root
 //   /rows/label      N int32: index into /class_names
@@ -12,7 +13,9 @@
 //   /class_names     C strings
 //   attributes of /: format, format_version, model_name, model_sha256, layer, preprocessing,
 //                    dimension, woc_version, woc_commit, shard ("K/N", or "" for all images)
-// The file holds no time stamps, so equal content gives equal bytes.
+// The file holds no time stamps, so equal content gives equal bytes. Caches written before the
+// checksum was added (same format version) are still read, unverified, with a warning; any
+// HDF5 reader can read both.
 #pragma once
 
 #include <cstdint>
@@ -49,7 +52,9 @@ void WriteFeatureCache(const std::filesystem::path& path,
 // Reads a whole cache and checks it (CheckFeatureSet and the layout above). Throws IoError
 // when the file cannot be opened, InputError naming the file and the object when it is not an
 // HDF5 file, is not a woc feature cache, lacks a dataset or attribute, or has a wrong shape or
-// type.
+// type, and InputError "feature values fail their checksum: the cache is corrupt; ..." naming
+// the file and /features when a stored chunk was altered. Logs a warning for a cache without
+// checksum.
 FeatureSet LoadFeatureCache(const std::filesystem::path& path);
 
 struct FeatureCacheInfo {
@@ -60,7 +65,8 @@ struct FeatureCacheInfo {
   std::string woc_version;  // Version of woc that wrote the file.
   std::string woc_commit;   // Commit of woc that wrote the file.
   std::string shard;        // "K/N", or "" for all images.
-  std::string compression;  // Filters on /features, e.g. "shuffle+deflate(4)" or "none".
+  std::string compression;  // Compression on /features, e.g. "shuffle+deflate(4)" or "none".
+  bool checksummed = false;  // /features has a Fletcher32 checksum per chunk (false: older woc).
   size_t rows = 0;
   uint64_t file_size_bytes = 0;
   // Row counts by class name, then by split ("" for rows without a split).

@@ -28,6 +28,7 @@
 
 #include "woc/runtime/feature_extractor.h"
 #include "woc/toolkit/feature_cache.h"
+#include "woc/toolkit/image_check.h"
 #include "woc/toolkit/image_dataset.h"
 #include "woc/toolkit/progress.h"
 
@@ -59,19 +60,22 @@ struct FeatureExtractionOptions {
   std::string shard;                       // "K/N": only slice K of N; "" = all images.
   int workers = 0;                         // Worker threads, one extractor each; 0 = all cores.
   int batch_size = 8;                      // Images per Extract() call and per journal record.
+  int64_t max_pixels = kDefaultMaxPixels;  // Larger images (from the header) are not decoded.
   bool replace_mismatched = false;         // Replace an output of other features (else refuse).
   FeatureCacheWriteOptions write_options;  // Compression and chunking of the cache file.
 
-  // Throws UsageError for a missing dataset or output, a bad shard, workers < 0 or
-  // batch_size < 1.
+  // Throws UsageError for a missing dataset or output, a bad shard, workers < 0,
+  // batch_size < 1 or max_pixels < 1.
   void Check() const;
 };
 
 // An image whose features could not be computed.
 struct FailedImage {
   std::string id;
-  std::string path;    // Relative to the dataset root.
-  std::string reason;  // "unreadable", "undecodable", "sha256_mismatch", "extractor", "non_finite".
+  std::string path;  // Relative to the dataset root.
+  // "unreadable", "undecodable", "too_large_pixels" (the header announces more than max_pixels;
+  // not decoded), "sha256_mismatch", "extractor", "non_finite".
+  std::string reason;
   std::string message;  // Details, e.g. the decoder's or extractor's error.
 };
 
@@ -112,7 +116,8 @@ struct FeatureExtractionSummary {
 // unreadable dataset, an output that holds other features or is not a cache (unless
 // replace_mismatched), or a journal locked by another run; CancelledError when `cancel` fires
 // (finished batches stay in the journal and the next run resumes from them). Images that cannot
-// be read, decoded or extracted are listed in the summary's failures, not thrown.
+// be read, decoded or extracted, and images whose header announces more than max_pixels (refused
+// before any pixel is decoded), are listed in the summary's failures, not thrown.
 FeatureExtractionSummary ExtractFeatures(const FeatureExtractionOptions& options,
                                          const FeatureExtractorFactory& factory,
                                          ProgressReporter* progress = nullptr,

@@ -27,7 +27,8 @@ ImageFormat SniffImageFormat(std::string_view head);
 bool LooksLikeHtml(std::string_view head);
 
 // What the first bytes of a body say: nullopt when they start a known image format; else a
-// kHtmlPage or kNotAnImage failure (kNotAnImage with "empty" for no bytes).
+// kHtmlPage or kNotAnImage failure (kNotAnImage with "empty" for no bytes). The detail never
+// quotes the bytes.
 std::optional<Failure> CheckImageMagic(std::string_view head);
 
 struct ImageHeader {
@@ -47,22 +48,43 @@ struct ImageProbe {
 // dimensions. Never throws.
 ImageProbe ProbeImage(std::string_view bytes);
 
+// The pixel limit (width x height) of every image woc decodes unless told otherwise
+// (`--max-pixels`): far above a camera frame or a photo, far below what a decompression bomb
+// announces (a 900 KB PNG can claim 30000x30000 pixels, 2.7 GB decoded).
+inline constexpr int64_t kDefaultMaxPixels = 64'000'000;
+
+// A kTooLargePixels failure when header.width x header.height exceeds `max_pixels` (compared
+// without overflow for any dimensions), e.g. "image is 30000x30000 (900 Mpx), above the limit of
+// 64 Mpx (--max-pixels)"; nullopt otherwise.
+std::optional<Failure> CheckPixelLimit(const ImageHeader& header, int64_t max_pixels);
+
+// ProbeImage, then CheckPixelLimit: the check every reader runs on untrusted bytes before it
+// decodes them. Never throws.
+ImageProbe ProbeImageWithin(std::string_view bytes, int64_t max_pixels);
+
 struct ImageLimits {
-  int min_width_px = 32;            // Narrower images (and crops) are refused as too small.
-  int min_height_px = 32;           // Lower images (and crops) are refused as too small.
-  int64_t max_pixels = 64'000'000;  // Width x height above this is refused before decoding.
+  int min_width_px = 32;                   // Narrower images (and crops) are refused as too small.
+  int min_height_px = 32;                  // Lower images (and crops) are refused as too small.
+  int64_t max_pixels = kDefaultMaxPixels;  // Width x height above this is refused before decoding.
 
   // Throws UsageError for a minimum below 1 or a pixel limit below the minimum's area.
   void Check() const;
 };
 
 struct DecodedImage {
-  cv::Mat image;  // 8-bit BGR; empty on failure.
+  cv::Mat image;  // 8-bit BGR (DecodeImageChecked) or as the flags say; empty on failure.
   ImageHeader header;
   std::optional<Failure> failure;
 
   bool ok() const { return !failure.has_value(); }
 };
+
+// Decodes `bytes` with cv::imdecode and `imread_flags` (e.g. cv::IMREAD_UNCHANGED to keep a 16-bit
+// depth image) after ProbeImageWithin(bytes, max_pixels) has passed, so no pixel of a refused
+// image is ever allocated. Failures are returned, never thrown: the probe's, kTooLargePixels,
+// kUnsupportedFormat (a format this OpenCV cannot decode, e.g. GIF) and kDecodeFailed; their
+// details are woc's words, never OpenCV's raw message.
+DecodedImage DecodeImageWithin(std::string_view bytes, int64_t max_pixels, int imread_flags);
 
 // Probes the bytes (see ProbeImage), refuses more than limits.max_pixels from the header's
 // dimensions, decodes to 8-bit BGR with OpenCV and refuses images below the minimum size.

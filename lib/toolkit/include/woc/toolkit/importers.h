@@ -5,6 +5,7 @@
 //  * saved Bing Image Search API v7 JSON responses (the API was retired in August 2025);
 //  * plain URL lists and plain folders.
 // Each importer keeps going past bad entries and reports each one it skipped, with the reason.
+// Messages quote input text as a short, escaped JSON string (DescribeJson), never raw bytes.
 #pragma once
 
 #include <filesystem>
@@ -123,6 +124,13 @@ ImportResult ImportUrlList(const std::filesystem::path& url_list,
 
 // Every image file (by extension) in a folder, recursively, in sorted order.
 ImportResult ImportFolder(const std::filesystem::path& folder, const PlainImportOptions& options);
+
+// Throws UsageError when the manifest to write, `out`, is one of the `inputs` or a file that
+// one of the imported `records` points at (also by another name: a link, "..", a relative path),
+// so that an import never overwrites what it reads. Works whether or not `out` exists yet.
+void CheckImportOutput(const std::vector<std::filesystem::path>& inputs,
+                       const std::vector<ManifestRecord>& records,
+                       const std::filesystem::path& out);
 
 // Names of the regular-file members of a tar archive (ustar / GNU), in archive order. Throws
 // InputError for a file that is not a tar archive or is truncated.

@@ -19,6 +19,8 @@
 #include <string_view>
 #include <vector>
 
+#include "woc/runtime/names.h"  // IsSafeName: the rule for ids and class names.
+
 namespace woc {
 
 // Where an image comes from: the paper's three public sources (ImageNet, the INRIA person
@@ -60,9 +62,6 @@ struct ManifestRecord {
   std::string reject_reason;  // ...for this reason.
   int line = 0;            // Line in the manifest it was read from (0 when made in memory).
 };
-
-// True when `id` is safe to use as a file name: see ManifestRecord::id.
-bool IsValidRecordId(std::string_view id);
 
 // Parses one manifest line. `source` and `line` name it in errors. Throws InputError for
 // malformed JSON, unknown keys, missing or wrong-typed fields, unsafe ids, bad boxes, URLs with

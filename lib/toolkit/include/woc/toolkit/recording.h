@@ -26,11 +26,14 @@
 #include <vector>
 
 #include "woc/runtime/camera.h"
+#include "woc/toolkit/image_check.h"
 
 namespace woc {
 
 struct RecordingOptions {
   double max_time_difference_s = 0.02;  // Largest RGB-depth time difference when pairing.
+  // Frames whose header announces more pixels are refused before decoding (`--max-pixels`).
+  int64_t max_frame_pixels = kDefaultMaxPixels;
 
   // Throws InputError naming the option when a value is out of range.
   void Check() const;
@@ -76,9 +79,12 @@ class Recording {
   // Labels of frame i (empty when the frame has none or there is no labels.json).
   const std::vector<LabelledObject>& labels(size_t i) const;
 
-  // Frame i's images. Throws IoError when an image cannot be decoded and InputError, naming the
-  // list file, line and image, when the RGB image is not 8-bit colour of the calibration's RGB
-  // size or the depth image not 16-bit single-channel of its depth size.
+  // Frame i's images. Each file's header is read first: an image over the options'
+  // max_frame_pixels, or whose header size is not the calibration's, is refused before any pixel
+  // is decoded. Throws IoError when the file cannot be read, and InputError, naming the list
+  // file, line and image, for a header over the limit or of another size, data that is not an
+  // image or cannot be decoded, an RGB image that is not 8-bit colour or a depth image that is
+  // not 16-bit single-channel.
   cv::Mat ReadRgb(size_t i) const;
   cv::Mat ReadDepth(size_t i) const;
 
@@ -89,6 +95,7 @@ class Recording {
   std::vector<std::vector<LabelledObject>> labels_;
   bool has_labels_ = false;
   size_t unpaired_rgb_frames_ = 0;
+  int64_t max_frame_pixels_ = kDefaultMaxPixels;
 };
 
 // One "timestamp path" line of rgb.txt or depth.txt.

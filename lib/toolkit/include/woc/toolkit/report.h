@@ -1,7 +1,8 @@
 // Writing an evaluation as files a person or a script reads: Markdown, CSV, JSON and a PNG
 // heat-map of the confusion matrix. Every file says which data (cache path and SHA-256), which
 // model (folder and weights SHA-256) and which woc commit produced it: the CSV files in leading
-// "# " comment lines, the picture in a caption.
+// "# " comment lines, the picture in a caption. Paths, splits and row ids appear as
+// Utf8ForJson (woc/runtime/json_input.h) gives them, so every text file is valid UTF-8.
 #pragma once
 
 #include <filesystem>
@@ -44,7 +45,8 @@ cv::Mat DrawConfusionHeatmap(const EvaluationResult& result, const std::vector<s
 std::vector<std::string> ProvenanceLines(const EvaluationProvenance& provenance);
 
 // Writes all six files into `folder` (created when missing), each atomically; returns their
-// paths. Throws IoError naming a file that cannot be written.
+// paths. All are rendered before the first is written. Throws IoError naming a file that cannot
+// be written.
 std::vector<std::filesystem::path> WriteEvaluationReport(const ModelEvaluation& evaluation,
                                                          const std::filesystem::path& folder);
 

@@ -17,6 +17,7 @@ struct TeachInOptions {
   int first_frame = 0;       // Index of the first frame of empty floor.
   int pixel_stride = 4;      // Use every n-th depth pixel in both directions.
   double max_depth_m = 6.0;  // Readings farther away are left out (their noise is large).
+  int min_inliers = 1000;    // Fewer inliers: the plane is not trusted and nothing is written.
   PlaneFitOptions ransac;    // Inlier threshold, iterations, minimum inlier share, seed.
 
   // Throws InputError naming the option when a value is out of range.
@@ -41,8 +42,9 @@ struct TeachInSummary {
 // calibration.json atomically with ground_plane and vehicle_from_camera set (the other values
 // kept; keys woc does not know are dropped).
 // Throws what Recording::Open and ReadDepth throw, and InputError when the recording has no
-// frame at first_frame, no valid depth, or the fit fails (inlier share too low: the message
-// says so). A cancelled run throws CancelledError before anything is written.
+// frame at first_frame, no valid depth, or the fit fails (inlier share too low, or fewer than
+// min_inliers inliers: the message gives the numbers). On every error, and when cancelled
+// (CancelledError), calibration.json is left as it was.
 TeachInSummary TeachIn(const std::filesystem::path& recording,
                        const TeachInOptions& options,
                        ProgressReporter* progress = nullptr,
