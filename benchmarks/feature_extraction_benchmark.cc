@@ -29,6 +29,7 @@
 
 #include "tiny_networks.h"
 
+#include "woc/runtime/file_reading.h"
 #include "woc/runtime/dnn_feature_extractor.h"
 #include "woc/runtime/hog_feature_extractor.h"
 #include "woc/runtime/model_description.h"
@@ -64,12 +65,6 @@ fs::path SourceDir() {
 fs::path SharedDir() {
   const char* dir = std::getenv("WOC_SHARED_DIR");
   return dir != nullptr ? fs::path(dir) : SourceDir() / ".." / "shared";
-}
-
-std::string ReadFile(const fs::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw std::runtime_error("cannot read " + path.string());
-  return std::string(std::istreambuf_iterator<char>(in), {});
 }
 
 ResolvedModel CaffeNetWithRandomWeights() {

@@ -41,6 +41,7 @@
 
 #include "tiny_networks.h"
 
+#include "woc/runtime/file_reading.h"
 #include "woc/runtime/bundle_obstacle_classifier.h"
 #include "woc/runtime/feature_extractor_factory.h"
 #include "woc/runtime/hog_feature_extractor.h"
@@ -80,12 +81,6 @@ fs::path SharedDir() {
 }
 
 fs::path TinyDarknetFiles() { return SharedDir() / "realdata" / "models" / "tiny-darknet"; }
-
-std::string ReadFile(const fs::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw std::runtime_error("cannot read " + path.string());
-  return std::string(std::istreambuf_iterator<char>(in), {});
-}
 
 // The run's scratch folder (warehouse, model files, bundles), removed at exit.
 class ScratchDir {

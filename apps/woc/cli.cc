@@ -43,7 +43,9 @@ struct FrontEnd {
 void CheckConfigFile(const std::string& file) {
   std::error_code error;
   const std::filesystem::file_status status = std::filesystem::status(file, error);
-  if (!std::filesystem::exists(status)) throw CLI::ValidationError("--config " + file, "no such file");
+  if (!std::filesystem::exists(status)) {
+    throw CLI::ValidationError("--config " + file, "no such file");
+  }
   if (std::filesystem::is_directory(status)) {
     throw CLI::ValidationError("--config " + file, "a folder, not a JSON file");
   }
@@ -152,9 +154,10 @@ void CheckIntegerOptions(CLI::App& app) {
     const std::string base = type.substr(0, type.find(':'));  // Validators add ":<what>".
     if (base != "INT" && base != "UINT") continue;
     const bool is_signed = base == "INT";
-    option->transform(CLI::Validator(
-        [option, is_signed](std::string& text) { return CheckIntegerText(*option, is_signed, text); },
-        ""));
+    const auto check = [option, is_signed](std::string& text) {
+      return CheckIntegerText(*option, is_signed, text);
+    };
+    option->transform(CLI::Validator(check, ""));
   }
 }
 

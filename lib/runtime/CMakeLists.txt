@@ -24,6 +24,7 @@ add_library(woc_runtime SHARED
   src/pipeline.cc
   src/roi.cc
   src/feature_extractor.cc
+  src/file_reading.cc
   src/dnn_feature_extractor.cc
   src/feature_extractor_factory.cc
   src/hog_feature_extractor.cc

@@ -295,9 +295,12 @@ void ExpectIntegerOptionsRefuseHugeValues(const CommandSpec& spec, std::vector<s
     std::vector<std::string> args = path;
     args.push_back("--" + option->get_lnames().front());
     args.push_back("99999999999999999999");
+    // CLI11 checks values before it acts on --help, which keeps the command from running (and
+    // writing into the working folder) should the check ever go missing.
+    args.push_back("--help");
     const Outcome outcome = RunCli(args);
-    EXPECT_EQ(outcome.code, kExitUsage) << args[0] << " " << args[args.size() - 2];
-    EXPECT_NE(outcome.err.find(args[args.size() - 2] + ": expected a decimal integer from "),
+    EXPECT_EQ(outcome.code, kExitUsage) << args[0] << " " << args[args.size() - 3];
+    EXPECT_NE(outcome.err.find(args[args.size() - 3] + ": expected a decimal integer from "),
               std::string::npos)
         << outcome.err;
   }

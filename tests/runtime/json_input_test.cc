@@ -87,7 +87,7 @@ TEST(JsonInputTest, ReadJsonFileSaysWhatIsWrongWithThePath) {
   EXPECT_EQ(ReadJsonFile(dir / "ok.json").at("x"), 1);
   std::filesystem::create_directories(dir / "folder.json");
   const std::string folder = testing::ErrorMessage([&] { ReadJsonFile(dir / "folder.json"); });
-  EXPECT_NE(folder.find("folder.json: is a folder; expected a JSON file"), std::string::npos)
+  EXPECT_NE(folder.find("folder.json: is a folder; expected a file"), std::string::npos)
       << folder;
   EXPECT_THROW(ReadJsonFile(dir / "absent.json"), IoError);
   testing::WriteTextFile(dir / "bad.json", "{");

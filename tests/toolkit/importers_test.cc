@@ -272,12 +272,17 @@ TEST(ImportPlainTest, UrlListAndFolder) {
   testing::WriteTextFile(dir / "photos/b.png", "x");
   testing::WriteTextFile(dir / "photos/sub dir/a b.JPG", "x");
   testing::WriteTextFile(dir / "photos/notes.md", "x");
+  testing::WriteTextFile(dir / "photos/c\xff.png", "x");
   options.source = ImageSource::kLocal;
   result = ImportFolder(dir / "photos", options);
   ASSERT_EQ(result.records.size(), 2u);
   EXPECT_EQ(result.records[0].id, "local-b");
   EXPECT_EQ(result.records[1].id, "local-sub_dir_a_b");
   EXPECT_TRUE(Skipped(result, "notes.md", "not an image"));
+  // A name that is not UTF-8 cannot go into a manifest (JSON) as it is: skipped, named with the
+  // documented escape; the manifest of the rest can be written.
+  EXPECT_TRUE(Skipped(result, "c\\xFF.png", "not valid UTF-8"));
+  EXPECT_NO_THROW(WriteManifest(dir / "m.jsonl", result.records));
 }
 
 // A short, printable rendering: no control byte, no byte that is not UTF-8, no long run of text.

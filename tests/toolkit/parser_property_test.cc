@@ -18,6 +18,7 @@
 
 #include "woc/runtime/camera.h"
 #include "woc/runtime/error.h"
+#include "woc/runtime/file_reading.h"
 #include "woc/runtime/model_bundle.h"
 #include "woc/runtime/model_description.h"
 #include "woc/runtime/size_filter.h"
@@ -29,13 +30,6 @@
 
 namespace woc {
 namespace {
-
-std::string ReadFileBytes(const std::filesystem::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  std::ostringstream content;
-  content << in.rdbuf();
-  return content.str();
-}
 
 // The seed files of one fuzz target, sorted by name. Seeds named hostile-* (deep nesting and
 // the like) are meant to be refused; `valid_only` leaves them out.
@@ -49,7 +43,7 @@ std::vector<std::string> ReadCorpus(const std::string& target, bool valid_only =
   }
   std::sort(files.begin(), files.end());
   std::vector<std::string> seeds;
-  for (const auto& file : files) seeds.push_back(ReadFileBytes(file));
+  for (const auto& file : files) seeds.push_back(ReadFile(file));
   return seeds;
 }
 

@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "woc/runtime/error.h"
+#include "woc/runtime/file_reading.h"
 #include "woc/runtime/json_input.h"
 
 namespace woc {
@@ -359,12 +360,7 @@ Calibration ParseCalibration(std::string_view json_text, const std::string& sour
 }
 
 Calibration LoadCalibration(const std::filesystem::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw IoError("cannot open calibration file", {path.string()});
-  std::ostringstream text;
-  text << in.rdbuf();
-  if (in.bad()) throw IoError("cannot read calibration file", {path.string()});
-  return ParseCalibration(text.str(), path.string());
+  return ParseCalibration(ReadFile(path), path.string());
 }
 
 RigidTransform VehicleFromCameraForPlane(const GroundPlane& plane) {

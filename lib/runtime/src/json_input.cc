@@ -1,10 +1,6 @@
 #include "woc/runtime/json_input.h"
 
-#include <cerrno>
-#include <cstring>
-#include <fstream>
-#include <sstream>
-#include <system_error>
+#include "woc/runtime/file_reading.h"
 
 namespace woc {
 namespace {
@@ -92,16 +88,7 @@ Json ParseJson(std::string_view text, const ErrorContext& where) {
 }
 
 Json ReadJsonFile(const std::filesystem::path& path) {
-  std::error_code error;
-  if (std::filesystem::is_directory(path, error)) {
-    throw IoError("is a folder; expected a JSON file", {path.string()});
-  }
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw IoError(std::string("cannot open file: ") + std::strerror(errno), {path.string()});
-  std::ostringstream content;
-  content << in.rdbuf();
-  if (in.bad()) throw IoError(std::string("cannot read file: ") + std::strerror(errno), {path.string()});
-  return ParseJson(content.str(), {path.string()});
+  return ParseJson(ReadFile(path), {path.string()});
 }
 
 std::string DescribeJson(const Json& value, size_t max_chars) {
@@ -166,6 +153,15 @@ std::string Utf8ForJson(std::string_view bytes) {
     i += length;
   }
   return text;
+}
+
+bool IsValidUtf8(std::string_view bytes) {
+  for (size_t i = 0; i < bytes.size();) {
+    const size_t length = Utf8SequenceLength(bytes.substr(i));
+    if (length == 0) return false;
+    i += length;
+  }
+  return true;
 }
 
 }  // namespace woc

@@ -8,6 +8,7 @@
 
 #include "woc/runtime/build_info.h"
 #include "woc/runtime/error.h"
+#include "woc/runtime/file_reading.h"
 #include "woc/runtime/json_input.h"
 #include "woc/runtime/sha256.h"
 
@@ -82,15 +83,6 @@ uint32_t NormalizationCode(FeatureNormalization normalization) {
       return 2;
   }
   return 0;
-}
-
-std::string ReadWholeFile(const std::filesystem::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw IoError("cannot open the file", {path.string()});
-  std::ostringstream content;
-  content << in.rdbuf();
-  if (in.bad()) throw IoError("cannot read the file", {path.string()});
-  return content.str();
 }
 
 // Typed access to manifest fields, with errors that name the file and the field.
@@ -419,7 +411,7 @@ ModelBundle LoadModelBundle(const std::filesystem::path& folder) {
   if (!std::filesystem::is_directory(folder)) {
     throw IoError(ExpectedFound("a model bundle folder", "no folder"), {folder.string()});
   }
-  const std::string manifest = ReadWholeFile(folder / ModelBundle::kManifestFileName);
+  const std::string manifest = ReadFile(folder / ModelBundle::kManifestFileName);
   // The weights file's name comes from the manifest; parse just enough to find it.
   std::string weights_name = ModelBundle::kWeightsFileName;
   try {
@@ -434,7 +426,7 @@ ModelBundle LoadModelBundle(const std::filesystem::path& folder) {
   std::string weights;
   if (weights_name.find('/') == std::string::npos && !weights_name.empty() &&
       weights_name != "." && weights_name != "..") {
-    weights = ReadWholeFile(folder / weights_name);
+    weights = ReadFile(folder / weights_name);
   }
   return ParseModelBundle(manifest, weights, folder);
 }

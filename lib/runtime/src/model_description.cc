@@ -11,6 +11,7 @@
 #include <sstream>
 
 #include "woc/runtime/error.h"
+#include "woc/runtime/file_reading.h"
 #include "woc/runtime/names.h"
 #include "woc/runtime/json_input.h"
 #include "woc/runtime/log.h"
@@ -323,21 +324,6 @@ ModelVariant ParseAlternative(const Json& value, const std::string& key,
   return variant;
 }
 
-std::string ReadWholeFile(const std::filesystem::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw IoError(std::string("cannot open file: ") + std::strerror(errno), {path.string()});
-  std::string content;
-  in.seekg(0, std::ios::end);
-  const std::streamoff size = in.tellg();
-  in.seekg(0, std::ios::beg);
-  if (size > 0) content.resize(static_cast<size_t>(size));
-  in.read(content.data(), static_cast<std::streamsize>(content.size()));
-  if (!in || in.gcount() != static_cast<std::streamsize>(content.size())) {
-    throw IoError("cannot read file", {path.string()});
-  }
-  return content;
-}
-
 std::optional<std::filesystem::path> FindFile(const std::string& file_name,
                                               const std::vector<std::filesystem::path>& dirs) {
   for (const auto& dir : dirs) {
@@ -373,7 +359,7 @@ ResolvedFile VerifyFile(const ModelFile& spec, const std::filesystem::path& path
                          "'woc model fetch " + description.name + "' or copy it again",
                      {path.string()});
   }
-  resolved.content = ReadWholeFile(path);
+  resolved.content = ReadFile(path);
   resolved.sha256 = Sha256Hex(resolved.content);
   if (!spec.sha256.empty()) {
     if (resolved.sha256 != spec.sha256) {
@@ -527,7 +513,7 @@ ModelDescription ParseModelDescription(std::string_view json_text, const std::st
 }
 
 ModelDescription LoadModelDescription(const std::filesystem::path& path) {
-  return ParseModelDescription(ReadWholeFile(path), path.string());
+  return ParseModelDescription(ReadFile(path), path.string());
 }
 
 std::filesystem::path FindModelDescription(const std::string& name,

@@ -5,6 +5,7 @@
 #include <sstream>
 
 #include "woc/runtime/error.h"
+#include "woc/runtime/file_reading.h"
 #include "woc/runtime/json_input.h"
 
 namespace woc {
@@ -111,12 +112,7 @@ SizeTable ParseSizeTable(std::string_view json_text, const std::string& source) 
 }
 
 SizeTable LoadSizeTable(const std::filesystem::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw IoError("cannot open size table", {path.string()});
-  std::ostringstream text;
-  text << in.rdbuf();
-  if (in.bad()) throw IoError("cannot read size table", {path.string()});
-  return ParseSizeTable(text.str(), path.string());
+  return ParseSizeTable(ReadFile(path), path.string());
 }
 
 }  // namespace woc

@@ -69,13 +69,5 @@ void WriteFileAtomically(const std::filesystem::path& target, std::string_view c
   });
 }
 
-std::string ReadFile(const std::filesystem::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw IoError("cannot open file: " + ErrnoText(), {path.string()});
-  std::ostringstream content;
-  content << in.rdbuf();
-  if (in.bad()) throw IoError("cannot read file: " + ErrnoText(), {path.string()});
-  return content.str();
-}
 
 }  // namespace woc

@@ -27,6 +27,9 @@ bool HasImageExtension(const std::filesystem::path& path) {
   return kExtensions.count(extension) > 0;
 }
 
+constexpr const char* kNotUtf8Reason =
+    "file name is not valid UTF-8, which a manifest cannot hold: rename the file";
+
 // Input text as messages quote it: a short, printable JSON string, whatever bytes it holds.
 std::string Quoted(std::string_view text, size_t max_chars = 60) {
   return DescribeJson(nlohmann::json(std::string(text.substr(0, 4 * max_chars))), max_chars);
@@ -419,6 +422,10 @@ ImportResult ImportImageNetLocal(const std::filesystem::path& folder_or_tar,
       result.skipped.push_back({where, "not an image file name"});
       continue;
     }
+    if (!IsValidUtf8(member)) {
+      result.skipped.push_back({where, kNotUtf8Reason});
+      continue;
+    }
     const std::string name = member_path.stem().string();
     std::string wnid;
     if (!SplitImageNetName(name, &wnid)) {
@@ -579,7 +586,12 @@ ImportResult ImportFolder(const std::filesystem::path& folder, const PlainImport
   const std::string prefix = std::string(ToString(options.source)) + "-";
   for (const std::filesystem::path& file : files) {
     if (!HasImageExtension(file)) {
-      result.skipped.push_back({file.string(), "not an image file name"});
+      result.skipped.push_back({Utf8ForJson(file.string()), "not an image file name"});
+      continue;
+    }
+    if (!IsValidUtf8(file.string())) {
+      // A manifest is UTF-8 JSON: such a path cannot be written into it as it is.
+      result.skipped.push_back({Utf8ForJson(file.string()), kNotUtf8Reason});
       continue;
     }
     const std::string relative = std::filesystem::relative(file, folder).replace_extension().string();

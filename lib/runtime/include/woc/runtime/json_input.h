@@ -45,4 +45,7 @@ std::string DescribeJson(const nlohmann::json& value, size_t max_chars = 60);
 // comes back unchanged. Never throws (nlohmann's dump() throws on invalid UTF-8).
 std::string Utf8ForJson(std::string_view bytes);
 
+// True when `bytes` is valid UTF-8 by the rule Utf8ForJson and nlohmann's dump() apply.
+bool IsValidUtf8(std::string_view bytes);
+
 }  // namespace woc

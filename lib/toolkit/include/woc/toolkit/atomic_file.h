@@ -6,6 +6,8 @@
 #include <functional>
 #include <string_view>
 
+#include "woc/runtime/file_reading.h"  // ReadFile, for the callers that write and read back.
+
 namespace woc {
 
 // A temporary path in the same folder as `target` (so the final rename stays on one file
@@ -21,7 +23,5 @@ void WriteAtomically(const std::filesystem::path& target,
 // Writes `content` to `target` atomically.
 void WriteFileAtomically(const std::filesystem::path& target, std::string_view content);
 
-// Reads a whole file; throws IoError naming the file when it cannot be read.
-std::string ReadFile(const std::filesystem::path& path);
 
 }  // namespace woc
