@@ -29,8 +29,8 @@
 
 #include "tiny_networks.h"
 
-#include "woc/runtime/file_reading.h"
 #include "woc/runtime/dnn_feature_extractor.h"
+#include "woc/runtime/file_reading.h"
 #include "woc/runtime/hog_feature_extractor.h"
 #include "woc/runtime/model_description.h"
 #include "woc/runtime/sha256.h"

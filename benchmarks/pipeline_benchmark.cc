@@ -41,9 +41,9 @@
 
 #include "tiny_networks.h"
 
-#include "woc/runtime/file_reading.h"
 #include "woc/runtime/bundle_obstacle_classifier.h"
 #include "woc/runtime/feature_extractor_factory.h"
+#include "woc/runtime/file_reading.h"
 #include "woc/runtime/hog_feature_extractor.h"
 #include "woc/runtime/pipeline.h"
 #include "woc/runtime/sha256.h"

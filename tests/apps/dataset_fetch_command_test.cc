@@ -246,12 +246,26 @@ TEST(DatasetFetchCommandTest, FetchIntoAFolderOfPhotosDeletesNone) {
     originals[path] = testing::PatternPng(120 + i, 64, 64);
     testing::WriteTextFile(path, originals[path]);
   }
-  auto result = Woc({"dataset", "import", "--from", "folder", photos.string(), "--class", "human",
-                     "--out", (dir / "M.jsonl").string()});
+  auto result = Woc({"dataset",
+                     "import",
+                     "--from",
+                     "folder",
+                     photos.string(),
+                     "--class",
+                     "human",
+                     "--out",
+                     (dir / "M.jsonl").string()});
   ASSERT_EQ(result.exit_code, 0) << result.err;
-  const std::vector<std::string> fetch = {"dataset", "fetch", (dir / "M.jsonl").string(),
-                                          "--out", (dir / "P").string(), "--train-fraction",
-                                          "0.5", "--test-fraction", "0.5", "-q"};
+  const std::vector<std::string> fetch = {"dataset",
+                                          "fetch",
+                                          (dir / "M.jsonl").string(),
+                                          "--out",
+                                          (dir / "P").string(),
+                                          "--train-fraction",
+                                          "0.5",
+                                          "--test-fraction",
+                                          "0.5",
+                                          "-q"};
   const auto originals_intact = [&] {
     for (const auto& [path, content] : originals) {
       if (ReadAll(path) != content) return false;
@@ -285,8 +299,8 @@ TEST(DatasetFetchCommandTest, LocalPathsOutsideTheManifestsFolderAreRefused) {
                        {"source", "local"},
                        {"path", (dir / "home/secret").string()}};
   WriteManifest(dir / "m/m.jsonl", {record});
-  std::vector<std::string> args = {"dataset", "fetch", (dir / "m/m.jsonl").string(), "--out",
-                                   (dir / "set").string(), "-q"};
+  std::vector<std::string> args = {
+      "dataset", "fetch", (dir / "m/m.jsonl").string(), "--out", (dir / "set").string(), "-q"};
   auto result = Woc(args);
   EXPECT_EQ(result.exit_code, 1) << result.out << result.err;
   EXPECT_NE(result.err.find("m.jsonl:1"), std::string::npos) << result.err;

@@ -2,14 +2,14 @@
 // can hand to woc, implausible intrinsics, and label classes that try to leave the output
 // folder. Each must end in exit status 1 or 2 with a message naming the file, never in a crash,
 // and nothing may be written outside the output folder.
-#include <gtest/gtest.h>
-
 #include <filesystem>
+#include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
 
 #include "test_support.h"
+
 #include "woc/toolkit/atomic_file.h"
 
 namespace woc {
@@ -51,8 +51,8 @@ class HostileInputTest : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
     source_ = new testing::TemporaryDirectory();
-    const auto result =
-        Woc({"synth", "--out", (*source_ / "synth").string(), "--frames", "3", "--seed", "5", "-q"});
+    const auto result = Woc(
+        {"synth", "--out", (*source_ / "synth").string(), "--frames", "3", "--seed", "5", "-q"});
     ASSERT_EQ(result.exit_code, 0) << result.err;
   }
   static void TearDownTestSuite() {
@@ -91,7 +91,8 @@ TEST_F(HostileInputTest, DeeplyNestedLabelsAndSizeTableAreRefused) {
   const fs::path out = dir_ / "out";
   WriteFileAtomically(recording / "labels.json",
                       WithValue(nlohmann::json{{"frames", {{{"rgb", "@"}}}}}, Deep()));
-  ExpectRefused(Woc({"detect", recording.string(), "--out", out.string(), "-q"}), 1,
+  ExpectRefused(Woc({"detect", recording.string(), "--out", out.string(), "-q"}),
+                1,
                 {"labels.json", "nested deeper than 64 levels"});
 
   fs::remove(recording / "labels.json");
@@ -99,7 +100,8 @@ TEST_F(HostileInputTest, DeeplyNestedLabelsAndSizeTableAreRefused) {
   WriteFileAtomically(table, WithValue(nlohmann::json{{"human", "@"}}, Deep()));
   ExpectRefused(
       Woc({"detect", recording.string(), "--out", out.string(), "--size-table", table.string()}),
-      1, {"sizes.json", "nested deeper than 64 levels"});
+      1,
+      {"sizes.json", "nested deeper than 64 levels"});
 }
 
 TEST_F(HostileInputTest, DeeplyNestedBundleManifestAndConfigAreRefused) {
@@ -107,16 +109,24 @@ TEST_F(HostileInputTest, DeeplyNestedBundleManifestAndConfigAreRefused) {
   fs::create_directories(bundle);
   WriteFileAtomically(bundle / "manifest.json", Deep());
   WriteFileAtomically(bundle / "weights.bin", "WOCLINW");
-  ExpectRefused(Woc({"export", "--check", bundle.string()}), 1,
+  ExpectRefused(Woc({"export", "--check", bundle.string()}),
+                1,
                 {"manifest.json", "nested deeper than 64 levels"});
   const fs::path recording = Recording();
-  ExpectRefused(Woc({"detect", recording.string(), "--out", (dir_ / "out").string(), "--model",
-                     bundle.string(), "-q"}),
-                1, {"manifest.json", "nested deeper than 64 levels"});
+  ExpectRefused(Woc({"detect",
+                     recording.string(),
+                     "--out",
+                     (dir_ / "out").string(),
+                     "--model",
+                     bundle.string(),
+                     "-q"}),
+                1,
+                {"manifest.json", "nested deeper than 64 levels"});
 
   const fs::path config = dir_ / "config.json";
   WriteFileAtomically(config, WithValue(nlohmann::json{{"frames", "@"}}, Deep()));
-  ExpectRefused(Woc({"synth", "--config", config.string(), "--out", (dir_ / "s").string()}), 2,
+  ExpectRefused(Woc({"synth", "--config", config.string(), "--out", (dir_ / "s").string()}),
+                2,
                 {"config.json", "nested deeper than 64 levels"});
 }
 
@@ -127,7 +137,8 @@ TEST_F(HostileInputTest, DeeplyNestedManifestRecordIsRefusedNamingTheLine) {
   nlohmann::json valid = record;
   valid.erase("boxes");
   WriteFileAtomically(manifest, valid.dump() + "\n" + WithValue(record, Deep()) + "\n");
-  ExpectRefused(Woc({"dataset", "check", manifest.string()}), 1,
+  ExpectRefused(Woc({"dataset", "check", manifest.string()}),
+                1,
                 {"m.jsonl:2", "nested deeper than 64 levels"});
 }
 
@@ -137,8 +148,10 @@ TEST_F(HostileInputTest, ImplausibleIntrinsicsAreRefusedNamingTheKey) {
     double value;
     const char* record;
   };
-  for (const Case& c : {Case{"width", 65536, "depth.width"}, Case{"width", 100000, "depth.width"},
-                        Case{"fx", 1e-100, "depth.fx"}, Case{"fy", 1e300, "depth.fy"}}) {
+  for (const Case& c : {Case{"width", 65536, "depth.width"},
+                        Case{"width", 100000, "depth.width"},
+                        Case{"fx", 1e-100, "depth.fx"},
+                        Case{"fy", 1e300, "depth.fy"}}) {
     const fs::path recording = Recording();
     nlohmann::json calibration = ReadJson(recording / "calibration.json");
     calibration["depth"][c.key] = c.value;
@@ -155,8 +168,10 @@ TEST_F(HostileInputTest, ImplausibleIntrinsicsAreRefusedNamingTheKey) {
 
 TEST_F(HostileInputTest, LabelClassesCannotLeaveTheOutputFolder) {
   const fs::path escaped = dir_ / "escaped";
-  for (const std::string& name : {std::string("../../escaped"), (dir_ / "absolute").string(),
-                                  std::string(".."), std::string("a/b")}) {
+  for (const std::string& name : {std::string("../../escaped"),
+                                  (dir_ / "absolute").string(),
+                                  std::string(".."),
+                                  std::string("a/b")}) {
     const fs::path recording = Recording();
     nlohmann::json labels = ReadJson(recording / "labels.json");
     for (auto& frame : labels["frames"]) {
@@ -164,8 +179,9 @@ TEST_F(HostileInputTest, LabelClassesCannotLeaveTheOutputFolder) {
     }
     WriteFileAtomically(recording / "labels.json", labels.dump());
     const fs::path out = dir_ / "out" / "inner";
-    ExpectRefused(Woc({"detect", recording.string(), "--out", out.string(), "-q"}), 1,
-                  {"labels.json", "].objects[0].class", "expected a name of"});
+    ExpectRefused(Woc({"detect", recording.string(), "--out", out.string(), "-q"}),
+                  1,
+                  {"labels.json", "].objects[0].class", "expected a class name of"});
     EXPECT_FALSE(fs::exists(escaped)) << name;
     EXPECT_FALSE(fs::exists(dir_ / "absolute")) << name;
     EXPECT_FALSE(fs::exists(out / "crops")) << name;

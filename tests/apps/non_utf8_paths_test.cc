@@ -1,14 +1,14 @@
 // Paths that are not UTF-8 (byte 0xFF in a folder or file name), as a user's disk may hold them:
 // every command finishes its work, exits 0 and writes JSON that parses, with each path written
 // as Utf8ForJson documents (the byte as the text \xFF) and recoverable from it.
-#include <gtest/gtest.h>
-
 #include <cctype>
+#include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 
 #include "../toolkit/generated_features.h"
 #include "test_support.h"
+
 #include "woc/toolkit/atomic_file.h"
 #include "woc/toolkit/feature_cache.h"
 
@@ -227,8 +227,8 @@ TEST(NonUtf8PathsTest, TrainRefusesAClassNameThatIsNotUtf8) {
   const fs::path cache = dir / "c.h5";
   WriteFeatureCache(cache, testing::GeneratedFeatures(options));
   const fs::path model = dir / "m";
-  const auto result = Woc({"train", cache.string(), "--out", model.string(), "--folds", "0",
-                           "--c-grid", "0.01", "-q"});
+  const auto result = Woc(
+      {"train", cache.string(), "--out", model.string(), "--folds", "0", "--c-grid", "0.01", "-q"});
   EXPECT_EQ(result.exit_code, 1) << result.err;
   ExpectNoLibraryError(result);
   EXPECT_NE(result.err.find("class name \"pallet\\xFF\" is not valid UTF-8"), std::string::npos)

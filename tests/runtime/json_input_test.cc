@@ -1,12 +1,12 @@
 #include "woc/runtime/json_input.h"
 
 #include <gtest/gtest.h>
-
 #include <string>
 #include <vector>
 
 #include "error_message.h"
 #include "test_support.h"
+
 #include "woc/runtime/error.h"
 
 namespace woc {
@@ -29,8 +29,9 @@ TEST(JsonInputTest, RefusesDeeperNestingNamingTheFile) {
   for (const int depth : {kMaxJsonDepth + 1, 100000}) {
     for (const std::string& text :
          {Nested(depth), "{\"a\": " + Nested(depth) + "}", std::string(depth, '[')}) {
-      const std::string message =
-          testing::ErrorMessage([&] { ParseJson(text, {"deep.json", 3, "record 'x'"}); });
+      const std::string message = testing::ErrorMessage([&] {
+        ParseJson(text, {"deep.json", 3, "record 'x'"});
+      });
       EXPECT_NE(message.find("deep.json:3: record 'x': "), std::string::npos) << message;
       EXPECT_NE(message.find("nested deeper than 64 levels"), std::string::npos) << message;
     }
@@ -87,8 +88,7 @@ TEST(JsonInputTest, ReadJsonFileSaysWhatIsWrongWithThePath) {
   EXPECT_EQ(ReadJsonFile(dir / "ok.json").at("x"), 1);
   std::filesystem::create_directories(dir / "folder.json");
   const std::string folder = testing::ErrorMessage([&] { ReadJsonFile(dir / "folder.json"); });
-  EXPECT_NE(folder.find("folder.json: is a folder; expected a file"), std::string::npos)
-      << folder;
+  EXPECT_NE(folder.find("folder.json: is a folder; expected a file"), std::string::npos) << folder;
   EXPECT_THROW(ReadJsonFile(dir / "absent.json"), IoError);
   testing::WriteTextFile(dir / "bad.json", "{");
   EXPECT_THROW(ReadJsonFile(dir / "bad.json"), InputError);

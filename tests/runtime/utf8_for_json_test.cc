@@ -1,13 +1,11 @@
 // Utf8ForJson: any bytes become UTF-8 that nlohmann-json can write, and the bytes can be read
 // back by the rule its header documents.
-#include <gtest/gtest.h>
-
 #include <cctype>
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
 #include <random>
 #include <string>
 #include <vector>
-
-#include <nlohmann/json.hpp>
 
 #include "woc/runtime/json_input.h"
 
@@ -54,9 +52,9 @@ TEST(Utf8ForJsonTest, KeepsValidUtf8Unchanged) {
 TEST(Utf8ForJsonTest, WritesEachInvalidByteAsHexEscape) {
   EXPECT_EQ(Utf8ForJson("o\xFF.h5"), "o\\xFF.h5");
   EXPECT_EQ(Utf8ForJson("\x80"), "\\x80");
-  EXPECT_EQ(Utf8ForJson("\xC3"), "\\xC3");                  // A lead byte cut short.
-  EXPECT_EQ(Utf8ForJson("\xC0\xAF"), "\\xC0\\xAF");         // An overlong '/'.
-  EXPECT_EQ(Utf8ForJson("\xED\xA0\x80"), "\\xED\\xA0\\x80");  // A UTF-16 surrogate.
+  EXPECT_EQ(Utf8ForJson("\xC3"), "\\xC3");                             // A lead byte cut short.
+  EXPECT_EQ(Utf8ForJson("\xC0\xAF"), "\\xC0\\xAF");                    // An overlong '/'.
+  EXPECT_EQ(Utf8ForJson("\xED\xA0\x80"), "\\xED\\xA0\\x80");           // A UTF-16 surrogate.
   EXPECT_EQ(Utf8ForJson("\xF4\x90\x80\x80"), "\\xF4\\x90\\x80\\x80");  // Above U+10FFFF.
   EXPECT_EQ(Utf8ForJson("\xE2\x82"), "\\xE2\\x82");
   EXPECT_EQ(Utf8ForJson("\xE2\x82\xAC\xFF"), "\xE2\x82\xAC\\xFF");

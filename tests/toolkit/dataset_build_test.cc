@@ -747,8 +747,8 @@ TEST_F(DatasetBuildTest, RefusesLocalPathsOutsideTheManifestsFolder) {
   for (const auto& [record, id] : cases) {
     WriteManifestFile(dir_ / "m/m.jsonl", {PathRecord("inside", "human", "inside.png"), record});
     EXPECT_THROW(BuildDataset({dir_ / "m/m.jsonl"}, FastOptions(dir_ / "out")), InputError) << id;
-    const std::string message =
-        testing::ErrorMessage([&] { BuildDataset({dir_ / "m/m.jsonl"}, FastOptions(dir_ / "out")); });
+    const std::string message = testing::ErrorMessage(
+        [&] { BuildDataset({dir_ / "m/m.jsonl"}, FastOptions(dir_ / "out")); });
     EXPECT_NE(message.find("m.jsonl:3"), std::string::npos) << message;
     EXPECT_NE(message.find("record '" + id + "'"), std::string::npos) << message;
     EXPECT_NE(message.find("--allow-outside-paths"), std::string::npos) << message;
@@ -769,8 +769,8 @@ TEST_F(DatasetBuildTest, RefusesLocalPathsOutsideTheManifestsFolder) {
   ASSERT_EQ(summary.failures.size(), 1u);
   EXPECT_EQ(summary.failures[0].failure.reason, FailureReason::kNotAnImage);
   const std::string written = ReadFile(dir_ / "out/summary.json") + summary.BriefReport();
-  for (const std::string& leak : {Hex(secret.substr(0, 8)), Hex(secret.substr(0, 4)),
-                                  secret.substr(0, 6)}) {
+  for (const std::string& leak :
+       {Hex(secret.substr(0, 8)), Hex(secret.substr(0, 4)), secret.substr(0, 6)}) {
     EXPECT_EQ(written.find(leak), std::string::npos) << leak << " in\n" << written;
   }
   EXPECT_NE(written.find("unknown signature"), std::string::npos) << written;

@@ -1,13 +1,13 @@
 // Every JSON reader of woc refuses 100,000 levels of nesting with an InputError that names the
 // file, where once each crashed on the stack (issue 10, D1). A value deep inside a valid
 // document is what an error message would quote, so that is where the nesting goes.
-#include <gtest/gtest.h>
-
 #include <functional>
+#include <gtest/gtest.h>
 #include <string>
 #include <vector>
 
 #include "error_message.h"
+
 #include "woc/runtime/camera.h"
 #include "woc/runtime/model_bundle.h"
 #include "woc/runtime/model_description.h"
@@ -39,24 +39,50 @@ struct Reader {
 };
 
 TEST(DeepJsonTest, EveryReaderRefusesDeepNestingNamingTheFile) {
-  const std::vector<RecordingFrame> frames(1, RecordingFrame{1, 1, "rgb/1.png", "depth/1.png"});
+  std::vector<RecordingFrame> frames(1);
+  frames[0].rgb_path = "rgb/1.png";
+  frames[0].depth_path = "depth/1.png";
   const std::vector<Reader> readers = {
-      {"calibration", R"({"depth": {"fx": )", "}}",
-       [](const std::string& t) { ParseCalibration(t, "calibration.json"); }, "calibration.json"},
-      {"size table", R"({"human": )", "}",
-       [](const std::string& t) { ParseSizeTable(t, "sizes.json"); }, "sizes.json"},
-      {"bundle manifest", R"({"format": )", "}",
-       [](const std::string& t) { ParseModelBundle(t, "", "bundle"); }, "bundle/manifest.json"},
-      {"model description", R"({"name": )", "}",
-       [](const std::string& t) { ParseModelDescription(t, "models/x.json"); }, "models/x.json"},
-      {"manifest record", R"({"id": "a", "class": "human", "boxes": )", "}",
-       [](const std::string& t) { ParseManifestRecord(t, "m.jsonl", 7); }, "m.jsonl:7"},
-      {"labels", R"({"frames": [{"rgb": )", "}]}",
-       [&frames](const std::string& t) { ParseLabels(t, "labels.json", frames); }, "labels.json"},
-      {"dataset index", R"({"id": )", "}",
-       [](const std::string& t) { ParseDatasetIndex(t, "index.jsonl"); }, "index.jsonl:1"},
-      {"bing response", R"({"value": )", "}",
-       [](const std::string& t) { ParseBingResponse(t, "bing.json", nullptr); }, "bing.json"},
+      {"calibration",
+       R"({"depth": {"fx": )",
+       "}}",
+       [](const std::string& t) { ParseCalibration(t, "calibration.json"); },
+       "calibration.json"},
+      {"size table",
+       R"({"human": )",
+       "}",
+       [](const std::string& t) { ParseSizeTable(t, "sizes.json"); },
+       "sizes.json"},
+      {"bundle manifest",
+       R"({"format": )",
+       "}",
+       [](const std::string& t) { ParseModelBundle(t, "", "bundle"); },
+       "bundle/manifest.json"},
+      {"model description",
+       R"({"name": )",
+       "}",
+       [](const std::string& t) { ParseModelDescription(t, "models/x.json"); },
+       "models/x.json"},
+      {"manifest record",
+       R"({"id": "a", "class": "human", "boxes": )",
+       "}",
+       [](const std::string& t) { ParseManifestRecord(t, "m.jsonl", 7); },
+       "m.jsonl:7"},
+      {"labels",
+       R"({"frames": [{"rgb": )",
+       "}]}",
+       [&frames](const std::string& t) { ParseLabels(t, "labels.json", frames); },
+       "labels.json"},
+      {"dataset index",
+       R"({"id": )",
+       "}",
+       [](const std::string& t) { ParseDatasetIndex(t, "index.jsonl"); },
+       "index.jsonl:1"},
+      {"bing response",
+       R"({"value": )",
+       "}",
+       [](const std::string& t) { ParseBingResponse(t, "bing.json", nullptr); },
+       "bing.json"},
   };
   for (const Reader& reader : readers) {
     for (const std::string& input : Inputs(reader.prefix, reader.suffix)) {

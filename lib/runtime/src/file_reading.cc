@@ -21,7 +21,8 @@ std::string ReadFile(const std::filesystem::path& path) {
   if (!in) throw IoError(std::string("cannot open file: ") + std::strerror(errno), {path.string()});
   std::ostringstream content;
   content << in.rdbuf();
-  if (in.bad()) throw IoError(std::string("cannot read file: ") + std::strerror(errno), {path.string()});
+  if (in.bad())
+    throw IoError(std::string("cannot read file: ") + std::strerror(errno), {path.string()});
   return content.str();
 }
 

@@ -16,8 +16,8 @@ bool IsSafeName(std::string_view name) {
 
 void RequireSafeName(std::string_view name, std::string_view what, const ErrorContext& where) {
   if (IsSafeName(name)) return;
-  throw InputError(std::string(what) + ": " +
-                       ExpectedFound(kSafeNameRule, DescribeJson(nlohmann::json(std::string(name)))),
+  throw InputError(ExpectedFound(std::string(what) + " of " + kSafeNameRule,
+                                 DescribeJson(nlohmann::json(std::string(name)))),
                    where);
 }
 

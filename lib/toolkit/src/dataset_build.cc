@@ -12,9 +12,9 @@
 #include <memory>
 #include <mutex>
 #include <numeric>
-#include <optional>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
+#include <optional>
 #include <set>
 #include <sstream>
 #include <thread>
@@ -146,11 +146,10 @@ void RequireInsideManifestFolder(const fs::path& manifest,
   const fs::path folder = fs::absolute(manifest).parent_path();
   if (IsInsideFolder(folder, resolved)) return;
   const std::string& given = m.path.empty() ? m.archive : m.path;
-  throw InputError(
-      ExpectedFound("a local file inside the manifest's folder " + folder.string() +
-                        " (files elsewhere are read only with --allow-outside-paths)",
-                    DescribeJson(nlohmann::json(given))),
-      {manifest.string(), m.line, "record '" + m.id + "'"});
+  throw InputError(ExpectedFound("a local file inside the manifest's folder " + folder.string() +
+                                     " (files elsewhere are read only with --allow-outside-paths)",
+                                 DescribeJson(nlohmann::json(given))),
+                   {manifest.string(), m.line, "record '" + m.id + "'"});
 }
 
 // ---- What an earlier build left in the dataset folder ----
@@ -234,9 +233,10 @@ EarlierDataset InspectDatasetFolder(const fs::path& out, bool force) {
   }
   for (const fs::path& own : {index, summary}) {
     if (fs::exists(own, error)) {
-      throw UsageError("exists but was not written by woc, and even --force does not overwrite "
-                       "it: move it away first",
-                       {own.string()});
+      throw UsageError(
+          "exists but was not written by woc, and even --force does not overwrite "
+          "it: move it away first",
+          {own.string()});
     }
   }
   return earlier;
@@ -1211,8 +1211,8 @@ void DatasetBuildOptions::Check() const {
   limits.Check();
   split.Check();
   if (!(crop_margin >= 0 && crop_margin <= 1)) {
-    throw UsageError(ExpectedFound("a crop margin in [0, 1] (a fraction of the box)",
-                                   NumberText(crop_margin)));
+    throw UsageError(
+        ExpectedFound("a crop margin in [0, 1] (a fraction of the box)", NumberText(crop_margin)));
   }
   if (resize_max_side_px < 0) {
     throw UsageError(ExpectedFound("a resize limit of 0 (off) or more pixels",

@@ -228,14 +228,14 @@ nlohmann::json DetectionSummary::ToJson() const {
     nlohmann::json per_class = nlohmann::json::object();
     for (const auto& [name, c] : e.per_class) {
       per_class[Utf8ForJson(name)] = {{"labels", c.labels},
-                         {"matched_labels", c.matched_labels},
-                         {"recall", c.recall},
-                         {"candidates", c.candidates},
-                         {"matched_candidates", c.matched_candidates},
-                         {"precision", c.precision},
-                         {"classified", c.classified},
-                         {"correctly_classified", c.correctly_classified},
-                         {"classification_accuracy", c.classification_accuracy}};
+                                      {"matched_labels", c.matched_labels},
+                                      {"recall", c.recall},
+                                      {"candidates", c.candidates},
+                                      {"matched_candidates", c.matched_candidates},
+                                      {"precision", c.precision},
+                                      {"classified", c.classified},
+                                      {"correctly_classified", c.correctly_classified},
+                                      {"classification_accuracy", c.classification_accuracy}};
     }
     json["evaluation"] = {{"labels", e.labels},
                           {"detections", e.detections},
@@ -376,7 +376,7 @@ DetectionSummary RunDetection(const Recording& recording,
                                        : "unlabelled";
         const std::string name = stem + "_" + std::to_string(k);
         // LoadRecording checks label classes; this also covers labels made in memory.
-        RequireSafeName(folder, "label class", {"labels", 0, "frame " + std::to_string(i)});
+        RequireSafeName(folder, "a label class name", {"labels", 0, "frame " + std::to_string(i)});
         const fs::path crop = fs::path("crops") / folder / (name + ".png");
         const std::string png = WritePng(out_dir / crop, rgb(obstacle.roi.rect));
         entry["crop"] = crop.string();

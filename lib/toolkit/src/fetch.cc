@@ -604,9 +604,9 @@ void FetchOptions::Check() const {
   if (attempts < 1)
     throw UsageError(ExpectedFound("attempts of at least 1", std::to_string(attempts)));
   if (!(backoff_seconds >= 0) || !(max_backoff_seconds >= backoff_seconds)) {
-    throw UsageError(ExpectedFound(
-        "0 <= backoff_seconds <= max_backoff_seconds",
-        NumberText(backoff_seconds) + " and " + NumberText(max_backoff_seconds)));
+    throw UsageError(
+        ExpectedFound("0 <= backoff_seconds <= max_backoff_seconds",
+                      NumberText(backoff_seconds) + " and " + NumberText(max_backoff_seconds)));
   }
   if (!(max_retry_after_seconds >= 0)) {
     throw UsageError(ExpectedFound("max_retry_after_seconds of at least 0",

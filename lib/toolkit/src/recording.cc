@@ -257,7 +257,7 @@ std::vector<std::vector<LabelledObject>> ParseLabels(std::string_view json_text,
       LabelledObject label;
       label.class_name = object["class"].get<std::string>();
       // Class names become folders of validation crops (woc detect): the name rule applies.
-      RequireSafeName(label.class_name, "class", {file, 0, object_record + ".class"});
+      RequireSafeName(label.class_name, "a class name", {file, 0, object_record + ".class"});
       if (object.contains("box_rgb")) {
         label.box_rgb = ParseRect(object["box_rgb"], file, object_record + ".box_rgb");
       }
@@ -265,8 +265,9 @@ std::vector<std::vector<LabelledObject>> ParseLabels(std::string_view json_text,
         const nlohmann::json& box = object["box_vehicle_m"];
         const std::string box_record = object_record + ".box_vehicle_m";
         if (!box.is_object() || !box.contains("min") || !box.contains("max")) {
-          throw InputError(ExpectedFound("{\"min\": [x, y, z], \"max\": [x, y, z]}", DescribeJson(box)),
-                           {file, 0, box_record});
+          throw InputError(
+              ExpectedFound("{\"min\": [x, y, z], \"max\": [x, y, z]}", DescribeJson(box)),
+              {file, 0, box_record});
         }
         Box3d box3d{ParsePoint(box["min"], file, box_record + ".min"),
                     ParsePoint(box["max"], file, box_record + ".max")};

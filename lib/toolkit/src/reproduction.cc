@@ -267,14 +267,14 @@ class Reproduction {
   void WriteTables() {
     std::string readme = "# woc reproduce\n\n";
     if (!options_.data_note.empty()) readme += "**" + options_.data_note + "**\n\n";
-    readme += "Computed by woc " + summary_.woc_version + " (`" + summary_.woc_commit +
-              "`) from `" + Utf8ForJson(options_.dataset.string()) + "`" +
-              (options_.validation_recording.empty()
-                   ? std::string()
-                   : " and the recording `" +
-                         Utf8ForJson(options_.validation_recording.string()) + "`") +
-              ". Every woc figure below was computed in this run; the paper's are its published "
-              "figures, for comparison.\n\n";
+    readme +=
+        "Computed by woc " + summary_.woc_version + " (`" + summary_.woc_commit + "`) from `" +
+        Utf8ForJson(options_.dataset.string()) + "`" +
+        (options_.validation_recording.empty()
+             ? std::string()
+             : " and the recording `" + Utf8ForJson(options_.validation_recording.string()) + "`") +
+        ". Every woc figure below was computed in this run; the paper's are its published "
+        "figures, for comparison.\n\n";
 
     const std::string table2 =
         FormatAccuracyTable(
@@ -299,12 +299,11 @@ class Reproduction {
                 ".\n\n";
     }
     if (summary_.validated) {
-      const std::string table4 = FormatTimingTable(summary_.detection) + "\nMeasured on " +
-                                 summary_.cpu + " over " +
-                                 std::to_string(summary_.detection.frames) + " frame(s) of `" +
-                                 Utf8ForJson(options_.validation_recording.string()) +
-                                 "` with the model `" +
-                                 Utf8ForJson(summary_.main.model.string()) + "`.\n";
+      const std::string table4 =
+          FormatTimingTable(summary_.detection) + "\nMeasured on " + summary_.cpu + " over " +
+          std::to_string(summary_.detection.frames) + " frame(s) of `" +
+          Utf8ForJson(options_.validation_recording.string()) + "` with the model `" +
+          Utf8ForJson(summary_.main.model.string()) + "`.\n";
       Write("table4_timing.md", "# " + table4);
       readme += "## " + table4 + "\n";
       const DetectionEvaluation& e = summary_.detection.evaluation;
@@ -583,20 +582,20 @@ nlohmann::json ReproductionSummary::ToJson() const {
   for (const auto& [stage, ms] : PaperFigures::StageMilliseconds()) {
     paper["table4_ms"][stage] = ms;
   }
-  nlohmann::json json = {{"woc_version", woc_version},
-                         {"woc_commit", woc_commit},
-                         {"cpu", cpu},
-                         {"dataset", Utf8ForJson(options.dataset.string())},
-                         {"validation_recording",
-                          Utf8ForJson(options.validation_recording.string())},
-                         {"feature_model", Utf8ForJson(options.feature_model)},
-                         {"training", options.training.ToJson()},
-                         {"main", RunToJson(main)},
-                         {"layers", layers},
-                         {"validated", validated},
-                         {"validation_note", Utf8ForJson(validation_note)},
-                         {"paper", paper},
-                         {"seconds", seconds}};
+  nlohmann::json json = {
+      {"woc_version", woc_version},
+      {"woc_commit", woc_commit},
+      {"cpu", cpu},
+      {"dataset", Utf8ForJson(options.dataset.string())},
+      {"validation_recording", Utf8ForJson(options.validation_recording.string())},
+      {"feature_model", Utf8ForJson(options.feature_model)},
+      {"training", options.training.ToJson()},
+      {"main", RunToJson(main)},
+      {"layers", layers},
+      {"validated", validated},
+      {"validation_note", Utf8ForJson(validation_note)},
+      {"paper", paper},
+      {"seconds", seconds}};
   if (clutter_run) json["clutter"] = RunToJson(*clutter_run);
   if (validation) {
     json["validation"] = {{"cache", Utf8ForJson(validation_cache.string())},

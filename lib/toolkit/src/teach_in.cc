@@ -18,10 +18,11 @@ constexpr double kPi = 3.14159265358979323846;
 [[noreturn]] void ThrowTooFewInliers(const std::filesystem::path& folder,
                                      int min_inliers,
                                      const std::string& found) {
-  throw InputError("too few points to trust a floor plane, calibration.json is unchanged (use a "
-                   "smaller --pixel-stride or more --frames): " +
-                       ExpectedFound("at least " + std::to_string(min_inliers) + " inliers", found),
-                   {folder.string()});
+  throw InputError(
+      "too few points to trust a floor plane, calibration.json is unchanged (use a "
+      "smaller --pixel-stride or more --frames): " +
+          ExpectedFound("at least " + std::to_string(min_inliers) + " inliers", found),
+      {folder.string()});
 }
 
 }  // namespace

@@ -35,10 +35,10 @@ struct Distortion {
 // Pinhole intrinsics in pixels. Pixel (u, v) = (0, 0) is the centre of the top-left pixel.
 struct CameraIntrinsics {
   // Plausible limits, checked by Check() before any per-pixel memory is spent.
-  static constexpr int kMaxImageSide = 16384;              // Pixels, width and height each.
+  static constexpr int kMaxImageSide = 16384;             // Pixels, width and height each.
   static constexpr int64_t kMaxImagePixels = 50'000'000;  // width * height (an 8K frame is 33 M).
-  static constexpr double kMinFocalPerSide = 0.044;        // fx / width: 170 degree field of view.
-  static constexpr double kMaxFocalPerSide = 57.3;         // fx / width: 1 degree field of view.
+  static constexpr double kMinFocalPerSide = 0.044;       // fx / width: 170 degree field of view.
+  static constexpr double kMaxFocalPerSide = 57.3;        // fx / width: 1 degree field of view.
 
   double fx = 0;
   double fy = 0;

@@ -23,5 +23,4 @@ void WriteAtomically(const std::filesystem::path& target,
 // Writes `content` to `target` atomically.
 void WriteFileAtomically(const std::filesystem::path& target, std::string_view content);
 
-
 }  // namespace woc

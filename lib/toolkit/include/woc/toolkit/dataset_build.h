@@ -218,9 +218,9 @@ struct DatasetBuildSummary {
 // of this file). `progress` gets a "download" task, then an "images" task. Throws UsageError for
 // bad options and for a dataset folder that may not be written (see the top of this file);
 // InputError for a malformed manifest or rejects file, an id used in two manifests, or a local
-// path outside its manifest's folder; IoError when the dataset or cache cannot be written; CancelledError when `cancel`
-// fires (downloads and images finished so far are kept; the index is left as it was). Records
-// that fail are reported in the summary, not thrown.
+// path outside its manifest's folder; IoError when the dataset or cache cannot be written;
+// CancelledError when `cancel` fires (downloads and images finished so far are kept; the index is
+// left as it was). Records that fail are reported in the summary, not thrown.
 DatasetBuildSummary BuildDataset(const std::vector<std::filesystem::path>& manifests,
                                  const DatasetBuildOptions& options,
                                  ProgressReporter* progress = nullptr,
