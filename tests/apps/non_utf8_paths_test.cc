@@ -237,5 +237,26 @@ TEST(NonUtf8PathsTest, TrainRefusesAClassNameThatIsNotUtf8) {
   EXPECT_FALSE(fs::exists(model));
 }
 
+TEST(NonUtf8PathsTest, DatasetFetchWritesSummaryAndIndex) {
+  testing::TemporaryDirectory dir;
+  const fs::path root = dir / (std::string("d") + kBadByte);
+  Synth(root / "synth");
+  // The import's manifest sits beside the photos, so their paths are inside its folder.
+  const fs::path photos = root / "synth" / "crops" / "human";
+  const fs::path manifest = root / "synth" / "crops" / "m.jsonl";
+  auto result = Woc({"dataset", "import", "--from", "folder", photos.string(), "--class", "human",
+                     "--out", manifest.string(), "-q"});
+  ASSERT_EQ(result.exit_code, 0) << result.err;
+  const fs::path out = root / (std::string("set") + kBadByte);
+  result = Woc({"dataset", "fetch", manifest.string(), "--out", out.string(), "--train-fraction",
+                "0.5", "--test-fraction", "0.5", "-q"});
+  ExpectNoLibraryError(result);
+  ASSERT_TRUE(result.exit_code == 0 || result.exit_code == 3) << result.err;
+  const Json summary = ReadJson(out / "summary.json");
+  EXPECT_EQ(Decode(summary.at("dataset").get<std::string>()), fs::absolute(out).string())
+      << summary.at("dataset");
+  EXPECT_TRUE(IsUtf8(ReadFile(out / "index.jsonl")));
+}
+
 }  // namespace
 }  // namespace woc

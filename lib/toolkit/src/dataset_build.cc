@@ -268,9 +268,9 @@ Json OriginJson(const Record& record) {
   if (!m.url.empty()) {
     origin["url"] = m.url;
   } else if (!m.path.empty()) {
-    origin["path"] = record.local_path.string();
+    origin["path"] = Utf8ForJson(record.local_path.string());
   } else {
-    origin["archive"] = record.local_path.string();
+    origin["archive"] = Utf8ForJson(record.local_path.string());
     origin["member"] = m.member;
   }
   return origin;
@@ -1289,11 +1289,11 @@ nlohmann::json DatasetBuildSummary::ToJson() const {
   const BuildInfo& build = GetBuildInfo();
   json["woc_version"] = build.version;
   json["woc_commit"] = build.git_commit;
-  json["dataset"] = out_dir.string();
-  json["cache"] = cache_dir.string();
-  json["rejects_file"] = rejects_file.string();
+  json["dataset"] = Utf8ForJson(out_dir.string());
+  json["cache"] = Utf8ForJson(cache_dir.string());
+  json["rejects_file"] = Utf8ForJson(rejects_file.string());
   json["manifests"] = nlohmann::json::array();
-  for (const fs::path& manifest : manifests) json["manifests"].push_back(manifest.string());
+  for (const fs::path& manifest : manifests) json["manifests"].push_back(Utf8ForJson(manifest.string()));
   json["records"] = records;
   json["rejected"] = rejected;
   json["failed_records"] = failed_records;
@@ -1318,7 +1318,7 @@ nlohmann::json DatasetBuildSummary::ToJson() const {
                                 {"line", failure.line},
                                 {"origin", failure.origin},
                                 {"reason", ToString(failure.failure.reason)},
-                                {"detail", failure.failure.detail},
+                                {"detail", Utf8ForJson(failure.failure.detail)},
                                 {"http_status", failure.http_status}});
   }
   json["dropped"] = nlohmann::json::array();
@@ -1326,7 +1326,7 @@ nlohmann::json DatasetBuildSummary::ToJson() const {
     json["dropped"].push_back({{"id", dropped_image.id},
                                {"class", dropped_image.class_name},
                                {"reason", ToString(dropped_image.reason)},
-                               {"detail", dropped_image.detail}});
+                               {"detail", Utf8ForJson(dropped_image.detail)}});
   }
   for (const auto& [key, pairs] : {std::pair{"duplicates", &duplicates},
                                    std::pair{"near_duplicates", &near_duplicates},
