@@ -32,6 +32,16 @@ find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs dnn objdetect c
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(nanoflann REQUIRED)
+# oneDNN, the second feature engine (Debian libdnnl-dev; a truck needs only libdnnl2.6). Found by
+# hand rather than through its CMake package, which also asks for OpenCL headers that woc does
+# not use. Debian builds it on GNU OpenMP, whose thread count the engine sets per call.
+find_path(WOC_DNNL_INCLUDE_DIR oneapi/dnnl/dnnl.hpp)
+find_library(WOC_DNNL_LIBRARY NAMES dnnl)
+find_library(WOC_GOMP_LIBRARY NAMES gomp libgomp.so.1)
+if(NOT WOC_DNNL_INCLUDE_DIR OR NOT WOC_DNNL_LIBRARY OR NOT WOC_GOMP_LIBRARY)
+  message(FATAL_ERROR "oneDNN not found (oneapi/dnnl/dnnl.hpp, libdnnl, libgomp): "
+                      "sh scripts/setup.sh --no-build installs libdnnl-dev")
+endif()
 
 if(WOC_BUILD_TOOLKIT)
   find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs dnn objdetect calib3d ml)

@@ -14,13 +14,21 @@ woc_add_benchmark(feature_cache_benchmark SOURCES feature_cache_benchmark.cc LIB
 woc_add_benchmark(dataset_benchmark SOURCES dataset_benchmark.cc LIBS woc::toolkit)
 woc_add_benchmark(classification_benchmark SOURCES classification_benchmark.cc
                   LIBS woc::toolkit LIBSVM::LIBSVM)
-# Feature extraction speed (CaffeNet with random weights, Tiny Darknet, HOG). Writes its random
-# caffemodel with the tests' protobuf encoder, so it needs the test support library.
+# What the feature-extraction and pipeline benchmarks share (benchmark_support.h): the source
+# and ../shared folders, and the FP32 peak measured with an FMA loop.
+add_library(woc_benchmark_support STATIC benchmark_support.cc)
+target_include_directories(woc_benchmark_support PUBLIC "${CMAKE_CURRENT_SOURCE_DIR}")
+target_link_libraries(woc_benchmark_support PUBLIC woc::runtime)
+target_compile_definitions(woc_benchmark_support PRIVATE
+  "WOC_DEFAULT_SOURCE_DIR=\"${PROJECT_SOURCE_DIR}\"")
+woc_set_warnings(woc_benchmark_support)
+
+# Feature extraction speed per engine (OpenCV dnn, oneDNN) for CaffeNet with random weights and
+# Tiny Darknet, and HOG, against the FP32 peak. Writes its random caffemodel with the tests'
+# protobuf encoder, so it needs the test support library.
 if(TARGET woc_test_networks)
   woc_add_benchmark(feature_extraction_benchmark SOURCES feature_extraction_benchmark.cc
-                    LIBS woc::runtime woc_test_networks)
-  target_compile_definitions(feature_extraction_benchmark PRIVATE
-    "WOC_DEFAULT_SOURCE_DIR=\"${PROJECT_SOURCE_DIR}\"")
+                    LIBS woc::runtime woc_test_networks woc_benchmark_support)
 endif()
 
 # Segmentation per VGA frame on a crowded synthetic scene, against a 3-D radius-search baseline.
@@ -28,11 +36,10 @@ woc_add_benchmark(segmentation_benchmark SOURCES segmentation_benchmark.cc
                   LIBS woc::toolkit nanoflann::nanoflann)
 
 # Table 4: ms per frame of each pipeline stage (woc::Pipeline + BundleObstacleClassifier on the
-# synthetic warehouse) for HOG, CaffeNet with random weights and Tiny Darknet, against
-# segmentation only. Writes its random caffemodel with the tests' protobuf encoder.
+# synthetic warehouse) for HOG, and for CaffeNet with random weights and Tiny Darknet on each
+# engine, against segmentation only. Writes its random caffemodel with the tests' protobuf
+# encoder.
 if(TARGET woc_test_networks)
   woc_add_benchmark(pipeline_benchmark SOURCES pipeline_benchmark.cc
-                    LIBS woc::toolkit woc_test_networks)
-  target_compile_definitions(pipeline_benchmark PRIVATE
-    "WOC_DEFAULT_SOURCE_DIR=\"${PROJECT_SOURCE_DIR}\"")
+                    LIBS woc::toolkit woc_test_networks woc_benchmark_support)
 endif()

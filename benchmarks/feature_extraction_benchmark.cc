@@ -1,35 +1,48 @@
-// Feature extraction speed: milliseconds per crop and GFLOP/s for the real CaffeNet architecture
-// (models/bvlc_reference_caffenet_deploy.prototxt with random weights, ~61 M parameters, read to
-// fc7), Tiny Darknet from ../shared/realdata (when present, read to leaky_18) and HOG; at batch
-// 1 and 8 on all threads, and for throughput one 2-thread network against 2 workers with one
-// single-thread network each.
+// Feature extraction speed per inference engine: milliseconds per crop, GFLOP/s and the share of
+// this machine's FP32 peak, for OpenCV dnn and oneDNN side by side, measured in the same run.
+// Networks: the real CaffeNet architecture (models/bvlc_reference_caffenet_deploy.prototxt with
+// random weights, ~61 M parameters, read to fc7) and Tiny Darknet from ../shared/realdata (read
+// to leaky_18; its cases are skipped when the folder is absent); HOG once as the classical
+// baseline. Cases, per network and engine:
+//   <net>/<engine>/workers:1/batch:{1,3,8}/threads:all  one network on all threads
+//   <net>/<engine>/workers:2/batch:8/threads:1          throughput: 2 workers with one
+//                                                       single-thread network each
+//   hog/workers:1/batch:8/threads:all
+// Each case sets the engine explicitly and is skipped with an error when the extractor reports
+// another one. FP32 only: there is no int8 path yet (issue 11), so there are no int8 rows.
 //
-//   build/benchmarks/feature_extraction_benchmark --benchmark_min_time=2
-//       --benchmark_repetitions=3 --benchmark_enable_random_interleaving=true
-//   (add --benchmark_filter=caffenet for one network; interleaving spreads a busy machine's noise
-//   over all cases instead of biasing the ratios)
+//   build/benchmarks/feature_extraction_benchmark --benchmark_min_time=1
+//   (about 3 minutes on 2 cores; add --benchmark_filter=caffenet for one network,
+//   --benchmark_repetitions=3 --benchmark_enable_random_interleaving=true for medians with a
+//   busy machine's noise spread over all cases instead of biasing the ratios)
 //
-// Each case extracts the same 8 crops (320x240, resized by the extractor) per network and
-// iteration. After Google Benchmark's table the program prints ms per crop, crops/s, GFLOP/s
-// (2 x multiply-adds) and each case's throughput relative to the baseline measured in the same
-// run: CaffeNet, one network, batch 1, all threads.
+// Before and after the cases, the program measures the FP32 peak with an FMA loop on all
+// hardware threads (benchmark_support.h); % peak uses the higher figure. Each iteration extracts
+// 8 crops (320x240, resized by the extractor) per network, rounded up to a whole number of
+// batches (9 at batch 3). After Google Benchmark's table it prints the peak and the ISA that
+// reached it, the library versions, then one row per case: ms per crop, crops/s, GFLOP/s (2 x
+// multiply-adds counted from the architecture), % of the measured peak, and throughput relative
+// to the OpenCV case of the same network, batch, workers and threads (> 1 = faster than
+// OpenCV). Nothing passes or fails on time.
 #include <algorithm>
 #include <benchmark/benchmark.h>
 #include <cstdio>
-#include <cstdlib>
 #include <filesystem>
-#include <fstream>
 #include <map>
 #include <memory>
 #include <opencv2/imgproc.hpp>
 #include <optional>
 #include <string>
 #include <thread>
+#include <unistd.h>
+#include <utility>
 #include <vector>
 
+#include "benchmark_support.h"
 #include "tiny_networks.h"
 
 #include "woc/runtime/dnn_feature_extractor.h"
+#include "woc/runtime/error.h"
 #include "woc/runtime/file_reading.h"
 #include "woc/runtime/hog_feature_extractor.h"
 #include "woc/runtime/model_description.h"
@@ -40,7 +53,9 @@ namespace woc {
 namespace {
 
 namespace fs = std::filesystem;
+using bench::SourceDir;
 
+// Crops per network and iteration, rounded up to a multiple of the batch size.
 constexpr int kCropsPerNetwork = 8;
 
 // Multiply-adds per image, counted from the architectures. CaffeNet to fc7 (227x227 input):
@@ -56,16 +71,6 @@ constexpr double kTinyDarknetMacs = 224.0 * 224 * 16 * 27 + 112.0 * 112 * 32 * 1
                                     2 * 56.0 * 56 * 128 * 144 + 2 * 28.0 * 28 * 256 * 288 +
                                     2 * 14.0 * 14 * 512 * 576 + 56.0 * 56 * 16 * (32 + 128) +
                                     28.0 * 28 * 32 * (128 + 256) + 14.0 * 14 * 64 * (256 + 512);
-
-fs::path SourceDir() {
-  const char* dir = std::getenv("WOC_SOURCE_DIR");
-  return dir != nullptr ? fs::path(dir) : fs::path(WOC_DEFAULT_SOURCE_DIR);
-}
-
-fs::path SharedDir() {
-  const char* dir = std::getenv("WOC_SHARED_DIR");
-  return dir != nullptr ? fs::path(dir) : SourceDir() / ".." / "shared";
-}
 
 ResolvedModel CaffeNetWithRandomWeights() {
   const fs::path models = SourceDir() / "models";
@@ -94,7 +99,7 @@ const ResolvedModel& CaffeNet() {
 
 const std::optional<ResolvedModel>& TinyDarknet() {
   static const std::optional<ResolvedModel> model = []() -> std::optional<ResolvedModel> {
-    const fs::path files = SharedDir() / "realdata" / "models" / "tiny-darknet";
+    const fs::path files = bench::TinyDarknetFiles();
     if (!fs::is_directory(files)) return std::nullopt;
     return ResolveModel(LoadModelDescription(SourceDir() / "models" / "tiny-darknet.json"),
                         {files});
@@ -102,10 +107,12 @@ const std::optional<ResolvedModel>& TinyDarknet() {
   return model;
 }
 
-std::vector<cv::Mat> Crops(uint32_t seed) {
+int CropsPerIteration(int batch) { return (kCropsPerNetwork + batch - 1) / batch * batch; }
+
+std::vector<cv::Mat> Crops(uint32_t seed, int count) {
   cv::RNG rng(seed);
   std::vector<cv::Mat> crops;
-  for (int i = 0; i < kCropsPerNetwork; ++i) {
+  for (int i = 0; i < count; ++i) {
     cv::Mat crop(240, 320, CV_8UC3);
     rng.fill(crop, cv::RNG::UNIFORM, 0, 256);
     cv::GaussianBlur(crop, crop, cv::Size(7, 7), 2.0);
@@ -114,121 +121,152 @@ std::vector<cv::Mat> Crops(uint32_t seed) {
   return crops;
 }
 
-std::unique_ptr<FeatureExtractor> MakeExtractor(const std::string& model, int batch, int threads) {
-  if (model == "hog") return std::make_unique<HogFeatureExtractor>();
-  DnnExtractorOptions options;
-  options.batch_size = batch;
-  options.threads = threads;
-  return std::make_unique<DnnFeatureExtractor>(model == "caffenet" ? CaffeNet() : *TinyDarknet(),
-                                               options);
+struct Case {
+  std::string model;   // "caffenet", "tiny-darknet" or "hog".
+  std::string engine;  // "opencv" or "onednn"; "" for HOG, which runs none.
+  int workers;
+  int batch;
+  int threads;  // Per network; 0 = all cores.
+  std::string Name() const {
+    return model + (engine.empty() ? "" : "/" + engine) + "/workers:" + std::to_string(workers) +
+           "/batch:" + std::to_string(batch) +
+           "/threads:" + (threads == 0 ? std::string("all") : std::to_string(threads));
+  }
+  // The same case on OpenCV dnn: what the ratio column compares with.
+  std::string OpenCvName() const {
+    Case opencv = *this;
+    opencv.engine = "opencv";
+    return opencv.Name();
+  }
+};
+
+std::vector<Case> Cases() {
+  std::vector<Case> cases;
+  for (const char* model : {"caffenet", "tiny-darknet"}) {
+    for (const int batch : {1, 3, 8}) {
+      for (const char* engine : {"opencv", "onednn"}) cases.push_back({model, engine, 1, batch, 0});
+    }
+    for (const char* engine : {"opencv", "onednn"}) cases.push_back({model, engine, 2, 8, 1});
+  }
+  cases.push_back({"hog", "", 1, 8, 0});
+  return cases;
 }
 
 double MacsPerCrop(const std::string& model) {
   return model == "caffenet" ? kCaffeNetMacs : model == "tiny-darknet" ? kTinyDarknetMacs : 0.0;
 }
 
-// `workers` threads, each with its own network of `threads` threads, each extracting 8 crops per
-// iteration in batches of `batch`.
-void RunCase(
-    benchmark::State& state, const std::string& model, int workers, int batch, int threads) {
-  if (model == "tiny-darknet" && !TinyDarknet()) {
+// Throws as the extractors do, and InputError when the extractor runs another engine than asked.
+std::unique_ptr<FeatureExtractor> MakeExtractor(const Case& c) {
+  if (c.model == "hog") return std::make_unique<HogFeatureExtractor>();
+  DnnExtractorOptions options;
+  options.batch_size = c.batch;
+  options.threads = c.threads;
+  options.engine = ParseInferenceEngine(c.engine);
+  auto extractor = std::make_unique<DnnFeatureExtractor>(
+      c.model == "caffenet" ? CaffeNet() : *TinyDarknet(), options);
+  if (extractor->engine() != c.engine) {
+    throw InputError("asked for engine " + c.engine + ", the extractor runs " +
+                     extractor->engine());
+  }
+  return extractor;
+}
+
+// `c.workers` threads, each with its own network of `c.threads` threads, each extracting
+// CropsPerIteration(c.batch) crops per iteration in batches of `c.batch`.
+void RunCase(benchmark::State& state, const Case& c) {
+  if (c.model == "tiny-darknet" && !TinyDarknet()) {
     state.SkipWithError("no ../shared/realdata/models/tiny-darknet");
     return;
   }
   std::vector<std::unique_ptr<FeatureExtractor>> extractors;
   std::vector<std::vector<cv::Mat>> crops;
-  for (int w = 0; w < workers; ++w) {
-    extractors.push_back(MakeExtractor(model, batch, threads));
-    crops.push_back(Crops(static_cast<uint32_t>(w + 1)));
-    extractors.back()->Extract(crops.back());  // Warm up: buffers for this batch size.
+  try {
+    for (int w = 0; w < c.workers; ++w) {
+      extractors.push_back(MakeExtractor(c));
+      crops.push_back(Crops(static_cast<uint32_t>(w + 1), CropsPerIteration(c.batch)));
+      extractors.back()->Extract(crops.back());  // Warm up: buffers and plans for this batch.
+    }
+  } catch (const std::exception& error) {
+    state.SkipWithError(error.what());
+    return;
   }
   for (auto _ : state) {
-    if (workers == 1) {
+    if (c.workers == 1) {
       benchmark::DoNotOptimize(extractors[0]->Extract(crops[0]));
       continue;
     }
     std::vector<std::thread> pool;
-    for (int w = 0; w < workers; ++w) {
+    for (int w = 0; w < c.workers; ++w) {
       pool.emplace_back([&, w] { benchmark::DoNotOptimize(extractors[w]->Extract(crops[w])); });
     }
     for (std::thread& thread : pool) thread.join();
   }
-  const double crops_done = static_cast<double>(state.iterations()) * workers * kCropsPerNetwork;
+  const double crops_done =
+      static_cast<double>(state.iterations()) * c.workers * CropsPerIteration(c.batch);
   state.SetItemsProcessed(static_cast<int64_t>(crops_done));
   state.counters["GFLOP/s"] =
-      benchmark::Counter(crops_done * 2 * MacsPerCrop(model) / 1e9, benchmark::Counter::kIsRate);
+      benchmark::Counter(crops_done * 2 * MacsPerCrop(c.model) / 1e9, benchmark::Counter::kIsRate);
   cv::setNumThreads(HardwareThreadCount());
 }
 
-struct Case {
-  std::string model;
-  int workers;
-  int batch;
-  int threads;  // Per network; 0 = all cores.
-  std::string Name() const {
-    return model + "/workers:" + std::to_string(workers) + "/batch:" + std::to_string(batch) +
-           "/threads:" + (threads == 0 ? std::string("all") : std::to_string(threads));
-  }
-};
-
-std::vector<Case> Cases() {
-  std::vector<Case> cases;
-  for (const char* model : {"caffenet", "tiny-darknet", "hog"}) {
-    for (const int batch : {1, 8}) cases.push_back({model, 1, batch, 0});
-    if (std::string(model) == "hog") continue;
-    cases.push_back({model, 1, 1, 1});  // One core: the per-thread baseline.
-    for (const int batch : {1, 8}) cases.push_back({model, 2, batch, 1});
-  }
-  return cases;
-}
-
-// Keeps each case's rate to print ms per crop and ratios against the baseline; with
-// --benchmark_repetitions the median of the repetitions.
+// Keeps each case's crops/s to print the summary; with --benchmark_repetitions the median of
+// the repetitions.
 class SummaryReporter : public benchmark::ConsoleReporter {
  public:
+  // Colours only on a terminal (a custom reporter does not follow --benchmark_color).
+  explicit SummaryReporter(bench::Fp32Peak peak_before)
+      : ConsoleReporter(isatty(STDOUT_FILENO) != 0 ? OO_Defaults : OO_Tabular),
+        peak_before_(std::move(peak_before)) {}
+
   void ReportRuns(const std::vector<Run>& runs) override {
     for (const Run& run : runs) {
       if (run.run_type != Run::RT_Iteration || run.error_occurred) continue;
       const auto items = run.counters.find("items_per_second");
-      const auto gflops = run.counters.find("GFLOP/s");
       if (items == run.counters.end()) continue;
       std::string name = run.benchmark_name();
       name = name.substr(0, name.find("/real_time"));
       name = name.substr(0, name.find("/repeats:"));
-      results_[name].push_back(
-          {static_cast<double>(items->second),
-           gflops == run.counters.end() ? 0.0 : static_cast<double>(gflops->second)});
+      crops_per_second_[name].push_back(static_cast<double>(items->second));
     }
     ConsoleReporter::ReportRuns(runs);
   }
 
-  void PrintSummary() const {
-    const std::string baseline_name = "caffenet/workers:1/batch:1/threads:all";
-    const auto median = [this](const std::string& name) {
-      std::vector<Rate> rates = results_.at(name);
-      std::sort(rates.begin(), rates.end(), [](const Rate& a, const Rate& b) {
-        return a.crops_per_second < b.crops_per_second;
-      });
-      return rates[rates.size() / 2];
-    };
-    const double baseline =
-        results_.count(baseline_name) != 0 ? median(baseline_name).crops_per_second : 0.0;
-    std::printf("\n%d hardware threads. Throughput relative to %s (> 1 = faster)\n",
-                HardwareThreadCount(),
-                baseline_name.c_str());
+  // `peak_after` is measured after the cases; % peak uses the higher of the two measurements.
+  void PrintSummary(const bench::Fp32Peak& peak_after) const {
+    const bench::Fp32Peak& peak =
+        peak_after.gflops > peak_before_.gflops ? peak_after : peak_before_;
+    std::printf("\n%s before the cases, %.1f after\n",
+                bench::Describe(peak_before_).c_str(),
+                peak_after.gflops);
     std::printf(
-        "%-44s %4s %10s %9s %9s %9s\n", "case", "runs", "ms/crop", "crops/s", "GFLOP/s", "ratio");
+        "%s, %d hardware threads. ratio = crops/s over the OpenCV case of the same network, "
+        "batch, workers and threads (> 1 = faster)\n",
+        bench::EngineVersions().c_str(),
+        HardwareThreadCount());
+    std::printf("%-52s %4s %9s %9s %9s %7s %8s\n",
+                "case",
+                "runs",
+                "ms/crop",
+                "crops/s",
+                "GFLOP/s",
+                "% peak",
+                "ratio");
     for (const Case& c : Cases()) {  // In a fixed order, whatever order they ran in.
-      const std::string name = c.Name();
-      if (results_.count(name) == 0) continue;
-      const Rate rate = median(name);
-      std::printf("%-44s %4zu %10.2f %9.1f %9.1f %9.2f\n",
-                  name.c_str(),
-                  results_.at(name).size(),
-                  1000.0 / rate.crops_per_second,
-                  rate.crops_per_second,
-                  rate.gflops,
-                  baseline > 0 ? rate.crops_per_second / baseline : 0.0);
+      const std::optional<double> rate = Median(c.Name());
+      if (!rate) continue;
+      const double gflops = *rate * 2 * MacsPerCrop(c.model) / 1e9;
+      const std::optional<double> opencv = c.engine.empty() ? std::nullopt : Median(c.OpenCvName());
+      std::printf("%-52s %4zu %9.2f %9.1f %9s %7s %8s\n",
+                  c.Name().c_str(),
+                  crops_per_second_.at(c.Name()).size(),
+                  1000.0 / *rate,
+                  *rate,
+                  gflops > 0 ? Format("%.1f", gflops).c_str() : "-",
+                  gflops > 0 && peak.gflops > 0
+                      ? Format("%.1f", 100.0 * gflops / peak.gflops).c_str()
+                      : "-",
+                  opencv ? Format("%.2f", *rate / *opencv).c_str() : "-");
     }
     std::printf(
         "(medians over runs; ms/crop is wall time per crop: with 2 workers, 1 / total "
@@ -236,11 +274,22 @@ class SummaryReporter : public benchmark::ConsoleReporter {
   }
 
  private:
-  struct Rate {
-    double crops_per_second;
-    double gflops;
-  };
-  std::map<std::string, std::vector<Rate>> results_;
+  static std::string Format(const char* format, double value) {
+    char text[32];
+    std::snprintf(text, sizeof(text), format, value);
+    return text;
+  }
+
+  std::optional<double> Median(const std::string& name) const {
+    const auto it = crops_per_second_.find(name);
+    if (it == crops_per_second_.end() || it->second.empty()) return std::nullopt;
+    std::vector<double> rates = it->second;
+    std::sort(rates.begin(), rates.end());
+    return rates[rates.size() / 2];
+  }
+
+  bench::Fp32Peak peak_before_;
+  std::map<std::string, std::vector<double>> crops_per_second_;
 };
 
 }  // namespace
@@ -249,17 +298,17 @@ class SummaryReporter : public benchmark::ConsoleReporter {
 int main(int argc, char** argv) {
   for (const woc::Case& c : woc::Cases()) {
     benchmark::RegisterBenchmark(c.Name().c_str(),
-                                 [c](benchmark::State& state) {
-                                   woc::RunCase(state, c.model, c.workers, c.batch, c.threads);
-                                 })
+                                 [c](benchmark::State& state) { woc::RunCase(state, c); })
         ->Unit(benchmark::kMillisecond)
         ->UseRealTime();
   }
   benchmark::Initialize(&argc, argv);
   if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
-  woc::SummaryReporter reporter;
+  const woc::bench::Fp32Peak peak = woc::bench::MeasureFp32Peak();
+  std::printf("%s\n", woc::bench::Describe(peak).c_str());
+  woc::SummaryReporter reporter(peak);
   benchmark::RunSpecifiedBenchmarks(&reporter);
-  reporter.PrintSummary();
+  reporter.PrintSummary(woc::bench::MeasureFp32Peak());
   benchmark::Shutdown();
   return 0;
 }

@@ -6,45 +6,55 @@
 //   (add --benchmark_filter=hog for one case, --benchmark_repetitions=3 for medians)
 //
 // Every case runs the real runtime path: woc::Pipeline::Process with a BundleObstacleClassifier
-// loaded from a model bundle folder (BundleObstacleClassifier::Load), the extractor on all
-// threads, one frame at a time as on the truck. The frames are 8 frames of the synthetic
-// warehouse (woc synth: racks, walls, 1-6 pallets, people and forklifts per frame, Kinect-like
-// noise and dropouts), rendered once into a temporary folder before timing; each iteration
-// processes all 8 frames, so Google Benchmark's Time column is per 8 frames while its counters
-// are ms (and obstacles, ROIs) per frame, printed with SI prefixes (3.6m = 0.0036 ms). Cases:
-//   segmentation-only  no classifier: the baseline measured in the same run
-//   hog                HOG features (3780-d)
-//   caffenet           the paper's network: models/bvlc_reference_caffenet_deploy.prototxt with
-//                      random weights (~61 M parameters), read to fc7 (4096-d)
-//   tiny-darknet       ../shared/realdata/models/tiny-darknet (leaky_18, 512-d), when present
-// Each bundle has random standardised one-vs-one SVMs for forklift / pallet / human (3 binary
-// problems) and the paper's size table; random weights cost what trained ones do.
+// loaded from a model bundle folder (BundleObstacleClassifier::Load, with the case's engine set
+// explicitly), the extractor on all threads, one frame at a time as on the truck. The frames
+// are 8 frames of the synthetic warehouse (woc synth: racks, walls, 1-6 pallets, people and
+// forklifts per frame, Kinect-like noise and dropouts), rendered once into a temporary folder
+// before timing; each iteration processes all 8 frames, so Google Benchmark's Time column is per
+// 8 frames while its counters are ms (and obstacles, ROIs) per frame, printed with SI prefixes
+// (3.6m = 0.0036 ms). Cases:
+//   segmentation-only      no classifier: the baseline measured in the same run
+//   hog                    HOG features (3780-d)
+//   caffenet/<engine>      the paper's network: models/bvlc_reference_caffenet_deploy.prototxt
+//                          with random weights (~61 M parameters), read to fc7 (4096-d)
+//   tiny-darknet/<engine>  ../shared/realdata/models/tiny-darknet (leaky_18, 512-d), when present
+// where <engine> is opencv (OpenCV dnn) or onednn; a case whose extractor reports another engine
+// than asked is skipped with an error. Each network's bundle has random standardised one-vs-one
+// SVMs for forklift / pallet / human (3 binary problems) and the paper's size table; random
+// weights cost what trained ones do. Both engines of a network use the same bundle.
 //
-// After Google Benchmark's table the program prints one block per case: stage | woc ms/frame |
-// paper ms | ratio woc/paper, feature ms per ROI, and the case's total relative to the
-// segmentation-only baseline. Times depend on the machine: the paper measured on a dual-core
-// laptop, so compare ratios, not milliseconds. Nothing passes or fails on time.
+// After Google Benchmark's table the program prints one block per network. HOG and the
+// segmentation-only baseline: stage | woc ms/frame | paper ms | ratio woc/paper. A CNN: the
+// same stages for each engine side by side, stage | opencv | onednn | onednn/opencv | paper ms,
+// with the ratio (measured in the same run, < 1 = oneDNN faster) for feature extraction, per
+// ROI, the total and the wall time. Each block ends with feature ms per ROI and the total
+// relative to the segmentation-only baseline. Times depend on the machine: the paper measured on
+// a dual-core laptop, so compare ratios, not milliseconds. Nothing passes or fails on time.
 #include <algorithm>
 #include <benchmark/benchmark.h>
 #include <cstdio>
-#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <map>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
+#include <optional>
 #include <stdexcept>
 #include <string>
 #include <unistd.h>
+#include <utility>
 #include <vector>
 
+#include "benchmark_support.h"
 #include "tiny_networks.h"
 
 #include "woc/runtime/bundle_obstacle_classifier.h"
+#include "woc/runtime/error.h"
 #include "woc/runtime/feature_extractor_factory.h"
 #include "woc/runtime/file_reading.h"
 #include "woc/runtime/hog_feature_extractor.h"
+#include "woc/runtime/model_description.h"
 #include "woc/runtime/pipeline.h"
 #include "woc/runtime/sha256.h"
 #include "woc/runtime/threading.h"
@@ -58,6 +68,8 @@ namespace woc {
 namespace {
 
 namespace fs = std::filesystem;
+using bench::SourceDir;
+using bench::TinyDarknetFiles;
 
 constexpr int kFrames = 8;
 constexpr uint64_t kWarehouseSeed = 4;
@@ -69,18 +81,6 @@ double PaperMs(const std::string& stage) {
   }
   throw std::logic_error("no paper figure for stage " + stage);
 }
-
-fs::path SourceDir() {
-  const char* dir = std::getenv("WOC_SOURCE_DIR");
-  return dir != nullptr ? fs::path(dir) : fs::path(WOC_DEFAULT_SOURCE_DIR);
-}
-
-fs::path SharedDir() {
-  const char* dir = std::getenv("WOC_SHARED_DIR");
-  return dir != nullptr ? fs::path(dir) : SourceDir() / ".." / "shared";
-}
-
-fs::path TinyDarknetFiles() { return SharedDir() / "realdata" / "models" / "tiny-darknet"; }
 
 // The run's scratch folder (warehouse, model files, bundles), removed at exit.
 class ScratchDir {
@@ -187,65 +187,92 @@ ModelBundle RandomBundle(const FeatureIdentity& feature) {
 }
 
 struct Case {
-  std::string name;
+  std::string model;   // "segmentation-only", "hog", "caffenet" or "tiny-darknet".
+  std::string engine;  // "opencv" or "onednn" for a CNN; "" otherwise.
   std::string description;
+  // Google Benchmark's name: "caffenet/onednn", "hog".
+  std::string Name() const { return engine.empty() ? model : model + "/" + engine; }
 };
 
 std::vector<Case> Cases() {
   std::vector<Case> cases = {
-      {"segmentation-only", "no classifier: the baseline"},
-      {"hog", "HOG, 3780-d"},
-      {"caffenet", "CaffeNet to fc7, random weights, 4096-d"},
+      {"segmentation-only", "", "no classifier: the baseline"},
+      {"hog", "", "HOG, 3780-d"},
   };
+  std::vector<std::pair<std::string, std::string>> networks = {
+      {"caffenet", "CaffeNet to fc7, random weights, 4096-d"}};
   if (fs::is_directory(TinyDarknetFiles())) {
-    cases.push_back({"tiny-darknet", "Tiny Darknet to leaky_18, 512-d"});
+    networks.push_back({"tiny-darknet", "Tiny Darknet to leaky_18, 512-d"});
+  }
+  for (const auto& [model, description] : networks) {
+    for (const char* engine : {"opencv", "onednn"}) cases.push_back({model, engine, description});
   }
   return cases;
 }
 
-// The model search path of a case's features.
-std::vector<fs::path> ModelSearchPath(const std::string& name) {
-  if (name == "caffenet") {
+// The model search path of a network's features.
+std::vector<fs::path> ModelSearchPath(const std::string& model) {
+  if (model == "caffenet") {
     static const fs::path dir = WriteCaffeNetModelDir();
     return {dir};
   }
-  if (name == "tiny-darknet") return {SourceDir() / "models", TinyDarknetFiles()};
+  if (model == "tiny-darknet") return {SourceDir() / "models", TinyDarknetFiles()};
   return {};
 }
 
-// The features a case's bundle is trained on, as the factory's extractor reports them.
-FeatureIdentity FeatureOf(const std::string& name) {
-  if (name == "hog") return HogFeatureExtractor().identity();
+// The features a network's bundle is trained on, as the factory's extractor reports them (the
+// identity does not depend on the engine).
+FeatureIdentity FeatureOf(const std::string& model) {
+  if (model == "hog") return HogFeatureExtractor().identity();
   FeatureExtractorOptions options;
-  options.model = name;
-  options.model_search_path = ModelSearchPath(name);
+  options.model = model;
+  options.model_search_path = ModelSearchPath(model);
   return CreateFeatureExtractor(options)->identity();
 }
 
-// The case's pipeline, built once: a bundle folder written with WriteModelBundle and loaded
-// back, the extractor on all threads. Warmed up on every frame.
-Pipeline& PipelineFor(const std::string& name) {
+// The network's bundle folder, written once with WriteModelBundle and shared by both engines.
+fs::path BundleFor(const std::string& model) {
+  static std::map<std::string, fs::path> bundles;
+  const auto it = bundles.find(model);
+  if (it != bundles.end()) return it->second;
+  const fs::path bundle = Scratch() / "bundles" / model;
+  WriteModelBundle(RandomBundle(FeatureOf(model)), bundle);
+  bundles[model] = bundle;
+  return bundle;
+}
+
+// The case's classifier from the network's bundle, on the case's engine. Throws InputError when
+// the extractor runs another engine than asked.
+std::shared_ptr<BundleObstacleClassifier> LoadClassifier(const Case& c) {
+  std::optional<InferenceEngine> engine;
+  if (!c.engine.empty()) engine = ParseInferenceEngine(c.engine);
+  std::shared_ptr<BundleObstacleClassifier> classifier = BundleObstacleClassifier::Load(
+      BundleFor(c.model), ModelSearchPath(c.model), {}, /*threads=*/0, engine);
+  if (classifier->engine() != c.engine) {
+    throw InputError("asked for engine " + (c.engine.empty() ? "(none)" : c.engine) +
+                     ", the extractor runs " + classifier->engine());
+  }
+  return classifier;
+}
+
+// The case's pipeline, built once, warmed up on every frame.
+Pipeline& PipelineFor(const Case& c) {
   static std::map<std::string, std::unique_ptr<Pipeline>> pipelines;
-  std::unique_ptr<Pipeline>& pipeline = pipelines[name];
+  std::unique_ptr<Pipeline>& pipeline = pipelines[c.Name()];
   if (pipeline != nullptr) return *pipeline;
   const Frames& frames = GetFrames();
   auto built = std::make_unique<Pipeline>(frames.calibration);
-  if (name != "segmentation-only") {
-    const fs::path bundle = Scratch() / "bundles" / name;
-    WriteModelBundle(RandomBundle(FeatureOf(name)), bundle);
-    built->SetClassifier(
-        BundleObstacleClassifier::Load(bundle, ModelSearchPath(name), {}, /*threads=*/0));
-  }
+  if (c.model != "segmentation-only") built->SetClassifier(LoadClassifier(c));
   for (int i = 0; i < kFrames; ++i) built->Process(frames.rgb[i], frames.depth[i]);
   pipeline = std::move(built);
   return *pipeline;
 }
 
 // One iteration: the 8 frames, one at a time. Counters are averages per frame.
-void RunCase(benchmark::State& state, const std::string& name) {
+void RunCase(benchmark::State& state, const Case& c) {
   Pipeline* pipeline = nullptr;
   try {
-    pipeline = &PipelineFor(name);
+    pipeline = &PipelineFor(c);
   } catch (const std::exception& error) {
     state.SkipWithError(error.what());
     return;
@@ -284,12 +311,16 @@ void RunCase(benchmark::State& state, const std::string& name) {
 // --benchmark_repetitions the run with the median total.
 class SummaryReporter : public benchmark::ConsoleReporter {
  public:
+  // Colours only on a terminal (a custom reporter does not follow --benchmark_color).
+  SummaryReporter() : ConsoleReporter(isatty(STDOUT_FILENO) != 0 ? OO_Defaults : OO_Tabular) {}
+
   void ReportRuns(const std::vector<Run>& runs) override {
     ConsoleReporter::ReportRuns(runs);
     for (const Run& run : runs) {
       if (run.run_type != Run::RT_Iteration || run.error_occurred || run.iterations == 0) continue;
       std::string name = run.benchmark_name();
-      name = name.substr(0, name.find('/'));
+      name = name.substr(0, name.find("/real_time"));
+      name = name.substr(0, name.find("/repeats:"));
       const auto value = [&run](const char* counter) {
         const auto it = run.counters.find(counter);
         return it == run.counters.end() ? 0.0 : static_cast<double>(it->second);
@@ -308,34 +339,22 @@ class SummaryReporter : public benchmark::ConsoleReporter {
   void PrintSummary() const {
     std::printf(
         "\nTable 4 layout: ms per 640x480 frame (mean over %d synthetic warehouse frames), "
-        "one frame at a time, extractor on all %d hardware threads.\n"
+        "one frame at a time, extractor on all %d hardware threads; %s.\n"
         "Times depend on the machine; the paper's are from a dual-core laptop.\n",
         kFrames,
-        HardwareThreadCount());
+        HardwareThreadCount(),
+        bench::EngineVersions().c_str());
     const Figures* baseline = Median("segmentation-only");
-    for (const Case& c : Cases()) {
-      const Figures* f = Median(c.name);
-      if (f == nullptr) continue;
-      std::printf("\n%s (%s): %zu run(s), %.2f obstacles/frame, %.2f ROIs classified/frame\n",
-                  c.name.c_str(),
-                  c.description.c_str(),
-                  results_.at(c.name).size(),
-                  f->obstacles,
-                  f->rois);
-      std::printf("  %-36s %14s %10s %10s\n", "stage", "woc ms/frame", "paper ms", "woc/paper");
-      PrintRow("segmentation (depth to ROIs)", f->segmentation_ms, PaperMs("segmentation"));
-      PrintRow("feature extraction (all ROIs)", f->feature_ms, PaperMs("features"));
-      if (f->rois > 0) {
-        std::printf("  %-36s %14.2f %10s %10s\n", "  per ROI", f->feature_ms / f->rois, "-", "-");
+    const std::vector<Case> cases = Cases();
+    for (size_t i = 0; i < cases.size(); ++i) {
+      if (i > 0 && cases[i - 1].model == cases[i].model) continue;  // Printed with the first.
+      std::vector<Column> columns;
+      for (const Case& c : cases) {
+        const Figures* f = c.model == cases[i].model ? Median(c.Name()) : nullptr;
+        if (f != nullptr) columns.push_back({c, f, results_.at(c.Name()).size()});
       }
-      PrintRow("classification (SVMs + size prior)", f->decision_ms, PaperMs("classification"));
-      PrintRow("total", f->total_ms, PaperMs("total"));
-      std::printf("  %-36s %14.2f\n", "(wall time per frame)", f->wall_ms);
-      if (baseline != nullptr && baseline->total_ms > 0) {
-        std::printf("  total / segmentation-only baseline (%.2f ms): %.2fx\n",
-                    baseline->total_ms,
-                    f->total_ms / baseline->total_ms);
-      }
+      if (columns.size() == 1) PrintBlock(columns.front(), baseline);
+      if (columns.size() == 2) PrintEngines(columns[0], columns[1], baseline);
     }
     if (!fs::is_directory(TinyDarknetFiles())) {
       std::printf("\ntiny-darknet: skipped, no %s\n", TinyDarknetFiles().string().c_str());
@@ -352,6 +371,95 @@ class SummaryReporter : public benchmark::ConsoleReporter {
     double obstacles;
     double wall_ms;  // Google Benchmark's real time per frame.
   };
+  struct Column {
+    Case c;
+    const Figures* figures;
+    size_t runs;
+  };
+
+  // One case: stage | woc ms/frame | paper ms | woc/paper.
+  static void PrintBlock(const Column& column, const Figures* baseline) {
+    const Figures& f = *column.figures;
+    std::printf("\n%s (%s): %zu run(s), %.2f obstacles/frame, %.2f ROIs classified/frame\n",
+                column.c.Name().c_str(),
+                column.c.description.c_str(),
+                column.runs,
+                f.obstacles,
+                f.rois);
+    std::printf("  %-36s %14s %10s %10s\n", "stage", "woc ms/frame", "paper ms", "woc/paper");
+    PrintRow("segmentation (depth to ROIs)", f.segmentation_ms, PaperMs("segmentation"));
+    PrintRow("feature extraction (all ROIs)", f.feature_ms, PaperMs("features"));
+    if (f.rois > 0) {
+      std::printf("  %-36s %14.2f %10s %10s\n", "  per ROI", f.feature_ms / f.rois, "-", "-");
+    }
+    PrintRow("classification (SVMs + size prior)", f.decision_ms, PaperMs("classification"));
+    PrintRow("total", f.total_ms, PaperMs("total"));
+    std::printf("  %-36s %14.2f\n", "(wall time per frame)", f.wall_ms);
+    if (baseline != nullptr && baseline->total_ms > 0) {
+      std::printf("  total / segmentation-only baseline (%.2f ms): %.2fx\n",
+                  baseline->total_ms,
+                  f.total_ms / baseline->total_ms);
+    }
+  }
+
+  // One network on two engines: stage | <a> ms | <b> ms | b/a | paper ms, the ratio for the
+  // CNN stage and the whole frame only (the other stages do not depend on the engine).
+  static void PrintEngines(const Column& a, const Column& b, const Figures* baseline) {
+    const Figures& fa = *a.figures;
+    const Figures& fb = *b.figures;
+    const std::string ratio = b.c.engine + "/" + a.c.engine;
+    std::printf("\n%s (%s): %zu + %zu run(s), %.2f obstacles/frame\n",
+                a.c.model.c_str(),
+                a.c.description.c_str(),
+                a.runs,
+                b.runs,
+                fa.obstacles);
+    std::printf("  %-36s %10s %10s %14s %10s\n",
+                "stage",
+                (a.c.engine + " ms").c_str(),
+                (b.c.engine + " ms").c_str(),
+                ratio.c_str(),
+                "paper ms");
+    const auto row =
+        [](const char* stage, double ms_a, double ms_b, bool with_ratio, double paper) {
+          std::printf("  %-36s %10.2f %10.2f ", stage, ms_a, ms_b);
+          if (with_ratio && ms_a > 0) {
+            std::printf("%14.3f ", ms_b / ms_a);
+          } else {
+            std::printf("%14s ", "-");
+          }
+          if (paper > 0) {
+            std::printf("%10.2f\n", paper);
+          } else {
+            std::printf("%10s\n", "-");
+          }
+        };
+    row("segmentation (depth to ROIs)",
+        fa.segmentation_ms,
+        fb.segmentation_ms,
+        false,
+        PaperMs("segmentation"));
+    row("feature extraction (all ROIs)", fa.feature_ms, fb.feature_ms, true, PaperMs("features"));
+    if (fa.rois > 0 && fb.rois > 0) {
+      row("  per ROI", fa.feature_ms / fa.rois, fb.feature_ms / fb.rois, true, 0);
+    }
+    row("classification (SVMs + size prior)",
+        fa.decision_ms,
+        fb.decision_ms,
+        false,
+        PaperMs("classification"));
+    row("total", fa.total_ms, fb.total_ms, true, PaperMs("total"));
+    row("(wall time per frame)", fa.wall_ms, fb.wall_ms, true, 0);
+    std::printf("  %-36s %10.2f %10.2f\n", "ROIs classified per frame", fa.rois, fb.rois);
+    if (baseline != nullptr && baseline->total_ms > 0) {
+      std::printf("  total / segmentation-only baseline (%.2f ms): %.2fx %s, %.2fx %s\n",
+                  baseline->total_ms,
+                  fa.total_ms / baseline->total_ms,
+                  a.c.engine.c_str(),
+                  fb.total_ms / baseline->total_ms,
+                  b.c.engine.c_str());
+    }
+  }
 
   static void PrintRow(const char* stage, double woc_ms, double paper_ms) {
     std::printf("  %-36s %14.2f %10.2f %10.3f\n", stage, woc_ms, paper_ms, woc_ms / paper_ms);
@@ -376,8 +484,8 @@ class SummaryReporter : public benchmark::ConsoleReporter {
 
 int main(int argc, char** argv) {
   for (const woc::Case& c : woc::Cases()) {
-    benchmark::RegisterBenchmark(c.name.c_str(),
-                                 [c](benchmark::State& state) { woc::RunCase(state, c.name); })
+    benchmark::RegisterBenchmark(c.Name().c_str(),
+                                 [c](benchmark::State& state) { woc::RunCase(state, c); })
         ->Unit(benchmark::kMillisecond)
         ->UseRealTime();
   }

@@ -21,6 +21,7 @@ done
 packages="
   build-essential cmake ninja-build pkg-config git
   libopencv-dev
+  libdnnl-dev
   libeigen3-dev
   nlohmann-json3-dev
   libnanoflann-dev
@@ -34,7 +35,7 @@ packages="
   darknet wordnet-base
 "
 # Why: compiler and build tools; OpenCV 4.6 (core, imgproc, imgcodecs, dnn, objdetect for HOG,
-# ml); linear algebra (plane fit, linear classifier); JSON (manifests, model descriptions,
+# ml); oneDNN (the second feature engine); linear algebra (plane fit, linear classifier); JSON (manifests, model descriptions,
 # bundles, reports); kd-tree for clustering on the floor plane; feature caches, SVM training,
 # dataset fetching and ImageNet/VOC XML (toolkit only); the command line; tests and
 # benchmarks; libFuzzer targets (scripts/fuzz.sh); ImageNet's synset list and WordNet 3.0

@@ -21,6 +21,7 @@ woc_add_test(runtime/threading_test SOURCES runtime/threading_test.cc LIBS woc::
 woc_add_test(runtime/sha256_test SOURCES runtime/sha256_test.cc LIBS woc::runtime)
 woc_add_test(runtime/json_input_test SOURCES runtime/json_input_test.cc LIBS woc::runtime)
 woc_add_test(runtime/names_test SOURCES runtime/names_test.cc LIBS woc::runtime)
+woc_add_test(runtime/file_reading_test SOURCES runtime/file_reading_test.cc LIBS woc::runtime)
 woc_add_test(runtime/size_filter_test SOURCES runtime/size_filter_test.cc LIBS woc::runtime)
 woc_add_test(runtime/camera_test SOURCES runtime/camera_test.cc LIBS woc::runtime)
 woc_add_test(runtime/ground_plane_test SOURCES runtime/ground_plane_test.cc LIBS woc::runtime)
@@ -33,10 +34,12 @@ woc_add_test(runtime/linear_classifier_test SOURCES runtime/linear_classifier_te
 woc_add_test(runtime/model_bundle_test SOURCES runtime/model_bundle_test.cc LIBS woc::runtime)
 woc_add_test(runtime/classifier_test SOURCES runtime/classifier_test.cc LIBS woc::runtime)
 woc_add_test(runtime/bundle_obstacle_classifier_test SOURCES runtime/bundle_obstacle_classifier_test.cc
-             LIBS woc::toolkit)
+             LIBS woc::toolkit woc_test_networks)
 woc_add_test(runtime/model_description_test SOURCES runtime/model_description_test.cc
              LIBS woc_test_networks)
 woc_add_test(runtime/dnn_feature_extractor_test SOURCES runtime/dnn_feature_extractor_test.cc
+             LIBS woc_test_networks)
+woc_add_test(runtime/onednn_network_test SOURCES runtime/onednn_network_test.cc
              LIBS woc_test_networks)
 woc_add_test(runtime/hog_feature_extractor_test SOURCES runtime/hog_feature_extractor_test.cc
              LIBS woc::runtime)
@@ -67,6 +70,8 @@ woc_add_test(toolkit/reproduction_test SOURCES toolkit/reproduction_test.cc
 woc_add_test(toolkit/bundle_export_test SOURCES toolkit/bundle_export_test.cc LIBS woc::toolkit)
 woc_add_test(toolkit/real_crops_training_test SOURCES toolkit/real_crops_training_test.cc
              LIBS woc::toolkit)
+woc_add_test(toolkit/engine_equivalence_test SOURCES toolkit/engine_equivalence_test.cc
+             LIBS woc::toolkit woc_test_networks)
 woc_add_test(toolkit/image_dataset_test SOURCES toolkit/image_dataset_test.cc LIBS woc::toolkit)
 # The kill-and-resume tests run feature_cache_helper (ExtractFeatures with a slow fake extractor)
 # as a child process and SIGKILL it.
@@ -91,11 +96,13 @@ woc_add_test(apps/cli_test SOURCES apps/cli_test.cc LIBS woc_cli)
 woc_add_test(apps/dataset_command_test SOURCES apps/dataset_command_test.cc LIBS woc::toolkit)
 woc_add_test(apps/dataset_fetch_command_test SOURCES apps/dataset_fetch_command_test.cc
              LIBS woc::toolkit woc_test_http)
-woc_add_test(apps/features_command_test SOURCES apps/features_command_test.cc LIBS woc::toolkit)
+woc_add_test(apps/features_command_test SOURCES apps/features_command_test.cc
+             LIBS woc::toolkit woc_test_networks)
 woc_add_test(apps/woc_binary_test SOURCES apps/woc_binary_test.cc LIBS woc::runtime)
 woc_add_test(apps/model_command_test SOURCES apps/model_command_test.cc LIBS woc_test_networks)
 woc_add_test(apps/train_eval_export_test SOURCES apps/train_eval_export_test.cc LIBS woc::toolkit)
-woc_add_test(apps/detect_command_test SOURCES apps/detect_command_test.cc LIBS woc::toolkit)
+woc_add_test(apps/detect_command_test SOURCES apps/detect_command_test.cc
+             LIBS woc::toolkit woc_test_networks)
 woc_add_test(apps/demo_reproduce_command_test SOURCES apps/demo_reproduce_command_test.cc
              LIBS woc::toolkit)
 woc_add_test(apps/non_utf8_paths_test SOURCES apps/non_utf8_paths_test.cc LIBS woc::toolkit)

@@ -16,6 +16,7 @@ add_library(woc_cli STATIC
   info_command.cc
   model_command.cc
   reproduce_command.cc
+  shared_options.cc
   train_command.cc
 )
 target_include_directories(woc_cli PUBLIC "${CMAKE_CURRENT_SOURCE_DIR}")

@@ -1,5 +1,6 @@
 // woc demo: synthetic warehouse -> dataset -> features -> SVMs -> detection -> tables, offline.
 #include "command.h"
+#include "shared_options.h"
 
 #include "woc/runtime/feature_extractor_factory.h"
 #include "woc/toolkit/demo.h"
@@ -19,6 +20,7 @@ class DemoCommand : public Command {
     app.add_option("--model-dir",
                    model_dirs_,
                    "Folder with model descriptions and files (repeatable; then ./models)");
+    AddEngineOption(app, options_.engine);
     app.add_option("--train-frames", options_.train_frames, "Synthetic frames for training crops")
         ->capture_default_str();
     app.add_option("--test-frames", options_.test_frames, "Synthetic frames for test crops")

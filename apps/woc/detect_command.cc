@@ -3,8 +3,10 @@
 #include <limits>
 
 #include "command.h"
+#include "shared_options.h"
 
 #include "woc/runtime/bundle_obstacle_classifier.h"
+#include "woc/runtime/error.h"
 #include "woc/runtime/feature_extractor_factory.h"
 #include "woc/toolkit/detection_run.h"
 
@@ -67,15 +69,21 @@ class DetectCommand : public Command {
     app.add_option("--model-dir",
                    model_dirs_,
                    "Folder with feature model descriptions and files (repeatable; then models/)");
+    AddEngineOption(app, engine_);
   }
 
   int Run(Console& console) override {
+    // Without a bundle nothing is classified, so an engine would silently do nothing.
+    if (engine_ && model_.empty()) {
+      throw UsageError("--engine needs --model: the engine runs the bundle's feature network");
+    }
     std::shared_ptr<BundleObstacleClassifier> classifier;
     if (!model_.empty()) {
       classifier = BundleObstacleClassifier::Load(model_,
                                                   DefaultModelSearchPath(model_dirs_),
                                                   ClassifierOptions(),
-                                                  console.common().threads);
+                                                  console.common().threads,
+                                                  engine_);
       // The candidates the pipeline reports are then the ones the bundle's classifier allows.
       options_.pipeline.size_table = classifier->classifier().bundle().size_table;
     }
@@ -94,6 +102,7 @@ class DetectCommand : public Command {
   std::string size_table_;
   std::string model_;
   std::vector<std::filesystem::path> model_dirs_;
+  std::optional<InferenceEngine> engine_;
   RecordingOptions recording_options_;
   DetectionOptions options_;
 };

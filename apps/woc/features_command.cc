@@ -4,6 +4,7 @@
 #include <limits>
 
 #include "command.h"
+#include "shared_options.h"
 
 #include "woc/runtime/error.h"
 #include "woc/runtime/feature_extractor_factory.h"
@@ -25,6 +26,7 @@ class FeaturesCommand : public Command {
            "--model", extractor_.model, "Model description name in the model search path, or hog")
         ->capture_default_str();
     app.add_option("--layer", extractor_.layer, "Layer to read (default: the description's)");
+    AddEngineOption(app, extractor_.engine);
     app.add_option("--model-dir",
                    model_dirs_,
                    "Folder with model descriptions and files; searched before ./models")
@@ -37,7 +39,7 @@ class FeaturesCommand : public Command {
         ->capture_default_str();
     app.add_option("--net-threads",
                    extractor_.threads,
-                   "OpenCV threads per network (0 = --threads divided by --workers)")
+                   "Threads per network (0 = --threads divided by --workers)")
         ->check(CLI::NonNegativeNumber)
         ->capture_default_str();
     app.add_option("--batch", options_.batch_size, "Images per forward pass and journal record")
@@ -146,7 +148,8 @@ class FeaturesMergeCommand : public Command {
     const FeatureCacheMergeSummary summary = MergeFeatureCaches(inputs_, output_, options_);
     console.out() << "merged " << summary.inputs.size() << " caches (" << summary.rows_read
                   << " rows, " << summary.rows_duplicate << " duplicates) into "
-                  << summary.output.string() << ": " << summary.rows_written << " rows\n";
+                  << summary.output.string() << ": " << summary.rows_written << " rows, engine "
+                  << DescribeFeatureEngine(summary.engine) << '\n';
     return kExitSuccess;
   }
 

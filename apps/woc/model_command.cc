@@ -1,6 +1,7 @@
 // woc model check / woc model fetch: verify and try out a described feature network, or download
 // its files.
 #include "command.h"
+#include "shared_options.h"
 #include "woc/runtime/dnn_feature_extractor.h"
 #include "woc/runtime/feature_extractor_factory.h"
 #include "woc/toolkit/atomic_file.h"
@@ -39,12 +40,13 @@ class ModelCheckCommand : public Command {
     app.add_option("name", name_, "Model description name, e.g. tiny-darknet or caffenet")
         ->required();
     AddModelDirOption(app, model_dirs_);
+    AddEngineOption(app, engine_);
     AddSummaryOptions(app, json_, summary_path_);
   }
 
   int Run(Console& console) override {
     const ModelCheckSummary summary =
-        CheckModel(name_, SearchPath(model_dirs_), console.common().threads);
+        CheckModel(name_, SearchPath(model_dirs_), console.common().threads, engine_);
     Report(console, summary, json_, summary_path_);
     return kExitSuccess;
   }
@@ -52,6 +54,7 @@ class ModelCheckCommand : public Command {
  private:
   std::string name_;
   std::vector<std::string> model_dirs_;
+  std::optional<InferenceEngine> engine_;
   bool json_ = false;
   std::string summary_path_;
 };

@@ -1,6 +1,7 @@
 // woc reproduce: the paper's Tables 2, 3 and 4 (and the layer and clutter experiments) from one
 // command or one --config file, each beside the paper's figures.
 #include "command.h"
+#include "shared_options.h"
 
 #include "woc/runtime/feature_extractor_factory.h"
 #include "woc/toolkit/reproduction.h"
@@ -35,6 +36,7 @@ class ReproduceCommand : public Command {
                    "Feature model description name (models/NAME.json), or hog")
         ->capture_default_str();
     app.add_option("--layer", options_.layer, "Layer of the main run (default: the description's)");
+    AddEngineOption(app, options_.engine);
     app.add_option("--compare-layers",
                    options_.compare_layers,
                    "More layers to train and test for the layer comparison (e.g. fc6 pool5)");

@@ -1,5 +1,5 @@
-# woc::runtime: what a vehicle links. Depends only on OpenCV, Eigen, nlohmann-json and the
-# header-only nanoflann; never on HDF5, libsvm or libcurl.
+# woc::runtime: what a vehicle links. Depends only on OpenCV, oneDNN, Eigen, nlohmann-json and
+# the header-only nanoflann; never on HDF5, libsvm or libcurl.
 
 set(WOC_BUILD_INFO_CC "${CMAKE_CURRENT_BINARY_DIR}/generated/build_info.cc")
 add_custom_target(woc_build_info
@@ -35,6 +35,7 @@ add_library(woc_runtime SHARED
   src/log.cc
   src/model_bundle.cc
   src/names.cc
+  src/onednn_network.cc
   src/sha256.cc
   src/size_filter.cc
   src/system_info.cc
@@ -55,7 +56,8 @@ target_compile_features(woc_runtime PUBLIC cxx_std_17)
 target_link_libraries(woc_runtime
   PUBLIC opencv_core opencv_imgproc opencv_imgcodecs opencv_dnn opencv_objdetect opencv_calib3d
          Eigen3::Eigen nlohmann_json::nlohmann_json
-  PRIVATE nanoflann::nanoflann)
+  PRIVATE nanoflann::nanoflann "${WOC_DNNL_LIBRARY}" "${WOC_GOMP_LIBRARY}")
+target_include_directories(woc_runtime SYSTEM PRIVATE "${WOC_DNNL_INCLUDE_DIR}")
 woc_set_warnings(woc_runtime)
 
 install(TARGETS woc_runtime EXPORT wocTargets

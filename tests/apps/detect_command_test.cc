@@ -1,14 +1,18 @@
 // `woc calibrate` and `woc detect` run as the real binary on a generated recording.
 #include <cmath>
 #include <gtest/gtest.h>
+#include <map>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 
 #include "image_bombs.h"
 #include "test_support.h"
+#include "tiny_networks.h"
 
 #include "woc/runtime/camera.h"
+#include "woc/runtime/feature_extractor_factory.h"
 #include "woc/toolkit/atomic_file.h"
+#include "woc/toolkit/bundle_export.h"
 #include "woc/toolkit/recording.h"
 #include "woc/toolkit/synthetic_scene.h"
 
@@ -77,6 +81,40 @@ void WriteSyntheticRecording(const fs::path& folder, const Calibration& truth) {
   SaveCalibration(guess, folder / "calibration.json");
 }
 
+// A bundle over the features of `model` (first layer found in `models`): one-vs-rest SVMs with
+// random weights from a fixed seed and the paper's size table. Enough to classify; not trained.
+void WriteRandomBundle(const std::string& model, const fs::path& models, const fs::path& folder) {
+  FeatureExtractorOptions options;
+  options.model = model;
+  options.model_search_path = {models};
+  options.threads = 1;
+  ModelBundle bundle;
+  bundle.feature = CreateFeatureExtractor(options)->identity();
+  LinearClassifier::WeightMatrix weights(3, bundle.feature.dimension);
+  cv::RNG rng(11);
+  for (int i = 0; i < weights.rows(); ++i) {
+    for (int j = 0; j < weights.cols(); ++j) weights(i, j) = rng.uniform(-1.0f, 1.0f);
+  }
+  bundle.classifier = LinearClassifier({"forklift", "pallet", "human"},
+                                       ClassifierScheme::kOneVsRest,
+                                       FeatureNormalizer(),
+                                       weights,
+                                       Eigen::VectorXd::Zero(3));
+  WriteModelBundle(bundle, folder);
+}
+
+// Class of each obstacle of each frame in a detect output folder, by frame file name.
+std::map<std::string, std::vector<std::string>> DetectedClasses(const fs::path& out) {
+  std::map<std::string, std::vector<std::string>> classes;
+  for (const auto& entry : fs::directory_iterator(out / "frames")) {
+    const auto frame = nlohmann::json::parse(ReadFile(entry.path()));
+    for (const auto& obstacle : frame["obstacles"]) {
+      classes[entry.path().filename().string()].push_back(obstacle["class"].get<std::string>());
+    }
+  }
+  return classes;
+}
+
 TEST(DetectCommandTest, CalibrateThenDetectOnASyntheticRecording) {
   testing::TemporaryDirectory dir;
   const fs::path recording = dir / "recording";
@@ -105,6 +143,7 @@ TEST(DetectCommandTest, CalibrateThenDetectOnASyntheticRecording) {
   EXPECT_EQ(summary["failed_frames"], 0);
   EXPECT_EQ(summary["plane_warnings"], 0);
   EXPECT_EQ(summary["obstacles"], 6);  // Three objects in each of two frames, none on the floor.
+  EXPECT_EQ(summary["engine"], "");    // Nothing classified, so no engine ran.
   const auto& evaluation = summary["evaluation"];
   EXPECT_EQ(evaluation["labels"], 6);
   EXPECT_EQ(evaluation["matched"], 6);
@@ -130,6 +169,97 @@ TEST(DetectCommandTest, CalibrateThenDetectOnASyntheticRecording) {
   const std::string crop = frame["obstacles"][0]["crop"].get<std::string>();
   const cv::Mat crop_image = cv::imread((out / crop).string());
   EXPECT_EQ(crop_image.cols, frame["obstacles"][0]["roi"]["width"].get<int>());
+}
+
+TEST(DetectCommandTest, SummaryNamesTheEngineThatClassified) {
+  testing::TemporaryDirectory dir;
+  const fs::path recording = dir / "recording";
+  const Calibration truth = MakeTruckCalibration(1.2, 15);
+  WriteSyntheticRecording(recording, truth);
+  SaveCalibration(truth, recording / "calibration.json");
+  const fs::path models = dir / "models";
+  const testing::TinyNetwork net = testing::TinyNetwork::Random(5);
+  const auto files = testing::WriteTinyModel(models, net);
+  WriteRandomBundle("tiny", models, dir / "bundle");
+  const auto detect = [&](const std::string& out, std::vector<std::string> extra) {
+    std::vector<std::string> args = {"detect",
+                                     recording.string(),
+                                     "--model",
+                                     (dir / "bundle").string(),
+                                     "--model-dir",
+                                     models.string(),
+                                     "--out",
+                                     (dir / out).string(),
+                                     "--no-annotated",
+                                     "--threads",
+                                     "1",
+                                     "-q"};
+    args.insert(args.end(), extra.begin(), extra.end());
+    return Woc(args);
+  };
+
+  for (const std::string engine : {"opencv", "onednn"}) {
+    SCOPED_TRACE(engine);
+    const auto result = detect(engine, {"--engine", engine});
+    ASSERT_EQ(result.exit_code, 0) << result.err;
+    EXPECT_NE(result.out.find("classified with features tiny/relu7 (5-d, sha256 "),
+              std::string::npos)
+        << result.out;
+    EXPECT_NE(result.out.find("), engine " + engine + "\n"), std::string::npos) << result.out;
+    const auto summary = nlohmann::json::parse(ReadFile(dir / engine / "summary.json"));
+    EXPECT_EQ(summary["engine"], engine);
+    EXPECT_EQ(summary["engine_note"], "");
+    EXPECT_EQ(summary["evaluation"]["matched"], 6);
+  }
+  // Both engines compute the same features to rounding, so the SVMs decide alike.
+  const auto opencv_classes = DetectedClasses(dir / "opencv");
+  ASSERT_EQ(opencv_classes.size(), 2u);  // The two frames with objects.
+  EXPECT_EQ(opencv_classes.at("2.json").size(), 3u);
+  EXPECT_FALSE(opencv_classes.at("2.json")[0].empty());
+  EXPECT_EQ(opencv_classes, DetectedClasses(dir / "onednn"));
+
+  // The ONNX copy of the net has a Flatten layer oneDNN does not run: with the engine left to
+  // "auto" OpenCV classifies, and the summary says why. (Described on its own, since a bundle
+  // finds its layer by the primary variant's blob names.)
+  nlohmann::json onnx = testing::TinyModelDescription(files, net, "tiny-onnx");
+  const nlohmann::json alternative = onnx["alternatives"][0];
+  onnx.erase("alternatives");
+  onnx["framework"] = alternative["framework"];
+  onnx["files"] = alternative["files"];
+  for (auto& layer : onnx["layers"]) layer["blob"] = alternative["blobs"][layer["name"]];
+  testing::WriteTextFile(models / "tiny-onnx.json", onnx.dump(2));
+  WriteRandomBundle("tiny-onnx", models, dir / "onnx-bundle");
+  auto result = Woc({"detect",
+                     recording.string(),
+                     "--model",
+                     (dir / "onnx-bundle").string(),
+                     "--model-dir",
+                     models.string(),
+                     "--out",
+                     (dir / "fallback").string(),
+                     "--no-annotated",
+                     "--no-crops",
+                     "--threads",
+                     "1",
+                     "-q"});
+  ASSERT_EQ(result.exit_code, 0) << result.err;
+  EXPECT_NE(result.out.find(", engine opencv (oneDNN cannot run it: "), std::string::npos)
+      << result.out;
+  const auto fallback = nlohmann::json::parse(ReadFile(dir / "fallback" / "summary.json"));
+  EXPECT_EQ(fallback["engine"], "opencv");
+  EXPECT_NE(fallback["engine_note"].get<std::string>().find("Flatten"), std::string::npos)
+      << fallback.dump(2);
+
+  result = detect("gpu", {"--engine", "gpu"});
+  EXPECT_EQ(result.exit_code, 2) << result.err;
+  EXPECT_NE(result.err.find("--engine: gpu not in {auto,opencv,onednn}"), std::string::npos)
+      << result.err;
+  EXPECT_FALSE(fs::exists(dir / "gpu"));
+  // An engine without a bundle would do nothing: refused.
+  result = Woc(
+      {"detect", recording.string(), "--out", (dir / "no-model").string(), "--engine", "opencv"});
+  EXPECT_EQ(result.exit_code, 2) << result.err;
+  EXPECT_NE(result.err.find("--engine needs --model"), std::string::npos) << result.err;
 }
 
 TEST(DetectCommandTest, MovedSensorIsReportedAndBadInputFails) {

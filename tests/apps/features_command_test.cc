@@ -1,5 +1,6 @@
 // `woc features`, `woc features info` and `woc features merge` run as a user runs them: the real
-// binary with HOG features on a few hundred generated PNG images.
+// binary with HOG features on a few hundred generated PNG images, and with the tests' tiny CNN
+// on each inference engine.
 #include <gtest/gtest.h>
 #include <iterator>
 #include <map>
@@ -8,6 +9,7 @@
 
 #include "image_bombs.h"
 #include "test_support.h"
+#include "tiny_networks.h"
 
 #include "woc/toolkit/atomic_file.h"
 #include "woc/toolkit/feature_cache.h"
@@ -177,6 +179,127 @@ TEST(FeaturesCommandTest, RealCropsGiveOneRowPerImage) {
   EXPECT_EQ(info.rows, files);
   EXPECT_EQ(info.class_names, (std::vector<std::string>{"forklift", "human", "pallet"}));
   for (const auto& [name, by_split] : info.counts) EXPECT_EQ(by_split, expected[name]) << name;
+}
+
+// The tiny Caffe net (which oneDNN runs whole) as model "tiny" in `dir`.
+std::vector<std::string> TinyModelArgs(const fs::path& dir) {
+  testing::WriteTinyModel(dir, testing::TinyNetwork::Random(11));
+  return {"--model", "tiny", "--model-dir", dir.string(), "--threads", "1"};
+}
+
+testing::ProcessResult Features(const fs::path& data,
+                                const fs::path& cache,
+                                const std::vector<std::string>& model_args,
+                                const std::string& engine) {
+  std::vector<std::string> args = {"features", data.string(), "--out", cache.string()};
+  args.insert(args.end(), model_args.begin(), model_args.end());
+  if (!engine.empty()) args.insert(args.end(), {"--engine", engine});
+  return Woc(args);
+}
+
+TEST(FeaturesCommandTest, TheEngineChosenIsRecordedInTheCacheAndTheSummary) {
+  TemporaryDirectory dir;
+  MakeDataset(dir / "data", 4);
+  const auto model = TinyModelArgs(dir / "models");
+  for (const std::string engine : {"opencv", "onednn"}) {
+    SCOPED_TRACE(engine);
+    const fs::path cache = dir / (engine + ".h5");
+    auto result = Features(dir / "data", cache, model, engine);
+    ASSERT_EQ(result.exit_code, 0) << result.err;
+    EXPECT_NE(result.out.find("  engine   " + engine + "\n"), std::string::npos) << result.out;
+    const auto summary = nlohmann::json::parse(ReadFile(cache.string() + ".summary.json"));
+    EXPECT_EQ(summary["rows_computed"], 12);
+    EXPECT_EQ(summary["engine"], engine);
+    EXPECT_EQ(summary["engine_note"], "");
+    EXPECT_EQ(summary["cache_engine"], engine);
+    EXPECT_EQ(ReadFeatureCacheInfo(cache).engine, engine);
+
+    result = Woc({"features", "info", cache.string()});
+    ASSERT_EQ(result.exit_code, 0) << result.err;
+    EXPECT_NE(result.out.find("  engine       " + engine + "\n"), std::string::npos) << result.out;
+    result = Woc({"features", "info", cache.string(), "--json"});
+    ASSERT_EQ(result.exit_code, 0) << result.err;
+    EXPECT_EQ(nlohmann::json::parse(result.out)["engine"], engine);
+  }
+  // Same identity whichever engine ran, so the caches are interchangeable and merge.
+  EXPECT_EQ(ReadFeatureCacheInfo(dir / "opencv.h5").identity,
+            ReadFeatureCacheInfo(dir / "onednn.h5").identity);
+
+  // New images added by the other engine: the cache says both made its rows.
+  cv::RNG rng(7);
+  for (int i = 0; i < 3; ++i) {
+    cv::Mat image(30, 26, CV_8UC3);
+    rng.fill(image, cv::RNG::UNIFORM, 0, 256);
+    cv::imwrite((dir / "data" / "train" / "pallet" / ("new" + std::to_string(i) + ".png")).string(),
+                image);
+  }
+  const auto result = Features(dir / "data", dir / "opencv.h5", model, "onednn");
+  ASSERT_EQ(result.exit_code, 0) << result.err;
+  EXPECT_NE(result.out.find("3 computed, 0 resumed, 12 reused"), std::string::npos) << result.out;
+  EXPECT_NE(result.out.find("15 rows, written, engine onednn+opencv\n"), std::string::npos)
+      << result.out;
+  EXPECT_EQ(ReadFeatureCacheInfo(dir / "opencv.h5").engine, "onednn+opencv");
+
+  // Rows both engines computed agree to rounding, not to the bit: merge refuses them, and says
+  // why.
+  const auto merged = Woc({"features",
+                           "merge",
+                           (dir / "merged.h5").string(),
+                           (dir / "onednn.h5").string(),
+                           (dir / "opencv.h5").string()});
+  EXPECT_EQ(merged.exit_code, 1) << merged.err;
+  EXPECT_NE(merged.err.find("different feature values (the caches' engines are onednn and "
+                            "onednn+opencv, which agree to rounding, not to the bit"),
+            std::string::npos)
+      << merged.err;
+}
+
+TEST(FeaturesCommandTest, AutoSaysWhyItFellBackToOpenCv) {
+  TemporaryDirectory dir;
+  MakeDataset(dir / "data", 2);
+  const auto model = TinyModelArgs(dir / "models");
+  auto result = Features(dir / "data", dir / "auto.h5", model, "");
+  ASSERT_EQ(result.exit_code, 0) << result.err;
+  EXPECT_NE(result.out.find("  engine   onednn\n"), std::string::npos) << result.out;
+
+  // Without the Caffe weights woc reads the ONNX copy, whose Flatten oneDNN does not run.
+  fs::remove(dir / "models" / "tiny.caffemodel");
+  result = Features(dir / "data", dir / "onnx.h5", model, "auto");
+  ASSERT_EQ(result.exit_code, 0) << result.err;
+  EXPECT_NE(result.out.find("  engine   opencv, since oneDNN cannot run the network: "),
+            std::string::npos)
+      << result.out;
+  EXPECT_NE(result.out.find("Flatten"), std::string::npos) << result.out;
+  const auto summary = nlohmann::json::parse(ReadFile(dir / "onnx.h5.summary.json"));
+  EXPECT_EQ(summary["engine"], "opencv");
+  EXPECT_NE(summary["engine_note"].get<std::string>().find("Flatten"), std::string::npos)
+      << summary["engine_note"];
+  EXPECT_EQ(ReadFeatureCacheInfo(dir / "onnx.h5").engine, "opencv");
+}
+
+TEST(FeaturesCommandTest, EnginesAreCheckedAndOldCachesShowAnUnknownEngine) {
+  TemporaryDirectory dir;
+  MakeDataset(dir / "data", 2);
+  const auto model = TinyModelArgs(dir / "models");
+  auto result = Features(dir / "data", dir / "c.h5", model, "gpu");
+  EXPECT_EQ(result.exit_code, 2) << result.err;
+  for (const char* text : {"--engine", "gpu", "auto", "opencv", "onednn"}) {
+    EXPECT_NE(result.err.find(text), std::string::npos) << text << "\n" << result.err;
+  }
+  EXPECT_FALSE(fs::exists(dir / "c.h5"));
+
+  // HOG runs no network; a cache written without the attribute (an older woc) is unknown.
+  result = Woc({"features", (dir / "data").string(), "--out", (dir / "hog.h5").string()});
+  ASSERT_EQ(result.exit_code, 0) << result.err;
+  EXPECT_NE(result.out.find("  engine   none (no network)\n"), std::string::npos) << result.out;
+  WriteFeatureCache(dir / "old.h5", LoadFeatureCache(dir / "hog.h5"));
+  result = Woc({"features", "info", (dir / "old.h5").string()});
+  ASSERT_EQ(result.exit_code, 0) << result.err;
+  EXPECT_NE(result.out.find("  engine       unknown (not recorded)\n"), std::string::npos)
+      << result.out;
+  result = Woc({"features", "info", (dir / "old.h5").string(), "--json"});
+  ASSERT_EQ(result.exit_code, 0) << result.err;
+  EXPECT_TRUE(nlohmann::json::parse(result.out)["engine"].is_null()) << result.out;
 }
 
 TEST(FeaturesCommandTest, ReportsUsageAndInputErrors) {

@@ -39,6 +39,62 @@ TEST(ModelCommandTest, CheckTinyCaffeModelPrintsShapesAndWritesJson) {
   EXPECT_EQ(Json::parse(json.out)["layers"][0]["blob_shape"], Json({1, 5}));
 }
 
+TEST(ModelCommandTest, CheckSaysWhichEngineRanTheNetwork) {
+  testing::TemporaryDirectory dir;
+  const auto files = testing::WriteTinyModel(dir.path(), testing::TinyNetwork::Random(1));
+  const std::vector<std::string> check = {
+      "model", "check", "tiny", "--model-dir", dir.path().string(), "--threads", "1"};
+  const auto with = [&check](std::vector<std::string> extra) {
+    std::vector<std::string> args = check;
+    args.insert(args.end(), extra.begin(), extra.end());
+    return Woc(args);
+  };
+  for (const std::string engine : {"opencv", "onednn"}) {
+    SCOPED_TRACE(engine);
+    const auto brief = with({"--engine", engine});
+    ASSERT_EQ(brief.exit_code, 0) << brief.err;
+    EXPECT_NE(brief.out.find("\nengine " + engine + "\n"), std::string::npos) << brief.out;
+    // Both engines check every described layer with the same shapes.
+    EXPECT_NE(brief.out.find("layer conv1_mean: blob relu1 output 1x4x6x6, spatial_mean -> 4"),
+              std::string::npos)
+        << brief.out;
+    const auto json = with({"--engine", engine, "--json"});
+    ASSERT_EQ(json.exit_code, 0) << json.err;
+    EXPECT_EQ(Json::parse(json.out)["engine"], engine);
+    EXPECT_EQ(Json::parse(json.out)["engine_note"], "");
+  }
+  // Left to the description ("auto"): oneDNN runs every layer of the Caffe net.
+  const auto automatic = with({"--json"});
+  ASSERT_EQ(automatic.exit_code, 0) << automatic.err;
+  EXPECT_EQ(Json::parse(automatic.out)["engine"], "onednn");
+
+  // The ONNX copy has a Flatten layer oneDNN does not run: auto falls back and says why, and
+  // asking for oneDNN fails naming the file.
+  std::filesystem::remove(files.caffemodel);
+  const auto fallback = with({});
+  ASSERT_EQ(fallback.exit_code, 0) << fallback.err;
+  EXPECT_NE(fallback.out.find("\nengine opencv (oneDNN cannot run it: "), std::string::npos)
+      << fallback.out;
+  EXPECT_NE(fallback.out.find("Flatten"), std::string::npos) << fallback.out;
+  const auto fallback_json = with({"--json"});
+  ASSERT_EQ(fallback_json.exit_code, 0) << fallback_json.err;
+  EXPECT_EQ(Json::parse(fallback_json.out)["engine"], "opencv");
+  EXPECT_NE(Json::parse(fallback_json.out)["engine_note"].get<std::string>().find("Flatten"),
+            std::string::npos)
+      << fallback_json.out;
+  const auto refused = with({"--engine", "onednn"});
+  EXPECT_EQ(refused.exit_code, 1) << refused.err;
+  EXPECT_NE(refused.err.find("engine onednn cannot run the network"), std::string::npos)
+      << refused.err;
+  EXPECT_NE(refused.err.find(files.onnx.filename().string()), std::string::npos) << refused.err;
+
+  const auto unknown = with({"--engine", "gpu"});
+  EXPECT_EQ(unknown.exit_code, 2) << unknown.err;
+  EXPECT_NE(unknown.err.find("--engine: gpu not in {auto,opencv,onednn}"), std::string::npos)
+      << unknown.err;
+  EXPECT_TRUE(unknown.out.empty()) << unknown.out;
+}
+
 TEST(ModelCommandTest, FailingCheckExitsWithOneNamingTheFile) {
   testing::TemporaryDirectory dir;
   const auto files = testing::WriteTinyModel(dir.path(), testing::TinyNetwork::Random(2));

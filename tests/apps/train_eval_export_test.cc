@@ -22,7 +22,9 @@ TEST(TrainEvalExportTest, TrainEvalExportClassify) {
   testing::TemporaryDirectory dir;
   const FeatureSet set = testing::GeneratedFeatures();
   const std::string cache = (dir / "features.h5").string();
-  WriteFeatureCache(cache, set);
+  FeatureCacheWriteOptions write_options;
+  write_options.engine = "onednn";
+  WriteFeatureCache(cache, set, write_options);
   const std::string model = (dir / "models" / "trained" / "blobs").string();
 
   auto result = Woc({"train", cache, "--out", model, "--c-grid", "0.001,0.01,0.1", "--folds", "3",
@@ -53,9 +55,11 @@ TEST(TrainEvalExportTest, TrainEvalExportClassify) {
   result = Woc({"export", model, "--out", bundle});
   ASSERT_EQ(result.exit_code, 0) << result.err;
   EXPECT_NE(result.out.find("verified"), std::string::npos) << result.out;
+  EXPECT_NE(result.out.find(", engine onednn\n"), std::string::npos) << result.out;
   result = Woc({"export", "--check", bundle, "--json"});
   ASSERT_EQ(result.exit_code, 0) << result.err;
   EXPECT_EQ(nlohmann::json::parse(result.out)["classes"].size(), 3u);
+  EXPECT_EQ(nlohmann::json::parse(result.out)["feature"]["engine"], "onednn");
 
   // The vehicle side classifies the test rows as eval counted them.
   const Classifier classifier = Classifier::Load(bundle);
@@ -100,6 +104,25 @@ TEST(TrainEvalExportTest, AlteredBundleAndBadOptionsExitWithTheirCodes) {
   EXPECT_EQ(result.exit_code, 1);
   result = Woc({"export", "--check", model, "--out", (dir / "x").string()});
   EXPECT_EQ(result.exit_code, 2);
+}
+
+// A bundle written before woc recorded the features' engine still verifies, the engine unknown.
+TEST(TrainEvalExportTest, BundlesWithoutAFeatureEngineStillVerify) {
+  testing::TemporaryDirectory dir;
+  const std::string cache = (dir / "features.h5").string();
+  WriteFeatureCache(cache, testing::GeneratedFeatures());  // Records no engine.
+  const std::string model = (dir / "model").string();
+  auto result = Woc({"train", cache, "--out", model, "--c-grid", "0.01", "--folds", "0", "-q"});
+  ASSERT_EQ(result.exit_code, 0) << result.err;
+  const std::filesystem::path manifest = dir / "model" / "manifest.json";
+  EXPECT_FALSE(nlohmann::json::parse(ReadFile(manifest))["feature"].contains("engine"));
+  result = Woc({"export", "--check", model});
+  ASSERT_EQ(result.exit_code, 0) << result.err;
+  EXPECT_NE(result.out.find(", engine unknown (not recorded)\n"), std::string::npos) << result.out;
+
+  result = Woc({"export", "--check", model, "--json"});
+  ASSERT_EQ(result.exit_code, 0) << result.err;
+  EXPECT_TRUE(nlohmann::json::parse(result.out)["feature"]["engine"].is_null()) << result.out;
 }
 
 // A flipped bit in a stored feature value: train and eval stop with woc's message naming the

@@ -2,9 +2,11 @@
 #include <gtest/gtest.h>
 
 #include <nlohmann/json.hpp>
+#include <opencv2/core.hpp>
 
 #include "test_support.h"
 #include "woc/runtime/build_info.h"
+#include "woc/runtime/onednn_network.h"
 
 namespace woc {
 namespace {
@@ -21,6 +23,21 @@ TEST(WocBinaryTest, InfoSucceedsAndNamesLibraries) {
                            "dnn_backends", "hardware_threads"}) {
     EXPECT_NE(result.out.find(word), std::string::npos) << word << "\n" << result.out;
   }
+}
+
+TEST(WocBinaryTest, InfoListsBothInferenceEnginesWithTheirLibraries) {
+  const std::string opencv = "OpenCV " + cv::getVersionString();
+  const std::string onednn = "oneDNN " + OneDnnVersion();
+  const auto text = Woc({"info"});
+  ASSERT_EQ(text.exit_code, 0) << text.err;
+  EXPECT_NE(text.out.find("engines:\n  onednn: " + onednn + "\n  opencv: " + opencv + "\n"),
+            std::string::npos)
+      << text.out;
+  const auto json = Woc({"info", "--json"});
+  ASSERT_EQ(json.exit_code, 0) << json.err;
+  const auto info = nlohmann::json::parse(json.out);
+  EXPECT_EQ(info["engines"], nlohmann::json({{"opencv", opencv}, {"onednn", onednn}}));
+  EXPECT_EQ(info["libraries"]["onednn"], OneDnnVersion());
 }
 
 TEST(WocBinaryTest, InfoJsonReportsTheBuild) {

@@ -5,8 +5,10 @@
 #include <gtest/gtest.h>
 
 #include "test_support.h"
+#include "tiny_networks.h"
 
 #include "woc/runtime/error.h"
+#include "woc/runtime/feature_extractor_factory.h"
 #include "woc/runtime/hog_feature_extractor.h"
 #include "woc/toolkit/bundle_export.h"
 
@@ -129,6 +131,13 @@ TEST(BundleObstacleClassifierTest, LoadsABundleFolderAndItsHogExtractor) {
 
   const auto classifier = BundleObstacleClassifier::Load(dir.path() / "bundle", {});
   EXPECT_EQ(classifier->classifier().feature_identity(), hog);
+  EXPECT_EQ(classifier->engine(), "");  // HOG runs no inference engine...
+  EXPECT_EQ(classifier->engine_note(), "");
+  // ...so asking for one changes nothing.
+  EXPECT_EQ(BundleObstacleClassifier::Load(
+                dir.path() / "bundle", {}, {}, 1, InferenceEngine::kOneDnn)
+                ->engine(),
+            "");
   cv::Mat rgb(128, 64, CV_8UC3);
   rng.fill(rgb, cv::RNG::UNIFORM, 0, 256);
   std::vector<Obstacle> obstacles = {MakeObstacle({0, 0, 64, 128}, 0.5, 1.8)};
@@ -148,6 +157,38 @@ TEST(BundleObstacleClassifierTest, LoadsABundleFolderAndItsHogExtractor) {
   EXPECT_DOUBLE_EQ(obstacles[0].scores[1 - winner].score, 0.0);
 
   EXPECT_THROW(BundleObstacleClassifier::Load(dir.path() / "missing", {}), Error);
+}
+
+// The bundle's CNN runs on the engine asked for, and the classifier says which one it is.
+TEST(BundleObstacleClassifierTest, ReportsTheEngineOfItsCnnExtractor) {
+  testing::TemporaryDirectory dir;
+  const auto files = testing::WriteTinyModel(dir.path(), testing::TinyNetwork::Random(6));
+  const auto make = [&](std::optional<InferenceEngine> engine) {
+    FeatureExtractorOptions options;
+    options.model = "tiny";
+    options.model_search_path = {dir.path()};
+    options.threads = 1;
+    options.engine = engine;
+    std::unique_ptr<FeatureExtractor> extractor = CreateFeatureExtractor(options);
+    ModelBundle bundle;
+    bundle.feature = extractor->identity();
+    bundle.classifier = LinearClassifier({"forklift", "human"},
+                                         ClassifierScheme::kOneVsOne,
+                                         FeatureNormalizer(),
+                                         LinearClassifier::WeightMatrix::Ones(1, 5),
+                                         Eigen::VectorXd::Zero(1));
+    return BundleObstacleClassifier(Classifier(bundle), std::move(extractor));
+  };
+  EXPECT_EQ(make(InferenceEngine::kOpenCv).engine(), "opencv");
+  EXPECT_EQ(make(InferenceEngine::kOneDnn).engine(), "onednn");
+  EXPECT_EQ(make(std::nullopt).engine(), "onednn");  // "auto": oneDNN runs the whole Caffe net.
+  EXPECT_EQ(make(std::nullopt).engine_note(), "");
+
+  // The ONNX copy has a Flatten layer oneDNN does not run: "auto" falls back and says why.
+  std::filesystem::remove(files.caffemodel);
+  const BundleObstacleClassifier fallback = make(std::nullopt);
+  EXPECT_EQ(fallback.engine(), "opencv");
+  EXPECT_NE(fallback.engine_note().find("Flatten"), std::string::npos) << fallback.engine_note();
 }
 
 }  // namespace

@@ -64,10 +64,12 @@ class DnnFeatureExtractorTest : public ::testing::Test {
   ResolvedModel Resolve() const {
     return ResolveModel(LoadModelDescription(files_.description), {dir_.path()});
   }
-  DnnFeatureExtractor Make(std::vector<std::string> layers, int batch_size = 8) const {
+  DnnFeatureExtractor Make(std::vector<std::string> layers, int batch_size = 8,
+                           std::optional<InferenceEngine> engine = std::nullopt) const {
     DnnExtractorOptions options;
     options.layers = std::move(layers);
     options.batch_size = batch_size;
+    options.engine = engine;
     return DnnFeatureExtractor(Resolve(), options);
   }
   void WriteDescription(const Json& json) const {
@@ -159,32 +161,67 @@ TEST(PoolBlobTest, PoolsOverSpaceOrFlattens) {
   EXPECT_FLOAT_EQ(max.at<float>(1, 2), 23.0f);
 }
 
-TEST_F(DnnFeatureExtractorTest, CaffeFeaturesMatchTheReferenceLoops) {
-  DnnFeatureExtractor extractor =
-      Make({"fc7", "fc7_pre_relu", "conv1", "conv1_mean", "conv1_max", "prob"});
-  const std::vector<cv::Mat> crops = RandomCrops(3, 6, 6, 21);
-  const std::vector<cv::Mat> features = extractor.ExtractLayers(crops);
-  ASSERT_EQ(features.size(), 6u);
-  bool saw_negative_pre_relu = false;
-  for (int i = 0; i < 3; ++i) {
-    const testing::TinyNetworkOutputs expected = net_.Forward(ExpectedInput(crops[i]));
-    ExpectRowNear(features[0], i, expected.relu7, 1e-4, "fc7");
-    ExpectRowNear(features[1], i, expected.fc7, 1e-4, "fc7_pre_relu");
-    ExpectRowNear(features[2], i, expected.relu1, 1e-4, "conv1");
-    std::vector<float> mean(4, 0.0f), max(4, 0.0f);
-    for (int f = 0; f < 4; ++f) {
-      for (int p = 0; p < 36; ++p) {
-        mean[f] += expected.relu1[f * 36 + p] / 36.0f;
-        max[f] = std::max(max[f], expected.relu1[f * 36 + p]);
+TEST_F(DnnFeatureExtractorTest, CaffeFeaturesMatchTheReferenceLoopsOnBothEngines) {
+  for (const InferenceEngine engine : {InferenceEngine::kOpenCv, InferenceEngine::kOneDnn}) {
+    SCOPED_TRACE(std::string(ToString(engine)));
+    DnnFeatureExtractor extractor =
+        Make({"fc7", "fc7_pre_relu", "conv1", "conv1_mean", "conv1_max", "prob"}, 8, engine);
+    EXPECT_EQ(extractor.engine(), ToString(engine));
+    EXPECT_EQ(extractor.engine_note(), "");
+    const std::vector<cv::Mat> crops = RandomCrops(3, 6, 6, 21);
+    const std::vector<cv::Mat> features = extractor.ExtractLayers(crops);
+    ASSERT_EQ(features.size(), 6u);
+    bool saw_negative_pre_relu = false;
+    for (int i = 0; i < 3; ++i) {
+      const testing::TinyNetworkOutputs expected = net_.Forward(ExpectedInput(crops[i]));
+      ExpectRowNear(features[0], i, expected.relu7, 1e-4, "fc7");
+      ExpectRowNear(features[1], i, expected.fc7, 1e-4, "fc7_pre_relu");
+      ExpectRowNear(features[2], i, expected.relu1, 1e-4, "conv1");
+      std::vector<float> mean(4, 0.0f), max(4, 0.0f);
+      for (int f = 0; f < 4; ++f) {
+        for (int p = 0; p < 36; ++p) {
+          mean[f] += expected.relu1[f * 36 + p] / 36.0f;
+          max[f] = std::max(max[f], expected.relu1[f * 36 + p]);
+        }
       }
+      ExpectRowNear(features[3], i, mean, 1e-4, "conv1_mean");
+      ExpectRowNear(features[4], i, max, 1e-4, "conv1_max");
+      ExpectRowNear(features[5], i, expected.prob, 1e-5, "prob");
+      for (const float value : expected.fc7) saw_negative_pre_relu |= value < 0;
     }
-    ExpectRowNear(features[3], i, mean, 1e-4, "conv1_mean");
-    ExpectRowNear(features[4], i, max, 1e-4, "conv1_max");
-    ExpectRowNear(features[5], i, expected.prob, 1e-5, "prob");
-    for (const float value : expected.fc7) saw_negative_pre_relu |= value < 0;
+    // Otherwise the ReLU test below would prove nothing.
+    EXPECT_TRUE(saw_negative_pre_relu);
   }
-  // Otherwise the ReLU test below would prove nothing.
-  EXPECT_TRUE(saw_negative_pre_relu);
+}
+
+TEST_F(DnnFeatureExtractorTest, AutoUsesOneDnnWhereItCanAndSaysWhyNot) {
+  EXPECT_EQ(Make({"fc7"}).engine(), "onednn");
+  // OpenCV reads the ONNX copy with a Flatten layer, which the oneDNN engine does not run.
+  std::filesystem::remove(files_.caffemodel);
+  DnnFeatureExtractor onnx = Make({"fc7"});
+  EXPECT_EQ(onnx.engine(), "opencv");
+  EXPECT_NE(onnx.engine_note().find("(Flatten): this engine has no such layer"), std::string::npos)
+      << onnx.engine_note();
+  const std::string refused =
+      testing::ErrorMessage([&] { Make({"fc7"}, 8, InferenceEngine::kOneDnn); });
+  EXPECT_NE(refused.find("tiny.onnx"), std::string::npos) << refused;
+  EXPECT_NE(refused.find("engine onednn cannot run the network"), std::string::npos) << refused;
+  EXPECT_NE(refused.find("Flatten"), std::string::npos) << refused;
+}
+
+TEST_F(DnnFeatureExtractorTest, TheDescriptionChoosesTheEngineUnlessTheCallerDoes) {
+  Json json = testing::TinyModelDescription(files_, net_);
+  json["engine"] = "opencv";
+  WriteDescription(json);
+  EXPECT_EQ(Make({"fc7"}).engine(), "opencv");
+  EXPECT_EQ(Make({"fc7"}, 8, InferenceEngine::kOneDnn).engine(), "onednn");
+  json["engine"] = "gpu";
+  WriteDescription(json);
+  const std::string message = testing::ErrorMessage([&] { Resolve(); });
+  EXPECT_NE(message.find("engine: expected an inference engine (auto | opencv | onednn), found "
+                         "\"gpu\""),
+            std::string::npos)
+      << message;
 }
 
 // Caffe's blob fc7 after a forward pass is ReLU(fc7): the description's "fc7" reads OpenCV's
@@ -232,19 +269,33 @@ TEST_F(DnnFeatureExtractorTest, OnnxCopyGivesTheCaffeFeatures) {
 
 TEST_F(DnnFeatureExtractorTest, BatchesGiveTheRowsOfSingleCrops) {
   const std::vector<cv::Mat> crops = RandomCrops(11, 9, 7, 4);  // Resized: not the input size.
-  DnnFeatureExtractor batched = Make({"fc7", "conv1_mean"}, 4);
-  DnnFeatureExtractor single = Make({"fc7", "conv1_mean"}, 1);
-  const std::vector<cv::Mat> a = batched.ExtractLayers(crops);
-  const std::vector<cv::Mat> b = single.ExtractLayers(crops);
-  for (size_t i = 0; i < a.size(); ++i) {
-    ASSERT_EQ(a[i].rows, 11);
-    EXPECT_LT(cv::norm(a[i], b[i], cv::NORM_INF), 1e-6);
+  for (const InferenceEngine engine : {InferenceEngine::kOpenCv, InferenceEngine::kOneDnn}) {
+    SCOPED_TRACE(std::string(ToString(engine)));
+    DnnFeatureExtractor batched = Make({"fc7", "conv1_mean"}, 4, engine);
+    DnnFeatureExtractor single = Make({"fc7", "conv1_mean"}, 1, engine);
+    const std::vector<cv::Mat> a = batched.ExtractLayers(crops);
+    const std::vector<cv::Mat> b = single.ExtractLayers(crops);
+    for (size_t i = 0; i < a.size(); ++i) {
+      ASSERT_EQ(a[i].rows, 11);
+      EXPECT_LT(cv::norm(a[i], b[i], cv::NORM_INF), 1e-5);
+    }
+    // Each row is its crop's, whatever else is in the batch.
+    const cv::Mat alone = single.Extract({crops[6]});
+    EXPECT_LT(cv::norm(alone.row(0), a[0].row(6), cv::NORM_INF), 1e-5);
+    // Extract() is the first layer of ExtractLayers().
+    EXPECT_LT(cv::norm(batched.Extract(crops), a[0], cv::NORM_INF), 1e-6);
   }
-  // Each row is its crop's, whatever else is in the batch.
-  const cv::Mat alone = single.Extract({crops[6]});
-  EXPECT_LT(cv::norm(alone.row(0), a[0].row(6), cv::NORM_INF), 1e-6);
-  // Extract() is the first layer of ExtractLayers().
-  EXPECT_LT(cv::norm(batched.Extract(crops), a[0], cv::NORM_INF), 1e-6);
+}
+
+TEST_F(DnnFeatureExtractorTest, TenThousandCropsAreSplitIntoBatches) {
+  const std::vector<cv::Mat> crops = RandomCrops(10000, 6, 6, 8);
+  for (const InferenceEngine engine : {InferenceEngine::kOpenCv, InferenceEngine::kOneDnn}) {
+    DnnFeatureExtractor extractor = Make({"fc7"}, 4096, engine);  // 4096 + 4096 + 1808.
+    const cv::Mat features = extractor.Extract(crops);
+    ASSERT_EQ(features.rows, 10000) << ToString(engine);
+    const cv::Mat last = extractor.Extract({crops.back()});
+    EXPECT_LT(cv::norm(last.row(0), features.row(9999), cv::NORM_INF), 1e-5) << ToString(engine);
+  }
 }
 
 TEST_F(DnnFeatureExtractorTest, NoCropsGiveNoRows) {
@@ -269,10 +320,11 @@ TEST_F(DnnFeatureExtractorTest, IdentityNamesModelLayerAndPreprocessing) {
   EXPECT_EQ(extractor.blob_shapes()[0], (std::vector<int>{1, 4, 6, 6}));
 }
 
-TEST_F(DnnFeatureExtractorTest, ThreadCountIsHonoured) {
+TEST_F(DnnFeatureExtractorTest, OpenCvThreadCountIsHonoured) {
   const int before = cv::getNumThreads();
   DnnExtractorOptions options;
   options.threads = 1;
+  options.engine = InferenceEngine::kOpenCv;
   DnnFeatureExtractor extractor(Resolve(), options);
   extractor.Extract(RandomCrops(2, 6, 6, 1));
   EXPECT_EQ(cv::getNumThreads(), 1);
@@ -349,9 +401,14 @@ TEST_F(DnnFeatureExtractorTest, CheckModelReportsShapesAndFiles) {
   EXPECT_EQ(summary.layers[2].blob_shape, (std::vector<int>{1, 4, 6, 6}));
   EXPECT_EQ(summary.layers[0].blob_shape, (std::vector<int>{1, 5}));
   EXPECT_GT(summary.forward_seconds, 0.0);
+  EXPECT_EQ(summary.engine, "onednn");
+  EXPECT_EQ(CheckModel("tiny", {dir_.path()}, 1, InferenceEngine::kOpenCv).engine, "opencv");
   const Json json = Json::parse(summary.ToJson());
+  EXPECT_EQ(json["engine"], "onednn");
   EXPECT_EQ(json["layers"][3]["pooling"], "spatial_mean");
   EXPECT_NE(summary.BriefReport().find("1x4x6x6"), std::string::npos) << summary.BriefReport();
+  EXPECT_NE(summary.BriefReport().find("engine onednn\n"), std::string::npos)
+      << summary.BriefReport();
 }
 
 }  // namespace

@@ -120,5 +120,22 @@ TEST(FeatureExtractorFactoryTest, RecreatesTheExtractorOfAnIdentity) {
   EXPECT_NE(unknown.find("fc7 (relu7)"), std::string::npos) << unknown;
 }
 
+TEST(FeatureExtractorFactoryTest, RecreatesTheFeaturesOfAnAlternative) {
+  testing::TemporaryDirectory dir;
+  const testing::TinyModelFiles files =
+      testing::WriteTinyModel(dir.path(), testing::TinyNetwork::Random(4));
+  std::filesystem::remove(files.caffemodel);  // Only the ONNX copy is complete: its blob names.
+  FeatureExtractorOptions options;
+  options.model = "tiny";
+  options.model_search_path = {dir.path()};
+  options.threads = 1;
+  for (const char* layer : {"fc7", "conv1_max"}) {
+    options.layer = layer;
+    const FeatureIdentity wanted = CreateFeatureExtractor(options)->identity();
+    EXPECT_NE(wanted.layer, layer);  // fc7_2, conv1_2: the ONNX names.
+    EXPECT_EQ(CreateFeatureExtractorFor(wanted, {dir.path()}, 2, 1)->identity(), wanted) << layer;
+  }
+}
+
 }  // namespace
 }  // namespace woc

@@ -39,6 +39,7 @@ ModelBundle MakeBundle(FeatureNormalization normalization, bool platt,
                                        weights, bias, sigmoids);
   bundle.feature = {"tiny-darknet", std::string(64, 'a'), "leaky_18", "224x224 rgb /255 mean",
                     dimension};
+  bundle.feature_engine = "onednn";
   bundle.training = {{"data", {{"path", "cache.h5"}, {"sha256", std::string(64, 'b')}}}};
   return bundle;
 }
@@ -82,6 +83,7 @@ TEST(ModelBundleTest, RoundTripsEveryPart) {
           EXPECT_EQ(b.platt()[i].b, a.platt()[i].b);
         }
         EXPECT_EQ(loaded.feature, bundle.feature);
+        EXPECT_EQ(loaded.feature_engine, "onednn");
         EXPECT_EQ(loaded.size_table.ToJson(), SizeTable::PaperTable().ToJson());
         EXPECT_EQ(loaded.training, bundle.training);
         EXPECT_EQ(loaded.created_by_commit, GetBuildInfo().git_commit);
@@ -139,6 +141,7 @@ TEST(ModelBundleTest, RefusesManifestFieldsThatDisagreeWithTheWeights) {
       {"feature.layer", [](nlohmann::json& m) { m["feature"].erase("layer"); }},
       {"feature.model_sha256", [](nlohmann::json& m) { m["feature"]["model_sha256"] = "abc"; }},
       {"weights.file", [](nlohmann::json& m) { m["weights"]["file"] = "../weights.bin"; }},
+      {"feature.engine", [](nlohmann::json& m) { m["feature"]["engine"] = 2; }},
   };
   testing::TemporaryDirectory dir;
   for (size_t i = 0; i < cases.size(); ++i) {
@@ -148,6 +151,32 @@ TEST(ModelBundleTest, RefusesManifestFieldsThatDisagreeWithTheWeights) {
     const std::string message = LoadError(folder);
     EXPECT_NE(message.find(c.field), std::string::npos) << c.field << ": " << message;
     EXPECT_NE(message.find("manifest.json"), std::string::npos) << c.field << ": " << message;
+  }
+}
+
+TEST(ModelBundleTest, TheFeatureEngineIsOptionalProvenance) {
+  testing::TemporaryDirectory dir;
+  ModelBundle bundle = MakeBundle(FeatureNormalization::kL2, false);
+  const SerializedModelBundle with_engine = SerializeModelBundle(bundle);
+  EXPECT_EQ(nlohmann::json::parse(with_engine.manifest)["feature"]["engine"], "onednn");
+
+  // A manifest written before woc recorded the engine loads, with the engine unknown.
+  nlohmann::json old = nlohmann::json::parse(with_engine.manifest);
+  old["feature"].erase("engine");
+  WriteBundle(dir / "old", {old.dump(2), with_engine.weights});
+  const ModelBundle loaded = LoadModelBundle(dir / "old");
+  EXPECT_EQ(loaded.feature_engine, std::nullopt);
+  EXPECT_EQ(loaded.feature, bundle.feature);
+  EXPECT_EQ(loaded.weights_sha256, Sha256Hex(with_engine.weights));
+
+  // Unknown is written as no field; "" (no network, e.g. HOG) and a combined record as given.
+  bundle.feature_engine = std::nullopt;
+  EXPECT_FALSE(
+      nlohmann::json::parse(SerializeModelBundle(bundle).manifest)["feature"].contains("engine"));
+  for (const std::string engine : {"", "onednn+opencv"}) {
+    bundle.feature_engine = engine;
+    WriteBundle(dir / ("engine-" + engine), SerializeModelBundle(bundle));
+    EXPECT_EQ(LoadModelBundle(dir / ("engine-" + engine)).feature_engine, engine);
   }
 }
 

@@ -133,7 +133,9 @@ TEST(BundleExportTest, RefusesToExportAnAlteredModel) {
 TEST(BundleExportTest, TrainsFromAFeatureCache) {
   testing::TemporaryDirectory dir;
   const FeatureSet set = testing::GeneratedFeatures();
-  WriteFeatureCache(dir / "features.h5", set);
+  FeatureCacheWriteOptions write_options;
+  write_options.engine = "onednn";
+  WriteFeatureCache(dir / "features.h5", set, write_options);
   TrainingOptions options;
   options.c_grid = {0.01, 0.1};
   options.folds = 3;
@@ -143,8 +145,32 @@ TEST(BundleExportTest, TrainsFromAFeatureCache) {
   EXPECT_EQ(model.training["data"]["path"], (dir / "features.h5").string());
   EXPECT_EQ(model.training["data"]["sha256"], summary.cache_sha256);
   EXPECT_EQ(model.feature, set.identity);
+  EXPECT_EQ(model.feature_engine, "onednn");  // The cache's record, now the bundle's.
   const nlohmann::json full = nlohmann::json::parse(ReadFile(dir / "model" / kTrainingSummaryFileName));
   EXPECT_EQ(full["training"]["cross_validation"].size(), 2u);
+}
+
+TEST(BundleExportTest, RecordsTheEngineOfTheTrainingFeaturesThroughExport) {
+  testing::TemporaryDirectory dir;
+  const FeatureSet set = testing::GeneratedFeatures();
+  const TrainedClassifier trained = Train(set);
+  DataSource data{"c.h5", std::string(64, '9'), "onednn+opencv"};
+  WriteModelBundle(MakeTrainedModel(trained, set.identity, data), dir / "model");
+  const BundleDescription exported = ExportModelBundle(dir / "model", dir / "bundle", {});
+  EXPECT_EQ(exported.feature_engine, "onednn+opencv");
+  EXPECT_EQ(LoadModelBundle(dir / "bundle").feature_engine, "onednn+opencv");
+  const std::string brief = CheckModelBundle(dir / "bundle").BriefReport();
+  EXPECT_NE(brief.find(", engine onednn+opencv\n"), std::string::npos) << brief;
+  EXPECT_EQ(exported.ToJson()["feature"]["engine"], "onednn+opencv");
+
+  // Trained from a cache that does not record its engine: unknown, and said so.
+  data.engine = std::nullopt;
+  WriteModelBundle(MakeTrainedModel(trained, set.identity, data), dir / "unknown");
+  const BundleDescription unknown = CheckModelBundle(dir / "unknown");
+  EXPECT_EQ(unknown.feature_engine, std::nullopt);
+  EXPECT_NE(unknown.BriefReport().find(", engine unknown (not recorded)\n"), std::string::npos)
+      << unknown.BriefReport();
+  EXPECT_TRUE(unknown.ToJson()["feature"]["engine"].is_null());
 }
 
 }  // namespace

@@ -914,5 +914,187 @@ TEST(FeatureExtractionTest, CachesWithoutChecksumStillReadAndGainOneOnTheNextRun
   EXPECT_TRUE(SameFeatureSet(LoadFeatureCache(cache), before));
 }
 
+// --- The engine record ------------------------------------------------------------------------
+
+// The fake's features, as if a network run by `engine` had computed them.
+class EngineFakeExtractor : public FakeFeatureExtractor {
+ public:
+  explicit EngineFakeExtractor(std::string engine) : engine_(std::move(engine)) {}
+  std::string engine() const override { return engine_; }
+
+ private:
+  std::string engine_;
+};
+
+FeatureExtractorFactory EngineFactory(const std::string& engine) {
+  return [engine] { return std::make_unique<EngineFakeExtractor>(engine); };
+}
+
+TEST(FeatureCacheTest, CombinesEngineRecordsSortedWithoutRepeats) {
+  EXPECT_EQ(CombineFeatureEngines("opencv", "opencv"), "opencv");
+  EXPECT_EQ(CombineFeatureEngines("opencv", "onednn"), "onednn+opencv");
+  EXPECT_EQ(CombineFeatureEngines("onednn+opencv", "opencv"), "onednn+opencv");
+  EXPECT_EQ(CombineFeatureEngines("", "onednn"), "onednn");
+  EXPECT_EQ(CombineFeatureEngines("", ""), "");
+  EXPECT_EQ(CombineFeatureEngines(std::nullopt, "onednn"), std::nullopt);
+  EXPECT_EQ(CombineFeatureEngines("onednn", std::nullopt), std::nullopt);
+  EXPECT_EQ(DescribeFeatureEngine("onednn"), "onednn");
+  EXPECT_EQ(DescribeFeatureEngine(""), "none (no network)");
+  EXPECT_EQ(DescribeFeatureEngine(std::nullopt), "unknown (not recorded)");
+}
+
+TEST(FeatureCacheTest, RecordsTheEngineAndReadsCachesWithoutOneAsUnknown) {
+  H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
+  TemporaryDirectory dir;
+  const FeatureSet set = RandomSet(9, 4, 3);
+  FeatureCacheWriteOptions options;
+  options.engine = "onednn";
+  WriteFeatureCache(dir / "cache.h5", set, options);
+  FeatureCacheInfo info;
+  EXPECT_TRUE(SameFeatureSet(LoadFeatureCache(dir / "cache.h5", &info), set));
+  EXPECT_EQ(info.engine, "onednn");
+  EXPECT_EQ(info.rows, 9u);
+  EXPECT_EQ(ReadFeatureCacheInfo(dir / "cache.h5").engine, "onednn");
+  EXPECT_NE(FormatFeatureCacheInfo(info).find("  engine       onednn\n"), std::string::npos)
+      << FormatFeatureCacheInfo(info);
+  EXPECT_EQ(ToJson(info)["engine"], "onednn");
+
+  // A cache of an older woc has no attribute: unknown, not an error.
+  Edit(dir / "cache.h5", [](hid_t f) { H5Adelete(f, "engine"); });
+  info = ReadFeatureCacheInfo(dir / "cache.h5");
+  EXPECT_EQ(info.engine, std::nullopt);
+  EXPECT_NE(FormatFeatureCacheInfo(info).find("  engine       unknown (not recorded)\n"),
+            std::string::npos)
+      << FormatFeatureCacheInfo(info);
+  EXPECT_TRUE(ToJson(info)["engine"].is_null());
+  EXPECT_TRUE(SameFeatureSet(LoadFeatureCache(dir / "cache.h5"), set));
+  WriteFeatureCache(dir / "unrecorded.h5", set);  // Writing without an engine writes no attribute.
+  EXPECT_EQ(ReadFeatureCacheInfo(dir / "unrecorded.h5").engine, std::nullopt);
+
+  options.engine = "";  // No network, e.g. HOG.
+  WriteFeatureCache(dir / "hog.h5", set, options);
+  info = ReadFeatureCacheInfo(dir / "hog.h5");
+  EXPECT_EQ(info.engine, "");
+  EXPECT_NE(FormatFeatureCacheInfo(info).find("engine       none (no network)"), std::string::npos);
+
+  // Present but not text: refused like any other mistyped attribute.
+  Edit(dir / "hog.h5", [](hid_t f) {
+    H5Adelete(f, "engine");
+    const hid_t space = H5Screate(H5S_SCALAR);
+    const hid_t attribute = H5Acreate2(f, "engine", H5T_STD_I32LE, space, H5P_DEFAULT, H5P_DEFAULT);
+    const int32_t value = 1;
+    H5Awrite(attribute, H5T_NATIVE_INT32, &value);
+    H5Aclose(attribute);
+    H5Sclose(space);
+  });
+  const std::string message = testing::ErrorMessage([&] { ReadFeatureCacheInfo(dir / "hog.h5"); });
+  EXPECT_NE(message.find("hog.h5"), std::string::npos) << message;
+  EXPECT_NE(message.find("attribute engine"), std::string::npos) << message;
+}
+
+TEST(FeatureCacheTest, MergeRecordsTheInputsEnginesCombined) {
+  TemporaryDirectory dir;
+  const FeatureSet all = RandomSet(10, 4, 9);
+  FeatureSet first = SelectSplit(all, "train"), second = SelectSplit(all, "test");
+  FeatureCacheWriteOptions options;
+  options.engine = "opencv";
+  WriteFeatureCache(dir / "opencv.h5", first, options);
+  options.engine = "onednn";
+  WriteFeatureCache(dir / "onednn.h5", second, options);
+  WriteFeatureCache(dir / "unrecorded.h5", second);
+
+  FeatureCacheMergeSummary summary =
+      MergeFeatureCaches({dir / "opencv.h5", dir / "onednn.h5"}, dir / "merged.h5");
+  EXPECT_EQ(summary.engine, "onednn+opencv");
+  EXPECT_EQ(ReadFeatureCacheInfo(dir / "merged.h5").engine, "onednn+opencv");
+  summary = MergeFeatureCaches({dir / "opencv.h5"}, dir / "one.h5", options);  // Says onednn.
+  EXPECT_EQ(ReadFeatureCacheInfo(dir / "one.h5").engine, "opencv");
+  summary = MergeFeatureCaches({dir / "opencv.h5", dir / "unrecorded.h5"}, dir / "unknown.h5");
+  EXPECT_EQ(summary.engine, std::nullopt);
+  EXPECT_EQ(ReadFeatureCacheInfo(dir / "unknown.h5").engine, std::nullopt);
+}
+
+TEST(FeatureExtractionTest, TheCacheNamesEveryEngineThatComputedItsRows) {
+  TemporaryDirectory dir;
+  MakeDataset(dir / "data", 3);
+  const fs::path cache = dir / "cache.h5";
+  FeatureExtractionSummary summary =
+      ExtractFeatures(Options(dir / "data", cache), EngineFactory("opencv"));
+  EXPECT_EQ(summary.engine, "opencv");
+  EXPECT_EQ(summary.engine_note, "");
+  EXPECT_EQ(summary.cache_engine, "opencv");
+  EXPECT_EQ(ReadFeatureCacheInfo(cache).engine, "opencv");
+  EXPECT_NE(summary.BriefReport().find("  engine   opencv\n"), std::string::npos)
+      << summary.BriefReport();
+  EXPECT_EQ(summary.ToJson()["engine"], "opencv");
+
+  // Nothing to compute: another engine changes nothing, not even the record.
+  const std::string before = ReadFile(cache);
+  summary = ExtractFeatures(Options(dir / "data", cache), EngineFactory("onednn"));
+  EXPECT_FALSE(summary.cache_written);
+  EXPECT_EQ(summary.cache_engine, "opencv");
+  EXPECT_EQ(ReadFile(cache), before);
+
+  // New images computed by oneDNN beside the kept rows of OpenCV: both are named.
+  MakeDataset(dir / "data", 5);  // The first 3 per class are the same images.
+  summary = ExtractFeatures(Options(dir / "data", cache), EngineFactory("onednn"));
+  EXPECT_EQ(summary.rows_computed, 6u);
+  EXPECT_EQ(summary.rows_reused, 9u);
+  EXPECT_EQ(summary.engine, "onednn");
+  EXPECT_EQ(summary.cache_engine, "onednn+opencv");
+  EXPECT_EQ(ReadFeatureCacheInfo(cache).engine, "onednn+opencv");
+  EXPECT_NE(summary.BriefReport().find("rows, written, engine onednn+opencv\n"), std::string::npos)
+      << summary.BriefReport();
+  EXPECT_EQ(summary.ToJson()["cache_engine"], "onednn+opencv");
+
+  // Every row computed again (--replace of another cache) by one engine: only that one.
+  FeatureExtractionOptions fresh = Options(dir / "data", dir / "fresh.h5");
+  ExtractFeatures(fresh, EngineFactory("opencv"));
+  EXPECT_EQ(ReadFeatureCacheInfo(dir / "fresh.h5").engine, "opencv");
+}
+
+TEST(FeatureExtractionTest, RowsOfUnrecordedEnginesMakeTheRecordUnknown) {
+  TemporaryDirectory dir;
+  MakeDataset(dir / "data", 3);
+  const fs::path cache = dir / "cache.h5";
+  ExtractFeatures(Options(dir / "data", cache), EngineFactory("onednn"));
+  Edit(cache, [](hid_t f) { H5Adelete(f, "engine"); });  // As an older woc wrote it.
+  MakeDataset(dir / "data", 4);
+  FeatureExtractionSummary summary =
+      ExtractFeatures(Options(dir / "data", cache), EngineFactory("onednn"));
+  EXPECT_EQ(summary.rows_reused, 9u);
+  EXPECT_EQ(summary.cache_engine, std::nullopt);
+  EXPECT_EQ(ReadFeatureCacheInfo(cache).engine, std::nullopt);
+  EXPECT_NE(summary.BriefReport().find("engine unknown (not recorded)"), std::string::npos)
+      << summary.BriefReport();
+  EXPECT_TRUE(summary.ToJson()["cache_engine"].is_null());
+
+  // Rows resumed from the journal of an interrupted run: the journal does not say which engine
+  // computed them.
+  MakeDataset(dir / "resumed", 12);
+  CancellationToken token;
+  CancelAfter progress(token, 2);
+  EXPECT_THROW(
+      ExtractFeatures(
+          Options(dir / "resumed", dir / "resumed.h5"), EngineFactory("opencv"), &progress, &token),
+      CancelledError);
+  summary = ExtractFeatures(Options(dir / "resumed", dir / "resumed.h5"), EngineFactory("onednn"));
+  EXPECT_GT(summary.rows_resumed, 0u);
+  EXPECT_EQ(summary.cache_engine, std::nullopt);
+  EXPECT_EQ(ReadFeatureCacheInfo(dir / "resumed.h5").engine, std::nullopt);
+
+  // Without a network (the fake, like HOG) there is no engine to lose.
+  MakeDataset(dir / "none", 12);
+  CancellationToken again;
+  CancelAfter stop(again, 2);
+  EXPECT_THROW(
+      ExtractFeatures(Options(dir / "none", dir / "none.h5"), FakeFactory(), &stop, &again),
+      CancelledError);
+  summary = ExtractFeatures(Options(dir / "none", dir / "none.h5"), FakeFactory());
+  EXPECT_GT(summary.rows_resumed, 0u);
+  EXPECT_EQ(summary.cache_engine, "");
+  EXPECT_EQ(ReadFeatureCacheInfo(dir / "none.h5").engine, "");
+}
+
 }  // namespace
 }  // namespace woc

@@ -192,6 +192,15 @@ TEST_F(ReproductionTest, WritesEveryTableFromFilesOnDisk) {
   EXPECT_EQ(summary.detection.frames, 6u);
   EXPECT_GT(summary.detection.mean_timings.feature_ms, 0.0);
 
+  // No engine asked for: the description's "auto", and oneDNN runs the whole tiny Caffe net.
+  EXPECT_EQ(summary.main.engine, "onednn");
+  EXPECT_EQ(summary.detection.engine, "onednn");
+  EXPECT_NE(table2.find("- features computed by the onednn engine\n"), std::string::npos)
+      << table2;
+  const std::string table4 = ReadFile(reports / "table4_timing.md");
+  EXPECT_NE(table4.find("its features computed by the onednn engine."), std::string::npos)
+      << table4;
+
   const auto json = nlohmann::json::parse(ReadFile(reports / "reproduction.json"));
   EXPECT_EQ(json["main"]["test"]["result"]["confusion"].get<std::vector<std::vector<int64_t>>>(),
             summary.main.test.result.confusion);
@@ -202,6 +211,46 @@ TEST_F(ReproductionTest, WritesEveryTableFromFilesOnDisk) {
   EXPECT_EQ(rerun.main.cache_sha256, summary.main.cache_sha256);
   EXPECT_EQ(rerun.main.test.result.confusion, summary.main.test.result.confusion);
   EXPECT_EQ(rerun.validation->result.confusion, summary.validation->result.confusion);
+}
+
+TEST_F(ReproductionTest, ReportNamesTheEngineThatComputedTheFeatures) {
+  ReproductionOptions options = Options();
+  options.compare_layers.clear();
+  options.clutter_class.clear();
+  options.engine = InferenceEngine::kOpenCv;
+  const ReproductionSummary opencv = RunReproduction(options);
+  EXPECT_EQ(opencv.main.engine, "opencv");
+  EXPECT_EQ(opencv.main.engine_note, "");
+  EXPECT_EQ(opencv.detection.engine, "opencv");  // The classifier of Table 3 and 4, too.
+  ASSERT_TRUE(opencv.validation.has_value());
+  EXPECT_EQ(opencv.validation_engine, "opencv");
+  EXPECT_NE(opencv.BriefReport().find("features: tiny relu7, computed by the opencv engine\n"),
+            std::string::npos)
+      << opencv.BriefReport();
+  const fs::path reports = options.out_dir;
+  EXPECT_NE(ReadFile(reports / "table2_test.md").find("- features computed by the opencv engine"),
+            std::string::npos);
+  EXPECT_NE(
+      ReadFile(reports / "table3_validation.md").find("- features computed by the opencv engine"),
+      std::string::npos);
+  EXPECT_NE(ReadFile(reports / "table4_timing.md").find("computed by the opencv engine"),
+            std::string::npos);
+  const auto json = nlohmann::json::parse(ReadFile(reports / "reproduction.json"));
+  EXPECT_EQ(json["engine"], "opencv");
+  EXPECT_EQ(json["main"]["engine"], "opencv");
+  EXPECT_EQ(json["validation"]["engine"], "opencv");
+  EXPECT_EQ(json["detection"]["engine"], "opencv");
+
+  // oneDNN, in fresh folders (a reused cache would hold the OpenCV rows): the same Table 2.
+  options.engine = InferenceEngine::kOneDnn;
+  options.validation_recording.clear();
+  options.out_dir = dir_ / "reports-onednn";
+  const ReproductionSummary onednn = RunReproduction(options);
+  EXPECT_EQ(onednn.main.engine, "onednn");
+  EXPECT_EQ(onednn.main.test.result.confusion, opencv.main.test.result.confusion);
+  EXPECT_NE(ReadFile(options.out_dir / "table2_test.md")
+                .find("- features computed by the onednn engine"),
+            std::string::npos);
 }
 
 TEST_F(ReproductionTest, RefusesBadInput) {

@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include "error_message.h"
 #include "test_support.h"
 
 #include "woc/runtime/error.h"
@@ -69,6 +70,9 @@ TEST(SyntheticWarehouseTest, RefusesBadOptions) {
   } catch (const InputError& error) {
     EXPECT_EQ(error.context().record, "frames");
   }
+  options.frames = kMaxSynthFrames + 1;
+  const std::string too_many = testing::ErrorMessage([&] { options.Check(); });
+  EXPECT_NE(too_many.find("expected 1 to 100000"), std::string::npos) << too_many;
   options = {};
   options.min_distance_m = 6;
   EXPECT_THROW(options.Check(), InputError);

@@ -12,7 +12,8 @@ namespace {
 TEST(SystemInfoTest, NamesEveryLinkedLibrary) {
   const nlohmann::json info = DescribeToolkit();
   for (const char* library :
-       {"opencv", "eigen", "nlohmann_json", "nanoflann", "hdf5", "libsvm", "libcurl", "pugixml"}) {
+       {"opencv", "onednn", "eigen", "nlohmann_json", "nanoflann", "hdf5", "libsvm", "libcurl",
+        "pugixml"}) {
     ASSERT_TRUE(info["libraries"].contains(library)) << library;
     EXPECT_FALSE(info["libraries"][library].get<std::string>().empty()) << library;
   }

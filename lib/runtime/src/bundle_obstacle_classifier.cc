@@ -48,10 +48,11 @@ std::shared_ptr<BundleObstacleClassifier> BundleObstacleClassifier::Load(
     const std::filesystem::path& bundle_folder,
     const std::vector<std::filesystem::path>& model_search_path,
     ClassifierOptions options,
-    int threads) {
+    int threads,
+    std::optional<InferenceEngine> engine) {
   Classifier classifier = Classifier::Load(bundle_folder, options);
-  std::unique_ptr<FeatureExtractor> extractor =
-      CreateFeatureExtractorFor(classifier.feature_identity(), model_search_path, 8, threads);
+  std::unique_ptr<FeatureExtractor> extractor = CreateFeatureExtractorFor(
+      classifier.feature_identity(), model_search_path, 8, threads, engine);
   return std::make_shared<BundleObstacleClassifier>(std::move(classifier), std::move(extractor));
 }
 

@@ -3,13 +3,16 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
+#include <mutex>
 #include <nlohmann/json.hpp>
 #include <opencv2/dnn.hpp>
 #include <opencv2/imgproc.hpp>
+#include <set>
 #include <sstream>
 
 #include "woc/runtime/error.h"
 #include "woc/runtime/json_input.h"
+#include "woc/runtime/log.h"
 #include "woc/runtime/threading.h"
 
 namespace woc {
@@ -269,6 +272,8 @@ DnnFeatureExtractor::DnnFeatureExtractor(ResolvedModel model, DnnExtractorOption
     opencv_layers_.push_back(opencv_layer);
   }
 
+  ChooseEngine(files_text, structure->path);
+
   // One pass on a gray crop proves every layer exists with the described size, before any real
   // crop is spent on a wrong description.
   const auto check_start = std::chrono::steady_clock::now();
@@ -314,7 +319,73 @@ DnnFeatureExtractor::DnnFeatureExtractor(ResolvedModel model, DnnExtractorOption
 
 DnnFeatureExtractor::~DnnFeatureExtractor() = default;
 
+void DnnFeatureExtractor::ChooseEngine(const std::string& files_text,
+                                       const std::filesystem::path& structure) {
+  const InferenceEngine wanted = options_.engine.value_or(model_.description.engine);
+  if (wanted == InferenceEngine::kOpenCv) return;
+  const ModelVariant& variant = model_.variant();
+  std::string unsupported;
+  onednn_ = OneDnnNetwork::Create(net_->net, {1, 3, variant.input_height, variant.input_width},
+                                  opencv_layers_, &unsupported);
+  if (onednn_ != nullptr) {
+    unsupported = EngineDisagreement();
+    if (unsupported.empty()) {
+      net_->net = cv::dnn::Net();  // oneDNN holds its own copy of the weights.
+      return;
+    }
+    onednn_.reset();
+  }
+  if (wanted == InferenceEngine::kOneDnn) {
+    throw InputError("engine onednn cannot run the network in " + files_text + ": " + unsupported,
+                     {structure.string()});
+  }
+  engine_note_ = unsupported;
+  // Once per model and reason in a process: workers each build an extractor.
+  static std::mutex mutex;
+  static std::set<std::string> told;
+  const std::string message = "model " + model_.description.name +
+                              ": OpenCV dnn runs the network, since oneDNN cannot: " + unsupported;
+  const std::lock_guard<std::mutex> lock(mutex);
+  if (told.insert(message).second) LogInfo(message);
+}
+
+std::string DnnFeatureExtractor::EngineDisagreement() {
+  // A blurred noise crop: unlike a flat one it drives every channel, so a wrong weight layout
+  // or padding shows.
+  const ModelVariant& variant = model_.variant();
+  cv::Mat crop(variant.input_height, variant.input_width, CV_8UC3);
+  cv::RNG random(20261216);
+  random.fill(crop, cv::RNG::UNIFORM, 0, 256);
+  cv::GaussianBlur(crop, crop, cv::Size(5, 5), 1.5);
+  const cv::Mat blob = Preprocess({crop}, 0, 1, model_.description.preprocessing,
+                                  variant.input_width, variant.input_height);
+  std::vector<cv::Mat> expected;
+  try {
+    net_->net.setInput(blob);
+    net_->net.forward(expected, std::vector<cv::String>(opencv_layers_.begin(), opencv_layers_.end()));
+  } catch (const cv::Exception& error) {
+    return "OpenCV fails on the network's input: " + OneLine(error.msg);
+  }
+  const std::vector<cv::Mat> actual = onednn_->Forward(blob, options_.threads);
+  for (size_t i = 0; i < expected.size(); ++i) {
+    const double scale = std::max(cv::norm(expected[i], cv::NORM_INF), 1e-30);
+    const double difference =
+        cv::norm(expected[i].reshape(1, 1), actual[i].reshape(1, 1), cv::NORM_INF) / scale;
+    if (!(difference <= kEngineAgreement)) {
+      return "its blob " + opencv_layers_[i] + " differs from OpenCV's by " +
+             FormatNumber(difference) + " (relative; at most " + FormatNumber(kEngineAgreement) +
+             " is the same feature)";
+    }
+  }
+  return "";
+}
+
+std::string DnnFeatureExtractor::engine() const {
+  return std::string(ToString(onednn_ != nullptr ? InferenceEngine::kOneDnn : InferenceEngine::kOpenCv));
+}
+
 std::vector<cv::Mat> DnnFeatureExtractor::Forward(const cv::Mat& blob) {
+  if (onednn_ != nullptr) return onednn_->Forward(blob, options_.threads);
   // Only on a change: re-creating OpenCV's thread pool on every pass costs time, and two workers
   // that both want 1 thread must not re-create it under each other.
   if (cv::getNumThreads() != threads_) cv::setNumThreads(threads_);
@@ -363,6 +434,9 @@ std::string ModelCheckSummary::BriefReport() const {
   }
   out << "input " << input_width << "x" << input_height << ", model sha256 "
       << model_sha256.substr(0, 16) << "...\n";
+  out << "engine " << engine;
+  if (!engine_note.empty()) out << " (oneDNN cannot run it: " << engine_note << ")";
+  out << "\n";
   for (const Layer& layer : layers) {
     out << "  layer " << layer.name << ": blob " << layer.blob << " output "
         << ShapeText(layer.blob_shape) << ", " << layer.pooling << " -> " << layer.dimension
@@ -384,6 +458,8 @@ std::string ModelCheckSummary::ToJson() const {
   json["variant"] = variant;
   json["framework"] = framework;
   json["model_sha256"] = model_sha256;
+  json["engine"] = engine;
+  json["engine_note"] = Utf8ForJson(engine_note);
   json["input"] = {{"width", input_width}, {"height", input_height}};
   json["files"] = nlohmann::json::array();
   for (const File& file : files) {
@@ -412,7 +488,8 @@ std::string ModelCheckSummary::ToJson() const {
 }
 
 ModelCheckSummary CheckModel(const std::string& name,
-                             const std::vector<std::filesystem::path>& search_dirs, int threads) {
+                             const std::vector<std::filesystem::path>& search_dirs, int threads,
+                             std::optional<InferenceEngine> engine) {
   const auto verify_start = std::chrono::steady_clock::now();
   const std::filesystem::path path = FindModelDescription(name, search_dirs);
   const ModelDescription description = LoadModelDescription(path);
@@ -437,7 +514,10 @@ ModelCheckSummary CheckModel(const std::string& name,
   for (const LayerDescription& layer : description.layers) options.layers.push_back(layer.name);
   options.batch_size = 1;
   options.threads = threads;
+  options.engine = engine;
   DnnFeatureExtractor extractor(std::move(resolved), options);
+  summary.engine = extractor.engine();
+  summary.engine_note = extractor.engine_note();
   summary.load_seconds = extractor.load_seconds();
   summary.threads = extractor.threads();
 

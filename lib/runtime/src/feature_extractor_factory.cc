@@ -1,5 +1,7 @@
 #include "woc/runtime/feature_extractor_factory.h"
 
+#include <algorithm>
+
 #include "woc/runtime/classifier.h"
 #include "woc/runtime/dnn_feature_extractor.h"
 #include "woc/runtime/error.h"
@@ -36,6 +38,7 @@ std::unique_ptr<FeatureExtractor> CreateFeatureExtractor(const FeatureExtractorO
   if (!options.layer.empty()) dnn_options.layers.push_back(options.layer);
   dnn_options.batch_size = options.batch_size;
   dnn_options.threads = options.threads;
+  dnn_options.engine = options.engine;
   return std::make_unique<DnnFeatureExtractor>(
       ResolveModel(description, options.model_search_path), dnn_options);
 }
@@ -44,8 +47,10 @@ std::unique_ptr<FeatureExtractor> CreateFeatureExtractorFor(
     const FeatureIdentity& identity,
     const std::vector<std::filesystem::path>& model_search_path,
     int batch_size,
-    int threads) {
+    int threads,
+    std::optional<InferenceEngine> engine) {
   FeatureExtractorOptions options;
+  options.engine = engine;
   options.model = identity.model_name;
   options.model_search_path = model_search_path;
   options.batch_size = batch_size;
@@ -65,8 +70,16 @@ std::unique_ptr<FeatureExtractor> CreateFeatureExtractorFor(
   } else {
     const ModelDescription description =
         LoadModelDescription(FindModelDescription(identity.model_name, model_search_path));
+    // A bundle trained on an alternative (e.g. the ONNX copy) names that variant's blob.
+    const auto reads_blob = [&](const LayerDescription& layer) {
+      if (layer.name == identity.layer || layer.blob == identity.layer) return true;
+      return std::any_of(description.variants.begin(), description.variants.end(),
+                         [&](const ModelVariant& variant) {
+                           return variant.blobs.at(layer.name) == identity.layer;
+                         });
+    };
     for (const LayerDescription& layer : description.layers) {
-      if (layer.name != identity.layer && layer.blob != identity.layer) continue;
+      if (!reads_blob(layer)) continue;
       if (auto extractor = try_layer(layer.name)) return extractor;
     }
     if (mismatches.empty()) {

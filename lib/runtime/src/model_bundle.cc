@@ -289,6 +289,7 @@ SerializedModelBundle SerializeModelBundle(const ModelBundle& bundle) {
                          {"layer", bundle.feature.layer},
                          {"preprocessing", bundle.feature.preprocessing},
                          {"dimension", bundle.feature.dimension}};
+  if (bundle.feature_engine) manifest["feature"]["engine"] = *bundle.feature_engine;
   manifest["normalization"] = std::string(ToString(classifier.normalizer().method()));
   manifest["probability"] = classifier.has_probabilities();
   manifest["weights"] = {{"file", ModelBundle::kWeightsFileName},
@@ -377,6 +378,10 @@ ModelBundle ParseModelBundle(std::string_view manifest_text, std::string_view we
   if (!bundle.feature.model_sha256.empty() && !IsSha256Hex(bundle.feature.model_sha256)) {
     throw InputError(ExpectedFound("64 hex digits or \"\"", "'" + bundle.feature.model_sha256 + "'"),
                      reader.Where("feature.model_sha256"));
+  }
+  // Provenance only: any name a newer woc may write is accepted.
+  if (feature.contains("engine")) {
+    bundle.feature_engine = reader.String(feature, "engine", "feature.engine");
   }
 
   if (root.contains("binary_classifiers")) {

@@ -61,6 +61,9 @@ constexpr EnumNames<ChannelOrder, 2> kChannelNames{{{ChannelOrder::kBgr, "bgr"},
 constexpr EnumNames<FeaturePooling, 3> kPoolingNames{{{FeaturePooling::kNone, "none"},
                                                       {FeaturePooling::kSpatialMean, "spatial_mean"},
                                                       {FeaturePooling::kSpatialMax, "spatial_max"}}};
+constexpr EnumNames<InferenceEngine, 3> kEngineNames{{{InferenceEngine::kAuto, "auto"},
+                                                      {InferenceEngine::kOpenCv, "opencv"},
+                                                      {InferenceEngine::kOneDnn, "onednn"}}};
 
 std::string TypeName(const Json& value) {
   switch (value.type()) {
@@ -403,6 +406,7 @@ std::string_view ToString(ModelFileRole role) { return kRoleNames.Name(role); }
 std::string_view ToString(ResizePolicy policy) { return kResizeNames.Name(policy); }
 std::string_view ToString(ChannelOrder order) { return kChannelNames.Name(order); }
 std::string_view ToString(FeaturePooling pooling) { return kPoolingNames.Name(pooling); }
+std::string_view ToString(InferenceEngine engine) { return kEngineNames.Name(engine); }
 
 ModelFramework ParseModelFramework(std::string_view text) {
   return kFrameworkNames.Parse(text, "a framework");
@@ -418,6 +422,9 @@ ChannelOrder ParseChannelOrder(std::string_view text) {
 }
 FeaturePooling ParseFeaturePooling(std::string_view text) {
   return kPoolingNames.Parse(text, "a pooling");
+}
+InferenceEngine ParseInferenceEngine(std::string_view text) {
+  return kEngineNames.Parse(text, "an inference engine");
 }
 
 bool FrameworkSupported(ModelFramework framework) {
@@ -451,7 +458,7 @@ ModelDescription ParseModelDescription(std::string_view json_text, const std::st
   const Json json = ParseJson(json_text, {source});
   ObjectReader top(json, "", source,
                    {"name", "summary", "note", "framework", "files", "input", "preprocessing",
-                    "layers", "default_layer", "alternatives"});
+                    "layers", "default_layer", "engine", "alternatives"});
   ModelDescription description;
   description.source = source;
   description.name = top.String("name", true);
@@ -493,6 +500,9 @@ ModelDescription ParseModelDescription(std::string_view json_text, const std::st
   if (primary.blobs.count(description.default_layer) == 0) {
     top.Fail("default_layer", ExpectedFound("the name of a layer in \"layers\"",
                                             "\"" + description.default_layer + "\""));
+  }
+  if (top.Has("engine")) {
+    description.engine = top.ParseEnum("engine", kEngineNames, "an inference engine");
   }
   description.variants.push_back(std::move(primary));
 

@@ -10,6 +10,8 @@
 #include <string>
 
 #include "woc/runtime/build_info.h"
+#include "woc/runtime/model_description.h"
+#include "woc/runtime/onednn_network.h"
 #include "woc/runtime/threading.h"
 
 namespace woc {
@@ -116,6 +118,12 @@ nlohmann::json DescribeRuntime() {
       {"nanoflann", std::to_string(NANOFLANN_VERSION >> 8) + "." +
                         std::to_string((NANOFLANN_VERSION >> 4) & 0xF) + "." +
                         std::to_string(NANOFLANN_VERSION & 0xF)},
+      {"onednn", OneDnnVersion()},
+  };
+  // Both engines are always built in; which one runs a network is each model's choice.
+  info["engines"] = {
+      {std::string(ToString(InferenceEngine::kOpenCv)), "OpenCV " + cv::getVersionString()},
+      {std::string(ToString(InferenceEngine::kOneDnn)), "oneDNN " + OneDnnVersion()},
   };
 
   nlohmann::json backends = nlohmann::json::array();

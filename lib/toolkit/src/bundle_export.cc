@@ -122,6 +122,7 @@ ModelBundle MakeTrainedModel(const TrainedClassifier& trained, const FeatureIden
   ModelBundle bundle;
   bundle.classifier = trained.classifier;
   bundle.feature = feature;
+  bundle.feature_engine = data.engine;
   bundle.size_table = std::move(size_table);
   bundle.training = TrainingRecord(trained.summary, data);
   return bundle;
@@ -182,7 +183,8 @@ TrainModelSummary TrainModelFromCache(const std::filesystem::path& cache,
                                       const TrainingOptions& options, ProgressReporter* progress,
                                       const CancellationToken* cancel) {
   options.Check();
-  const FeatureSet set = LoadFeatureCache(cache);
+  FeatureCacheInfo info;
+  const FeatureSet set = LoadFeatureCache(cache, &info);
   RequireUtf8Names(set, cache);
   TrainModelSummary summary;
   summary.cache = cache;
@@ -190,8 +192,11 @@ TrainModelSummary TrainModelFromCache(const std::filesystem::path& cache,
   summary.model = out;
   TrainedClassifier trained = TrainLinearSvm(set, options, cache.string(), progress, cancel);
   summary.training = trained.summary;
+  // The engine is provenance read from the file: shown escaped rather than refused.
+  std::optional<std::string> engine = info.engine;
+  if (engine) engine = Utf8ForJson(*engine);
   const ModelBundle bundle =
-      MakeTrainedModel(trained, set.identity, {cache.string(), summary.cache_sha256});
+      MakeTrainedModel(trained, set.identity, {cache.string(), summary.cache_sha256, engine});
   WriteModelBundle(bundle, out, {{kTrainingSummaryFileName, summary.ToJson().dump(2) + "\n"}});
   return summary;
 }
@@ -207,6 +212,7 @@ BundleDescription DescribeModelBundle(const ModelBundle& bundle, const std::file
   description.folder = folder;
   description.classes = bundle.classifier.class_names();
   description.feature = bundle.feature;
+  description.feature_engine = bundle.feature_engine;
   description.scheme = std::string(ToString(bundle.classifier.scheme()));
   description.normalization = std::string(ToString(bundle.classifier.normalizer().method()));
   description.probability = bundle.classifier.has_probabilities();
@@ -225,7 +231,8 @@ std::string BundleDescription::BriefReport() const {
   out << folder.string() << ": verified (weights sha256 " << weights_sha256 << ")\n"
       << "  classes " << Join(classes) << "; " << scheme << ", " << normalization
       << " normalisation" << (probability ? ", Platt probabilities" : "") << "\n"
-      << "  features " << ToString(feature) << "\n"
+      << "  features " << ToString(feature) << ", engine " << DescribeFeatureEngine(feature_engine)
+      << "\n"
       << "  written by woc " << created_by << "\n";
   if (training.is_object() && training.contains("data") && training["data"].is_object()) {
     out << "  trained on " << training["data"].value("path", std::string("?")) << " (split '"
@@ -247,7 +254,9 @@ nlohmann::json BundleDescription::ToJson() const {
             {"model_sha256", feature.model_sha256},
             {"layer", feature.layer},
             {"preprocessing", feature.preprocessing},
-            {"dimension", feature.dimension}}},
+            {"dimension", feature.dimension},
+            {"engine",
+             feature_engine ? nlohmann::json(Utf8ForJson(*feature_engine)) : nlohmann::json()}}},
           {"scheme", scheme},
           {"normalization", normalization},
           {"probability", probability},

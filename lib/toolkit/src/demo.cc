@@ -53,6 +53,7 @@ void DemoOptions::Check() const {
 
 std::string ChooseDemoFeatureModel(const std::string& requested,
                                    const std::vector<fs::path>& model_search_path,
+                                   std::optional<InferenceEngine> engine,
                                    std::string* why) {
   if (!requested.empty()) {
     *why = "asked for";
@@ -64,6 +65,7 @@ std::string ChooseDemoFeatureModel(const std::string& requested,
     options.model = name;
     options.model_search_path = model_search_path;
     options.threads = 1;
+    options.engine = engine;
     try {
       CreateFeatureExtractor(options);
       *why = std::string("its model files were found");
@@ -85,7 +87,7 @@ DemoSummary RunDemo(const DemoOptions& options,
   DemoSummary summary;
   summary.out_dir = options.out_dir;
   summary.feature_model = ChooseDemoFeatureModel(
-      options.feature_model, options.model_search_path, &summary.model_choice);
+      options.feature_model, options.model_search_path, options.engine, &summary.model_choice);
   LogInfo("demo: features " + summary.feature_model + " (" + summary.model_choice + ")");
 
   const fs::path synth = options.out_dir / "synth";
@@ -130,6 +132,7 @@ DemoSummary RunDemo(const DemoOptions& options,
   reproduction.work_dir = options.out_dir / "work";
   reproduction.feature_model = summary.feature_model;
   reproduction.model_search_path = options.model_search_path;
+  reproduction.engine = options.engine;
   reproduction.threads = options.threads;
   reproduction.training.threads = options.threads;
   reproduction.training.folds = folds;

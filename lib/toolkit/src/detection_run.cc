@@ -8,6 +8,7 @@
 #include <opencv2/imgproc.hpp>
 #include <sstream>
 
+#include "woc/runtime/bundle_obstacle_classifier.h"
 #include "woc/runtime/error.h"
 #include "woc/runtime/json_input.h"
 #include "woc/runtime/log.h"
@@ -167,6 +168,12 @@ std::string DetectionSummary::BriefReport() const {
   out << "time per frame: segmentation " << t.segmentation_ms << " ms, ROIs " << t.roi_ms
       << " ms, features " << t.feature_ms << " ms, SVMs " << t.decision_ms << " ms, total "
       << t.total_ms << " ms\n";
+  if (!features.empty()) {
+    out << "classified with features " << features << ", "
+        << (engine.empty() ? std::string("no inference engine") : "engine " + engine);
+    if (!engine_note.empty()) out << " (oneDNN cannot run it: " << engine_note << ")";
+    out << "\n";
+  }
   for (const auto& [reason, count] : failures)
     out << "  failed: " << count << " x " << reason << "\n";
   if (evaluated) {
@@ -220,6 +227,9 @@ nlohmann::json DetectionSummary::ToJson() const {
                            {"features", mean_timings.feature_ms},
                            {"decision", mean_timings.decision_ms},
                            {"total", mean_timings.total_ms}}},
+                         {"features", Utf8ForJson(features)},
+                         {"engine", engine},
+                         {"engine_note", Utf8ForJson(engine_note)},
                          {"validation_index", Utf8ForJson(validation_index)},
                          {"seconds", seconds},
                          {"evaluated", evaluated}};
@@ -264,9 +274,14 @@ DetectionSummary RunDetection(const Recording& recording,
   const auto start = std::chrono::steady_clock::now();
   const Calibration& calibration = recording.calibration();
   Pipeline pipeline(calibration, options.pipeline);
+  DetectionSummary summary;
+  if (const auto* bundle = dynamic_cast<const BundleObstacleClassifier*>(classifier.get())) {
+    summary.features = ToString(bundle->classifier().feature_identity());
+    summary.engine = bundle->engine();
+    summary.engine_note = bundle->engine_note();
+  }
   pipeline.SetClassifier(std::move(classifier));
 
-  DetectionSummary summary;
   summary.recording = recording.folder().string();
   summary.out_dir = out_dir.string();
   summary.evaluated = recording.has_labels();

@@ -243,6 +243,7 @@ void WriteCacheFile(const fs::path& path,
   WriteStringAttribute(file.get(), "woc_version", build.version);
   WriteStringAttribute(file.get(), "woc_commit", build.git_commit);
   WriteStringAttribute(file.get(), "shard", options.shard);
+  if (options.engine) WriteStringAttribute(file.get(), "engine", *options.engine);
 
   WriteFeatures(file.get(), set.features, set.identity.dimension, options);
   WriteStrings(file.get(), "class_names", set.class_names);
@@ -301,6 +302,12 @@ class CacheReader {
     std::string value;
     attribute.read(attribute.getStrType(), value);
     return value;
+  }
+
+  // nullopt when the file has no such attribute; a present one must be a string.
+  std::optional<std::string> OptionalStringAttribute(const char* name) {
+    if (!file_.attrExists(name)) return std::nullopt;
+    return StringAttribute(name);
   }
 
   int IntAttribute(const char* name) {
@@ -460,6 +467,7 @@ class CacheReader {
     info.woc_version = StringAttribute("woc_version");
     info.woc_commit = StringAttribute("woc_commit");
     info.shard = StringAttribute("shard");
+    info.engine = OptionalStringAttribute("engine");
     info.class_names = Strings("/class_names", 0, false);
   }
 
@@ -606,10 +614,10 @@ void WriteFeatureCache(const fs::path& path,
   });
 }
 
-FeatureSet LoadFeatureCache(const fs::path& path) {
+FeatureSet LoadFeatureCache(const fs::path& path, FeatureCacheInfo* info_out) {
+  FeatureCacheInfo info;
   FeatureSet set = WithHdf5(path, [&] {
     CacheReader reader(path);
-    FeatureCacheInfo info;
     FeatureSet result;
     H5::DataSet features = reader.ReadRows(info, result);
     result.features.create(static_cast<int>(info.rows), info.identity.dimension, CV_32F);
@@ -622,6 +630,7 @@ FeatureSet LoadFeatureCache(const fs::path& path) {
     return result;
   });
   CheckFeatureSet(set, path.string());
+  if (info_out != nullptr) *info_out = std::move(info);
   return set;
 }
 
@@ -647,6 +656,7 @@ std::string FormatFeatureCacheInfo(const FeatureCacheInfo& info) {
       << "  dimension    " << info.identity.dimension << '\n'
       << "  rows         " << info.rows << '\n'
       << "  shard        " << (info.shard.empty() ? "all images" : info.shard) << '\n'
+      << "  engine       " << DescribeFeatureEngine(info.engine) << '\n'
       << "  compression  " << info.compression << '\n'
       << "  checksum     "
       << (info.checksummed ? "fletcher32 per chunk" : "none (written by an older woc)") << '\n'
@@ -709,12 +719,35 @@ nlohmann::json ToJson(const FeatureCacheInfo& info) {
       {"woc_version", Utf8ForJson(info.woc_version)},
       {"woc_commit", Utf8ForJson(info.woc_commit)},
       {"shard", Utf8ForJson(info.shard)},
+      {"engine", info.engine ? nlohmann::json(Utf8ForJson(*info.engine)) : nlohmann::json()},
       {"compression", Utf8ForJson(info.compression)},
       {"checksum", info.checksummed ? "fletcher32" : "none"},
       {"rows", info.rows},
       {"file_size_bytes", info.file_size_bytes},
       {"counts", counts},
   };
+}
+
+std::optional<std::string> CombineFeatureEngines(const std::optional<std::string>& a,
+                                                 const std::optional<std::string>& b) {
+  if (!a || !b) return std::nullopt;
+  std::set<std::string> names;
+  for (const std::string* text : {&*a, &*b}) {
+    size_t start = 0;
+    while (start <= text->size()) {
+      const size_t end = std::min(text->find('+', start), text->size());
+      if (end > start) names.insert(text->substr(start, end - start));
+      start = end + 1;
+    }
+  }
+  std::string joined;
+  for (const std::string& name : names) joined += (joined.empty() ? "" : "+") + name;
+  return joined;
+}
+
+std::string DescribeFeatureEngine(const std::optional<std::string>& engine) {
+  if (!engine) return "unknown (not recorded)";
+  return engine->empty() ? "none (no network)" : *engine;
 }
 
 bool SameFeatureSet(const FeatureSet& a, const FeatureSet& b) {
@@ -749,8 +782,13 @@ FeatureCacheMergeSummary MergeFeatureCaches(const std::vector<fs::path>& inputs,
   summary.inputs = inputs;
   summary.output = output;
   std::vector<FeatureSet> sets;
+  std::vector<std::optional<std::string>> engines;
   for (const fs::path& input : inputs) {
-    sets.push_back(LoadFeatureCache(input));
+    FeatureCacheInfo info;
+    sets.push_back(LoadFeatureCache(input, &info));
+    engines.push_back(info.engine);
+    summary.engine =
+        sets.size() == 1 ? info.engine : CombineFeatureEngines(summary.engine, info.engine);
     const FeatureSet& set = sets.back();
     summary.rows_read += set.size();
     if (sets.size() == 1) continue;
@@ -795,6 +833,14 @@ FeatureCacheMergeSummary MergeFeatureCaches(const std::vector<fs::path>& inputs,
       if (difference.empty() &&
           !SameRowBytes(other.features, it->second.row, sets[s].features, source.row)) {
         difference = "different feature values";
+        // Engines agree to 1e-4, not to the bit, so a row two engines computed differs.
+        if (engines[it->second.set] != engines[s]) {
+          difference += " (the caches' engines are " +
+                        DescribeFeatureEngine(engines[it->second.set]) + " and " +
+                        DescribeFeatureEngine(engines[s]) +
+                        ", which agree to rounding, not to the bit: merge caches of one engine, "
+                        "or shards that do not overlap)";
+        }
       }
       if (!difference.empty()) {
         throw InputError(
@@ -816,7 +862,9 @@ FeatureCacheMergeSummary MergeFeatureCaches(const std::vector<fs::path>& inputs,
     merged.rows.push_back(set.rows[static_cast<size_t>(source.row)]);
     set.features.row(source.row).copyTo(merged.features.row(static_cast<int>(i)));
   }
-  WriteFeatureCache(output, merged, options);
+  FeatureCacheWriteOptions write_options = options;
+  write_options.engine = summary.engine;
+  WriteFeatureCache(output, merged, write_options);
   summary.rows_written = merged.size();
   return summary;
 }

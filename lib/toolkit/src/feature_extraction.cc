@@ -300,6 +300,24 @@ std::string JoinReasons(const std::map<std::string, size_t>& by_reason) {
   return text;
 }
 
+// The engine record of the cache about to be written: the engines of the rows it holds.
+std::optional<std::string> CacheEngine(
+    const FeatureExtractionSummary& summary,
+    const std::vector<std::unique_ptr<FeatureExtractor>>& extractors,
+    const std::optional<std::string>& existing_engine) {
+  std::optional<std::string> engine = std::string();
+  if (summary.rows_computed > 0 || summary.rows_written == 0) {
+    for (const auto& extractor : extractors) {
+      engine = CombineFeatureEngines(engine, extractor->engine());
+    }
+  }
+  if (summary.rows_reused > 0) engine = CombineFeatureEngines(engine, existing_engine);
+  // The journal does not record which engine computed its rows; without a network (HOG) the
+  // identity says there was none.
+  if (summary.rows_resumed > 0 && !summary.engine.empty()) engine = std::nullopt;
+  return engine;
+}
+
 }  // namespace
 
 Shard ParseShard(std::string_view text) {
@@ -357,7 +375,9 @@ void FeatureExtractionOptions::Check() const {
 std::string FeatureExtractionSummary::BriefReport() const {
   std::ostringstream out;
   out << "features " << ToString(identity) << (shard.empty() ? "" : " shard " + shard) << '\n'
-      << "  images   " << shard_images;
+      << "  engine   " << DescribeFeatureEngine(engine);
+  if (!engine_note.empty()) out << ", since oneDNN cannot run the network: " << engine_note;
+  out << '\n' << "  images   " << shard_images;
   if (shard_images != dataset_images) out << " of " << dataset_images << " in the dataset";
   out << '\n' << "  rows     " << rows_computed << " computed";
   if (rows_changed > 0) out << " (" << rows_changed << " changed)";
@@ -374,7 +394,9 @@ std::string FeatureExtractionSummary::BriefReport() const {
     if (shown < failures.size()) out << "    ... (" << failures.size() - shown << " more)\n";
   }
   out << "  cache    " << output.string() << ": " << rows_written << " rows, "
-      << (cache_written ? "written" : "unchanged") << '\n';
+      << (cache_written ? "written" : "unchanged");
+  if (cache_engine != engine) out << ", engine " << DescribeFeatureEngine(cache_engine);
+  out << '\n';
   char seconds[128];
   std::snprintf(seconds,
                 sizeof(seconds),
@@ -407,6 +429,10 @@ nlohmann::json FeatureExtractionSummary::ToJson() const {
         {"layer", Utf8ForJson(identity.layer)},
         {"preprocessing", Utf8ForJson(identity.preprocessing)},
         {"dimension", identity.dimension}}},
+      {"engine", engine},
+      {"engine_note", Utf8ForJson(engine_note)},
+      {"cache_engine",
+       cache_engine ? nlohmann::json(Utf8ForJson(*cache_engine)) : nlohmann::json()},
       {"shard", shard},
       {"workers", workers},
       {"dataset_images", dataset_images},
@@ -462,17 +488,21 @@ FeatureExtractionSummary ExtractFeatures(const FeatureExtractionOptions& options
   const FeatureIdentity identity = extractors.front()->identity();
   WOC_CHECK(identity.dimension > 0, "extractor " + ToString(identity) + " has no dimension");
   summary.identity = identity;
+  summary.engine = extractors.front()->engine();
+  summary.engine_note = extractors.front()->engine_note();
 
   std::optional<FeatureSet> existing;
   std::string existing_shard;
   bool existing_checksummed = false;
+  std::optional<std::string> existing_engine;
   std::error_code fs_error;
   if (fs::exists(options.output, fs_error)) {
     try {
-      const FeatureCacheInfo info = ReadFeatureCacheInfo(options.output);
+      FeatureCacheInfo info;
+      existing = LoadFeatureCache(options.output, &info);
       existing_shard = info.shard;
       existing_checksummed = info.checksummed;
-      existing = LoadFeatureCache(options.output);
+      existing_engine = info.engine;
     } catch (const InputError& error) {
       if (!options.replace_mismatched) {
         throw InputError("refusing to replace a file that is not a readable feature cache (" +
@@ -657,10 +687,12 @@ FeatureExtractionSummary ExtractFeatures(const FeatureExtractionOptions& options
   // Write only when something changed, so an up-to-date cache keeps its bytes; a cache of an
   // older woc gains the checksum over its values.
   step = Clock::now();
+  summary.cache_engine = CacheEngine(summary, extractors, existing_engine);
   if (!existing || !SameFeatureSet(result, *existing) || existing_shard != summary.shard ||
-      !existing_checksummed) {
+      !existing_checksummed || summary.cache_engine != existing_engine) {
     FeatureCacheWriteOptions write_options = options.write_options;
     write_options.shard = summary.shard;
+    write_options.engine = summary.cache_engine;
     WriteFeatureCache(options.output, result, write_options);
     summary.cache_written = true;
   }

@@ -77,6 +77,15 @@ FeatureSet WithoutClass(const FeatureSet& set, const std::string& dropped) {
   return out;
 }
 
+// "the onednn engine", "the opencv engine (oneDNN cannot run it: ...)" or, for HOG, "no
+// inference engine (HOG)": which engine computed a set of features.
+std::string EngineText(const std::string& engine, const std::string& note) {
+  if (engine.empty()) return "no inference engine (HOG)";
+  std::string text = "the " + engine + " engine";
+  if (!note.empty()) text += " (oneDNN cannot run it: " + note + ")";
+  return text;
+}
+
 bool HasClass(const FeatureSet& set, const std::string& name) {
   return std::find(set.class_names.begin(), set.class_names.end(), name) != set.class_names.end();
 }
@@ -141,6 +150,7 @@ class Reproduction {
     extractor.model_search_path = options_.model_search_path;
     extractor.batch_size = options_.batch_size;
     extractor.threads = std::max(1, threads_ / workers_);
+    extractor.engine = options_.engine;
     return extractor;
   }
 
@@ -148,6 +158,8 @@ class Reproduction {
     fs::path path;
     std::string layer;         // The layer read, as the extractor names it.
     size_t failed_images = 0;  // Images left out.
+    std::string engine;        // The engine of this run's extractors ("" for HOG).
+    std::string engine_note;   // Why "auto" left the network to OpenCV, or "".
   };
 
   // Brings work_dir/features/<model>-<layer><suffix>.h5 up to date with `dataset`.
@@ -166,8 +178,15 @@ class Reproduction {
     options.replace_mismatched = true;
     fs::create_directories(options.output.parent_path());
     LogInfo("reproduce: features of " + dataset.string() + " -> " + options.output.string());
-    const FeatureExtractionSummary result = ExtractFeatures(
-        options, [extractor] { return CreateFeatureExtractor(extractor); }, progress_, cancel_);
+    // The factory runs on this thread (once per worker), and every worker gets the same engine.
+    CacheInfo info;
+    const auto factory = [&extractor, &info] {
+      std::unique_ptr<FeatureExtractor> made = CreateFeatureExtractor(extractor);
+      info.engine = made->engine();
+      info.engine_note = made->engine_note();
+      return made;
+    };
+    const FeatureExtractionSummary result = ExtractFeatures(options, factory, progress_, cancel_);
     if (!result.failures.empty()) {
       LogWarning("reproduce: " + std::to_string(result.failures.size()) + " image(s) of " +
                  dataset.string() + " have no features and are left out (see " +
@@ -175,7 +194,10 @@ class Reproduction {
       WriteFileAtomically(options.output.string() + ".summary.json",
                           result.ToJson().dump(2) + "\n");
     }
-    return {options.output, result.identity.layer, result.failures.size()};
+    info.path = options.output;
+    info.layer = result.identity.layer;
+    info.failed_images = result.failures.size();
+    return info;
   }
 
   ReproductionRun TrainAndTest(const CacheInfo& info, const std::string& dropped_class) {
@@ -183,6 +205,8 @@ class Reproduction {
     ReproductionRun run;
     run.layer = info.layer;
     run.failed_images = info.failed_images;
+    run.engine = info.engine;
+    run.engine_note = info.engine_note;
     run.name = SafeName(options_.feature_model + "-" + run.layer);
     run.cache = cache;
     if (!dropped_class.empty()) {
@@ -228,8 +252,11 @@ class Reproduction {
     if (!recording.has_labels()) {
       summary_.validation_note = "the recording has no labels.json: no Table 3";
     }
-    const auto classifier = BundleObstacleClassifier::Load(
-        summary_.main.model, options_.model_search_path, ClassifierOptions(), threads_);
+    const auto classifier = BundleObstacleClassifier::Load(summary_.main.model,
+                                                           options_.model_search_path,
+                                                           ClassifierOptions(),
+                                                           threads_,
+                                                           options_.engine);
     DetectionOptions detection = options_.detection;
     detection.pipeline.size_table = classifier->classifier().bundle().size_table;
     detection.write_crops = true;
@@ -244,8 +271,10 @@ class Reproduction {
       return;
     }
     // The matched crops are the warehouse-validation split.
-    summary_.validation_cache =
-        ComputeFeatures(detect_dir / "crops", options_.layer, "-validation").path;
+    const CacheInfo validation_cache =
+        ComputeFeatures(detect_dir / "crops", options_.layer, "-validation");
+    summary_.validation_cache = validation_cache.path;
+    summary_.validation_engine = validation_cache.engine;
     summary_.validation_cache_sha256 = Sha256OfFile(summary_.validation_cache);
     EvaluationOptions evaluation = options_.evaluation;
     evaluation.split = kValidationSplit;
@@ -279,16 +308,19 @@ class Reproduction {
     const std::string table2 =
         FormatAccuracyTable(
             "Table 2: test split", summary_.main.test.result, PaperFigures::TestAccuracyPercent()) +
-        "\n" + ProvenanceMarkdown(summary_.main.test.provenance);
+        "\n" + ProvenanceMarkdown(summary_.main.test.provenance) + "- features computed by " +
+        EngineText(summary_.main.engine, summary_.main.engine_note) + "\n";
     Write("table2_test.md", "# " + table2);
     WriteReport(summary_.main.test, options_.out_dir / summary_.main.name / "test");
     readme += "## " + table2 + "\n";
 
     if (summary_.validation) {
-      const std::string table3 = FormatAccuracyTable("Table 3: warehouse validation split",
-                                                     summary_.validation->result,
-                                                     PaperFigures::ValidationAccuracyPercent()) +
-                                 "\n" + ProvenanceMarkdown(summary_.validation->provenance);
+      const std::string table3 =
+          FormatAccuracyTable("Table 3: warehouse validation split",
+                              summary_.validation->result,
+                              PaperFigures::ValidationAccuracyPercent()) +
+          "\n" + ProvenanceMarkdown(summary_.validation->provenance) + "- features computed by " +
+          EngineText(summary_.validation_engine, summary_.main.engine_note) + "\n";
       Write("table3_validation.md", "# " + table3);
       WriteReport(*summary_.validation, options_.out_dir / summary_.main.name / "validation");
       readme += "## " + table3 + "\n";
@@ -303,7 +335,8 @@ class Reproduction {
           FormatTimingTable(summary_.detection) + "\nMeasured on " + summary_.cpu + " over " +
           std::to_string(summary_.detection.frames) + " frame(s) of `" +
           Utf8ForJson(options_.validation_recording.string()) + "` with the model `" +
-          Utf8ForJson(summary_.main.model.string()) + "`.\n";
+          Utf8ForJson(summary_.main.model.string()) + "`, its features computed by " +
+          EngineText(summary_.detection.engine, summary_.detection.engine_note) + ".\n";
       Write("table4_timing.md", "# " + table4);
       readme += "## " + table4 + "\n";
       const DetectionEvaluation& e = summary_.detection.evaluation;
@@ -357,6 +390,8 @@ nlohmann::json RunToJson(const ReproductionRun& run) {
           {"chosen_c", run.chosen_c},
           {"dimension", run.dimension},
           {"failed_images", run.failed_images},
+          {"engine", run.engine},
+          {"engine_note", Utf8ForJson(run.engine_note)},
           {"test", EvaluationReportJson(run.test)}};
 }
 
@@ -551,6 +586,8 @@ std::string ReproductionSummary::BriefReport() const {
     }
     out << "\n";
   };
+  out << "features: " << options.feature_model << " " << main.layer << ", computed by "
+      << EngineText(main.engine, main.engine_note) << "\n";
   line("Table 2 (test)", main.test.result, PaperFigures::TestAccuracyPercent());
   if (validation) {
     line("Table 3 (validation)", validation->result, PaperFigures::ValidationAccuracyPercent());
@@ -589,6 +626,7 @@ nlohmann::json ReproductionSummary::ToJson() const {
       {"dataset", Utf8ForJson(options.dataset.string())},
       {"validation_recording", Utf8ForJson(options.validation_recording.string())},
       {"feature_model", Utf8ForJson(options.feature_model)},
+      {"engine", main.engine},
       {"training", options.training.ToJson()},
       {"main", RunToJson(main)},
       {"layers", layers},
@@ -600,6 +638,7 @@ nlohmann::json ReproductionSummary::ToJson() const {
   if (validation) {
     json["validation"] = {{"cache", Utf8ForJson(validation_cache.string())},
                           {"cache_sha256", validation_cache_sha256},
+                          {"engine", validation_engine},
                           {"evaluation", EvaluationReportJson(*validation)}};
   }
   if (validated) json["detection"] = detection.ToJson();

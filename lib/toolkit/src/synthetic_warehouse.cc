@@ -245,7 +245,10 @@ std::string FrameName(int i) {
 }  // namespace
 
 void SynthOptions::Check() const {
-  RequireOption(frames >= 1, "frames", "at least 1", frames);
+  RequireOption(frames >= 1 && frames <= kMaxSynthFrames,
+                "frames",
+                "1 to " + std::to_string(kMaxSynthFrames),
+                frames);
   RequireOption(empty_frames >= 0 && empty_frames <= frames,
                 "empty_frames",
                 "0 to the number of frames (" + std::to_string(frames) + ")",

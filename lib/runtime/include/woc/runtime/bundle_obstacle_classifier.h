@@ -14,10 +14,13 @@
 
 #include <filesystem>
 #include <memory>
+#include <optional>
+#include <string>
 #include <vector>
 
 #include "woc/runtime/classifier.h"
 #include "woc/runtime/feature_extractor.h"
+#include "woc/runtime/model_description.h"
 #include "woc/runtime/pipeline.h"
 
 namespace woc {
@@ -30,14 +33,22 @@ class BundleObstacleClassifier : public ObstacleClassifier {
 
   // Loads and verifies the bundle (Classifier::Load) and makes the extractor of its features
   // with CreateFeatureExtractorFor from `model_search_path`.
-  // `threads` is the extractor's thread count (0 = all cores). Fails as those do.
+  // `threads` is the extractor's thread count (0 = all cores); `engine` its inference engine
+  // (unset = the model description's "engine"; HOG runs none). Fails as those do, e.g. with
+  // InputError when engine kOneDnn cannot run the bundle's network.
   static std::shared_ptr<BundleObstacleClassifier> Load(
       const std::filesystem::path& bundle_folder,
       const std::vector<std::filesystem::path>& model_search_path,
       ClassifierOptions options = {},
-      int threads = 0);
+      int threads = 0,
+      std::optional<InferenceEngine> engine = std::nullopt);
 
   const Classifier& classifier() const { return classifier_; }
+  const FeatureExtractor& extractor() const { return *extractor_; }
+  // The engine that computes the features: "opencv" or "onednn", "" for HOG (FeatureExtractor).
+  std::string engine() const { return extractor_->engine(); }
+  // Why "auto" left a CNN to OpenCV (FeatureExtractor::engine_note); "" otherwise.
+  std::string engine_note() const { return extractor_->engine_note(); }
 
   // All eligible ROIs go through the extractor as one batch. Scores: per class the Platt
   // probability when the bundle has sigmoids, else the one-vs-one vote share (one-vs-rest: the

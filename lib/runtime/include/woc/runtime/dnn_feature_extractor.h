@@ -1,29 +1,40 @@
-// CNN features with OpenCV's dnn module: any network a model description names (Caffe, ONNX,
-// TensorFlow, Darknet), one or several layers read in one forward pass, batched, with the
-// description's preprocessing and pooling.
+// CNN features: any network a model description names (Caffe, ONNX, TensorFlow, Darknet), read
+// by OpenCV's importers and run by OpenCV dnn or by oneDNN (onednn_network.h), one or several
+// layers read in one forward pass, batched, with the description's preprocessing and pooling.
 #pragma once
 
 #include <filesystem>
 #include <memory>
 #include <opencv2/core.hpp>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include "woc/runtime/feature_extractor.h"
 #include "woc/runtime/model_description.h"
+#include "woc/runtime/onednn_network.h"
 
 namespace woc {
+
+// Largest difference between the engines' features that still counts as the same feature:
+// max |opencv - onednn| over max |opencv|, per vector. The oneDNN engine is used only after it
+// has matched OpenCV to this on a test crop at load time.
+inline constexpr double kEngineAgreement = 1e-4;
 
 struct DnnExtractorOptions {
   std::vector<std::string> layers;  // Layer names of the description; empty = its default layer.
   int batch_size = 8;               // Crops per forward pass (>= 1).
-  // OpenCV threads during a forward pass; 0 = all cores. OpenCV's thread count is process-wide:
-  // the constructor and each pass set it (cv::setNumThreads) when it differs, so extractors used
-  // at the same time in one process must agree, and should be constructed before the worker
-  // threads start. Two extractors on two threads with 1 thread each is the "one network per
+  // Threads of a forward pass; 0 = all cores. With oneDNN the count is set for the calling
+  // thread only (OpenMP's per-thread setting), so extractors on different threads may differ.
+  // OpenCV's count is process-wide: with the OpenCV engine each pass sets it
+  // (cv::setNumThreads) when it differs, so extractors used at the same time in one process
+  // must agree. Two extractors on two threads with 1 thread each is the "one network per
   // worker" set-up (OpenCV runs only one parallel loop at a time: a second concurrent one would
   // run serially anyway).
   int threads = 0;
+  // Inference engine; unset = the description's "engine" (model_description.h). kAuto uses
+  // oneDNN where it runs every needed layer and OpenCV otherwise, and says why once per process.
+  std::optional<InferenceEngine> engine;
   void Check() const;  // Throws UsageError.
 };
 
@@ -47,11 +58,12 @@ cv::Mat PoolBlob(const cv::Mat& blob, FeaturePooling pooling);
 
 class DnnFeatureExtractor : public FeatureExtractor {
  public:
-  // Loads the network from the resolved files' content (the bytes that were hashed), then runs
-  // one forward pass on a gray crop to check each requested layer: its blob must exist in the
-  // network and give the described dimension after pooling. Throws UsageError for an unknown
-  // layer name, InputError naming the model file and what is wrong (unreadable or truncated
-  // file, blob missing from the network, dimension not as described).
+  // Loads the network from the resolved files' content (the bytes that were hashed), plans it on
+  // the chosen engine, then runs one forward pass on a gray crop to check each requested layer:
+  // its blob must exist in the network and give the described dimension after pooling. Throws
+  // UsageError for an unknown layer name, InputError naming the model file and what is wrong
+  // (unreadable or truncated file, blob missing from the network, dimension not as described,
+  // engine "onednn" asked for a network it cannot run).
   DnnFeatureExtractor(ResolvedModel model, DnnExtractorOptions options);
   ~DnnFeatureExtractor() override;
   DnnFeatureExtractor(const DnnFeatureExtractor&) = delete;
@@ -63,6 +75,11 @@ class DnnFeatureExtractor : public FeatureExtractor {
   const std::vector<FeatureIdentity>& layer_identities() const { return identities_; }
   // The layers read, as in the description.
   const std::vector<LayerDescription>& layers() const { return layers_; }
+  // "opencv" or "onednn": the engine that runs the network.
+  std::string engine() const override;
+  // Why the OpenCV engine runs a network that "auto" would have given to oneDNN (the first
+  // layer oneDNN cannot run, or a blob where it did not match OpenCV); "" otherwise.
+  std::string engine_note() const override { return engine_note_; }
 
   // Features of the first requested layer.
   cv::Mat Extract(const std::vector<cv::Mat>& crops) override;
@@ -81,12 +98,17 @@ class DnnFeatureExtractor : public FeatureExtractor {
  private:
   struct Network;  // Holds the cv::dnn::Net, so this header does not pull in opencv2/dnn.hpp.
 
+  void ChooseEngine(const std::string& files_text, const std::filesystem::path& structure);
+  // "" when oneDNN matches OpenCV on a test crop to kEngineAgreement, else what differs.
+  std::string EngineDisagreement();
   std::vector<cv::Mat> Forward(const cv::Mat& blob);
 
   ResolvedModel model_;
   DnnExtractorOptions options_;
   int threads_ = 1;
   std::unique_ptr<Network> net_;
+  std::unique_ptr<OneDnnNetwork> onednn_;  // Set when oneDNN runs the network.
+  std::string engine_note_;
   std::vector<LayerDescription> layers_;
   std::vector<std::string> opencv_layers_;  // The OpenCV layer name of each requested blob.
   std::vector<FeatureIdentity> identities_;
@@ -117,6 +139,8 @@ struct ModelCheckSummary {
   std::string variant;    // "primary" or the alternative's name.
   std::string framework;
   std::string model_sha256;
+  std::string engine;       // "opencv" or "onednn".
+  std::string engine_note;  // Why "auto" chose OpenCV, or "".
   int input_width = 0;
   int input_height = 0;
   std::vector<File> files;
@@ -135,6 +159,7 @@ struct ModelCheckSummary {
 // described layer in one forward pass of a gray crop and reports shapes and times. Throws as
 // FindModelDescription, ResolveModel and DnnFeatureExtractor do.
 ModelCheckSummary CheckModel(const std::string& name,
-                             const std::vector<std::filesystem::path>& search_dirs, int threads = 0);
+                             const std::vector<std::filesystem::path>& search_dirs, int threads = 0,
+                             std::optional<InferenceEngine> engine = std::nullopt);
 
 }  // namespace woc

@@ -1,5 +1,6 @@
 // Turning image crops into feature vectors: the interface every back end implements (a CNN read
-// by OpenCV's dnn module, or HOG), and the identity that says which features a vector holds.
+// by OpenCV's dnn module and run by OpenCV or oneDNN, or HOG), and the identity that says which
+// features a vector holds.
 //
 // Two feature vectors can be compared, cached together or fed to the same classifier only when
 // their FeatureIdentity is equal: same model files, layer, preprocessing and dimension.
@@ -30,6 +31,11 @@ class FeatureExtractor {
 
   virtual const FeatureIdentity& identity() const = 0;
   int dimension() const { return identity().dimension; }
+  // The inference engine that runs the network ("opencv" or "onednn"); "" for extractors that
+  // run none (HOG). Not part of the identity: both engines give the same features to rounding.
+  virtual std::string engine() const { return ""; }
+  // Why the engine is not the one "auto" prefers (oneDNN cannot run the network), or "".
+  virtual std::string engine_note() const { return ""; }
 
   // Features of each crop as a crops.size() x dimension() CV_32F matrix, row i for crops[i].
   // Crops are 8-bit BGR (or grayscale) images of any size. Throws InputError naming the crop's

@@ -4,10 +4,12 @@
 
 #include <filesystem>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include "woc/runtime/feature_extractor.h"
+#include "woc/runtime/model_description.h"
 
 namespace woc {
 
@@ -17,6 +19,8 @@ struct FeatureExtractorOptions {
   std::vector<std::filesystem::path> model_search_path;  // Folders with <model>.json and its files.
   int batch_size = 8;          // Crops per forward pass.
   int threads = 0;             // Threads of one extractor (0 = all cores).
+  // Inference engine of a CNN; unset = the description's "engine" (HOG runs none).
+  std::optional<InferenceEngine> engine;
   void Check() const;          // Throws UsageError.
 };
 
@@ -37,7 +41,8 @@ std::unique_ptr<FeatureExtractor> CreateFeatureExtractorFor(
     const FeatureIdentity& identity,
     const std::vector<std::filesystem::path>& model_search_path,
     int batch_size = 8,
-    int threads = 0);
+    int threads = 0,
+    std::optional<InferenceEngine> engine = std::nullopt);
 
 // The search path the CLI uses: each --model-dir, then ./models.
 std::vector<std::filesystem::path> DefaultModelSearchPath(

@@ -1,7 +1,8 @@
 // The model bundle a truck loads: a folder holding
 //
 //   manifest.json  format version, classes, scheme, the feature identity (model name, model
-//                  SHA-256, layer, preprocessing, dimension), the normalisation, the weights
+//                  SHA-256, layer, preprocessing, dimension) and, optionally, the inference
+//                  engine that computed the training features, the normalisation, the weights
 //                  file's name, size and SHA-256, the size table, a record of the training
 //                  (data, summary) and the woc version and commit that wrote it;
 //   weights.bin    the collapsed linear model in little-endian binary (layout below).
@@ -29,6 +30,7 @@
 
 #include <filesystem>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <string>
 #include <string_view>
 
@@ -45,6 +47,11 @@ struct ModelBundle {
 
   LinearClassifier classifier;                     // Classes, scheme, normalisation, weights.
   FeatureIdentity feature;                         // The features the classifier takes.
+  // Provenance, not identity: the inference engine(s) that computed the training features, as
+  // the feature cache recorded them ("onednn", "opencv", "onednn+opencv", "" for none, e.g.
+  // HOG); nullopt = unknown. Stored as manifest field feature.engine, omitted when unknown, so
+  // bundles written before woc recorded it load with nullopt.
+  std::optional<std::string> feature_engine;
   SizeTable size_table = SizeTable::PaperTable();  // The size prior (Table 1 by default).
   nlohmann::json training = nlohmann::json::object();  // How it was trained: free-form record
                                                        // the toolkit writes (data, summary).

@@ -21,6 +21,7 @@
 //        "note": "optional text"}
 //     ],
 //     "default_layer": "leaky_18",
+//     "engine": "auto",                       // optional: auto | opencv | onednn
 //     "alternatives": [                       // optional: other copies of the same network
 //       {"name": "onnx", "framework": "onnx", "files": [...],
 //        "input": {"width": 224, "height": 224},   // optional, default: the primary input
@@ -52,6 +53,11 @@
 //    "onnx_node_output_0!<output>" or "onnx_node!<node name>").
 //  * layers[].pooling: "none" (the blob flattened in C,H,W order), "spatial_mean" or
 //    "spatial_max" (over H and W: one value per channel); dimension is the resulting length.
+//  * engine: which inference engine runs the network (see onednn_network.h). "auto" (the
+//    default) uses oneDNN when it can run every layer the described blobs need and OpenCV dnn
+//    otherwise; "opencv" always uses OpenCV dnn; "onednn" refuses a network it cannot run.
+//    Both engines give the same features to rounding (1e-4 relative per vector), so the engine
+//    is not part of a feature's identity.
 //  * alternatives: the same network in another format, used when the primary files are missing
 //    or OpenCV cannot read their framework (OpenCV 5 has no Caffe importer). An alternative has
 //    its own framework, files and optionally input size and blob names; layers, dimensions and
@@ -75,20 +81,24 @@ enum class ModelFileRole { kConfig, kWeights, kLabels };
 enum class ResizePolicy { kStretch, kShorterSideCenterCrop };
 enum class ChannelOrder { kBgr, kRgb };
 enum class FeaturePooling { kNone, kSpatialMean, kSpatialMax };
+enum class InferenceEngine { kAuto, kOpenCv, kOneDnn };
 
 // "caffe", "onnx", "tensorflow", "darknet" and back; parsing throws InputError listing the valid
 // values. The same holds for the other enums: "config" | "weights" | "labels", "stretch" |
-// "shorter_side_center_crop", "bgr" | "rgb", "none" | "spatial_mean" | "spatial_max".
+// "shorter_side_center_crop", "bgr" | "rgb", "none" | "spatial_mean" | "spatial_max",
+// "auto" | "opencv" | "onednn".
 std::string_view ToString(ModelFramework framework);
 std::string_view ToString(ModelFileRole role);
 std::string_view ToString(ResizePolicy policy);
 std::string_view ToString(ChannelOrder order);
 std::string_view ToString(FeaturePooling pooling);
+std::string_view ToString(InferenceEngine engine);
 ModelFramework ParseModelFramework(std::string_view text);
 ModelFileRole ParseModelFileRole(std::string_view text);
 ResizePolicy ParseResizePolicy(std::string_view text);
 ChannelOrder ParseChannelOrder(std::string_view text);
 FeaturePooling ParseFeaturePooling(std::string_view text);
+InferenceEngine ParseInferenceEngine(std::string_view text);
 
 // Whether this build of OpenCV can read networks of `framework` (OpenCV 5 dropped Caffe).
 bool FrameworkSupported(ModelFramework framework);
@@ -140,6 +150,7 @@ struct ModelDescription {
   Preprocessing preprocessing;   // Input size of the primary variant.
   std::vector<LayerDescription> layers;
   std::string default_layer;
+  InferenceEngine engine = InferenceEngine::kAuto;
   std::vector<ModelVariant> variants;  // variants[0] is the primary, then the alternatives.
 
   // The layer called `name`; "" means the default layer. Throws UsageError listing the layers.

@@ -7,8 +7,10 @@
 namespace woc {
 
 // Keys: "woc" (version, commit, build type, compiler), "libraries" (name -> version of OpenCV,
-// Eigen, nlohmann-json, nanoflann), "opencv" (parallel framework, thread count, dnn backends and
-// targets, SIMD baseline and dispatch), "cpu" (model, hardware threads, features in use).
+// oneDNN, Eigen, nlohmann-json, nanoflann), "engines" (the inference engines this build can run
+// feature networks on, name -> library and version: "opencv": "OpenCV 4.6.0", "onednn":
+// "oneDNN 2.6.3"), "opencv" (parallel framework, thread count, dnn backends and targets, SIMD
+// baseline and dispatch), "cpu" (model, hardware threads, features in use).
 nlohmann::json DescribeRuntime();
 
 }  // namespace woc

@@ -3,8 +3,10 @@
 // A trained model (`woc train ... --out models/trained/NAME`) and a bundle (`woc export`) are
 // the same format: manifest.json + weights.bin. The trained model also holds
 // training_summary.json (the full TrainingSummary); its manifest's "training" record names the
-// feature cache (path and SHA-256) and summarises the training. `woc export` loads and verifies
-// a trained model, optionally replaces its size table, writes the bundle and verifies the copy.
+// feature cache (path and SHA-256) and summarises the training; its feature.engine says which
+// inference engine computed the cache's features (the cache's "engine" attribute). `woc export`
+// loads and verifies a trained model, optionally replaces its size table, writes the bundle and
+// verifies the copy.
 //
 // woc reproduce composes: TrainModelFromCache -> EvaluateModelOnCache (evaluation.h) ->
 // WriteEvaluationReport (report.h).
@@ -13,6 +15,7 @@
 #include <filesystem>
 #include <map>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <string>
 
 #include "woc/runtime/model_bundle.h"
@@ -27,13 +30,17 @@ constexpr const char* kTrainingSummaryFileName = "training_summary.json";
 struct DataSource {
   std::string path;    // The feature cache.
   std::string sha256;  // Its SHA-256.
+  // The engine(s) that computed its features (FeatureCacheInfo::engine); nullopt = unknown.
+  // The initialiser lets callers that know no engine leave it out of a {path, sha256} list.
+  std::optional<std::string> engine = std::nullopt;
 };
 
 // The manifest's "training" record: data (path, SHA-256, split, rows per class), the chosen C
 // and CV accuracy per C, the options, and the woc build that trained.
 nlohmann::json TrainingRecord(const TrainingSummary& summary, const DataSource& data);
 
-// A bundle of a freshly trained classifier with the given features and size table.
+// A bundle of a freshly trained classifier with the given features and size table; its
+// feature_engine is data.engine.
 ModelBundle MakeTrainedModel(const TrainedClassifier& trained, const FeatureIdentity& feature,
                              const DataSource& data, SizeTable size_table = SizeTable::PaperTable());
 
@@ -77,6 +84,7 @@ struct BundleDescription {
   std::filesystem::path folder;
   std::vector<std::string> classes;
   FeatureIdentity feature;
+  std::optional<std::string> feature_engine;  // ModelBundle::feature_engine; nullopt = unknown.
   std::string scheme;
   std::string normalization;
   bool probability = false;

@@ -12,9 +12,11 @@
 
 #include <filesystem>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <string>
 #include <vector>
 
+#include "woc/runtime/model_description.h"
 #include "woc/toolkit/progress.h"
 #include "woc/toolkit/reproduction.h"
 #include "woc/toolkit/synthetic_warehouse.h"
@@ -26,6 +28,8 @@ struct DemoOptions {
   std::string
       feature_model;  // "" = caffenet, then tiny-darknet if their files are there, else hog.
   std::vector<std::filesystem::path> model_search_path;  // Where model descriptions are.
+  // Inference engine of the CNN (ReproductionOptions::engine); unset = the description's.
+  std::optional<InferenceEngine> engine;
   int train_frames = 120;      // Synthetic frames whose object crops are the training split.
   int test_frames = 60;        // ... the test split.
   int validation_frames = 40;  // Frames of the labelled validation recording.
@@ -51,10 +55,11 @@ struct DemoSummary {
 };
 
 // The feature model the demo uses: `requested` when not empty, else the first of caffenet and
-// tiny-darknet that loads from the search path, else "hog". `why` says what was found or
-// missing.
+// tiny-darknet that loads from the search path on `engine` (unset = the description's), else
+// "hog". `why` says what was found or missing.
 std::string ChooseDemoFeatureModel(const std::string& requested,
                                    const std::vector<std::filesystem::path>& model_search_path,
+                                   std::optional<InferenceEngine> engine,
                                    std::string* why);
 
 // Runs the demo (see the top of this file) and writes out_dir/demo.json. Cross-validation uses

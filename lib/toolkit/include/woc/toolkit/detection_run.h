@@ -87,6 +87,12 @@ struct DetectionSummary {
   size_t crops = 0;
   std::vector<size_t> plane_warning_frames;  // Frames whose plane check was not valid.
   FrameTimings mean_timings;  // Per stage, averaged over the processed frames.
+  // With a BundleObstacleClassifier: its features (ToString(FeatureIdentity)), the inference
+  // engine that computed them ("opencv" or "onednn"; "" for HOG) and, when the engine was left
+  // to "auto" and OpenCV runs a network oneDNN cannot, why. All "" without a classifier.
+  std::string features;
+  std::string engine;
+  std::string engine_note;
   std::string validation_index;  // crops/index.jsonl when written (labels and crops), else "".
   bool evaluated = false;  // labels.json was present.
   DetectionEvaluation evaluation;

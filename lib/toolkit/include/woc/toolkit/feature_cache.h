@@ -12,16 +12,28 @@
 //   /rows/sha256     N strings: SHA-256 of the image file
 //   /class_names     C strings
 //   attributes of /: format, format_version, model_name, model_sha256, layer, preprocessing,
-//                    dimension, woc_version, woc_commit, shard ("K/N", or "" for all images)
+//                    dimension, woc_version, woc_commit, shard ("K/N", or "" for all images),
+//                    engine (optional, below)
 // The file holds no time stamps, so equal content gives equal bytes. Caches written before the
 // checksum was added (same format version) are still read, unverified, with a warning; any
 // HDF5 reader can read both.
+//
+// The "engine" attribute is provenance, not identity: which inference engine computed the
+// rows (FeatureExtractor::engine()): "opencv", "onednn", or "" when no network did (HOG).
+// Both engines give the same features to 1e-4, so rows of two engines may share a cache (an
+// update or a merge); the attribute then names every engine that computed rows, sorted and
+// joined with '+' ("onednn+opencv"; after rows are dropped it may name an engine none of the
+// remaining rows came from). The attribute is absent, and reads as unknown, in caches written
+// before woc recorded it and in caches holding rows whose engine nobody recorded (an older
+// cache brought up to date, or rows resumed from an interrupted run's journal, which does
+// not record it). Its absence is never an error.
 #pragma once
 
 #include <cstdint>
 #include <filesystem>
 #include <map>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -37,6 +49,9 @@ struct FeatureCacheWriteOptions {
   int deflate_level = 1;  // 0 = no compression, 1..9 = zlib level (ignored without deflate).
   int chunk_bytes = 1 << 20;  // Target size of one chunk of /features, in bytes.
   std::string shard;          // Shard the rows were computed for ("K/N"), or "" for all images.
+  // The "engine" attribute (see the top of this file); nullopt = unknown, written as no
+  // attribute.
+  std::optional<std::string> engine;
 
   // Throws UsageError for a level outside 0..9 or a chunk size below 1 KiB.
   void Check() const;
@@ -49,13 +64,16 @@ void WriteFeatureCache(const std::filesystem::path& path,
                        const FeatureSet& set,
                        const FeatureCacheWriteOptions& options = {});
 
-// Reads a whole cache and checks it (CheckFeatureSet and the layout above). Throws IoError
+struct FeatureCacheInfo;
+
+// Reads a whole cache and checks it (CheckFeatureSet and the layout above); when `info` is
+// given, also fills it (as ReadFeatureCacheInfo does) from the same read. Throws IoError
 // when the file cannot be opened, InputError naming the file and the object when it is not an
-// HDF5 file, is not a woc feature cache, lacks a dataset or attribute, or has a wrong shape or
-// type, and InputError "feature values fail their checksum: the cache is corrupt; ..." naming
-// the file and /features when a stored chunk was altered. Logs a warning for a cache without
-// checksum.
-FeatureSet LoadFeatureCache(const std::filesystem::path& path);
+// HDF5 file, is not a woc feature cache, lacks a dataset or attribute (other than the optional
+// engine), or has a wrong shape or type, and InputError "feature values fail their checksum:
+// the cache is corrupt; ..." naming the file and /features when a stored chunk was altered.
+// Logs a warning for a cache without checksum.
+FeatureSet LoadFeatureCache(const std::filesystem::path& path, FeatureCacheInfo* info = nullptr);
 
 struct FeatureCacheInfo {
   std::filesystem::path path;
@@ -65,6 +83,8 @@ struct FeatureCacheInfo {
   std::string woc_version;  // Version of woc that wrote the file.
   std::string woc_commit;   // Commit of woc that wrote the file.
   std::string shard;        // "K/N", or "" for all images.
+  // Engine(s) that computed the rows (see the top of this file); nullopt when not recorded.
+  std::optional<std::string> engine;
   std::string compression;  // Compression on /features, e.g. "shuffle+deflate(4)" or "none".
   bool checksummed = false;  // /features has a Fletcher32 checksum per chunk (false: older woc).
   size_t rows = 0;
@@ -81,19 +101,32 @@ FeatureCacheInfo ReadFeatureCacheInfo(const std::filesystem::path& path);
 std::string FormatFeatureCacheInfo(const FeatureCacheInfo& info);
 nlohmann::json ToJson(const FeatureCacheInfo& info);
 
+// The engine record of rows from two sources joined in one cache: unknown (nullopt) when
+// either is unknown, else the union of their '+'-separated engine names, sorted and joined with
+// '+' ("" and "" stay "": no network computed either).
+std::optional<std::string> CombineFeatureEngines(const std::optional<std::string>& a,
+                                                 const std::optional<std::string>& b);
+
+// An engine record as reports show it: the engine name(s), "none (no network)" for "", and
+// "unknown (not recorded)" for nullopt.
+std::string DescribeFeatureEngine(const std::optional<std::string>& engine);
+
 struct FeatureCacheMergeSummary {
   std::vector<std::filesystem::path> inputs;
   std::filesystem::path output;
+  std::optional<std::string> engine;  // What the output records: the inputs' engines combined.
   size_t rows_read = 0;       // Rows in all inputs together.
   size_t rows_duplicate = 0;  // Rows found in more than one input with equal content.
   size_t rows_written = 0;
 };
 
 // Joins caches (e.g. the shards of one dataset) into one cache at `output`, rows sorted by id,
-// written atomically (`output` may be one of the inputs). Throws InputError naming the files
-// when the inputs' identities or class lists differ, or when a row id appears in two inputs
-// with different content (path, label, split, SHA-256 or features); UsageError when `inputs`
-// is empty.
+// written atomically (`output` may be one of the inputs). The output records the inputs'
+// engines combined (CombineFeatureEngines), whatever options.engine says. Throws InputError
+// naming the files when the inputs' identities or class lists differ, or when a row id appears
+// in two inputs with different content (path, label, split, SHA-256 or features: a row two
+// engines computed differs in its last bits, and the message then names the engines);
+// UsageError when `inputs` is empty.
 FeatureCacheMergeSummary MergeFeatureCaches(const std::vector<std::filesystem::path>& inputs,
                                             const std::filesystem::path& output,
                                             const FeatureCacheWriteOptions& options = {});

@@ -4,7 +4,9 @@
 // * Incremental: an existing cache at the output with the same FeatureIdentity is reused; only
 //   images that are new or whose SHA-256 changed are computed, and rows of images that are gone
 //   are dropped. A cache of other features (model, layer, preprocessing) is never mixed in: the
-//   run refuses, or replaces it when asked.
+//   run refuses, or replaces it when asked. The inference engine is not part of the features'
+//   identity, so a cache made by one engine is brought up to date by another; its "engine"
+//   attribute then names both (feature_cache.h says how, and when it says unknown).
 // * Crash-safe: finished batches go to a journal beside the cache ("<cache>.journal"), each one
 //   fsync'd; the cache itself is only ever replaced by an atomic rename. A run killed at any
 //   moment leaves the previous cache as it was and loses at most the batches in flight; the
@@ -22,6 +24,7 @@
 #include <map>
 #include <memory>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -83,6 +86,13 @@ struct FeatureExtractionSummary {
   std::filesystem::path dataset;
   std::filesystem::path output;
   FeatureIdentity identity;
+  // The engine this run's extractors use (FeatureExtractor::engine(): "opencv", "onednn", or
+  // "" for none, e.g. HOG), and why "auto" chose OpenCV when it did (else "").
+  std::string engine;
+  std::string engine_note;
+  // What the cache's "engine" attribute says now (feature_cache.h): this run's engine combined
+  // with the engines of the rows it kept; nullopt = unknown.
+  std::optional<std::string> cache_engine;
   std::string shard;                 // "K/N" or "".
   int workers = 0;                   // Effective worker count.
   size_t dataset_images = 0;         // Images in the dataset.
@@ -104,7 +114,7 @@ struct FeatureExtractionSummary {
   double write_seconds = 0;    // Writing the cache.
   double total_seconds = 0;
 
-  // A few lines: rows computed / reused / dropped / failed, where the cache is.
+  // A few lines: the engine, rows computed / reused / dropped / failed, where the cache is.
   std::string BriefReport() const;
   // Everything, including each failure.
   nlohmann::json ToJson() const;

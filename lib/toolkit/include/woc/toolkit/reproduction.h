@@ -26,6 +26,7 @@
 #include <string>
 #include <vector>
 
+#include "woc/runtime/model_description.h"
 #include "woc/toolkit/detection_run.h"
 #include "woc/toolkit/evaluation.h"
 #include "woc/toolkit/progress.h"
@@ -58,6 +59,9 @@ struct ReproductionOptions {
   int workers = 0;           // Feature extraction workers (one network each); 0 = all cores.
   int batch_size = 8;        // Crops per forward pass.
   int threads = 0;           // Threads in all; 0 = all cores.
+  // Inference engine of every extractor (features and the detection's classifier); unset = the
+  // model description's "engine". Ignored for HOG.
+  std::optional<InferenceEngine> engine;
   TrainingOptions training;  // Its split is the training split ("train").
   EvaluationOptions evaluation;  // Its split is ignored: "test", then "validation".
   DetectionOptions detection;    // Segmentation and matching on the validation recording.
@@ -78,6 +82,11 @@ struct ReproductionRun {
   double chosen_c = 0;
   int dimension = 0;         // Feature dimension.
   size_t failed_images = 0;  // Images whose features could not be computed (left out).
+  // The engine of the extractors this run made for the cache ("opencv" or "onednn"; "" for
+  // HOG), and why "auto" left the network to OpenCV, or "". Rows an earlier run left in the
+  // cache were computed by that run's extractors.
+  std::string engine;
+  std::string engine_note;
   ModelEvaluation test;
 };
 
@@ -94,7 +103,8 @@ struct ReproductionSummary {
   std::optional<ModelEvaluation> validation;   // Table 3.
   std::filesystem::path validation_cache;
   std::string validation_cache_sha256;
-  DetectionSummary detection;                  // Table 4's timings, detection recall.
+  std::string validation_engine;               // As ReproductionRun::engine, for Table 3.
+  DetectionSummary detection;                  // Table 4's timings (and engine), recall.
   std::vector<std::filesystem::path> written;  // Files written under out_dir.
   double seconds = 0;
 

@@ -24,8 +24,12 @@
 
 namespace woc {
 
+// A synthetic recording longer than this (about an hour at 30 Hz) is surely a typo: each frame
+// takes a few MB and a fraction of a second.
+inline constexpr int kMaxSynthFrames = 100000;
+
 struct SynthOptions {
-  int frames = 20;               // Frames to render.
+  int frames = 20;               // Frames to render (1 to kMaxSynthFrames).
   uint64_t seed = 1;             // Same seed, same recording, byte for byte.
   int empty_frames = 2;          // Leading frames without objects, for the teach-in.
   int max_objects = 6;           // Objects per frame: 1 .. max_objects.
