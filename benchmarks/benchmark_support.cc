@@ -164,8 +164,10 @@ std::string Describe(const Fp32Peak& peak) {
 
 std::string EngineVersions() {
   const char* wait_policy = std::getenv("OMP_WAIT_POLICY");
+  const char* spin_count = std::getenv("GOMP_SPINCOUNT");
   return std::string("OpenCV ") + CV_VERSION + ", oneDNN " + OneDnnVersion() +
-         ", OMP_WAIT_POLICY " + (wait_policy != nullptr ? wait_policy : "unset");
+         ", OMP_WAIT_POLICY " + (wait_policy != nullptr ? wait_policy : "unset") +
+         ", GOMP_SPINCOUNT " + (spin_count != nullptr ? spin_count : "unset");
 }
 
 }  // namespace woc::bench

@@ -32,9 +32,10 @@ Fp32Peak MeasureFp32Peak(int trials = 5, double seconds_per_trial = 0.2);
 // "FP32 peak: 431.2 GFLOP/s measured (avx512f FMA loop on 2 threads, best of 5)".
 std::string Describe(const Fp32Peak& peak);
 
-// "OpenCV 4.6.0, oneDNN 2.6.3, OMP_WAIT_POLICY unset": the engines' versions and how oneDNN's
-// OpenMP threads wait between layers (GNU OpenMP spins by default, which costs a lot when other
-// processes share the cores; OMP_WAIT_POLICY=passive makes them sleep).
+// "OpenCV 4.6.0, oneDNN 2.6.3, OMP_WAIT_POLICY unset, GOMP_SPINCOUNT 10000": the engines'
+// versions and how oneDNN's OpenMP threads wait between layers (GNU OpenMP spins long by
+// default, which costs a lot when other processes share the cores; the woc command sets
+// GOMP_SPINCOUNT=10000 unless told otherwise, see apps/woc/main.cc).
 std::string EngineVersions();
 
 }  // namespace woc::bench

@@ -11,7 +11,8 @@ endfunction()
 # woc_add_test(<area>/<name> SOURCES ... [LIBS ...] [LABELS ...])
 # Adds a GoogleTest executable whose ctest name reads like "runtime/camera_test". Each test
 # process gets WOC_SOURCE_DIR, WOC_SHARED_DIR and WOC_BINARY (the woc executable) in its
-# environment so tests can find shipped files, ../shared and the command under test.
+# environment so tests can find shipped files, ../shared and the command under test, and a short
+# OpenMP spin (see apps/woc/main.cc): ctest runs tests side by side on few cores.
 function(woc_add_test name)
   cmake_parse_arguments(ARG "" "TIMEOUT" "SOURCES;LIBS;LABELS" ${ARGN})
   string(REPLACE "/" "_" target "${name}")
@@ -25,5 +26,5 @@ function(woc_add_test name)
   set_tests_properties(${name} PROPERTIES
     TIMEOUT ${ARG_TIMEOUT}
     LABELS "${ARG_LABELS}"
-    ENVIRONMENT "WOC_SOURCE_DIR=${PROJECT_SOURCE_DIR};WOC_SHARED_DIR=${PROJECT_SOURCE_DIR}/../shared;WOC_BINARY=$<TARGET_FILE:woc>")
+    ENVIRONMENT "WOC_SOURCE_DIR=${PROJECT_SOURCE_DIR};WOC_SHARED_DIR=${PROJECT_SOURCE_DIR}/../shared;WOC_BINARY=$<TARGET_FILE:woc>;GOMP_SPINCOUNT=10000")
 endfunction()

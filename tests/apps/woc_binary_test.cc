@@ -40,6 +40,25 @@ TEST(WocBinaryTest, InfoListsBothInferenceEnginesWithTheirLibraries) {
   EXPECT_EQ(info["libraries"]["onednn"], OneDnnVersion());
 }
 
+// The woc command restarts itself with GOMP_SPINCOUNT=10000 unless the user set that or
+// OMP_WAIT_POLICY: `woc info` shows what the process runs with.
+TEST(WocBinaryTest, RunsWithAShortOpenMpSpinUnlessTheUserChoseOne) {
+  const auto openmp = [](const std::vector<std::string>& settings) {
+    std::vector<std::string> args = {
+        "/usr/bin/env", "-u", "GOMP_SPINCOUNT", "-u", "OMP_WAIT_POLICY"};
+    args.insert(args.end(), settings.begin(), settings.end());
+    args.insert(args.end(), {testing::WocBinary().string(), "info", "--json"});
+    const auto result = testing::RunProcess(args);
+    EXPECT_EQ(result.exit_code, 0) << result.err;
+    return nlohmann::json::parse(result.out).at("openmp");
+  };
+  EXPECT_EQ(openmp({}),
+            nlohmann::json({{"GOMP_SPINCOUNT", "10000"}, {"OMP_WAIT_POLICY", "unset"}}));
+  EXPECT_EQ(openmp({"GOMP_SPINCOUNT=123"})["GOMP_SPINCOUNT"], "123");
+  EXPECT_EQ(openmp({"OMP_WAIT_POLICY=passive"}),
+            nlohmann::json({{"GOMP_SPINCOUNT", "unset"}, {"OMP_WAIT_POLICY", "passive"}}));
+}
+
 TEST(WocBinaryTest, InfoJsonReportsTheBuild) {
   const auto result = Woc({"info", "--json"});
   ASSERT_EQ(result.exit_code, 0) << result.err;

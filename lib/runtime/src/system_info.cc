@@ -7,9 +7,11 @@
 #include <opencv2/core/utility.hpp>
 #include <opencv2/dnn.hpp>
 #include <sstream>
+#include <cstdlib>
 #include <string>
 
 #include "woc/runtime/build_info.h"
+#include "woc/runtime/json_input.h"
 #include "woc/runtime/model_description.h"
 #include "woc/runtime/onednn_network.h"
 #include "woc/runtime/threading.h"
@@ -125,6 +127,15 @@ nlohmann::json DescribeRuntime() {
       {std::string(ToString(InferenceEngine::kOpenCv)), "OpenCV " + cv::getVersionString()},
       {std::string(ToString(InferenceEngine::kOneDnn)), "oneDNN " + OneDnnVersion()},
   };
+
+  // How oneDNN's OpenMP threads wait between layers: the woc command sets a short spin for
+  // itself unless the user chose (apps/woc/main.cc); a vehicle process sets its own.
+  const auto variable = [](const char* name) {
+    const char* value = std::getenv(name);
+    return value != nullptr ? Utf8ForJson(value) : std::string("unset");
+  };
+  info["openmp"] = {{"OMP_WAIT_POLICY", variable("OMP_WAIT_POLICY")},
+                    {"GOMP_SPINCOUNT", variable("GOMP_SPINCOUNT")}};
 
   nlohmann::json backends = nlohmann::json::array();
   for (const auto& [backend, target] : cv::dnn::getAvailableBackends()) {

@@ -10,7 +10,9 @@ namespace woc {
 // oneDNN, Eigen, nlohmann-json, nanoflann), "engines" (the inference engines this build can run
 // feature networks on, name -> library and version: "opencv": "OpenCV 4.6.0", "onednn":
 // "oneDNN 2.6.3"), "opencv" (parallel framework, thread count, dnn backends and targets, SIMD
-// baseline and dispatch), "cpu" (model, hardware threads, features in use).
+// baseline and dispatch), "openmp" (OMP_WAIT_POLICY and GOMP_SPINCOUNT as this process sees
+// them, "unset" when absent: how oneDNN's threads wait), "cpu" (model, hardware threads,
+// features in use).
 nlohmann::json DescribeRuntime();
 
 }  // namespace woc
