@@ -58,7 +58,8 @@ if(WOC_BUILD_TOOLKIT)
   add_subdirectory(apps/woc)
 endif()
 
-if(WOC_BUILD_TESTS AND WOC_BUILD_TOOLKIT)
+# Without the toolkit only the runtime's own tests are built (tests/CMakeLists.txt).
+if(WOC_BUILD_TESTS)
   enable_testing()
   find_package(GTest REQUIRED)
   add_subdirectory(tests)

@@ -10,9 +10,10 @@ endfunction()
 
 # woc_add_test(<area>/<name> SOURCES ... [LIBS ...] [LABELS ...])
 # Adds a GoogleTest executable whose ctest name reads like "runtime/camera_test". Each test
-# process gets WOC_SOURCE_DIR, WOC_SHARED_DIR and WOC_BINARY (the woc executable) in its
-# environment so tests can find shipped files, ../shared and the command under test, and a short
-# OpenMP spin (see apps/woc/main.cc): ctest runs tests side by side on few cores.
+# process gets WOC_SOURCE_DIR, WOC_SHARED_DIR and WOC_BINARY (the woc executable; unset in a
+# runtime-only build, which has none) in its environment so tests can find shipped files,
+# ../shared and the command under test, and a short OpenMP spin (see apps/woc/main.cc): ctest
+# runs tests side by side on few cores.
 function(woc_add_test name)
   cmake_parse_arguments(ARG "" "TIMEOUT" "SOURCES;LIBS;LABELS" ${ARGN})
   string(REPLACE "/" "_" target "${name}")
@@ -23,8 +24,15 @@ function(woc_add_test name)
   if(NOT ARG_TIMEOUT)
     set(ARG_TIMEOUT 600)
   endif()
+  set(environment
+      "WOC_SOURCE_DIR=${PROJECT_SOURCE_DIR}"
+      "WOC_SHARED_DIR=${PROJECT_SOURCE_DIR}/../shared"
+      "GOMP_SPINCOUNT=10000")
+  if(TARGET woc)
+    list(APPEND environment "WOC_BINARY=$<TARGET_FILE:woc>")
+  endif()
   set_tests_properties(${name} PROPERTIES
     TIMEOUT ${ARG_TIMEOUT}
     LABELS "${ARG_LABELS}"
-    ENVIRONMENT "WOC_SOURCE_DIR=${PROJECT_SOURCE_DIR};WOC_SHARED_DIR=${PROJECT_SOURCE_DIR}/../shared;WOC_BINARY=$<TARGET_FILE:woc>;GOMP_SPINCOUNT=10000")
+    ENVIRONMENT "${environment}")
 endfunction()

@@ -1,5 +1,6 @@
 # Tests mirror the source tree: tests/runtime for lib/runtime, tests/toolkit for lib/toolkit,
 # tests/apps for the woc command, tests/install for the packaged runtime.
+# A runtime-only build (WOC_BUILD_TOOLKIT=OFF) runs the tests that need only woc::runtime.
 
 add_library(woc_test_support STATIC support/test_support.cc)
 target_include_directories(woc_test_support PUBLIC "${CMAKE_CURRENT_SOURCE_DIR}/support")
@@ -11,13 +12,10 @@ target_include_directories(woc_test_networks PUBLIC "${CMAKE_CURRENT_SOURCE_DIR}
 target_link_libraries(woc_test_networks PUBLIC woc::runtime nlohmann_json::nlohmann_json)
 woc_set_warnings(woc_test_networks)
 
-# A loopback HTTP server with faults, for the download tests (support/http_test_server.h).
-add_library(woc_test_http STATIC support/http_test_server.cc)
-target_include_directories(woc_test_http PUBLIC "${CMAKE_CURRENT_SOURCE_DIR}/support")
-woc_set_warnings(woc_test_http)
-
 woc_add_test(runtime/error_test SOURCES runtime/error_test.cc LIBS woc::runtime)
 woc_add_test(runtime/threading_test SOURCES runtime/threading_test.cc LIBS woc::runtime)
+woc_add_test(runtime/parallel_test SOURCES runtime/parallel_test.cc LIBS woc::runtime)
+woc_add_test(runtime/stopwatch_test SOURCES runtime/stopwatch_test.cc LIBS woc::runtime)
 woc_add_test(runtime/sha256_test SOURCES runtime/sha256_test.cc LIBS woc::runtime)
 woc_add_test(runtime/json_input_test SOURCES runtime/json_input_test.cc LIBS woc::runtime)
 woc_add_test(runtime/names_test SOURCES runtime/names_test.cc LIBS woc::runtime)
@@ -26,15 +24,9 @@ woc_add_test(runtime/size_filter_test SOURCES runtime/size_filter_test.cc LIBS w
 woc_add_test(runtime/camera_test SOURCES runtime/camera_test.cc LIBS woc::runtime)
 woc_add_test(runtime/ground_plane_test SOURCES runtime/ground_plane_test.cc LIBS woc::runtime)
 woc_add_test(runtime/roi_test SOURCES runtime/roi_test.cc LIBS woc::runtime)
-# The segmentation and pipeline tests render their depth frames with the toolkit's ray caster.
-woc_add_test(runtime/depth_segmentation_test SOURCES runtime/depth_segmentation_test.cc
-             LIBS woc::toolkit)
-woc_add_test(runtime/pipeline_test SOURCES runtime/pipeline_test.cc LIBS woc::toolkit)
 woc_add_test(runtime/linear_classifier_test SOURCES runtime/linear_classifier_test.cc LIBS woc::runtime)
 woc_add_test(runtime/model_bundle_test SOURCES runtime/model_bundle_test.cc LIBS woc::runtime)
 woc_add_test(runtime/classifier_test SOURCES runtime/classifier_test.cc LIBS woc::runtime)
-woc_add_test(runtime/bundle_obstacle_classifier_test SOURCES runtime/bundle_obstacle_classifier_test.cc
-             LIBS woc::toolkit woc_test_networks)
 woc_add_test(runtime/model_description_test SOURCES runtime/model_description_test.cc
              LIBS woc_test_networks)
 woc_add_test(runtime/dnn_feature_extractor_test SOURCES runtime/dnn_feature_extractor_test.cc
@@ -47,6 +39,34 @@ woc_add_test(runtime/feature_extractor_factory_test
              SOURCES runtime/feature_extractor_factory_test.cc LIBS woc_test_networks)
 woc_add_test(runtime/tiny_darknet_test SOURCES runtime/tiny_darknet_test.cc LIBS woc::runtime)
 woc_add_test(runtime/utf8_for_json_test SOURCES runtime/utf8_for_json_test.cc LIBS woc::runtime)
+
+# Installs the runtime into a scratch prefix and builds a small vehicle-side project against it.
+add_test(NAME install/consumer_test
+         COMMAND "${CMAKE_COMMAND}"
+                 -DBUILD_DIR=${PROJECT_BINARY_DIR}
+                 -DCONSUMER_DIR=${CMAKE_CURRENT_SOURCE_DIR}/install/consumer
+                 -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/install_consumer
+                 -DGENERATOR=${CMAKE_GENERATOR}
+                 -DSANITIZE=${WOC_SANITIZE}
+                 -P "${CMAKE_CURRENT_SOURCE_DIR}/install/consumer_test.cmake")
+set_tests_properties(install/consumer_test PROPERTIES TIMEOUT 600)
+
+# Everything below links woc::toolkit or runs the woc command.
+if(NOT WOC_BUILD_TOOLKIT)
+  return()
+endif()
+
+# A loopback HTTP server with faults, for the download tests (support/http_test_server.h).
+add_library(woc_test_http STATIC support/http_test_server.cc)
+target_include_directories(woc_test_http PUBLIC "${CMAKE_CURRENT_SOURCE_DIR}/support")
+woc_set_warnings(woc_test_http)
+
+# The segmentation and pipeline tests render their depth frames with the toolkit's ray caster.
+woc_add_test(runtime/depth_segmentation_test SOURCES runtime/depth_segmentation_test.cc
+             LIBS woc::toolkit)
+woc_add_test(runtime/pipeline_test SOURCES runtime/pipeline_test.cc LIBS woc::toolkit)
+woc_add_test(runtime/bundle_obstacle_classifier_test SOURCES runtime/bundle_obstacle_classifier_test.cc
+             LIBS woc::toolkit woc_test_networks)
 
 woc_add_test(toolkit/atomic_file_test SOURCES toolkit/atomic_file_test.cc LIBS woc::toolkit)
 woc_add_test(toolkit/manifest_test SOURCES toolkit/manifest_test.cc LIBS woc::toolkit)
@@ -84,6 +104,8 @@ target_compile_definitions(toolkit_feature_cache_test PRIVATE
   "WOC_FEATURE_CACHE_HELPER=\"$<TARGET_FILE:feature_cache_helper>\"")
 add_dependencies(toolkit_feature_cache_test feature_cache_helper)
 woc_add_test(toolkit/system_info_test SOURCES toolkit/system_info_test.cc LIBS woc::toolkit)
+woc_add_test(toolkit/model_check_test SOURCES toolkit/model_check_test.cc
+             LIBS woc::toolkit woc_test_networks)
 woc_add_test(toolkit/model_fetch_test SOURCES toolkit/model_fetch_test.cc LIBS woc::toolkit)
 woc_add_test(toolkit/image_check_test SOURCES toolkit/image_check_test.cc LIBS woc::toolkit)
 woc_add_test(toolkit/perceptual_hash_test SOURCES toolkit/perceptual_hash_test.cc
@@ -107,17 +129,6 @@ woc_add_test(apps/demo_reproduce_command_test SOURCES apps/demo_reproduce_comman
              LIBS woc::toolkit)
 woc_add_test(apps/non_utf8_paths_test SOURCES apps/non_utf8_paths_test.cc LIBS woc::toolkit)
 woc_add_test(apps/hostile_input_test SOURCES apps/hostile_input_test.cc LIBS woc::toolkit)
-
-# Installs the runtime into a scratch prefix and builds a small vehicle-side project against it.
-add_test(NAME install/consumer_test
-         COMMAND "${CMAKE_COMMAND}"
-                 -DBUILD_DIR=${PROJECT_BINARY_DIR}
-                 -DCONSUMER_DIR=${CMAKE_CURRENT_SOURCE_DIR}/install/consumer
-                 -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/install_consumer
-                 -DGENERATOR=${CMAKE_GENERATOR}
-                 -DSANITIZE=${WOC_SANITIZE}
-                 -P "${CMAKE_CURRENT_SOURCE_DIR}/install/consumer_test.cmake")
-set_tests_properties(install/consumer_test PROPERTIES TIMEOUT 600)
 
 if(WOC_BUILD_FUZZERS)
   add_subdirectory(fuzz)

@@ -2,9 +2,9 @@
 // its files.
 #include "command.h"
 #include "shared_options.h"
-#include "woc/runtime/dnn_feature_extractor.h"
 #include "woc/runtime/feature_extractor_factory.h"
 #include "woc/toolkit/atomic_file.h"
+#include "woc/toolkit/model_check.h"
 #include "woc/toolkit/model_fetch.h"
 
 namespace woc::cli {

@@ -28,6 +28,8 @@ add_library(woc_runtime SHARED
   src/dnn_feature_extractor.cc
   src/feature_extractor_factory.cc
   src/hog_feature_extractor.cc
+  src/internal/parallel.cc
+  src/internal/stopwatch.cc
   src/json_input.cc
   src/model_description.cc
   src/classifier.cc
@@ -49,8 +51,11 @@ set_target_properties(woc_runtime PROPERTIES
   OUTPUT_NAME woc_runtime
   VERSION ${PROJECT_VERSION}
   SOVERSION ${PROJECT_VERSION_MAJOR}.${PROJECT_VERSION_MINOR})
+# internal/ holds support code shared by the runtime and the toolkit (woc/internal/*.h). It is on
+# the include path in the build tree only and is never installed: it is not part of the API.
 target_include_directories(woc_runtime PUBLIC
   "$<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>"
+  "$<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/internal>"
   "$<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>")
 target_compile_features(woc_runtime PUBLIC cxx_std_17)
 target_link_libraries(woc_runtime

@@ -16,6 +16,7 @@ add_library(woc_toolkit STATIC
   src/feature_set.cc
   src/importers.cc
   src/manifest.cc
+  src/model_check.cc
   src/model_fetch.cc
   src/feature_cache.cc
   src/feature_extraction.cc

@@ -1,5 +1,6 @@
 # Installs the woc runtime from BUILD_DIR into a scratch prefix, configures and builds the
-# consumer project against it, runs the consumer and checks what it prints.
+# consumer project against it (a C++17 project that also compiles every installed public header),
+# runs the consumer and checks what it prints.
 file(REMOVE_RECURSE "${WORK_DIR}")
 set(prefix "${WORK_DIR}/prefix")
 

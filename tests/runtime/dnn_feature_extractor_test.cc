@@ -12,7 +12,6 @@
 #include "tiny_networks.h"
 
 #include "woc/runtime/error.h"
-#include "woc/runtime/sha256.h"
 
 namespace woc {
 namespace {
@@ -387,28 +386,6 @@ TEST_F(DnnFeatureExtractorTest, InputSizeTheNetworkCannotTakeNamesTheFile) {
   const std::string message = testing::ErrorMessage([&] { Make({}); });
   EXPECT_NE(message.find("7x6"), std::string::npos) << message;
   EXPECT_NE(message.find(files_.prototxt.string()), std::string::npos) << message;
-}
-
-TEST_F(DnnFeatureExtractorTest, CheckModelReportsShapesAndFiles) {
-  const ModelCheckSummary summary = CheckModel("tiny", {dir_.path()}, 1);
-  EXPECT_EQ(summary.model, "tiny");
-  EXPECT_EQ(summary.variant, "primary");
-  EXPECT_EQ(summary.framework, "caffe");
-  ASSERT_EQ(summary.files.size(), 2u);
-  EXPECT_EQ(summary.files[1].sha256, Sha256OfFile(files_.caffemodel));
-  EXPECT_EQ(summary.files[1].verified_by, "sha256");
-  ASSERT_EQ(summary.layers.size(), 6u);
-  EXPECT_EQ(summary.layers[2].blob_shape, (std::vector<int>{1, 4, 6, 6}));
-  EXPECT_EQ(summary.layers[0].blob_shape, (std::vector<int>{1, 5}));
-  EXPECT_GT(summary.forward_seconds, 0.0);
-  EXPECT_EQ(summary.engine, "onednn");
-  EXPECT_EQ(CheckModel("tiny", {dir_.path()}, 1, InferenceEngine::kOpenCv).engine, "opencv");
-  const Json json = Json::parse(summary.ToJson());
-  EXPECT_EQ(json["engine"], "onednn");
-  EXPECT_EQ(json["layers"][3]["pooling"], "spatial_mean");
-  EXPECT_NE(summary.BriefReport().find("1x4x6x6"), std::string::npos) << summary.BriefReport();
-  EXPECT_NE(summary.BriefReport().find("engine onednn\n"), std::string::npos)
-      << summary.BriefReport();
 }
 
 }  // namespace

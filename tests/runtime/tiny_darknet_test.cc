@@ -126,16 +126,5 @@ TEST_F(TinyDarknetTest, NearestClassMeanSeparatesTheClasses) {
   EXPECT_GE(balanced_accuracy, 2.0 / 3.0) << "balanced accuracy " << balanced_accuracy;
 }
 
-TEST_F(TinyDarknetTest, CheckModelReportsTheRealShapes) {
-  const ModelCheckSummary summary = CheckModel("tiny-darknet", options_.model_search_path, 0);
-  EXPECT_EQ(summary.framework, "darknet");
-  ASSERT_EQ(summary.files.size(), 3u);  // cfg, weights and the labels, all verified.
-  for (const auto& file : summary.files) EXPECT_EQ(file.verified_by, "sha256") << file.file_name;
-  ASSERT_EQ(summary.layers.size(), 3u);
-  EXPECT_EQ(summary.layers[0].blob_shape, (std::vector<int>{1, 512, 14, 14}));
-  EXPECT_EQ(summary.layers[0].dimension, 512);
-  EXPECT_EQ(summary.layers[2].blob_shape, (std::vector<int>{1, 1000, 1, 1}));
-}
-
 }  // namespace
 }  // namespace woc

@@ -1,19 +1,13 @@
 #include "woc/runtime/bundle_obstacle_classifier.h"
 
-#include <chrono>
 #include <utility>
 
+#include "woc/internal/stopwatch.h"
 #include "woc/runtime/error.h"
 #include "woc/runtime/feature_extractor_factory.h"
 
 namespace woc {
 namespace {
-
-using Clock = std::chrono::steady_clock;
-
-double MillisecondsSince(Clock::time_point start) {
-  return std::chrono::duration<double, std::milli>(Clock::now() - start).count();
-}
 
 std::vector<ClassScore> ScoresOf(const Classification& result,
                                  const std::vector<std::string>& class_names) {
@@ -70,13 +64,13 @@ ClassificationTimings BundleObstacleClassifier::Classify(const cv::Mat& rgb,
   }
   if (crops.empty()) return timings;
 
-  const Clock::time_point feature_start = Clock::now();
+  const internal::Stopwatch feature_time;
   const cv::Mat features = extractor_->Extract(crops);
-  timings.feature_ms = MillisecondsSince(feature_start);
+  timings.feature_ms = feature_time.Milliseconds();
   WOC_CHECK(features.rows == static_cast<int>(crops.size()),
             "extractor returned another row count");
 
-  const Clock::time_point decision_start = Clock::now();
+  const internal::Stopwatch decision_time;
   for (size_t k = 0; k < chosen.size(); ++k) {
     Obstacle& obstacle = obstacles[chosen[k]];
     const ObjectSize size{obstacle.cluster.width_m, obstacle.cluster.height_m};
@@ -84,7 +78,7 @@ ClassificationTimings BundleObstacleClassifier::Classify(const cv::Mat& rgb,
     obstacle.class_name = result.class_name;
     obstacle.scores = ScoresOf(result, classifier_.class_names());
   }
-  timings.decision_ms = MillisecondsSince(decision_start);
+  timings.decision_ms = decision_time.Milliseconds();
   return timings;
 }
 

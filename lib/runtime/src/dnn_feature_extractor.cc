@@ -1,26 +1,19 @@
 #include "woc/runtime/dnn_feature_extractor.h"
 
 #include <algorithm>
-#include <chrono>
 #include <cstdio>
 #include <mutex>
-#include <nlohmann/json.hpp>
 #include <opencv2/dnn.hpp>
 #include <opencv2/imgproc.hpp>
 #include <set>
-#include <sstream>
 
+#include "woc/internal/stopwatch.h"
 #include "woc/runtime/error.h"
-#include "woc/runtime/json_input.h"
 #include "woc/runtime/log.h"
 #include "woc/runtime/threading.h"
 
 namespace woc {
 namespace {
-
-double SecondsSince(std::chrono::steady_clock::time_point start) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-}
 
 std::string FormatNumber(double value) {
   char text[32];
@@ -219,7 +212,7 @@ DnnFeatureExtractor::DnnFeatureExtractor(ResolvedModel model, DnnExtractorOption
   const std::string files_text =
       (config != nullptr ? config->path.string() + " + " : std::string()) + weights->path.string();
 
-  const auto load_start = std::chrono::steady_clock::now();
+  const internal::Stopwatch load_time;
   try {
     const std::string& w = weights->content;
     switch (variant.framework) {
@@ -254,7 +247,7 @@ DnnFeatureExtractor::DnnFeatureExtractor(ResolvedModel model, DnnExtractorOption
   }
   net_->net.setPreferableBackend(cv::dnn::DNN_BACKEND_OPENCV);
   net_->net.setPreferableTarget(cv::dnn::DNN_TARGET_CPU);
-  load_seconds_ = SecondsSince(load_start);
+  load_seconds_ = load_time.Seconds();
   for (ResolvedFile& file : model_.files) std::string().swap(file.content);
 
   const std::string description_file = description.source.filename().string();
@@ -276,7 +269,7 @@ DnnFeatureExtractor::DnnFeatureExtractor(ResolvedModel model, DnnExtractorOption
 
   // One pass on a gray crop proves every layer exists with the described size, before any real
   // crop is spent on a wrong description.
-  const auto check_start = std::chrono::steady_clock::now();
+  const internal::Stopwatch check_time;
   const std::vector<cv::Mat> gray = {cv::Mat(variant.input_height, variant.input_width, CV_8UC3,
                                              cv::Scalar(128, 128, 128))};
   std::vector<cv::Mat> outputs;
@@ -290,7 +283,7 @@ DnnFeatureExtractor::DnnFeatureExtractor(ResolvedModel model, DnnExtractorOption
                          " input): " + OneLine(error.msg),
                      {structure->path.string()});
   }
-  check_seconds_ = SecondsSince(check_start);
+  check_seconds_ = check_time.Seconds();
   for (size_t i = 0; i < layers_.size(); ++i) {
     const LayerDescription& layer = layers_[i];
     const std::string& blob = variant.blobs.at(layer.name);
@@ -421,118 +414,6 @@ std::vector<cv::Mat> DnnFeatureExtractor::ExtractLayers(const std::vector<cv::Ma
     }
   }
   return features;
-}
-
-std::string ModelCheckSummary::BriefReport() const {
-  std::ostringstream out;
-  out << "model " << model << " (" << variant << ", " << framework << ") from "
-      << description.string() << "\n";
-  for (const File& file : files) {
-    out << "  " << file.role << " " << file.file_name << ": " << file.size_bytes
-        << " bytes, sha256 " << file.sha256.substr(0, 16) << "..., verified by " << file.verified_by
-        << " (" << file.path.string() << ")\n";
-  }
-  out << "input " << input_width << "x" << input_height << ", model sha256 "
-      << model_sha256.substr(0, 16) << "...\n";
-  out << "engine " << engine;
-  if (!engine_note.empty()) out << " (oneDNN cannot run it: " << engine_note << ")";
-  out << "\n";
-  for (const Layer& layer : layers) {
-    out << "  layer " << layer.name << ": blob " << layer.blob << " output "
-        << ShapeText(layer.blob_shape) << ", " << layer.pooling << " -> " << layer.dimension
-        << " values\n";
-  }
-  char times[160];
-  std::snprintf(times, sizeof(times),
-                "verify %.2f s, load %.2f s, forward %.1f ms (1 crop, %d thread%s)\n",
-                verify_seconds, load_seconds, forward_seconds * 1000, threads,
-                threads == 1 ? "" : "s");
-  out << times;  // Warnings went to the log when they arose; the JSON keeps them too.
-  return out.str();
-}
-
-std::string ModelCheckSummary::ToJson() const {
-  nlohmann::json json;
-  json["model"] = model;
-  json["description"] = Utf8ForJson(description.string());
-  json["variant"] = variant;
-  json["framework"] = framework;
-  json["model_sha256"] = model_sha256;
-  json["engine"] = engine;
-  json["engine_note"] = Utf8ForJson(engine_note);
-  json["input"] = {{"width", input_width}, {"height", input_height}};
-  json["files"] = nlohmann::json::array();
-  for (const File& file : files) {
-    json["files"].push_back({{"role", file.role},
-                             {"file", file.file_name},
-                             {"path", Utf8ForJson(file.path.string())},
-                             {"size", file.size_bytes},
-                             {"sha256", file.sha256},
-                             {"verified_by", file.verified_by}});
-  }
-  json["layers"] = nlohmann::json::array();
-  for (const Layer& layer : layers) {
-    json["layers"].push_back({{"name", layer.name},
-                              {"blob", layer.blob},
-                              {"pooling", layer.pooling},
-                              {"blob_shape", layer.blob_shape},
-                              {"dimension", layer.dimension}});
-  }
-  json["warnings"] = nlohmann::json::array();
-  for (const std::string& warning : warnings) json["warnings"].push_back(Utf8ForJson(warning));
-  json["verify_seconds"] = verify_seconds;
-  json["load_seconds"] = load_seconds;
-  json["forward_seconds"] = forward_seconds;
-  json["threads"] = threads;
-  return json.dump(2);
-}
-
-ModelCheckSummary CheckModel(const std::string& name,
-                             const std::vector<std::filesystem::path>& search_dirs, int threads,
-                             std::optional<InferenceEngine> engine) {
-  const auto verify_start = std::chrono::steady_clock::now();
-  const std::filesystem::path path = FindModelDescription(name, search_dirs);
-  const ModelDescription description = LoadModelDescription(path);
-  ResolvedModel resolved = ResolveModel(description, search_dirs);
-  ModelCheckSummary summary;
-  summary.verify_seconds = SecondsSince(verify_start);
-  summary.model = description.name;
-  summary.description = path;
-  summary.variant = resolved.variant().name;
-  summary.framework = std::string(ToString(resolved.variant().framework));
-  summary.model_sha256 = resolved.model_sha256;
-  summary.input_width = resolved.variant().input_width;
-  summary.input_height = resolved.variant().input_height;
-  summary.warnings = resolved.warnings;
-  for (const ResolvedFile& file : resolved.files) {
-    summary.files.push_back({std::string(ToString(file.spec.role)), file.spec.file_name, file.path,
-                             static_cast<int64_t>(file.content.size()), file.sha256,
-                             file.verified_by});
-  }
-
-  DnnExtractorOptions options;
-  for (const LayerDescription& layer : description.layers) options.layers.push_back(layer.name);
-  options.batch_size = 1;
-  options.threads = threads;
-  options.engine = engine;
-  DnnFeatureExtractor extractor(std::move(resolved), options);
-  summary.engine = extractor.engine();
-  summary.engine_note = extractor.engine_note();
-  summary.load_seconds = extractor.load_seconds();
-  summary.threads = extractor.threads();
-
-  // The checking pass allocated the buffers; time a second pass as a user's forward would run.
-  const cv::Mat gray(summary.input_height, summary.input_width, CV_8UC3, cv::Scalar(128, 128, 128));
-  const auto forward_start = std::chrono::steady_clock::now();
-  extractor.ExtractLayers({gray});
-  summary.forward_seconds = SecondsSince(forward_start);
-  for (size_t i = 0; i < extractor.layers().size(); ++i) {
-    const LayerDescription& layer = extractor.layers()[i];
-    summary.layers.push_back({layer.name, extractor.layer_identities()[i].layer,
-                              std::string(ToString(layer.pooling)), extractor.blob_shapes()[i],
-                              layer.dimension});
-  }
-  return summary;
 }
 
 }  // namespace woc

@@ -1,19 +1,15 @@
 #include "woc/runtime/pipeline.h"
 
-#include <chrono>
 #include <sstream>
 
+#include "woc/internal/stopwatch.h"
 #include "woc/runtime/error.h"
 #include "woc/runtime/log.h"
 
 namespace woc {
 namespace {
 
-using Clock = std::chrono::steady_clock;
-
-double MillisecondsSince(Clock::time_point start) {
-  return std::chrono::duration<double, std::milli>(Clock::now() - start).count();
-}
+using internal::Stopwatch;
 
 // Prefixes the option's record with its stage so a message reads "segmentation.max_range_m".
 template <class Options>
@@ -73,12 +69,12 @@ FrameResult Pipeline::Process(const cv::Mat& rgb, const cv::Mat& depth) {
   CheckRgbFrame(rgb, calibration_.rgb.width, calibration_.rgb.height, "rgb frame");
   CheckDepthFrame(depth, calibration_.depth.width, calibration_.depth.height, "depth frame");
   FrameResult result;
-  const Clock::time_point start = Clock::now();
+  const Stopwatch frame_time;
 
   SegmentationResult segmentation = segmenter_.Segment(depth);
   result.plane_check = segmentation.plane_check;
   result.segmentation = segmentation.stats;
-  result.timings.segmentation_ms = MillisecondsSince(start);
+  result.timings.segmentation_ms = frame_time.Milliseconds();
   if (result.plane_check.status != PlaneStatus::kValid) {
     std::ostringstream message;
     message << "ground plane check: " << ToString(result.plane_check.status) << " ("
@@ -88,7 +84,7 @@ FrameResult Pipeline::Process(const cv::Mat& rgb, const cv::Mat& depth) {
     LogWarning(message.str());
   }
 
-  const Clock::time_point roi_start = Clock::now();
+  const Stopwatch roi_time;
   result.obstacles.reserve(segmentation.clusters.size());
   for (const Cluster& cluster : segmentation.clusters) {
     Obstacle obstacle;
@@ -98,16 +94,16 @@ FrameResult Pipeline::Process(const cv::Mat& rgb, const cv::Mat& depth) {
         options_.size_table.CandidateClasses(cluster.width_m, cluster.height_m);
     result.obstacles.push_back(std::move(obstacle));
   }
-  result.timings.roi_ms = MillisecondsSince(roi_start);
+  result.timings.roi_ms = roi_time.Milliseconds();
 
   if (classifier_) {
-    const Clock::time_point classify_start = Clock::now();
+    const Stopwatch classify_time;
     const ClassificationTimings timings = classifier_->Classify(rgb, result.obstacles);
     result.timings.feature_ms = timings.feature_ms;
     result.timings.decision_ms = timings.decision_ms;
-    result.timings.classification_ms = MillisecondsSince(classify_start);
+    result.timings.classification_ms = classify_time.Milliseconds();
   }
-  result.timings.total_ms = MillisecondsSince(start);
+  result.timings.total_ms = frame_time.Milliseconds();
   return result;
 }
 

@@ -1,11 +1,8 @@
 #include "woc/toolkit/dataset_build.h"
 
 #include <algorithm>
-#include <atomic>
 #include <cctype>
-#include <chrono>
 #include <cmath>
-#include <exception>
 #include <fstream>
 #include <functional>
 #include <iomanip>
@@ -17,14 +14,14 @@
 #include <optional>
 #include <set>
 #include <sstream>
-#include <thread>
 
+#include "woc/internal/parallel.h"
+#include "woc/internal/stopwatch.h"
 #include "woc/runtime/build_info.h"
 #include "woc/runtime/error.h"
 #include "woc/runtime/json_input.h"
 #include "woc/runtime/names.h"
 #include "woc/runtime/sha256.h"
-#include "woc/runtime/threading.h"
 #include "woc/toolkit/atomic_file.h"
 #include "woc/toolkit/perceptual_hash.h"
 #include "woc/toolkit/tar_reader.h"
@@ -39,10 +36,6 @@ constexpr char kIndexName[] = "index.jsonl";
 constexpr char kImagesFolder[] = "images";
 constexpr char kCropSeparator = '~';
 constexpr const char* kSplitPriority[] = {"train", "validation", "test"};
-
-double Now() {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
-}
 
 std::string Trim(std::string_view text) {
   const auto start = text.find_first_not_of(" \t\r\n");
@@ -338,7 +331,7 @@ class Builder {
       : manifests_(manifests), options_(options), progress_(progress), cancel_(cancel) {}
 
   DatasetBuildSummary Run() {
-    const double start = Now();
+    const internal::Stopwatch total;
     summary_.out_dir = options_.out_dir;
     if (options_.cache_dir.empty()) {
       fs::path out = fs::absolute(options_.out_dir).lexically_normal();
@@ -352,19 +345,19 @@ class Builder {
     ReadInputs();
     ApplyRejects();
     earlier_ = InspectDatasetFolder(options_.out_dir, options_.force);
-    const double fetch_start = Now();
+    internal::Stopwatch step;
     Fetch();
-    summary_.fetch_seconds = Now() - fetch_start;
-    const double image_start = Now();
+    summary_.fetch_seconds = step.Seconds();
+    step.Restart();
     OpenArchives();
     ProcessRecords();
-    summary_.image_seconds = Now() - image_start;
+    summary_.image_seconds = step.Seconds();
     CollectFailures();
     std::vector<ImageOut> images = CollectImages();
     RemoveExactDuplicates(images);
     const std::vector<std::string> splits = GroupAndSplit(images);
     WriteDataset(images, splits);
-    summary_.total_seconds = Now() - start;
+    summary_.total_seconds = total.Seconds();
     WriteFileAtomically(
         options_.out_dir / kDatasetSummaryName,
         summary_.ToJson().dump(2, ' ', false, nlohmann::json::error_handler_t::replace) + "\n");
@@ -558,37 +551,21 @@ class Builder {
       if (!records_[i].rejected) todo.push_back(i);
     }
     if (progress_ != nullptr) progress_->Start("images", todo.size());
-    std::atomic<size_t> next{0};
-    std::atomic<bool> stop{false};
-    std::exception_ptr first_error;
-    std::mutex error_mutex;
-    const auto work = [&] {
-      while (!stop.load()) {
-        const size_t k = next.fetch_add(1);
-        if (k >= todo.size()) return;
-        if (cancel_ != nullptr && cancel_->IsCancelled()) {
-          stop = true;
-          return;
-        }
-        try {
-          ProcessRecord(todo[k]);
-        } catch (...) {
-          std::lock_guard<std::mutex> lock(error_mutex);
-          if (!first_error) first_error = std::current_exception();
-          stop = true;
-          return;
-        }
-        if (progress_ != nullptr) progress_->Advance();
-      }
-    };
-    const int workers = std::max(
-        1, std::min<int>(ResolveThreadCount(options_.workers), static_cast<int>(todo.size())));
-    std::vector<std::thread> threads;
-    for (int i = 1; i < workers; ++i) threads.emplace_back(work);
-    work();
-    for (std::thread& thread : threads) thread.join();
+    try {
+      internal::ParallelFor(
+          todo.size(),
+          options_.workers,
+          [&](size_t k) {
+            ProcessRecord(todo[k]);
+            if (progress_ != nullptr) progress_->Advance();
+          },
+          [this] { return cancel_ != nullptr && cancel_->IsCancelled(); });
+    } catch (...) {
+      // The progress line ends before the error is reported, as it does on success.
+      if (progress_ != nullptr) progress_->Finish();
+      throw;
+    }
     if (progress_ != nullptr) progress_->Finish();
-    if (first_error) std::rethrow_exception(first_error);
     if (cancel_ != nullptr) {
       cancel_->ThrowIfCancelled("downloads are kept in the cache " + summary_.cache_dir.string() +
                                 "; the index was not changed");

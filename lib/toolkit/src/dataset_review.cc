@@ -1,7 +1,6 @@
 #include "woc/toolkit/dataset_review.h"
 
 #include <algorithm>
-#include <chrono>
 #include <map>
 #include <memory>
 #include <opencv2/imgcodecs.hpp>
@@ -9,6 +8,7 @@
 #include <optional>
 #include <sstream>
 
+#include "woc/internal/stopwatch.h"
 #include "woc/runtime/error.h"
 #include "woc/runtime/json_input.h"
 #include "woc/runtime/sha256.h"
@@ -23,10 +23,6 @@ namespace woc {
 namespace {
 
 namespace fs = std::filesystem;
-
-double Now() {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
-}
 
 std::string Html(std::string_view text) {
   std::string out;
@@ -282,7 +278,7 @@ ReviewSummary WriteDatasetReview(const fs::path& dataset,
                                  ProgressReporter* progress,
                                  const CancellationToken* cancel) {
   options.Check();
-  const double start = Now();
+  const internal::Stopwatch elapsed;
   fs::path root = fs::absolute(dataset).lexically_normal();
   if (root.has_parent_path() && root.filename().empty()) root = root.parent_path();  // "a/b/".
   const fs::path index_path = root / "index.jsonl";
@@ -420,7 +416,7 @@ ReviewSummary WriteDatasetReview(const fs::path& dataset,
   index_html += "</ul>\n</body></html>\n";
   summary.index_page = out_dir / "index.html";
   WriteFileAtomically(summary.index_page, index_html);
-  summary.seconds = Now() - start;
+  summary.seconds = elapsed.Seconds();
   return summary;
 }
 

@@ -1,10 +1,10 @@
 #include "woc/toolkit/demo.h"
 
 #include <algorithm>
-#include <chrono>
 #include <iomanip>
 #include <sstream>
 
+#include "woc/internal/stopwatch.h"
 #include "woc/runtime/error.h"
 #include "woc/runtime/feature_extractor_factory.h"
 #include "woc/runtime/json_input.h"
@@ -83,7 +83,7 @@ DemoSummary RunDemo(const DemoOptions& options,
                     ProgressReporter* progress,
                     const CancellationToken* cancel) {
   options.Check();
-  const auto start = std::chrono::steady_clock::now();
+  const internal::Stopwatch elapsed;
   DemoSummary summary;
   summary.out_dir = options.out_dir;
   summary.feature_model = ChooseDemoFeatureModel(
@@ -143,7 +143,7 @@ DemoSummary RunDemo(const DemoOptions& options,
                            "): the paper's figures stand beside woc's for the layout only; "
                            "they were measured on real photos and are not comparable.";
   summary.reproduction = RunReproduction(reproduction, progress, cancel);
-  summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  summary.seconds = elapsed.Seconds();
   WriteFileAtomically(options.out_dir / "demo.json", summary.ToJson().dump(2) + "\n");
   return summary;
 }

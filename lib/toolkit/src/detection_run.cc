@@ -1,13 +1,13 @@
 #include "woc/toolkit/detection_run.h"
 
 #include <algorithm>
-#include <chrono>
 #include <cmath>
 #include <iomanip>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <sstream>
 
+#include "woc/internal/stopwatch.h"
 #include "woc/runtime/bundle_obstacle_classifier.h"
 #include "woc/runtime/error.h"
 #include "woc/runtime/json_input.h"
@@ -271,7 +271,7 @@ DetectionSummary RunDetection(const Recording& recording,
                               ProgressReporter* progress,
                               const CancellationToken* cancel) {
   options.Check();
-  const auto start = std::chrono::steady_clock::now();
+  const internal::Stopwatch elapsed;
   const Calibration& calibration = recording.calibration();
   Pipeline pipeline(calibration, options.pipeline);
   DetectionSummary summary;
@@ -464,7 +464,7 @@ DetectionSummary RunDetection(const Recording& recording,
       evaluation.mean_height_error_m = height_error_sum / n;
     }
   }
-  summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  summary.seconds = elapsed.Seconds();
   WriteFileAtomically(out_dir / "summary.json", summary.ToJson().dump(2) + "\n");
   return summary;
 }

@@ -3,7 +3,6 @@
 #include <algorithm>
 #include <atomic>
 #include <cerrno>
-#include <chrono>
 #include <condition_variable>
 #include <cstring>
 #include <deque>
@@ -19,6 +18,8 @@
 
 #include "feature_journal.h"
 
+#include "woc/internal/parallel.h"
+#include "woc/internal/stopwatch.h"
 #include "woc/runtime/error.h"
 #include "woc/runtime/json_input.h"
 #include "woc/runtime/log.h"
@@ -31,44 +32,10 @@ namespace woc {
 namespace {
 
 namespace fs = std::filesystem;
-using Clock = std::chrono::steady_clock;
-
-double SecondsSince(Clock::time_point start) {
-  return std::chrono::duration<double>(Clock::now() - start).count();
-}
+using internal::Stopwatch;
 
 // Key of a computed row: the same id with other content is another row.
 std::string RowKey(const std::string& id, const std::string& sha256) { return id + '\n' + sha256; }
-
-// Runs body(i) for i in [0, count) on `threads` threads; stops early when cancelled. The first
-// exception a thread throws is rethrown here after all threads have stopped.
-void ParallelFor(size_t count,
-                 int threads,
-                 const std::function<void(size_t)>& body,
-                 const CancellationToken* cancel) {
-  std::atomic<size_t> next{0};
-  std::atomic<bool> failed{false};
-  std::exception_ptr error;
-  std::mutex error_mutex;
-  auto run = [&] {
-    while (!failed.load() && (cancel == nullptr || !cancel->IsCancelled())) {
-      const size_t i = next++;
-      if (i >= count) return;
-      try {
-        body(i);
-      } catch (...) {
-        std::lock_guard<std::mutex> lock(error_mutex);
-        if (!error) error = std::current_exception();
-        failed = true;
-      }
-    }
-  };
-  std::vector<std::thread> pool;
-  for (int t = 1; t < threads && static_cast<size_t>(t) < count; ++t) pool.emplace_back(run);
-  run();
-  for (std::thread& thread : pool) thread.join();
-  if (error) std::rethrow_exception(error);
-}
 
 // A file named by WriteAtomically for this output whose writer is no longer alive: left by a
 // run killed while it wrote the cache.
@@ -461,7 +428,7 @@ FeatureExtractionSummary ExtractFeatures(const FeatureExtractionOptions& options
                                          const FeatureExtractorFactory& factory,
                                          ProgressReporter* progress,
                                          const CancellationToken* cancel) {
-  const Clock::time_point start = Clock::now();
+  const Stopwatch total;
   options.Check();
   WOC_CHECK(static_cast<bool>(factory), "ExtractFeatures needs an extractor factory");
   const Shard shard = ParseShard(options.shard);
@@ -474,7 +441,7 @@ FeatureExtractionSummary ExtractFeatures(const FeatureExtractionOptions& options
 
   // Read the dataset, make the first extractor (it says which features this run computes) and
   // check the existing cache against it.
-  Clock::time_point step = Clock::now();
+  Stopwatch step;
   const ImageDataset dataset = ReadImageDataset(options.dataset, options.dataset_options);
   std::vector<const DatasetImage*> images;
   for (const DatasetImage& image : dataset.images) {
@@ -536,14 +503,14 @@ FeatureExtractionSummary ExtractFeatures(const FeatureExtractionOptions& options
     computed[key] = std::move(row.values);
   }
   replayed.clear();
-  summary.read_seconds = SecondsSince(step);
+  summary.read_seconds = step.Seconds();
 
   // Hash every image: the SHA-256 decides what is new or changed.
-  step = Clock::now();
+  step.Restart();
   std::vector<std::string> digests(images.size());
   std::vector<std::optional<FailedImage>> hash_failures(images.size());
   if (progress != nullptr) progress->Start("hashing", images.size());
-  ParallelFor(
+  internal::ParallelFor(
       images.size(),
       workers,
       [&](size_t i) {
@@ -561,10 +528,10 @@ FeatureExtractionSummary ExtractFeatures(const FeatureExtractionOptions& options
         }
         if (progress != nullptr) progress->Advance();
       },
-      cancel);
+      [cancel] { return cancel != nullptr && cancel->IsCancelled(); });
   if (progress != nullptr) progress->Finish();
   if (cancel != nullptr) cancel->ThrowIfCancelled("no features were computed yet");
-  summary.hash_seconds = SecondsSince(step);
+  summary.hash_seconds = step.Seconds();
 
   // Plan: reuse rows of the cache, then rows of the journal, and compute the rest.
   std::unordered_map<std::string, int> existing_rows;
@@ -587,7 +554,7 @@ FeatureExtractionSummary ExtractFeatures(const FeatureExtractionOptions& options
   }
 
   // Compute: whole batches per worker; the journal is written on this thread only.
-  step = Clock::now();
+  step.Restart();
   std::vector<std::vector<const DatasetImage*>> batches;
   for (size_t i = 0; i < to_compute.size(); i += static_cast<size_t>(options.batch_size)) {
     const size_t end = std::min(to_compute.size(), i + static_cast<size_t>(options.batch_size));
@@ -619,7 +586,7 @@ FeatureExtractionSummary ExtractFeatures(const FeatureExtractionOptions& options
     }
     if (progress != nullptr) progress->Finish();
   }
-  summary.extract_seconds = SecondsSince(step);
+  summary.extract_seconds = step.Seconds();
   if (cancel != nullptr && cancel->IsCancelled()) {
     cancel->ThrowIfCancelled(std::to_string(computed.size() - resumable.size()) +
                              " finished rows are kept in " + journal.path().string() +
@@ -686,7 +653,7 @@ FeatureExtractionSummary ExtractFeatures(const FeatureExtractionOptions& options
 
   // Write only when something changed, so an up-to-date cache keeps its bytes; a cache of an
   // older woc gains the checksum over its values.
-  step = Clock::now();
+  step.Restart();
   summary.cache_engine = CacheEngine(summary, extractors, existing_engine);
   if (!existing || !SameFeatureSet(result, *existing) || existing_shard != summary.shard ||
       !existing_checksummed || summary.cache_engine != existing_engine) {
@@ -697,8 +664,8 @@ FeatureExtractionSummary ExtractFeatures(const FeatureExtractionOptions& options
     summary.cache_written = true;
   }
   journal.Remove();
-  summary.write_seconds = SecondsSince(step);
-  summary.total_seconds = SecondsSince(start);
+  summary.write_seconds = step.Seconds();
+  summary.total_seconds = total.Seconds();
   return summary;
 }
 

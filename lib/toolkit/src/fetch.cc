@@ -3,7 +3,6 @@
 #include <algorithm>
 #include <atomic>
 #include <cerrno>
-#include <chrono>
 #include <cmath>
 #include <cstring>
 #include <curl/curl.h>
@@ -18,6 +17,7 @@
 #include <sstream>
 #include <unistd.h>
 
+#include "woc/internal/stopwatch.h"
 #include "woc/runtime/build_info.h"
 #include "woc/runtime/error.h"
 #include "woc/runtime/json_input.h"
@@ -33,9 +33,7 @@ constexpr char kUrlMapName[] = "urls.jsonl";
 // Enough for every format's magic bytes and for LooksLikeHtml to see past a doctype.
 constexpr size_t kHeadBytes = 64;
 
-double Now() {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
-}
+using internal::MonotonicSeconds;
 
 void InitCurlOnce() {
   static std::once_flag once;
@@ -132,8 +130,8 @@ struct Transfer {
   bool status_known = false;
   bool bad_status = false;       // A non-2xx answer: its body is not wanted.
   std::optional<Failure> abort;  // Why a callback stopped the transfer.
-  double started = 0;            // Now() when the transfer began.
-  double last_activity = 0;      // Now() when body bytes last arrived (or it began).
+  double started = 0;            // MonotonicSeconds() when the transfer began.
+  double last_activity = 0;      // MonotonicSeconds() when body bytes last arrived (or it began).
   curl_off_t last_received = 0;
   double stall_seconds = 0;
   char error[CURL_ERROR_SIZE] = "";
@@ -191,7 +189,7 @@ size_t OnBody(char* data, size_t size, size_t count, void* user) {
 // connecting is the connect timeout's business, not a stall.
 int OnProgress(void* user, curl_off_t, curl_off_t received, curl_off_t, curl_off_t) {
   Transfer& transfer = *static_cast<Transfer*>(user);
-  const double now = Now();
+  const double now = MonotonicSeconds();
   if (received != transfer.last_received) {
     transfer.last_received = received;
     transfer.last_activity = now;
@@ -381,7 +379,7 @@ class Fetcher {
     for (const Job* job : waiting_) {
       earliest = std::min(earliest, std::max(job->not_before, HostNotBefore(job->host)));
     }
-    const double wait_ms = (earliest - Now()) * 1000;
+    const double wait_ms = (earliest - MonotonicSeconds()) * 1000;
     return static_cast<int>(std::clamp(wait_ms, 1.0, static_cast<double>(kMaxWaitMs)));
   }
 
@@ -391,7 +389,7 @@ class Fetcher {
   }
 
   void StartReady() {
-    const double now = Now();
+    const double now = MonotonicSeconds();
     for (auto it = waiting_.begin(); it != waiting_.end();) {
       if (static_cast<int>(active_.size()) >= options_.max_transfers) return;
       Job& job = **it;
@@ -438,12 +436,12 @@ class Fetcher {
     curl_easy_setopt(easy, CURLOPT_MAXFILESIZE_LARGE, static_cast<curl_off_t>(options_.max_bytes));
     curl_easy_setopt(easy, CURLOPT_WRITEFUNCTION, OnBody);
     curl_easy_setopt(easy, CURLOPT_WRITEDATA, transfer.get());
-    transfer->started = transfer->last_activity = Now();
+    transfer->started = transfer->last_activity = MonotonicSeconds();
     transfer->stall_seconds = static_cast<double>(options_.stall_timeout_seconds);
     curl_easy_setopt(easy, CURLOPT_NOPROGRESS, 0L);
     curl_easy_setopt(easy, CURLOPT_XFERINFOFUNCTION, OnProgress);
     curl_easy_setopt(easy, CURLOPT_XFERINFODATA, transfer.get());
-    if (job.first_start < 0) job.first_start = Now();
+    if (job.first_start < 0) job.first_start = MonotonicSeconds();
     ++job.attempts;
     ++summary_.transfers;
     if (job.attempts > 1) ++summary_.retries;
@@ -490,7 +488,7 @@ class Fetcher {
         const double backoff = std::min(options_.max_backoff_seconds,
                                         options_.backoff_seconds * std::pow(2.0, job.attempts - 1));
         const double delay = std::max(backoff, outcome.retry_after_seconds);
-        job.not_before = Now() + delay;
+        job.not_before = MonotonicSeconds() + delay;
         if (outcome.rate_limited) {
           host_not_before_[job.host] = std::max(HostNotBefore(job.host), job.not_before);
         }
@@ -549,7 +547,7 @@ class Fetcher {
               long status,
               const DownloadCache::Entry* entry,
               const Failure* failure) {
-    const double seconds = Now() - job.first_start;
+    const double seconds = MonotonicSeconds() - job.first_start;
     for (const size_t index : job.requests) {
       FetchResult& result = summary_.results[index];
       result.attempts = job.attempts;
@@ -755,7 +753,7 @@ FetchSummary FetchUrls(const std::vector<FetchRequest>& requests,
                        const CancellationToken* cancel) {
   options.Check();
   InitCurlOnce();
-  const double start = Now();
+  const internal::Stopwatch elapsed;
   FetchSummary summary;
   summary.results.resize(requests.size());
   std::vector<Job> jobs;
@@ -832,7 +830,7 @@ FetchSummary FetchUrls(const std::vector<FetchRequest>& requests,
       }
     }
   }
-  summary.seconds = Now() - start;
+  summary.seconds = elapsed.Seconds();
   return summary;
 }
 

@@ -13,6 +13,7 @@
 #include <sstream>
 #include <thread>
 
+#include "woc/internal/stopwatch.h"
 #include "woc/runtime/build_info.h"
 #include "woc/runtime/error.h"
 #include "woc/runtime/json_input.h"
@@ -345,7 +346,7 @@ ModelFetchSummary FetchModel(const std::string& name,
                              const ModelFetchOptions& options, ProgressReporter* progress,
                              const CancellationToken* cancel) {
   options.Check();
-  const auto start = std::chrono::steady_clock::now();
+  const internal::Stopwatch elapsed;
   ModelFetchSummary summary;
   summary.description = FindModelDescription(name, search_path);
   const ModelDescription description = LoadModelDescription(summary.description);
@@ -373,7 +374,7 @@ ModelFetchSummary FetchModel(const std::string& name,
     const ModelFile& file = variant->files[i];
     const std::string key = (variant->json_key == "files" ? std::string() : variant->json_key + ".") +
                             "files[" + std::to_string(i) + "]";
-    const auto file_start = std::chrono::steady_clock::now();
+    const internal::Stopwatch file_elapsed;
     FetchedFile fetched;
     fetched.file_name = file.file_name;
     fetched.url = file.url;
@@ -419,11 +420,10 @@ ModelFetchSummary FetchModel(const std::string& name,
       fetched.error = error.what();
       ++summary.failed;
     }
-    fetched.seconds =
-        std::chrono::duration<double>(std::chrono::steady_clock::now() - file_start).count();
+    fetched.seconds = file_elapsed.Seconds();
     summary.files.push_back(fetched);
   }
-  summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  summary.seconds = elapsed.Seconds();
   return summary;
 }
 

@@ -7,6 +7,7 @@
 #include <iomanip>
 #include <sstream>
 
+#include "woc/internal/stopwatch.h"
 #include "woc/runtime/error.h"
 
 namespace woc {
@@ -21,11 +22,6 @@ std::string FormatDuration(double seconds) {
   if (hours > 0) out << hours << ':' << std::setw(2) << std::setfill('0');
   out << minutes << ':' << std::setw(2) << std::setfill('0') << secs;
   return out.str();
-}
-
-double SteadySeconds() {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch())
-      .count();
 }
 
 extern "C" void HandleInterrupt(int signal_number) {
@@ -61,7 +57,9 @@ std::string FormatProgressLine(std::string_view task, size_t done, size_t total,
 }
 
 ConsoleProgress::ConsoleProgress(std::ostream& out, Options options, Clock clock)
-    : out_(out), options_(options), clock_(clock ? std::move(clock) : Clock(SteadySeconds)) {}
+    : out_(out),
+      options_(options),
+      clock_(clock ? std::move(clock) : Clock(internal::MonotonicSeconds)) {}
 
 void ConsoleProgress::Start(std::string_view task, size_t total) {
   std::lock_guard<std::mutex> lock(mutex_);

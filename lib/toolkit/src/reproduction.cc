@@ -1,12 +1,12 @@
 #include "woc/toolkit/reproduction.h"
 
 #include <algorithm>
-#include <chrono>
 #include <cmath>
 #include <iomanip>
 #include <set>
 #include <sstream>
 
+#include "woc/internal/stopwatch.h"
 #include "woc/runtime/build_info.h"
 #include "woc/runtime/bundle_obstacle_classifier.h"
 #include "woc/runtime/error.h"
@@ -102,7 +102,7 @@ class Reproduction {
   }
 
   ReproductionSummary Run() {
-    const auto start = std::chrono::steady_clock::now();
+    const internal::Stopwatch elapsed;
     summary_.options = options_;
     summary_.woc_version = GetBuildInfo().version;
     summary_.woc_commit = GetBuildInfo().git_commit;
@@ -135,8 +135,7 @@ class Reproduction {
     }
     if (!options_.validation_recording.empty()) Validate();
     WriteTables();
-    summary_.seconds =
-        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    summary_.seconds = elapsed.Seconds();
     WriteFileAtomically(options_.out_dir / "reproduction.json", summary_.ToJson().dump(2) + "\n");
     summary_.written.push_back(options_.out_dir / "reproduction.json");
     return summary_;

@@ -1,11 +1,7 @@
 #include "woc/toolkit/svm_training.h"
 
 #include <algorithm>
-#include <atomic>
-#include <chrono>
 #include <cmath>
-#include <exception>
-#include <functional>
 #include <iomanip>
 #include <libsvm/svm.h>
 #include <map>
@@ -14,8 +10,9 @@
 #include <random>
 #include <set>
 #include <sstream>
-#include <thread>
 
+#include "woc/internal/parallel.h"
+#include "woc/internal/stopwatch.h"
 #include "woc/runtime/error.h"
 #include "woc/runtime/json_input.h"
 #include "woc/runtime/threading.h"
@@ -23,49 +20,13 @@
 namespace woc {
 namespace {
 
-using Clock = std::chrono::steady_clock;
-
-double SecondsSince(Clock::time_point start) {
-  return std::chrono::duration<double>(Clock::now() - start).count();
-}
+using internal::Stopwatch;
 
 void SilentPrint(const char*) {}
 
 void SilenceLibsvm() {
   static std::once_flag once;
   std::call_once(once, [] { svm_set_print_string_function(&SilentPrint); });
-}
-
-// Runs body(0..count-1) on `threads` threads; the first exception is rethrown after all
-// threads have stopped. Cancellation is checked before each task.
-void ParallelFor(size_t count,
-                 int threads,
-                 const std::function<void(size_t)>& body,
-                 const CancellationToken* cancel) {
-  std::atomic<size_t> next{0};
-  std::atomic<bool> failed{false};
-  std::exception_ptr error;
-  std::mutex error_mutex;
-  const auto worker = [&] {
-    while (!failed.load()) {
-      if (cancel != nullptr && cancel->IsCancelled()) return;
-      const size_t task = next.fetch_add(1);
-      if (task >= count) return;
-      try {
-        body(task);
-      } catch (...) {
-        std::lock_guard<std::mutex> lock(error_mutex);
-        if (!error) error = std::current_exception();
-        failed.store(true);
-      }
-    }
-  };
-  const int n = std::max(1, std::min<int>(threads, static_cast<int>(count)));
-  std::vector<std::thread> pool;
-  for (int i = 1; i < n; ++i) pool.emplace_back(worker);
-  worker();
-  for (std::thread& thread : pool) thread.join();
-  if (error) std::rethrow_exception(error);
 }
 
 // A portable shuffle: std::shuffle's algorithm differs between standard libraries, and the
@@ -587,7 +548,7 @@ TrainedClassifier TrainLinearSvm(const FeatureSet& set,
                                  const std::string& source,
                                  ProgressReporter* progress,
                                  const CancellationToken* cancel) {
-  const Clock::time_point start = Clock::now();
+  const Stopwatch total;
   options.Check();
   CheckFeatureSet(set, source);
   const int k = static_cast<int>(set.class_names.size());
@@ -655,8 +616,8 @@ TrainedClassifier TrainLinearSvm(const FeatureSet& set,
     });
     const size_t tasks = grid * folds;
     if (progress != nullptr) progress->Start("cross-validation", tasks);
-    const Clock::time_point cv_start = Clock::now();
-    ParallelFor(
+    const Stopwatch cross_validation;
+    internal::ParallelFor(
         tasks,
         threads,
         [&](size_t task) {
@@ -669,13 +630,13 @@ TrainedClassifier TrainLinearSvm(const FeatureSet& set,
           std::vector<int> train_labels, test_labels;
           for (const int i : train_index) train_labels.push_back(labels[i]);
           for (const int i : test_index) test_labels.push_back(labels[i]);
-          const Clock::time_point task_start = Clock::now();
+          const Stopwatch task_time;
           const LinearClassifier model = TrainLinearSvmAtC(SelectRows(features, train_index),
                                                            train_labels,
                                                            set.class_names,
                                                            options.c_grid[g],
                                                            options);
-          task_seconds[g][fold] = SecondsSince(task_start);
+          task_seconds[g][fold] = task_time.Seconds();
           const cv::Mat test = SelectRows(features, test_index);
           const Eigen::MatrixXd decisions = model.DecisionValues(test);
           const std::vector<int> predicted = model.PredictClasses(test);
@@ -686,10 +647,10 @@ TrainedClassifier TrainLinearSvm(const FeatureSet& set,
           fold_accuracy[g][fold] = Accuracy(test_labels, predicted);
           if (progress != nullptr) progress->Advance();
         },
-        cancel);
+        [cancel] { return cancel != nullptr && cancel->IsCancelled(); });
     if (cancel != nullptr) cancel->ThrowIfCancelled("nothing is written until training ends");
     if (progress != nullptr) progress->Finish();
-    summary.cross_validation_seconds = SecondsSince(cv_start);
+    summary.cross_validation_seconds = cross_validation.Seconds();
 
     double best = -1;
     for (size_t g = 0; g < grid; ++g) {
@@ -712,7 +673,7 @@ TrainedClassifier TrainLinearSvm(const FeatureSet& set,
 
   // Final model on all training rows.
   if (progress != nullptr) progress->Start("final training", 1);
-  const Clock::time_point final_start = Clock::now();
+  const Stopwatch final_training;
   LinearClassifier model = TrainLinearSvmAtC(
       features, labels, set.class_names, chosen_c, options, &summary.support_vectors);
   if (options.probability) {
@@ -739,12 +700,12 @@ TrainedClassifier TrainLinearSvm(const FeatureSet& set,
                              model.bias(),
                              std::move(sigmoids));
   }
-  summary.final_training_seconds = SecondsSince(final_start);
+  summary.final_training_seconds = final_training.Seconds();
   if (progress != nullptr) {
     progress->Advance();
     progress->Finish();
   }
-  summary.total_seconds = SecondsSince(start);
+  summary.total_seconds = total.Seconds();
   return {std::move(model), std::move(summary)};
 }
 

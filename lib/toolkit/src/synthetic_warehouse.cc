@@ -1,12 +1,12 @@
 #include "woc/toolkit/synthetic_warehouse.h"
 
-#include <chrono>
 #include <cmath>
 #include <iomanip>
 #include <opencv2/imgcodecs.hpp>
 #include <random>
 #include <sstream>
 
+#include "woc/internal/stopwatch.h"
 #include "woc/runtime/error.h"
 #include "woc/runtime/json_input.h"
 #include "woc/runtime/roi.h"
@@ -302,7 +302,7 @@ SynthSummary WriteSyntheticWarehouse(const fs::path& out_dir,
                                      ProgressReporter* progress,
                                      const CancellationToken* cancel) {
   options.Check();
-  const auto start = std::chrono::steady_clock::now();
+  const internal::Stopwatch elapsed;
   const fs::path recording = out_dir / "recording";
   fs::create_directories(recording / "rgb");
   fs::create_directories(recording / "depth");
@@ -378,7 +378,7 @@ SynthSummary WriteSyntheticWarehouse(const fs::path& out_dir,
   WriteRecordingLists(recording, frames);
   WriteFileAtomically(recording / "labels.json", LabelsToJson(frames, labels).dump(2) + "\n");
   SaveCalibration(calibration, recording / "calibration.json");
-  summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  summary.seconds = elapsed.Seconds();
   nlohmann::json json = summary.ToJson();
   json.erase("seconds");  // Keeps summary.json identical for identical seeds.
   WriteFileAtomically(out_dir / "summary.json", json.dump(2) + "\n");

@@ -1,10 +1,10 @@
 #include "woc/toolkit/teach_in.h"
 
-#include <chrono>
 #include <cmath>
 #include <iomanip>
 #include <sstream>
 
+#include "woc/internal/stopwatch.h"
 #include "woc/runtime/error.h"
 #include "woc/runtime/json_input.h"
 #include "woc/toolkit/recording.h"
@@ -71,7 +71,7 @@ TeachInSummary TeachIn(const std::filesystem::path& folder,
                        ProgressReporter* progress,
                        const CancellationToken* cancel) {
   options.Check();
-  const auto start = std::chrono::steady_clock::now();
+  const internal::Stopwatch elapsed;
   const Recording recording = Recording::Open(folder);
   const size_t first = static_cast<size_t>(options.first_frame);
   if (first >= recording.size()) {
@@ -140,7 +140,7 @@ TeachInSummary TeachIn(const std::filesystem::path& folder,
   calibration.vehicle_from_camera = summary.vehicle_from_camera;
   summary.calibration_file = recording.calibration_path().string();
   SaveCalibration(calibration, recording.calibration_path());
-  summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  summary.seconds = elapsed.Seconds();
   return summary;
 }
 

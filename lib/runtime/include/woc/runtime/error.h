@@ -58,7 +58,8 @@ class IoError : public Error {
   using Error::Error;
 };
 
-// A command-line value or option combination is wrong; the command line exits with status 2.
+// A caller's option or argument is invalid: a value out of range, an unknown name, or options
+// that cannot go together. The woc command maps it to exit status 2.
 class UsageError : public Error {
  public:
   using Error::Error;

@@ -19,7 +19,14 @@ struct FeatureIdentity {
   std::string preprocessing;  // Canonical text of the preprocessing (and pooling) applied.
   int dimension = 0;          // Length of each feature vector.
 
-  bool operator==(const FeatureIdentity& other) const = default;
+  // Equal when every member is (written out, not defaulted: the header is C++17). A new member
+  // belongs in this comparison too.
+  bool operator==(const FeatureIdentity& other) const {
+    return model_name == other.model_name && model_sha256 == other.model_sha256 &&
+           layer == other.layer && preprocessing == other.preprocessing &&
+           dimension == other.dimension;
+  }
+  bool operator!=(const FeatureIdentity& other) const { return !(*this == other); }
 };
 
 // One-line description, e.g. "caffenet/relu7 (4096-d, sha256 1a2b3c4d...)".
