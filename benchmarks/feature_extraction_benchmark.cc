@@ -39,7 +39,7 @@
 #include <vector>
 
 #include "benchmark_support.h"
-#include "tiny_networks.h"
+#include "engine_comparison.h"
 
 #include "woc/runtime/dnn_feature_extractor.h"
 #include "woc/runtime/error.h"
@@ -72,28 +72,8 @@ constexpr double kTinyDarknetMacs = 224.0 * 224 * 16 * 27 + 112.0 * 112 * 32 * 1
                                     2 * 14.0 * 14 * 512 * 576 + 56.0 * 56 * 16 * (32 + 128) +
                                     28.0 * 28 * 32 * (128 + 256) + 14.0 * 14 * 64 * (256 + 512);
 
-ResolvedModel CaffeNetWithRandomWeights() {
-  const fs::path models = SourceDir() / "models";
-  ResolvedModel model;
-  model.description = LoadModelDescription(models / "caffenet.json");
-  const ModelVariant& variant = model.description.variants.front();
-  ResolvedFile config;
-  config.spec = *variant.File(ModelFileRole::kConfig);
-  config.path = models / config.spec.file_name;
-  config.content = ReadFile(config.path);
-  config.sha256 = Sha256Hex(config.content);
-  ResolvedFile weights;
-  weights.spec = *variant.File(ModelFileRole::kWeights);
-  weights.path = "(random weights)";
-  weights.content = testing::RandomCaffeNetWeights();
-  weights.sha256 = Sha256Hex(weights.content);
-  model.files = {config, weights};
-  model.model_sha256 = ModelSha256(model.files);
-  return model;
-}
-
 const ResolvedModel& CaffeNet() {
-  static const ResolvedModel model = CaffeNetWithRandomWeights();
+  static const ResolvedModel model = testing::CaffeNetWithRandomWeights(SourceDir() / "models");
   return model;
 }
 

@@ -7,9 +7,9 @@ target_include_directories(woc_test_support PUBLIC "${CMAKE_CURRENT_SOURCE_DIR}/
 woc_set_warnings(woc_test_support)
 
 # Tiny Caffe / ONNX networks with known weights, written by the tests (feature extraction tests).
-add_library(woc_test_networks STATIC support/tiny_networks.cc)
+add_library(woc_test_networks STATIC support/tiny_networks.cc support/engine_comparison.cc)
 target_include_directories(woc_test_networks PUBLIC "${CMAKE_CURRENT_SOURCE_DIR}/support")
-target_link_libraries(woc_test_networks PUBLIC woc::runtime nlohmann_json::nlohmann_json)
+target_link_libraries(woc_test_networks PUBLIC woc::runtime nlohmann_json::nlohmann_json GTest::gtest)
 woc_set_warnings(woc_test_networks)
 
 woc_add_test(runtime/error_test SOURCES runtime/error_test.cc LIBS woc::runtime)
@@ -37,7 +37,7 @@ woc_add_test(runtime/hog_feature_extractor_test SOURCES runtime/hog_feature_extr
              LIBS woc::runtime)
 woc_add_test(runtime/feature_extractor_factory_test
              SOURCES runtime/feature_extractor_factory_test.cc LIBS woc_test_networks)
-woc_add_test(runtime/tiny_darknet_test SOURCES runtime/tiny_darknet_test.cc LIBS woc::runtime)
+woc_add_test(runtime/tiny_darknet_test SOURCES runtime/tiny_darknet_test.cc LIBS woc_test_networks)
 woc_add_test(runtime/utf8_for_json_test SOURCES runtime/utf8_for_json_test.cc LIBS woc::runtime)
 
 # Installs the runtime into a scratch prefix and builds a small vehicle-side project against it.

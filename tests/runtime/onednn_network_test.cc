@@ -10,6 +10,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <random>
 
+#include "engine_comparison.h"
 #include "test_support.h"
 #include "tiny_networks.h"
 
@@ -29,24 +30,7 @@ cv::Mat RandomBlob(int batch, int channels, int height, int width, uint32_t seed
   return blob;
 }
 
-// Largest |a - b| over the largest |a|, per sample (row of the first dimension).
-double MaxRelativeError(const cv::Mat& expected, const cv::Mat& actual) {
-  EXPECT_EQ(expected.total(), actual.total());
-  const int samples = expected.size[0];
-  const size_t per_sample = expected.total() / static_cast<size_t>(samples);
-  double worst = 0;
-  for (int n = 0; n < samples; ++n) {
-    const float* a = expected.ptr<float>() + n * per_sample;
-    const float* b = actual.ptr<float>() + n * per_sample;
-    double scale = 1e-30, error = 0;
-    for (size_t i = 0; i < per_sample; ++i) {
-      scale = std::max(scale, std::abs(static_cast<double>(a[i])));
-      error = std::max(error, std::abs(static_cast<double>(a[i]) - b[i]));
-    }
-    worst = std::max(worst, error / scale);
-  }
-  return worst;
-}
+using testing::MaxRelativeErrorPerSample;
 
 std::vector<cv::Mat> OpenCvForward(cv::dnn::Net& net, const cv::Mat& blob,
                                    const std::vector<std::string>& outputs) {
@@ -72,7 +56,7 @@ void ExpectSameOutputs(cv::dnn::Net& net, const cv::Mat& blob,
   ASSERT_EQ(actual.size(), outputs.size());
   for (size_t i = 0; i < outputs.size(); ++i) {
     EXPECT_EQ(ShapeOf(actual[i]), ShapeOf(expected[i])) << outputs[i];
-    EXPECT_LT(MaxRelativeError(expected[i], actual[i]), tolerance) << outputs[i];
+    EXPECT_LT(MaxRelativeErrorPerSample(expected[i], actual[i]), tolerance) << outputs[i];
   }
 }
 
@@ -121,7 +105,7 @@ TEST(OneDnnNetworkTest, EachBatchSizeGivesTheRowsOfSingleCrops) {
                                 cv::Range::all()};
       const cv::Mat one = onednn->Forward(batch(rows).clone(), threads)[0];
       // Kernels for different batch sizes may sum in another order: equal to rounding.
-      EXPECT_LT(MaxRelativeError(one, together.row(n)), 1e-5) << "crop " << n;
+      EXPECT_LT(MaxRelativeErrorPerSample(one, together.row(n)), 1e-5) << "crop " << n;
     }
   }
 }
@@ -192,13 +176,10 @@ TEST(OneDnnNetworkTest, MatchesOpenCvOnTheRealTinyDarknet) {
       LoadModelDescription(testing::SourceDir() / "models" / "tiny-darknet.json");
   std::vector<cv::Mat> crops;
   for (const char* name : {"forklift", "pallet", "human"}) {
-    std::vector<std::filesystem::path> paths;
-    for (const auto& entry : std::filesystem::directory_iterator(*real / "crops" / "test" / name)) {
-      paths.push_back(entry.path());
-    }
-    std::sort(paths.begin(), paths.end());
-    for (size_t i = 0; i < 2 && i < paths.size(); ++i) crops.push_back(cv::imread(paths[i].string()));
+    const std::vector<cv::Mat> two = testing::LoadCrops(*real / "crops" / "test" / name, 2);
+    crops.insert(crops.end(), two.begin(), two.end());
   }
+  ASSERT_EQ(crops.size(), 6u);
   const cv::Mat blob = PreprocessCrops(crops, description.preprocessing, 224, 224);
   // 20 layers deep, the two engines' sums differ in order: the 1e-4 per vector.
   ExpectSameOutputs(net, blob, {"leaky_18", "avgpool_20", "softmax_21"}, 1e-4);

@@ -9,6 +9,7 @@
 #include <numeric>
 #include <opencv2/imgcodecs.hpp>
 
+#include "engine_comparison.h"
 #include "test_support.h"
 #include "woc/runtime/dnn_feature_extractor.h"
 #include "woc/runtime/feature_extractor_factory.h"
@@ -16,22 +17,7 @@
 namespace woc {
 namespace {
 
-// The first `count` crops of a class folder, in file-name order (deterministic).
-std::vector<cv::Mat> LoadCrops(const std::filesystem::path& dir, size_t count) {
-  std::vector<std::filesystem::path> paths;
-  for (const auto& entry : std::filesystem::directory_iterator(dir)) {
-    if (entry.path().extension() == ".png") paths.push_back(entry.path());
-  }
-  std::sort(paths.begin(), paths.end());
-  if (paths.size() > count) paths.resize(count);
-  std::vector<cv::Mat> crops;
-  for (const auto& path : paths) {
-    cv::Mat crop = cv::imread(path.string(), cv::IMREAD_COLOR);
-    if (crop.empty()) ADD_FAILURE() << "cannot read " << path;
-    crops.push_back(crop);
-  }
-  return crops;
-}
+using testing::LoadCrops;
 
 class TinyDarknetTest : public ::testing::Test {
  protected:

@@ -6,18 +6,13 @@
 // the real data is absent.
 #include <gtest/gtest.h>
 
-#include <algorithm>
-#include <cmath>
-#include <opencv2/imgcodecs.hpp>
 
+#include "engine_comparison.h"
 #include "test_support.h"
-#include "tiny_networks.h"
 
 #include "woc/runtime/dnn_feature_extractor.h"
 #include "woc/runtime/feature_extractor_factory.h"
-#include "woc/runtime/file_reading.h"
 #include "woc/runtime/model_bundle.h"
-#include "woc/runtime/sha256.h"
 #include "woc/toolkit/bundle_export.h"
 #include "woc/toolkit/evaluation.h"
 #include "woc/toolkit/feature_cache.h"
@@ -25,21 +20,6 @@
 
 namespace woc {
 namespace {
-
-// Largest |a - b| over the largest |a| of each row; the worst row.
-double WorstRowError(const cv::Mat& a, const cv::Mat& b) {
-  EXPECT_EQ(a.size(), b.size());
-  double worst = 0;
-  for (int r = 0; r < a.rows; ++r) {
-    double scale = 1e-30, error = 0;
-    for (int c = 0; c < a.cols; ++c) {
-      scale = std::max(scale, std::abs(static_cast<double>(a.at<float>(r, c))));
-      error = std::max(error, std::abs(static_cast<double>(a.at<float>(r, c)) - b.at<float>(r, c)));
-    }
-    worst = std::max(worst, error / scale);
-  }
-  return worst;
-}
 
 std::vector<int> Predictions(const ModelEvaluation& evaluation) {
   std::vector<int> predicted;
@@ -91,7 +71,7 @@ TEST_F(EngineEquivalenceTest, TinyDarknetFeaturesAndPredictionsAgreeOnEveryRealC
   ASSERT_EQ(a.size(), 979u);  // 651 train + 328 test crops.
   EXPECT_EQ(a.identity, b.identity);  // The engine is not part of what the features are.
   for (size_t i = 0; i < a.size(); ++i) ASSERT_EQ(a.rows[i].id, b.rows[i].id);
-  EXPECT_LT(WorstRowError(a.features, b.features), 1e-4);
+  EXPECT_LT(testing::MaxRelativeErrorPerSample(a.features, b.features), 1e-4);
 
   // The truck's case: trained on one engine's cache, run on the other's features.
   TrainingOptions training;
@@ -106,31 +86,12 @@ TEST_F(EngineEquivalenceTest, TinyDarknetFeaturesAndPredictionsAgreeOnEveryRealC
 }
 
 TEST_F(EngineEquivalenceTest, RandomCaffeNetFc7AgreesOnRealCrops) {
-  const std::filesystem::path models = testing::SourceDir() / "models";
-  ResolvedModel model;
-  model.description = LoadModelDescription(models / "caffenet.json");
-  const ModelVariant& variant = model.description.variants.front();
-  ResolvedFile config;
-  config.spec = *variant.File(ModelFileRole::kConfig);
-  config.path = models / config.spec.file_name;
-  config.content = ReadFile(config.path);
-  config.sha256 = Sha256Hex(config.content);
-  ResolvedFile weights;
-  weights.spec = *variant.File(ModelFileRole::kWeights);
-  weights.path = "(random weights)";
-  weights.content = testing::RandomCaffeNetWeights();
-  weights.sha256 = Sha256Hex(weights.content);
-  model.files = {config, weights};
-  model.model_sha256 = ModelSha256(model.files);
+  const ResolvedModel model = testing::CaffeNetWithRandomWeights(testing::SourceDir() / "models");
 
   std::vector<cv::Mat> crops;
   for (const char* name : {"forklift", "pallet", "human"}) {
-    std::vector<std::filesystem::path> paths;
-    for (const auto& entry : std::filesystem::directory_iterator(real_ / "crops" / "test" / name)) {
-      paths.push_back(entry.path());
-    }
-    std::sort(paths.begin(), paths.end());
-    for (size_t i = 0; i < 8 && i < paths.size(); ++i) crops.push_back(cv::imread(paths[i].string()));
+    const std::vector<cv::Mat> eight = testing::LoadCrops(real_ / "crops" / "test" / name, 8);
+    crops.insert(crops.end(), eight.begin(), eight.end());
   }
   ASSERT_EQ(crops.size(), 24u);
   std::vector<cv::Mat> features;
@@ -144,8 +105,8 @@ TEST_F(EngineEquivalenceTest, RandomCaffeNetFc7AgreesOnRealCrops) {
     features.insert(features.end(), layers.begin(), layers.end());
   }
   EXPECT_GT(cv::countNonZero(features[0] > 0), 0) << "random weights gave all-zero fc7";
-  EXPECT_LT(WorstRowError(features[0], features[2]), 1e-4) << "fc7";
-  EXPECT_LT(WorstRowError(features[1], features[3]), 1e-4) << "pool5";
+  EXPECT_LT(testing::MaxRelativeErrorPerSample(features[0], features[2]), 1e-4) << "fc7";
+  EXPECT_LT(testing::MaxRelativeErrorPerSample(features[1], features[3]), 1e-4) << "pool5";
 }
 
 }  // namespace

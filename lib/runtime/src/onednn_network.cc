@@ -58,7 +58,7 @@ struct Step {
   std::vector<float> bias;
   bool has_activation = false;
   float activation_slope = 0;  // 0 = ReLU, else leaky ReLU.
-  // Convolution and pooling.
+  // Convolution and pooling (kernel: pooling only; a convolution's is in its weights).
   Dims kernel, strides, dilates, pad_l, pad_r;
   // Pooling, eltwise, LRN, softmax.
   dnnl::algorithm algorithm = dnnl::algorithm::undef;
@@ -325,7 +325,6 @@ class StepBuilder {
       const int64_t extent = (kernel - 1) * dilation + 1;
       const int64_t pad_r = PadAfter(in[2 + axis], layer.shape[2 + axis], extent, stride, pad_l);
       if (pad_r < 0 || stride < 1 || dilation < 1) Refuse(layer, "padding OpenCV's way");
-      step.kernel.push_back(kernel);
       step.strides.push_back(stride);
       step.dilates.push_back(dilation - 1);  // oneDNN counts the gaps, not the step.
       step.pad_l.push_back(pad_l);
@@ -503,6 +502,11 @@ struct OneDnnNetwork::Impl {
   std::map<int, std::pair<size_t, std::shared_ptr<void>>> step_buffers;
 
   memory StepOutput(Plan& plan, int step_index, const memory::desc& desc);
+  // Adds a convolution or inner product with its fused activation: the source reordered to the
+  // layout the primitive chose, the weights reordered once, the bias as it is. Returns its output.
+  template <typename Primitive>
+  memory AddWeighted(Plan& plan, int step_index, const memory& src,
+                     const typename Primitive::desc& desc);
   const Plan& PlanFor(int batch);
   memory WeightsFor(int step_index, const memory::desc& desc);
   memory Reorder(Plan& plan, const memory& source, const memory::desc& desc);
@@ -510,6 +514,10 @@ struct OneDnnNetwork::Impl {
 };
 
 namespace {
+
+memory::desc BiasDesc(const Step& step) {
+  return memory::desc({static_cast<int64_t>(step.bias.size())}, DataType::f32, Tag::x);
+}
 
 dnnl::post_ops ActivationPostOps(const Step& step) {
   dnnl::post_ops post_ops;
@@ -538,6 +546,23 @@ memory OneDnnNetwork::Impl::WeightsFor(int step_index, const memory::desc& desc)
   stream.wait();
   reordered.push_back(target);
   return target;
+}
+
+template <typename Primitive>
+memory OneDnnNetwork::Impl::AddWeighted(Plan& plan, int step_index, const memory& src,
+                                        const typename Primitive::desc& desc) {
+  const Step& step = steps[static_cast<size_t>(step_index)];
+  dnnl::primitive_attr attributes;
+  attributes.set_post_ops(ActivationPostOps(step));
+  const typename Primitive::primitive_desc pd(desc, attributes, engine);
+  const memory reordered = Reorder(plan, src, pd.src_desc());
+  const memory weights = WeightsFor(step_index, pd.weights_desc());
+  const memory bias(BiasDesc(step), engine, const_cast<float*>(step.bias.data()));
+  const memory dst = StepOutput(plan, step_index, pd.dst_desc());
+  plan.primitives.push_back(Primitive(pd));
+  plan.arguments.push_back({{DNNL_ARG_SRC, reordered}, {DNNL_ARG_WEIGHTS, weights},
+                            {DNNL_ARG_BIAS, bias}, {DNNL_ARG_DST, dst}});
+  return dst;
 }
 
 memory OneDnnNetwork::Impl::StepOutput(Plan& plan, int step_index, const memory::desc& desc) {
@@ -574,43 +599,22 @@ void OneDnnNetwork::Impl::PlanStep(Plan& plan, int index) {
     }
     case Step::Kind::kConvolution: {
       const memory src = input(0);
-      Dims weight_dims = step.weight_dims;
-      const memory::desc any_src(src.get_desc().dims(), DataType::f32, Tag::any);
-      const memory::desc any_weights(weight_dims, DataType::f32, Tag::any);
-      const memory::desc bias_desc({static_cast<int64_t>(step.bias.size())}, DataType::f32, Tag::x);
       const dnnl::convolution_forward::desc desc(
-          prop_kind::forward_inference, dnnl::algorithm::convolution_direct, any_src, any_weights,
-          bias_desc, any_dst, step.strides, step.dilates, step.pad_l, step.pad_r);
-      dnnl::primitive_attr attributes;
-      attributes.set_post_ops(ActivationPostOps(step));
-      const dnnl::convolution_forward::primitive_desc pd(desc, attributes, engine);
-      const memory reordered = Reorder(plan, src, pd.src_desc());
-      const memory weights = WeightsFor(index, pd.weights_desc());
-      const memory bias(bias_desc, engine, const_cast<float*>(step.bias.data()));
-      dst = StepOutput(plan, index, pd.dst_desc());
-      plan.primitives.push_back(dnnl::convolution_forward(pd));
-      plan.arguments.push_back({{DNNL_ARG_SRC, reordered}, {DNNL_ARG_WEIGHTS, weights},
-                                {DNNL_ARG_BIAS, bias}, {DNNL_ARG_DST, dst}});
+          prop_kind::forward_inference, dnnl::algorithm::convolution_direct,
+          memory::desc(src.get_desc().dims(), DataType::f32, Tag::any),
+          memory::desc(step.weight_dims, DataType::f32, Tag::any), BiasDesc(step), any_dst,
+          step.strides, step.dilates, step.pad_l, step.pad_r);
+      dst = AddWeighted<dnnl::convolution_forward>(plan, index, src, desc);
       break;
     }
     case Step::Kind::kInnerProduct: {
       const memory src = input(0);
-      const memory::desc any_src(src.get_desc().dims(), DataType::f32, Tag::any);
-      const memory::desc any_weights(step.weight_dims, DataType::f32, Tag::any);
-      const memory::desc bias_desc({static_cast<int64_t>(step.bias.size())}, DataType::f32, Tag::x);
-      const memory::desc dst_desc(dst_dims, DataType::f32, PlainTag(dst_dims.size()));
-      const dnnl::inner_product_forward::desc desc(prop_kind::forward_inference, any_src,
-                                                   any_weights, bias_desc, dst_desc);
-      dnnl::primitive_attr attributes;
-      attributes.set_post_ops(ActivationPostOps(step));
-      const dnnl::inner_product_forward::primitive_desc pd(desc, attributes, engine);
-      const memory reordered = Reorder(plan, src, pd.src_desc());
-      const memory weights = WeightsFor(index, pd.weights_desc());
-      const memory bias(bias_desc, engine, const_cast<float*>(step.bias.data()));
-      dst = StepOutput(plan, index, pd.dst_desc());
-      plan.primitives.push_back(dnnl::inner_product_forward(pd));
-      plan.arguments.push_back({{DNNL_ARG_SRC, reordered}, {DNNL_ARG_WEIGHTS, weights},
-                                {DNNL_ARG_BIAS, bias}, {DNNL_ARG_DST, dst}});
+      const dnnl::inner_product_forward::desc desc(
+          prop_kind::forward_inference,
+          memory::desc(src.get_desc().dims(), DataType::f32, Tag::any),
+          memory::desc(step.weight_dims, DataType::f32, Tag::any), BiasDesc(step),
+          memory::desc(dst_dims, DataType::f32, PlainTag(dst_dims.size())));
+      dst = AddWeighted<dnnl::inner_product_forward>(plan, index, src, desc);
       break;
     }
     case Step::Kind::kPooling: {
