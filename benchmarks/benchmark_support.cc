@@ -7,7 +7,10 @@
 #include <cstdio>
 #include <cstdlib>
 #include <immintrin.h>
+#include <filesystem>
 #include <opencv2/core/version.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 #include <thread>
 #include <vector>
 
@@ -160,6 +163,33 @@ std::string Describe(const Fp32Peak& peak) {
                 peak.threads,
                 peak.trials);
   return text;
+}
+
+std::vector<cv::Mat> Int8CalibrationCrops(const std::string& model) {
+  std::vector<cv::Mat> crops;
+  const std::filesystem::path train = SharedDir() / "realdata" / "crops" / "train";
+  if (model == "tiny-darknet" && std::filesystem::is_directory(train)) {
+    for (const char* name : {"forklift", "pallet", "human"}) {
+      std::vector<std::filesystem::path> files;
+      for (const auto& entry : std::filesystem::directory_iterator(train / name)) {
+        if (entry.path().extension() == ".png") files.push_back(entry.path());
+      }
+      std::sort(files.begin(), files.end());
+      for (size_t i = 0; i < files.size() && i < 22; ++i) {
+        const cv::Mat crop = cv::imread(files[i * files.size() / std::min<size_t>(files.size(), 22)].string());
+        if (!crop.empty()) crops.push_back(crop);
+      }
+    }
+    if (!crops.empty()) return crops;
+  }
+  cv::RNG rng(99);
+  for (int i = 0; i < 32; ++i) {
+    cv::Mat crop(240, 320, CV_8UC3);
+    rng.fill(crop, cv::RNG::UNIFORM, 0, 256);
+    cv::GaussianBlur(crop, crop, cv::Size(7, 7), 2.0);
+    crops.push_back(crop);
+  }
+  return crops;
 }
 
 std::string EngineVersions() {

@@ -4,7 +4,9 @@
 #pragma once
 
 #include <filesystem>
+#include <opencv2/core.hpp>
 #include <string>
+#include <vector>
 
 namespace woc::bench {
 
@@ -31,6 +33,12 @@ Fp32Peak MeasureFp32Peak(int trials = 5, double seconds_per_trial = 0.2);
 
 // "FP32 peak: 431.2 GFLOP/s measured (avx512f FMA loop on 2 threads, best of 5)".
 std::string Describe(const Fp32Peak& peak);
+
+// The crops an int8 case calibrates on (DnnFeatureExtractor::CalibrateInt8), which choose the
+// steps that run on int8 and so the speed: for "tiny-darknet", 64 of the real training crops in
+// ../shared/realdata/crops/train (spread over the classes); otherwise, and when those are
+// absent, 32 blurred noise crops (CaffeNet's weights are random, so no real crop is more real).
+std::vector<cv::Mat> Int8CalibrationCrops(const std::string& model);
 
 // "OpenCV 4.6.0, oneDNN 2.6.3, OMP_WAIT_POLICY unset, GOMP_SPINCOUNT 10000": the engines'
 // versions and how oneDNN's OpenMP threads wait between layers (GNU OpenMP spins long by

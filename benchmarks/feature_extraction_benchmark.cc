@@ -9,7 +9,9 @@
 //                                                       single-thread network each
 //   hog/workers:1/batch:8/threads:all
 // Each case sets the engine explicitly and is skipped with an error when the extractor reports
-// another one. FP32 only: there is no int8 path yet (issue 11), so there are no int8 rows.
+// another one. Engine "onednn-int8" is oneDNN with int8 convolutions and inner products,
+// calibrated as bench::Int8CalibrationCrops says (which steps stay FP32 depends on the crops).
+// % peak is against the FP32 peak, so int8 cases can pass 100 %.
 //
 //   build/benchmarks/feature_extraction_benchmark --benchmark_min_time=1
 //   (about 3 minutes on 2 cores; add --benchmark_filter=caffenet for one network,
@@ -103,7 +105,7 @@ std::vector<cv::Mat> Crops(uint32_t seed, int count) {
 
 struct Case {
   std::string model;   // "caffenet", "tiny-darknet" or "hog".
-  std::string engine;  // "opencv" or "onednn"; "" for HOG, which runs none.
+  std::string engine;  // "opencv", "onednn" or "onednn-int8"; "" for HOG, which runs none.
   int workers;
   int batch;
   int threads;  // Per network; 0 = all cores.
@@ -120,13 +122,15 @@ struct Case {
   }
 };
 
+constexpr const char* kEngines[] = {"opencv", "onednn", "onednn-int8"};
+
 std::vector<Case> Cases() {
   std::vector<Case> cases;
   for (const char* model : {"caffenet", "tiny-darknet"}) {
     for (const int batch : {1, 3, 8}) {
-      for (const char* engine : {"opencv", "onednn"}) cases.push_back({model, engine, 1, batch, 0});
+      for (const char* engine : kEngines) cases.push_back({model, engine, 1, batch, 0});
     }
-    for (const char* engine : {"opencv", "onednn"}) cases.push_back({model, engine, 2, 8, 1});
+    for (const char* engine : kEngines) cases.push_back({model, engine, 2, 8, 1});
   }
   cases.push_back({"hog", "", 1, 8, 0});
   return cases;
@@ -136,15 +140,28 @@ double MacsPerCrop(const std::string& model) {
   return model == "caffenet" ? kCaffeNetMacs : model == "tiny-darknet" ? kTinyDarknetMacs : 0.0;
 }
 
+// What each network's int8 cases ran, for the summary: "int8 (8 of 13 steps, ...)".
+std::map<std::string, std::string>& Int8Precisions() {
+  static std::map<std::string, std::string> precisions;
+  return precisions;
+}
+
 // Throws as the extractors do, and InputError when the extractor runs another engine than asked.
 std::unique_ptr<FeatureExtractor> MakeExtractor(const Case& c) {
   if (c.model == "hog") return std::make_unique<HogFeatureExtractor>();
   DnnExtractorOptions options;
   options.batch_size = c.batch;
   options.threads = c.threads;
-  options.engine = ParseInferenceEngine(c.engine);
-  auto extractor = std::make_unique<DnnFeatureExtractor>(
-      c.model == "caffenet" ? CaffeNet() : *TinyDarknet(), options);
+  const bool int8 = c.engine == "onednn-int8";
+  options.engine = ParseInferenceEngine(int8 ? "onednn" : c.engine);
+  const ResolvedModel& model = c.model == "caffenet" ? CaffeNet() : *TinyDarknet();
+  if (int8) {
+    DnnExtractorOptions fp32 = options;
+    fp32.keep_opencv_network = true;
+    options.int8 = DnnFeatureExtractor(model, fp32).CalibrateInt8(bench::Int8CalibrationCrops(c.model));
+    Int8Precisions()[c.model] = DescribePrecision(options.int8);
+  }
+  auto extractor = std::make_unique<DnnFeatureExtractor>(model, options);
   if (extractor->engine() != c.engine) {
     throw InputError("asked for engine " + c.engine + ", the extractor runs " +
                      extractor->engine());
@@ -224,6 +241,9 @@ class SummaryReporter : public benchmark::ConsoleReporter {
         "batch, workers and threads (> 1 = faster)\n",
         bench::EngineVersions().c_str(),
         HardwareThreadCount());
+    for (const auto& [model, precision] : Int8Precisions()) {
+      std::printf("%s/onednn-int8: %s\n", model.c_str(), precision.c_str());
+    }
     std::printf("%-52s %4s %9s %9s %9s %7s %8s\n",
                 "case",
                 "runs",

@@ -18,18 +18,22 @@
 //   caffenet/<engine>      the paper's network: models/bvlc_reference_caffenet_deploy.prototxt
 //                          with random weights (~61 M parameters), read to fc7 (4096-d)
 //   tiny-darknet/<engine>  ../shared/realdata/models/tiny-darknet (leaky_18, 512-d), when present
-// where <engine> is opencv (OpenCV dnn) or onednn; a case whose extractor reports another engine
-// than asked is skipped with an error. Each network's bundle has random standardised one-vs-one
-// SVMs for forklift / pallet / human (3 binary problems) and the paper's size table; random
-// weights cost what trained ones do. Both engines of a network use the same bundle.
+// where <engine> is opencv (OpenCV dnn), onednn (oneDNN, FP32) or onednn-int8 (oneDNN with int8
+// convolutions and inner products); a case whose extractor reports another engine than asked is
+// skipped with an error. Each network's bundle has random standardised one-vs-one SVMs for
+// forklift / pallet / human (3 binary problems) and the paper's size table; random weights cost
+// what trained ones do. The two FP32 engines of a network share one bundle; onednn-int8 has its
+// own, whose features are calibrated on bench::Int8CalibrationCrops (which steps stay FP32
+// depends on them) and whose manifest carries that calibration, so Load builds the int8 network.
 //
 // After Google Benchmark's table the program prints one block per network. HOG and the
 // segmentation-only baseline: stage | woc ms/frame | paper ms | ratio woc/paper. A CNN: the
-// same stages for each engine side by side, stage | opencv | onednn | onednn/opencv | paper ms,
-// with the ratio (measured in the same run, < 1 = oneDNN faster) for feature extraction, per
-// ROI, the total and the wall time. Each block ends with feature ms per ROI and the total
-// relative to the segmentation-only baseline. Times depend on the machine: the paper measured on
-// a dual-core laptop, so compare ratios, not milliseconds. Nothing passes or fails on time.
+// same stages for each engine side by side, stage | opencv ms | onednn ms | onednn-int8 ms |
+// onednn/opencv | onednn-int8/opencv | paper ms, the ratios (against the first column, OpenCV,
+// measured in the same run; < 1 = faster than OpenCV) for feature extraction, per ROI, the total
+// and the wall time. Each block ends with the ROIs classified per frame and the total relative
+// to the segmentation-only baseline. Times depend on the machine: the paper measured on a
+// dual-core laptop, so compare ratios, not milliseconds. Nothing passes or fails on time.
 #include <algorithm>
 #include <benchmark/benchmark.h>
 #include <cstdio>
@@ -39,6 +43,7 @@
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
+#include <opencv2/imgproc.hpp>
 #include <optional>
 #include <stdexcept>
 #include <string>
@@ -50,6 +55,7 @@
 #include "tiny_networks.h"
 
 #include "woc/runtime/bundle_obstacle_classifier.h"
+#include "woc/runtime/dnn_feature_extractor.h"
 #include "woc/runtime/error.h"
 #include "woc/runtime/feature_extractor_factory.h"
 #include "woc/runtime/file_reading.h"
@@ -188,11 +194,15 @@ ModelBundle RandomBundle(const FeatureIdentity& feature) {
 
 struct Case {
   std::string model;   // "segmentation-only", "hog", "caffenet" or "tiny-darknet".
-  std::string engine;  // "opencv" or "onednn" for a CNN; "" otherwise.
+  std::string engine;  // "opencv", "onednn" or "onednn-int8" for a CNN; "" otherwise.
   std::string description;
   // Google Benchmark's name: "caffenet/onednn", "hog".
   std::string Name() const { return engine.empty() ? model : model + "/" + engine; }
+  bool Int8() const { return engine == "onednn-int8"; }
 };
+
+// In the order of the summary's columns: the ratios are against the first.
+constexpr const char* kEngines[] = {"opencv", "onednn", "onednn-int8"};
 
 std::vector<Case> Cases() {
   std::vector<Case> cases = {
@@ -205,7 +215,7 @@ std::vector<Case> Cases() {
     networks.push_back({"tiny-darknet", "Tiny Darknet to leaky_18, 512-d"});
   }
   for (const auto& [model, description] : networks) {
-    for (const char* engine : {"opencv", "onednn"}) cases.push_back({model, engine, description});
+    for (const char* engine : kEngines) cases.push_back({model, engine, description});
   }
   return cases;
 }
@@ -220,34 +230,55 @@ std::vector<fs::path> ModelSearchPath(const std::string& model) {
   return {};
 }
 
-// The features a network's bundle is trained on, as the factory's extractor reports them (the
-// identity does not depend on the engine).
-FeatureIdentity FeatureOf(const std::string& model) {
-  if (model == "hog") return HogFeatureExtractor().identity();
+struct BundleFeatures {
+  FeatureIdentity identity;
+  std::optional<Int8Calibration> int8;  // Set for the int8 case.
+};
+
+// The features a case's bundle is trained on, as the factory's extractor reports them. The FP32
+// identity does not depend on the engine; the int8 one names its calibration, measured here on
+// the FP32 oneDNN network. Throws as CreateFeatureExtractor and CalibrateInt8 do.
+BundleFeatures FeaturesOf(const Case& c) {
+  if (c.model == "hog") return {HogFeatureExtractor().identity(), std::nullopt};
   FeatureExtractorOptions options;
-  options.model = model;
-  options.model_search_path = ModelSearchPath(model);
-  return CreateFeatureExtractor(options)->identity();
+  options.model = c.model;
+  options.model_search_path = ModelSearchPath(c.model);
+  if (!c.Int8()) return {CreateFeatureExtractor(options)->identity(), std::nullopt};
+  options.engine = InferenceEngine::kOneDnn;
+  options.keep_opencv_network = true;
+  const std::unique_ptr<FeatureExtractor> fp32 = CreateFeatureExtractor(options);
+  options.keep_opencv_network = false;
+  options.int8 =
+      dynamic_cast<DnnFeatureExtractor&>(*fp32).CalibrateInt8(bench::Int8CalibrationCrops(c.model));
+  return {CreateFeatureExtractor(options)->identity(), options.int8};
 }
 
-// The network's bundle folder, written once with WriteModelBundle and shared by both engines.
-fs::path BundleFor(const std::string& model) {
+// The case's bundle folder, written once with WriteModelBundle: the FP32 engines of a network
+// share theirs, the int8 case has its own (other features, and the calibration to rebuild them).
+fs::path BundleFor(const Case& c) {
   static std::map<std::string, fs::path> bundles;
-  const auto it = bundles.find(model);
+  const std::string name = c.Int8() ? c.model + "-int8" : c.model;
+  const auto it = bundles.find(name);
   if (it != bundles.end()) return it->second;
-  const fs::path bundle = Scratch() / "bundles" / model;
-  WriteModelBundle(RandomBundle(FeatureOf(model)), bundle);
-  bundles[model] = bundle;
-  return bundle;
+  const BundleFeatures features = FeaturesOf(c);
+  ModelBundle bundle = RandomBundle(features.identity);
+  bundle.feature_int8 = features.int8;
+  const fs::path folder = Scratch() / "bundles" / name;
+  WriteModelBundle(bundle, folder);
+  bundles[name] = folder;
+  return folder;
 }
 
-// The case's classifier from the network's bundle, on the case's engine. Throws InputError when
-// the extractor runs another engine than asked.
+// The case's classifier from its bundle, on the case's engine (oneDNN for int8: the bundle's
+// calibration makes it int8). Throws InputError when the extractor runs another engine than
+// asked.
 std::shared_ptr<BundleObstacleClassifier> LoadClassifier(const Case& c) {
   std::optional<InferenceEngine> engine;
-  if (!c.engine.empty()) engine = ParseInferenceEngine(c.engine);
+  if (!c.engine.empty()) {
+    engine = c.Int8() ? InferenceEngine::kOneDnn : ParseInferenceEngine(c.engine);
+  }
   std::shared_ptr<BundleObstacleClassifier> classifier = BundleObstacleClassifier::Load(
-      BundleFor(c.model), ModelSearchPath(c.model), {}, /*threads=*/0, engine);
+      BundleFor(c), ModelSearchPath(c.model), {}, /*threads=*/0, engine);
   if (classifier->engine() != c.engine) {
     throw InputError("asked for engine " + (c.engine.empty() ? "(none)" : c.engine) +
                      ", the extractor runs " + classifier->engine());
@@ -354,7 +385,7 @@ class SummaryReporter : public benchmark::ConsoleReporter {
         if (f != nullptr) columns.push_back({c, f, results_.at(c.Name()).size()});
       }
       if (columns.size() == 1) PrintBlock(columns.front(), baseline);
-      if (columns.size() == 2) PrintEngines(columns[0], columns[1], baseline);
+      if (columns.size() > 1) PrintEngines(columns, baseline);
     }
     if (!fs::is_directory(TinyDarknetFiles())) {
       std::printf("\ntiny-darknet: skipped, no %s\n", TinyDarknetFiles().string().c_str());
@@ -402,62 +433,98 @@ class SummaryReporter : public benchmark::ConsoleReporter {
     }
   }
 
-  // One network on two engines: stage | <a> ms | <b> ms | b/a | paper ms, the ratio for the
-  // CNN stage and the whole frame only (the other stages do not depend on the engine).
-  static void PrintEngines(const Column& a, const Column& b, const Figures* baseline) {
-    const Figures& fa = *a.figures;
-    const Figures& fb = *b.figures;
-    const std::string ratio = b.c.engine + "/" + a.c.engine;
-    std::printf("\n%s (%s): %zu + %zu run(s), %.2f obstacles/frame\n",
-                a.c.model.c_str(),
-                a.c.description.c_str(),
-                a.runs,
-                b.runs,
-                fa.obstacles);
-    std::printf("  %-36s %10s %10s %14s %10s\n",
-                "stage",
-                (a.c.engine + " ms").c_str(),
-                (b.c.engine + " ms").c_str(),
-                ratio.c_str(),
-                "paper ms");
-    const auto row =
-        [](const char* stage, double ms_a, double ms_b, bool with_ratio, double paper) {
-          std::printf("  %-36s %10.2f %10.2f ", stage, ms_a, ms_b);
-          if (with_ratio && ms_a > 0) {
-            std::printf("%14.3f ", ms_b / ms_a);
-          } else {
-            std::printf("%14s ", "-");
-          }
-          if (paper > 0) {
-            std::printf("%10.2f\n", paper);
-          } else {
-            std::printf("%10s\n", "-");
-          }
-        };
+  // One network on several engines: stage | <engine> ms per column | <engine>/<first> per
+  // further column | paper ms. The ratios are against the first column (OpenCV) and shown for
+  // the CNN stage and the whole frame only: the other stages do not depend on the engine.
+  static void PrintEngines(const std::vector<Column>& columns, const Figures* baseline) {
+    PrintEnginesHeading(columns);
+    const auto row = [&columns](const char* stage, auto value, bool with_ratio, double paper) {
+      PrintEngineRow(columns, stage, value, with_ratio, paper);
+    };
     row("segmentation (depth to ROIs)",
-        fa.segmentation_ms,
-        fb.segmentation_ms,
+        [](const Figures& f) { return f.segmentation_ms; },
         false,
         PaperMs("segmentation"));
-    row("feature extraction (all ROIs)", fa.feature_ms, fb.feature_ms, true, PaperMs("features"));
-    if (fa.rois > 0 && fb.rois > 0) {
-      row("  per ROI", fa.feature_ms / fa.rois, fb.feature_ms / fb.rois, true, 0);
+    row("feature extraction (all ROIs)",
+        [](const Figures& f) { return f.feature_ms; },
+        true,
+        PaperMs("features"));
+    const bool all_have_rois = std::all_of(
+        columns.begin(), columns.end(), [](const Column& c) { return c.figures->rois > 0; });
+    if (all_have_rois) {
+      row("  per ROI", [](const Figures& f) { return f.feature_ms / f.rois; }, true, 0);
     }
     row("classification (SVMs + size prior)",
-        fa.decision_ms,
-        fb.decision_ms,
+        [](const Figures& f) { return f.decision_ms; },
         false,
         PaperMs("classification"));
-    row("total", fa.total_ms, fb.total_ms, true, PaperMs("total"));
-    row("(wall time per frame)", fa.wall_ms, fb.wall_ms, true, 0);
-    std::printf("  %-36s %10.2f %10.2f\n", "ROIs classified per frame", fa.rois, fb.rois);
+    row("total", [](const Figures& f) { return f.total_ms; }, true, PaperMs("total"));
+    row("(wall time per frame)", [](const Figures& f) { return f.wall_ms; }, true, 0);
+    row("ROIs classified per frame", [](const Figures& f) { return f.rois; }, false, 0);
     if (baseline != nullptr && baseline->total_ms > 0) {
-      std::printf("  total / segmentation-only baseline (%.2f ms): %.2fx %s, %.2fx %s\n",
-                  baseline->total_ms,
-                  fa.total_ms / baseline->total_ms,
-                  a.c.engine.c_str(),
-                  fb.total_ms / baseline->total_ms,
-                  b.c.engine.c_str());
+      std::printf("  total / segmentation-only baseline (%.2f ms):", baseline->total_ms);
+      for (const Column& c : columns) {
+        std::printf("%s %.2fx %s",
+                    &c == &columns.front() ? "" : ",",
+                    c.figures->total_ms / baseline->total_ms,
+                    c.c.engine.c_str());
+      }
+      std::printf("\n");
+    }
+  }
+
+  // A number's column is at least 10 wide, or as wide as its title.
+  static int Width(const std::string& title) {
+    return std::max(10, static_cast<int>(title.size()));
+  }
+  static std::string MsTitle(const Column& column) { return column.c.engine + " ms"; }
+  static std::string RatioTitle(const Column& column, const Column& first) {
+    return column.c.engine + "/" + first.c.engine;
+  }
+
+  // "<model> (<description>): 3 + 3 + 3 run(s), ..." and the column titles.
+  static void PrintEnginesHeading(const std::vector<Column>& columns) {
+    const Column& first = columns.front();
+    std::string runs;
+    for (const Column& c : columns) runs += (runs.empty() ? "" : " + ") + std::to_string(c.runs);
+    std::printf("\n%s (%s): %s run(s), %.2f obstacles/frame\n",
+                first.c.model.c_str(),
+                first.c.description.c_str(),
+                runs.c_str(),
+                first.figures->obstacles);
+    std::printf("  %-36s", "stage");
+    for (const Column& c : columns) std::printf(" %*s", Width(MsTitle(c)), MsTitle(c).c_str());
+    for (size_t i = 1; i < columns.size(); ++i) {
+      const std::string title = RatioTitle(columns[i], first);
+      std::printf(" %*s", Width(title), title.c_str());
+    }
+    std::printf(" %10s\n", "paper ms");
+  }
+
+  // One row of PrintEngines: `value` of each column, then its ratio to the first column's when
+  // `with_ratio` (else "-"), then `paper` ms when > 0 (else "-").
+  template <typename Value>
+  static void PrintEngineRow(const std::vector<Column>& columns,
+                             const char* stage,
+                             Value value,
+                             bool with_ratio,
+                             double paper) {
+    const Column& first = columns.front();
+    std::printf("  %-36s", stage);
+    for (const Column& c : columns) std::printf(" %*.2f", Width(MsTitle(c)), value(*c.figures));
+    const double first_value = value(*first.figures);
+    for (size_t i = 1; i < columns.size(); ++i) {
+      const int width = Width(RatioTitle(columns[i], first));
+      if (with_ratio && first_value > 0) {
+        std::printf(" %*.3f", width, value(*columns[i].figures) / first_value);
+      } else {
+        std::printf(" %*s", width, "-");
+      }
+    }
+    if (paper > 0) {
+      std::printf(" %10.2f\n", paper);
+    } else {
+      std::printf(" %10s\n", "-");
     }
   }
 

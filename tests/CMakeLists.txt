@@ -39,6 +39,7 @@ woc_add_test(runtime/feature_extractor_factory_test
              SOURCES runtime/feature_extractor_factory_test.cc LIBS woc_test_networks)
 woc_add_test(runtime/tiny_darknet_test SOURCES runtime/tiny_darknet_test.cc LIBS woc_test_networks)
 woc_add_test(runtime/utf8_for_json_test SOURCES runtime/utf8_for_json_test.cc LIBS woc::runtime)
+woc_add_test(runtime/int8_calibration_test SOURCES runtime/int8_calibration_test.cc LIBS woc::runtime)
 
 # Installs the runtime into a scratch prefix and builds a small vehicle-side project against it.
 add_test(NAME install/consumer_test
@@ -72,6 +73,7 @@ woc_add_test(toolkit/atomic_file_test SOURCES toolkit/atomic_file_test.cc LIBS w
 woc_add_test(toolkit/manifest_test SOURCES toolkit/manifest_test.cc LIBS woc::toolkit)
 woc_add_test(toolkit/deep_json_test SOURCES toolkit/deep_json_test.cc LIBS woc::toolkit)
 woc_add_test(toolkit/importers_test SOURCES toolkit/importers_test.cc LIBS woc::toolkit)
+woc_add_test(toolkit/tar_reader_test SOURCES toolkit/tar_reader_test.cc LIBS woc::toolkit)
 woc_add_test(toolkit/shipped_manifests_test SOURCES toolkit/shipped_manifests_test.cc
              LIBS woc::toolkit)
 woc_add_test(toolkit/parser_property_test
@@ -106,22 +108,27 @@ add_dependencies(toolkit_feature_cache_test feature_cache_helper)
 woc_add_test(toolkit/system_info_test SOURCES toolkit/system_info_test.cc LIBS woc::toolkit)
 woc_add_test(toolkit/model_check_test SOURCES toolkit/model_check_test.cc
              LIBS woc::toolkit woc_test_networks)
-woc_add_test(toolkit/model_fetch_test SOURCES toolkit/model_fetch_test.cc LIBS woc::toolkit)
+woc_add_test(toolkit/model_fetch_test SOURCES toolkit/model_fetch_test.cc
+             LIBS woc::toolkit woc_test_http)
 woc_add_test(toolkit/image_check_test SOURCES toolkit/image_check_test.cc LIBS woc::toolkit)
 woc_add_test(toolkit/perceptual_hash_test SOURCES toolkit/perceptual_hash_test.cc
              LIBS woc::toolkit)
+woc_add_test(toolkit/http_download_test SOURCES toolkit/http_download_test.cc
+             LIBS woc::toolkit woc_test_http)
 woc_add_test(toolkit/fetch_test SOURCES toolkit/fetch_test.cc LIBS woc::toolkit woc_test_http)
 woc_add_test(toolkit/dataset_build_test SOURCES toolkit/dataset_build_test.cc
              LIBS woc::toolkit woc_test_http)
 
 woc_add_test(apps/cli_test SOURCES apps/cli_test.cc LIBS woc_cli)
+woc_add_test(apps/option_errors_test SOURCES apps/option_errors_test.cc LIBS woc_cli)
 woc_add_test(apps/dataset_command_test SOURCES apps/dataset_command_test.cc LIBS woc::toolkit)
 woc_add_test(apps/dataset_fetch_command_test SOURCES apps/dataset_fetch_command_test.cc
              LIBS woc::toolkit woc_test_http)
 woc_add_test(apps/features_command_test SOURCES apps/features_command_test.cc
              LIBS woc::toolkit woc_test_networks)
 woc_add_test(apps/woc_binary_test SOURCES apps/woc_binary_test.cc LIBS woc::runtime)
-woc_add_test(apps/model_command_test SOURCES apps/model_command_test.cc LIBS woc_test_networks)
+woc_add_test(apps/model_command_test SOURCES apps/model_command_test.cc
+             LIBS woc_test_networks woc_test_http)
 woc_add_test(apps/train_eval_export_test SOURCES apps/train_eval_export_test.cc LIBS woc::toolkit)
 woc_add_test(apps/detect_command_test SOURCES apps/detect_command_test.cc
              LIBS woc::toolkit woc_test_networks)

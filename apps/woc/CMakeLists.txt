@@ -15,6 +15,7 @@ add_library(woc_cli STATIC
   export_command.cc
   info_command.cc
   model_command.cc
+  option_checks.cc
   reproduce_command.cc
   shared_options.cc
   train_command.cc

@@ -12,18 +12,23 @@
 
 #include "command.h"
 #include "json_config.h"
+#include "option_checks.h"
 #include "woc/runtime/build_info.h"
 #include "woc/runtime/error.h"
 #include "woc/runtime/log.h"
 #include "woc/runtime/threading.h"
+#include "woc/toolkit/progress.h"
 
 namespace woc::cli {
 namespace {
 
 constexpr char kFooter[] =
     "Common options of every command: -v/--verbose, -q/--quiet, --threads N, --config FILE.json\n"
-    "(keys are long option names; command-line values win). Exit status: 0 success, 1 failure,\n"
-    "2 usage error, 3 batch finished with some items failed.\n";
+    "(keys are long option names; command-line values win).\n"
+    "Exit status: 0 success; 1 input or I/O error (a bad file, a bad value in --config FILE);\n"
+    "2 usage error (a bad command-line value, named by its flag); 3 finished, but some items\n"
+    "failed (the summary lists them); 130 interrupted by Ctrl-C, 143 by SIGTERM (finished work\n"
+    "is kept).\n";
 
 // One parsed command: its CLI11 app and the object that runs it.
 struct Node {
@@ -51,19 +56,19 @@ void CheckConfigFile(const std::string& file) {
   }
 }
 
-void AddCommonOptions(FrontEnd& front, CLI::App& app, const std::vector<std::string>& path) {
+void AddCommonOptions(FrontEnd& front, CLI::App& app) {
   app.add_flag("-v,--verbose", front.common.verbose, "More detail; stack traces with errors");
   app.add_flag("-q,--quiet", front.common.quiet, "Only errors and warnings; no progress");
   app.add_option("--threads", front.common.threads, "Worker threads (0 = all cores)")
-      ->check(CLI::Range(0, 4096))
+      ->check(Between(0, 4096, "a thread count % (0 = all cores)"))
       ->capture_default_str();
   // The root app reads the config file after parsing; this option tells it which file and
-  // which command's options the keys belong to.
+  // which command's options the keys set.
   app.add_option_function<std::string>(
          "--config",
-         [&front, path](const std::string& file) {
+         [&front, &app](const std::string& file) {
            CheckConfigFile(file);
-           front.config->SetCommandPath(path);
+           front.config->SetCommand(app);
            front.root.get_config_ptr()->add_result(file);
            // Known before the file is read, so errors while reading it can name it.
            front.common.config_file = file;
@@ -166,7 +171,7 @@ void AddCommand(FrontEnd& front, CLI::App& parent, const CommandSpec& spec,
   path.push_back(spec.name);
   CLI::App* app = parent.add_subcommand(spec.name, spec.summary);
   app->footer(kFooter);
-  AddCommonOptions(front, *app, path);
+  AddCommonOptions(front, *app);
   Node node{app, spec.make ? spec.make() : nullptr, path};
   if (node.command) node.command->Configure(*app);
   CheckIntegerOptions(*app);
@@ -211,6 +216,13 @@ std::string OneLine(std::string text) {
   return text;
 }
 
+// The --config file being read: the command's, or the one given before the command.
+std::string ConfigFileName(FrontEnd& front) {
+  if (!front.common.config_file.empty()) return front.common.config_file;
+  const CLI::Option* config = front.root.get_config_ptr();
+  return config != nullptr && config->count() > 0 ? config->as<std::string>() : std::string();
+}
+
 int ReportParseError(const std::vector<CommandSpec>& table, const std::vector<std::string>& args,
                      FrontEnd& front, const CLI::ParseError& error, std::ostream& out,
                      std::ostream& err) {
@@ -219,45 +231,34 @@ int ReportParseError(const std::vector<CommandSpec>& table, const std::vector<st
     return front.root.exit(error, out, err);
   }
   const Node* node = SelectedNode(front);
+  // JsonConfig reports what is wrong in the file: an input error, like any file's.
+  if (dynamic_cast<const CLI::ConfigError*>(&error) != nullptr ||
+      dynamic_cast<const CLI::FileError*>(&error) != nullptr) {
+    err << CommandName(node) << ": error: --config " << ConfigFileName(front) << ": "
+        << OneLine(error.what()) << '\n';
+    return kExitFailure;
+  }
   std::string message = OneLine(error.what());
   const bool word_given = args.size() > 1 && !args[1].empty() && args[1][0] != '-';
   if (node == nullptr && word_given) {
     message = "unknown command '" + args[1] + "' (commands: " + CommandList(table) + ")";
-  } else if (dynamic_cast<const CLI::ConfigError*>(&error) != nullptr ||
-             (dynamic_cast<const CLI::FileError*>(&error) != nullptr &&
-              !front.common.config_file.empty())) {
-    // CLI11 words an unknown key as "INI was not able to parse <command>.<key>".
-    const std::string cli11_unknown = "INI was not able to parse ";
-    if (message.rfind(cli11_unknown, 0) == 0) {
-      std::string key = message.substr(cli11_unknown.size());
-      key = key.substr(key.rfind('.') == std::string::npos ? 0 : key.rfind('.') + 1);
-      message = "unknown key '" + key + "': keys are the command's long option names";
-    }
-    message = "--config " + front.common.config_file + ": " + message;
-  } else if (!front.common.config_file.empty()) {
-    // The value may come from the file as well as from the command line.
-    message += " (from the command line or --config " + front.common.config_file + ")";
-  }
-  // CLI::NonNegativeNumber words its range with the largest double.
-  const std::string huge_range = " not in range 0.000000 to 1797";
-  if (const size_t at = message.find(huge_range); at != std::string::npos) {
-    const size_t end = message.find(' ', at + huge_range.size());
-    message.replace(at, end == std::string::npos ? std::string::npos : end - at,
-                    ": expected a number >= 0");
   }
   err << CommandName(node) << ": error: " << message << " (see '" << CommandName(node)
       << " --help')\n";
   return kExitUsage;
 }
 
-// The flag of `node` that sets the options field `field` ("segmentation.max_range_m"), as
-// Command::FlagsOfFields describes; empty when no option of the command sets it.
-std::string FlagForField(const Node& node, std::string field) {
-  if (field.rfind("--", 0) == 0) return {};  // Already a flag.
+// The option of `node` that sets the options field `field` ("segmentation.max_range_m"), as
+// Command::FlagsOfFields describes; a record that is already a flag ("--max-pixels") is that
+// flag's option. Null when no option of the command sets it.
+const CLI::Option* OptionForField(const Node& node, std::string field) {
+  if (field.rfind("--", 0) == 0) return node.app->get_option_no_throw(field);
   field = field.substr(field.rfind('.') + 1);
   if (node.command) {
     const std::map<std::string, std::string> declared = node.command->FlagsOfFields();
-    if (const auto it = declared.find(field); it != declared.end()) return it->second;
+    if (const auto it = declared.find(field); it != declared.end()) {
+      return node.app->get_option_no_throw(it->second);
+    }
   }
   std::replace(field.begin(), field.end(), '_', '-');
   std::vector<std::string> names = {field};
@@ -269,23 +270,48 @@ std::string FlagForField(const Node& node, std::string field) {
     }
   }
   for (const std::string& name : names) {
-    if (node.app->get_option_no_throw("--" + name) != nullptr) return "--" + name;
+    if (const CLI::Option* option = node.app->get_option_no_throw("--" + name)) return option;
   }
-  return {};
+  return nullptr;
 }
 
-// What an error says, with the flag in place of the field when an options Check() names one
-// (its record is the field, and it has no file or line).
-std::string DescribeError(const Error& error, const Node& node, const CommonOptions& common) {
+// The option whose value an options Check() refused: its error names the field as its record
+// and has no file or line. Null for any other error.
+const CLI::Option* RefusedOption(const Error& error, const Node& node) {
   const ErrorContext& context = error.context();
-  if (!context.file.empty() || context.line != 0 || context.record.empty()) return error.what();
-  const std::string flag = FlagForField(node, context.record);
-  if (flag.empty()) return error.what();
-  std::string text = flag + ": " + error.reason();
-  if (!common.config_file.empty()) {
-    text += " (from the command line or --config " + common.config_file + ")";
+  if (!context.file.empty() || context.line != 0 || context.record.empty()) return nullptr;
+  return OptionForField(node, context.record);
+}
+
+// One rule for every value a Check() refuses: from the command line it is a usage error naming
+// the flag (exit 2), from --config an input error naming the file and key (exit 1), whichever
+// kind of error the library threw. Other errors keep their kind: UsageError 2, the rest 1.
+int ReportError(FrontEnd& front, const Node& node, const Error& error, std::ostream& err) {
+  const std::string name = CommandName(&node);
+  const CLI::Option* option = RefusedOption(error, node);
+  const std::optional<std::string> key =
+      option != nullptr ? front.config->KeyThatSet(*option) : std::nullopt;
+  if (key) {
+    err << name << ": error: --config " << ConfigFileName(front) << ": key '" << *key
+        << "': " << error.reason() << '\n';
+    return kExitFailure;
   }
-  return text;
+  if (option != nullptr || dynamic_cast<const UsageError*>(&error) != nullptr) {
+    const std::string text =
+        option != nullptr ? option->get_name() + ": " + error.reason() : std::string(error.what());
+    err << name << ": error: " << text << " (see '" << name << " --help')\n";
+    return kExitUsage;
+  }
+  err << name << ": error: " << error.what() << '\n';
+  if (front.common.verbose) err << "stack where the error was raised:\n" << error.Backtrace();
+  return kExitFailure;
+}
+
+// 128 + the signal, as a shell reports a command the signal ended: the command stopped at a
+// safe point and kept what it had finished.
+int InterruptedExitCode() {
+  const int signal = InterruptSignal();
+  return signal != 0 ? 128 + signal : kExitInterrupted;
 }
 
 int RunSelected(FrontEnd& front, Node& node, std::ostream& out, std::ostream& err,
@@ -301,15 +327,17 @@ int RunSelected(FrontEnd& front, Node& node, std::ostream& out, std::ostream& er
       err << name << ": error: a subcommand is required (see '" << name << " --help')\n";
       return kExitUsage;
     }
-    return node.command->Run(console);
-  } catch (const UsageError& error) {
-    err << name << ": error: " << DescribeError(error, node, common) << " (see '" << name
-        << " --help')\n";
-    return kExitUsage;
+    const int code = node.command->Run(console);
+    if (!InterruptToken().IsCancelled()) return code;
+    // Asked to stop, it finished anyway; the status still says so, so that `woc ... && next`
+    // does not go on.
+    err << name << ": interrupted after the work had finished\n";
+    return InterruptedExitCode();
+  } catch (const CancelledError& error) {
+    err << name << ": " << error.what() << '\n';
+    return InterruptedExitCode();
   } catch (const Error& error) {
-    err << name << ": error: " << DescribeError(error, node, common) << '\n';
-    if (common.verbose) err << "stack where the error was raised:\n" << error.Backtrace();
-    return kExitFailure;
+    return ReportError(front, node, error, err);
   } catch (const cv::Exception& error) {
     err << name << ": error: OpenCV: " << OneLine(error.what()) << '\n';
     return kExitFailure;
@@ -356,6 +384,7 @@ int RunWoc(const std::vector<CommandSpec>& table, const std::vector<std::string>
                       std::string(kFooter));
     front.root.require_subcommand(1, 1);
     front.root.config_formatter(front.config);
+    front.config->SetCommand(front.root);  // Until --config after a command names another.
     front.root.allow_config_extras(CLI::config_extras_mode::error);
     front.root.set_config("--config", "", "Read options from a JSON file")
         ->group("")  // Hidden: users pass --config after the command.

@@ -19,9 +19,10 @@ namespace woc::cli {
 // Exit status of the woc command.
 enum ExitCode : int {
   kExitSuccess = 0,
-  kExitFailure = 1,         // The command could not do its job.
-  kExitUsage = 2,           // The command line (or --config file) is wrong.
+  kExitFailure = 1,         // Bad input or I/O: a file (the --config file too), a download.
+  kExitUsage = 2,           // A command-line value is wrong; the message names its flag.
   kExitPartialFailure = 3,  // A batch finished but some items failed; the summary says which.
+  kExitInterrupted = 130,   // Stopped by Ctrl-C (128 + SIGINT; SIGTERM gives 143).
 };
 
 // Options every command accepts. Defaults live here and nowhere else.
@@ -64,9 +65,10 @@ class Command {
   // Runs the command after a successful parse; returns an ExitCode. Errors are thrown as
   // woc::Error and turned into messages and exit codes by the front end.
   virtual int Run(Console& console) = 0;
-  // When an options Check() fails, the front end names the flag that sets the field: the field's
-  // name with '-' for '_', with or without its unit (max_depth_m is --max-depth). A flag named
-  // otherwise is listed here, field to flag, e.g. {"sigma_per_m2", "--noise"}.
+  // When an options Check() fails, the front end names the flag that sets the field (and exits
+  // with kExitUsage): the field's name with '-' for '_', with or without its unit (max_depth_m
+  // is --max-depth). A flag named otherwise is listed here, field to flag, e.g.
+  // {"sigma_per_m2", "--noise"}.
   virtual std::map<std::string, std::string> FlagsOfFields() const { return {}; }
 };
 

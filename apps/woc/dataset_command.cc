@@ -5,6 +5,7 @@
 #include <iostream>
 
 #include "command.h"
+#include "option_checks.h"
 #include "woc/runtime/error.h"
 #include "woc/toolkit/dataset_build.h"
 #include "woc/toolkit/dataset_review.h"
@@ -50,8 +51,7 @@ class DatasetImportCommand : public Command {
   void Configure(CLI::App& app) override {
     app.add_option("--from", format_, "Input format")
         ->required()
-        ->check(CLI::IsMember({"imagenet-urls", "imagenet-local", "inria", "bing", "urls",
-                               "folder"}));
+        ->check(OneOf({"imagenet-urls", "imagenet-local", "inria", "bing", "urls", "folder"}));
     app.add_option("inputs", inputs_,
                    "Input files or folders: an ImageNet URL list, synset folder or tar, the "
                    "INRIAPerson root, saved Bing responses, a URL list, or a folder")
@@ -169,62 +169,85 @@ class DatasetFetchCommand : public Command {
     app.add_flag("--force", options_.force,
                  "Build in a non-empty folder that is no woc dataset, beside its files (woc "
                  "deletes no file it did not write)");
+    // What needs two options (--max-backoff at least --backoff, the fractions together, a pixel
+    // limit above the minimum size) DatasetBuildOptions::Check() refuses before any work.
     app.add_option("--transfers", fetch.max_transfers, "Downloads at once")
-        ->check(CLI::Range(1, 256))
+        ->check(Between(1, 256, "a transfer count"))
         ->capture_default_str();
     app.add_option("--per-host", fetch.max_per_host, "Downloads at once from one host")
-        ->check(CLI::Range(1, 64))
+        ->check(Between(1, 64, "a transfer count"))
         ->capture_default_str();
     app.add_option("--connect-timeout", fetch.connect_timeout_seconds,
                    "Seconds to wait for a host to accept a connection")
+        ->check(Above(0, "a time in seconds"))
         ->capture_default_str();
     app.add_option("--stall-timeout", fetch.stall_timeout_seconds,
                    "Abort a download that receives less than 1 byte/s for this many seconds")
+        ->check(AtLeast(1, "a time in whole seconds"))
         ->capture_default_str();
     app.add_option("--timeout", fetch.transfer_timeout_seconds,
                    "Abort a download that takes longer than this many seconds")
+        ->check(Above(0, "a time in seconds"))
         ->capture_default_str();
     app.add_option("--attempts", fetch.attempts,
                    "Tries per URL for 429, 5xx and dropped connections")
+        ->check(AtLeast(1, "an attempt count"))
         ->capture_default_str();
     app.add_option("--backoff", fetch.backoff_seconds, "Seconds before the first retry (doubles)")
+        ->check(AtLeast(0, "a time in seconds"))
         ->capture_default_str();
-    app.add_option("--max-backoff", fetch.max_backoff_seconds, "Longest wait between retries")
+    app.add_option("--max-backoff", fetch.max_backoff_seconds,
+                   "Longest wait between retries (s; at least --backoff)")
+        ->check(AtLeast(0, "a time in seconds"))
         ->capture_default_str();
     app.add_option("--max-retry-after", fetch.max_retry_after_seconds,
                    "A server's Retry-After beyond this many seconds fails the URL")
+        ->check(AtLeast(0, "a time in seconds"))
         ->capture_default_str();
     app.add_option("--max-bytes", fetch.max_bytes, "Size cap of a download or local file")
+        ->check(AtLeast(1, "a size in bytes"))
         ->capture_default_str();
     app.add_option("--max-redirects", fetch.max_redirects, "Longest redirect chain followed")
+        ->check(AtLeast(0, "a redirect count"))
         ->capture_default_str();
     app.add_option("--min-width", options_.limits.min_width_px,
                    "Images and crops narrower than this are refused (pixels)")
+        ->check(AtLeast(1, "a width in pixels"))
         ->capture_default_str();
     app.add_option("--min-height", options_.limits.min_height_px,
                    "Images and crops lower than this are refused (pixels)")
+        ->check(AtLeast(1, "a height in pixels"))
         ->capture_default_str();
     app.add_option("--max-pixels", options_.limits.max_pixels,
-                   "Images with more pixels are refused before decoding")
+                   "Images with more pixels are refused before decoding (at least "
+                   "--min-width x --min-height)")
+        ->check(AtLeast(1, "a pixel count"))
         ->capture_default_str();
     app.add_option("--margin", options_.crop_margin,
                    "Added around each crop box, as a fraction of its width and height")
+        ->check(Between(0, 1, "a crop margin % (a fraction of the box)"))
         ->capture_default_str();
     app.add_option("--resize", options_.resize_max_side_px,
                    "Shrink images whose longer side exceeds this (pixels; 0 = keep)")
+        ->check(AtLeast(0, "a side % pixels (0 = keep)"))
         ->capture_default_str();
     app.add_option("--near-duplicate-distance", options_.near_duplicate_distance,
                    "Largest pHash Hamming distance of near duplicates (-1 = off)")
+        ->check(Between(-1, 64, "a Hamming distance % (-1 = off)"))
         ->capture_default_str();
     app.add_option("--train", options_.split.train_count, "Train images per class")
+        ->check(AtLeast(0, "an image count"))
         ->capture_default_str();
     app.add_option("--test", options_.split.test_count, "Test images per class")
+        ->check(AtLeast(0, "an image count"))
         ->capture_default_str();
     app.add_option("--train-fraction", options_.split.train_fraction,
                    "Fraction of each class for train (with --test-fraction, instead of counts)")
+        ->check(Between(0, 1, "a fraction"))
         ->capture_default_str();
     app.add_option("--test-fraction", options_.split.test_fraction,
-                   "Fraction of each class for test")
+                   "Fraction of each class for test (with --train-fraction; the two at most 1)")
+        ->check(Between(0, 1, "a fraction"))
         ->capture_default_str();
     app.add_option("--seed", options_.split.seed, "Seed of the split order")->capture_default_str();
   }
@@ -261,6 +284,7 @@ class DatasetReviewCommand : public Command {
                    "Rejects file the pages name (default: the build's, else rejects.txt)")
         ->type_name("FILE");
     app.add_option("--thumbnail", options_.thumbnail_px, "Longer side of the thumbnails (pixels)")
+        ->check(Between(16, 2048, "a thumbnail size in pixels"))
         ->capture_default_str();
   }
 

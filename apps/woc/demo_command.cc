@@ -1,9 +1,11 @@
 // woc demo: synthetic warehouse -> dataset -> features -> SVMs -> detection -> tables, offline.
 #include "command.h"
+#include "option_checks.h"
 #include "shared_options.h"
 
 #include "woc/runtime/feature_extractor_factory.h"
 #include "woc/toolkit/demo.h"
+#include "woc/toolkit/synthetic_warehouse.h"
 
 namespace woc::cli {
 namespace {
@@ -21,13 +23,18 @@ class DemoCommand : public Command {
                    model_dirs_,
                    "Folder with model descriptions and files (repeatable; then ./models)");
     AddEngineOption(app, options_.engine);
+    // The demo renders them with woc synth, which makes at most kMaxSynthFrames.
+    const CLI::Validator frames = Between(4, kMaxSynthFrames, "a frame count");
     app.add_option("--train-frames", options_.train_frames, "Synthetic frames for training crops")
+        ->check(frames)
         ->capture_default_str();
     app.add_option("--test-frames", options_.test_frames, "Synthetic frames for test crops")
+        ->check(frames)
         ->capture_default_str();
     app.add_option("--validation-frames",
                    options_.validation_frames,
                    "Frames of the labelled validation recording")
+        ->check(frames)
         ->capture_default_str();
     app.add_option("--seed", options_.seed, "Seed of the synthetic warehouse")
         ->capture_default_str();

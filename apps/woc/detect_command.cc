@@ -1,8 +1,7 @@
 // woc detect: the runtime pipeline over a recording, with pictures, crops and (with labels)
 // detection recall and precision.
-#include <limits>
-
 #include "command.h"
+#include "option_checks.h"
 #include "shared_options.h"
 
 #include "woc/runtime/bundle_obstacle_classifier.h"
@@ -23,39 +22,54 @@ class DetectCommand : public Command {
         ->required();
     app.add_option(
            "--max-frames", options_.max_frames, "Process at most this many frames (0 = all)")
+        ->check(AtLeast(0, "a frame count % (0 = all)"))
         ->capture_default_str();
     app.add_option("--match-iou",
                    options_.match_iou,
                    "Smallest ROI IoU at which a detection matches a label")
+        ->check(Interval(0, 1, "(]", "an IoU"))
         ->capture_default_str();
     app.add_flag("!--no-annotated", options_.write_annotated, "Do not write annotated images");
     app.add_flag("!--no-crops", options_.write_crops, "Do not write ROI crops");
     app.add_option("--max-time-difference",
                    recording_options_.max_time_difference_s,
                    "Largest RGB-depth time difference when pairing frames (s)")
+        ->check(AtLeast(0, "a time in seconds"))
         ->capture_default_str();
     app.add_option("--max-pixels",
                    recording_options_.max_frame_pixels,
                    "Refuse frames whose header announces more pixels (width x height) than this, "
                    "before decoding them")
-        ->check(CLI::Range(int64_t{1}, std::numeric_limits<int64_t>::max()))
+        ->check(AtLeast(1, "a pixel count"))
         ->capture_default_str();
     SegmentationOptions& s = options_.pipeline.segmentation;
+    // Which of these go together (a height above --ground-threshold, a voxel size for the
+    // range) SegmentationOptions::Check() decides, and the front end names the flag.
     app.add_option("--max-range", s.max_range_m, "r_m: drop points farther on the floor plane (m)")
+        ->check(Above(0, "a distance in metres"))
         ->capture_default_str();
     app.add_option("--cluster-radius", s.cluster_radius_m, "r_c: clustering radius (m)")
+        ->check(Above(0, "a radius in metres"))
         ->capture_default_str();
-    app.add_option("--voxel-size", s.voxel_size_m, "Voxel grid edge (m)")->capture_default_str();
+    app.add_option("--voxel-size", s.voxel_size_m, "Voxel grid edge (m)")
+        ->check(Above(0, "a size in metres"))
+        ->capture_default_str();
     app.add_option("--ground-threshold",
                    s.ground_threshold_m,
                    "Points up to this height above the floor are floor (m)")
+        ->check(AtLeast(0, "a height in metres"))
         ->capture_default_str();
-    app.add_option("--max-height", s.max_height_m, "Drop points above this height (m)")
+    app.add_option("--max-height",
+                   s.max_height_m,
+                   "Drop points above this height (m; above --ground-threshold)")
+        ->check(Above(0, "a height in metres"))
         ->capture_default_str();
     app.add_option(
            "--min-cluster-points", s.min_cluster_points, "Drop clusters with fewer occupied voxels")
+        ->check(AtLeast(1, "a voxel count"))
         ->capture_default_str();
     app.add_option("--pixel-stride", s.pixel_stride, "Use every n-th depth pixel")
+        ->check(AtLeast(1, "a stride"))
         ->capture_default_str();
     app.add_option("--size-table",
                    size_table_,

@@ -1,6 +1,7 @@
 // woc eval: a trained model (or bundle) on a feature cache's split: confusion matrix, the
 // paper's Acc column, precision / recall / F1, bootstrap intervals, as Markdown, CSV, JSON, PNG.
 #include "command.h"
+#include "option_checks.h"
 #include "woc/toolkit/evaluation.h"
 #include "woc/toolkit/report.h"
 
@@ -17,11 +18,15 @@ class EvalCommand : public Command {
         ->required()
         ->check(CLI::ExistingFile);
     app.add_option("--out", out_, "Report folder to write")->required();
-    app.add_option("--split", options_.split, "Split to evaluate")->capture_default_str();
+    app.add_option("--split", options_.split, "Split to evaluate")
+        ->check(NotEmpty("a split name (e.g. test)"))
+        ->capture_default_str();
     app.add_option("--bootstrap", options_.bootstrap_resamples,
                    "Bootstrap resamples for the confidence intervals (0 = none)")
+        ->check(Between(0, 1000000, "a resample count"))
         ->capture_default_str();
     app.add_option("--confidence", options_.confidence, "Level of the confidence intervals")
+        ->check(Interval(0, 1, "()", "a confidence level"))
         ->capture_default_str();
     app.add_option("--seed", options_.seed, "Seed of the bootstrap")->capture_default_str();
   }

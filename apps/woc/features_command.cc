@@ -1,9 +1,11 @@
 // woc features: a dataset's CNN (or HOG) features into an HDF5 cache; `info` describes a cache,
 // `merge` joins shard caches.
 #include <algorithm>
-#include <limits>
+#include <cstdio>
+#include <string>
 
 #include "command.h"
+#include "option_checks.h"
 #include "shared_options.h"
 
 #include "woc/runtime/error.h"
@@ -12,9 +14,37 @@
 #include "woc/toolkit/atomic_file.h"
 #include "woc/toolkit/feature_cache.h"
 #include "woc/toolkit/feature_extraction.h"
+#include "woc/toolkit/int8_dataset_calibration.h"
 
 namespace woc::cli {
 namespace {
+
+bool IsShard(const std::string& text) {
+  try {
+    ParseShard(text);
+    return true;
+  } catch (const UsageError&) {
+    return false;
+  }
+}
+
+std::vector<std::string> LayoutNames() {
+  std::vector<std::string> names;
+  for (const DatasetLayout layout : {DatasetLayout::kAuto,
+                                     DatasetLayout::kIndex,
+                                     DatasetLayout::kClassFolders,
+                                     DatasetLayout::kSplitClassFolders}) {
+    names.emplace_back(ToString(layout));
+  }
+  return names;
+}
+
+// "4.2" for 0.042.
+std::string Percent(double fraction) {
+  char text[32];
+  std::snprintf(text, sizeof(text), "%.1f", 100.0 * fraction);
+  return text;
+}
 
 class FeaturesCommand : public Command {
  public:
@@ -24,39 +54,54 @@ class FeaturesCommand : public Command {
     app.add_option("--out", output_, "Feature cache to create or bring up to date (HDF5)");
     app.add_option(
            "--model", extractor_.model, "Model description name in the model search path, or hog")
+        ->check(NotEmpty("a model name"))
         ->capture_default_str();
     app.add_option("--layer", extractor_.layer, "Layer to read (default: the description's)");
     AddEngineOption(app, extractor_.engine);
+    app.add_flag("--int8",
+                 int8_,
+                 "Run the network on int8 (oneDNN; VNNI where the CPU has it), calibrated first on "
+                 "the training split's images. Faster; the features differ from FP32's, and a "
+                 "model trained on them runs int8 too");
+    app.add_option("--calibration-images",
+                   calibration_.max_images,
+                   "With --int8: training images the calibration reads at most, spread over the "
+                   "split")
+        ->check(AtLeast(1, "an image count"))
+        ->capture_default_str();
     app.add_option("--model-dir",
                    model_dirs_,
                    "Folder with model descriptions and files; searched before ./models")
         ->type_name("DIR");
     app.add_option("--shard", options_.shard, "Compute only slice K of N (K/N, 0-based)")
+        ->check(Expect(IsShard, "a shard K/N with 0 <= K < N, e.g. 0/4", ""))
         ->type_name("K/N");
     app.add_option(
            "--workers", options_.workers, "Worker threads, one network each (0 = --threads)")
-        ->check(CLI::NonNegativeNumber)
+        ->check(AtLeast(0, "a worker count % (0 = --threads)"))
         ->capture_default_str();
     app.add_option("--net-threads",
                    extractor_.threads,
                    "Threads per network (0 = --threads divided by --workers)")
-        ->check(CLI::NonNegativeNumber)
+        ->check(AtLeast(0, "a thread count % (0 = --threads divided by --workers)"))
         ->capture_default_str();
     app.add_option("--batch", options_.batch_size, "Images per forward pass and journal record")
-        ->check(CLI::PositiveNumber)
+        ->check(Between(1, 4096, "a batch size"))
         ->capture_default_str();
     app.add_option("--classes",
                    options_.dataset_options.class_names,
                    "Class order, comma-separated (default: sorted names)")
+        ->check(NotEmpty("a class name"))
         ->delimiter(',');
     app.add_option(
            "--layout", layout_, "Dataset form: auto, index, class-folders, split-class-folders")
+        ->check(OneOf(LayoutNames()))
         ->capture_default_str();
     app.add_option("--max-pixels",
                    options_.max_pixels,
                    "Refuse images whose header announces more pixels (width x height) than this, "
                    "before decoding them")
-        ->check(CLI::Range(int64_t{1}, std::numeric_limits<int64_t>::max()))
+        ->check(AtLeast(1, "a pixel count"))
         ->capture_default_str();
     app.add_flag("--replace",
                  options_.replace_mismatched,
@@ -64,7 +109,7 @@ class FeaturesCommand : public Command {
     app.add_option("--deflate",
                    options_.write_options.deflate_level,
                    "Compression level of the cache (0 = none)")
-        ->check(CLI::Range(0, 9))
+        ->check(Between(0, 9, "a deflate level"))
         ->capture_default_str();
     app.add_option("--summary",
                    summary_path_,
@@ -86,6 +131,7 @@ class FeaturesCommand : public Command {
     extractor_.Check();
     options_.Check();
 
+    if (int8_) Calibrate(console);
     auto progress = console.MakeProgress();
     const FeatureExtractorOptions extractor = extractor_;
     const FeatureExtractionSummary summary = ExtractFeatures(
@@ -102,6 +148,25 @@ class FeaturesCommand : public Command {
   }
 
  private:
+  // Measures the int8 ranges on the training split; the extractors then run int8.
+  void Calibrate(Console& console) {
+    calibration_.dataset = options_.dataset;
+    calibration_.dataset_options = options_.dataset_options;
+    calibration_.max_pixels = options_.max_pixels;
+    const Int8DatasetCalibration measured = CalibrateInt8OnDataset(calibration_, extractor_);
+    extractor_.int8 = measured.calibration;
+    console.out() << "int8 calibration: " << measured.images_used << " images of split '"
+                  << calibration_.split << "'"
+                  << (measured.images_skipped > 0
+                          ? " (" + std::to_string(measured.images_skipped) + " skipped)"
+                          : std::string())
+                  << ": " << DescribePrecision(measured.calibration) << ", features within "
+                  << Percent(measured.calibration.feature_error)
+                  << " % of FP32's (relative L2, on the calibration crops)\n";
+  }
+
+  bool int8_ = false;
+  Int8DatasetCalibrationOptions calibration_;
   std::string dataset_;
   std::string output_;
   std::string layout_{ToString(DatasetLayout::kAuto)};
@@ -140,7 +205,7 @@ class FeaturesMergeCommand : public Command {
     app.add_option("inputs", inputs_, "Caches to merge, e.g. the shards of one dataset")
         ->required();
     app.add_option("--deflate", options_.deflate_level, "Compression level (0 = none)")
-        ->check(CLI::Range(0, 9))
+        ->check(Between(0, 9, "a deflate level"))
         ->capture_default_str();
   }
 

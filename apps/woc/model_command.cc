@@ -1,6 +1,7 @@
 // woc model check / woc model fetch: verify and try out a described feature network, or download
 // its files.
 #include "command.h"
+#include "option_checks.h"
 #include "shared_options.h"
 #include "woc/runtime/feature_extractor_factory.h"
 #include "woc/toolkit/atomic_file.h"
@@ -70,12 +71,15 @@ class ModelFetchCommand : public Command {
                    "the primary ones");
     app.add_option("--connect-timeout", options_.connect_timeout_seconds,
                    "Give up on a host that does not answer within this time (s)")
+        ->check(Between(1, 3600, "a time in seconds"))
         ->capture_default_str();
     app.add_option("--stall-timeout", options_.stall_timeout_seconds,
                    "Give up on a transfer that receives nothing for this long (s)")
+        ->check(Between(1, 3600, "a time in seconds"))
         ->capture_default_str();
     app.add_option("--attempts", options_.attempts,
                    "Tries per file; each retry resumes the partial download")
+        ->check(Between(1, 100, "an attempt count"))
         ->capture_default_str();
     AddSummaryOptions(app, json_, summary_path_);
   }

@@ -1,6 +1,7 @@
 // woc reproduce: the paper's Tables 2, 3 and 4 (and the layer and clutter experiments) from one
 // command or one --config file, each beside the paper's figures.
 #include "command.h"
+#include "option_checks.h"
 #include "shared_options.h"
 
 #include "woc/runtime/feature_extractor_factory.h"
@@ -37,6 +38,10 @@ class ReproduceCommand : public Command {
         ->capture_default_str();
     app.add_option("--layer", options_.layer, "Layer of the main run (default: the description's)");
     AddEngineOption(app, options_.engine);
+    app.add_flag("--int8",
+                 options_.int8,
+                 "Features on int8 (oneDNN), each layer calibrated on the training split first; "
+                 "the models then run int8 in detection too");
     app.add_option("--compare-layers",
                    options_.compare_layers,
                    "More layers to train and test for the layer comparison (e.g. fc6 pool5)");
@@ -50,24 +55,32 @@ class ReproduceCommand : public Command {
                    options_.teach_in_frames,
                    "Fit the ground plane on the recording's first N frames first (0 = use its "
                    "calibration.json as it is)")
+        ->check(AtLeast(0, "a frame count"))
         ->capture_default_str();
     app.add_option(
            "--workers", options_.workers, "Feature workers, one network each (0 = --threads)")
+        ->check(AtLeast(0, "a worker count % (0 = --threads)"))
         ->capture_default_str();
-    app.add_option("--batch", options_.batch_size, "Crops per forward pass")->capture_default_str();
+    app.add_option("--batch", options_.batch_size, "Crops per forward pass")
+        ->check(Between(1, 4096, "a batch size"))
+        ->capture_default_str();
     app.add_option("--c-grid", options_.training.c_grid, "C values tried by cross-validation")
+        ->check(Above(0, "a C value"))
         ->capture_default_str();
     app.add_option("--folds", options_.training.folds, "Cross-validation folds")
+        ->check(FoldCount())
         ->capture_default_str();
     app.add_option("--seed", options_.training.seed, "Seed of the folds and the bootstrap")
         ->capture_default_str();
     app.add_option("--bootstrap",
                    options_.evaluation.bootstrap_resamples,
                    "Bootstrap resamples for the confidence intervals")
+        ->check(Between(0, 1000000, "a resample count"))
         ->capture_default_str();
     app.add_option("--max-frames",
                    options_.detection.max_frames,
                    "Use at most this many frames of the recording (0 = all)")
+        ->check(AtLeast(0, "a frame count % (0 = all)"))
         ->capture_default_str();
     app.add_option("--note", options_.data_note, "A line shown above the tables");
   }

@@ -1,5 +1,6 @@
 // woc synth: recordings of a procedural warehouse with exact labels and training crops.
 #include "command.h"
+#include "option_checks.h"
 
 #include "woc/toolkit/synthetic_warehouse.h"
 
@@ -10,22 +11,29 @@ class SynthCommand : public Command {
  public:
   void Configure(CLI::App& app) override {
     app.add_option("--out", out_, "Output folder (recording/, crops/, summary.json)")->required();
-    app.add_option("--frames", options_.frames, "Frames to render")->capture_default_str();
+    app.add_option("--frames", options_.frames, "Frames to render")
+        ->check(Between(1, kMaxSynthFrames, "a frame count"))
+        ->capture_default_str();
     app.add_option("--seed", options_.seed, "Random seed: same seed, same files")
         ->capture_default_str();
     app.add_option("--empty-frames",
                    options_.empty_frames,
-                   "Leading frames of empty aisle, for woc calibrate")
+                   "Leading frames of empty aisle, for woc calibrate (up to --frames)")
+        ->check(AtLeast(0, "a frame count"))
         ->capture_default_str();
     app.add_option("--max-objects", options_.max_objects, "Objects per frame: 1 .. this")
+        ->check(Between(1, 20, "an object count"))
         ->capture_default_str();
     app.add_option("--camera-height", options_.camera_height_m, "Camera above the floor (m)")
+        ->check(Interval(0.2, 5, "()", "a height % m"))
         ->capture_default_str();
     app.add_option("--pitch", options_.pitch_down_deg, "Camera pitched down by (degrees)")
+        ->check(Interval(0, 60, "[)", "an angle % degrees"))
         ->capture_default_str();
     app.add_option("--noise",
                    options_.sigma_per_m2,
                    "Depth noise sigma per squared metre of depth (m / m^2)")
+        ->check(Interval(0, 0.1, "[)", "a sigma % m per squared metre of depth"))
         ->capture_default_str();
     app.add_flag("!--no-crops", options_.crops, "Do not write per-class crops");
   }

@@ -3,6 +3,7 @@
 #include <functional>
 
 #include "command.h"
+#include "option_checks.h"
 #include "woc/runtime/error.h"
 #include "woc/toolkit/bundle_export.h"
 
@@ -21,7 +22,7 @@ CLI::Option* AddEnumOption(CLI::App& app, const std::string& name, Enum& field,
   return app
       .add_option_function<std::string>(
           name, [&field, parse](const std::string& text) { field = parse(text); }, description)
-      ->check(CLI::IsMember(names))
+      ->check(OneOf(names))
       ->default_str(std::string(ToString(field)));
 }
 
@@ -45,10 +46,12 @@ class TrainCommand : public Command {
         ParseFeatureNormalization,
         "Feature normalisation, fitted on the training rows and stored with the model");
     app.add_option("--c-grid", options_.c_grid, "C values tried by cross-validation")
+        ->check(Above(0, "a C value"))
         ->delimiter(',')
         ->capture_default_str();
     app.add_option("--folds", options_.folds,
                    "Stratified cross-validation folds (0 = none; needs a single C)")
+        ->check(FoldCount())
         ->capture_default_str();
     AddEnumOption<ClassWeighting>(app, "--class-weights", options_.class_weights,
                                   {ClassWeighting::kNone, ClassWeighting::kBalanced},
@@ -61,10 +64,14 @@ class TrainCommand : public Command {
     app.add_flag("--probability", options_.probability,
                  "Fit Platt sigmoids for probability estimates");
     app.add_option("--tolerance", options_.tolerance, "Solver stopping tolerance")
+        ->check(Above(0, "a tolerance"))
         ->capture_default_str();
     app.add_option("--cache-mb", options_.cache_mb, "libsvm kernel cache per training (MB)")
+        ->check(AtLeast(1, "a cache size in MB"))
         ->capture_default_str();
-    app.add_option("--split", options_.split, "Split to train on")->capture_default_str();
+    app.add_option("--split", options_.split, "Split to train on")
+        ->check(NotEmpty("a split name (e.g. train)"))
+        ->capture_default_str();
   }
 
   int Run(Console& console) override {

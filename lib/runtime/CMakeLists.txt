@@ -37,6 +37,7 @@ add_library(woc_runtime SHARED
   src/log.cc
   src/model_bundle.cc
   src/names.cc
+  src/int8_calibration.cc
   src/onednn_network.cc
   src/sha256.cc
   src/size_filter.cc

@@ -9,6 +9,7 @@ add_library(woc_toolkit STATIC
   src/dataset_review.cc
   src/failure_reason.cc
   src/fetch.cc
+  src/http_download.cc
   src/image_check.cc
   src/perceptual_hash.cc
   src/tar_reader.cc
@@ -20,6 +21,7 @@ add_library(woc_toolkit STATIC
   src/model_fetch.cc
   src/feature_cache.cc
   src/feature_extraction.cc
+  src/int8_dataset_calibration.cc
   src/feature_journal.cc
   src/image_dataset.cc
   src/progress.cc

@@ -9,6 +9,7 @@
 #include <opencv2/core.hpp>
 #include <sstream>
 
+#include "option_checks.h"
 #include "test_support.h"
 #include "woc/runtime/error.h"
 
@@ -40,7 +41,7 @@ class ProbeCommand : public Command {
   void Configure(CLI::App& app) override {
     app.add_option("--mode", mode_, "What to do")->capture_default_str();
     app.add_option("--layer", layer_, "A string option")->capture_default_str();
-    app.add_option("--count", count_, "An integer option")->check(CLI::PositiveNumber);
+    app.add_option("--count", count_, "An integer option")->check(AtLeast(1, "a count"));
   }
   int Run(Console& console) override {
     console.out() << "layer=" << layer_ << " count=" << count_
@@ -50,6 +51,7 @@ class ProbeCommand : public Command {
     if (mode_ == "partial") return kExitPartialFailure;
     if (mode_ == "opencv") CV_Error(cv::Error::StsBadArg, "bad blob");
     if (mode_ == "std") throw std::out_of_range("vector index");
+    if (mode_ == "cancel") throw CancelledError("interrupted; 3 rows are kept");
     return kExitSuccess;
   }
 
@@ -115,12 +117,17 @@ std::vector<CommandSpec> OptionTable() {
           {"checked", "Check() fails", [] { return std::make_unique<CheckedCommand>(); }, {}}};
 }
 
-TEST(CliTest, HelpListsExistingCommands) {
+TEST(CliTest, HelpListsExistingCommandsAndExitStatuses) {
   const Outcome outcome = RunCli({"--help"});
   EXPECT_EQ(outcome.code, 0);
   EXPECT_NE(outcome.out.find("info"), std::string::npos) << outcome.out;
   for (const CommandSpec& spec : CommandTable()) {
     EXPECT_NE(outcome.out.find(spec.name), std::string::npos) << spec.name;
+  }
+  for (const char* status : {"0 success", "1 input or I/O error", "2 usage error",
+                             "3 finished", "130 interrupted by Ctrl-C",
+                             "143 by SIGTERM"}) {
+    EXPECT_NE(outcome.out.find(status), std::string::npos) << status << "\n" << outcome.out;
   }
 }
 
@@ -190,29 +197,47 @@ TEST(CliTest, ConfigFileWorksForNestedCommands) {
   EXPECT_EQ(outcome.out, "layer=relu7 count=1 threads=0\n");
 }
 
-TEST(CliTest, BadConfigFilesAreUsageErrorsNamingTheFile) {
+// A config file is input like any other file: what is wrong in it exits 1, naming the file and
+// the key; only a --config that names no file is a bad command-line value.
+TEST(CliTest, BadConfigFilesAreInputErrorsNamingTheFileAndKey) {
   testing::TemporaryDirectory dir;
   struct Case {
     std::string content;
     std::string expected;
   };
   const std::vector<Case> cases = {
-      {R"({"no_such_option": 1})", "unknown key 'no_such_option'"},
-      {R"({"layer": {"nested": 1}})", "layer"},
-      {R"({"count": -4})", "count"},
+      {R"({"no_such_option": 1})",
+       "unknown key 'no_such_option': keys are the long option names of the command"},
+      {R"({"layer": {"nested": 1}})",
+       "key 'layer': expected a string, number or boolean, found object"},
+      {R"({"count": -4})", "key 'count': expected a count >= 1, found -4"},
+      {R"({"count": 2.5})", "key 'count': expected a decimal integer from"},
+      {R"({"verbose": "maybe"})", "key 'verbose': expected true or false, found maybe"},
+      {R"({"config": "other.json"})", "key 'config': not an option a config file can set"},
       {R"([1, 2])", "expected a JSON object"},
       {R"({"layer": )", "not valid JSON"},
       {R"({"count": 1e999})", "not valid JSON"},
   };
+  const auto config = dir / "bad.json";
   for (const Case& c : cases) {
-    const auto config = dir / "bad.json";
     testing::WriteTextFile(config, c.content);
     const Outcome outcome = RunCli(ProbeTable(), {"probe", "--config", config.string()});
-    EXPECT_EQ(outcome.code, kExitUsage) << c.content << "\n" << outcome.err;
+    EXPECT_EQ(outcome.code, kExitFailure) << c.content << "\n" << outcome.err;
     EXPECT_EQ(LineCount(outcome.err), 1u) << outcome.err;
+    EXPECT_EQ(outcome.err.rfind("woc probe: error: --config " + config.string() + ": ", 0), 0u)
+        << c.content << "\n" << outcome.err;
     EXPECT_NE(outcome.err.find(c.expected), std::string::npos) << c.content << "\n" << outcome.err;
-    EXPECT_NE(outcome.err.find("bad.json"), std::string::npos) << c.content << "\n" << outcome.err;
   }
+  // A value the command line gives instead is never read from the file.
+  testing::WriteTextFile(config, R"({"count": -4})");
+  const Outcome overridden =
+      RunCli(ProbeTable(), {"probe", "--config", config.string(), "--count", "2"});
+  EXPECT_EQ(overridden.code, kExitSuccess) << overridden.err;
+  const Outcome both = RunCli(ProbeTable(), {"probe", "--config", config.string(), "--count", "0"});
+  EXPECT_EQ(both.code, kExitUsage) << both.err;
+  EXPECT_EQ(both.err,
+            "woc probe: error: --count: expected a count >= 1, found 0 (see 'woc probe --help')\n");
+
   const std::string absent = (dir / "absent.json").string();
   const Outcome missing = RunCli(ProbeTable(), {"probe", "--config", absent});
   EXPECT_EQ(missing.code, kExitUsage) << missing.err;
@@ -267,18 +292,17 @@ TEST(CliTest, IntegerBoundsAreAcceptedAndDigitsAreDecimal) {
   EXPECT_EQ(outcome.out, "10 0 7 0\n");
 }
 
-TEST(CliTest, IntegerFromConfigOutsideItsTypeNamesTheFile) {
+TEST(CliTest, IntegerFromConfigOutsideItsTypeNamesTheFileAndKey) {
   testing::TemporaryDirectory dir;
   const auto config = dir / "ints.json";
   testing::WriteTextFile(config, R"({"seed": 99999999999999999999})");
   const Outcome outcome = RunCli(OptionTable(), {"ints", "--config", config.string()});
-  EXPECT_EQ(outcome.code, kExitUsage) << outcome.err;
+  EXPECT_EQ(outcome.code, kExitFailure) << outcome.err;
   // JSON reads a number beyond 64 bits as a double.
-  EXPECT_NE(outcome.err.find("--seed: expected a decimal integer from 0 to 18446744073709551615, "
-                             "found 1e+20 (from the command line or --config " +
-                             config.string() + ")"),
-            std::string::npos)
-      << outcome.err;
+  EXPECT_EQ(outcome.err,
+            "woc ints: error: --config " + config.string() +
+                ": key 'seed': expected a decimal integer from 0 to 18446744073709551615, "
+                "found 1e+20\n");
 }
 
 // One mechanism covers every integer option of every command.
@@ -316,15 +340,20 @@ TEST(CliTest, EveryIntegerOptionOfEveryCommandRefusesValuesBeyondItsType) {
       << outcome.err;
 }
 
-// A Check() names the field it refuses; the front end names the flag that set it.
-TEST(CliTest, CheckFailureNamesTheFlag) {
+// A Check() names the field it refuses (with InputError, as RequireOption throws); the front
+// end names the flag that set it, and it is a usage error like any bad command-line value.
+TEST(CliTest, CheckFailureNamesTheFlagAndIsAUsageError) {
   Outcome outcome = RunCli(OptionTable(), {"checked", "--max-depth", "-1"});
-  EXPECT_EQ(outcome.code, kExitFailure);
-  EXPECT_EQ(outcome.err, "woc checked: error: --max-depth: expected a depth > 0 m, found -1\n");
+  EXPECT_EQ(outcome.code, kExitUsage);
+  EXPECT_EQ(outcome.err,
+            "woc checked: error: --max-depth: expected a depth > 0 m, found -1 (see 'woc checked "
+            "--help')\n");
 
   outcome = RunCli(OptionTable(), {"checked", "--noise", "1e308"});
-  EXPECT_EQ(outcome.code, kExitFailure);
-  EXPECT_EQ(outcome.err, "woc checked: error: --noise: expected a sigma below 0.1, found 1e+308\n");
+  EXPECT_EQ(outcome.code, kExitUsage);
+  EXPECT_EQ(outcome.err,
+            "woc checked: error: --noise: expected a sigma below 0.1, found 1e+308 (see 'woc "
+            "checked --help')\n");
 
   // A record that no flag sets is left as it is.
   outcome = RunCli(OptionTable(), {"checked", "--record", "row 3"});
@@ -337,22 +366,36 @@ TEST(CliTest, CheckFailureNamesTheFlag) {
   outcome = RunCli(OptionTable(), {"checked", "--config", config.string()});
   EXPECT_EQ(outcome.code, kExitFailure);
   EXPECT_EQ(outcome.err,
-            "woc checked: error: --noise: expected a sigma below 0.1, found 5 (from the command "
-            "line or --config " +
-                config.string() + ")\n");
+            "woc checked: error: --config " + config.string() +
+                ": key 'noise': expected a sigma below 0.1, found 5\n");
 }
 
-// std::to_string(1e308) is 309 digits and six decimals.
+// std::to_string(1e308) is 309 digits and six decimals; a value is quoted as it was typed.
 TEST(CliTest, NumbersInOptionErrorsAreCompact) {
   testing::TemporaryDirectory dir;
   testing::WriteTextFile(dir / "m.jsonl", "{}\n");
-  const Outcome outcome = RunCli({"dataset", "fetch", (dir / "m.jsonl").string(), "--out",
-                                  (dir / "out").string(), "--margin", "1e308"});
+  const std::vector<std::string> fetch = {
+      "dataset", "fetch", (dir / "m.jsonl").string(), "--out", (dir / "out").string()};
+  std::vector<std::string> args = fetch;
+  args.insert(args.end(), {"--margin", "1e308"});
+  Outcome outcome = RunCli(args);
   EXPECT_EQ(outcome.code, kExitUsage);
-  EXPECT_NE(outcome.err.find("expected a crop margin in [0, 1] (a fraction of the box), found "
-                             "1e+308 (see"),
+  EXPECT_NE(outcome.err.find("--margin: expected a crop margin from 0 to 1 (a fraction of the "
+                             "box), found 1e308 (see"),
             std::string::npos)
       << outcome.err;
+  // Checked against another option by the library, which words the numbers.
+  args = fetch;
+  args.insert(args.end(), {"--backoff", "1e308"});
+  outcome = RunCli(args);
+  EXPECT_EQ(outcome.code, kExitUsage);
+  EXPECT_NE(outcome.err.find("found 1e+308 and 60 (see"), std::string::npos) << outcome.err;
+  args = fetch;
+  args.insert(args.end(), {"--margin", std::string(5000, '9') + "\x01"});
+  outcome = RunCli(args);
+  EXPECT_EQ(outcome.code, kExitUsage);
+  EXPECT_LT(outcome.err.size(), 300u) << outcome.err;
+  EXPECT_EQ(outcome.err.find('\x01'), std::string::npos) << outcome.err;
 }
 
 TEST(CliTest, SynthErrorsNameTheFlags) {
@@ -364,16 +407,19 @@ TEST(CliTest, SynthErrorsNameTheFlags) {
     std::string expected;
   };
   const std::vector<Case> cases = {
-      {"--max-objects", "0", "expected 1 to 20, found 0"},
+      {"--max-objects", "0", "expected an object count from 1 to 20, found 0"},
       {"--noise", "5", "expected a sigma in [0, 0.1) m per squared metre of depth, found 5"},
       {"--pitch", "70", "expected an angle in [0, 60) degrees, found 70"},
-      {"--camera-height", "1e308", "expected a height in (0.2, 5) m, found 1e+308"},
+      {"--camera-height", "1e308", "expected a height in (0.2, 5) m, found 1e308"},
+      {"--frames", "0", "expected a frame count from 1 to 100000, found 0"},
+      // Against --frames: SynthOptions::Check() refuses it, the front end names the flag.
       {"--empty-frames", "21", "expected 0 to the number of frames (20), found 21"},
   };
   for (const Case& c : cases) {
     const Outcome outcome = RunCli({"synth", "--out", out, c.flag, c.value, "-q"});
-    EXPECT_EQ(outcome.code, kExitFailure) << c.flag;
-    EXPECT_EQ(outcome.err, "woc synth: error: " + c.flag + ": " + c.expected + "\n");
+    EXPECT_EQ(outcome.code, kExitUsage) << c.flag;
+    EXPECT_EQ(outcome.err,
+              "woc synth: error: " + c.flag + ": " + c.expected + " (see 'woc synth --help')\n");
   }
   EXPECT_FALSE(std::filesystem::exists(out));
 }
@@ -396,6 +442,11 @@ TEST(CliTest, OutcomesMapToExitCodes) {
   outcome = RunCli(ProbeTable(), {"probe", "--mode", "std"});
   EXPECT_EQ(outcome.code, kExitFailure);
   EXPECT_NE(outcome.err.find("vector index"), std::string::npos) << outcome.err;
+
+  // No signal in this process: a cancelled run exits as Ctrl-C's would.
+  outcome = RunCli(ProbeTable(), {"probe", "--mode", "cancel"});
+  EXPECT_EQ(outcome.code, kExitInterrupted);
+  EXPECT_EQ(outcome.err, "woc probe: interrupted; 3 rows are kept\n");
 
   EXPECT_EQ(RunCli(ProbeTable(), {"probe"}).code, kExitSuccess);
 }

@@ -137,9 +137,10 @@ TEST(DemoReproduceCommandTest, ReproduceRunsFromAConfigFileAndRefusesBadOnes) {
   const Json reproduction = Json::parse(ReadFile(reports / "reproduction.json"));
   EXPECT_EQ(reproduction["training"]["c_grid"], Json({0.01, 1.0}));
 
+  // A mistake in the file is an input error, named by the file and key.
   testing::WriteTextFile(dir / "bad.json", R"({"datset": "x"})");
   result = Woc({"reproduce", "--config", (dir / "bad.json").string()});
-  EXPECT_EQ(result.exit_code, 2) << result.err;
+  EXPECT_EQ(result.exit_code, 1) << result.err;
   EXPECT_NE(result.err.find("datset"), std::string::npos) << result.err;
   EXPECT_NE(result.err.find("bad.json"), std::string::npos) << result.err;
 

@@ -252,7 +252,8 @@ TEST(DetectCommandTest, SummaryNamesTheEngineThatClassified) {
 
   result = detect("gpu", {"--engine", "gpu"});
   EXPECT_EQ(result.exit_code, 2) << result.err;
-  EXPECT_NE(result.err.find("--engine: gpu not in {auto,opencv,onednn}"), std::string::npos)
+  EXPECT_NE(result.err.find("--engine: expected auto, opencv or onednn, found gpu"),
+            std::string::npos)
       << result.err;
   EXPECT_FALSE(fs::exists(dir / "gpu"));
   // An engine without a bundle would do nothing: refused.
@@ -300,8 +301,9 @@ TEST(DetectCommandTest, MovedSensorIsReportedAndBadInputFails) {
   result = Woc({"detect", recording.string()});
   EXPECT_EQ(result.exit_code, 2) << result.err;  // --out is required.
   result = Woc({"calibrate", recording.string(), "--frames", "0"});
-  EXPECT_EQ(result.exit_code, 1);
-  EXPECT_NE(result.err.find("frames"), std::string::npos) << result.err;
+  EXPECT_EQ(result.exit_code, 2);
+  EXPECT_NE(result.err.find("--frames: expected a frame count >= 1, found 0"), std::string::npos)
+      << result.err;
 }
 
 // Bombs as an RGB and a depth frame: each would take gigabytes decoded. They are refused from
@@ -385,14 +387,15 @@ TEST(DetectCommandTest, CalibrateRefusesTooFewInliersAndOutOfRangeOptions) {
   EXPECT_FALSE(fs::exists(recording / "teach_in.json"));
 
   result = Woc({"calibrate", recording.string(), "--iterations", "2000000000"});
-  EXPECT_EQ(result.exit_code, 1);
+  EXPECT_EQ(result.exit_code, 2);
   EXPECT_EQ(result.err,
-            "woc calibrate: error: --iterations: expected 1 to 100000, found 2000000000\n");
+            "woc calibrate: error: --iterations: expected an iteration count from 1 to 100000, "
+            "found 2000000000 (see 'woc calibrate --help')\n");
   result = Woc({"calibrate", recording.string(), "--min-inliers", "2"});
-  EXPECT_EQ(result.exit_code, 1);
+  EXPECT_EQ(result.exit_code, 2);
   EXPECT_EQ(result.err,
-            "woc calibrate: error: --min-inliers: expected at least 3 (a plane needs 3 points), "
-            "found 2\n");
+            "woc calibrate: error: --min-inliers: expected an inlier count >= 3 (a plane needs 3 "
+            "points), found 2 (see 'woc calibrate --help')\n");
   result = Woc({"calibrate", recording.string(), "--seed", "99999999999999999999"});
   EXPECT_EQ(result.exit_code, 2);
   EXPECT_EQ(result.err,
@@ -402,7 +405,7 @@ TEST(DetectCommandTest, CalibrateRefusesTooFewInliersAndOutOfRangeOptions) {
 
   result = Woc({"calibrate", "--help"});
   EXPECT_NE(result.out.find("plane hypotheses (1 to 100000)"), std::string::npos) << result.out;
-  EXPECT_NE(result.out.find("--min-inliers INT=1000"), std::string::npos) << result.out;
+  EXPECT_NE(result.out.find("--min-inliers INT:>=3=1000"), std::string::npos) << result.out;
 }
 
 }  // namespace

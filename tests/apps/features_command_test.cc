@@ -254,6 +254,63 @@ TEST(FeaturesCommandTest, TheEngineChosenIsRecordedInTheCacheAndTheSummary) {
       << merged.err;
 }
 
+// --int8 end to end: calibrated on the training split only, recorded in the cache, carried into
+// the trained model and its vehicle bundle, refused where it cannot apply.
+TEST(FeaturesCommandTest, Int8IsCalibratedOnTrainingImagesAndTravelsToTheBundle) {
+  TemporaryDirectory dir;
+  MakeDataset(dir / "data", 8);  // 6 train and 2 test images per class.
+  std::vector<std::string> model = TinyModelArgs(dir / "models");
+  model.push_back("--int8");
+  const fs::path cache = dir / "int8.h5";
+  auto result = Features(dir / "data", cache, model, "");
+  ASSERT_EQ(result.exit_code, 0) << result.err;
+  EXPECT_NE(result.out.find("int8 calibration: 18 images of split 'train': int8 ("),
+            std::string::npos) << result.out;
+  const auto summary = nlohmann::json::parse(ReadFile(cache.string() + ".summary.json"));
+  EXPECT_EQ(summary["engine"], "onednn-int8");
+  EXPECT_EQ(summary["rows_computed"], 24);
+  const FeatureCacheInfo info = ReadFeatureCacheInfo(cache);
+  ASSERT_TRUE(info.int8.has_value());
+  EXPECT_EQ(info.int8->samples, 18);
+  EXPECT_NE(info.identity.preprocessing.find(" int8=" + Int8Digest(*info.int8)), std::string::npos);
+  result = Woc({"features", "info", cache.string()});
+  // The tiny network has one step that may run on int8 (fc7: conv1 reads the input).
+  EXPECT_EQ(info.int8->step_errors.size(), 1u);
+  EXPECT_NE(result.out.find("  precision    " + DescribePrecision(info.int8)), std::string::npos)
+      << result.out;
+  EXPECT_NE(result.out.find(" of 1 steps, calibrated on 18 crops, digest " + Int8Digest(*info.int8)),
+            std::string::npos) << result.out;
+
+  // An FP32 cache of the same model is other features.
+  ASSERT_EQ(Features(dir / "data", dir / "fp32.h5", TinyModelArgs(dir / "models"), "").exit_code, 0);
+  EXPECT_NE(ReadFeatureCacheInfo(dir / "fp32.h5").identity, info.identity);
+  EXPECT_FALSE(ReadFeatureCacheInfo(dir / "fp32.h5").int8.has_value());
+
+  const std::string trained = (dir / "model").string();
+  result = Woc({"train", cache.string(), "--out", trained, "--folds", "2", "-q"});
+  ASSERT_EQ(result.exit_code, 0) << result.err;
+  result = Woc({"export", "--check", trained});
+  ASSERT_EQ(result.exit_code, 0) << result.err;
+  EXPECT_NE(result.out.find("engine onednn-int8, " + DescribePrecision(info.int8)),
+            std::string::npos) << result.out;
+
+  // Where int8 cannot apply, the run says why and writes nothing.
+  std::vector<std::string> opencv = model;
+  opencv.insert(opencv.end(), {"--engine", "opencv"});
+  result = Features(dir / "data", dir / "x.h5", opencv, "");
+  EXPECT_EQ(result.exit_code, 2) << result.err;
+  EXPECT_NE(result.err.find("int8 features run on the oneDNN engine only"), std::string::npos)
+      << result.err;
+  fs::create_directories(dir / "flat" / "human");
+  cv::imwrite((dir / "flat" / "human" / "a.png").string(), cv::Mat(20, 20, CV_8UC3, cv::Scalar(9)));
+  result = Features(dir / "flat", dir / "y.h5", model, "");
+  EXPECT_EQ(result.exit_code, 1) << result.err;
+  EXPECT_NE(result.err.find("int8 calibration needs images of split 'train'"), std::string::npos)
+      << result.err;
+  EXPECT_FALSE(fs::exists(dir / "x.h5"));
+  EXPECT_FALSE(fs::exists(dir / "y.h5"));
+}
+
 TEST(FeaturesCommandTest, AutoSaysWhyItFellBackToOpenCv) {
   TemporaryDirectory dir;
   MakeDataset(dir / "data", 2);
@@ -311,7 +368,9 @@ TEST(FeaturesCommandTest, ReportsUsageAndInputErrors) {
   EXPECT_NE(result.err.find("--out"), std::string::npos) << result.err;
   result = Woc({"features", data, "--out", (dir / "c.h5").string(), "--shard", "2/2"});
   EXPECT_EQ(result.exit_code, 2);
-  EXPECT_NE(result.err.find("'2/2'"), std::string::npos) << result.err;
+  EXPECT_NE(result.err.find("--shard: expected a shard K/N with 0 <= K < N, e.g. 0/4, found 2/2"),
+            std::string::npos)
+      << result.err;
   result = Woc({"features", (dir / "missing").string(), "--out", (dir / "c.h5").string()});
   EXPECT_EQ(result.exit_code, 1);
   EXPECT_NE(result.err.find("missing"), std::string::npos) << result.err;

@@ -126,7 +126,7 @@ TEST_F(HostileInputTest, DeeplyNestedBundleManifestAndConfigAreRefused) {
   const fs::path config = dir_ / "config.json";
   WriteFileAtomically(config, WithValue(nlohmann::json{{"frames", "@"}}, Deep()));
   ExpectRefused(Woc({"synth", "--config", config.string(), "--out", (dir_ / "s").string()}),
-                2,
+                1,
                 {"config.json", "nested deeper than 64 levels"});
 }
 

@@ -1,10 +1,13 @@
 // woc model check / fetch run as the real binary: exit codes, output and messages.
 #include <gtest/gtest.h>
 
+#include <cstdlib>
 #include <fstream>
 
+#include "http_test_server.h"
 #include "test_support.h"
 #include "tiny_networks.h"
+#include "woc/runtime/file_reading.h"
 #include "woc/runtime/sha256.h"
 
 namespace woc {
@@ -90,7 +93,8 @@ TEST(ModelCommandTest, CheckSaysWhichEngineRanTheNetwork) {
 
   const auto unknown = with({"--engine", "gpu"});
   EXPECT_EQ(unknown.exit_code, 2) << unknown.err;
-  EXPECT_NE(unknown.err.find("--engine: gpu not in {auto,opencv,onednn}"), std::string::npos)
+  EXPECT_NE(unknown.err.find("--engine: expected auto, opencv or onednn, found gpu"),
+            std::string::npos)
       << unknown.err;
   EXPECT_TRUE(unknown.out.empty()) << unknown.out;
 }
@@ -133,10 +137,15 @@ TEST(ModelCommandTest, CheckRealTinyDarknet) {
 TEST(ModelCommandTest, FetchDownloadsThenFindsFilesPresent) {
   testing::TemporaryDirectory dir;
   const auto files = testing::WriteTinyModel(dir / "source", testing::TinyNetwork::Random(4));
-  // A description in its own folder whose files must be fetched from file:// URLs.
+  // A description in its own folder whose files must be fetched from a loopback server (model
+  // fetch downloads over HTTP(S) only).
+  testing::HttpTestServer server;
   Json description = testing::TinyModelDescription(files, testing::TinyNetwork::Random(4));
   for (auto& file : description["files"]) {
-    file["url"] = "file://" + (files.dir / file["file"].get<std::string>()).string();
+    const std::string name = file["file"].get<std::string>();
+    server.Route("/" + name,
+                 testing::HttpResponse::Ok(ReadFile(files.dir / name), "application/octet-stream"));
+    file["url"] = server.Url("/" + name);
   }
   testing::WriteTextFile(dir / "descriptions" / "tiny.json", description.dump(2));
   const auto out = dir / "downloaded";
@@ -157,13 +166,17 @@ TEST(ModelCommandTest, FetchDownloadsThenFindsFilesPresent) {
   EXPECT_EQ(result.exit_code, 0) << result.err;
 
   // A file that cannot be fetched makes the batch a partial failure (exit 3).
-  description["files"][1]["url"] = "file://" + (dir / "nowhere").string();
+  // A file:// URL is such a file, even when the file is there.
+  description["files"][1]["url"] = "file://" + files.caffemodel.string();
   testing::WriteTextFile(dir / "descriptions" / "tiny.json", description.dump(2));
   std::filesystem::remove(out / "tiny.caffemodel");
   result = Woc({"model", "fetch", "tiny", "--model-dir", (dir / "descriptions").string(), "--out",
                 out.string(), "-q"});
   EXPECT_EQ(result.exit_code, 3) << result.err;
   EXPECT_NE(result.out.find("failed tiny.caffemodel"), std::string::npos) << result.out;
+  EXPECT_NE(result.out.find("the scheme \"file\" is not downloaded (allowed: http, https)"),
+            std::string::npos)
+      << result.out;
 }
 
 }  // namespace

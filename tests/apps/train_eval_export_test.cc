@@ -55,7 +55,7 @@ TEST(TrainEvalExportTest, TrainEvalExportClassify) {
   result = Woc({"export", model, "--out", bundle});
   ASSERT_EQ(result.exit_code, 0) << result.err;
   EXPECT_NE(result.out.find("verified"), std::string::npos) << result.out;
-  EXPECT_NE(result.out.find(", engine onednn\n"), std::string::npos) << result.out;
+  EXPECT_NE(result.out.find(", engine onednn, fp32\n"), std::string::npos) << result.out;
   result = Woc({"export", "--check", bundle, "--json"});
   ASSERT_EQ(result.exit_code, 0) << result.err;
   EXPECT_EQ(nlohmann::json::parse(result.out)["classes"].size(), 3u);
@@ -118,7 +118,7 @@ TEST(TrainEvalExportTest, BundlesWithoutAFeatureEngineStillVerify) {
   EXPECT_FALSE(nlohmann::json::parse(ReadFile(manifest))["feature"].contains("engine"));
   result = Woc({"export", "--check", model});
   ASSERT_EQ(result.exit_code, 0) << result.err;
-  EXPECT_NE(result.out.find(", engine unknown (not recorded)\n"), std::string::npos) << result.out;
+  EXPECT_NE(result.out.find(", engine unknown (not recorded), fp32\n"), std::string::npos) << result.out;
 
   result = Woc({"export", "--check", model, "--json"});
   ASSERT_EQ(result.exit_code, 0) << result.err;

@@ -59,7 +59,10 @@ void CheckModelBundle(std::string_view manifest, std::string_view weights) {
                 a.dimension() == b.dimension() && a.weights() == b.weights() &&
                 a.bias() == b.bias() && a.has_probabilities() == b.has_probabilities() &&
                 copy.feature.layer == bundle->feature.layer &&
-                copy.size_table.ranges().size() == bundle->size_table.ranges().size(),
+                copy.size_table.ranges().size() == bundle->size_table.ranges().size() &&
+                copy.feature_int8.has_value() == bundle->feature_int8.has_value() &&
+                (!copy.feature_int8 || CanonicalText(*copy.feature_int8) ==
+                                           CanonicalText(*bundle->feature_int8)),
             "model bundle changed in a serialize/parse round trip");
 }
 

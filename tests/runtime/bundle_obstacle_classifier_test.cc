@@ -7,7 +7,9 @@
 #include "test_support.h"
 #include "tiny_networks.h"
 
+#include "woc/runtime/dnn_feature_extractor.h"
 #include "woc/runtime/error.h"
+#include "woc/runtime/file_reading.h"
 #include "woc/runtime/feature_extractor_factory.h"
 #include "woc/runtime/hog_feature_extractor.h"
 #include "woc/toolkit/bundle_export.h"
@@ -107,6 +109,60 @@ TEST(BundleObstacleClassifierTest, RefusesAnExtractorOfOtherFeatures) {
     FAIL() << "expected InputError";
   } catch (const InputError& error) {
     EXPECT_NE(std::string(error.what()).find("layer"), std::string::npos) << error.what();
+  }
+}
+
+// A bundle trained on int8 features rebuilds the same int8 network on the truck, and one whose
+// ranges were edited after training is refused rather than run as another network.
+TEST(BundleObstacleClassifierTest, AnInt8BundleRunsItsCalibratedNetworkAndOnlyThat) {
+  testing::TemporaryDirectory dir;
+  testing::WriteTinyModel(dir.path() / "models", testing::TinyNetwork::Random(5));
+  FeatureExtractorOptions options;
+  options.model = "tiny";
+  options.model_search_path = {dir.path() / "models"};
+  options.threads = 1;
+  options.engine = InferenceEngine::kOneDnn;
+  std::vector<cv::Mat> crops;
+  cv::RNG rng(3);
+  for (int i = 0; i < 6; ++i) {
+    cv::Mat crop(40, 30, CV_8UC3);
+    rng.fill(crop, cv::RNG::UNIFORM, 0, 256);
+    crops.push_back(crop);
+  }
+  options.keep_opencv_network = true;
+  const auto fp32 = CreateFeatureExtractor(options);
+  options.keep_opencv_network = false;
+  options.int8 = dynamic_cast<DnnFeatureExtractor&>(*fp32).CalibrateInt8(crops);
+  const auto int8 = CreateFeatureExtractor(options);
+  EXPECT_EQ(int8->engine(), "onednn-int8");
+  EXPECT_NE(int8->identity(), fp32->identity());
+
+  ModelBundle bundle;
+  LinearClassifier::WeightMatrix weights(1, int8->dimension());
+  for (int j = 0; j < int8->dimension(); ++j) weights(0, j) = static_cast<float>(rng.uniform(-1.0, 1.0));
+  bundle.classifier = LinearClassifier({"forklift", "human"}, ClassifierScheme::kOneVsOne,
+                                       FeatureNormalizer(), weights, Eigen::VectorXd::Zero(1), {});
+  bundle.feature = int8->identity();
+  bundle.feature_int8 = options.int8;
+  bundle.size_table = SizeTable(std::vector<SizeRange>{});
+  WriteModelBundle(bundle, dir.path() / "bundle");
+  const auto loaded = BundleObstacleClassifier::Load(dir.path() / "bundle", {dir.path() / "models"});
+  EXPECT_EQ(loaded->engine(), "onednn-int8");
+
+  const std::filesystem::path manifest = dir.path() / "bundle" / ModelBundle::kManifestFileName;
+  nlohmann::json edited = nlohmann::json::parse(ReadFile(manifest));
+  auto& ranges = edited["feature"]["int8_calibration"]["input_ranges"];
+  ASSERT_EQ(ranges.size(), 1u);
+  ranges.begin().value() = ranges.begin().value().get<double>() * 2;
+  testing::WriteTextFile(manifest, edited.dump(2));
+  try {
+    BundleObstacleClassifier::Load(dir.path() / "bundle", {dir.path() / "models"});
+    ADD_FAILURE() << "a bundle with edited int8 ranges was loaded";
+  } catch (const InputError& error) {
+    EXPECT_NE(std::string(error.what()).find("features made with this int8 calibration"),
+              std::string::npos) << error.what();
+    EXPECT_NE(std::string(error.what()).find("feature.int8_calibration"), std::string::npos)
+        << error.what();
   }
 }
 

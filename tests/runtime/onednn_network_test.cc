@@ -6,9 +6,11 @@
 
 #include <algorithm>
 #include <cmath>
+#include <iostream>
 #include <opencv2/dnn.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <random>
+#include <set>
 
 #include "engine_comparison.h"
 #include "test_support.h"
@@ -44,6 +46,36 @@ std::vector<int> ShapeOf(const cv::Mat& blob) {
   return std::vector<int>(blob.size.p, blob.size.p + blob.dims);
 }
 
+// The tests' tiny Caffe network with random weights (tiny_networks.h), written and read back.
+struct TinyCaffeNet {
+  explicit TinyCaffeNet(uint32_t seed) : tiny(testing::TinyNetwork::Random(seed)) {
+    const testing::TinyModelFiles files = testing::WriteTinyModel(dir.path(), tiny);
+    net = cv::dnn::readNetFromCaffe(files.prototxt.string(), files.caffemodel.string());
+  }
+  testing::TemporaryDirectory dir;
+  testing::TinyNetwork tiny;
+  cv::dnn::Net net;
+};
+
+// The real Tiny Darknet of ../shared/realdata, read by OpenCV.
+cv::dnn::Net ReadRealTinyDarknet(const std::filesystem::path& real) {
+  const std::filesystem::path model = real / "models" / "tiny-darknet";
+  return cv::dnn::readNetFromDarknet((model / "tiny.cfg").string(),
+                                     (model / "tiny.weights").string());
+}
+
+// The first `per_class` real crops of each class in `split`, preprocessed for Tiny Darknet.
+cv::Mat RealCropsBlob(const std::filesystem::path& real, const char* split, size_t per_class) {
+  const ModelDescription description =
+      LoadModelDescription(testing::SourceDir() / "models" / "tiny-darknet.json");
+  std::vector<cv::Mat> crops;
+  for (const char* name : {"forklift", "pallet", "human"}) {
+    const std::vector<cv::Mat> some = testing::LoadCrops(real / "crops" / split / name, per_class);
+    crops.insert(crops.end(), some.begin(), some.end());
+  }
+  return PreprocessCrops(crops, description.preprocessing, 224, 224);
+}
+
 // Runs both engines on `blob` and checks every output to `tolerance` (relative, per sample).
 void ExpectSameOutputs(cv::dnn::Net& net, const cv::Mat& blob,
                        const std::vector<std::string>& outputs, double tolerance = 1e-5) {
@@ -61,10 +93,9 @@ void ExpectSameOutputs(cv::dnn::Net& net, const cv::Mat& blob,
 }
 
 TEST(OneDnnNetworkTest, MatchesOpenCvOnTheTinyCaffeNetAndFusesWhatItMay) {
-  testing::TemporaryDirectory dir;
-  const testing::TinyNetwork tiny = testing::TinyNetwork::Random(7);
-  const testing::TinyModelFiles files = testing::WriteTinyModel(dir.path(), tiny);
-  cv::dnn::Net net = cv::dnn::readNetFromCaffe(files.prototxt.string(), files.caffemodel.string());
+  const TinyCaffeNet model(7);
+  const testing::TinyNetwork& tiny = model.tiny;
+  cv::dnn::Net net = model.net;
   const cv::Mat blob = RandomBlob(3, tiny.channels, tiny.height, tiny.width, 1);
 
   ExpectSameOutputs(net, blob, {"relu7"});
@@ -90,10 +121,9 @@ TEST(OneDnnNetworkTest, MatchesOpenCvOnTheTinyCaffeNetAndFusesWhatItMay) {
 }
 
 TEST(OneDnnNetworkTest, EachBatchSizeGivesTheRowsOfSingleCrops) {
-  testing::TemporaryDirectory dir;
-  const testing::TinyNetwork tiny = testing::TinyNetwork::Random(3);
-  const testing::TinyModelFiles files = testing::WriteTinyModel(dir.path(), tiny);
-  cv::dnn::Net net = cv::dnn::readNetFromCaffe(files.prototxt.string(), files.caffemodel.string());
+  const TinyCaffeNet model(3);
+  const testing::TinyNetwork& tiny = model.tiny;
+  cv::dnn::Net net = model.net;
   std::string unsupported;
   auto onednn = OneDnnNetwork::Create(net, {1, 3, tiny.height, tiny.width}, {"relu7"}, &unsupported);
   ASSERT_NE(onednn, nullptr) << unsupported;
@@ -169,18 +199,9 @@ layer { name: "smooth" type: "Pooling" bottom: "data" top: "smooth"
 TEST(OneDnnNetworkTest, MatchesOpenCvOnTheRealTinyDarknet) {
   const auto real = testing::RealDataDir();
   if (!real) GTEST_SKIP() << testing::RealDataMissingMessage();
-  const std::filesystem::path model = *real / "models" / "tiny-darknet";
-  cv::dnn::Net net = cv::dnn::readNetFromDarknet((model / "tiny.cfg").string(),
-                                                 (model / "tiny.weights").string());
-  const ModelDescription description =
-      LoadModelDescription(testing::SourceDir() / "models" / "tiny-darknet.json");
-  std::vector<cv::Mat> crops;
-  for (const char* name : {"forklift", "pallet", "human"}) {
-    const std::vector<cv::Mat> two = testing::LoadCrops(*real / "crops" / "test" / name, 2);
-    crops.insert(crops.end(), two.begin(), two.end());
-  }
-  ASSERT_EQ(crops.size(), 6u);
-  const cv::Mat blob = PreprocessCrops(crops, description.preprocessing, 224, 224);
+  cv::dnn::Net net = ReadRealTinyDarknet(*real);
+  const cv::Mat blob = RealCropsBlob(*real, "test", 2);
+  ASSERT_EQ(blob.size[0], 6);
   // 20 layers deep, the two engines' sums differ in order: the 1e-4 per vector.
   ExpectSameOutputs(net, blob, {"leaky_18", "avgpool_20", "softmax_21"}, 1e-4);
 
@@ -191,6 +212,101 @@ TEST(OneDnnNetworkTest, MatchesOpenCvOnTheRealTinyDarknet) {
   const std::vector<std::string> steps = onednn->Describe();
   EXPECT_EQ(steps[1].rfind("conv_0+bn_0+leaky_1: convolution", 0), 0u) << steps[1];
   EXPECT_EQ(steps.back().rfind("conv_17+bn_17+leaky_18: convolution", 0), 0u) << steps.back();
+}
+
+// int8: calibrated on some crops, a network's outputs stay close to FP32's on others; the
+// first convolution stays FP32 and every later weighted step is quantized.
+TEST(OneDnnNetworkTest, Int8StaysCloseToFp32OnTheTinyCaffeNet) {
+  const TinyCaffeNet model(11);
+  const testing::TinyNetwork& tiny = model.tiny;
+  cv::dnn::Net net = model.net;
+  std::string unsupported;
+  auto fp32 = OneDnnNetwork::Create(net, {1, 3, tiny.height, tiny.width}, {"relu7"}, &unsupported);
+  ASSERT_NE(fp32, nullptr) << unsupported;
+  EXPECT_EQ(fp32->QuantizableSteps(), std::vector<std::string>{"fc7+relu7"});
+
+  Int8Calibration calibration;
+  fp32->Calibrate(RandomBlob(16, 3, tiny.height, tiny.width, 4), 1, &calibration);
+  EXPECT_EQ(calibration.samples, 16);
+  ASSERT_EQ(calibration.input_ranges.count("fc7+relu7"), 1u);
+  EXPECT_GT(calibration.input_ranges.at("fc7+relu7"), 0.0f);
+
+  auto int8 = OneDnnNetwork::Create(net, {1, 3, tiny.height, tiny.width}, {"relu7"},
+                                    &unsupported, &calibration);
+  ASSERT_NE(int8, nullptr) << unsupported;
+  EXPECT_TRUE(int8->int8());
+  EXPECT_FALSE(fp32->int8());
+  const std::vector<std::string> steps = int8->Describe();
+  EXPECT_EQ(steps[1].find("int8"), std::string::npos) << steps[1];
+  EXPECT_NE(steps[2].find("inner product int8"), std::string::npos) << steps[2];
+
+  const cv::Mat other = RandomBlob(4, 3, tiny.height, tiny.width, 5);
+  const cv::Mat expected = fp32->Forward(other, 1)[0];
+  const cv::Mat actual = int8->Forward(other, 1)[0];
+  const double error = MaxRelativeErrorPerSample(expected, actual);
+  EXPECT_LT(error, 0.03);
+  EXPECT_GT(error, 0.0) << "int8 gave FP32's values exactly: it did not run";
+}
+
+TEST(OneDnnNetworkTest, Int8RefusesACalibrationThatDoesNotFit) {
+  const TinyCaffeNet model(12);
+  const testing::TinyNetwork& tiny = model.tiny;
+  cv::dnn::Net net = model.net;
+  std::string unsupported;
+  Int8Calibration other_network;
+  other_network.input_ranges["conv_3+leaky_4"] = 2.0f;
+  try {
+    OneDnnNetwork::Create(net, {1, 3, tiny.height, tiny.width}, {"relu7"}, &unsupported,
+                          &other_network);
+    ADD_FAILURE() << "a calibration without the step's range was accepted";
+  } catch (const InputError& error) {
+    EXPECT_NE(std::string(error.what()).find("no input range for step \"fc7+relu7\""),
+              std::string::npos) << error.what();
+  }
+  Int8Calibration zero;
+  zero.input_ranges["fc7+relu7"] = 0.0f;
+  try {
+    OneDnnNetwork::Create(net, {1, 3, tiny.height, tiny.width}, {"relu7"}, &unsupported, &zero);
+    ADD_FAILURE() << "a zero range was accepted";
+  } catch (const InputError& error) {
+    EXPECT_NE(std::string(error.what()).find("positive input range"), std::string::npos)
+        << error.what();
+  }
+}
+
+// Every int8 kernel of the real Tiny Darknet, one at a time: with one step on int8 and the rest
+// FP32, the features stay within 10 % (relative L2, mean over crops) of FP32's. A wrong scale,
+// bias or compensation would move them by far more; how far all steps together may go is
+// DnnFeatureExtractor::CalibrateInt8's choice (tested with the extractor).
+TEST(OneDnnNetworkTest, EachInt8StepAloneStaysCloseToFp32OnTheRealTinyDarknet) {
+  const auto real = testing::RealDataDir();
+  if (!real) GTEST_SKIP() << testing::RealDataMissingMessage();
+  cv::dnn::Net net = ReadRealTinyDarknet(*real);
+  std::string unsupported;
+  auto fp32 = OneDnnNetwork::Create(net, {1, 3, 224, 224}, {"leaky_18"}, &unsupported);
+  ASSERT_NE(fp32, nullptr) << unsupported;
+  Int8Calibration calibration;
+  fp32->Calibrate(RealCropsBlob(*real, "train", 8), 0, &calibration);
+  const std::vector<std::string> steps = fp32->QuantizableSteps();
+  ASSERT_EQ(steps.size(), 13u);  // Every convolution but the first.
+  EXPECT_EQ(calibration.input_ranges.size(), steps.size());
+  const cv::Mat test = RealCropsBlob(*real, "test", 4);
+  const cv::Mat expected = PoolBlob(fp32->Forward(test, 0)[0], FeaturePooling::kSpatialMean);
+  for (const std::string& step : steps) {
+    Int8Calibration alone = calibration;
+    alone.fp32_steps = std::set<std::string>(steps.begin(), steps.end());
+    alone.fp32_steps.erase(step);
+    auto int8 = OneDnnNetwork::Create(net, {1, 3, 224, 224}, {"leaky_18"}, &unsupported, &alone);
+    ASSERT_NE(int8, nullptr) << unsupported;
+    const cv::Mat actual = PoolBlob(int8->Forward(test, 0)[0], FeaturePooling::kSpatialMean);
+    double error = 0;
+    for (int row = 0; row < expected.rows; ++row) {
+      error += cv::norm(expected.row(row), actual.row(row)) / cv::norm(expected.row(row));
+    }
+    error /= expected.rows;
+    EXPECT_LT(error, 0.1) << step;
+    EXPECT_GT(error, 0.0) << step << " gave FP32's values exactly: it did not run on int8";
+  }
 }
 
 }  // namespace

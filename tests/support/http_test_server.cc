@@ -4,6 +4,7 @@
 #include <arpa/inet.h>
 #include <cctype>
 #include <chrono>
+#include <cstdlib>
 #include <netinet/in.h>
 #include <poll.h>
 #include <stdexcept>
@@ -21,6 +22,8 @@ const char* ReasonPhrase(int status) {
   switch (status) {
     case 200:
       return "OK";
+    case 206:
+      return "Partial Content";
     case 301:
       return "Moved Permanently";
     case 302:
@@ -31,6 +34,8 @@ const char* ReasonPhrase(int status) {
       return "Not Found";
     case 410:
       return "Gone";
+    case 416:
+      return "Range Not Satisfiable";
     case 429:
       return "Too Many Requests";
     case 500:
@@ -56,6 +61,27 @@ HttpResponse HttpResponse::Ok(std::string body, std::string content_type) {
   return response;
 }
 
+HttpResponse HttpResponse::File(const HttpRequest& request, const std::string& body) {
+  const auto range = request.headers.find("range");
+  constexpr char kPrefix[] = "bytes=";
+  if (range == request.headers.end() || range->second.rfind(kPrefix, 0) != 0) {
+    return Ok(body, "application/octet-stream");
+  }
+  const size_t from = std::stoul(range->second.substr(sizeof(kPrefix) - 1));
+  const std::string total = std::to_string(body.size());
+  if (from >= body.size()) {
+    HttpResponse response = Status(416);
+    response.headers.emplace_back("Content-Range", "bytes */" + total);
+    return response;
+  }
+  HttpResponse response = Ok(body.substr(from), "application/octet-stream");
+  response.status = 206;
+  response.headers.emplace_back(
+      "Content-Range",
+      "bytes " + std::to_string(from) + "-" + std::to_string(body.size() - 1) + "/" + total);
+  return response;
+}
+
 HttpResponse HttpResponse::Status(int status, std::string body) {
   HttpResponse response;
   response.status = status;
@@ -73,6 +99,8 @@ HttpResponse HttpResponse::Redirect(int status, std::string location) {
 }
 
 HttpTestServer::HttpTestServer() {
+  ::setenv("no_proxy", "127.0.0.1,localhost", 1);
+  ::setenv("NO_PROXY", "127.0.0.1,localhost", 1);
   listener_ = ::socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);
   if (listener_ < 0) throw std::runtime_error("socket() failed");
   const int one = 1;

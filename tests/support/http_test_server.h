@@ -35,6 +35,9 @@ struct HttpResponse {
   bool close_without_response = false;  // Read the request, then close (a reset connection).
 
   static HttpResponse Ok(std::string body, std::string content_type);
+  // `body` served as a file: "Range: bytes=N-" gets 206 with the rest and a Content-Range, or 416
+  // when N is at or past the end; a request without a range gets 200 with the whole body.
+  static HttpResponse File(const HttpRequest& request, const std::string& body);
   static HttpResponse Status(int status, std::string body = {});
   static HttpResponse Redirect(int status, std::string location);
 };
@@ -44,7 +47,10 @@ class HttpTestServer {
   // Handler for a path: gets the request and how many times the path was asked for before.
   using Handler = std::function<HttpResponse(const HttpRequest& request, int previous_calls)>;
 
-  HttpTestServer();   // Listens on 127.0.0.1, a free port.
+  // Listens on 127.0.0.1, a free port. Sets no_proxy / NO_PROXY to the loopback names for the
+  // process (and the commands it starts), so a proxy from the environment never sees the tests'
+  // requests.
+  HttpTestServer();
   ~HttpTestServer();  // Stops, ending stalled answers, and joins every thread.
   HttpTestServer(const HttpTestServer&) = delete;
   HttpTestServer& operator=(const HttpTestServer&) = delete;

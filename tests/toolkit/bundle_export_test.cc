@@ -160,7 +160,7 @@ TEST(BundleExportTest, RecordsTheEngineOfTheTrainingFeaturesThroughExport) {
   EXPECT_EQ(exported.feature_engine, "onednn+opencv");
   EXPECT_EQ(LoadModelBundle(dir / "bundle").feature_engine, "onednn+opencv");
   const std::string brief = CheckModelBundle(dir / "bundle").BriefReport();
-  EXPECT_NE(brief.find(", engine onednn+opencv\n"), std::string::npos) << brief;
+  EXPECT_NE(brief.find(", engine onednn+opencv, fp32\n"), std::string::npos) << brief;
   EXPECT_EQ(exported.ToJson()["feature"]["engine"], "onednn+opencv");
 
   // Trained from a cache that does not record its engine: unknown, and said so.
@@ -168,7 +168,7 @@ TEST(BundleExportTest, RecordsTheEngineOfTheTrainingFeaturesThroughExport) {
   WriteModelBundle(MakeTrainedModel(trained, set.identity, data), dir / "unknown");
   const BundleDescription unknown = CheckModelBundle(dir / "unknown");
   EXPECT_EQ(unknown.feature_engine, std::nullopt);
-  EXPECT_NE(unknown.BriefReport().find(", engine unknown (not recorded)\n"), std::string::npos)
+  EXPECT_NE(unknown.BriefReport().find(", engine unknown (not recorded), fp32\n"), std::string::npos)
       << unknown.BriefReport();
   EXPECT_TRUE(unknown.ToJson()["feature"]["engine"].is_null());
 }

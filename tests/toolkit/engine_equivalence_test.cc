@@ -6,6 +6,8 @@
 // the real data is absent.
 #include <gtest/gtest.h>
 
+#include <iostream>
+#include <optional>
 
 #include "engine_comparison.h"
 #include "test_support.h"
@@ -35,7 +37,7 @@ class EngineEquivalenceTest : public ::testing::Test {
     real_ = *real;
   }
 
-  std::filesystem::path ExtractTinyDarknet(InferenceEngine engine, const std::string& name) {
+  FeatureExtractorOptions TinyDarknetOptions(InferenceEngine engine) const {
     FeatureExtractorOptions extractor;
     extractor.model = "tiny-darknet";
     extractor.layer = "leaky_18";
@@ -43,6 +45,13 @@ class EngineEquivalenceTest : public ::testing::Test {
                                    testing::SourceDir() / "models"};
     extractor.threads = 1;
     extractor.engine = engine;
+    return extractor;
+  }
+
+  std::filesystem::path ExtractTinyDarknet(InferenceEngine engine, const std::string& name,
+                                           std::optional<Int8Calibration> int8 = std::nullopt) {
+    FeatureExtractorOptions extractor = TinyDarknetOptions(engine);
+    extractor.int8 = int8;
     FeatureExtractionOptions extraction;
     extraction.dataset = real_ / "crops";
     extraction.dataset_options.layout = DatasetLayout::kSplitClassFolders;
@@ -51,7 +60,7 @@ class EngineEquivalenceTest : public ::testing::Test {
     extraction.workers = 2;
     const FeatureExtractionSummary summary = ExtractFeatures(extraction, [&] {
       std::unique_ptr<FeatureExtractor> made = CreateFeatureExtractor(extractor);
-      EXPECT_EQ(made->engine(), ToString(engine));
+      EXPECT_EQ(made->engine(), int8 ? "onednn-int8" : ToString(engine));
       return made;
     });
     EXPECT_TRUE(summary.failures.empty()) << summary.BriefReport();
@@ -83,6 +92,42 @@ TEST_F(EngineEquivalenceTest, TinyDarknetFeaturesAndPredictionsAgreeOnEveryRealC
   EXPECT_EQ(Predictions(EvaluateModelOnCache(dir_ / "model-opencv", onednn, {})), reference);
   EXPECT_EQ(Predictions(EvaluateModelOnCache(dir_ / "model-onednn", onednn, {})), reference);
   EXPECT_EQ(Predictions(EvaluateModelOnCache(dir_ / "model-onednn", opencv, {})), reference);
+}
+
+// int8 is opt-in and only worth having when it costs at most half a point of test accuracy
+// (the bar): calibrated on every training crop, trained and tested on int8 features.
+TEST_F(EngineEquivalenceTest, TinyDarknetInt8LosesAtMostHalfAPointOfTestAccuracy) {
+  std::vector<cv::Mat> train;
+  for (const char* name : {"forklift", "pallet", "human"}) {
+    const std::vector<cv::Mat> all = testing::LoadCrops(real_ / "crops" / "train" / name, 100000);
+    train.insert(train.end(), all.begin(), all.end());
+  }
+  ASSERT_EQ(train.size(), 651u);
+  FeatureExtractorOptions calibrating = TinyDarknetOptions(InferenceEngine::kOneDnn);
+  calibrating.keep_opencv_network = true;
+  const auto fp32_extractor = CreateFeatureExtractor(calibrating);
+  auto* dnn = dynamic_cast<DnnFeatureExtractor*>(fp32_extractor.get());
+  ASSERT_NE(dnn, nullptr);
+  const Int8Calibration calibration = dnn->CalibrateInt8(train);
+  EXPECT_EQ(calibration.samples, 651);
+  std::cout << "int8 calibration: " << DescribePrecision(calibration) << "\n";
+  for (const auto& [step, error] : calibration.step_errors) {
+    std::cout << "  " << step << ": error alone " << error
+              << (calibration.fp32_steps.count(step) != 0 ? " (kept FP32)" : "") << "\n";
+  }
+
+  const auto fp32 = ExtractTinyDarknet(InferenceEngine::kOneDnn, "fp32");
+  const auto int8 = ExtractTinyDarknet(InferenceEngine::kOneDnn, "int8", calibration);
+  EXPECT_NE(LoadFeatureCache(fp32).identity, LoadFeatureCache(int8).identity);
+  TrainingOptions training;
+  TrainModelFromCache(fp32, dir_ / "model-fp32", training);
+  TrainModelFromCache(int8, dir_ / "model-int8", training);
+  const EvaluationResult reference = EvaluateModelOnCache(dir_ / "model-fp32", fp32, {}).result;
+  const EvaluationResult quantized = EvaluateModelOnCache(dir_ / "model-int8", int8, {}).result;
+  std::cout << "Tiny Darknet leaky_18, test split: FP32 accuracy " << reference.accuracy
+            << ", int8 " << quantized.accuracy << "\n"
+            << "FP32:\n" << reference.BriefReport() << "int8:\n" << quantized.BriefReport();
+  EXPECT_GE(quantized.accuracy, reference.accuracy - 0.005);
 }
 
 TEST_F(EngineEquivalenceTest, RandomCaffeNetFc7AgreesOnRealCrops) {

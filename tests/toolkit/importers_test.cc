@@ -3,9 +3,9 @@
 #include <gtest/gtest.h>
 
 #include <cstdlib>
-#include <fstream>
 
 #include "error_message.h"
+#include "tar_writer.h"
 #include "test_support.h"
 #include "woc/runtime/error.h"
 
@@ -189,32 +189,26 @@ TEST(ImportImageNetTest, LocalFolderAndTar) {
   EXPECT_FALSE(result.records[1].archive.empty());
 }
 
-TEST(TarTest, ListsMembersAndRefusesBrokenArchives) {
+// The tar is read by TarIndex's rules (tar_reader_test checks them in full): type '7' is a file,
+// "./" is removed, a name occurs once, and an archive without end blocks is complete.
+TEST(ImportImageNetTest, TarMembersFollowTheTarReaderRules) {
   testing::TemporaryDirectory dir;
-  const std::string long_name(150, 'n');
-  testing::WriteTextFile(dir / "src" / "a.png", "aaaa");
-  testing::WriteTextFile(dir / "src" / "sub" / (long_name + ".png"), std::string(700, 'b'));
-  const std::string command = "tar -cf '" + (dir / "a.tar").string() + "' -C '" +
-                              (dir / "src").string() + "' a.png sub";
-  ASSERT_EQ(std::system(command.c_str()), 0);
-  const auto members = ListTarMembers(dir / "a.tar");
-  ASSERT_EQ(members.size(), 2u);
-  EXPECT_EQ(members[0], "a.png");
-  EXPECT_EQ(members[1], "sub/" + long_name + ".png");
+  testing::WriteTextFile(dir / "synset.tar",
+                         testing::TarMemberBytes("./n03384352_1.JPEG", "a") +
+                             testing::TarMemberBytes("n03384352_2.JPEG", "b", '7') +
+                             testing::TarMemberBytes("n03384352_3.JPEG", "", '2') +
+                             testing::TarMemberBytes("n03384352_1.JPEG", "c"));
+  const ImportResult result = ImportImageNetLocal(dir / "synset.tar", ImageNetImportOptions{});
+  ASSERT_EQ(result.records.size(), 2u) << SkipList(result);
+  EXPECT_EQ(result.records[0].member, "n03384352_2.JPEG");
+  EXPECT_EQ(result.records[1].member, "n03384352_1.JPEG");
+  EXPECT_EQ(result.records[1].id, "imagenet-n03384352_1");
 
   testing::WriteTextFile(dir / "not.tar", std::string(1024, 'x'));
-  EXPECT_THROW(ListTarMembers(dir / "not.tar"), InputError);
-  testing::WriteTextFile(dir / "empty.tar", "");
-  EXPECT_THROW(ListTarMembers(dir / "empty.tar"), InputError);
-  std::ifstream in(dir / "a.tar", std::ios::binary);
-  std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  testing::WriteTextFile(dir / "cut.tar", bytes.substr(0, 1100));
-  try {
-    ListTarMembers(dir / "cut.tar");
-    FAIL() << "truncated archive accepted";
-  } catch (const InputError& error) {
-    EXPECT_NE(std::string(error.what()).find("truncated"), std::string::npos) << error.what();
-  }
+  const std::string message =
+      testing::ErrorMessage([&] { ImportImageNetLocal(dir / "not.tar", ImageNetImportOptions{}); });
+  EXPECT_EQ(message.rfind((dir / "not.tar").string() + ": byte 0: not a tar archive", 0), 0u)
+      << message;
 }
 
 TEST(ImportInriaTest, ReadsTheDatasetLayout) {

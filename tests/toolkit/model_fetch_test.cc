@@ -1,33 +1,32 @@
-// Downloading model files: file:// URLs and a tiny HTTP server on the loopback interface
-// (range requests, a server that ignores them, a connection that drops, a stalled transfer),
-// verification, refused downloads and FetchModel over a description. Nothing leaves the machine.
+// Downloading model files from the loopback HTTP server of tests/support (range requests, a
+// server that ignores them or cannot continue, a connection that drops, a stalled transfer),
+// the size cap, verification, refused schemes and FetchModel over a description. Nothing leaves
+// the machine.
 #include "woc/toolkit/model_fetch.h"
 
-#include <arpa/inet.h>
-#include <atomic>
+#include <chrono>
 #include <cstdlib>
-#include <fstream>
-#include <functional>
 #include <gtest/gtest.h>
-#include <mutex>
-#include <netinet/in.h>
 #include <nlohmann/json.hpp>
-#include <poll.h>
 #include <random>
-#include <sys/socket.h>
 #include <thread>
-#include <unistd.h>
 
 #include "error_message.h"
+#include "http_test_server.h"
 #include "test_support.h"
 
 #include "woc/runtime/error.h"
+#include "woc/runtime/file_reading.h"
 #include "woc/runtime/sha256.h"
 
 namespace woc {
 namespace {
 
+namespace fs = std::filesystem;
 using Json = nlohmann::json;
+using testing::HttpRequest;
+using testing::HttpResponse;
+using testing::HttpTestServer;
 
 std::string RandomBytes(size_t size, uint32_t seed) {
   std::mt19937 random(seed);
@@ -35,13 +34,6 @@ std::string RandomBytes(size_t size, uint32_t seed) {
   for (char& byte : bytes) byte = static_cast<char>(random() & 0xFF);
   return bytes;
 }
-
-std::string ReadAll(const std::filesystem::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  return std::string(std::istreambuf_iterator<char>(in), {});
-}
-
-std::string FileUrl(const std::filesystem::path& path) { return "file://" + path.string(); }
 
 ModelFile Expected(const std::string& name, const std::string& content) {
   ModelFile file;
@@ -51,130 +43,33 @@ ModelFile Expected(const std::string& name, const std::string& content) {
   return file;
 }
 
-// Serves one body at /file on 127.0.0.1 in a thread, one connection at a time.
-class LoopbackServer {
- public:
-  enum class Mode {
-    kNormal,       // Honours "Range: bytes=N-" with 206.
-    kIgnoreRange,  // Always sends the whole body with 200.
-    kDropAfter,    // Sends `limit` bytes of the body (after headers of the full length), closes.
-    kStallAfter,   // Sends `limit` bytes, then nothing until stopped.
-  };
-
-  LoopbackServer(std::string body, Mode mode, size_t limit = 0)
-      : body_(std::move(body)), mode_(mode), limit_(limit) {
-    listener_ = ::socket(AF_INET, SOCK_STREAM, 0);
-    const int one = 1;
-    ::setsockopt(listener_, SOL_SOCKET, SO_REUSEADDR, &one, sizeof(one));
-    sockaddr_in address{};
-    address.sin_family = AF_INET;
-    address.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-    address.sin_port = 0;
-    if (::bind(listener_, reinterpret_cast<sockaddr*>(&address), sizeof(address)) != 0 ||
-        ::listen(listener_, 4) != 0) {
-      throw std::runtime_error("cannot listen on the loopback interface");
+// Serves `body` at `path` as a file with ranges. With `drop_after` >= 0 each answer sends at
+// most that many bytes of its body and closes, its Content-Length still announcing them all.
+void ServeFile(HttpTestServer& server,
+               const std::string& path,
+               const std::string& body,
+               long long drop_after = -1) {
+  server.Route(path, [body, drop_after](const HttpRequest& request, int) {
+    HttpResponse response = HttpResponse::File(request, body);
+    if (drop_after >= 0 && static_cast<long long>(response.body.size()) > drop_after) {
+      response.content_length = static_cast<long long>(response.body.size());
+      response.body.resize(static_cast<size_t>(drop_after));
     }
-    socklen_t length = sizeof(address);
-    ::getsockname(listener_, reinterpret_cast<sockaddr*>(&address), &length);
-    port_ = ntohs(address.sin_port);
-    thread_ = std::thread([this] { Serve(); });
-  }
+    return response;
+  });
+}
 
-  ~LoopbackServer() {
-    stop_ = true;
-    thread_.join();
-    ::close(listener_);
-  }
-
-  std::string Url(const std::string& path = "/file") const {
-    return "http://127.0.0.1:" + std::to_string(port_) + path;
-  }
-  std::vector<std::string> ranges() {
-    std::lock_guard<std::mutex> lock(mutex_);
-    return ranges_;
-  }
-
- private:
-  bool Wait(int fd, short events) {
-    pollfd poll_fd{fd, events, 0};
-    while (!stop_) {
-      if (::poll(&poll_fd, 1, 50) > 0) return true;
-    }
-    return false;
-  }
-
-  void Send(int fd, std::string_view data) {
-    while (!data.empty() && !stop_) {
-      const ssize_t sent = ::send(fd, data.data(), data.size(), MSG_NOSIGNAL);
-      if (sent <= 0) return;
-      data.remove_prefix(static_cast<size_t>(sent));
+// The Range headers the server got for `path`, without the "bytes=".
+std::vector<std::string> Ranges(const HttpTestServer& server, const std::string& path) {
+  std::vector<std::string> ranges;
+  for (const HttpRequest& request : server.Log()) {
+    const auto range = request.headers.find("range");
+    if (request.path == path && range != request.headers.end()) {
+      ranges.push_back(range->second.substr(range->second.find('=') + 1));
     }
   }
-
-  void Serve() {
-    while (Wait(listener_, POLLIN)) {
-      const int client = ::accept(listener_, nullptr, nullptr);
-      if (client < 0) continue;
-      std::string request;
-      char buffer[1024];
-      while (request.find("\r\n\r\n") == std::string::npos && Wait(client, POLLIN)) {
-        const ssize_t got = ::recv(client, buffer, sizeof(buffer), 0);
-        if (got <= 0) break;
-        request.append(buffer, static_cast<size_t>(got));
-      }
-      Respond(client, request);
-      ::close(client);
-    }
-  }
-
-  void Respond(int client, const std::string& request) {
-    if (request.rfind("GET /file ", 0) != 0) {
-      Send(client, "HTTP/1.1 404 Not Found\r\nContent-Length: 0\r\nConnection: close\r\n\r\n");
-      return;
-    }
-    size_t from = 0;
-    const auto range = request.find("Range: bytes=");
-    if (range != std::string::npos) {
-      const std::string value =
-          request.substr(range + 13, request.find("\r\n", range) - range - 13);
-      {
-        std::lock_guard<std::mutex> lock(mutex_);
-        ranges_.push_back(value);
-      }
-      if (mode_ != Mode::kIgnoreRange) from = std::stoul(value);
-    }
-    std::string headers;
-    if (from > 0) {
-      headers = "HTTP/1.1 206 Partial Content\r\nContent-Range: bytes " + std::to_string(from) +
-                "-" + std::to_string(body_.size() - 1) + "/" + std::to_string(body_.size()) +
-                "\r\n";
-    } else {
-      headers = "HTTP/1.1 200 OK\r\n";
-    }
-    headers +=
-        "Content-Length: " + std::to_string(body_.size() - from) + "\r\nConnection: close\r\n\r\n";
-    Send(client, headers);
-    const std::string_view rest = std::string_view(body_).substr(from);
-    if (mode_ == Mode::kDropAfter || mode_ == Mode::kStallAfter) {
-      Send(client, rest.substr(0, limit_));
-      if (mode_ == Mode::kStallAfter) {
-        while (!stop_) std::this_thread::sleep_for(std::chrono::milliseconds(20));
-      }
-      return;
-    }
-    Send(client, rest);
-  }
-
-  std::string body_;
-  Mode mode_;
-  size_t limit_;
-  int listener_ = -1;
-  int port_ = 0;
-  std::atomic<bool> stop_{false};
-  std::thread thread_;
-  std::mutex mutex_;
-  std::vector<std::string> ranges_;
-};
+  return ranges;
+}
 
 ModelFetchOptions QuickOptions() {
   ModelFetchOptions options;
@@ -184,141 +79,274 @@ ModelFetchOptions QuickOptions() {
   return options;
 }
 
-class ModelFetchTest : public ::testing::Test {
- protected:
-  void SetUp() override {
-    // A proxy from the environment must not see loopback requests.
-    ::setenv("no_proxy", "127.0.0.1,localhost", 1);
-    ::setenv("NO_PROXY", "127.0.0.1,localhost", 1);
+// Records what DownloadFile reports.
+class RecordingProgress : public ProgressReporter {
+ public:
+  void Start(std::string_view task, size_t total) override {
+    task_ = task;
+    total_ = total;
   }
+  void Advance(size_t items) override { done_ += items; }
+  void Finish() override { finished_ = true; }
 
-  testing::TemporaryDirectory dir_;
+  std::string task_;
+  size_t total_ = 0;
+  size_t done_ = 0;
+  bool finished_ = false;
 };
 
-TEST_F(ModelFetchTest, FileUrlDownloadsAndVerifies) {
+class ModelFetchTest : public ::testing::Test {
+ protected:
+  testing::TemporaryDirectory dir_;
+  HttpTestServer server_;
+};
+
+TEST_F(ModelFetchTest, HttpDownloadIsVerifiedAndRenamedIntoPlace) {
   const std::string content = RandomBytes(200000, 1);
-  testing::WriteTextFile(dir_ / "source" / "net.weights", content);
+  ServeFile(server_, "/net.weights", content);
   const auto target = dir_ / "out" / "net.weights";
-  const DownloadResult result = DownloadFile(FileUrl(dir_ / "source" / "net.weights"),
-                                             target,
-                                             Expected("net.weights", content),
-                                             QuickOptions());
-  EXPECT_EQ(ReadAll(target), content);
+  const DownloadResult result = DownloadFile(
+      server_.Url("/net.weights"), target, Expected("net.weights", content), QuickOptions());
+  EXPECT_EQ(ReadFile(target), content);
   EXPECT_EQ(result.bytes_downloaded, 200000);
   EXPECT_EQ(result.resumed_from, 0);
   EXPECT_EQ(result.sha256, Sha256Hex(content));
   EXPECT_EQ(result.verified_by, "sha256");
-  EXPECT_FALSE(std::filesystem::exists(dir_ / "out" / "net.weights.part"));
+  EXPECT_FALSE(fs::exists(dir_ / "out" / "net.weights.part"));
+  EXPECT_TRUE(Ranges(server_, "/net.weights").empty());
+  EXPECT_EQ(server_.Log().at(0).headers.at("user-agent").rfind("woc/", 0), 0u);
 }
 
-TEST_F(ModelFetchTest, PartialFileIsResumedFromAFileUrl) {
+TEST_F(ModelFetchTest, PartialFileIsResumedWithARangeRequest) {
   const std::string content = RandomBytes(100000, 2);
-  testing::WriteTextFile(dir_ / "net.weights", content);
+  ServeFile(server_, "/net.weights", content);
   const auto target = dir_ / "out" / "copy.weights";
   testing::WriteTextFile(dir_ / "out" / "copy.weights.part", content.substr(0, 30000));
-  const DownloadResult result = DownloadFile(
-      FileUrl(dir_ / "net.weights"), target, Expected("copy.weights", content), QuickOptions());
+  RecordingProgress progress;
+  const DownloadResult result = DownloadFile(server_.Url("/net.weights"),
+                                             target,
+                                             Expected("copy.weights", content),
+                                             QuickOptions(),
+                                             &progress);
   EXPECT_EQ(result.resumed_from, 30000);
   EXPECT_EQ(result.bytes_downloaded, 70000);
-  EXPECT_EQ(ReadAll(target), content);
+  EXPECT_EQ(Ranges(server_, "/net.weights"), std::vector<std::string>{"30000-"});
+  EXPECT_EQ(ReadFile(target), content);
+  // The progress callback of the shared client reaches the caller's reporter, in bytes.
+  EXPECT_EQ(progress.task_, "download copy.weights");
+  EXPECT_EQ(progress.total_, 100000u);
+  EXPECT_EQ(progress.done_, 100000u);
+  EXPECT_TRUE(progress.finished_);
 }
 
 TEST_F(ModelFetchTest, DroppedHttpTransferKeepsThePartAndTheNextRunResumesIt) {
   const std::string content = RandomBytes(300000, 3);
   const auto target = dir_ / "tiny.weights";
-  {
-    LoopbackServer dropping(content, LoopbackServer::Mode::kDropAfter, 120000);
-    EXPECT_THROW(
-        DownloadFile(dropping.Url(), target, Expected("tiny.weights", content), QuickOptions()),
-        IoError);
-    const std::string message = testing::ErrorMessage([&] {
-      DownloadFile(dropping.Url(), target, Expected("tiny.weights", content), QuickOptions());
-    });
-    EXPECT_NE(message.find("run again to resume"), std::string::npos) << message;
-  }
-  EXPECT_FALSE(std::filesystem::exists(target));
-  const int64_t kept = static_cast<int64_t>(std::filesystem::file_size(dir_ / "tiny.weights.part"));
-  EXPECT_GE(kept, 120000);  // Both attempts above dropped after 120000 more bytes.
-  LoopbackServer server(content, LoopbackServer::Mode::kNormal);
+  ServeFile(server_, "/dropping", content, 120000);
+  const ModelFile expected = Expected("tiny.weights", content);
+  EXPECT_THROW(DownloadFile(server_.Url("/dropping"), target, expected, QuickOptions()), IoError);
+  const std::string message = testing::ErrorMessage(
+      [&] { DownloadFile(server_.Url("/dropping"), target, expected, QuickOptions()); });
+  EXPECT_NE(message.find("run again to resume"), std::string::npos) << message;
+  EXPECT_FALSE(fs::exists(target));
+  const int64_t kept = static_cast<int64_t>(fs::file_size(dir_ / "tiny.weights.part"));
+  EXPECT_EQ(kept, 240000);  // Each of the two calls above got 120000 bytes.
+  ServeFile(server_, "/file", content);
   const DownloadResult result =
-      DownloadFile(server.Url(), target, Expected("tiny.weights", content), QuickOptions());
+      DownloadFile(server_.Url("/file"), target, expected, QuickOptions());
   EXPECT_EQ(result.resumed_from, kept);
   EXPECT_EQ(result.bytes_downloaded, 300000 - kept);
-  ASSERT_EQ(server.ranges().size(), 1u);
-  EXPECT_EQ(server.ranges()[0], std::to_string(kept) + "-");
-  EXPECT_EQ(ReadAll(target), content);
+  EXPECT_EQ(Ranges(server_, "/file"), std::vector<std::string>{std::to_string(kept) + "-"});
+  EXPECT_EQ(ReadFile(target), content);
 }
 
 TEST_F(ModelFetchTest, RetriesResumeWithinOneCall) {
   const std::string content = RandomBytes(50000, 4);
-  LoopbackServer dropping(content, LoopbackServer::Mode::kDropAfter, 20000);
+  ServeFile(server_, "/file", content, 20000);
   ModelFetchOptions options = QuickOptions();
   options.attempts = 3;  // 20000 + 20000 + 10000 bytes.
   const DownloadResult result =
-      DownloadFile(dropping.Url(), dir_ / "f", Expected("f", content), options);
-  EXPECT_EQ(ReadAll(dir_ / "f"), content);
-  EXPECT_EQ(dropping.ranges(), (std::vector<std::string>{"20000-", "40000-"}));
+      DownloadFile(server_.Url("/file"), dir_ / "f", Expected("f", content), options);
+  EXPECT_EQ(ReadFile(dir_ / "f"), content);
+  EXPECT_EQ(Ranges(server_, "/file"), (std::vector<std::string>{"20000-", "40000-"}));
   EXPECT_EQ(result.bytes_downloaded, 50000);
 }
 
 TEST_F(ModelFetchTest, ServerIgnoringTheRangeReplacesThePartialFile) {
   const std::string content = RandomBytes(40000, 5);
   testing::WriteTextFile(dir_ / "f.part", std::string(1000, 'x'));  // Not a prefix of content.
-  LoopbackServer server(content, LoopbackServer::Mode::kIgnoreRange);
-  ModelFile expected = Expected("f", content);
-  const DownloadResult result = DownloadFile(server.Url(), dir_ / "f", expected, QuickOptions());
-  EXPECT_EQ(ReadAll(dir_ / "f"), content);
+  server_.Route("/file", HttpResponse::Ok(content, "application/octet-stream"));
+  const DownloadResult result =
+      DownloadFile(server_.Url("/file"), dir_ / "f", Expected("f", content), QuickOptions());
+  EXPECT_EQ(ReadFile(dir_ / "f"), content);
   EXPECT_EQ(result.resumed_from, 0);
-  EXPECT_EQ(server.ranges(), (std::vector<std::string>{"1000-"}));
+  // The range request, then one for the whole file within the same attempt.
+  EXPECT_EQ(Ranges(server_, "/file"), std::vector<std::string>{"1000-"});
+  EXPECT_EQ(server_.Requests("/file"), 2);
+}
+
+TEST_F(ModelFetchTest, PartialFileAtOrPastTheEndIsFetchedAgain) {
+  const std::string content = RandomBytes(30000, 6);
+  ServeFile(server_, "/file", content);
+  ModelFile expected = Expected("f", content);
+  expected.size_bytes = 0;  // Unknown: the partial file's size cannot be judged before asking.
+  testing::WriteTextFile(dir_ / "f.part", content + "stale tail");
+  const DownloadResult result =
+      DownloadFile(server_.Url("/file"), dir_ / "f", expected, QuickOptions());
+  EXPECT_EQ(ReadFile(dir_ / "f"), content);
+  EXPECT_EQ(result.resumed_from, 0);
+  EXPECT_EQ(result.verified_by, "sha256");
+  // 416 for the range, then the whole file.
+  EXPECT_EQ(Ranges(server_, "/file"), std::vector<std::string>{"30010-"});
+  EXPECT_EQ(server_.Requests("/file"), 2);
 }
 
 TEST_F(ModelFetchTest, DigestMismatchDeletesTheDownloadAndNamesTheUrl) {
-  const std::string content = RandomBytes(5000, 6);
-  testing::WriteTextFile(dir_ / "src", content);
+  const std::string content = RandomBytes(5000, 7);
+  ServeFile(server_, "/src", content);
   ModelFile expected = Expected("f", content);
   expected.sha256 = Sha256Hex("something else");
-  const std::string url = FileUrl(dir_ / "src");
+  const std::string url = server_.Url("/src");
   EXPECT_THROW(DownloadFile(url, dir_ / "f", expected, QuickOptions()), InputError);
   const std::string message =
       testing::ErrorMessage([&] { DownloadFile(url, dir_ / "f", expected, QuickOptions()); });
   EXPECT_NE(message.find(url), std::string::npos) << message;
   EXPECT_NE(message.find(expected.sha256), std::string::npos) << message;
   EXPECT_NE(message.find(Sha256Hex(content)), std::string::npos) << message;
-  EXPECT_FALSE(std::filesystem::exists(dir_ / "f"));
-  EXPECT_FALSE(std::filesystem::exists(dir_ / "f.part"));
+  EXPECT_FALSE(fs::exists(dir_ / "f"));
+  EXPECT_FALSE(fs::exists(dir_ / "f.part"));
 
-  // Without a SHA-256 the published SHA-1 decides.
+  // Without a SHA-256 the published SHA-1 decides, both ways.
   expected.sha256.clear();
+  expected.sha1 = Sha1Hex("something else");
+  const std::string sha1_message =
+      testing::ErrorMessage([&] { DownloadFile(url, dir_ / "f", expected, QuickOptions()); });
+  EXPECT_NE(sha1_message.find("SHA-1 " + expected.sha1), std::string::npos) << sha1_message;
+  EXPECT_FALSE(fs::exists(dir_ / "f"));
   expected.sha1 = Sha1Hex(content);
   EXPECT_EQ(DownloadFile(url, dir_ / "f", expected, QuickOptions()).verified_by, "sha1");
 }
 
+TEST_F(ModelFetchTest, ResumedDownloadIsVerifiedAsAWhole) {
+  const std::string content = RandomBytes(20000, 8);
+  ServeFile(server_, "/file", content);
+  // A partial file from another file of the same size: the server continues it faithfully.
+  testing::WriteTextFile(dir_ / "f.part", std::string(8000, 'x'));
+  const ModelFile expected = Expected("f", content);
+  const std::string message = testing::ErrorMessage(
+      [&] { DownloadFile(server_.Url("/file"), dir_ / "f", expected, QuickOptions()); });
+  EXPECT_NE(message.find("SHA-256 " + expected.sha256), std::string::npos) << message;
+  EXPECT_NE(message.find("the download is deleted"), std::string::npos) << message;
+  EXPECT_EQ(Ranges(server_, "/file"), std::vector<std::string>{"8000-"});
+  EXPECT_FALSE(fs::exists(dir_ / "f"));
+  EXPECT_FALSE(fs::exists(dir_ / "f.part"));
+  // The next run starts from nothing and succeeds.
+  EXPECT_EQ(DownloadFile(server_.Url("/file"), dir_ / "f", expected, QuickOptions()).resumed_from,
+            0);
+  EXPECT_EQ(ReadFile(dir_ / "f"), content);
+}
+
+TEST_F(ModelFetchTest, RefusesFtpAndFileUrlsNamingTheUrlAndTheAllowedSchemes) {
+  testing::WriteTextFile(dir_ / "local.weights", "abc");
+  const std::vector<std::pair<std::string, std::string>> refused = {
+      {"ftp://127.0.0.1/net.weights", "ftp"},
+      {"file://" + (dir_ / "local.weights").string(), "file"},
+      {"FILE://" + (dir_ / "local.weights").string(), "file"}};
+  for (const auto& [url, scheme] : refused) {
+    EXPECT_THROW(DownloadFile(url, dir_ / "f", Expected("f", "abc"), QuickOptions()), InputError)
+        << url;
+    const std::string message = testing::ErrorMessage(
+        [&] { DownloadFile(url, dir_ / "f", Expected("f", "abc"), QuickOptions()); });
+    EXPECT_EQ(message.rfind(url + ": ", 0), 0u) << message;
+    EXPECT_NE(
+        message.find("the scheme \"" + scheme + "\" is not downloaded (allowed: http, https)"),
+        std::string::npos)
+        << message;
+    EXPECT_NE(message.find("--model-dir"), std::string::npos) << message;
+    EXPECT_FALSE(fs::exists(dir_ / "f")) << url;
+    EXPECT_FALSE(fs::exists(dir_ / "f.part")) << url;
+  }
+  // Nor can a redirect lead there.
+  server_.Route("/moved",
+                HttpResponse::Redirect(302, "file://" + (dir_ / "local.weights").string()));
+  const std::string message = testing::ErrorMessage([&] {
+    DownloadFile(server_.Url("/moved"), dir_ / "f", Expected("f", "abc"), QuickOptions());
+  });
+  EXPECT_NE(message.find("download of " + server_.Url("/moved") + " failed"), std::string::npos)
+      << message;
+  EXPECT_FALSE(fs::exists(dir_ / "f"));
+}
+
+TEST_F(ModelFetchTest, FollowsTheSizeCap) {
+  const std::string content = RandomBytes(5000, 9);
+  ServeFile(server_, "/file", content);
+  HttpResponse no_length = HttpResponse::Ok(content, "application/octet-stream");
+  no_length.send_content_length = false;
+  server_.Route("/no-length", no_length);
+
+  // The described size is the cap: refused from the Content-Length, before the body.
+  ModelFile described = Expected("f", content);
+  described.size_bytes = 1000;
+  std::string message = testing::ErrorMessage(
+      [&] { DownloadFile(server_.Url("/file"), dir_ / "f", described, QuickOptions()); });
+  EXPECT_NE(message.find("exceeds the cap of 1000 bytes, the size its description gives"),
+            std::string::npos)
+      << message;
+  EXPECT_EQ(message.rfind(server_.Url("/file") + ": ", 0), 0u) << message;
+  EXPECT_FALSE(fs::exists(dir_ / "f.part"));
+  EXPECT_EQ(server_.Requests("/file"), 1);  // No retry: the answer will not shrink.
+
+  // No size given: max_file_bytes is the cap, also while receiving a body of unknown length.
+  ModelFile unknown = Expected("f", content);
+  unknown.size_bytes = 0;
+  ModelFetchOptions options = QuickOptions();
+  options.max_file_bytes = 4000;
+  message = testing::ErrorMessage(
+      [&] { DownloadFile(server_.Url("/no-length"), dir_ / "f", unknown, options); });
+  EXPECT_NE(message.find("the file exceeds the cap of 4000 bytes for a file of unknown size"),
+            std::string::npos)
+      << message;
+  EXPECT_FALSE(fs::exists(dir_ / "f.part"));
+
+  // A resumed file counts as a whole: 3000 kept + 2000 announced is above 4000.
+  testing::WriteTextFile(dir_ / "f.part", content.substr(0, 3000));
+  message = testing::ErrorMessage(
+      [&] { DownloadFile(server_.Url("/file"), dir_ / "f", unknown, options); });
+  EXPECT_NE(message.find("Content-Length 5000 exceeds the cap of 4000 bytes"), std::string::npos)
+      << message;
+  EXPECT_FALSE(fs::exists(dir_ / "f.part"));
+
+  // Exactly at the cap is allowed.
+  options.max_file_bytes = 5000;
+  EXPECT_EQ(DownloadFile(server_.Url("/no-length"), dir_ / "f", unknown, options).verified_by,
+            "sha256");
+  EXPECT_EQ(ReadFile(dir_ / "f"), content);
+}
+
 TEST_F(ModelFetchTest, StalledTransferTimesOut) {
-  const std::string content = RandomBytes(100000, 7);
-  // Stalls right after the headers: curl averages the speed over a few seconds, so data sent
-  // before a stall would only delay the timeout.
-  LoopbackServer server(content, LoopbackServer::Mode::kStallAfter, 0);
+  HttpResponse stall = HttpResponse::Ok(RandomBytes(100000, 10), "application/octet-stream");
+  stall.stall_after_bytes = 0;
+  server_.Route("/file", stall);
   ModelFetchOptions options = QuickOptions();
   options.stall_timeout_seconds = 1;
   std::string message;
   try {
-    DownloadFile(server.Url(), dir_ / "f", Expected("f", content), options);
+    DownloadFile(server_.Url("/file"), dir_ / "f", Expected("f", stall.body), options);
     ADD_FAILURE() << "a stalled transfer did not fail";
   } catch (const IoError& error) {
     message = error.what();
   }
   EXPECT_NE(message.find("stalled"), std::string::npos) << message;
   EXPECT_NE(message.find("1 s"), std::string::npos) << message;
-  EXPECT_FALSE(std::filesystem::exists(dir_ / "f"));
+  EXPECT_FALSE(fs::exists(dir_ / "f"));
 }
 
 TEST_F(ModelFetchTest, UnreachableHostSaysThereMayBeNoNetwork) {
-  int port = 0;
+  std::string url;
   {
-    LoopbackServer closed("x", LoopbackServer::Mode::kNormal);  // Take a free port, then free it.
-    port = std::stoi(closed.Url().substr(17, closed.Url().find('/', 17) - 17));
+    HttpTestServer closed;  // Take a free port, then free it.
+    url = closed.Url("/file");
   }
-  const std::string url = "http://127.0.0.1:" + std::to_string(port) + "/file";
   const ModelFile expected = Expected("f", "x");
   EXPECT_THROW(DownloadFile(url, dir_ / "f", expected, QuickOptions()), IoError);
   const std::string message =
@@ -326,28 +354,55 @@ TEST_F(ModelFetchTest, UnreachableHostSaysThereMayBeNoNetwork) {
   EXPECT_NE(message.find("cannot reach 127.0.0.1"), std::string::npos) << message;
   EXPECT_NE(message.find("network connection"), std::string::npos) << message;
   EXPECT_NE(message.find("--model-dir"), std::string::npos) << message;
-  EXPECT_FALSE(std::filesystem::exists(dir_ / "f.part"));  // Nothing to resume, nothing left.
+  EXPECT_FALSE(fs::exists(dir_ / "f.part"));  // Nothing to resume, nothing left.
 }
 
 TEST_F(ModelFetchTest, HttpErrorStatusIsReported) {
-  LoopbackServer server("abc", LoopbackServer::Mode::kNormal);
   const std::string message = testing::ErrorMessage([&] {
-    DownloadFile(server.Url("/missing"), dir_ / "f", Expected("f", "abc"), QuickOptions());
+    DownloadFile(server_.Url("/missing"), dir_ / "f", Expected("f", "abc"), QuickOptions());
   });
   EXPECT_NE(message.find("HTTP 404"), std::string::npos) << message;
+  EXPECT_FALSE(fs::exists(dir_ / "f.part"));
 }
 
 TEST_F(ModelFetchTest, CancelledBeforeStartIsCancelledError) {
-  testing::WriteTextFile(dir_ / "src", "abc");
+  ServeFile(server_, "/src", "abc");
   CancellationToken cancel;
   cancel.Cancel();
-  EXPECT_THROW(DownloadFile(FileUrl(dir_ / "src"),
-                            dir_ / "f",
-                            Expected("f", "abc"),
-                            QuickOptions(),
-                            nullptr,
-                            &cancel),
-               CancelledError);
+  EXPECT_THROW(
+      DownloadFile(
+          server_.Url("/src"), dir_ / "f", Expected("f", "abc"), QuickOptions(), nullptr, &cancel),
+      CancelledError);
+  EXPECT_EQ(server_.TotalRequests(), 0);
+}
+
+TEST_F(ModelFetchTest, CancelledDuringTheTransferKeepsThePart) {
+  const std::string content = RandomBytes(100000, 11);
+  HttpResponse stall = HttpResponse::Ok(content, "application/octet-stream");
+  stall.stall_after_bytes = 10000;
+  server_.Route("/file", stall);
+  ModelFetchOptions options = QuickOptions();
+  options.stall_timeout_seconds = 30;  // Only the cancellation may end it.
+  CancellationToken cancel;
+  std::thread canceller([&] {
+    const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(20);
+    std::error_code error;
+    while (fs::file_size(dir_ / "f.part", error) < 10000 || error) {
+      if (std::chrono::steady_clock::now() > deadline) break;  // The checks below then fail.
+      std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    }
+    cancel.Cancel();
+  });
+  const std::string message = testing::ErrorMessage([&] {
+    DownloadFile(
+        server_.Url("/file"), dir_ / "f", Expected("f", content), options, nullptr, &cancel);
+  });
+  canceller.join();
+  EXPECT_NE(message.find("10000 bytes are kept in " + (dir_ / "f.part").string()),
+            std::string::npos)
+      << message;
+  EXPECT_EQ(fs::file_size(dir_ / "f.part"), 10000u);
+  EXPECT_FALSE(fs::exists(dir_ / "f"));
 }
 
 TEST_F(ModelFetchTest, OptionsAreChecked) {
@@ -358,16 +413,20 @@ TEST_F(ModelFetchTest, OptionsAreChecked) {
   options = ModelFetchOptions{};
   options.stall_timeout_seconds = 0;
   EXPECT_THROW(options.Check(), UsageError);
+  options = ModelFetchOptions{};
+  options.max_file_bytes = 0;
+  EXPECT_NE(testing::ErrorMessage([&] { options.Check(); }).find("max_file_bytes"),
+            std::string::npos);
 }
 
 // A description with three files: one already in the model folder, one to download, one without
 // a URL that is nowhere.
 TEST_F(ModelFetchTest, FetchModelKeepsPresentFilesDownloadsMissingOnesAndReportsFailures) {
   const std::string config = "[net]\n";
-  const std::string weights = RandomBytes(64000, 8);
+  const std::string weights = RandomBytes(64000, 12);
   testing::WriteTextFile(dir_ / "models" / "net.cfg", config);
-  testing::WriteTextFile(dir_ / "server" / "net.weights", weights);
-  const Json description = {
+  ServeFile(server_, "/net.weights", weights);
+  Json description = {
       {"name", "net"},
       {"framework", "darknet"},
       {"files",
@@ -376,7 +435,7 @@ TEST_F(ModelFetchTest, FetchModelKeepsPresentFilesDownloadsMissingOnesAndReports
          {"file", "net.weights"},
          {"sha256", Sha256Hex(weights)},
          {"size", weights.size()},
-         {"url", FileUrl(dir_ / "server" / "net.weights")}},
+         {"url", server_.Url("/net.weights")}},
         {{"role", "labels"}, {"file", "net.names"}, {"sha256", Sha256Hex("a\n")}}}},
       {"input", {{"width", 8}, {"height", 8}}},
       {"preprocessing",
@@ -391,7 +450,7 @@ TEST_F(ModelFetchTest, FetchModelKeepsPresentFilesDownloadsMissingOnesAndReports
   EXPECT_EQ(summary.files[0].status, "present");
   EXPECT_EQ(summary.files[0].path, dir_ / "models" / "net.cfg");
   EXPECT_EQ(summary.files[1].status, "downloaded");
-  EXPECT_EQ(ReadAll(dir_ / "downloads" / "net.weights"), weights);
+  EXPECT_EQ(ReadFile(dir_ / "downloads" / "net.weights"), weights);
   EXPECT_EQ(summary.files[2].status, "failed");
   EXPECT_NE(summary.files[2].error.find("no download URL"), std::string::npos)
       << summary.files[2].error;
@@ -401,16 +460,29 @@ TEST_F(ModelFetchTest, FetchModelKeepsPresentFilesDownloadsMissingOnesAndReports
   EXPECT_EQ(Json::parse(summary.ToJson())["files"][1]["status"], "downloaded");
 
   // A second run finds everything in place and downloads nothing.
+  server_.ResetCounts();
   const ModelFetchSummary again = FetchModel("net", {dir_ / "models"}, options);
   EXPECT_EQ(again.files[1].status, "present");
   EXPECT_EQ(again.files[1].path, dir_ / "downloads" / "net.weights");
+  EXPECT_EQ(server_.TotalRequests(), 0);
 
   // A corrupt copy in the way is reported, not overwritten.
   testing::WriteTextFile(dir_ / "downloads" / "net.weights", "corrupt");
   const ModelFetchSummary corrupt = FetchModel("net", {dir_ / "models"}, options);
   EXPECT_EQ(corrupt.files[1].status, "failed");
   EXPECT_NE(corrupt.files[1].error.find("delete it"), std::string::npos) << corrupt.files[1].error;
-  EXPECT_EQ(ReadAll(dir_ / "downloads" / "net.weights"), "corrupt");
+  EXPECT_EQ(ReadFile(dir_ / "downloads" / "net.weights"), "corrupt");
+
+  // A file:// URL in a description is refused like any other scheme but http and https.
+  fs::remove(dir_ / "downloads" / "net.weights");
+  testing::WriteTextFile(dir_ / "elsewhere" / "net.weights", weights);
+  description["files"][1]["url"] = "file://" + (dir_ / "elsewhere" / "net.weights").string();
+  testing::WriteTextFile(dir_ / "models" / "net.json", description.dump(2));
+  const ModelFetchSummary local = FetchModel("net", {dir_ / "models"}, options);
+  EXPECT_EQ(local.files[1].status, "failed");
+  EXPECT_NE(local.files[1].error.find("the scheme \"file\" is not downloaded"), std::string::npos)
+      << local.files[1].error;
+  EXPECT_FALSE(fs::exists(dir_ / "downloads" / "net.weights"));
 
   options.alternative = "onnx";
   EXPECT_THROW(FetchModel("net", {dir_ / "models"}, options), UsageError);

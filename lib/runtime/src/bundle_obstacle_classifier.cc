@@ -46,7 +46,8 @@ std::shared_ptr<BundleObstacleClassifier> BundleObstacleClassifier::Load(
     std::optional<InferenceEngine> engine) {
   Classifier classifier = Classifier::Load(bundle_folder, options);
   std::unique_ptr<FeatureExtractor> extractor = CreateFeatureExtractorFor(
-      classifier.feature_identity(), model_search_path, 8, threads, engine);
+      classifier.feature_identity(), model_search_path, 8, threads, engine,
+      classifier.bundle().feature_int8);
   return std::make_shared<BundleObstacleClassifier>(std::move(classifier), std::move(extractor));
 }
 

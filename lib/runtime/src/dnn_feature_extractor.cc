@@ -1,6 +1,7 @@
 #include "woc/runtime/dnn_feature_extractor.h"
 
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <mutex>
 #include <opencv2/dnn.hpp>
@@ -147,6 +148,9 @@ void DnnExtractorOptions::Check() const {
   }
   for (const std::string& layer : layers) {
     if (layer.empty()) throw UsageError(ExpectedFound("layer names", "an empty layer name"));
+  }
+  if (int8 && engine == InferenceEngine::kOpenCv) {
+    throw UsageError("int8 features run on the oneDNN engine only, not on engine opencv");
   }
 }
 
@@ -305,6 +309,9 @@ DnnFeatureExtractor::DnnFeatureExtractor(ResolvedModel model, DnnExtractorOption
     identity.layer = blob;
     identity.preprocessing = CanonicalPreprocessing(description.preprocessing, variant.input_width,
                                                     variant.input_height, blob, layer.pooling);
+    if (options_.int8) {
+      identity.preprocessing += " int8=" + Int8Digest(*options_.int8);
+    }
     identity.dimension = layer.dimension;
     identities_.push_back(identity);
   }
@@ -323,10 +330,17 @@ void DnnFeatureExtractor::ChooseEngine(const std::string& files_text,
   if (onednn_ != nullptr) {
     unsupported = EngineDisagreement();
     if (unsupported.empty()) {
-      net_->net = cv::dnn::Net();  // oneDNN holds its own copy of the weights.
+      if (options_.int8) UseInt8(files_text, structure);
+      // oneDNN holds its own copy of the weights.
+      if (!options_.keep_opencv_network) net_->net = cv::dnn::Net();
       return;
     }
     onednn_.reset();
+  }
+  if (options_.int8) {
+    throw InputError("int8 features need the oneDNN engine, which cannot run the network in " +
+                         files_text + ": " + unsupported,
+                     {structure.string()});
   }
   if (wanted == InferenceEngine::kOneDnn) {
     throw InputError("engine onednn cannot run the network in " + files_text + ": " + unsupported,
@@ -340,6 +354,119 @@ void DnnFeatureExtractor::ChooseEngine(const std::string& files_text,
                               ": OpenCV dnn runs the network, since oneDNN cannot: " + unsupported;
   const std::lock_guard<std::mutex> lock(mutex);
   if (told.insert(message).second) LogInfo(message);
+}
+
+void DnnFeatureExtractor::UseInt8(const std::string& files_text,
+                                  const std::filesystem::path& structure) {
+  const ModelVariant& variant = model_.variant();
+  std::string unsupported;
+  try {
+    onednn_ = OneDnnNetwork::Create(net_->net, {1, 3, variant.input_height, variant.input_width},
+                                    opencv_layers_, &unsupported, &*options_.int8);
+  } catch (const InputError& error) {
+    throw InputError("int8 calibration does not fit the network in " + files_text + ": " +
+                         error.reason(),
+                     {structure.string()});
+  }
+  if (onednn_ == nullptr) {
+    throw InputError("oneDNN cannot run the network in " + files_text + " on int8: " + unsupported,
+                     {structure.string()});
+  }
+}
+
+Int8Calibration DnnFeatureExtractor::CalibrateInt8(const std::vector<cv::Mat>& crops) {
+  if (onednn_ == nullptr || onednn_->int8()) {
+    throw InputError("int8 calibration runs the FP32 oneDNN network, and this extractor runs " +
+                     engine() + (engine_note_.empty() ? "" : " (" + engine_note_ + ")"));
+  }
+  WOC_CHECK(options_.keep_opencv_network, "int8 calibration needs keep_opencv_network");
+  WOC_CHECK(!crops.empty(), "int8 calibration needs crops");
+  const ModelVariant& variant = model_.variant();
+  Int8Calibration calibration;
+  const size_t batch = static_cast<size_t>(options_.batch_size);
+  for (size_t begin = 0; begin < crops.size(); begin += batch) {
+    const size_t end = std::min(crops.size(), begin + batch);
+    onednn_->Calibrate(Preprocess(crops, begin, end, model_.description.preprocessing,
+                                  variant.input_width, variant.input_height),
+                       options_.threads, &calibration);
+  }
+  ChooseFp32Steps(crops, &calibration);
+  return calibration;
+}
+
+std::vector<cv::Mat> DnnFeatureExtractor::PooledFeatures(const std::vector<cv::Mat>& outputs) const {
+  std::vector<cv::Mat> pooled;
+  for (size_t i = 0; i < layers_.size(); ++i) pooled.push_back(PoolBlob(outputs[i], layers_[i].pooling));
+  return pooled;
+}
+
+namespace {
+
+// Mean over rows and layers of |b - a| / |a| (L2, per feature vector).
+double MeanRelativeError(const std::vector<cv::Mat>& expected, const std::vector<cv::Mat>& actual) {
+  double sum = 0;
+  int count = 0;
+  for (size_t i = 0; i < expected.size(); ++i) {
+    for (int row = 0; row < expected[i].rows; ++row) {
+      const double norm = std::max(cv::norm(expected[i].row(row)), 1e-30);
+      sum += cv::norm(expected[i].row(row), actual[i].row(row)) / norm;
+      ++count;
+    }
+  }
+  return count > 0 ? sum / count : 0.0;
+}
+
+}  // namespace
+
+double DnnFeatureExtractor::Int8FeatureError(const cv::Mat& blob,
+                                             const std::vector<cv::Mat>& reference,
+                                             const Int8Calibration& calibration) {
+  const ModelVariant& variant = model_.variant();
+  std::string unsupported;
+  const auto network =
+      OneDnnNetwork::Create(net_->net, {1, 3, variant.input_height, variant.input_width},
+                            opencv_layers_, &unsupported, &calibration);
+  if (network == nullptr) throw InputError("oneDNN cannot run the network on int8: " + unsupported);
+  return MeanRelativeError(reference, PooledFeatures(network->Forward(blob, options_.threads)));
+}
+
+void DnnFeatureExtractor::ChooseFp32Steps(const std::vector<cv::Mat>& crops,
+                                          Int8Calibration* calibration) {
+  const ModelVariant& variant = model_.variant();
+  std::vector<cv::Mat> trial;
+  const size_t count = std::min(crops.size(), kInt8TrialCrops);
+  for (size_t i = 0; i < count; ++i) trial.push_back(crops[i * crops.size() / count]);
+  const cv::Mat blob = Preprocess(trial, 0, trial.size(), model_.description.preprocessing,
+                                  variant.input_width, variant.input_height);
+  const std::vector<cv::Mat> reference = PooledFeatures(onednn_->Forward(blob, options_.threads));
+  const std::vector<std::string> steps = onednn_->QuantizableSteps();
+  const std::set<std::string> all(steps.begin(), steps.end());
+  std::vector<std::pair<double, std::string>> by_error;
+  for (const std::string& step : steps) {
+    Int8Calibration alone = *calibration;
+    alone.fp32_steps = all;
+    alone.fp32_steps.erase(step);
+    const double error = Int8FeatureError(blob, reference, alone);
+    calibration->step_errors[step] = static_cast<float>(error);
+    by_error.emplace_back(error, step);
+  }
+  std::sort(by_error.begin(), by_error.end());
+  std::vector<std::string> chosen;  // Least sensitive first.
+  double squares = 0;
+  for (const auto& [error, step] : by_error) {
+    if (std::sqrt(squares + error * error) > kInt8FeatureErrorBudget) break;
+    squares += error * error;
+    chosen.push_back(step);
+  }
+  // The quadrature sum is an estimate: the network with every chosen step decides.
+  while (true) {
+    calibration->fp32_steps = all;
+    for (const std::string& step : chosen) calibration->fp32_steps.erase(step);
+    calibration->feature_error = chosen.empty() ? 0.0f : static_cast<float>(
+        Int8FeatureError(blob, reference, *calibration));
+    if (calibration->feature_error <= kInt8FeatureErrorBudget || chosen.empty()) break;
+    chosen.pop_back();
+  }
 }
 
 std::string DnnFeatureExtractor::EngineDisagreement() {
@@ -374,6 +501,7 @@ std::string DnnFeatureExtractor::EngineDisagreement() {
 }
 
 std::string DnnFeatureExtractor::engine() const {
+  if (onednn_ != nullptr && onednn_->int8()) return "onednn-int8";
   return std::string(ToString(onednn_ != nullptr ? InferenceEngine::kOneDnn : InferenceEngine::kOpenCv));
 }
 

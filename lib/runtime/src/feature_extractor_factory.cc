@@ -16,6 +16,7 @@ void FeatureExtractorOptions::Check() const {
                                    "\"hog\")",
                                    "\"\""));
   }
+  if (model == "hog" && int8) throw UsageError("int8 applies to CNN features, not to hog");
   if (model == "hog" && !layer.empty() && layer != "hog") {
     throw UsageError("model hog has one layer, \"hog\": " + ExpectedFound("\"\" or \"hog\"",
                                                                            "\"" + layer + "\""));
@@ -39,6 +40,8 @@ std::unique_ptr<FeatureExtractor> CreateFeatureExtractor(const FeatureExtractorO
   dnn_options.batch_size = options.batch_size;
   dnn_options.threads = options.threads;
   dnn_options.engine = options.engine;
+  dnn_options.int8 = options.int8;
+  dnn_options.keep_opencv_network = options.keep_opencv_network;
   return std::make_unique<DnnFeatureExtractor>(
       ResolveModel(description, options.model_search_path), dnn_options);
 }
@@ -48,9 +51,11 @@ std::unique_ptr<FeatureExtractor> CreateFeatureExtractorFor(
     const std::vector<std::filesystem::path>& model_search_path,
     int batch_size,
     int threads,
-    std::optional<InferenceEngine> engine) {
+    std::optional<InferenceEngine> engine,
+    std::optional<Int8Calibration> int8) {
   FeatureExtractorOptions options;
   options.engine = engine;
+  options.int8 = std::move(int8);
   options.model = identity.model_name;
   options.model_search_path = model_search_path;
   options.batch_size = batch_size;

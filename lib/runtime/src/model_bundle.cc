@@ -290,6 +290,10 @@ SerializedModelBundle SerializeModelBundle(const ModelBundle& bundle) {
                          {"preprocessing", bundle.feature.preprocessing},
                          {"dimension", bundle.feature.dimension}};
   if (bundle.feature_engine) manifest["feature"]["engine"] = *bundle.feature_engine;
+  if (bundle.feature_int8) {
+    manifest["feature"]["int8_calibration"] =
+        nlohmann::ordered_json::parse(Int8CalibrationToJson(*bundle.feature_int8).dump());
+  }
   manifest["normalization"] = std::string(ToString(classifier.normalizer().method()));
   manifest["probability"] = classifier.has_probabilities();
   manifest["weights"] = {{"file", ModelBundle::kWeightsFileName},
@@ -383,6 +387,11 @@ ModelBundle ParseModelBundle(std::string_view manifest_text, std::string_view we
   if (feature.contains("engine")) {
     bundle.feature_engine = reader.String(feature, "engine", "feature.engine");
   }
+  if (feature.contains("int8_calibration")) {
+    bundle.feature_int8 =
+        Int8CalibrationFromJson(feature["int8_calibration"], reader.Where("feature.int8_calibration"));
+  }
+  CheckInt8Identity(bundle.feature.preprocessing, bundle.feature_int8, reader.Where("feature.int8_calibration"));
 
   if (root.contains("binary_classifiers")) {
     const nlohmann::json& listed = root["binary_classifiers"];

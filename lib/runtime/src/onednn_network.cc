@@ -65,6 +65,15 @@ struct Step {
   int lrn_size = 0;
   float lrn_alpha = 0, lrn_beta = 0, lrn_k = 0;
   bool log_softmax = false;
+  // Set once the steps are built (MarkSignsAndQuantizable).
+  bool non_negative = false;  // No output value can be negative (after a ReLU, a softmax...).
+  bool quantizable = false;   // A convolution or inner product that does not read the input.
+  // int8 (QuantizeStep): int8 input = round(input * input_scale); weights per output channel
+  // likewise with weight_scales, kept in their plain layout for the plans of later batch sizes.
+  bool quantized = false;
+  float input_scale = 0;
+  std::vector<float> weight_scales;
+  std::vector<int8_t> quantized_weights;
 };
 
 std::string ShapeText(const std::vector<int>& shape) {
@@ -464,6 +473,57 @@ class StepBuilder {
   std::vector<Step> steps_;
 };
 
+// Which outputs cannot be negative (so an int8 input of the next step can use all 256 levels
+// unsigned) and which steps int8 may quantize.
+void MarkSignsAndQuantizable(std::vector<Step>& steps) {
+  for (Step& step : steps) {
+    const bool inputs_non_negative =
+        !step.inputs.empty() && std::all_of(step.inputs.begin(), step.inputs.end(), [&](int input) {
+          return steps[static_cast<size_t>(input)].non_negative;
+        });
+    switch (step.kind) {
+      case Step::Kind::kInput: step.non_negative = false; break;
+      case Step::Kind::kConvolution:
+      case Step::Kind::kInnerProduct:
+        step.non_negative = step.has_activation && step.activation_slope == 0;
+        step.quantizable = steps[static_cast<size_t>(step.inputs.at(0))].kind != Step::Kind::kInput;
+        break;
+      case Step::Kind::kEltwise:
+        step.non_negative = step.activation_slope == 0 || inputs_non_negative;
+        break;
+      case Step::Kind::kSoftmax: step.non_negative = !step.log_softmax; break;
+      case Step::Kind::kPooling:
+      case Step::Kind::kLrn:  // x / (k + a * sum x^2)^b keeps the sign of x.
+      case Step::Kind::kConcat: step.non_negative = inputs_non_negative; break;
+    }
+  }
+}
+
+// Quantizes a step's weights per output channel and its input with one scale for `range`
+// (the largest |input| calibration saw). oneDNN 2.x adds the bias to the integer sum before
+// the output scale, so the bias is moved into that sum's units.
+void QuantizeStep(Step& step, bool input_non_negative, float range) {
+  const size_t channels = step.bias.size();
+  WOC_CHECK(channels > 0 && step.weights.size() % channels == 0, "weights per output channel");
+  const size_t per_channel = step.weights.size() / channels;
+  step.input_scale = (input_non_negative ? 255.0f : 127.0f) / range;
+  step.weight_scales.assign(channels, 1.0f);
+  step.quantized_weights.resize(step.weights.size());
+  for (size_t c = 0; c < channels; ++c) {
+    const float* weights = step.weights.data() + c * per_channel;
+    float largest = 0;
+    for (size_t i = 0; i < per_channel; ++i) largest = std::max(largest, std::fabs(weights[i]));
+    if (largest > 0) step.weight_scales[c] = 127.0f / largest;
+    for (size_t i = 0; i < per_channel; ++i) {
+      const float value = std::round(weights[i] * step.weight_scales[c]);
+      step.quantized_weights[c * per_channel + i] =
+          static_cast<int8_t>(std::clamp(value, -127.0f, 127.0f));
+    }
+    step.bias[c] *= step.input_scale * step.weight_scales[c];
+  }
+  step.quantized = true;
+}
+
 // The primitives for one batch size.
 struct Plan {
   int batch = 0;
@@ -495,6 +555,8 @@ struct OneDnnNetwork::Impl {
   std::vector<std::vector<int>> output_shapes;
   int64_t multiply_adds = 0;
   std::map<int, std::unique_ptr<Plan>> plans;
+  const Plan* last_plan = nullptr;  // The plan Forward() ran last (its buffers hold the values).
+  bool int8 = false;
   // Reordered weights of each step, one per layout a plan asked for.
   std::map<int, std::vector<memory>> reordered_weights;
   // The largest output buffer of each step so far. Plans run one at a time, so a plan for a
@@ -508,9 +570,16 @@ struct OneDnnNetwork::Impl {
   memory AddWeighted(Plan& plan, int step_index, const memory& src,
                      const typename Primitive::desc& desc);
   const Plan& PlanFor(int batch);
+  // The data type a weighted step reads: FP32, or u8 / s8 when quantized.
+  DataType SourceType(int step_index) const;
   memory WeightsFor(int step_index, const memory::desc& desc);
-  memory Reorder(Plan& plan, const memory& source, const memory::desc& desc);
+  // `scale` multiplies the values on the way (quantizing an int8 input).
+  memory Reorder(Plan& plan, const memory& source, const memory::desc& desc, float scale = 1);
+  // The largest |value| of a step's output in the plan last run.
+  float LargestMagnitude(const Plan& plan, int step_index, const cv::Mat& input_blob);
   void PlanStep(Plan& plan, int index);
+  // Quantizes every quantizable step with the calibration's range for it.
+  void Quantize(const Int8Calibration& calibration);
 };
 
 namespace {
@@ -518,6 +587,8 @@ namespace {
 memory::desc BiasDesc(const Step& step) {
   return memory::desc({static_cast<int64_t>(step.bias.size())}, DataType::f32, Tag::x);
 }
+
+DataType WeightType(const Step& step) { return step.quantized ? DataType::s8 : DataType::f32; }
 
 dnnl::post_ops ActivationPostOps(const Step& step) {
   dnnl::post_ops post_ops;
@@ -534,13 +605,20 @@ memory OneDnnNetwork::Impl::WeightsFor(int step_index, const memory::desc& desc)
   for (const memory& weights : reordered) {
     if (weights.get_desc() == desc) return weights;
   }
-  // After the first plan the plain copy is gone: a layout asked for later is reordered from
-  // the first one.
+  // After the first plan the plain FP32 copy is gone: a layout asked for later is reordered
+  // from the first one. int8 weights always come from their plain copy, since the reorder into
+  // a convolution's layout adds the sums oneDNN needs for a signed input.
   Step& step = steps[static_cast<size_t>(step_index)];
-  memory source = !reordered.empty()
-                      ? reordered.front()
-                      : memory(memory::desc(step.weight_dims, DataType::f32, step.weight_tag),
-                               engine, step.weights.data());
+  memory source;
+  if (step.quantized) {
+    source = memory(memory::desc(step.weight_dims, DataType::s8, step.weight_tag), engine,
+                    step.quantized_weights.data());
+  } else if (!reordered.empty()) {
+    source = reordered.front();
+  } else {
+    source = memory(memory::desc(step.weight_dims, DataType::f32, step.weight_tag), engine,
+                    step.weights.data());
+  }
   memory target(desc, engine);
   dnnl::reorder(source, target).execute(stream, source, target);
   stream.wait();
@@ -554,8 +632,17 @@ memory OneDnnNetwork::Impl::AddWeighted(Plan& plan, int step_index, const memory
   const Step& step = steps[static_cast<size_t>(step_index)];
   dnnl::primitive_attr attributes;
   attributes.set_post_ops(ActivationPostOps(step));
+  if (step.quantized) {
+    // Back to FP32 per output channel (dimension 1 of the destination).
+    std::vector<float> output_scales;
+    for (const float weight_scale : step.weight_scales) {
+      output_scales.push_back(1.0f / (step.input_scale * weight_scale));
+    }
+    attributes.set_output_scales(1 << 1, output_scales);
+  }
   const typename Primitive::primitive_desc pd(desc, attributes, engine);
-  const memory reordered = Reorder(plan, src, pd.src_desc());
+  const memory reordered =
+      Reorder(plan, src, pd.src_desc(), step.quantized ? step.input_scale : 1.0f);
   const memory weights = WeightsFor(step_index, pd.weights_desc());
   const memory bias(BiasDesc(step), engine, const_cast<float*>(step.bias.data()));
   const memory dst = StepOutput(plan, step_index, pd.dst_desc());
@@ -563,6 +650,28 @@ memory OneDnnNetwork::Impl::AddWeighted(Plan& plan, int step_index, const memory
   plan.arguments.push_back({{DNNL_ARG_SRC, reordered}, {DNNL_ARG_WEIGHTS, weights},
                             {DNNL_ARG_BIAS, bias}, {DNNL_ARG_DST, dst}});
   return dst;
+}
+
+DataType OneDnnNetwork::Impl::SourceType(int step_index) const {
+  const Step& step = steps[static_cast<size_t>(step_index)];
+  if (!step.quantized) return DataType::f32;
+  return steps[static_cast<size_t>(step.inputs.at(0))].non_negative ? DataType::u8 : DataType::s8;
+}
+
+float OneDnnNetwork::Impl::LargestMagnitude(const Plan& plan, int step_index,
+                                            const cv::Mat& input_blob) {
+  if (steps[static_cast<size_t>(step_index)].kind == Step::Kind::kInput) {
+    return static_cast<float>(cv::norm(input_blob.reshape(1, 1), cv::NORM_INF));
+  }
+  // Through a plain copy: blocked layouts may pad channels.
+  const memory& source = plan.step_outputs.at(static_cast<size_t>(step_index));
+  const Dims dims = source.get_desc().dims();
+  const memory::desc plain(dims, DataType::f32, PlainTag(dims.size()));
+  cv::Mat values(1, static_cast<int>(plain.get_size() / sizeof(float)), CV_32F);
+  memory target(plain, engine, values.ptr<float>());
+  dnnl::reorder(source, target).execute(stream, const_cast<memory&>(source), target);
+  stream.wait();
+  return static_cast<float>(cv::norm(values, cv::NORM_INF));
 }
 
 memory OneDnnNetwork::Impl::StepOutput(Plan& plan, int step_index, const memory::desc& desc) {
@@ -575,10 +684,14 @@ memory OneDnnNetwork::Impl::StepOutput(Plan& plan, int step_index, const memory:
   return memory(desc, engine, buffer.get());
 }
 
-memory OneDnnNetwork::Impl::Reorder(Plan& plan, const memory& source, const memory::desc& desc) {
-  if (source.get_desc() == desc) return source;
+memory OneDnnNetwork::Impl::Reorder(Plan& plan, const memory& source, const memory::desc& desc,
+                                    float scale) {
+  if (source.get_desc() == desc && scale == 1) return source;
+  dnnl::primitive_attr attributes;
+  if (scale != 1) attributes.set_output_scales(0, {scale});
   memory target(desc, engine);
-  plan.primitives.push_back(dnnl::reorder(source, target));
+  plan.primitives.push_back(dnnl::reorder(
+      dnnl::reorder::primitive_desc(engine, source.get_desc(), engine, desc, attributes)));
   plan.arguments.push_back({{DNNL_ARG_FROM, source}, {DNNL_ARG_TO, target}});
   return target;
 }
@@ -601,8 +714,8 @@ void OneDnnNetwork::Impl::PlanStep(Plan& plan, int index) {
       const memory src = input(0);
       const dnnl::convolution_forward::desc desc(
           prop_kind::forward_inference, dnnl::algorithm::convolution_direct,
-          memory::desc(src.get_desc().dims(), DataType::f32, Tag::any),
-          memory::desc(step.weight_dims, DataType::f32, Tag::any), BiasDesc(step), any_dst,
+          memory::desc(src.get_desc().dims(), SourceType(index), Tag::any),
+          memory::desc(step.weight_dims, WeightType(step), Tag::any), BiasDesc(step), any_dst,
           step.strides, step.dilates, step.pad_l, step.pad_r);
       dst = AddWeighted<dnnl::convolution_forward>(plan, index, src, desc);
       break;
@@ -611,8 +724,8 @@ void OneDnnNetwork::Impl::PlanStep(Plan& plan, int index) {
       const memory src = input(0);
       const dnnl::inner_product_forward::desc desc(
           prop_kind::forward_inference,
-          memory::desc(src.get_desc().dims(), DataType::f32, Tag::any),
-          memory::desc(step.weight_dims, DataType::f32, Tag::any), BiasDesc(step),
+          memory::desc(src.get_desc().dims(), SourceType(index), Tag::any),
+          memory::desc(step.weight_dims, WeightType(step), Tag::any), BiasDesc(step),
           memory::desc(dst_dims, DataType::f32, PlainTag(dst_dims.size())));
       dst = AddWeighted<dnnl::inner_product_forward>(plan, index, src, desc);
       break;
@@ -702,13 +815,41 @@ const Plan& OneDnnNetwork::Impl::PlanFor(int batch) {
   return *plans.emplace(batch, std::move(plan)).first->second;
 }
 
+void OneDnnNetwork::Impl::Quantize(const Int8Calibration& calibration) {
+  std::set<std::string> quantizable;
+  for (const Step& step : steps) {
+    if (step.quantizable) quantizable.insert(step.name);
+  }
+  for (const std::string& name : calibration.fp32_steps) {
+    if (quantizable.count(name) == 0) {
+      throw InputError("the int8 calibration keeps step \"" + name + "\" in FP32, which this "
+                       "network does not have as an int8 step");
+    }
+  }
+  for (Step& step : steps) {
+    if (!step.quantizable || calibration.fp32_steps.count(step.name) != 0) continue;
+    const auto found = calibration.input_ranges.find(step.name);
+    if (found == calibration.input_ranges.end()) {
+      throw InputError("the int8 calibration has no input range for step \"" + step.name +
+                       "\" (it was measured on another network or other layers)");
+    }
+    if (!std::isfinite(found->second) || found->second <= 0) {
+      throw InputError(ExpectedFound("a positive input range for int8 step \"" + step.name + "\"",
+                                     std::to_string(found->second)));
+    }
+    QuantizeStep(step, steps[static_cast<size_t>(step.inputs.at(0))].non_negative, found->second);
+  }
+  int8 = true;
+}
+
 OneDnnNetwork::OneDnnNetwork(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
 OneDnnNetwork::~OneDnnNetwork() = default;
 
 std::unique_ptr<OneDnnNetwork> OneDnnNetwork::Create(const cv::dnn::Net& net,
                                                      const std::vector<int>& input_shape,
                                                      const std::vector<std::string>& outputs,
-                                                     std::string* unsupported) {
+                                                     std::string* unsupported,
+                                                     const Int8Calibration* int8) {
   WOC_CHECK(unsupported != nullptr, "Create reports why it refuses");
   WOC_CHECK(input_shape.size() == 4 && input_shape[0] == 1, "input shape is 1 x C x H x W");
   std::vector<int> output_ids;
@@ -736,6 +877,8 @@ std::unique_ptr<OneDnnNetwork> OneDnnNetwork::Create(const cv::dnn::Net& net,
       const int64_t channels = step.bias.size() > 0 ? static_cast<int64_t>(step.bias.size()) : 1;
       impl->multiply_adds += outputs_per_sample * static_cast<int64_t>(step.weights.size()) / channels;
     }
+    MarkSignsAndQuantizable(impl->steps);
+    if (int8 != nullptr) impl->Quantize(*int8);
     impl->PlanFor(1);  // Reorders the weights and proves every primitive exists.
     for (Step& step : impl->steps) std::vector<float>().swap(step.weights);
   } catch (const Unsupported& refusal) {
@@ -768,6 +911,7 @@ std::vector<cv::Mat> OneDnnNetwork::Forward(const cv::Mat& blob, int threads) {
   for (size_t i = 0; i < plan.primitives.size(); ++i) {
     plan.primitives[i].execute(impl_->stream, plan.arguments[i]);
   }
+  impl_->last_plan = &plan;
   std::vector<cv::Mat> results;
   for (size_t i = 0; i < impl_->output_steps.size(); ++i) {
     const Dims dims = plan.output_descs[i].dims();
@@ -782,6 +926,41 @@ std::vector<cv::Mat> OneDnnNetwork::Forward(const cv::Mat& blob, int threads) {
   plan.input.set_data_handle(DNNL_MEMORY_NONE);
   return results;
 }
+
+namespace {
+
+// Rounds up to 4 significant digits: the same crops measured again (sums in another order, other
+// thread counts) then give the same ranges, and so the same identity.
+float RoundUpRange(float range) {
+  if (!(range > 0) || !std::isfinite(range)) return range;
+  const double unit = std::pow(10.0, std::floor(std::log10(range)) - 3);
+  return static_cast<float>(std::ceil(range / unit - 1e-6) * unit);
+}
+
+}  // namespace
+
+void OneDnnNetwork::Calibrate(const cv::Mat& blob, int threads, Int8Calibration* calibration) {
+  WOC_CHECK(calibration != nullptr && !impl_->int8, "calibration runs the FP32 network");
+  Forward(blob, threads);
+  const Plan& plan = *impl_->last_plan;
+  for (const Step& step : impl_->steps) {
+    if (!step.quantizable) continue;
+    const float largest = impl_->LargestMagnitude(plan, step.inputs.at(0), blob);
+    float& range = calibration->input_ranges[step.name];
+    range = RoundUpRange(std::max(range, largest));
+  }
+  calibration->samples += blob.size[0];
+}
+
+std::vector<std::string> OneDnnNetwork::QuantizableSteps() const {
+  std::vector<std::string> names;
+  for (const Step& step : impl_->steps) {
+    if (step.quantizable) names.push_back(step.name);
+  }
+  return names;
+}
+
+bool OneDnnNetwork::int8() const { return impl_->int8; }
 
 const std::vector<std::vector<int>>& OneDnnNetwork::output_shapes() const {
   return impl_->output_shapes;
@@ -803,6 +982,7 @@ std::vector<std::string> OneDnnNetwork::Describe() const {
       case Step::Kind::kSoftmax: kind = step.log_softmax ? "log softmax" : "softmax"; break;
       case Step::Kind::kConcat: kind = "concat"; break;
     }
+    if (step.quantized) kind += " int8";
     lines.push_back(step.name + ": " + kind + " -> " + ShapeText(step.shape));
   }
   return lines;

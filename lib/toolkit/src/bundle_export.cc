@@ -123,6 +123,7 @@ ModelBundle MakeTrainedModel(const TrainedClassifier& trained, const FeatureIden
   bundle.classifier = trained.classifier;
   bundle.feature = feature;
   bundle.feature_engine = data.engine;
+  bundle.feature_int8 = data.int8;
   bundle.size_table = std::move(size_table);
   bundle.training = TrainingRecord(trained.summary, data);
   return bundle;
@@ -196,7 +197,7 @@ TrainModelSummary TrainModelFromCache(const std::filesystem::path& cache,
   std::optional<std::string> engine = info.engine;
   if (engine) engine = Utf8ForJson(*engine);
   const ModelBundle bundle =
-      MakeTrainedModel(trained, set.identity, {cache.string(), summary.cache_sha256, engine});
+      MakeTrainedModel(trained, set.identity, {cache.string(), summary.cache_sha256, engine, set.int8});
   WriteModelBundle(bundle, out, {{kTrainingSummaryFileName, summary.ToJson().dump(2) + "\n"}});
   return summary;
 }
@@ -213,6 +214,7 @@ BundleDescription DescribeModelBundle(const ModelBundle& bundle, const std::file
   description.classes = bundle.classifier.class_names();
   description.feature = bundle.feature;
   description.feature_engine = bundle.feature_engine;
+  description.feature_int8 = bundle.feature_int8;
   description.scheme = std::string(ToString(bundle.classifier.scheme()));
   description.normalization = std::string(ToString(bundle.classifier.normalizer().method()));
   description.probability = bundle.classifier.has_probabilities();
@@ -232,7 +234,7 @@ std::string BundleDescription::BriefReport() const {
       << "  classes " << Join(classes) << "; " << scheme << ", " << normalization
       << " normalisation" << (probability ? ", Platt probabilities" : "") << "\n"
       << "  features " << ToString(feature) << ", engine " << DescribeFeatureEngine(feature_engine)
-      << "\n"
+      << ", " << DescribePrecision(feature_int8) << "\n"
       << "  written by woc " << created_by << "\n";
   if (training.is_object() && training.contains("data") && training["data"].is_object()) {
     out << "  trained on " << training["data"].value("path", std::string("?")) << " (split '"
@@ -256,7 +258,9 @@ nlohmann::json BundleDescription::ToJson() const {
             {"preprocessing", feature.preprocessing},
             {"dimension", feature.dimension},
             {"engine",
-             feature_engine ? nlohmann::json(Utf8ForJson(*feature_engine)) : nlohmann::json()}}},
+             feature_engine ? nlohmann::json(Utf8ForJson(*feature_engine)) : nlohmann::json()},
+            {"int8_calibration",
+             feature_int8 ? Int8CalibrationToJson(*feature_int8) : nlohmann::json()}}},
           {"scheme", scheme},
           {"normalization", normalization},
           {"probability", probability},

@@ -244,6 +244,9 @@ void WriteCacheFile(const fs::path& path,
   WriteStringAttribute(file.get(), "woc_commit", build.git_commit);
   WriteStringAttribute(file.get(), "shard", options.shard);
   if (options.engine) WriteStringAttribute(file.get(), "engine", *options.engine);
+  if (set.int8) {
+    WriteStringAttribute(file.get(), "int8_calibration", Int8CalibrationToJson(*set.int8).dump());
+  }
 
   WriteFeatures(file.get(), set.features, set.identity.dimension, options);
   WriteStrings(file.get(), "class_names", set.class_names);
@@ -468,6 +471,11 @@ class CacheReader {
     info.woc_commit = StringAttribute("woc_commit");
     info.shard = StringAttribute("shard");
     info.engine = OptionalStringAttribute("engine");
+    if (const auto int8 = OptionalStringAttribute("int8_calibration")) {
+      info.int8 = Int8CalibrationFromJson(ParseJson(*int8, Context("attribute int8_calibration")),
+                                          Context("attribute int8_calibration"));
+    }
+    CheckInt8Identity(info.identity.preprocessing, info.int8, Context("attribute int8_calibration"));
     info.class_names = Strings("/class_names", 0, false);
   }
 
@@ -482,6 +490,7 @@ class CacheReader {
     const std::vector<std::string> digests = Strings("/rows/sha256", info.rows, true);
     const std::vector<int32_t> labels = Labels(info.rows);
     set.identity = info.identity;
+    set.int8 = info.int8;
     set.class_names = info.class_names;
     set.rows.resize(info.rows);
     std::set<std::string> seen;
@@ -657,6 +666,7 @@ std::string FormatFeatureCacheInfo(const FeatureCacheInfo& info) {
       << "  rows         " << info.rows << '\n'
       << "  shard        " << (info.shard.empty() ? "all images" : info.shard) << '\n'
       << "  engine       " << DescribeFeatureEngine(info.engine) << '\n'
+      << "  precision    " << DescribePrecision(info.int8) << '\n'
       << "  compression  " << info.compression << '\n'
       << "  checksum     "
       << (info.checksummed ? "fletcher32 per chunk" : "none (written by an older woc)") << '\n'
@@ -719,6 +729,7 @@ nlohmann::json ToJson(const FeatureCacheInfo& info) {
       {"woc_version", Utf8ForJson(info.woc_version)},
       {"woc_commit", Utf8ForJson(info.woc_commit)},
       {"shard", Utf8ForJson(info.shard)},
+      {"int8_calibration", info.int8 ? Int8CalibrationToJson(*info.int8) : nlohmann::json()},
       {"engine", info.engine ? nlohmann::json(Utf8ForJson(*info.engine)) : nlohmann::json()},
       {"compression", Utf8ForJson(info.compression)},
       {"checksum", info.checksummed ? "fletcher32" : "none"},
@@ -854,6 +865,7 @@ FeatureCacheMergeSummary MergeFeatureCaches(const std::vector<fs::path>& inputs,
       order.begin(), order.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
   FeatureSet merged;
   merged.identity = sets.front().identity;
+  merged.int8 = sets.front().int8;  // Equal identities name the same calibration.
   merged.class_names = sets.front().class_names;
   merged.features.create(static_cast<int>(order.size()), merged.identity.dimension, CV_32F);
   for (size_t i = 0; i < order.size(); ++i) {

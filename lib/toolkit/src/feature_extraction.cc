@@ -598,6 +598,7 @@ FeatureExtractionSummary ExtractFeatures(const FeatureExtractionOptions& options
   for (const FailedImage& failure : extract_failures) failed_by_id[failure.id] = &failure;
   FeatureSet result;
   result.identity = identity;
+  if (const Int8Calibration* int8 = extractors.front()->int8_calibration()) result.int8 = *int8;
   result.class_names = dataset.class_names;
   std::vector<const float*> sources;
   for (size_t i = 0; i < images.size(); ++i) {

@@ -10,6 +10,7 @@ namespace woc {
 FeatureSet SelectSplit(const FeatureSet& set, const std::string& split) {
   FeatureSet selected;
   selected.identity = set.identity;
+  selected.int8 = set.int8;
   selected.class_names = set.class_names;
   std::vector<int> indices;
   for (size_t i = 0; i < set.rows.size(); ++i) {

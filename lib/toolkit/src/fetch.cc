@@ -12,13 +12,13 @@
 #include <limits>
 #include <memory>
 #include <nlohmann/json.hpp>
-#include <set>
 #include <signal.h>
 #include <sstream>
 #include <unistd.h>
 
+#include "http_transfer.h"
+
 #include "woc/internal/stopwatch.h"
-#include "woc/runtime/build_info.h"
 #include "woc/runtime/error.h"
 #include "woc/runtime/json_input.h"
 #include "woc/runtime/sha256.h"
@@ -34,11 +34,6 @@ constexpr char kUrlMapName[] = "urls.jsonl";
 constexpr size_t kHeadBytes = 64;
 
 using internal::MonotonicSeconds;
-
-void InitCurlOnce() {
-  static std::once_flag once;
-  std::call_once(once, [] { curl_global_init(CURL_GLOBAL_DEFAULT); });
-}
 
 std::string ErrnoText() { return std::strerror(errno); }
 
@@ -108,6 +103,19 @@ int64_t FileSizeOr(const fs::path& path, int64_t fallback) {
   return error ? fallback : static_cast<int64_t>(size);
 }
 
+// The dataset fetch's limits as the transfer policy of http_download.h.
+HttpDownloadOptions TransferPolicy(const FetchOptions& options) {
+  HttpDownloadOptions policy;
+  policy.connect_timeout_seconds = options.connect_timeout_seconds;
+  policy.stall_timeout_seconds = options.stall_timeout_seconds;
+  policy.transfer_timeout_seconds = options.transfer_timeout_seconds;
+  policy.max_bytes = options.max_bytes;
+  policy.max_redirects = options.max_redirects;
+  policy.allow_file_urls = options.allow_file_urls;
+  policy.user_agent = options.user_agent.empty() ? DefaultUserAgent() : options.user_agent;
+  return policy;
+}
+
 struct Job {
   std::string url;
   std::string host;
@@ -119,208 +127,25 @@ struct Job {
 
 struct Transfer {
   Job* job = nullptr;
-  CURL* easy = nullptr;
-  int fd = -1;
   fs::path temporary;
+  std::unique_ptr<internal::HttpTransfer> http;
   Sha256 hash;
-  int64_t bytes = 0;
-  int64_t max_bytes = 0;
   std::string head;
   bool head_checked = false;
-  bool status_known = false;
-  bool bad_status = false;       // A non-2xx answer: its body is not wanted.
-  std::optional<Failure> abort;  // Why a callback stopped the transfer.
-  double started = 0;            // MonotonicSeconds() when the transfer began.
-  double last_activity = 0;      // MonotonicSeconds() when body bytes last arrived (or it began).
-  curl_off_t last_received = 0;
-  double stall_seconds = 0;
-  char error[CURL_ERROR_SIZE] = "";
-};
 
-bool IsSuccessStatus(long status) { return status == 0 || (status >= 200 && status < 300); }
-
-size_t OnBody(char* data, size_t size, size_t count, void* user) {
-  Transfer& transfer = *static_cast<Transfer*>(user);
-  const size_t bytes = size * count;
-  if (!transfer.status_known) {
-    long status = 0;
-    curl_easy_getinfo(transfer.easy, CURLINFO_RESPONSE_CODE, &status);
-    // The body of a redirect that libcurl follows is not the one wanted; skip it.
-    if (status >= 300 && status < 400) return bytes;
-    transfer.status_known = true;
-    transfer.bad_status = !IsSuccessStatus(status);
-  }
-  // An error page's body is of no use; stopping here keeps its status and Retry-After.
-  if (transfer.bad_status) return 0;
-  if (transfer.bytes + static_cast<int64_t>(bytes) > transfer.max_bytes) {
-    transfer.abort =
-        Failure{FailureReason::kTooLarge,
-                "body exceeds the cap of " + std::to_string(transfer.max_bytes) + " bytes"};
-    return 0;
-  }
-  if (!transfer.head_checked) {
-    transfer.head.append(data, std::min(bytes, kHeadBytes - transfer.head.size()));
-    if (transfer.head.size() >= kHeadBytes) {
-      transfer.head_checked = true;
-      if (std::optional<Failure> failure = CheckImageMagic(transfer.head)) {
-        transfer.abort = std::move(failure);
-        return 0;
+  // Each piece of the body: the image check on the first bytes, and the hash that names the blob.
+  std::optional<Failure> Take(std::string_view piece) {
+    if (!head_checked) {
+      head.append(piece.data(), std::min(piece.size(), kHeadBytes - head.size()));
+      if (head.size() >= kHeadBytes) {
+        head_checked = true;
+        if (std::optional<Failure> failure = CheckImageMagic(head)) return failure;
       }
     }
+    hash.Update(piece);
+    return std::nullopt;
   }
-  size_t written = 0;
-  while (written < bytes) {
-    const ssize_t n = ::write(transfer.fd, data + written, bytes - written);
-    if (n < 0 && errno == EINTR) continue;
-    if (n <= 0) {
-      transfer.abort = Failure{FailureReason::kIoError,
-                               "cannot write " + transfer.temporary.string() + ": " + ErrnoText()};
-      return 0;
-    }
-    written += static_cast<size_t>(n);
-  }
-  transfer.hash.Update(data, bytes);
-  transfer.bytes += static_cast<int64_t>(bytes);
-  return bytes;
-}
-
-// libcurl's low-speed check averages over a window of several seconds, so a server that sends a
-// little and then nothing is caught late; this watches for the last byte itself. Time spent
-// connecting is the connect timeout's business, not a stall.
-int OnProgress(void* user, curl_off_t, curl_off_t received, curl_off_t, curl_off_t) {
-  Transfer& transfer = *static_cast<Transfer*>(user);
-  const double now = MonotonicSeconds();
-  if (received != transfer.last_received) {
-    transfer.last_received = received;
-    transfer.last_activity = now;
-    return 0;
-  }
-  curl_off_t connect_us = 0;
-  curl_easy_getinfo(transfer.easy, CURLINFO_CONNECT_TIME_T, &connect_us);
-  if (connect_us <= 0) return 0;
-  const double since = std::max(transfer.last_activity, transfer.started + connect_us * 1e-6);
-  if (now - since < transfer.stall_seconds) return 0;
-  transfer.abort =
-      Failure{FailureReason::kStalled,
-              "nothing received for " + std::to_string(static_cast<long>(now - since)) +
-                  " s after " + std::to_string(received) + " bytes"};
-  return 1;
-}
-
-// What one finished transfer means for its URL.
-struct Outcome {
-  bool success = false;
-  bool retryable = false;
-  bool rate_limited = false;
-  long http_status = 0;
-  double retry_after_seconds = 0;
-  Failure failure;
 };
-
-Outcome ClassifyStatus(long status) {
-  Outcome outcome;
-  outcome.http_status = status;
-  outcome.failure.detail = "HTTP " + std::to_string(status);
-  if (status == 404) {
-    outcome.failure.reason = FailureReason::kHttp404;
-  } else if (status == 429) {
-    outcome.failure.reason = FailureReason::kRateLimited;
-    outcome.retryable = true;
-    outcome.rate_limited = true;
-  } else {
-    outcome.failure.reason = FailureReason::kHttpStatus;
-    outcome.retryable = status == 408 || (status >= 500 && status <= 599 && status != 501);
-  }
-  return outcome;
-}
-
-Outcome ClassifyCurlCode(CURLcode code, const Transfer& transfer, const FetchOptions& options) {
-  Outcome outcome;
-  const std::string message = transfer.error[0] != '\0' ? transfer.error : curl_easy_strerror(code);
-  outcome.failure.detail = message;
-  switch (code) {
-    case CURLE_TOO_MANY_REDIRECTS:
-      outcome.failure = {FailureReason::kRedirectLoop,
-                         "more than " + std::to_string(options.max_redirects) + " redirects"};
-      break;
-    case CURLE_UNSUPPORTED_PROTOCOL:
-    case CURLE_URL_MALFORMAT:
-      outcome.failure.reason = FailureReason::kBadUrl;
-      break;
-    case CURLE_OPERATION_TIMEDOUT:
-      // libcurl reports its low-speed abort as "Operation too slow. Less than ..."; every other
-      // timeout (connect, overall) is worded differently.
-      outcome.failure.reason = message.find("too slow") != std::string::npos
-                                   ? FailureReason::kStalled
-                                   : FailureReason::kTimeout;
-      break;
-    case CURLE_FILESIZE_EXCEEDED:
-      outcome.failure = {
-          FailureReason::kTooLarge,
-          "Content-Length exceeds the cap of " + std::to_string(options.max_bytes) + " bytes"};
-      break;
-    case CURLE_PARTIAL_FILE:
-      outcome.failure.reason = FailureReason::kTruncated;
-      outcome.retryable = true;
-      break;
-    case CURLE_RECV_ERROR:
-    case CURLE_SEND_ERROR:
-    case CURLE_GOT_NOTHING:
-    case CURLE_HTTP2:
-    case CURLE_HTTP2_STREAM:
-      outcome.failure.reason = FailureReason::kConnectionFailed;
-      outcome.retryable = true;
-      break;
-    case CURLE_COULDNT_RESOLVE_HOST:
-    case CURLE_COULDNT_RESOLVE_PROXY:
-      outcome.failure.reason = FailureReason::kHostNotFound;
-      break;
-    case CURLE_PEER_FAILED_VERIFICATION:
-    case CURLE_SSL_CONNECT_ERROR:
-    case CURLE_SSL_CERTPROBLEM:
-    case CURLE_SSL_CIPHER:
-    case CURLE_SSL_CACERT_BADFILE:
-      outcome.failure.reason = FailureReason::kTlsError;
-      break;
-    case CURLE_FILE_COULDNT_READ_FILE:
-      outcome.failure.reason = FailureReason::kMissingFile;
-      break;
-    case CURLE_WRITE_ERROR:
-      outcome.failure.reason = FailureReason::kIoError;
-      break;
-    default:
-      outcome.failure.reason = FailureReason::kConnectionFailed;
-      break;
-  }
-  return outcome;
-}
-
-Outcome Classify(CURLcode code, Transfer& transfer, const FetchOptions& options) {
-  long status = 0;
-  curl_easy_getinfo(transfer.easy, CURLINFO_RESPONSE_CODE, &status);
-  curl_off_t retry_after = 0;
-  curl_easy_getinfo(transfer.easy, CURLINFO_RETRY_AFTER, &retry_after);
-  Outcome outcome;
-  if (transfer.abort) {
-    outcome.failure = *transfer.abort;
-  } else if (transfer.bad_status || (code == CURLE_OK && !IsSuccessStatus(status))) {
-    outcome = ClassifyStatus(status);
-  } else if (code == CURLE_OK) {
-    if (!transfer.head_checked) {
-      if (std::optional<Failure> failure = CheckImageMagic(transfer.head)) {
-        outcome.failure = *failure;
-        outcome.http_status = status;
-        return outcome;
-      }
-    }
-    outcome.success = true;
-  } else {
-    outcome = ClassifyCurlCode(code, transfer, options);
-  }
-  outcome.http_status = status;
-  outcome.retry_after_seconds = static_cast<double>(retry_after);
-  return outcome;
-}
 
 class Fetcher {
  public:
@@ -336,8 +161,7 @@ class Fetcher {
         summary_(summary),
         progress_(progress),
         cancel_(cancel),
-        user_agent_(options.user_agent.empty() ? DefaultUserAgent() : options.user_agent),
-        protocols_(options.allow_file_urls ? "http,https,file" : "http,https") {
+        policy_(TransferPolicy(options)) {
     multi_ = curl_multi_init();
     WOC_CHECK(multi_ != nullptr, "curl_multi_init");
     curl_multi_setopt(
@@ -405,42 +229,14 @@ class Fetcher {
 
   void Start(Job& job) {
     auto transfer = std::make_unique<Transfer>();
+    Transfer* raw = transfer.get();
     transfer->job = &job;
-    transfer->max_bytes = options_.max_bytes;
     transfer->temporary = cache_.NewTemporaryPath();
-    transfer->fd =
-        ::open(transfer->temporary.c_str(), O_CREAT | O_EXCL | O_WRONLY | O_CLOEXEC, 0644);
-    if (transfer->fd < 0) {
-      throw IoError("cannot create a download file: " + ErrnoText(),
-                    {transfer->temporary.string()});
-    }
-    transfer->easy = curl_easy_init();
-    WOC_CHECK(transfer->easy != nullptr, "curl_easy_init");
-    CURL* easy = transfer->easy;
-    curl_easy_setopt(easy, CURLOPT_URL, job.url.c_str());
-    curl_easy_setopt(easy, CURLOPT_PRIVATE, transfer.get());
-    curl_easy_setopt(easy, CURLOPT_PROTOCOLS_STR, protocols_.c_str());
-    curl_easy_setopt(easy, CURLOPT_REDIR_PROTOCOLS_STR, "http,https");
-    curl_easy_setopt(easy, CURLOPT_FOLLOWLOCATION, 1L);
-    curl_easy_setopt(easy, CURLOPT_MAXREDIRS, options_.max_redirects);
-    curl_easy_setopt(easy, CURLOPT_NOSIGNAL, 1L);
-    curl_easy_setopt(easy, CURLOPT_USERAGENT, user_agent_.c_str());
-    curl_easy_setopt(easy, CURLOPT_ERRORBUFFER, transfer->error);
-    curl_easy_setopt(easy,
-                     CURLOPT_CONNECTTIMEOUT_MS,
-                     static_cast<long>(options_.connect_timeout_seconds * 1000));
-    curl_easy_setopt(
-        easy, CURLOPT_TIMEOUT_MS, static_cast<long>(options_.transfer_timeout_seconds * 1000));
-    curl_easy_setopt(easy, CURLOPT_LOW_SPEED_LIMIT, 1L);
-    curl_easy_setopt(easy, CURLOPT_LOW_SPEED_TIME, options_.stall_timeout_seconds);
-    curl_easy_setopt(easy, CURLOPT_MAXFILESIZE_LARGE, static_cast<curl_off_t>(options_.max_bytes));
-    curl_easy_setopt(easy, CURLOPT_WRITEFUNCTION, OnBody);
-    curl_easy_setopt(easy, CURLOPT_WRITEDATA, transfer.get());
-    transfer->started = transfer->last_activity = MonotonicSeconds();
-    transfer->stall_seconds = static_cast<double>(options_.stall_timeout_seconds);
-    curl_easy_setopt(easy, CURLOPT_NOPROGRESS, 0L);
-    curl_easy_setopt(easy, CURLOPT_XFERINFOFUNCTION, OnProgress);
-    curl_easy_setopt(easy, CURLOPT_XFERINFODATA, transfer.get());
+    transfer->http =
+        std::make_unique<internal::HttpTransfer>(job.url, transfer->temporary, policy_, 0);
+    transfer->http->SetBodyCheck([raw](std::string_view piece) { return raw->Take(piece); });
+    CURL* easy = transfer->http->handle();
+    curl_easy_setopt(easy, CURLOPT_PRIVATE, raw);
     if (job.first_start < 0) job.first_start = MonotonicSeconds();
     ++job.attempts;
     ++summary_.transfers;
@@ -451,19 +247,14 @@ class Fetcher {
     active_.push_back(std::move(transfer));
   }
 
-  // Closes the transfer and removes its partial file.
+  // Ends the transfer and removes its partial file.
   void Discard(Transfer& transfer) {
-    if (transfer.easy != nullptr) {
-      curl_multi_remove_handle(multi_, transfer.easy);
-      curl_easy_cleanup(transfer.easy);
-      transfer.easy = nullptr;
+    if (transfer.http != nullptr) {
+      curl_multi_remove_handle(multi_, transfer.http->handle());
+      transfer.http.reset();
     }
-    if (transfer.fd >= 0) {
-      ::close(transfer.fd);
-      transfer.fd = -1;
-      std::error_code ignored;
-      fs::remove(transfer.temporary, ignored);
-    }
+    std::error_code ignored;
+    fs::remove(transfer.temporary, ignored);
   }
 
   void Finish(CURL* easy, CURLcode code) {
@@ -477,60 +268,52 @@ class Fetcher {
     active_.erase(it);
     Job& job = *transfer->job;
     --per_host_active_[job.host];
-    const Outcome outcome = Classify(code, *transfer, options_);
-    if (outcome.success) {
-      Store(*transfer);
+    curl_multi_remove_handle(multi_, easy);
+    HttpDownloadResult result = transfer->http->Finish(code);
+    transfer->http.reset();
+    // A body shorter than kHeadBytes is checked once it is complete.
+    if (!result.failure && !transfer->head_checked) {
+      result.failure = CheckImageMagic(transfer->head);
+    }
+    if (!result.failure) {
+      Store(*transfer, result);
       return;
     }
     Discard(*transfer);
-    if (outcome.retryable && job.attempts < options_.attempts) {
-      if (outcome.retry_after_seconds <= options_.max_retry_after_seconds) {
-        const double backoff = std::min(options_.max_backoff_seconds,
-                                        options_.backoff_seconds * std::pow(2.0, job.attempts - 1));
-        const double delay = std::max(backoff, outcome.retry_after_seconds);
-        job.not_before = MonotonicSeconds() + delay;
-        if (outcome.rate_limited) {
-          host_not_before_[job.host] = std::max(HostNotBefore(job.host), job.not_before);
-        }
-        waiting_.push_back(&job);
-        return;
-      }
+    if (result.retryable && job.attempts < options_.attempts &&
+        result.retry_after_seconds <= options_.max_retry_after_seconds) {
+      Retry(job, result.failure->reason == FailureReason::kRateLimited, result.retry_after_seconds);
+      return;
     }
-    Failure failure = outcome.failure;
+    Failure failure = *result.failure;
     if (job.attempts > 1) failure.detail += " after " + std::to_string(job.attempts) + " attempts";
-    if (outcome.retryable && outcome.retry_after_seconds > options_.max_retry_after_seconds) {
+    if (result.retryable && result.retry_after_seconds > options_.max_retry_after_seconds) {
       failure.detail += "; Retry-After " +
-                        std::to_string(static_cast<long>(outcome.retry_after_seconds)) +
+                        std::to_string(static_cast<long>(result.retry_after_seconds)) +
                         " s exceeds the limit of " +
                         std::to_string(static_cast<long>(options_.max_retry_after_seconds)) + " s";
     }
-    Report(job, outcome.http_status, nullptr, &failure);
+    Report(job, result.http_status, nullptr, &failure);
   }
 
-  void Store(Transfer& transfer) {
+  // Puts the job back in the queue after the back-off (at least `retry_after_seconds`); a rate
+  // limit holds back the whole host.
+  void Retry(Job& job, bool rate_limited, double retry_after_seconds) {
+    const double backoff = std::min(options_.max_backoff_seconds,
+                                    options_.backoff_seconds * std::pow(2.0, job.attempts - 1));
+    job.not_before = MonotonicSeconds() + std::max(backoff, retry_after_seconds);
+    if (rate_limited) {
+      host_not_before_[job.host] = std::max(HostNotBefore(job.host), job.not_before);
+    }
+    waiting_.push_back(&job);
+  }
+
+  void Store(Transfer& transfer, const HttpDownloadResult& result) {
     Job& job = *transfer.job;
-    long status = 0;
-    curl_easy_getinfo(transfer.easy, CURLINFO_RESPONSE_CODE, &status);
-    char* content_type = nullptr;
-    curl_easy_getinfo(transfer.easy, CURLINFO_CONTENT_TYPE, &content_type);
     DownloadCache::Entry entry;
     entry.sha256 = transfer.hash.HexDigest();
-    entry.bytes = transfer.bytes;
-    entry.content_type = content_type != nullptr ? content_type : "";
-    curl_multi_remove_handle(multi_, transfer.easy);
-    curl_easy_cleanup(transfer.easy);
-    transfer.easy = nullptr;
-    const int fd = transfer.fd;
-    transfer.fd = -1;
-    const bool flushed = ::fsync(fd) == 0;
-    const bool closed = ::close(fd) == 0;
-    if (!flushed || !closed) {
-      const Failure failure{FailureReason::kIoError, "cannot flush the download: " + ErrnoText()};
-      std::error_code ignored;
-      fs::remove(transfer.temporary, ignored);
-      Report(job, status, nullptr, &failure);
-      return;
-    }
+    entry.bytes = result.bytes_received;
+    entry.content_type = result.content_type;
     try {
       cache_.Add(job.url, transfer.temporary, entry);
     } catch (...) {
@@ -540,7 +323,7 @@ class Fetcher {
     }
     ++summary_.downloaded;
     summary_.bytes_downloaded += entry.bytes;
-    Report(job, status, &entry, nullptr);
+    Report(job, result.http_status, &entry, nullptr);
   }
 
   void Report(const Job& job,
@@ -569,8 +352,7 @@ class Fetcher {
   FetchSummary& summary_;
   ProgressReporter* progress_;
   const CancellationToken* cancel_;
-  const std::string user_agent_;
-  const std::string protocols_;
+  const HttpDownloadOptions policy_;
   CURLM* multi_ = nullptr;
   std::deque<Job*> waiting_;
   std::vector<std::unique_ptr<Transfer>> active_;
@@ -593,12 +375,8 @@ void FetchOptions::Check() const {
   if (max_per_host < 1) {
     throw UsageError(ExpectedFound("max_per_host of at least 1", std::to_string(max_per_host)));
   }
-  CheckPositive(connect_timeout_seconds, "connect_timeout_seconds");
+  // An overall limit is optional for one download, not for a batch from unknown hosts.
   CheckPositive(transfer_timeout_seconds, "transfer_timeout_seconds");
-  if (stall_timeout_seconds < 1) {
-    throw UsageError(ExpectedFound("stall_timeout_seconds of at least 1 (whole seconds)",
-                                   std::to_string(stall_timeout_seconds)));
-  }
   if (attempts < 1)
     throw UsageError(ExpectedFound("attempts of at least 1", std::to_string(attempts)));
   if (!(backoff_seconds >= 0) || !(max_backoff_seconds >= backoff_seconds)) {
@@ -610,16 +388,7 @@ void FetchOptions::Check() const {
     throw UsageError(ExpectedFound("max_retry_after_seconds of at least 0",
                                    NumberText(max_retry_after_seconds)));
   }
-  if (max_bytes < 1)
-    throw UsageError(ExpectedFound("max_bytes of at least 1", std::to_string(max_bytes)));
-  if (max_redirects < 0) {
-    throw UsageError(ExpectedFound("max_redirects of at least 0", std::to_string(max_redirects)));
-  }
-}
-
-std::string DefaultUserAgent() {
-  return "woc/" + GetBuildInfo().version + " (dataset fetch; libcurl/" +
-         curl_version_info(CURLVERSION_NOW)->version + ")";
+  TransferPolicy(*this).Check();
 }
 
 DownloadCache::DownloadCache(fs::path root) : root_(std::move(root)) {
@@ -752,7 +521,7 @@ FetchSummary FetchUrls(const std::vector<FetchRequest>& requests,
                        ProgressReporter* progress,
                        const CancellationToken* cancel) {
   options.Check();
-  InitCurlOnce();
+  internal::InitCurl();
   const internal::Stopwatch elapsed;
   FetchSummary summary;
   summary.results.resize(requests.size());
@@ -791,13 +560,9 @@ FetchSummary FetchUrls(const std::vector<FetchRequest>& requests,
       fail(FailureReason::kNotCached, "offline, and the URL is not in the cache");
       continue;
     }
-    const std::string scheme = SchemeOf(request.url);
-    if (scheme == "file" && !options.allow_file_urls) {
-      fail(FailureReason::kBadUrl, "file URLs are only fetched when allowed (--allow-file-urls)");
-      continue;
-    }
-    if (scheme != "http" && scheme != "https" && scheme != "file") {
-      fail(FailureReason::kBadUrl, "only http and https URLs are fetched");
+    if (std::optional<Failure> refused = CheckDownloadUrl(request.url, options.allow_file_urls)) {
+      if (SchemeOf(request.url) == "file") refused->detail += "; file URLs need --allow-file-urls";
+      fail(refused->reason, refused->detail);
       continue;
     }
     const std::optional<std::string> host = HostKey(request.url);

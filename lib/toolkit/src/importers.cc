@@ -2,7 +2,6 @@
 
 #include <algorithm>
 #include <cstdio>
-#include <cstring>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <pugixml.hpp>
@@ -14,6 +13,7 @@
 #include "woc/runtime/names.h"
 #include "woc/runtime/sha256.h"
 #include "woc/toolkit/atomic_file.h"
+#include "woc/toolkit/tar_reader.h"
 
 namespace woc {
 namespace {
@@ -149,37 +149,6 @@ bool SplitImageNetName(const std::string& name, std::string* wnid) {
   }
   *wnid = name.substr(0, underscore);
   return IsSafeName(name);
-}
-
-uint64_t ParseTarSize(const unsigned char* field) {
-  if (field[0] & 0x80) {
-    // GNU base-256 for sizes of 8 GiB and more.
-    uint64_t size = field[0] & 0x7F;
-    for (int i = 1; i < 12; ++i) size = (size << 8) | field[i];
-    return size;
-  }
-  uint64_t size = 0;
-  for (int i = 0; i < 12 && field[i] != 0 && field[i] != ' '; ++i) {
-    if (field[i] < '0' || field[i] > '7') throw InputError("bad size field in a tar header");
-    size = size * 8 + (field[i] - '0');
-  }
-  return size;
-}
-
-bool TarChecksumMatches(const unsigned char* header) {
-  unsigned sum = 0;
-  for (int i = 0; i < 512; ++i) sum += (i >= 148 && i < 156) ? ' ' : header[i];
-  unsigned stored = 0;
-  for (int i = 148; i < 156 && header[i] >= '0' && header[i] <= '7'; ++i) {
-    stored = stored * 8 + (header[i] - '0');
-  }
-  return sum == stored;
-}
-
-std::string FieldString(const unsigned char* field, size_t size) {
-  size_t length = 0;
-  while (length < size && field[length] != 0) ++length;
-  return std::string(reinterpret_cast<const char*>(field), length);
 }
 
 }  // namespace
@@ -403,7 +372,8 @@ ImportResult ImportImageNetLocal(const std::filesystem::path& folder_or_tar,
   const bool is_tar = std::filesystem::is_regular_file(folder_or_tar);
   std::vector<std::string> names;
   if (is_tar) {
-    names = ListTarMembers(folder_or_tar);
+    const TarIndex archive(folder_or_tar);
+    for (const TarMember& member : archive.members()) names.push_back(member.name);
   } else if (std::filesystem::is_directory(folder_or_tar)) {
     for (const auto& entry : std::filesystem::recursive_directory_iterator(folder_or_tar)) {
       if (entry.is_regular_file()) {
@@ -622,65 +592,6 @@ void CheckImportOutput(const std::vector<std::filesystem::path>& inputs,
       if (!file->empty()) refuse_if_same(folder / *file, "the image file of record " + record.id);
     }
   }
-}
-
-std::vector<std::string> ListTarMembers(const std::filesystem::path& tar) {
-  std::ifstream in(tar, std::ios::binary);
-  if (!in) throw IoError("cannot open tar archive", {tar.string()});
-  std::vector<std::string> members;
-  unsigned char header[512];
-  std::string long_name;
-  uint64_t offset = 0;
-  while (true) {
-    in.read(reinterpret_cast<char*>(header), 512);
-    if (in.gcount() == 0 && members.empty() && offset == 0) {
-      throw InputError("empty file, not a tar archive", {tar.string()});
-    }
-    if (in.gcount() != 512) {
-      throw InputError("truncated tar archive at byte " + std::to_string(offset), {tar.string()});
-    }
-    if (std::all_of(header, header + 512, [](unsigned char c) { return c == 0; })) break;
-    if (!TarChecksumMatches(header)) {
-      throw InputError("not a tar archive (header checksum wrong at byte " +
-                           std::to_string(offset) + ")",
-                       {tar.string()});
-    }
-    uint64_t size = 0;
-    try {
-      size = ParseTarSize(header + 124);
-    } catch (const InputError& error) {
-      throw InputError(error.reason() + " at byte " + std::to_string(offset), {tar.string()});
-    }
-    const char type = static_cast<char>(header[156]);
-    const uint64_t padded = (size + 511) / 512 * 512;
-    if (type == 'L') {
-      // GNU long name: the data block holds the next member's name.
-      if (size > 65536) throw InputError("absurd long-name length in tar", {tar.string()});
-      std::string name(size, '\0');
-      in.read(name.data(), static_cast<std::streamsize>(size));
-      if (static_cast<uint64_t>(in.gcount()) != size) {
-        throw InputError("truncated tar archive in a long name", {tar.string()});
-      }
-      long_name = name.c_str();
-      in.seekg(static_cast<std::streamoff>(padded - size), std::ios::cur);
-      offset += 512 + padded;
-      continue;
-    }
-    std::string name = long_name;
-    long_name.clear();
-    if (name.empty()) {
-      name = FieldString(header, 100);
-      const std::string prefix = FieldString(header + 345, 155);
-      if (std::memcmp(header + 257, "ustar", 5) == 0 && !prefix.empty()) name = prefix + "/" + name;
-    }
-    if (type == '0' || type == '\0') members.push_back(name);
-    in.seekg(static_cast<std::streamoff>(padded), std::ios::cur);
-    offset += 512 + padded;
-    if (!in) {
-      throw InputError("truncated tar archive in member " + Quoted(name, 120), {tar.string()});
-    }
-  }
-  return members;
 }
 
 }  // namespace woc

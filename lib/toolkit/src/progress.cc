@@ -24,12 +24,16 @@ std::string FormatDuration(double seconds) {
   return out.str();
 }
 
+// The front end's exit status tells Ctrl-C (130) from SIGTERM (143).
+volatile std::sig_atomic_t interrupt_signal = 0;
+
 extern "C" void HandleInterrupt(int signal_number) {
   if (InterruptToken().IsCancelled()) {
     std::signal(signal_number, SIG_DFL);
     std::raise(signal_number);
     return;
   }
+  interrupt_signal = signal_number;
   InterruptToken().Cancel();
   static const char kMessage[] =
       "\nwoc: stopping after the current step (press Ctrl-C again to quit at once)\n";
@@ -111,6 +115,8 @@ CancellationToken& InterruptToken() {
   static CancellationToken token;
   return token;
 }
+
+int InterruptSignal() { return interrupt_signal; }
 
 void InstallInterruptHandler() {
   std::signal(SIGINT, HandleInterrupt);

@@ -20,6 +20,7 @@
 #include "woc/toolkit/bundle_export.h"
 #include "woc/toolkit/feature_cache.h"
 #include "woc/toolkit/feature_extraction.h"
+#include "woc/toolkit/int8_dataset_calibration.h"
 #include "woc/toolkit/recording.h"
 #include "woc/toolkit/report.h"
 #include "woc/toolkit/teach_in.h"
@@ -165,7 +166,13 @@ class Reproduction {
   CacheInfo ComputeFeatures(const fs::path& dataset,
                             const std::string& layer,
                             const std::string& suffix) {
-    const FeatureExtractorOptions extractor = ExtractorOptions(layer);
+    FeatureExtractorOptions extractor = ExtractorOptions(layer);
+    if (options_.int8) {
+      Int8DatasetCalibrationOptions calibration;
+      calibration.dataset = dataset;
+      LogInfo("reproduce: int8 calibration on the training split of " + dataset.string());
+      extractor.int8 = CalibrateInt8OnDataset(calibration, extractor).calibration;
+    }
     const std::string layer_name = layer.empty() ? "default" : layer;
     FeatureExtractionOptions options;
     options.dataset = dataset;

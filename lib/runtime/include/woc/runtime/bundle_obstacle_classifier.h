@@ -32,7 +32,8 @@ class BundleObstacleClassifier : public ObstacleClassifier {
   BundleObstacleClassifier(Classifier classifier, std::unique_ptr<FeatureExtractor> extractor);
 
   // Loads and verifies the bundle (Classifier::Load) and makes the extractor of its features
-  // with CreateFeatureExtractorFor from `model_search_path`.
+  // with CreateFeatureExtractorFor from `model_search_path`; a bundle trained on int8 features
+  // gets the int8 network of its calibration.
   // `threads` is the extractor's thread count (0 = all cores); `engine` its inference engine
   // (unset = the model description's "engine"; HOG runs none). Fails as those do, e.g. with
   // InputError when engine kOneDnn cannot run the bundle's network.

@@ -21,6 +21,16 @@ namespace woc {
 // has matched OpenCV to this on a test crop at load time.
 inline constexpr double kEngineAgreement = 1e-4;
 
+// How far int8 may move the features on the calibration crops, as the mean relative L2 error of
+// the feature vectors: 5 % of a vector's norm, fixed before any test split was looked at.
+// CalibrateInt8 measures each quantizable step's error alone, takes the steps that move the
+// features least while their errors summed in quadrature (independent rounding noise adds up
+// that way) stay within this, then measures the network with all of them and moves the worst
+// back to FP32 until the measured error is within it too. The others stay FP32.
+inline constexpr double kInt8FeatureErrorBudget = 0.05;
+// Crops (spread over the calibration crops) on which each step's error is measured.
+inline constexpr size_t kInt8TrialCrops = 32;
+
 struct DnnExtractorOptions {
   std::vector<std::string> layers;  // Layer names of the description; empty = its default layer.
   int batch_size = 8;               // Crops per forward pass (>= 1).
@@ -35,6 +45,13 @@ struct DnnExtractorOptions {
   // Inference engine; unset = the description's "engine" (model_description.h). kAuto uses
   // oneDNN where it runs every needed layer and OpenCV otherwise, and says why once per process.
   std::optional<InferenceEngine> engine;
+  // Runs the network on int8 (onednn_network.h) with these ranges, measured by CalibrateInt8()
+  // on training crops. Needs the oneDNN engine; the features differ from FP32's, so the
+  // identity's preprocessing text names the calibration ("int8=<digest>").
+  std::optional<Int8Calibration> int8;
+  // Keeps OpenCV's copy of the network after oneDNN took it over (one more copy of the
+  // weights), which CalibrateInt8 needs to build its trial int8 networks.
+  bool keep_opencv_network = false;
   void Check() const;  // Throws UsageError.
 };
 
@@ -75,7 +92,7 @@ class DnnFeatureExtractor : public FeatureExtractor {
   const std::vector<FeatureIdentity>& layer_identities() const { return identities_; }
   // The layers read, as in the description.
   const std::vector<LayerDescription>& layers() const { return layers_; }
-  // "opencv" or "onednn": the engine that runs the network.
+  // "opencv", "onednn" or "onednn-int8": the engine that runs the network.
   std::string engine() const override;
   // Why the OpenCV engine runs a network that "auto" would have given to oneDNN (the first
   // layer oneDNN cannot run, or a blob where it did not match OpenCV); "" otherwise.
@@ -86,6 +103,15 @@ class DnnFeatureExtractor : public FeatureExtractor {
   // Features of every requested layer from the same forward passes: one crops.size() x
   // dimension CV_32F matrix per layer.
   std::vector<cv::Mat> ExtractLayers(const std::vector<cv::Mat>& crops);
+
+  // Measures the int8 input ranges of the network on `crops` (in batches, FP32), then each
+  // quantizable step's error alone on kInt8TrialCrops of them, and keeps in FP32 the steps
+  // beyond kInt8FeatureErrorBudget. Throws InputError when oneDNN does not run this
+  // extractor's network in FP32 or the extractor was made without keep_opencv_network.
+  Int8Calibration CalibrateInt8(const std::vector<cv::Mat>& crops);
+  const Int8Calibration* int8_calibration() const override {
+    return options_.int8 ? &*options_.int8 : nullptr;
+  }
 
   // Shape of each requested blob at batch 1 before pooling, e.g. {1, 512, 14, 14}.
   const std::vector<std::vector<int>>& blob_shapes() const { return blob_shapes_; }
@@ -99,6 +125,17 @@ class DnnFeatureExtractor : public FeatureExtractor {
   struct Network;  // Holds the cv::dnn::Net, so this header does not pull in opencv2/dnn.hpp.
 
   void ChooseEngine(const std::string& files_text, const std::filesystem::path& structure);
+  // Replaces the checked FP32 oneDNN network by the int8 one.
+  void UseInt8(const std::string& files_text, const std::filesystem::path& structure);
+  // The pooled features of every requested layer for one preprocessed blob.
+  std::vector<cv::Mat> PooledFeatures(const std::vector<cv::Mat>& outputs) const;
+  // Measures each step's error alone and fills calibration->fp32_steps, step_errors and
+  // feature_error (see kInt8FeatureErrorBudget).
+  void ChooseFp32Steps(const std::vector<cv::Mat>& crops, Int8Calibration* calibration);
+  // The mean relative error of the pooled features of `blob` with `calibration`'s int8 network
+  // against `reference` (the FP32 ones).
+  double Int8FeatureError(const cv::Mat& blob, const std::vector<cv::Mat>& reference,
+                          const Int8Calibration& calibration);
   // "" when oneDNN matches OpenCV on a test crop to kEngineAgreement, else what differs.
   std::string EngineDisagreement();
   std::vector<cv::Mat> Forward(const cv::Mat& blob);

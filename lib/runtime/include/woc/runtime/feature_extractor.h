@@ -10,6 +10,8 @@
 #include <string>
 #include <vector>
 
+#include "woc/runtime/int8_calibration.h"
+
 namespace woc {
 
 struct FeatureIdentity {
@@ -38,11 +40,16 @@ class FeatureExtractor {
 
   virtual const FeatureIdentity& identity() const = 0;
   int dimension() const { return identity().dimension; }
-  // The inference engine that runs the network ("opencv" or "onednn"); "" for extractors that
-  // run none (HOG). Not part of the identity: both engines give the same features to rounding.
+  // The inference engine that runs the network ("opencv", "onednn" or "onednn-int8"); "" for
+  // extractors that run none (HOG). Not part of the identity: the FP32 engines give the same
+  // features to rounding (int8's differ, and its calibration digest is in the identity).
   virtual std::string engine() const { return ""; }
   // Why the engine is not the one "auto" prefers (oneDNN cannot run the network), or "".
   virtual std::string engine_note() const { return ""; }
+  // The int8 ranges the network runs with (int8_calibration.h), or nullptr for FP32 / no
+  // network. Its digest is part of the identity; the calibration itself travels with caches
+  // and bundles so that the same int8 network can be rebuilt.
+  virtual const Int8Calibration* int8_calibration() const { return nullptr; }
 
   // Features of each crop as a crops.size() x dimension() CV_32F matrix, row i for crops[i].
   // Crops are 8-bit BGR (or grayscale) images of any size. Throws InputError naming the crop's

@@ -10,6 +10,7 @@
 
 #include "woc/runtime/feature_extractor.h"
 #include "woc/runtime/model_description.h"
+#include "woc/runtime/onednn_network.h"
 
 namespace woc {
 
@@ -21,6 +22,10 @@ struct FeatureExtractorOptions {
   int threads = 0;             // Threads of one extractor (0 = all cores).
   // Inference engine of a CNN; unset = the description's "engine" (HOG runs none).
   std::optional<InferenceEngine> engine;
+  // int8 input ranges of a CNN (dnn_feature_extractor.h); unset = FP32.
+  std::optional<Int8Calibration> int8;
+  // A CNN keeps OpenCV's copy of its network, for DnnFeatureExtractor::CalibrateInt8.
+  bool keep_opencv_network = false;
   void Check() const;          // Throws UsageError.
 };
 
@@ -34,7 +39,8 @@ std::unique_ptr<FeatureExtractor> CreateFeatureExtractor(const FeatureExtractorO
 
 // The extractor that computes exactly the features `identity` describes (a model bundle's or a
 // feature cache's): HOG, or the layer of the named description whose name or blob is
-// identity.layer and whose identity then matches in every field. Throws IoError when the
+// identity.layer and whose identity then matches in every field (int8 features need the same
+// `int8` calibration: its digest is part of the identity). Throws IoError when the
 // description or its files are missing, InputError naming the differing fields when no layer
 // of the description gives these features (e.g. the model files have changed).
 std::unique_ptr<FeatureExtractor> CreateFeatureExtractorFor(
@@ -42,7 +48,8 @@ std::unique_ptr<FeatureExtractor> CreateFeatureExtractorFor(
     const std::vector<std::filesystem::path>& model_search_path,
     int batch_size = 8,
     int threads = 0,
-    std::optional<InferenceEngine> engine = std::nullopt);
+    std::optional<InferenceEngine> engine = std::nullopt,
+    std::optional<Int8Calibration> int8 = std::nullopt);
 
 // The search path the CLI uses: each --model-dir, then ./models.
 std::vector<std::filesystem::path> DefaultModelSearchPath(

@@ -35,6 +35,7 @@
 #include <string_view>
 
 #include "woc/runtime/feature_extractor.h"
+#include "woc/runtime/int8_calibration.h"
 #include "woc/runtime/linear_classifier.h"
 #include "woc/runtime/size_filter.h"
 
@@ -52,6 +53,11 @@ struct ModelBundle {
   // HOG); nullopt = unknown. Stored as manifest field feature.engine, omitted when unknown, so
   // bundles written before woc recorded it load with nullopt.
   std::optional<std::string> feature_engine;
+  // The int8 ranges the training features were computed with (int8_calibration.h), stored as
+  // feature.int8_calibration; nullopt for FP32 features. Part of what the features are: the
+  // identity's preprocessing names its digest, and loading refuses a bundle where the two
+  // disagree.
+  std::optional<Int8Calibration> feature_int8;
   SizeTable size_table = SizeTable::PaperTable();  // The size prior (Table 1 by default).
   nlohmann::json training = nlohmann::json::object();  // How it was trained: free-form record
                                                        // the toolkit writes (data, summary).

@@ -20,6 +20,14 @@
 // of the weights. Plans for later batch sizes reuse each reordered tensor when they ask for the
 // same layout (and reorder from it once when not). The OpenCV network is not needed after
 // Create().
+//
+// int8 (opt-in): a network created with an Int8Calibration runs each convolution and inner
+// product whose input is not the network input on 8-bit integers (VNNI where the CPU has it).
+// Weights are quantized per output channel (symmetric, 127 / max |w|); each such step's input
+// is quantized with one scale from the calibration (255 / range when the input cannot be
+// negative, as after a ReLU, else 127 / range), and its output comes back as FP32 for the layers
+// after it. The first convolution stays FP32: it sees raw pixels through 3 channels, where int8
+// gains little speed and loses the most precision.
 #pragma once
 
 #include <cstdint>
@@ -28,6 +36,8 @@
 #include <opencv2/dnn/version.hpp>
 #include <string>
 #include <vector>
+
+#include "woc/runtime/int8_calibration.h"
 
 // Declared the way OpenCV's own headers do, so this header does not pull in opencv2/dnn.hpp.
 namespace cv::dnn {
@@ -43,11 +53,14 @@ class OneDnnNetwork {
   // Plans the layers that the OpenCV layers named in `outputs` need, for inputs of
   // `input_shape` (1 x C x H x W). Returns nullptr and sets *unsupported to the first reason
   // ("layer pool_3 (Pooling): average pooling with padding") when a needed layer cannot run on
-  // this engine. Throws InputError for an output name the network does not have.
+  // this engine. Throws InputError for an output name the network does not have. With `int8`,
+  // the quantizable steps run on int8 with its ranges; InputError when it lacks a step's range
+  // or has one that is not a positive finite number.
   static std::unique_ptr<OneDnnNetwork> Create(const cv::dnn::Net& net,
                                                const std::vector<int>& input_shape,
                                                const std::vector<std::string>& outputs,
-                                               std::string* unsupported);
+                                               std::string* unsupported,
+                                               const Int8Calibration* int8 = nullptr);
   ~OneDnnNetwork();
   OneDnnNetwork(const OneDnnNetwork&) = delete;
   OneDnnNetwork& operator=(const OneDnnNetwork&) = delete;
@@ -57,6 +70,13 @@ class OneDnnNetwork {
   // OpenMP thread count of this call (0 = all cores); it is set for the calling thread only,
   // never for the process. The first call with a new N plans that batch size. Not thread-safe.
   std::vector<cv::Mat> Forward(const cv::Mat& blob, int threads);
+
+  // Runs `blob` as Forward() does and widens calibration->input_ranges by the largest |value|
+  // at the input of each quantizable step. Only on an FP32 network (not created with int8).
+  void Calibrate(const cv::Mat& blob, int threads, Int8Calibration* calibration);
+  // Names of the steps that int8 would quantize (those Calibrate() measures).
+  std::vector<std::string> QuantizableSteps() const;
+  bool int8() const;
 
   // Shape of each output at batch 1, as OpenCV gives it (e.g. {1, 512, 14, 14} or {1, 4096}).
   const std::vector<std::vector<int>>& output_shapes() const;

@@ -33,6 +33,8 @@ struct DataSource {
   // The engine(s) that computed its features (FeatureCacheInfo::engine); nullopt = unknown.
   // The initialiser lets callers that know no engine leave it out of a {path, sha256} list.
   std::optional<std::string> engine = std::nullopt;
+  // The int8 calibration of its features (FeatureSet::int8); nullopt for FP32 features.
+  std::optional<Int8Calibration> int8 = std::nullopt;
 };
 
 // The manifest's "training" record: data (path, SHA-256, split, rows per class), the chosen C
@@ -85,6 +87,7 @@ struct BundleDescription {
   std::vector<std::string> classes;
   FeatureIdentity feature;
   std::optional<std::string> feature_engine;  // ModelBundle::feature_engine; nullopt = unknown.
+  std::optional<Int8Calibration> feature_int8;  // ModelBundle::feature_int8; nullopt = FP32.
   std::string scheme;
   std::string normalization;
   bool probability = false;

@@ -13,7 +13,8 @@
 //   /class_names     C strings
 //   attributes of /: format, format_version, model_name, model_sha256, layer, preprocessing,
 //                    dimension, woc_version, woc_commit, shard ("K/N", or "" for all images),
-//                    engine (optional, below)
+//                    engine (optional, below), int8_calibration (int8 features only: the
+//                    JSON of int8_calibration.h; the preprocessing names its digest)
 // The file holds no time stamps, so equal content gives equal bytes. Caches written before the
 // checksum was added (same format version) are still read, unverified, with a warning; any
 // HDF5 reader can read both.
@@ -85,6 +86,8 @@ struct FeatureCacheInfo {
   std::string shard;        // "K/N", or "" for all images.
   // Engine(s) that computed the rows (see the top of this file); nullopt when not recorded.
   std::optional<std::string> engine;
+  // The "int8_calibration" attribute: the ranges of the int8 network that computed the rows.
+  std::optional<Int8Calibration> int8;
   std::string compression;  // Compression on /features, e.g. "shuffle+deflate(4)" or "none".
   bool checksummed = false;  // /features has a Fletcher32 checksum per chunk (false: older woc).
   size_t rows = 0;

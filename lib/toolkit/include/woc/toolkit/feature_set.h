@@ -3,6 +3,7 @@
 #pragma once
 
 #include <opencv2/core.hpp>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -23,6 +24,9 @@ struct FeatureSet {
   std::vector<std::string> class_names;  // Label i is class_names[i].
   cv::Mat features;                      // rows.size() x identity.dimension, CV_32F.
   std::vector<FeatureRow> rows;          // rows[i] describes features.row(i).
+  // The int8 ranges of the network that computed int8 features (the identity names its
+  // digest); nullopt for FP32 features and HOG.
+  std::optional<Int8Calibration> int8;
 
   size_t size() const { return rows.size(); }
 };

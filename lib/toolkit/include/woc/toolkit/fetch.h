@@ -1,12 +1,13 @@
 // Downloading many images from hosts that may be dead, slow or hostile, into a content-addressed
-// cache, with libcurl's multi interface (offline-only: the runtime never links libcurl).
+// cache: many transfers at once in one libcurl multi handle (offline-only: the runtime never
+// links libcurl).
 //
-// Every transfer is bounded: a connect timeout, a stall timeout (less than 1 byte/s for that
-// long aborts it), an overall timeout, a size cap, a bounded redirect chain, and only http and
-// https (file with a flag; redirects never lead to file). 429, 5xx and dropped connections are
-// retried with exponential back-off, honouring Retry-After (a 429 holds back the whole host).
-// A 200 answer whose first bytes are not an image (an HTML error page) is refused at once.
-// Content-Type is not trusted either way: the bytes decide.
+// Every transfer follows the policy of http_download.h (the same client `woc model fetch` uses):
+// a connect timeout, a stall timeout, an overall timeout, a size cap, a bounded redirect chain,
+// and only http and https (file with a flag; redirects never lead to file). 429, 5xx and dropped
+// connections are retried with exponential back-off, honouring Retry-After (a 429 holds back the
+// whole host). A 200 answer whose first bytes are not an image (an HTML error page) is refused at
+// once. Content-Type is not trusted either way: the bytes decide.
 //
 // The cache (e.g. datasets/.cache) holds
 //   sha256/ab/abcdef...  each downloaded body once, named by its SHA-256;
@@ -28,6 +29,7 @@
 #include <vector>
 
 #include "woc/toolkit/failure_reason.h"
+#include "woc/toolkit/http_download.h"  // DefaultUserAgent, and the policy of every transfer.
 #include "woc/toolkit/progress.h"
 
 namespace woc {
@@ -46,14 +48,11 @@ struct FetchOptions {
   long max_redirects = 5;                 // Longer redirect chains fail (redirect_loop).
   bool allow_file_urls = false;           // Also fetch file:// URLs (never via a redirect).
   bool offline = false;                   // Use the cache only; anything else is not_cached.
-  std::string user_agent;                 // "" = "woc/<version> (dataset fetch; libcurl)".
+  std::string user_agent;                 // "" = DefaultUserAgent().
 
   // Throws UsageError naming the option that is out of range.
   void Check() const;
 };
-
-// The User-Agent that FetchOptions::user_agent = "" stands for.
-std::string DefaultUserAgent();
 
 // Where the cache at `cache_root` keeps the body with this SHA-256:
 // cache_root/sha256/<first 2 hex digits>/<64 hex digits, lower case>. WOC_CHECKs the hash.

@@ -90,6 +90,8 @@ ImportResult ImportImageNetUrls(const std::filesystem::path& url_list,
                                 const ImageNetImportOptions& options);
 
 // Reads a local ImageNet synset folder (WNID_N.JPEG files) or synset tar (same names inside).
+// A tar is read by TarIndex's rules (woc/toolkit/tar_reader.h): its regular-file members in
+// archive order, each name once; it throws InputError for a tar that TarIndex refuses.
 ImportResult ImportImageNetLocal(const std::filesystem::path& folder_or_tar,
                                  const ImageNetImportOptions& options);
 
@@ -131,10 +133,6 @@ ImportResult ImportFolder(const std::filesystem::path& folder, const PlainImport
 void CheckImportOutput(const std::vector<std::filesystem::path>& inputs,
                        const std::vector<ManifestRecord>& records,
                        const std::filesystem::path& out);
-
-// Names of the regular-file members of a tar archive (ustar / GNU), in archive order. Throws
-// InputError for a file that is not a tar archive or is truncated.
-std::vector<std::string> ListTarMembers(const std::filesystem::path& tar);
 
 // Turns arbitrary text into a valid record id part: keeps [A-Za-z0-9._-], replaces the rest by
 // '_', and shortens long text with a hash so ids stay unique.

@@ -78,5 +78,7 @@ class CancellationToken {
 // signal asks work to stop at the next safe point; a second one ends the process at once.
 CancellationToken& InterruptToken();
 void InstallInterruptHandler();
+// The signal that cancelled InterruptToken() (SIGINT or SIGTERM), or 0 when none did.
+int InterruptSignal();
 
 }  // namespace woc

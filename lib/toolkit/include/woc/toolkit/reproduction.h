@@ -62,6 +62,9 @@ struct ReproductionOptions {
   // Inference engine of every extractor (features and the detection's classifier); unset = the
   // model description's "engine". Ignored for HOG.
   std::optional<InferenceEngine> engine;
+  // Features on int8 (oneDNN), each layer calibrated on the dataset's training split first; the
+  // trained models, and so the detection of Table 3 and 4, run int8 too.
+  bool int8 = false;
   TrainingOptions training;  // Its split is the training split ("train").
   EvaluationOptions evaluation;  // Its split is ignored: "test", then "validation".
   DetectionOptions detection;    // Segmentation and matching on the validation recording.
