@@ -1,10 +1,12 @@
 // What the dataset builder's checks cost per image, against plain cv::imdecode of the same JPEG
 // in the same run: the header probe (format, size, end marker), the checked decode, and the
-// perceptual hashes; and the all-pairs near-duplicate scan over N hashes.
+// perceptual hashes; and the near-duplicate search over N hashes, the index against comparing
+// all pairs.
 //
 //   build/benchmarks/dataset_benchmark [--benchmark_filter=Hash]
 //
-// After Google Benchmark's table the program prints each per-image case as a ratio to imdecode.
+// After Google Benchmark's table the program prints each per-image case as a ratio to imdecode,
+// and the index's speed-up over the all-pairs search.
 #include <benchmark/benchmark.h>
 #include <cstdio>
 #include <map>
@@ -14,6 +16,7 @@
 #include <string>
 #include <vector>
 
+#include "woc/toolkit/hamming_index.h"
 #include "woc/toolkit/image_check.h"
 #include "woc/toolkit/perceptual_hash.h"
 
@@ -85,20 +88,50 @@ void BM_DifferenceHash(benchmark::State& state) {
   state.SetItemsProcessed(state.iterations());
 }
 
-// All pairs of N hashes within distance 6, as the builder scans them.
-void BM_NearDuplicateScan(benchmark::State& state) {
-  const size_t n = static_cast<size_t>(state.range(0));
+// N hashes as a dataset has them: random ones, and one in ten a copy of an earlier hash with
+// 0..6 bits flipped, so there are near duplicates to find at the builder's default distance.
+const std::vector<uint64_t>& PlantedHashes(size_t n) {
+  static std::map<size_t, std::vector<uint64_t>> made;
+  std::vector<uint64_t>& hashes = made[n];
+  if (!hashes.empty()) return hashes;
   std::mt19937_64 random(1);
-  std::vector<uint64_t> hashes(n);
-  for (uint64_t& hash : hashes) hash = random();
-  for (auto _ : state) {
-    size_t pairs = 0;
-    for (size_t i = 0; i < n; ++i) {
-      for (size_t j = i + 1; j < n; ++j) pairs += HammingDistance(hashes[i], hashes[j]) <= 6;
+  for (size_t i = 0; i < n; ++i) {
+    if (i % 10 != 9) {
+      hashes.push_back(random());
+      continue;
     }
+    uint64_t copy = hashes[random() % i];
+    for (int flips = static_cast<int>(random() % 7); flips > 0; --flips) {
+      copy ^= uint64_t{1} << (random() % 64);
+    }
+    hashes.push_back(copy);
+  }
+  return hashes;
+}
+
+constexpr int kNearDistance = 6;  // DatasetBuildOptions::near_duplicate_distance's default.
+
+// The builder's near-duplicate search (multi-index hashing, hamming_index.h).
+void BM_NearPairsIndex(benchmark::State& state) {
+  const std::vector<uint64_t>& hashes = PlantedHashes(static_cast<size_t>(state.range(0)));
+  size_t pairs = 0;
+  for (auto _ : state) {
+    pairs = FindHammingPairs(hashes, kNearDistance).size();
     benchmark::DoNotOptimize(pairs);
   }
-  state.SetItemsProcessed(state.iterations() * static_cast<int64_t>(n * (n - 1) / 2));
+  state.counters["pairs"] = static_cast<double>(pairs);
+  state.counters["chunks"] = HammingIndexChunkCount(hashes.size(), kNearDistance);
+}
+
+// The same pairs by comparing all n (n - 1) / 2 of them, as the builder did before the index.
+void BM_NearPairsAllPairs(benchmark::State& state) {
+  const std::vector<uint64_t>& hashes = PlantedHashes(static_cast<size_t>(state.range(0)));
+  size_t pairs = 0;
+  for (auto _ : state) {
+    pairs = FindHammingPairsAllPairs(hashes, kNearDistance).size();
+    benchmark::DoNotOptimize(pairs);
+  }
+  state.counters["pairs"] = static_cast<double>(pairs);
 }
 
 BENCHMARK(BM_Imdecode)->Unit(benchmark::kMicrosecond)->UseRealTime();
@@ -106,9 +139,11 @@ BENCHMARK(BM_Probe)->Unit(benchmark::kMicrosecond)->UseRealTime();
 BENCHMARK(BM_DecodeChecked)->Unit(benchmark::kMicrosecond)->UseRealTime();
 BENCHMARK(BM_PerceptualHash)->Unit(benchmark::kMicrosecond)->UseRealTime();
 BENCHMARK(BM_DifferenceHash)->Unit(benchmark::kMicrosecond)->UseRealTime();
-BENCHMARK(BM_NearDuplicateScan)
-    ->Arg(1080)
+BENCHMARK(BM_NearPairsIndex)->Arg(10000)->Arg(100000)->Unit(benchmark::kMillisecond)->UseRealTime();
+// At 100k one pass is 5e9 comparisons (about 10 s): Google Benchmark then runs one iteration.
+BENCHMARK(BM_NearPairsAllPairs)
     ->Arg(10000)
+    ->Arg(100000)
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
 
@@ -118,7 +153,9 @@ class RatioReporter : public benchmark::ConsoleReporter {
     for (const Run& run : runs) {
       if (run.run_type == Run::RT_Iteration && !run.error_occurred) {
         std::string name = run.benchmark_name();
-        name = name.substr(0, name.find('/'));  // "BM_Imdecode/real_time" -> "BM_Imdecode".
+        // "BM_Imdecode/real_time" -> "BM_Imdecode"; "BM_NearPairsIndex/10000/real_time" ->
+        // "BM_NearPairsIndex/10000".
+        name = name.substr(0, name.rfind("/real_time"));
         seconds_[name] = run.GetAdjustedRealTime();
       }
     }
@@ -126,6 +163,12 @@ class RatioReporter : public benchmark::ConsoleReporter {
   }
 
   void PrintRatios() const {
+    PrintImageRatios();
+    PrintNearPairRatios();
+  }
+
+ private:
+  void PrintImageRatios() const {
     const auto baseline = seconds_.find("BM_Imdecode");
     if (baseline == seconds_.end()) return;
     std::printf("\nPer image, relative to cv::imdecode of the same 640x480 JPEG (time ratio)\n");
@@ -138,7 +181,28 @@ class RatioReporter : public benchmark::ConsoleReporter {
     }
   }
 
- private:
+  void PrintNearPairRatios() const {
+    bool header = false;
+    for (const char* n : {"10000", "100000"}) {
+      const auto index = seconds_.find(std::string("BM_NearPairsIndex/") + n);
+      const auto all_pairs = seconds_.find(std::string("BM_NearPairsAllPairs/") + n);
+      if (index == seconds_.end()) continue;
+      if (!header) {
+        std::printf(
+            "\nNear-duplicate search, distance %d, random hashes with 10%% planted copies\n",
+            kNearDistance);
+        header = true;
+      }
+      if (all_pairs == seconds_.end()) {
+        std::printf("  %6s hashes: index only (the all-pairs search was not run)\n", n);
+      } else {
+        std::printf("  %6s hashes: all pairs / index = x%.1f (both measured in this run)\n",
+                    n,
+                    all_pairs->second / index->second);
+      }
+    }
+  }
+
   std::map<std::string, double> seconds_;
 };
 

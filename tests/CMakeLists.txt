@@ -15,6 +15,8 @@ woc_set_warnings(woc_test_networks)
 woc_add_test(runtime/error_test SOURCES runtime/error_test.cc LIBS woc::runtime)
 woc_add_test(runtime/threading_test SOURCES runtime/threading_test.cc LIBS woc::runtime)
 woc_add_test(runtime/parallel_test SOURCES runtime/parallel_test.cc LIBS woc::runtime)
+woc_add_test(runtime/json_object_reader_test SOURCES runtime/json_object_reader_test.cc
+             LIBS woc::runtime)
 woc_add_test(runtime/stopwatch_test SOURCES runtime/stopwatch_test.cc LIBS woc::runtime)
 woc_add_test(runtime/sha256_test SOURCES runtime/sha256_test.cc LIBS woc::runtime)
 woc_add_test(runtime/json_input_test SOURCES runtime/json_input_test.cc LIBS woc::runtime)
@@ -82,6 +84,8 @@ target_include_directories(toolkit_parser_property_test PRIVATE "${CMAKE_CURRENT
 woc_add_test(toolkit/progress_test SOURCES toolkit/progress_test.cc LIBS woc::toolkit)
 woc_add_test(toolkit/recording_test SOURCES toolkit/recording_test.cc LIBS woc::toolkit)
 woc_add_test(toolkit/teach_in_test SOURCES toolkit/teach_in_test.cc LIBS woc::toolkit)
+woc_add_test(toolkit/detection_matching_test SOURCES toolkit/detection_matching_test.cc
+             LIBS woc::toolkit)
 woc_add_test(toolkit/synthetic_warehouse_test SOURCES toolkit/synthetic_warehouse_test.cc
              LIBS woc::toolkit)
 woc_add_test(toolkit/svm_training_test SOURCES toolkit/svm_training_test.cc
@@ -89,6 +93,7 @@ woc_add_test(toolkit/svm_training_test SOURCES toolkit/svm_training_test.cc
 woc_add_test(toolkit/evaluation_test SOURCES toolkit/evaluation_test.cc LIBS woc::toolkit)
 woc_add_test(toolkit/reproduction_test SOURCES toolkit/reproduction_test.cc
              LIBS woc::toolkit woc_test_networks)
+woc_add_test(toolkit/demo_test SOURCES toolkit/demo_test.cc LIBS woc::toolkit woc_test_networks)
 woc_add_test(toolkit/bundle_export_test SOURCES toolkit/bundle_export_test.cc LIBS woc::toolkit)
 woc_add_test(toolkit/real_crops_training_test SOURCES toolkit/real_crops_training_test.cc
              LIBS woc::toolkit)
@@ -113,6 +118,7 @@ woc_add_test(toolkit/model_fetch_test SOURCES toolkit/model_fetch_test.cc
 woc_add_test(toolkit/image_check_test SOURCES toolkit/image_check_test.cc LIBS woc::toolkit)
 woc_add_test(toolkit/perceptual_hash_test SOURCES toolkit/perceptual_hash_test.cc
              LIBS woc::toolkit)
+woc_add_test(toolkit/hamming_index_test SOURCES toolkit/hamming_index_test.cc LIBS woc::toolkit)
 woc_add_test(toolkit/http_download_test SOURCES toolkit/http_download_test.cc
              LIBS woc::toolkit woc_test_http)
 woc_add_test(toolkit/fetch_test SOURCES toolkit/fetch_test.cc LIBS woc::toolkit woc_test_http)

@@ -28,6 +28,7 @@ add_library(woc_runtime SHARED
   src/dnn_feature_extractor.cc
   src/feature_extractor_factory.cc
   src/hog_feature_extractor.cc
+  src/internal/json_object_reader.cc
   src/internal/parallel.cc
   src/internal/stopwatch.cc
   src/json_input.cc

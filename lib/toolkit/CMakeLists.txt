@@ -6,11 +6,18 @@ add_library(woc_toolkit STATIC
   src/bundle_export.cc
   src/demo.cc
   src/dataset_build.cc
+  src/dataset_dedupe.cc
+  src/dataset_folder.cc
+  src/dataset_images.cc
+  src/dataset_sources.cc
+  src/dataset_split.cc
+  src/dataset_summary.cc
   src/dataset_review.cc
   src/failure_reason.cc
   src/fetch.cc
   src/http_download.cc
   src/image_check.cc
+  src/hamming_index.cc
   src/perceptual_hash.cc
   src/tar_reader.cc
   src/evaluation.cc

@@ -8,6 +8,8 @@
 #include <optional>
 #include <string>
 #include <string_view>
+#include <utility>
+#include <vector>
 
 #include "woc/runtime/camera.h"
 #include "woc/runtime/error.h"
@@ -42,8 +44,99 @@ bool IsLowerHex(std::string_view text) {
          std::none_of(text.begin(), text.end(), [](char c) { return c >= 'A' && c <= 'F'; });
 }
 
-// Parses a bundle; what parses must serialize and parse back to the same classifier. Only the
-// first parse may throw (InputError).
+// The start of what a writer made, for a message: enough to see which field went wrong.
+std::string Excerpt(std::string_view text) {
+  constexpr size_t kLength = 300;
+  return text.size() <= kLength ? std::string(text) : std::string(text.substr(0, kLength)) + "...";
+}
+
+// Writes what the parser accepted. A writer that refuses it is as much a bug as a parser that
+// refuses what the writer made.
+template <typename Value, typename Write>
+auto WriteParsed(const std::string& format, const Value& value, const Write& write) {
+  std::optional<decltype(write(value))> written;
+  std::string refusal;
+  try {
+    written.emplace(write(value));
+  } catch (const std::exception& error) {
+    refusal = error.what();
+  }
+  WOC_CHECK(refusal.empty(), format + " that parsed could not be written (" + refusal + ")");
+  return std::move(*written);
+}
+
+// Parses what woc itself wrote. Unlike the first parse of fuzz input, nothing may be refused
+// here: a refusal means the writer made what the parser does not accept.
+template <typename Value, typename Written, typename Parse>
+Value ParseWritten(const std::string& format,
+                   const Written& written,
+                   std::string_view excerpt,
+                   const Parse& parse) {
+  std::optional<Value> again;
+  std::string refusal;
+  try {
+    again.emplace(parse(written));
+  } catch (const std::exception& error) {
+    refusal = error.what();
+  }
+  WOC_CHECK(refusal.empty(),
+            format + " written by woc was refused when read back (" + refusal +
+                "); written: " + Excerpt(excerpt));
+  return std::move(*again);
+}
+
+// Reports the first field that a write/parse round trip changed.
+class RoundTrip {
+ public:
+  RoundTrip(std::string format, std::string written)
+      : format_(std::move(format)), written_(std::move(written)) {}
+
+  void Same(bool same, const std::string& field) const {
+    WOC_CHECK(same,
+              format_ + " changed in a write/parse round trip: " + field +
+                  " differs; written: " + Excerpt(written_));
+  }
+
+ private:
+  std::string format_;
+  std::string written_;
+};
+
+void CompareIntrinsics(const RoundTrip& trip,
+                       const std::string& name,
+                       const CameraIntrinsics& a,
+                       const CameraIntrinsics& b) {
+  trip.Same(a.fx == b.fx && a.fy == b.fy && a.cx == b.cx && a.cy == b.cy, name + " focal/centre");
+  trip.Same(a.width == b.width && a.height == b.height, name + " size");
+  trip.Same(a.distortion.k1 == b.distortion.k1 && a.distortion.k2 == b.distortion.k2 &&
+                a.distortion.p1 == b.distortion.p1 && a.distortion.p2 == b.distortion.p2 &&
+                a.distortion.k3 == b.distortion.k3,
+            name + " distortion");
+}
+
+void CompareTransforms(const RoundTrip& trip,
+                       const std::string& name,
+                       const RigidTransform& a,
+                       const RigidTransform& b) {
+  trip.Same(a.rotation == b.rotation, name + " rotation");
+  trip.Same(a.translation == b.translation, name + " translation");
+}
+
+// By class: the JSON form is an object, so the order of the ranges is not kept.
+void CompareSizeRanges(const RoundTrip& trip, const SizeTable& a, const SizeTable& b) {
+  trip.Same(a.ranges().size() == b.ranges().size(), "the number of size ranges");
+  for (const SizeRange& range : a.ranges()) {
+    const SizeRange* other = b.Find(range.class_name);
+    trip.Same(other != nullptr, "size range '" + range.class_name + "'");
+    trip.Same(other->min_width_m == range.min_width_m && other->max_width_m == range.max_width_m &&
+                  other->min_height_m == range.min_height_m &&
+                  other->max_height_m == range.max_height_m,
+              "size range '" + range.class_name + "'");
+  }
+}
+
+// Parses a bundle; what parses goes through CheckModelBundleRoundTrip. Only this parse may throw
+// (InputError).
 void CheckModelBundle(std::string_view manifest, std::string_view weights) {
   std::optional<ModelBundle> bundle;
   try {
@@ -51,51 +144,42 @@ void CheckModelBundle(std::string_view manifest, std::string_view weights) {
   } catch (const InputError&) {
     return;
   }
-  const SerializedModelBundle again = SerializeModelBundle(*bundle);
-  const ModelBundle copy = ParseModelBundle(again.manifest, again.weights, "fuzz");
-  const LinearClassifier& a = bundle->classifier;
-  const LinearClassifier& b = copy.classifier;
-  WOC_CHECK(a.class_names() == b.class_names() && a.scheme() == b.scheme() &&
-                a.dimension() == b.dimension() && a.weights() == b.weights() &&
-                a.bias() == b.bias() && a.has_probabilities() == b.has_probabilities() &&
-                copy.feature.layer == bundle->feature.layer &&
-                copy.size_table.ranges().size() == bundle->size_table.ranges().size() &&
-                copy.feature_int8.has_value() == bundle->feature_int8.has_value() &&
-                (!copy.feature_int8 || CanonicalText(*copy.feature_int8) ==
-                                           CanonicalText(*bundle->feature_int8)),
-            "model bundle changed in a serialize/parse round trip");
+  CheckModelBundleRoundTrip(*bundle, SerializeModelBundle);
 }
 
 }  // namespace
 
 void FuzzManifestRecord(const uint8_t* data, size_t size) {
+  std::optional<ManifestRecord> record;
   try {
-    const ManifestRecord record = ParseManifestRecord(AsText(data, size), "fuzz", 1);
-    // What parses must survive a round trip unchanged.
-    const ManifestRecord again = ParseManifestRecord(FormatManifestRecord(record), "fuzz", 1);
-    WOC_CHECK(again.id == record.id && again.boxes == record.boxes && again.url == record.url,
-              "manifest record changed in a format/parse round trip");
+    record = ParseManifestRecord(AsText(data, size), "fuzz", 1);
   } catch (const InputError&) {
+    return;
   }
+  CheckManifestRecordRoundTrip(*record, FormatManifestRecord);
 }
 
 void FuzzInriaAnnotation(const uint8_t* data, size_t size) {
+  std::optional<InriaAnnotation> annotation;
   try {
-    const InriaAnnotation annotation = ParseInriaAnnotation(AsText(data, size), "fuzz");
-    for (const PixelBox& box : annotation.boxes) {
-      WOC_CHECK(box.width() > 0 && box.height() > 0, "empty INRIA box accepted");
-    }
+    annotation = ParseInriaAnnotation(AsText(data, size), "fuzz");
   } catch (const InputError&) {
+    return;
+  }
+  for (const PixelBox& box : annotation->boxes) {
+    WOC_CHECK(box.width() > 0 && box.height() > 0, "empty INRIA box accepted");
   }
 }
 
 void FuzzVocAnnotation(const uint8_t* data, size_t size) {
+  std::optional<VocAnnotation> annotation;
   try {
-    const VocAnnotation annotation = ParseVocAnnotation(AsText(data, size), "fuzz");
-    for (const VocObject& object : annotation.objects) {
-      WOC_CHECK(object.box.width() > 0 && object.box.height() > 0, "empty VOC box accepted");
-    }
+    annotation = ParseVocAnnotation(AsText(data, size), "fuzz");
   } catch (const InputError&) {
+    return;
+  }
+  for (const VocObject& object : annotation->objects) {
+    WOC_CHECK(object.box.width() > 0 && object.box.height() > 0, "empty VOC box accepted");
   }
 }
 
@@ -108,31 +192,35 @@ void FuzzBingResponse(const uint8_t* data, size_t size) {
 }
 
 void FuzzDatasetIndex(const uint8_t* data, size_t size) {
+  std::vector<DatasetIndexRecord> records;
   try {
-    const std::vector<DatasetIndexRecord> records = ParseDatasetIndex(AsText(data, size), "fuzz");
-    for (size_t i = 0; i < records.size(); ++i) {
-      const DatasetIndexRecord& record = records[i];
-      WOC_CHECK(!record.id.empty() && !record.class_name.empty() && !record.path.empty() &&
-                    record.path.front() != '/' && IsLowerHex(record.sha256),
-                "invalid index record accepted");
-      WOC_CHECK(i == 0 || record.line > records[i - 1].line, "index records out of line order");
-    }
+    records = ParseDatasetIndex(AsText(data, size), "fuzz");
   } catch (const InputError&) {
+    return;
+  }
+  for (size_t i = 0; i < records.size(); ++i) {
+    const DatasetIndexRecord& record = records[i];
+    WOC_CHECK(!record.id.empty() && !record.class_name.empty() && !record.path.empty() &&
+                  record.path.front() != '/' && IsLowerHex(record.sha256),
+              "invalid index record accepted");
+    WOC_CHECK(i == 0 || record.line > records[i - 1].line, "index records out of line order");
   }
 }
 
 void FuzzModelDescription(const uint8_t* data, size_t size) {
+  std::optional<ModelDescription> description;
   try {
-    const ModelDescription description = ParseModelDescription(AsText(data, size), "fuzz");
-    WOC_CHECK(!description.variants.empty() && !description.layers.empty(),
-              "description without a variant or layer accepted");
-    WOC_CHECK(description.Layer("").name == description.default_layer, "default layer missing");
-    for (const ModelVariant& variant : description.variants) {
-      WOC_CHECK(variant.File(ModelFileRole::kWeights) != nullptr, "variant without weights");
-      WOC_CHECK(variant.blobs.size() == description.layers.size(), "variant misses a blob");
-      WOC_CHECK(variant.input_width > 0 && variant.input_height > 0, "empty network input");
-    }
+    description = ParseModelDescription(AsText(data, size), "fuzz");
   } catch (const InputError&) {
+    return;
+  }
+  WOC_CHECK(!description->variants.empty() && !description->layers.empty(),
+            "description without a variant or layer accepted");
+  WOC_CHECK(description->Layer("").name == description->default_layer, "default layer missing");
+  for (const ModelVariant& variant : description->variants) {
+    WOC_CHECK(variant.File(ModelFileRole::kWeights) != nullptr, "variant without weights");
+    WOC_CHECK(variant.blobs.size() == description->layers.size(), "variant misses a blob");
+    WOC_CHECK(variant.input_width > 0 && variant.input_height > 0, "empty network input");
   }
 }
 
@@ -143,14 +231,9 @@ void FuzzCalibration(const uint8_t* data, size_t size) {
   } catch (const InputError&) {
     return;
   }
-  // What parses must be written and read back unchanged (SaveCalibration's form).
-  const Calibration again = ParseCalibration(calibration->ToJson().dump(), "fuzz");
-  WOC_CHECK(again.depth.fx == calibration->depth.fx && again.rgb.width == calibration->rgb.width &&
-                again.depth.height == calibration->depth.height &&
-                again.depth_scale_per_m == calibration->depth_scale_per_m &&
-                again.vehicle_from_camera.rotation == calibration->vehicle_from_camera.rotation &&
-                again.ground_plane.has_value() == calibration->ground_plane.has_value(),
-            "calibration changed in a write/parse round trip");
+  // SaveCalibration's form.
+  CheckCalibrationRoundTrip(*calibration,
+                            [](const Calibration& value) { return value.ToJson().dump(); });
 }
 
 void FuzzRecordingLabels(const uint8_t* data, size_t size) {
@@ -159,7 +242,7 @@ void FuzzRecordingLabels(const uint8_t* data, size_t size) {
     frames[i].rgb_path = "rgb/000" + std::to_string(i + 1) + ".png";
     frames[i].depth_path = "depth/000" + std::to_string(i + 1) + ".png";
   }
-  std::vector<std::vector<LabelledObject>> labels;
+  FrameLabels labels;
   try {
     labels = ParseLabels(AsText(data, size), "fuzz", frames);
   } catch (const InputError&) {
@@ -177,37 +260,38 @@ void FuzzRecordingLabels(const uint8_t* data, size_t size) {
                 "empty vehicle box accepted");
     }
   }
-  // What parses must be written (LabelsToJson) and read back with the same objects.
-  const std::vector<std::vector<LabelledObject>> again =
-      ParseLabels(LabelsToJson(frames, labels).dump(), "fuzz", frames);
-  for (size_t i = 0; i < labels.size(); ++i) {
-    WOC_CHECK(again[i].size() == labels[i].size(), "labels changed in a write/parse round trip");
-  }
+  CheckLabelsRoundTrip(frames, labels, [&frames](const FrameLabels& value) {
+    return LabelsToJson(frames, value).dump();
+  });
 }
 
 void FuzzRecordingLists(const uint8_t* data, size_t size) {
   const std::string_view text = AsText(data, size);
+  std::vector<RecordingListEntry> entries;
   try {
-    const std::vector<RecordingListEntry> entries = ParseTimestampList(text, "fuzz");
-    for (size_t i = 0; i < entries.size(); ++i) {
-      WOC_CHECK(!entries[i].path.empty() && !HasWhitespace(entries[i].path) &&
-                    std::isfinite(entries[i].timestamp_s),
-                "invalid list entry accepted");
-      WOC_CHECK(i == 0 || entries[i].timestamp_s > entries[i - 1].timestamp_s,
-                "timestamps out of order accepted");
-    }
+    entries = ParseTimestampList(text, "fuzz");
   } catch (const InputError&) {
+    entries.clear();
   }
+  for (size_t i = 0; i < entries.size(); ++i) {
+    WOC_CHECK(!entries[i].path.empty() && !HasWhitespace(entries[i].path) &&
+                  std::isfinite(entries[i].timestamp_s),
+              "invalid list entry accepted");
+    WOC_CHECK(i == 0 || entries[i].timestamp_s > entries[i - 1].timestamp_s,
+              "timestamps out of order accepted");
+  }
+  std::vector<RecordingAssociation> associations;
   try {
-    const std::vector<RecordingAssociation> entries = ParseAssociations(text, "fuzz");
-    for (size_t i = 0; i < entries.size(); ++i) {
-      WOC_CHECK(!entries[i].rgb.path.empty() && !entries[i].depth.path.empty() &&
-                    std::isfinite(entries[i].depth.timestamp_s),
-                "invalid association accepted");
-      WOC_CHECK(i == 0 || entries[i].rgb.timestamp_s > entries[i - 1].rgb.timestamp_s,
-                "timestamps out of order accepted");
-    }
+    associations = ParseAssociations(text, "fuzz");
   } catch (const InputError&) {
+    return;
+  }
+  for (size_t i = 0; i < associations.size(); ++i) {
+    WOC_CHECK(!associations[i].rgb.path.empty() && !associations[i].depth.path.empty() &&
+                  std::isfinite(associations[i].depth.timestamp_s),
+              "invalid association accepted");
+    WOC_CHECK(i == 0 || associations[i].rgb.timestamp_s > associations[i - 1].rgb.timestamp_s,
+              "timestamps out of order accepted");
   }
 }
 
@@ -218,15 +302,7 @@ void FuzzSizeTable(const uint8_t* data, size_t size) {
   } catch (const InputError&) {
     return;
   }
-  const SizeTable again = ParseSizeTable(table->ToJson().dump(), "fuzz");
-  WOC_CHECK(again.ranges().size() == table->ranges().size(),
-            "size table changed in a write/parse round trip");
-  for (const SizeRange& range : table->ranges()) {
-    const SizeRange* other = again.Find(range.class_name);
-    WOC_CHECK(other != nullptr && other->min_width_m == range.min_width_m &&
-                  other->max_height_m == range.max_height_m,
-              "size range changed in a write/parse round trip");
-  }
+  CheckSizeTableRoundTrip(*table, [](const SizeTable& value) { return value.ToJson().dump(); });
 }
 
 void FuzzModelBundle(const uint8_t* data, size_t size) {
@@ -251,16 +327,19 @@ void FuzzModelBundle(const uint8_t* data, size_t size) {
 }
 
 void FuzzRejects(const uint8_t* data, size_t size) {
+  std::vector<RejectEntry> entries;
   try {
-    for (const RejectEntry& entry : ParseRejects(AsText(data, size), "fuzz")) {
-      WOC_CHECK(!entry.id.empty() && !HasWhitespace(entry.id) && entry.line > 0,
-                "invalid reject id accepted");
-      // The dataset builder converts the crop number of "ID~N" with std::stoul.
-      if (const size_t tilde = entry.id.find('~'); tilde != std::string::npos) {
-        (void)std::stoul(entry.id.substr(tilde + 1));
-      }
-    }
+    entries = ParseRejects(AsText(data, size), "fuzz");
   } catch (const InputError&) {
+    return;
+  }
+  for (const RejectEntry& entry : entries) {
+    WOC_CHECK(!entry.id.empty() && !HasWhitespace(entry.id) && entry.line > 0,
+              "invalid reject id accepted");
+    // The dataset builder converts the crop number of "ID~N" with std::stoul.
+    if (const size_t tilde = entry.id.find('~'); tilde != std::string::npos) {
+      (void)std::stoul(entry.id.substr(tilde + 1));
+    }
   }
 }
 
@@ -291,6 +370,117 @@ void FuzzImageHeader(const uint8_t* data, size_t size) {
                 "decoded more pixels than the limit allows");
     }
   }
+}
+
+void CheckManifestRecordRoundTrip(const ManifestRecord& record,
+                                  const std::function<std::string(const ManifestRecord&)>& write) {
+  const std::string text = WriteParsed("manifest record", record, write);
+  const ManifestRecord again =
+      ParseWritten<ManifestRecord>("manifest record", text, text, [](const std::string& written) {
+        return ParseManifestRecord(written, "fuzz", 1);
+      });
+  const RoundTrip trip("manifest record", text);
+  trip.Same(again.id == record.id, "id");
+  trip.Same(again.class_name == record.class_name, "class");
+  trip.Same(again.source == record.source, "source");
+  trip.Same(again.url == record.url, "url");
+  trip.Same(again.path == record.path, "path");
+  trip.Same(again.archive == record.archive && again.member == record.member, "archive member");
+  trip.Same(again.boxes == record.boxes, "boxes");
+  trip.Same(again.split == record.split, "split");
+  trip.Same(again.sha256 == record.sha256, "sha256");
+  trip.Same(again.license == record.license, "license");
+  trip.Same(again.attribution == record.attribution, "attribution");
+  trip.Same(again.rejected == record.rejected && again.reject_reason == record.reject_reason,
+            "rejection");
+}
+
+void CheckCalibrationRoundTrip(const Calibration& calibration,
+                               const std::function<std::string(const Calibration&)>& write) {
+  const std::string text = WriteParsed("calibration", calibration, write);
+  const Calibration again =
+      ParseWritten<Calibration>("calibration", text, text, [](const std::string& written) {
+        return ParseCalibration(written, "fuzz");
+      });
+  const RoundTrip trip("calibration", text);
+  CompareIntrinsics(trip, "depth", calibration.depth, again.depth);
+  CompareIntrinsics(trip, "rgb", calibration.rgb, again.rgb);
+  CompareTransforms(trip, "rgb_from_depth", calibration.rgb_from_depth, again.rgb_from_depth);
+  trip.Same(again.depth_scale_per_m == calibration.depth_scale_per_m, "depth_scale_per_m");
+  CompareTransforms(
+      trip, "vehicle_from_camera", calibration.vehicle_from_camera, again.vehicle_from_camera);
+  trip.Same(again.ground_plane.has_value() == calibration.ground_plane.has_value(), "ground_plane");
+  if (const auto& plane = calibration.ground_plane) {
+    trip.Same(again.ground_plane->normal == plane->normal &&
+                  again.ground_plane->offset_m == plane->offset_m,
+              "ground_plane normal/offset");
+    trip.Same(again.ground_plane->inlier_share == plane->inlier_share &&
+                  again.ground_plane->frames == plane->frames,
+              "ground_plane inlier_share/frames");
+  }
+}
+
+void CheckSizeTableRoundTrip(const SizeTable& table,
+                             const std::function<std::string(const SizeTable&)>& write) {
+  const std::string text = WriteParsed("size table", table, write);
+  const SizeTable again =
+      ParseWritten<SizeTable>("size table", text, text, [](const std::string& written) {
+        return ParseSizeTable(written, "fuzz");
+      });
+  CompareSizeRanges(RoundTrip("size table", text), table, again);
+}
+
+void CheckLabelsRoundTrip(const std::vector<RecordingFrame>& frames,
+                          const FrameLabels& labels,
+                          const std::function<std::string(const FrameLabels&)>& write) {
+  const std::string text = WriteParsed("labels", labels, write);
+  const FrameLabels again =
+      ParseWritten<FrameLabels>("labels", text, text, [&frames](const std::string& written) {
+        return ParseLabels(written, "fuzz", frames);
+      });
+  const RoundTrip trip("labels", text);
+  trip.Same(again.size() == labels.size(), "the number of frames");
+  for (size_t f = 0; f < labels.size(); ++f) {
+    const std::string frame = "frame " + std::to_string(f);
+    trip.Same(again[f].size() == labels[f].size(), "the number of objects of " + frame);
+    for (size_t i = 0; i < labels[f].size(); ++i) {
+      const LabelledObject& a = labels[f][i];
+      const LabelledObject& b = again[f][i];
+      const std::string object = frame + " object " + std::to_string(i);
+      trip.Same(a.class_name == b.class_name, object + " class");
+      trip.Same(a.box_rgb == b.box_rgb, object + " box_rgb");
+      trip.Same(a.box_vehicle.has_value() == b.box_vehicle.has_value() &&
+                    (!a.box_vehicle || (a.box_vehicle->min == b.box_vehicle->min &&
+                                        a.box_vehicle->max == b.box_vehicle->max)),
+                object + " box_vehicle");
+    }
+  }
+}
+
+void CheckModelBundleRoundTrip(
+    const ModelBundle& bundle,
+    const std::function<SerializedModelBundle(const ModelBundle&)>& write) {
+  const SerializedModelBundle again = WriteParsed("model bundle", bundle, write);
+  const ModelBundle copy = ParseWritten<ModelBundle>(
+      "model bundle", again, again.manifest, [](const SerializedModelBundle& written) {
+        return ParseModelBundle(written.manifest, written.weights, "fuzz");
+      });
+  const RoundTrip trip("model bundle", again.manifest);
+  const LinearClassifier& a = bundle.classifier;
+  const LinearClassifier& b = copy.classifier;
+  trip.Same(a.class_names() == b.class_names(), "class names");
+  trip.Same(a.scheme() == b.scheme() && a.dimension() == b.dimension(), "scheme/dimension");
+  trip.Same(a.normalizer() == b.normalizer(), "normalisation");
+  trip.Same(a.weights() == b.weights() && a.bias() == b.bias(), "weights/bias");
+  trip.Same(a.has_probabilities() == b.has_probabilities(), "probabilities");
+  trip.Same(copy.feature == bundle.feature, "feature identity");
+  trip.Same(copy.feature_engine == bundle.feature_engine, "feature engine");
+  trip.Same(copy.feature_int8.has_value() == bundle.feature_int8.has_value() &&
+                (!copy.feature_int8 ||
+                 CanonicalText(*copy.feature_int8) == CanonicalText(*bundle.feature_int8)),
+            "int8 calibration");
+  CompareSizeRanges(trip, bundle.size_table, copy.size_table);
+  trip.Same(copy.training == bundle.training, "training record");
 }
 
 }  // namespace woc::fuzz

@@ -2,13 +2,24 @@
 // scripts/fuzz.sh) and the mutation property test that ctest runs with any compiler. Each one
 // feeds bytes to a parser and accepts only two outcomes: a result, or woc::InputError. Anything
 // else (another exception, a crash, a sanitizer report) is a bug. Where a parser has a writer,
-// what parses must also survive a write and a second parse.
+// what parses must also survive a write and a second parse: only the first parse of fuzz input
+// may be refused, so any exception from the second one, or a value that changed, fails loudly
+// with InternalError (which a fuzzer reports as a crash).
 //
 // Seed inputs are in tests/fuzz/corpus/<target>/, <target> being the name in the comment.
 #pragma once
 
 #include <cstddef>
 #include <cstdint>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "woc/runtime/camera.h"
+#include "woc/runtime/model_bundle.h"
+#include "woc/runtime/size_filter.h"
+#include "woc/toolkit/manifest.h"
+#include "woc/toolkit/recording.h"
 
 namespace woc::fuzz {
 
@@ -45,5 +56,25 @@ void FuzzDownloadCacheIndex(const uint8_t* data, size_t size);
 // pixel limit, which must never throw): nothing the probe refuses decodes, and whatever decodes
 // is within the limit, so no header can make a reader decode more pixels than it allows.
 void FuzzImageHeader(const uint8_t* data, size_t size);
+
+// The round-trip checks the entries above run on what they parsed, with woc's writer passed in
+// (FormatManifestRecord, Calibration::ToJson().dump(), SizeTable::ToJson().dump(), LabelsToJson
+// for `frames`, SerializeModelBundle). Each writes the value with `write`, parses the result
+// again and compares every field the format carries. Throws InternalError naming the format
+// when the writer or the second parse throws anything (with its message and the start of the
+// text) or when a field differs; tests pass a broken writer to see that it is caught.
+void CheckManifestRecordRoundTrip(const ManifestRecord& record,
+                                  const std::function<std::string(const ManifestRecord&)>& write);
+void CheckCalibrationRoundTrip(const Calibration& calibration,
+                               const std::function<std::string(const Calibration&)>& write);
+void CheckSizeTableRoundTrip(const SizeTable& table,
+                             const std::function<std::string(const SizeTable&)>& write);
+using FrameLabels = std::vector<std::vector<LabelledObject>>;
+void CheckLabelsRoundTrip(const std::vector<RecordingFrame>& frames,
+                          const FrameLabels& labels,
+                          const std::function<std::string(const FrameLabels&)>& write);
+void CheckModelBundleRoundTrip(
+    const ModelBundle& bundle,
+    const std::function<SerializedModelBundle(const ModelBundle&)>& write);
 
 }  // namespace woc::fuzz

@@ -274,6 +274,69 @@ TEST(OneDnnNetworkTest, Int8RefusesACalibrationThatDoesNotFit) {
   }
 }
 
+// conv_a reads the input (FP32); conv_b -> max pool -> conv_c and conv_c -> fc run on int8 and
+// hand int8 to each other; fc is requested, so it gives FP32.
+constexpr char kChainPrototxt[] = R"(
+name: "chain"
+input: "data"
+input_shape { dim: 1 dim: 3 dim: 20 dim: 20 }
+layer { name: "conv_a" type: "Convolution" bottom: "data" top: "conv_a"
+        convolution_param { num_output: 8 kernel_size: 3 pad: 1 } }
+layer { name: "relu_a" type: "ReLU" bottom: "conv_a" top: "conv_a" }
+layer { name: "conv_b" type: "Convolution" bottom: "conv_a" top: "conv_b"
+        convolution_param { num_output: 16 kernel_size: 3 pad: 1 } }
+layer { name: "relu_b" type: "ReLU" bottom: "conv_b" top: "conv_b" relu_param { negative_slope: 0.1 } }
+layer { name: "pool_b" type: "Pooling" bottom: "conv_b" top: "pool_b"
+        pooling_param { pool: MAX kernel_size: 2 stride: 2 } }
+layer { name: "conv_c" type: "Convolution" bottom: "pool_b" top: "conv_c"
+        convolution_param { num_output: 16 kernel_size: 1 } }
+layer { name: "relu_c" type: "ReLU" bottom: "conv_c" top: "conv_c" }
+layer { name: "fc" type: "InnerProduct" bottom: "conv_c" top: "fc" inner_product_param { num_output: 10 } }
+)";
+
+TEST(OneDnnNetworkTest, Int8StepsHandInt8ToEachOtherAndStayCloseToFp32) {
+  cv::dnn::Net net = ReadPrototxt(kChainPrototxt);
+  cv::RNG rng(21);
+  for (const char* name : {"conv_a", "conv_b", "conv_c", "fc"}) {
+    const auto layer = net.getLayer(net.getLayerId(name));
+    const bool fc = std::string(name) == "fc";
+    const int outputs = std::string(name) == "conv_a" ? 8 : fc ? 10 : 16;
+    const int inputs = std::string(name) == "conv_a" ? 3 : std::string(name) == "conv_b" ? 8 : 16;
+    const int kernel = std::string(name) == "conv_c" ? 1 : 3;
+    const int conv_sizes[] = {outputs, inputs, kernel, kernel};
+    const int fc_sizes[] = {outputs, 16 * 10 * 10};
+    cv::Mat weights = fc ? cv::Mat(2, fc_sizes, CV_32F) : cv::Mat(4, conv_sizes, CV_32F);
+    cv::Mat bias(1, outputs, CV_32F);
+    rng.fill(weights, cv::RNG::NORMAL, 0, 0.3);
+    rng.fill(bias, cv::RNG::NORMAL, 0, 0.1);
+    layer->blobs = {weights, bias};
+  }
+  std::string unsupported;
+  auto fp32 = OneDnnNetwork::Create(net, {1, 3, 20, 20}, {"fc"}, &unsupported);
+  ASSERT_NE(fp32, nullptr) << unsupported;
+  Int8Calibration calibration;
+  fp32->Calibrate(RandomBlob(8, 3, 20, 20, 6), 1, &calibration);
+  auto int8 = OneDnnNetwork::Create(net, {1, 3, 20, 20}, {"fc"}, &unsupported, &calibration);
+  ASSERT_NE(int8, nullptr) << unsupported;
+  const std::vector<std::string> steps = int8->Describe();
+  ASSERT_EQ(steps.size(), 6u);
+  EXPECT_EQ(steps[1].find("int8"), std::string::npos) << steps[1];
+  EXPECT_NE(steps[2].find("convolution int8 (int8 out)"), std::string::npos) << steps[2];
+  EXPECT_NE(steps[4].find("convolution int8 (int8 out)"), std::string::npos) << steps[4];
+  EXPECT_NE(steps[5].find("inner product int8 ->"), std::string::npos) << steps[5];
+
+  for (const int batch : {1, 4}) {
+    const cv::Mat other = RandomBlob(batch, 3, 20, 20, 7);
+    const cv::Mat expected = fp32->Forward(other, 1)[0];
+    const cv::Mat actual = int8->Forward(other, 1)[0];
+    for (int row = 0; row < batch; ++row) {
+      const double error = cv::norm(expected.row(row), actual.row(row)) / cv::norm(expected.row(row));
+      EXPECT_LT(error, 0.05) << "batch " << batch << ", crop " << row;
+      EXPECT_GT(error, 0.0);
+    }
+  }
+}
+
 // Every int8 kernel of the real Tiny Darknet, one at a time: with one step on int8 and the rest
 // FP32, the features stay within 10 % (relative L2, mean over crops) of FP32's. A wrong scale,
 // bias or compensation would move them by far more; how far all steps together may go is

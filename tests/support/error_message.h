@@ -20,4 +20,17 @@ std::string ErrorMessage(Action&& action) {
   return "(no error)";
 }
 
+// The message of the UsageError that `options.Check()` throws once `change(options)` has run;
+// "(accepted)" when it throws none. For tests of an options struct's refusals.
+template <typename Options, typename Change>
+std::string CheckRefusal(Options options, Change change) {
+  change(options);
+  try {
+    options.Check();
+  } catch (const UsageError& error) {
+    return error.what();
+  }
+  return "(accepted)";
+}
+
 }  // namespace woc::testing

@@ -797,23 +797,44 @@ TEST_F(DatasetBuildTest, ReviewPagesShowEveryImageAndHowToRejectIt) {
 }
 
 TEST(DatasetBuildOptionsTest, CheckSaysWhatIsWrong) {
-  DatasetBuildOptions options;
-  EXPECT_THROW(options.Check(), UsageError);  // No out_dir.
-  options.out_dir = "x";
-  EXPECT_NO_THROW(options.Check());
-  options.crop_margin = 2;
-  EXPECT_THROW(options.Check(), UsageError);
-  options.crop_margin = 0;
-  options.near_duplicate_distance = 65;
-  EXPECT_THROW(options.Check(), UsageError);
-  options.near_duplicate_distance = 6;
-  options.fetch.attempts = 0;
-  EXPECT_THROW(options.Check(), UsageError);
-  EXPECT_EQ(DropReasonFromString("leak"), DropReason::kLeak);
-  EXPECT_THROW(DropReasonFromString("lost"), InputError);
   DatasetBuildOptions valid;
   valid.out_dir = "x";
+  const auto refusal = [&](auto change) { return testing::CheckRefusal(valid, change); };
+  const auto expect_refusal = [&](auto change, const std::string& expected) {
+    const std::string message = refusal(change);
+    EXPECT_NE(message.find(expected), std::string::npos) << message;
+  };
+  EXPECT_EQ(refusal([](DatasetBuildOptions&) {}), "(accepted)");
+  expect_refusal([](DatasetBuildOptions& o) { o.out_dir.clear(); },
+                 "expected a dataset folder to write, found none");
+  expect_refusal([](DatasetBuildOptions& o) { o.crop_margin = 2; },
+                 "expected a crop margin in [0, 1] (a fraction of the box), found 2");
+  expect_refusal([](DatasetBuildOptions& o) { o.crop_margin = -0.5; },
+                 "crop margin in [0, 1] (a fraction of the box), found -0.5");
+  expect_refusal([](DatasetBuildOptions& o) { o.resize_max_side_px = -1; },
+                 "expected a resize limit of 0 (off) or more pixels, found -1");
+  expect_refusal([](DatasetBuildOptions& o) { o.near_duplicate_distance = 65; },
+                 "expected a near-duplicate distance in -1 (off) .. 64, found 65");
+  expect_refusal([](DatasetBuildOptions& o) { o.near_duplicate_distance = -2; },
+                 "near-duplicate distance in -1 (off) .. 64, found -2");
+  expect_refusal([](DatasetBuildOptions& o) { o.workers = -3; },
+                 "expected workers of 0 (all cores) or more, found -3");
+  // The nested fetch options are checked too, and their message names the field.
+  expect_refusal([](DatasetBuildOptions& o) { o.fetch.attempts = 0; },
+                 "expected attempts of at least 1, found 0");
+
+  EXPECT_EQ(DropReasonFromString("leak"), DropReason::kLeak);
+  const std::string drop_reason = testing::ErrorMessage([] { DropReasonFromString("lost"); });
+  EXPECT_NE(drop_reason.find("expected a drop reason (rejected, duplicate, leak, surplus), "
+                             "found 'lost'"),
+            std::string::npos)
+      << drop_reason;
+  EXPECT_THROW(DropReasonFromString("lost"), InputError);
+
   EXPECT_THROW(BuildDataset({}, valid), UsageError);
+  const std::string no_manifest = testing::ErrorMessage([&] { BuildDataset({}, valid); });
+  EXPECT_NE(no_manifest.find("expected at least one manifest, found none"), std::string::npos)
+      << no_manifest;
 }
 
 }  // namespace

@@ -674,22 +674,45 @@ TEST(FeatureExtractionTest, RefusesAJournalLockedByAnotherRun) {
 }
 
 TEST(FeatureExtractionTest, RefusesBadOptions) {
-  FeatureExtractionOptions options;
-  EXPECT_THROW(options.Check(), UsageError);
-  options.dataset = "data";
-  options.output = "cache.h5";
-  EXPECT_NO_THROW(options.Check());
-  options.shard = "2/2";
-  EXPECT_THROW(options.Check(), UsageError);
-  options.shard = "";
-  options.batch_size = 0;
-  EXPECT_THROW(options.Check(), UsageError);
-  options.batch_size = 1;
-  options.workers = -1;
-  EXPECT_THROW(options.Check(), UsageError);
-  options.workers = 0;
-  options.max_pixels = 0;
-  EXPECT_THROW(options.Check(), UsageError);
+  // The message of the UsageError that `change` makes Check() throw; "(accepted)" when none.
+  FeatureExtractionOptions valid;
+  valid.dataset = "data";
+  valid.output = "cache.h5";
+  const auto refusal = [&](auto change) { return testing::CheckRefusal(valid, change); };
+  const auto expect_refusal = [&](auto change, const std::string& expected) {
+    const std::string message = refusal(change);
+    EXPECT_NE(message.find(expected), std::string::npos) << message;
+  };
+  EXPECT_EQ(refusal([](FeatureExtractionOptions&) {}), "(accepted)");
+  EXPECT_EQ(refusal([](FeatureExtractionOptions& o) { o.shard = "1/2"; }), "(accepted)");
+  expect_refusal([](FeatureExtractionOptions& o) { o.dataset.clear(); },
+                 "expected a dataset folder, found none");
+  expect_refusal([](FeatureExtractionOptions& o) { o.output.clear(); },
+                 "expected an output cache file, found none");
+  expect_refusal([](FeatureExtractionOptions& o) { o.output = "caches/"; },
+                 "expected an output file name, found 'caches/'");
+  for (const std::string shard : {"2/2", "1", "a/2", "0/0", "-1/2"}) {
+    expect_refusal([&](FeatureExtractionOptions& o) { o.shard = shard; },
+                   "expected a shard K/N with 0 <= K < N, e.g. 0/4, found '" + shard + "'");
+  }
+  expect_refusal([](FeatureExtractionOptions& o) { o.workers = -1; },
+                 "expected 0 or more workers, found -1");
+  expect_refusal([](FeatureExtractionOptions& o) { o.batch_size = 0; },
+                 "expected a batch size of at least 1, found 0");
+  expect_refusal([](FeatureExtractionOptions& o) { o.max_pixels = 0; },
+                 "expected a pixel limit (--max-pixels) of at least 1, found 0");
+  // The nested dataset and cache-writing options are checked too.
+  expect_refusal(
+      [](FeatureExtractionOptions& o) {
+        o.dataset_options.class_names = {"a", "a"};
+      },
+      "expected each class name once, found 'a' twice");
+  expect_refusal([](FeatureExtractionOptions& o) { o.dataset_options.extensions = {"PNG"}; },
+                 "expected an extension in lower case with its dot, e.g. '.png', found 'PNG'");
+  expect_refusal([](FeatureExtractionOptions& o) { o.write_options.deflate_level = 10; },
+                 "expected a deflate level in 0..9, found 10");
+  expect_refusal([](FeatureExtractionOptions& o) { o.write_options.chunk_bytes = 1000; },
+                 "expected a chunk size of at least 1024 bytes, found 1000");
 }
 
 // --- A real kill ------------------------------------------------------------------------------
@@ -1069,8 +1092,7 @@ TEST(FeatureExtractionTest, RowsOfUnrecordedEnginesMakeTheRecordUnknown) {
       << summary.BriefReport();
   EXPECT_TRUE(summary.ToJson()["cache_engine"].is_null());
 
-  // Rows resumed from the journal of an interrupted run: the journal does not say which engine
-  // computed them.
+  // Rows resumed from the journal of an interrupted run keep the engine that computed them.
   MakeDataset(dir / "resumed", 12);
   CancellationToken token;
   CancelAfter progress(token, 2);
@@ -1080,8 +1102,9 @@ TEST(FeatureExtractionTest, RowsOfUnrecordedEnginesMakeTheRecordUnknown) {
       CancelledError);
   summary = ExtractFeatures(Options(dir / "resumed", dir / "resumed.h5"), EngineFactory("onednn"));
   EXPECT_GT(summary.rows_resumed, 0u);
-  EXPECT_EQ(summary.cache_engine, std::nullopt);
-  EXPECT_EQ(ReadFeatureCacheInfo(dir / "resumed.h5").engine, std::nullopt);
+  EXPECT_GT(summary.rows_computed, 0u);
+  EXPECT_EQ(summary.cache_engine, "onednn+opencv");
+  EXPECT_EQ(ReadFeatureCacheInfo(dir / "resumed.h5").engine, "onednn+opencv");
 
   // Without a network (the fake, like HOG) there is no engine to lose.
   MakeDataset(dir / "none", 12);

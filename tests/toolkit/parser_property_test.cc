@@ -1,5 +1,6 @@
 // Property test for every parser: thousands of random mutations of valid inputs (the fuzz
-// corpus) must each end in a result or an InputError, never in another exception or a crash.
+// corpus) must each end in a result or an InputError, never in another exception or a crash;
+// and the round-trip checks the fuzz entries run must catch a writer that loses a field.
 // Under scripts/test.sh --sanitize this also catches memory errors.
 #include <algorithm>
 #include <filesystem>
@@ -7,6 +8,7 @@
 #include <functional>
 #include <gtest/gtest.h>
 #include <iterator>
+#include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <random>
 #include <sstream>
@@ -26,6 +28,7 @@
 #include "woc/toolkit/fetch.h"
 #include "woc/toolkit/image_check.h"
 #include "woc/toolkit/image_dataset.h"
+#include "woc/toolkit/manifest.h"
 #include "woc/toolkit/recording.h"
 
 namespace woc {
@@ -210,6 +213,195 @@ TEST(ParserPropertyTest, SeedsParse) {
     EXPECT_NO_THROW(ParseModelBundle(
         std::string_view(seed).substr(0, magic), std::string_view(seed).substr(magic), "seed"));
   }
+}
+
+// The message of the InternalError that `check` throws, "(no error)" when it throws none. Any
+// other exception propagates and fails the test.
+template <typename Check>
+std::string InternalErrorOf(const Check& check) {
+  try {
+    check();
+  } catch (const InternalError& error) {
+    return error.what();
+  }
+  return "(no error)";
+}
+
+// The round-trip checks the fuzz entries run on whatever parsed, given writers that lose or
+// change a field or write what the parser refuses: each must fail loudly, naming the format and
+// the field, where the entries once swallowed a failed second parse as bad input.
+TEST(ParserPropertyTest, BrokenManifestRoundTripIsCaught) {
+  const std::vector<std::string> seeds = ReadCorpus("manifest", /*valid_only=*/true);
+  ASSERT_FALSE(seeds.empty());
+  const ManifestRecord record = ParseManifestRecord(seeds[0], "seed", 1);
+  ASSERT_FALSE(record.license.empty());
+  ASSERT_FALSE(record.boxes.empty());
+  EXPECT_NO_THROW(fuzz::CheckManifestRecordRoundTrip(record, FormatManifestRecord));
+  std::string message = InternalErrorOf([&] {
+    fuzz::CheckManifestRecordRoundTrip(record, [](ManifestRecord copy) {
+      copy.license.clear();
+      return FormatManifestRecord(copy);
+    });
+  });
+  EXPECT_NE(message.find("manifest record changed in a write/parse round trip: license differs"),
+            std::string::npos)
+      << message;
+  message = InternalErrorOf([&] {
+    fuzz::CheckManifestRecordRoundTrip(record, [](ManifestRecord copy) {
+      copy.boxes[0].x_max += 1;
+      return FormatManifestRecord(copy);
+    });
+  });
+  EXPECT_NE(message.find("round trip: boxes differs"), std::string::npos) << message;
+  message = InternalErrorOf([&] {
+    fuzz::CheckManifestRecordRoundTrip(record, [](const ManifestRecord& value) {
+      return FormatManifestRecord(value).substr(0, 20);
+    });
+  });
+  EXPECT_NE(message.find("manifest record written by woc was refused when read back ("),
+            std::string::npos)
+      << message;
+  EXPECT_NE(message.find("written: " + FormatManifestRecord(record).substr(0, 20)),
+            std::string::npos)
+      << message;
+  message = InternalErrorOf([&] {
+    fuzz::CheckManifestRecordRoundTrip(record, [](const ManifestRecord&) -> std::string {
+      throw InputError("no place to write");
+    });
+  });
+  EXPECT_NE(message.find("manifest record that parsed could not be written (no place to write)"),
+            std::string::npos)
+      << message;
+}
+
+TEST(ParserPropertyTest, BrokenCalibrationRoundTripIsCaught) {
+  const std::string seed =
+      ReadFile(testing::SourceDir() / "tests/fuzz/corpus/calibration/ground_plane.json");
+  const Calibration calibration = ParseCalibration(seed, "seed");
+  ASSERT_TRUE(calibration.ground_plane.has_value());
+  const auto json_text = [](const Calibration& value) { return value.ToJson().dump(); };
+  EXPECT_NO_THROW(fuzz::CheckCalibrationRoundTrip(calibration, json_text));
+  std::string message = InternalErrorOf([&] {
+    fuzz::CheckCalibrationRoundTrip(calibration, [&](Calibration copy) {
+      copy.ground_plane.reset();
+      return json_text(copy);
+    });
+  });
+  EXPECT_NE(message.find("calibration changed in a write/parse round trip: ground_plane differs"),
+            std::string::npos)
+      << message;
+  message = InternalErrorOf([&] {
+    fuzz::CheckCalibrationRoundTrip(calibration, [&](Calibration copy) {
+      copy.rgb.cx += 0.5;
+      return json_text(copy);
+    });
+  });
+  EXPECT_NE(message.find("round trip: rgb focal/centre differs"), std::string::npos) << message;
+  message = InternalErrorOf([&] {
+    fuzz::CheckCalibrationRoundTrip(calibration, [&](const Calibration& value) {
+      nlohmann::json json = value.ToJson();
+      json.erase("depth");
+      return json.dump();
+    });
+  });
+  EXPECT_NE(message.find("calibration written by woc was refused when read back ("),
+            std::string::npos)
+      << message;
+}
+
+TEST(ParserPropertyTest, BrokenSizeTableRoundTripIsCaught) {
+  const std::string seed =
+      ReadFile(testing::SourceDir() / "tests/fuzz/corpus/size_table/paper.json");
+  const SizeTable table = ParseSizeTable(seed, "seed");
+  ASSERT_GE(table.ranges().size(), 2u);
+  const auto json_text = [](const SizeTable& value) { return value.ToJson().dump(); };
+  EXPECT_NO_THROW(fuzz::CheckSizeTableRoundTrip(table, json_text));
+  std::string message = InternalErrorOf([&] {
+    fuzz::CheckSizeTableRoundTrip(table, [&](const SizeTable& value) {
+      std::vector<SizeRange> ranges = value.ranges();
+      ranges.pop_back();
+      return json_text(SizeTable(ranges));
+    });
+  });
+  EXPECT_NE(message.find("size table changed in a write/parse round trip: the number of size "
+                         "ranges differs"),
+            std::string::npos)
+      << message;
+  message = InternalErrorOf([&] {
+    fuzz::CheckSizeTableRoundTrip(table, [&](const SizeTable& value) {
+      std::vector<SizeRange> ranges = value.ranges();
+      ranges[0].max_height_m += 0.01;
+      return json_text(SizeTable(ranges));
+    });
+  });
+  EXPECT_NE(message.find("round trip: size range '" + table.ranges()[0].class_name + "' differs"),
+            std::string::npos)
+      << message;
+}
+
+TEST(ParserPropertyTest, BrokenLabelsRoundTripIsCaught) {
+  std::vector<RecordingFrame> frames(3);
+  for (size_t i = 0; i < frames.size(); ++i) {
+    frames[i].rgb_path = "rgb/000" + std::to_string(i + 1) + ".png";
+  }
+  const std::string seed = ReadFile(testing::SourceDir() / "tests/fuzz/corpus/labels/labels.json");
+  const fuzz::FrameLabels labels = ParseLabels(seed, "seed", frames);
+  ASSERT_EQ(labels[0].size(), 3u);
+  ASSERT_TRUE(labels[0][2].box_rgb && labels[0][2].box_vehicle);
+  const auto json_text = [&frames](const fuzz::FrameLabels& value) {
+    return LabelsToJson(frames, value).dump();
+  };
+  EXPECT_NO_THROW(fuzz::CheckLabelsRoundTrip(frames, labels, json_text));
+  std::string message = InternalErrorOf([&] {
+    fuzz::CheckLabelsRoundTrip(frames, labels, [&](fuzz::FrameLabels copy) {
+      copy[0][2].box_vehicle.reset();
+      return json_text(copy);
+    });
+  });
+  EXPECT_NE(message.find("labels changed in a write/parse round trip: frame 0 object 2 "
+                         "box_vehicle differs"),
+            std::string::npos)
+      << message;
+  message = InternalErrorOf([&] {
+    fuzz::CheckLabelsRoundTrip(frames, labels, [&](fuzz::FrameLabels copy) {
+      copy[0][0].class_name = "pallet";
+      return json_text(copy);
+    });
+  });
+  EXPECT_NE(message.find("round trip: frame 0 object 0 class differs"), std::string::npos)
+      << message;
+}
+
+TEST(ParserPropertyTest, BrokenModelBundleRoundTripIsCaught) {
+  const std::string seed = ReadFile(
+      testing::SourceDir() / "tests/fuzz/corpus/model_bundle/one_vs_rest_standardize_platt.bin");
+  const size_t magic = seed.find("WOCLINW");
+  ASSERT_NE(magic, std::string::npos);
+  const ModelBundle bundle = ParseModelBundle(
+      std::string_view(seed).substr(0, magic), std::string_view(seed).substr(magic), "seed");
+  EXPECT_NO_THROW(fuzz::CheckModelBundleRoundTrip(bundle, SerializeModelBundle));
+  std::string message = InternalErrorOf([&] {
+    fuzz::CheckModelBundleRoundTrip(bundle, [](ModelBundle copy) {
+      std::vector<SizeRange> ranges = copy.size_table.ranges();
+      ranges.pop_back();
+      copy.size_table = SizeTable(ranges);
+      return SerializeModelBundle(copy);
+    });
+  });
+  EXPECT_NE(message.find("model bundle changed in a write/parse round trip: the number of size "
+                         "ranges differs"),
+            std::string::npos)
+      << message;
+  message = InternalErrorOf([&] {
+    fuzz::CheckModelBundleRoundTrip(bundle, [](const ModelBundle& value) {
+      SerializedModelBundle files = SerializeModelBundle(value);
+      files.weights.pop_back();
+      return files;
+    });
+  });
+  EXPECT_NE(message.find("model bundle written by woc was refused when read back ("),
+            std::string::npos)
+      << message;
 }
 
 }  // namespace

@@ -460,14 +460,7 @@ TEST(SvmTrainingTest, RefusesBadInputNamingTheSource) {
 
 TEST(SvmTrainingTest, OptionsCheckNamesTheProblem) {
   const auto message = [](const std::function<void(TrainingOptions&)>& change) {
-    TrainingOptions options;
-    change(options);
-    try {
-      options.Check();
-    } catch (const UsageError& error) {
-      return std::string(error.what());
-    }
-    return std::string("(accepted)");
+    return testing::CheckRefusal(TrainingOptions(), change);
   };
   EXPECT_EQ(message([](TrainingOptions&) {}), "(accepted)");
   EXPECT_NE(message([](TrainingOptions& o) { o.c_grid.clear(); }).find("c_grid"),

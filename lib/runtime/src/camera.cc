@@ -10,6 +10,7 @@
 #include <tuple>
 #include <vector>
 
+#include "woc/internal/json_object_reader.h"
 #include "woc/runtime/error.h"
 #include "woc/runtime/file_reading.h"
 #include "woc/runtime/json_input.h"
@@ -21,52 +22,6 @@ constexpr double kPi = 3.14159265358979323846;
 
 std::string Join(const std::string& record, const std::string& key) {
   return record.empty() ? key : record + "." + key;
-}
-
-const nlohmann::json& Require(const nlohmann::json& object,
-                              const std::string& key,
-                              const std::string& source,
-                              const std::string& record) {
-  if (!object.is_object()) {
-    throw InputError(ExpectedFound("an object", object.type_name()), {source, 0, record});
-  }
-  const auto it = object.find(key);
-  if (it == object.end()) {
-    throw InputError("missing key '" + key + "'", {source, 0, Join(record, key)});
-  }
-  return *it;
-}
-
-double RequireNumber(const nlohmann::json& object,
-                     const std::string& key,
-                     const std::string& source,
-                     const std::string& record) {
-  const nlohmann::json& value = Require(object, key, source, record);
-  if (!value.is_number()) {
-    throw InputError(ExpectedFound("a number", DescribeJson(value)), {source, 0, Join(record, key)});
-  }
-  return value.get<double>();
-}
-
-int RequireInt(const nlohmann::json& object,
-               const std::string& key,
-               const std::string& source,
-               const std::string& record) {
-  const nlohmann::json& value = Require(object, key, source, record);
-  // get<int>() would silently wrap 4294967297 to 1.
-  const bool fits = value.is_number_unsigned()
-                        ? value.get<uint64_t>() <= uint64_t{std::numeric_limits<int>::max()}
-                        : value.is_number_integer() &&
-                              value.get<int64_t>() >= std::numeric_limits<int>::min() &&
-                              value.get<int64_t>() <= std::numeric_limits<int>::max();
-  if (!fits) {
-    throw InputError(ExpectedFound("an integer in [" +
-                                       std::to_string(std::numeric_limits<int>::min()) + ", " +
-                                       std::to_string(std::numeric_limits<int>::max()) + "]",
-                                   DescribeJson(value)),
-                     {source, 0, Join(record, key)});
-  }
-  return value.get<int>();
 }
 
 Eigen::Vector3d ParseVector3(const nlohmann::json& value,
@@ -97,31 +52,36 @@ nlohmann::json IntrinsicsToJson(const CameraIntrinsics& camera) {
   return json;
 }
 
-CameraIntrinsics IntrinsicsFromJson(const nlohmann::json& json,
-                                    const std::string& source,
-                                    const std::string& record) {
+// The int member `name`, refused outside int's range (get<int>() would wrap 4294967297 to 1).
+int IntMember(const internal::ObjectReader& reader, const std::string& name) {
+  return static_cast<int>(
+      reader.Integer(name, std::numeric_limits<int>::min(), std::numeric_limits<int>::max()));
+}
+
+CameraIntrinsics IntrinsicsFromJson(const internal::ObjectReader& reader) {
   CameraIntrinsics camera;
-  camera.fx = RequireNumber(json, "fx", source, record);
-  camera.fy = RequireNumber(json, "fy", source, record);
-  camera.cx = RequireNumber(json, "cx", source, record);
-  camera.cy = RequireNumber(json, "cy", source, record);
-  camera.width = RequireInt(json, "width", source, record);
-  camera.height = RequireInt(json, "height", source, record);
-  if (const auto it = json.find("distortion"); it != json.end()) {
-    const std::string key = Join(record, "distortion");
-    if (!it->is_array() || it->size() != 5) {
-      throw InputError(ExpectedFound("[k1, k2, p1, p2, k3]", DescribeJson(*it)), {source, 0, key});
+  camera.fx = reader.Number("fx");
+  camera.fy = reader.Number("fy");
+  camera.cx = reader.Number("cx");
+  camera.cy = reader.Number("cy");
+  camera.width = IntMember(reader, "width");
+  camera.height = IntMember(reader, "height");
+  if (reader.Has("distortion")) {
+    const nlohmann::json& values = reader.Required("distortion");
+    const std::string key = reader.Child("distortion");
+    if (!values.is_array() || values.size() != 5) {
+      reader.Fail(key, ExpectedFound("[k1, k2, p1, p2, k3]", DescribeJson(values)));
     }
-    double values[5];
+    double k[5];
     for (int i = 0; i < 5; ++i) {
-      if (!(*it)[i].is_number()) {
-        throw InputError(ExpectedFound("five numbers", DescribeJson(*it)), {source, 0, key});
+      if (!values[i].is_number()) {
+        reader.Fail(key, ExpectedFound("five numbers", DescribeJson(values)));
       }
-      values[i] = (*it)[i].get<double>();
+      k[i] = values[i].get<double>();
     }
-    camera.distortion = {values[0], values[1], values[2], values[3], values[4]};
+    camera.distortion = {k[0], k[1], k[2], k[3], k[4]};
   }
-  camera.Check(source, record);
+  camera.Check(reader.source(), reader.key());
   return camera;
 }
 
@@ -267,17 +227,18 @@ nlohmann::json RigidTransform::ToJson() const {
 RigidTransform RigidTransform::FromJson(const nlohmann::json& json,
                                         const std::string& source,
                                         const std::string& record) {
+  const internal::ObjectReader reader(json, {source, 0, record});
   RigidTransform transform;
-  const nlohmann::json& rows = Require(json, "rotation", source, record);
-  const std::string rotation_key = Join(record, "rotation");
+  const nlohmann::json& rows = reader.Required("rotation");
+  const std::string rotation_key = reader.Child("rotation");
   if (!rows.is_array() || rows.size() != 3) {
     throw InputError(ExpectedFound("3 rows of 3 numbers", DescribeJson(rows)), {source, 0, rotation_key});
   }
   for (int r = 0; r < 3; ++r) {
     transform.rotation.row(r) = ParseVector3(rows[r], source, rotation_key).transpose();
   }
-  transform.translation = ParseVector3(
-      Require(json, "translation_m", source, record), source, Join(record, "translation_m"));
+  transform.translation = ParseVector3(reader.Required("translation_m"), source,
+                                       reader.Child("translation_m"));
   transform.Check(source, record);
   return transform;
 }
@@ -329,26 +290,22 @@ nlohmann::json Calibration::ToJson() const {
 }
 
 Calibration Calibration::FromJson(const nlohmann::json& json, const std::string& source) {
-  if (!json.is_object()) {
-    throw InputError(ExpectedFound("a calibration object", json.type_name()), {source});
-  }
+  const internal::ObjectReader reader(json, {source});
   Calibration calibration;
-  calibration.depth = IntrinsicsFromJson(Require(json, "depth", source, ""), source, "depth");
-  calibration.rgb = IntrinsicsFromJson(Require(json, "rgb", source, ""), source, "rgb");
-  calibration.rgb_from_depth = RigidTransform::FromJson(
-      Require(json, "rgb_from_depth", source, ""), source, "rgb_from_depth");
-  calibration.depth_scale_per_m = RequireNumber(json, "depth_scale_per_m", source, "");
+  calibration.depth = IntrinsicsFromJson(reader.Object("depth"));
+  calibration.rgb = IntrinsicsFromJson(reader.Object("rgb"));
+  calibration.rgb_from_depth =
+      RigidTransform::FromJson(reader.Required("rgb_from_depth"), source, "rgb_from_depth");
+  calibration.depth_scale_per_m = reader.Number("depth_scale_per_m");
   calibration.vehicle_from_camera = RigidTransform::FromJson(
-      Require(json, "vehicle_from_camera", source, ""), source, "vehicle_from_camera");
-  if (const auto it = json.find("ground_plane"); it != json.end() && !it->is_null()) {
+      reader.Required("vehicle_from_camera"), source, "vehicle_from_camera");
+  if (reader.Has("ground_plane") && !reader.Required("ground_plane").is_null()) {
+    const internal::ObjectReader ground = reader.Object("ground_plane");
     GroundPlane plane;
-    plane.normal =
-        ParseVector3(Require(*it, "normal", source, "ground_plane"), source, "ground_plane.normal");
-    plane.offset_m = RequireNumber(*it, "offset_m", source, "ground_plane");
-    if (it->contains("inlier_share")) {
-      plane.inlier_share = RequireNumber(*it, "inlier_share", source, "ground_plane");
-    }
-    if (it->contains("frames")) plane.frames = RequireInt(*it, "frames", source, "ground_plane");
+    plane.normal = ParseVector3(ground.Required("normal"), source, ground.Child("normal"));
+    plane.offset_m = ground.Number("offset_m");
+    if (ground.Has("inlier_share")) plane.inlier_share = ground.Number("inlier_share");
+    if (ground.Has("frames")) plane.frames = IntMember(ground, "frames");
     calibration.ground_plane = plane;
   }
   calibration.Check(source);

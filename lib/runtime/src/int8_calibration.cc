@@ -5,6 +5,7 @@
 #include <string_view>
 #include <nlohmann/json.hpp>
 
+#include "woc/internal/json_object_reader.h"
 #include "woc/runtime/json_input.h"
 #include "woc/runtime/sha256.h"
 
@@ -74,56 +75,55 @@ nlohmann::json Int8CalibrationToJson(const Int8Calibration& calibration) {
 }
 
 Int8Calibration Int8CalibrationFromJson(const nlohmann::json& value, const ErrorContext& where) {
+  if (!value.is_object()) {
+    throw InputError(ExpectedFound("an int8 calibration object", DescribeJson(value)), where);
+  }
+  const internal::ObjectReader reader(value, where);
   const auto fail = [&](const std::string& key, const std::string& expected,
                         const nlohmann::json& found) {
-    ErrorContext context = where;
-    context.record += (context.record.empty() ? "" : ".") + key;
-    throw InputError(ExpectedFound(expected, DescribeJson(found)), context);
+    reader.Fail(reader.Child(key), ExpectedFound(expected, DescribeJson(found)));
   };
-  if (!value.is_object()) fail("", "an int8 calibration object", value);
-  const auto samples = value.find("samples");
-  if (samples == value.end() || !samples->is_number_integer() || samples->get<int64_t>() < 0) {
-    fail("samples", "a crop count >= 0", samples == value.end() ? nlohmann::json() : *samples);
+  // A range (> 0) or an error (>= 0), finite and within float's range.
+  const auto to_float = [&](const nlohmann::json& number, const std::string& key, bool zero_ok,
+                            const std::string& expected) {
+    const double x = number.is_number() ? number.get<double>() : -1.0;
+    if (!(x > 0 || (zero_ok && x == 0)) || x > 3.0e38) fail(key, expected, number);
+    return static_cast<float>(x);
+  };
+  const nlohmann::json& samples = reader.Required("samples");
+  if (!samples.is_number_integer() || samples.get<int64_t>() < 0) {
+    fail("samples", "a crop count >= 0", samples);
   }
-  const auto ranges = value.find("input_ranges");
-  if (ranges == value.end() || !ranges->is_object() || ranges->empty()) {
-    fail("input_ranges", "an object of step name -> range",
-         ranges == value.end() ? nlohmann::json() : *ranges);
+  const nlohmann::json& ranges = reader.Required("input_ranges");
+  if (!ranges.is_object() || ranges.empty()) {
+    fail("input_ranges", "an object of step name -> range", ranges);
   }
   Int8Calibration calibration;
-  calibration.samples = samples->get<int64_t>();
-  for (const auto& [step, range] : ranges->items()) {
-    if (!range.is_number() || !std::isfinite(range.get<double>()) || range.get<double>() <= 0 ||
-        range.get<double>() > 3.0e38) {
-      fail("input_ranges." + step, "a positive finite range", range);
-    }
-    calibration.input_ranges[step] = range.get<float>();
+  calibration.samples = samples.get<int64_t>();
+  for (const auto& [step, range] : ranges.items()) {
+    calibration.input_ranges[step] =
+        to_float(range, "input_ranges." + step, false, "a positive finite range");
   }
-  if (const auto fp32 = value.find("fp32_steps"); fp32 != value.end()) {
-    if (!fp32->is_array()) fail("fp32_steps", "an array of step names", *fp32);
-    for (const nlohmann::json& step : *fp32) {
+  if (reader.Has("fp32_steps")) {
+    const nlohmann::json& fp32 = reader.Required("fp32_steps");
+    if (!fp32.is_array()) fail("fp32_steps", "an array of step names", fp32);
+    for (const nlohmann::json& step : fp32) {
       if (!step.is_string() || calibration.input_ranges.count(step.get<std::string>()) == 0) {
         fail("fp32_steps", "names of steps in input_ranges", step);
       }
       calibration.fp32_steps.insert(step.get<std::string>());
     }
   }
-  if (const auto errors = value.find("step_errors"); errors != value.end()) {
-    if (!errors->is_object()) fail("step_errors", "an object of step name -> error", *errors);
-    for (const auto& [step, error] : errors->items()) {
-      if (!error.is_number() || !std::isfinite(error.get<double>()) || error.get<double>() < 0 ||
-          error.get<double>() > 3.0e38) {
-        fail("step_errors." + step, "an error >= 0", error);
-      }
-      calibration.step_errors[step] = error.get<float>();
+  if (reader.Has("step_errors")) {
+    const nlohmann::json& errors = reader.Required("step_errors");
+    if (!errors.is_object()) fail("step_errors", "an object of step name -> error", errors);
+    for (const auto& [step, error] : errors.items()) {
+      calibration.step_errors[step] = to_float(error, "step_errors." + step, true, "an error >= 0");
     }
   }
-  if (const auto error = value.find("feature_error"); error != value.end()) {
-    if (!error->is_number() || !std::isfinite(error->get<double>()) || error->get<double>() < 0 ||
-        error->get<double>() > 3.0e38) {
-      fail("feature_error", "an error >= 0", *error);
-    }
-    calibration.feature_error = error->get<float>();
+  if (reader.Has("feature_error")) {
+    calibration.feature_error =
+        to_float(reader.Required("feature_error"), "feature_error", true, "an error >= 0");
   }
   return calibration;
 }

@@ -6,6 +6,7 @@
 #include <fstream>
 #include <sstream>
 
+#include "woc/internal/json_object_reader.h"
 #include "woc/runtime/build_info.h"
 #include "woc/runtime/error.h"
 #include "woc/runtime/file_reading.h"
@@ -85,48 +86,11 @@ uint32_t NormalizationCode(FeatureNormalization normalization) {
   return 0;
 }
 
-// Typed access to manifest fields, with errors that name the file and the field.
-class ManifestReader {
- public:
-  ManifestReader(const nlohmann::json& root, std::string file) : root_(root), file_(std::move(file)) {}
-
-  const nlohmann::json& Field(const nlohmann::json& object, const std::string& key,
-                              const std::string& path) const {
-    if (!object.is_object() || !object.contains(key)) {
-      throw InputError(ExpectedFound("field '" + path + "'", "none"), Where(path));
-    }
-    return object.at(key);
-  }
-  std::string String(const nlohmann::json& object, const std::string& key,
-                     const std::string& path) const {
-    const nlohmann::json& value = Field(object, key, path);
-    if (!value.is_string()) throw InputError(ExpectedFound("a string", DescribeJson(value)), Where(path));
-    return value.get<std::string>();
-  }
-  int64_t Integer(const nlohmann::json& object, const std::string& key,
-                  const std::string& path) const {
-    const nlohmann::json& value = Field(object, key, path);
-    if (!value.is_number_integer()) {
-      throw InputError(ExpectedFound("an integer", DescribeJson(value)), Where(path));
-    }
-    return value.get<int64_t>();
-  }
-  bool Boolean(const nlohmann::json& object, const std::string& key,
-               const std::string& path) const {
-    const nlohmann::json& value = Field(object, key, path);
-    if (!value.is_boolean()) throw InputError(ExpectedFound("true or false", DescribeJson(value)), Where(path));
-    return value.get<bool>();
-  }
-  ErrorContext Where(const std::string& path) const { return {file_, 0, path}; }
-  const nlohmann::json& root() const { return root_; }
-
- private:
-  const nlohmann::json& root_;
-  std::string file_;
-};
-
-void CheckEqual(const ManifestReader& reader, const std::string& field, const std::string& manifest,
-                const std::string& weights, const std::string& weights_file) {
+void CheckEqual(const internal::ObjectReader& reader,
+                const std::string& field,
+                const std::string& manifest,
+                const std::string& weights,
+                const std::string& weights_file) {
   if (manifest != weights) {
     throw InputError(ExpectedFound(manifest + " (as the manifest says)",
                                    weights + " in " + weights_file),
@@ -310,41 +274,36 @@ ModelBundle ParseModelBundle(std::string_view manifest_text, std::string_view we
                              const std::filesystem::path& folder) {
   const std::string manifest_file = (folder / ModelBundle::kManifestFileName).string();
   const nlohmann::json root = ParseJson(manifest_text, {manifest_file});
-  const ManifestReader reader(root, manifest_file);
-  if (!root.is_object()) throw InputError(ExpectedFound("a JSON object", DescribeJson(root)), {manifest_file});
-  if (const std::string format = reader.String(root, "format", "format"); format != kFormatName) {
-    throw InputError(ExpectedFound(std::string("'") + kFormatName + "'", "'" + format + "'"),
-                     reader.Where("format"));
+  // Open to keys this woc does not know: a newer woc may add provenance to a bundle.
+  const internal::ObjectReader reader(root, {manifest_file});
+  if (const std::string format = reader.String("format", true); format != kFormatName) {
+    reader.Fail("format", ExpectedFound(std::string("'") + kFormatName + "'", "'" + format + "'"));
   }
-  if (const int64_t version = reader.Integer(root, "format_version", "format_version");
+  if (const int64_t version = reader.Integer("format_version");
       version != ModelBundle::kFormatVersion) {
-    throw InputError(ExpectedFound(std::to_string(ModelBundle::kFormatVersion) +
-                                       " (this woc reads only that version)",
-                                   std::to_string(version)),
-                     reader.Where("format_version"));
+    reader.Fail("format_version", ExpectedFound(std::to_string(ModelBundle::kFormatVersion) +
+                                                    " (this woc reads only that version)",
+                                                std::to_string(version)));
   }
-  const nlohmann::json& classes = reader.Field(root, "classes", "classes");
   std::vector<std::string> class_names;
-  if (!classes.is_array()) throw InputError(ExpectedFound("an array", DescribeJson(classes)), reader.Where("classes"));
-  for (const nlohmann::json& name : classes) {
-    if (!name.is_string()) throw InputError(ExpectedFound("class names", DescribeJson(name)), reader.Where("classes"));
+  for (const nlohmann::json& name : reader.Array("classes")) {
+    if (!name.is_string()) reader.Fail("classes", ExpectedFound("class names", DescribeJson(name)));
     class_names.push_back(name.get<std::string>());
   }
 
   // The weights file first: a file that is not the one the manifest names is refused before
   // anything in it is believed.
-  const nlohmann::json& weights_entry = reader.Field(root, "weights", "weights");
-  const std::string weights_name = reader.String(weights_entry, "file", "weights.file");
+  const internal::ObjectReader weights_entry = reader.Object("weights");
+  const std::string weights_name = weights_entry.String("file", true);
   if (weights_name.empty() || weights_name.find('/') != std::string::npos || weights_name == "." ||
       weights_name == "..") {
-    throw InputError(ExpectedFound("a file name inside the bundle", "'" + weights_name + "'"),
-                     reader.Where("weights.file"));
+    reader.Fail("weights.file",
+                ExpectedFound("a file name inside the bundle", "'" + weights_name + "'"));
   }
   const std::string weights_file = (folder / weights_name).string();
-  const std::string expected_sha = reader.String(weights_entry, "sha256", "weights.sha256");
+  const std::string expected_sha = weights_entry.String("sha256", true);
   if (!IsSha256Hex(expected_sha)) {
-    throw InputError(ExpectedFound("64 hex digits", "'" + expected_sha + "'"),
-                     reader.Where("weights.sha256"));
+    reader.Fail("weights.sha256", ExpectedFound("64 hex digits", "'" + expected_sha + "'"));
   }
   const std::string actual_sha = Sha256Hex(weights);
   if (actual_sha != expected_sha) {
@@ -353,7 +312,7 @@ ModelBundle ParseModelBundle(std::string_view manifest_text, std::string_view we
                          ": the file was altered or belongs to another bundle",
                      {weights_file});
   }
-  const int64_t weights_bytes = reader.Integer(weights_entry, "bytes", "weights.bytes");
+  const int64_t weights_bytes = weights_entry.Integer("bytes");
   CheckEqual(reader, "weights.bytes", std::to_string(weights_bytes), std::to_string(weights.size()),
              weights_file);
 
@@ -362,61 +321,58 @@ ModelBundle ParseModelBundle(std::string_view manifest_text, std::string_view we
   bundle.classifier = DecodeLinearWeights(weights, class_names, weights_file);
   const LinearClassifier& classifier = bundle.classifier;
 
-  CheckEqual(reader, "scheme", reader.String(root, "scheme", "scheme"),
+  CheckEqual(reader, "scheme", reader.String("scheme", true),
              std::string(ToString(classifier.scheme())), weights_file);
-  CheckEqual(reader, "normalization", reader.String(root, "normalization", "normalization"),
+  CheckEqual(reader, "normalization", reader.String("normalization", true),
              std::string(ToString(classifier.normalizer().method())), weights_file);
-  CheckEqual(reader, "probability",
-             reader.Boolean(root, "probability", "probability") ? "true" : "false",
+  CheckEqual(reader, "probability", reader.Boolean("probability") ? "true" : "false",
              classifier.has_probabilities() ? "true" : "false", weights_file);
 
-  const nlohmann::json& feature = reader.Field(root, "feature", "feature");
-  bundle.feature.model_name = reader.String(feature, "model_name", "feature.model_name");
-  bundle.feature.model_sha256 = reader.String(feature, "model_sha256", "feature.model_sha256");
-  bundle.feature.layer = reader.String(feature, "layer", "feature.layer");
-  bundle.feature.preprocessing = reader.String(feature, "preprocessing", "feature.preprocessing");
-  const int64_t dimension = reader.Integer(feature, "dimension", "feature.dimension");
+  const internal::ObjectReader feature = reader.Object("feature");
+  bundle.feature.model_name = feature.String("model_name", true);
+  bundle.feature.model_sha256 = feature.String("model_sha256", true);
+  bundle.feature.layer = feature.String("layer", true);
+  bundle.feature.preprocessing = feature.String("preprocessing", true);
+  const int64_t dimension = feature.Integer("dimension");
   CheckEqual(reader, "feature.dimension", std::to_string(dimension),
              std::to_string(classifier.dimension()), weights_file);
   bundle.feature.dimension = static_cast<int>(dimension);
   if (!bundle.feature.model_sha256.empty() && !IsSha256Hex(bundle.feature.model_sha256)) {
-    throw InputError(ExpectedFound("64 hex digits or \"\"", "'" + bundle.feature.model_sha256 + "'"),
-                     reader.Where("feature.model_sha256"));
+    reader.Fail("feature.model_sha256",
+                ExpectedFound("64 hex digits or \"\"", "'" + bundle.feature.model_sha256 + "'"));
   }
   // Provenance only: any name a newer woc may write is accepted.
-  if (feature.contains("engine")) {
-    bundle.feature_engine = reader.String(feature, "engine", "feature.engine");
+  if (feature.Has("engine")) bundle.feature_engine = feature.String("engine", true);
+  const ErrorContext int8_where = reader.Where("feature.int8_calibration");
+  if (feature.Has("int8_calibration")) {
+    bundle.feature_int8 = Int8CalibrationFromJson(feature.Required("int8_calibration"), int8_where);
   }
-  if (feature.contains("int8_calibration")) {
-    bundle.feature_int8 =
-        Int8CalibrationFromJson(feature["int8_calibration"], reader.Where("feature.int8_calibration"));
-  }
-  CheckInt8Identity(bundle.feature.preprocessing, bundle.feature_int8, reader.Where("feature.int8_calibration"));
+  CheckInt8Identity(bundle.feature.preprocessing, bundle.feature_int8, int8_where);
 
-  if (root.contains("binary_classifiers")) {
-    const nlohmann::json& listed = root["binary_classifiers"];
+  if (reader.Has("binary_classifiers")) {
+    const nlohmann::json& listed = reader.Required("binary_classifiers");
     const auto problems = classifier.binary_problems();
     if (!listed.is_array() || listed.size() != problems.size()) {
-      throw InputError(ExpectedFound(std::to_string(problems.size()) + " pairs (the weights')",
-                                     DescribeJson(listed)),
-                       reader.Where("binary_classifiers"));
+      reader.Fail("binary_classifiers",
+                  ExpectedFound(std::to_string(problems.size()) + " pairs (the weights')",
+                                DescribeJson(listed)));
     }
     for (size_t i = 0; i < problems.size(); ++i) {
       const nlohmann::json expected = {
           class_names[problems[i].positive],
           problems[i].negative < 0 ? std::string("rest") : class_names[problems[i].negative]};
       if (listed[i] != expected) {
-        throw InputError(ExpectedFound(DescribeJson(expected), DescribeJson(listed[i])),
-                         reader.Where("binary_classifiers[" + std::to_string(i) + "]"));
+        reader.Fail("binary_classifiers[" + std::to_string(i) + "]",
+                    ExpectedFound(DescribeJson(expected), DescribeJson(listed[i])));
       }
     }
   }
-  bundle.size_table = SizeTable::FromJson(reader.Field(root, "size_table", "size_table"), manifest_file);
-  if (root.contains("training")) bundle.training = root["training"];
-  if (root.contains("created_by")) {
-    const nlohmann::json& created_by = root["created_by"];
-    bundle.created_by_version = reader.String(created_by, "woc_version", "created_by.woc_version");
-    bundle.created_by_commit = reader.String(created_by, "woc_commit", "created_by.woc_commit");
+  bundle.size_table = SizeTable::FromJson(reader.Required("size_table"), manifest_file);
+  if (reader.Has("training")) bundle.training = reader.Required("training");
+  if (reader.Has("created_by")) {
+    const internal::ObjectReader created_by = reader.Object("created_by");
+    bundle.created_by_version = created_by.String("woc_version", true);
+    bundle.created_by_commit = created_by.String("woc_commit", true);
   }
   return bundle;
 }

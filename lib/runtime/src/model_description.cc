@@ -10,6 +10,7 @@
 #include <set>
 #include <sstream>
 
+#include "woc/internal/json_object_reader.h"
 #include "woc/runtime/error.h"
 #include "woc/runtime/file_reading.h"
 #include "woc/runtime/names.h"
@@ -21,30 +22,8 @@ namespace woc {
 namespace {
 
 using Json = nlohmann::json;
-
-template <typename Enum, size_t N>
-struct EnumNames {
-  std::pair<Enum, std::string_view> entries[N];
-
-  std::string_view Name(Enum value) const {
-    for (const auto& [entry, name] : entries) {
-      if (entry == value) return name;
-    }
-    return "?";
-  }
-  std::string ValidList() const {
-    std::string list;
-    for (const auto& entry : entries) list += (list.empty() ? "" : " | ") + std::string(entry.second);
-    return list;
-  }
-  Enum Parse(std::string_view text, std::string_view what) const {
-    for (const auto& [entry, name] : entries) {
-      if (name == text) return entry;
-    }
-    throw InputError(ExpectedFound(std::string(what) + " (" + ValidList() + ")",
-                                   "\"" + std::string(text) + "\""));
-  }
-};
+using internal::EnumNames;
+using internal::ObjectReader;
 
 constexpr EnumNames<ModelFramework, 4> kFrameworkNames{{{ModelFramework::kCaffe, "caffe"},
                                                         {ModelFramework::kOnnx, "onnx"},
@@ -65,20 +44,6 @@ constexpr EnumNames<InferenceEngine, 3> kEngineNames{{{InferenceEngine::kAuto, "
                                                       {InferenceEngine::kOpenCv, "opencv"},
                                                       {InferenceEngine::kOneDnn, "onednn"}}};
 
-std::string TypeName(const Json& value) {
-  switch (value.type()) {
-    case Json::value_t::null: return "null";
-    case Json::value_t::object: return "an object";
-    case Json::value_t::array: return "an array";
-    case Json::value_t::string: return "a string";
-    case Json::value_t::boolean: return "a boolean";
-    case Json::value_t::number_integer:
-    case Json::value_t::number_unsigned: return "an integer";
-    case Json::value_t::number_float: return "a number";
-    default: return "a value";
-  }
-}
-
 bool IsHex(std::string_view text, size_t length) {
   return text.size() == length && std::all_of(text.begin(), text.end(), [](char c) {
            return (c >= '0' && c <= '9') || (c >= 'a' && c <= 'f') || (c >= 'A' && c <= 'F');
@@ -90,100 +55,13 @@ std::string Lower(std::string text) {
   return text;
 }
 
-// Reads one JSON object of a description, remembering which keys were read so unknown ones
-// (typos) can be reported with the valid ones.
-class ObjectReader {
- public:
-  ObjectReader(const Json& value, std::string key, const std::string& source,
-               std::vector<std::string> valid_keys)
-      : value_(value), key_(std::move(key)), source_(source), valid_keys_(std::move(valid_keys)) {
-    if (!value_.is_object()) Fail(key_, ExpectedFound("an object", TypeName(value_)));
-    for (const auto& item : value_.items()) {
-      if (std::find(valid_keys_.begin(), valid_keys_.end(), item.key()) == valid_keys_.end()) {
-        std::string valid;
-        for (const std::string& name : valid_keys_) valid += (valid.empty() ? "" : ", ") + name;
-        Fail(Child(item.key()), "unknown key (valid keys here: " + valid + ")");
-      }
-    }
-  }
-
-  [[noreturn]] void Fail(const std::string& key, const std::string& reason) const {
-    throw InputError(reason, ErrorContext(source_, 0, key));
-  }
-
-  std::string Child(const std::string& name) const {
-    return key_.empty() ? name : key_ + "." + name;
-  }
-
-  bool Has(const std::string& name) const { return value_.contains(name); }
-
-  const Json& Required(const std::string& name) const {
-    if (!value_.contains(name)) Fail(Child(name), "missing key");
-    return value_.at(name);
-  }
-
-  std::string String(const std::string& name, bool required) const {
-    if (!required && !Has(name)) return {};
-    const Json& value = Required(name);
-    if (!value.is_string()) Fail(Child(name), ExpectedFound("a string", TypeName(value)));
-    return value.get<std::string>();
-  }
-
-  int64_t Integer(const std::string& name, int64_t min, int64_t max) const {
-    const Json& value = Required(name);
-    if (!value.is_number_integer()) {
-      Fail(Child(name), ExpectedFound("an integer", TypeName(value) + " " + DescribeJson(value)));
-    }
-    const int64_t number = value.get<int64_t>();
-    if (number < min || number > max) {
-      Fail(Child(name), ExpectedFound("an integer in [" + std::to_string(min) + ", " +
-                                          std::to_string(max) + "]",
-                                      std::to_string(number)));
-    }
-    return number;
-  }
-
-  double Number(const std::string& name, const Json& value) const {
-    if (!value.is_number() || !std::isfinite(value.get<double>())) {
-      Fail(name, ExpectedFound("a finite number", TypeName(value) + " " + DescribeJson(value)));
-    }
-    return value.get<double>();
-  }
-
-  template <typename Enum, size_t N>
-  Enum ParseEnum(const std::string& name, const EnumNames<Enum, N>& names,
-                 std::string_view what) const {
-    const std::string text = String(name, true);
-    try {
-      return names.Parse(text, what);
-    } catch (const InputError& error) {
-      Fail(Child(name), error.reason());
-    }
-  }
-
-  const Json& value() const { return value_; }
-  const std::string& key() const { return key_; }
-  const std::string& source() const { return source_; }
-
- private:
-  const Json& value_;
-  std::string key_;
-  const std::string& source_;
-  std::vector<std::string> valid_keys_;
-};
-
-const Json& RequiredArray(const ObjectReader& reader, const std::string& name) {
-  const Json& value = reader.Required(name);
-  if (!value.is_array()) reader.Fail(reader.Child(name), ExpectedFound("an array", TypeName(value)));
-  return value;
-}
-
 std::string Indexed(const std::string& key, size_t index) {
   return key + "[" + std::to_string(index) + "]";
 }
 
 ModelFile ParseFile(const Json& value, const std::string& key, const std::string& source) {
-  ObjectReader reader(value, key, source, {"role", "file", "sha256", "sha1", "size", "url", "note"});
+  ObjectReader reader(value, {source, 0, key},
+                      {"role", "file", "sha256", "sha1", "size", "url", "note"});
   ModelFile file;
   file.role = reader.ParseEnum("role", kRoleNames, "a file role");
   file.file_name = reader.String("file", true);
@@ -214,7 +92,7 @@ ModelFile ParseFile(const Json& value, const std::string& key, const std::string
 }
 
 std::vector<ModelFile> ParseFiles(const ObjectReader& parent, ModelFramework framework) {
-  const Json& array = RequiredArray(parent, "files");
+  const Json& array = parent.Array("files");
   const std::string key = parent.Child("files");
   std::vector<ModelFile> files;
   for (size_t i = 0; i < array.size(); ++i) {
@@ -248,15 +126,14 @@ std::vector<ModelFile> ParseFiles(const ObjectReader& parent, ModelFramework fra
 }
 
 void ParseInput(const ObjectReader& parent, int& width, int& height) {
-  ObjectReader input(parent.Required("input"), parent.Child("input"), parent.source(),
-                     {"width", "height"});
+  const ObjectReader input = parent.Object("input", {"width", "height"});
   width = static_cast<int>(input.Integer("width", 1, 8192));
   height = static_cast<int>(input.Integer("height", 1, 8192));
 }
 
 Preprocessing ParsePreprocessing(const ObjectReader& parent) {
-  ObjectReader reader(parent.Required("preprocessing"), "preprocessing", parent.source(),
-                      {"resize", "mean", "scale", "channel_order", "note"});
+  const ObjectReader reader =
+      parent.Object("preprocessing", {"resize", "mean", "scale", "channel_order", "note"});
   Preprocessing preprocessing;
   preprocessing.resize = reader.ParseEnum("resize", kResizeNames, "a resize policy");
   preprocessing.channel_order = reader.ParseEnum("channel_order", kChannelNames, "a channel order");
@@ -266,9 +143,9 @@ Preprocessing ParsePreprocessing(const ObjectReader& parent) {
                                                     DescribeJson(mean)));
   }
   for (size_t c = 0; c < 3; ++c) {
-    preprocessing.mean[c] = reader.Number(Indexed("preprocessing.mean", c), mean[c]);
+    preprocessing.mean[c] = reader.NumberAt(mean[c], Indexed("preprocessing.mean", c));
   }
-  preprocessing.scale = reader.Number("preprocessing.scale", reader.Required("scale"));
+  preprocessing.scale = reader.Number("scale");
   if (preprocessing.scale <= 0) {
     reader.Fail("preprocessing.scale",
                 ExpectedFound("a number > 0", DescribeJson(reader.Required("scale"))));
@@ -277,7 +154,7 @@ Preprocessing ParsePreprocessing(const ObjectReader& parent) {
 }
 
 LayerDescription ParseLayer(const Json& value, const std::string& key, const std::string& source) {
-  ObjectReader reader(value, key, source, {"name", "blob", "pooling", "dimension", "note"});
+  ObjectReader reader(value, {source, 0, key}, {"name", "blob", "pooling", "dimension", "note"});
   LayerDescription layer;
   layer.name = reader.String("name", true);
   if (layer.name.empty()) reader.Fail(reader.Child("name"), ExpectedFound("a layer name", "\"\""));
@@ -292,7 +169,7 @@ LayerDescription ParseLayer(const Json& value, const std::string& key, const std
 ModelVariant ParseAlternative(const Json& value, const std::string& key,
                               const ModelDescription& description) {
   const std::string source = description.source.string();
-  ObjectReader reader(value, key, source,
+  ObjectReader reader(value, {source, 0, key},
                       {"name", "framework", "files", "input", "blobs", "note", "summary"});
   ModelVariant variant;
   variant.json_key = key;
@@ -310,7 +187,8 @@ ModelVariant ParseAlternative(const Json& value, const std::string& key,
   if (reader.Has("blobs")) {
     const Json& blobs = reader.Required("blobs");
     if (!blobs.is_object()) {
-      reader.Fail(reader.Child("blobs"), ExpectedFound("an object {layer: blob}", TypeName(blobs)));
+      reader.Fail(reader.Child("blobs"),
+                  ExpectedFound("an object {layer: blob}", internal::JsonTypeName(blobs)));
     }
     for (const auto& item : blobs.items()) {
       const std::string item_key = reader.Child("blobs") + "." + item.key();
@@ -456,7 +334,7 @@ const LayerDescription& ModelDescription::Layer(std::string_view layer_name) con
 
 ModelDescription ParseModelDescription(std::string_view json_text, const std::string& source) {
   const Json json = ParseJson(json_text, {source});
-  ObjectReader top(json, "", source,
+  ObjectReader top(json, {source},
                    {"name", "summary", "note", "framework", "files", "input", "preprocessing",
                     "layers", "default_layer", "engine", "alternatives"});
   ModelDescription description;
@@ -483,7 +361,7 @@ ModelDescription ParseModelDescription(std::string_view json_text, const std::st
   primary.input_width = description.preprocessing.input_width;
   primary.input_height = description.preprocessing.input_height;
 
-  const Json& layers = RequiredArray(top, "layers");
+  const Json& layers = top.Array("layers");
   if (layers.empty()) top.Fail("layers", ExpectedFound("at least one layer", "[]"));
   for (size_t i = 0; i < layers.size(); ++i) {
     description.layers.push_back(ParseLayer(layers[i], Indexed("layers", i), source));
@@ -507,7 +385,7 @@ ModelDescription ParseModelDescription(std::string_view json_text, const std::st
   description.variants.push_back(std::move(primary));
 
   if (top.Has("alternatives")) {
-    const Json& alternatives = RequiredArray(top, "alternatives");
+    const Json& alternatives = top.Array("alternatives");
     for (size_t i = 0; i < alternatives.size(); ++i) {
       ModelVariant variant = ParseAlternative(alternatives[i], Indexed("alternatives", i), description);
       for (const ModelVariant& other : description.variants) {

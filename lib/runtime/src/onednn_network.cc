@@ -72,6 +72,10 @@ struct Step {
   // likewise with weight_scales, kept in their plain layout for the plans of later batch sizes.
   bool quantized = false;
   float input_scale = 0;
+  // Writes its output as int8 in the scale of the quantized steps that read it (directly, or
+  // through a max pooling, which works on int8 too), so no FP32 round trip lies between them.
+  bool int8_output = false;
+  float output_scale = 1;
   std::vector<float> weight_scales;
   std::vector<int8_t> quantized_weights;
 };
@@ -580,6 +584,8 @@ struct OneDnnNetwork::Impl {
   void PlanStep(Plan& plan, int index);
   // Quantizes every quantizable step with the calibration's range for it.
   void Quantize(const Int8Calibration& calibration);
+  // Marks the quantized steps whose output only quantized steps read (see Step::int8_output).
+  void ChainInt8Outputs();
 };
 
 namespace {
@@ -589,6 +595,11 @@ memory::desc BiasDesc(const Step& step) {
 }
 
 DataType WeightType(const Step& step) { return step.quantized ? DataType::s8 : DataType::f32; }
+
+DataType OutputType(const Step& step) {
+  if (!step.int8_output) return DataType::f32;
+  return step.non_negative ? DataType::u8 : DataType::s8;
+}
 
 dnnl::post_ops ActivationPostOps(const Step& step) {
   dnnl::post_ops post_ops;
@@ -633,16 +644,18 @@ memory OneDnnNetwork::Impl::AddWeighted(Plan& plan, int step_index, const memory
   dnnl::primitive_attr attributes;
   attributes.set_post_ops(ActivationPostOps(step));
   if (step.quantized) {
-    // Back to FP32 per output channel (dimension 1 of the destination).
+    // Back to FP32 per output channel (dimension 1 of the destination), or on to the next
+    // step's int8 scale.
     std::vector<float> output_scales;
     for (const float weight_scale : step.weight_scales) {
-      output_scales.push_back(1.0f / (step.input_scale * weight_scale));
+      output_scales.push_back(step.output_scale / (step.input_scale * weight_scale));
     }
     attributes.set_output_scales(1 << 1, output_scales);
   }
   const typename Primitive::primitive_desc pd(desc, attributes, engine);
-  const memory reordered =
-      Reorder(plan, src, pd.src_desc(), step.quantized ? step.input_scale : 1.0f);
+  // An input that is int8 already comes in this step's scale.
+  const bool quantize = step.quantized && src.get_desc().data_type() == DataType::f32;
+  const memory reordered = Reorder(plan, src, pd.src_desc(), quantize ? step.input_scale : 1.0f);
   const memory weights = WeightsFor(step_index, pd.weights_desc());
   const memory bias(BiasDesc(step), engine, const_cast<float*>(step.bias.data()));
   const memory dst = StepOutput(plan, step_index, pd.dst_desc());
@@ -715,8 +728,9 @@ void OneDnnNetwork::Impl::PlanStep(Plan& plan, int index) {
       const dnnl::convolution_forward::desc desc(
           prop_kind::forward_inference, dnnl::algorithm::convolution_direct,
           memory::desc(src.get_desc().dims(), SourceType(index), Tag::any),
-          memory::desc(step.weight_dims, WeightType(step), Tag::any), BiasDesc(step), any_dst,
-          step.strides, step.dilates, step.pad_l, step.pad_r);
+          memory::desc(step.weight_dims, WeightType(step), Tag::any), BiasDesc(step),
+          memory::desc(dst_dims, OutputType(step), Tag::any), step.strides, step.dilates,
+          step.pad_l, step.pad_r);
       dst = AddWeighted<dnnl::convolution_forward>(plan, index, src, desc);
       break;
     }
@@ -726,14 +740,16 @@ void OneDnnNetwork::Impl::PlanStep(Plan& plan, int index) {
           prop_kind::forward_inference,
           memory::desc(src.get_desc().dims(), SourceType(index), Tag::any),
           memory::desc(step.weight_dims, WeightType(step), Tag::any), BiasDesc(step),
-          memory::desc(dst_dims, DataType::f32, PlainTag(dst_dims.size())));
+          memory::desc(dst_dims, OutputType(step), PlainTag(dst_dims.size())));
       dst = AddWeighted<dnnl::inner_product_forward>(plan, index, src, desc);
       break;
     }
     case Step::Kind::kPooling: {
       const memory src = input(0);
+      // Max pooling keeps an int8 input int8.
+      const memory::desc pooled(dst_dims, src.get_desc().data_type(), Tag::any);
       const dnnl::pooling_forward::desc desc(prop_kind::forward_inference, step.algorithm,
-                                             src.get_desc(), any_dst, step.strides, step.kernel,
+                                             src.get_desc(), pooled, step.strides, step.kernel,
                                              step.pad_l, step.pad_r);
       const dnnl::pooling_forward::primitive_desc pd(desc, engine);
       dst = StepOutput(plan, index, pd.dst_desc());
@@ -839,7 +855,42 @@ void OneDnnNetwork::Impl::Quantize(const Int8Calibration& calibration) {
     }
     QuantizeStep(step, steps[static_cast<size_t>(step.inputs.at(0))].non_negative, found->second);
   }
+  ChainInt8Outputs();
   int8 = true;
+}
+
+void OneDnnNetwork::Impl::ChainInt8Outputs() {
+  std::vector<std::vector<int>> readers(steps.size());
+  for (size_t i = 0; i < steps.size(); ++i) {
+    for (const int input : steps[i].inputs) readers[static_cast<size_t>(input)].push_back(static_cast<int>(i));
+  }
+  const std::set<int> requested(output_steps.begin(), output_steps.end());
+  // The input scale every reader of step `i` shares, when all of them are quantized; else 0.
+  const auto shared_scale = [&](int i) -> float {
+    const std::vector<int>& those = readers[static_cast<size_t>(i)];
+    if (those.empty() || requested.count(i) != 0) return 0;
+    const float scale = steps[static_cast<size_t>(those.front())].input_scale;
+    for (const int reader : those) {
+      const Step& step = steps[static_cast<size_t>(reader)];
+      if (!step.quantized || step.input_scale != scale) return 0;
+    }
+    return scale;
+  };
+  for (size_t i = 0; i < steps.size(); ++i) {
+    Step& step = steps[i];
+    if (!step.quantized) continue;
+    float scale = shared_scale(static_cast<int>(i));
+    const std::vector<int>& those = readers[i];
+    if (scale == 0 && those.size() == 1) {
+      const Step& next = steps[static_cast<size_t>(those.front())];
+      if (next.kind == Step::Kind::kPooling && next.algorithm == dnnl::algorithm::pooling_max) {
+        scale = shared_scale(those.front());
+      }
+    }
+    if (scale == 0) continue;
+    step.int8_output = true;
+    step.output_scale = scale;
+  }
 }
 
 OneDnnNetwork::OneDnnNetwork(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
@@ -982,7 +1033,7 @@ std::vector<std::string> OneDnnNetwork::Describe() const {
       case Step::Kind::kSoftmax: kind = step.log_softmax ? "log softmax" : "softmax"; break;
       case Step::Kind::kConcat: kind = "concat"; break;
     }
-    if (step.quantized) kind += " int8";
+    if (step.quantized) kind += step.int8_output ? " int8 (int8 out)" : " int8";
     lines.push_back(step.name + ": " + kind + " -> " + ShapeText(step.shape));
   }
   return lines;

@@ -4,6 +4,7 @@
 #include <fstream>
 #include <sstream>
 
+#include "woc/internal/json_object_reader.h"
 #include "woc/runtime/error.h"
 #include "woc/runtime/file_reading.h"
 #include "woc/runtime/json_input.h"
@@ -90,17 +91,13 @@ SizeTable SizeTable::FromJson(const nlohmann::json& json, const std::string& sou
   std::vector<SizeRange> ranges;
   for (const auto& [name, entry] : json.items()) {
     const std::string record = "class '" + name + "'";
-    if (!entry.is_object() || !entry.contains("width_m") || !entry.contains("height_m")) {
-      throw InputError(ExpectedFound("{\"width_m\": [min, max], \"height_m\": [min, max]}",
-                                     DescribeJson(entry)),
-                       {source, 0, record});
-    }
+    const internal::ObjectReader reader(entry, {source, 0, record});
     SizeRange range;
     range.class_name = name;
     std::tie(range.min_width_m, range.max_width_m) =
-        ParseInterval(entry["width_m"], source, record + ".width_m");
+        ParseInterval(reader.Required("width_m"), source, reader.Child("width_m"));
     std::tie(range.min_height_m, range.max_height_m) =
-        ParseInterval(entry["height_m"], source, record + ".height_m");
+        ParseInterval(reader.Required("height_m"), source, reader.Child("height_m"));
     CheckRange(range, source);
     ranges.push_back(range);
   }

@@ -273,73 +273,127 @@ nlohmann::json ReviewSummary::ToJson() const {
   return json;
 }
 
-ReviewSummary WriteDatasetReview(const fs::path& dataset,
-                                 const ReviewOptions& options,
-                                 ProgressReporter* progress,
-                                 const CancellationToken* cancel) {
-  options.Check();
-  const internal::Stopwatch elapsed;
-  fs::path root = fs::absolute(dataset).lexically_normal();
-  if (root.has_parent_path() && root.filename().empty()) root = root.parent_path();  // "a/b/".
-  const fs::path index_path = root / "index.jsonl";
-  const std::string text = ReadFile(index_path);
-  ParseDatasetIndex(text, index_path.string());  // Throws for a malformed index.
+namespace {
+
+// Class names in an index come from validated manifests, but the page name must not be a path
+// whatever the index says.
+std::string PageName(const std::string& class_name) {
+  std::string page_name;
+  for (const char c : class_name) {
+    page_name += (std::isalnum(static_cast<unsigned char>(c)) || c == '-' || c == '_') ? c : '_';
+  }
+  return page_name + ".html";
+}
+
+std::string ThumbName(const std::string& id) {
+  std::string thumb_name;
+  for (const char c : id) {
+    thumb_name += (std::isalnum(static_cast<unsigned char>(c)) || c == '-' || c == '_' ||
+                   c == '~' || c == '.')
+                      ? c
+                      : '_';
+  }
+  if (thumb_name.empty() || thumb_name[0] == '.') thumb_name.insert(0, "_");
+  return thumb_name;
+}
+
+// One WriteDatasetReview call: where the dataset and its build's files are, and the summary.
+class DatasetReview {
+ public:
+  DatasetReview(const ReviewOptions& options,
+                ProgressReporter* progress,
+                const CancellationToken* cancel)
+      : options_(options), progress_(progress), cancel_(cancel) {}
+
+  ReviewSummary Run(const fs::path& dataset) {
+    const std::string text = ReadIndex(dataset);
+    ReadBuildSummary();
+    out_dir_ = options_.out_dir.empty() ? root_ / "review"
+                                        : fs::absolute(options_.out_dir).lexically_normal();
+    std::map<std::string, std::vector<Entry>> by_class = GroupByClass(text);
+    summary_.out_dir = out_dir_;
+    WritePages(by_class);
+    summary_.seconds = elapsed_.Seconds();
+    return std::move(summary_);
+  }
+
+ private:
+  // Returns the text of the dataset's index.jsonl.
+  std::string ReadIndex(const fs::path& dataset) {
+    root_ = fs::absolute(dataset).lexically_normal();
+    if (root_.has_parent_path() && root_.filename().empty()) {
+      root_ = root_.parent_path();  // "a/b/".
+    }
+    index_path_ = root_ / "index.jsonl";
+    std::string text = ReadFile(index_path_);
+    ParseDatasetIndex(text, index_path_.string());  // Throws for a malformed index.
+    return text;
+  }
 
   // The build's summary says where the cache and the rejects file were.
-  fs::path cache_dir = options.cache_dir;
-  std::string rejects_file = options.rejects_file;
-  std::string dataset_name = root.string();
-  std::error_code error;
-  if (fs::is_regular_file(root / kDatasetSummaryName, error)) {
-    try {
-      const nlohmann::json build = ReadJsonFile(root / kDatasetSummaryName);
-      if (cache_dir.empty()) cache_dir = StringField(build, "cache");
-      if (rejects_file.empty()) rejects_file = StringField(build, "rejects_file");
-    } catch (const std::exception&) {
-      // An unreadable summary only costs the defaults below.
+  void ReadBuildSummary() {
+    cache_dir_ = options_.cache_dir;
+    rejects_file_ = options_.rejects_file;
+    dataset_name_ = root_.string();
+    std::error_code error;
+    if (fs::is_regular_file(root_ / kDatasetSummaryName, error)) {
+      try {
+        const nlohmann::json build = ReadJsonFile(root_ / kDatasetSummaryName);
+        if (cache_dir_.empty()) cache_dir_ = StringField(build, "cache");
+        if (rejects_file_.empty()) rejects_file_ = StringField(build, "rejects_file");
+      } catch (const std::exception&) {
+        // An unreadable summary only costs the defaults below.
+      }
     }
-  }
-  if (cache_dir.empty()) cache_dir = root.parent_path() / ".cache";
-  if (rejects_file.empty()) rejects_file = "rejects.txt";
-  const fs::path out_dir =
-      options.out_dir.empty() ? root / "review" : fs::absolute(options.out_dir).lexically_normal();
-
-  std::map<std::string, std::vector<Entry>> by_class;
-  std::istringstream lines(text);
-  std::string line;
-  while (std::getline(lines, line)) {
-    if (line.find_first_not_of(" \t\r") == std::string::npos) continue;
-    Entry entry;
-    entry.record = ParseJson(line, {index_path.string()});  // Already checked above.
-    entry.id = StringField(entry.record, "id");
-    entry.class_name = StringField(entry.record, "class");
-    entry.split = StringField(entry.record, "split");
-    entry.image_path = (root / StringField(entry.record, "path")).lexically_normal();
-    by_class[entry.class_name].push_back(std::move(entry));
+    if (cache_dir_.empty()) cache_dir_ = root_.parent_path() / ".cache";
+    if (rejects_file_.empty()) rejects_file_ = "rejects.txt";
   }
 
-  ReviewSummary summary;
-  summary.out_dir = out_dir;
-  size_t total = 0;
-  for (const auto& [name, entries] : by_class) total += entries.size();
-  if (progress != nullptr) progress->Start("thumbnails", total);
-  SourceFinder sources(cache_dir);
-  std::string index_html =
-      "<!doctype html>\n<html><head><meta charset=\"utf-8\"><title>woc dataset review</title>"
-      "<style>" +
-      std::string(kStyle) + "</style></head><body>\n<h1>Dataset " + Html(dataset_name) + "</h1>\n" +
-      HowToReject(rejects_file, false) + "<ul>\n";
-  for (auto& [class_name, entries] : by_class) {
+  std::map<std::string, std::vector<Entry>> GroupByClass(const std::string& text) const {
+    std::map<std::string, std::vector<Entry>> by_class;
+    std::istringstream lines(text);
+    std::string line;
+    while (std::getline(lines, line)) {
+      if (line.find_first_not_of(" \t\r") == std::string::npos) continue;
+      Entry entry;
+      entry.record = ParseJson(line, {index_path_.string()});  // Already checked above.
+      entry.id = StringField(entry.record, "id");
+      entry.class_name = StringField(entry.record, "class");
+      entry.split = StringField(entry.record, "split");
+      entry.image_path = (root_ / StringField(entry.record, "path")).lexically_normal();
+      by_class[entry.class_name].push_back(std::move(entry));
+    }
+    return by_class;
+  }
+
+  // A page per class with its thumbnails, then the index page linking them.
+  void WritePages(std::map<std::string, std::vector<Entry>>& by_class) {
+    size_t total = 0;
+    for (const auto& [name, entries] : by_class) total += entries.size();
+    if (progress_ != nullptr) progress_->Start("thumbnails", total);
+    SourceFinder sources(cache_dir_);
+    std::string index_html =
+        "<!doctype html>\n<html><head><meta charset=\"utf-8\"><title>woc dataset review</title>"
+        "<style>" +
+        std::string(kStyle) + "</style></head><body>\n<h1>Dataset " + Html(dataset_name_) +
+        "</h1>\n" + HowToReject(rejects_file_, false) + "<ul>\n";
+    for (auto& [class_name, entries] : by_class) {
+      index_html += WriteClassPage(class_name, entries, sources);
+    }
+    if (progress_ != nullptr) progress_->Finish();
+    index_html += "</ul>\n</body></html>\n";
+    summary_.index_page = out_dir_ / "index.html";
+    WriteFileAtomically(summary_.index_page, index_html);
+  }
+
+  // Writes the page of one class; returns its line of the index page.
+  std::string WriteClassPage(const std::string& class_name,
+                             std::vector<Entry>& entries,
+                             SourceFinder& sources) {
     std::sort(entries.begin(), entries.end(), [](const Entry& a, const Entry& b) {
       return a.split != b.split ? a.split > b.split : a.id < b.id;  // train before test.
     });
-    // Class names in an index come from validated manifests, but the page name must not be a
-    // path whatever the index says.
-    std::string page_name;
-    for (const char c : class_name) {
-      page_name += (std::isalnum(static_cast<unsigned char>(c)) || c == '-' || c == '_') ? c : '_';
-    }
-    page_name += ".html";
+    const std::string page_name = PageName(class_name);
     std::map<std::string, size_t> per_split;
     for (const Entry& entry : entries) ++per_split[entry.split];
     std::string counts;
@@ -352,72 +406,87 @@ ReviewSummary WriteDatasetReview(const fs::path& dataset,
         ": woc dataset review</title><style>" + kStyle +
         "</style></head><body>\n<p><a href=\"index.html\">all classes</a></p>\n<h1>" +
         Html(class_name) + "</h1>\n<p>" + std::to_string(entries.size()) + " images (" +
-        Html(counts) + ") of dataset " + Html(dataset_name) + "</p>\n" +
-        HowToReject(rejects_file, true);
+        Html(counts) + ") of dataset " + Html(dataset_name_) + "</p>\n" +
+        HowToReject(rejects_file_, true);
     std::string current_split = "\x01";
     for (Entry& entry : entries) {
-      if (cancel != nullptr) cancel->ThrowIfCancelled("the pages were not written");
+      if (cancel_ != nullptr) cancel_->ThrowIfCancelled("the pages were not written");
       if (entry.split != current_split) {
         if (current_split != "\x01") page += "</div>\n";
         current_split = entry.split;
         page += "<h2>" + Html(current_split.empty() ? "no split" : current_split) + " (" +
                 std::to_string(per_split[current_split]) + ")</h2>\n<div class=\"grid\">\n";
       }
-      std::string thumb_name;
-      for (const char c : entry.id) {
-        thumb_name += (std::isalnum(static_cast<unsigned char>(c)) || c == '-' || c == '_' ||
-                       c == '~' || c == '.')
-                          ? c
-                          : '_';
-      }
-      if (thumb_name.empty() || thumb_name[0] == '.') thumb_name.insert(0, "_");
-      entry.thumb_relative =
-          fs::path("thumbs") / page_name.substr(0, page_name.size() - 5) / (thumb_name + ".jpg");
-      const cv::Mat thumb = MakeThumbnail(entry, sources, options.thumbnail_px);
-      std::vector<uchar> jpeg;
-      cv::imencode(".jpg", thumb, jpeg, {cv::IMWRITE_JPEG_QUALITY, 85});
-      WriteFileAtomically(
-          out_dir / entry.thumb_relative,
-          std::string_view(reinterpret_cast<const char*>(jpeg.data()), jpeg.size()));
-      const bool has_crop = RectField(entry.record, "crop").has_value();
-      if (has_crop) ++(entry.on_source ? summary.crops_on_source : summary.crops_without_source);
-      const std::string full = UrlPath(entry.image_path.lexically_relative(out_dir));
-      const std::string reject_line = entry.id + "  # reason";
-      const auto crop = RectField(entry.record, "crop");
-      const std::string width = entry.record.contains("width") ? entry.record["width"].dump() : "?";
-      const std::string height =
-          entry.record.contains("height") ? entry.record["height"].dump() : "?";
-      page += "<figure style=\"width:" + std::to_string(options.thumbnail_px) + "px\"><a href=\"" +
-              full + "\"><img src=\"" + UrlPath(entry.thumb_relative) + "\" width=\"" +
-              std::to_string(thumb.cols) + "\" height=\"" + std::to_string(thumb.rows) +
-              "\" alt=\"" + Html(entry.id) + "\" loading=\"lazy\"></a><figcaption><label>" +
-              "<input type=\"checkbox\" data-line=\"" + Html(reject_line) +
-              "\"> reject</label> <b>" + Html(entry.id) + "</b><br>" +
-              Html(StringField(entry.record, "source")) + " &middot; " +
-              Html(entry.split.empty() ? "no split" : entry.split) + " &middot; " + width + "x" +
-              height + "<br>" +
-              (crop ? "crop " + RectText(*crop) + (entry.on_source ? "" : " (source not at hand)")
-                    : std::string("whole image")) +
-              "<br><code>" + Html(reject_line) + "</code></figcaption></figure>\n";
-      ++summary.images;
-      if (progress != nullptr) progress->Advance();
+      entry.thumb_relative = fs::path("thumbs") / page_name.substr(0, page_name.size() - 5) /
+                             (ThumbName(entry.id) + ".jpg");
+      page += Figure(entry, WriteThumbnail(entry, sources));
+      ++summary_.images;
+      if (progress_ != nullptr) progress_->Advance();
     }
     if (current_split != "\x01") page += "</div>\n";
     page += kScript;
     page += "</body></html>\n";
-    const fs::path page_path = out_dir / page_name;
+    const fs::path page_path = out_dir_ / page_name;
     WriteFileAtomically(page_path, page);
-    summary.class_pages.push_back(page_path);
-    index_html += "<li><a href=\"" + UrlPath(page_name) + "\">" + Html(class_name) +
-                  "</a>: " + std::to_string(entries.size()) + " images (" + Html(counts) +
-                  ")</li>\n";
+    summary_.class_pages.push_back(page_path);
+    return "<li><a href=\"" + UrlPath(page_name) + "\">" + Html(class_name) + "</a>: " +
+           std::to_string(entries.size()) + " images (" + Html(counts) + ")</li>\n";
   }
-  if (progress != nullptr) progress->Finish();
-  index_html += "</ul>\n</body></html>\n";
-  summary.index_page = out_dir / "index.html";
-  WriteFileAtomically(summary.index_page, index_html);
-  summary.seconds = elapsed.Seconds();
-  return summary;
+
+  // Writes the entry's thumbnail at its thumb_relative path and returns it.
+  cv::Mat WriteThumbnail(Entry& entry, SourceFinder& sources) {
+    const cv::Mat thumb = MakeThumbnail(entry, sources, options_.thumbnail_px);
+    std::vector<uchar> jpeg;
+    cv::imencode(".jpg", thumb, jpeg, {cv::IMWRITE_JPEG_QUALITY, 85});
+    WriteFileAtomically(out_dir_ / entry.thumb_relative,
+                        std::string_view(reinterpret_cast<const char*>(jpeg.data()), jpeg.size()));
+    const bool has_crop = RectField(entry.record, "crop").has_value();
+    if (has_crop) ++(entry.on_source ? summary_.crops_on_source : summary_.crops_without_source);
+    return thumb;
+  }
+
+  // The entry's thumbnail linking to the full image, with its reject line and details.
+  std::string Figure(const Entry& entry, const cv::Mat& thumb) const {
+    const std::string full = UrlPath(entry.image_path.lexically_relative(out_dir_));
+    const std::string reject_line = entry.id + "  # reason";
+    const auto crop = RectField(entry.record, "crop");
+    const std::string width = entry.record.contains("width") ? entry.record["width"].dump() : "?";
+    const std::string height =
+        entry.record.contains("height") ? entry.record["height"].dump() : "?";
+    return "<figure style=\"width:" + std::to_string(options_.thumbnail_px) + "px\"><a href=\"" +
+           full + "\"><img src=\"" + UrlPath(entry.thumb_relative) + "\" width=\"" +
+           std::to_string(thumb.cols) + "\" height=\"" + std::to_string(thumb.rows) +
+           "\" alt=\"" + Html(entry.id) + "\" loading=\"lazy\"></a><figcaption><label>" +
+           "<input type=\"checkbox\" data-line=\"" + Html(reject_line) + "\"> reject</label> <b>" +
+           Html(entry.id) + "</b><br>" + Html(StringField(entry.record, "source")) +
+           " &middot; " + Html(entry.split.empty() ? "no split" : entry.split) + " &middot; " +
+           width + "x" + height + "<br>" +
+           (crop ? "crop " + RectText(*crop) + (entry.on_source ? "" : " (source not at hand)")
+                 : std::string("whole image")) +
+           "<br><code>" + Html(reject_line) + "</code></figcaption></figure>\n";
+  }
+
+  const ReviewOptions& options_;
+  ProgressReporter* progress_;
+  const CancellationToken* cancel_;
+  const internal::Stopwatch elapsed_;
+  fs::path root_;        // The dataset folder, absolute.
+  fs::path index_path_;  // Its index.jsonl.
+  fs::path cache_dir_;   // The download cache.
+  std::string rejects_file_;
+  std::string dataset_name_;
+  fs::path out_dir_;  // The review folder.
+  ReviewSummary summary_;
+};
+
+}  // namespace
+
+ReviewSummary WriteDatasetReview(const fs::path& dataset,
+                                 const ReviewOptions& options,
+                                 ProgressReporter* progress,
+                                 const CancellationToken* cancel) {
+  options.Check();
+  return DatasetReview(options, progress, cancel).Run(dataset);
 }
 
 }  // namespace woc

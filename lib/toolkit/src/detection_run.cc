@@ -264,194 +264,259 @@ nlohmann::json DetectionSummary::ToJson() const {
   return json;
 }
 
-DetectionSummary RunDetection(const Recording& recording,
-                              const fs::path& out_dir,
-                              const DetectionOptions& options,
-                              std::shared_ptr<ObstacleClassifier> classifier,
-                              ProgressReporter* progress,
-                              const CancellationToken* cancel) {
-  options.Check();
-  const internal::Stopwatch elapsed;
-  const Calibration& calibration = recording.calibration();
-  Pipeline pipeline(calibration, options.pipeline);
-  DetectionSummary summary;
-  if (const auto* bundle = dynamic_cast<const BundleObstacleClassifier*>(classifier.get())) {
-    summary.features = ToString(bundle->classifier().feature_identity());
-    summary.engine = bundle->engine();
-    summary.engine_note = bundle->engine_note();
-  }
-  pipeline.SetClassifier(std::move(classifier));
+namespace {
 
-  summary.recording = recording.folder().string();
-  summary.out_dir = out_dir.string();
-  summary.evaluated = recording.has_labels();
-  DetectionEvaluation& evaluation = summary.evaluation;
-  double iou_sum = 0;
-  double center_error_sum = 0, width_error_sum = 0, height_error_sum = 0;
-  FrameTimings timing_sums;
-  size_t timed_frames = 0;
-  std::string validation_index;  // index.jsonl lines of the labelled crops.
-
-  size_t count = recording.size();
-  if (options.max_frames > 0) count = std::min(count, static_cast<size_t>(options.max_frames));
-  fs::create_directories(out_dir / "frames");
-  if (progress) progress->Start("detect frames", count);
-  for (size_t i = 0; i < count; ++i) {
-    if (cancel) {
-      cancel->ThrowIfCancelled(std::to_string(summary.frames) + " finished frames are written");
+// One RunDetection call: the pipeline, the running sums over frames and the summary.
+class DetectionRun {
+ public:
+  DetectionRun(const Recording& recording,
+               const fs::path& out_dir,
+               const DetectionOptions& options,
+               std::shared_ptr<ObstacleClassifier> classifier,
+               ProgressReporter* progress,
+               const CancellationToken* cancel)
+      : recording_(recording),
+        out_dir_(out_dir),
+        options_(options),
+        progress_(progress),
+        cancel_(cancel),
+        calibration_(recording.calibration()),
+        pipeline_(calibration_, options.pipeline) {
+    if (const auto* bundle = dynamic_cast<const BundleObstacleClassifier*>(classifier.get())) {
+      summary_.features = ToString(bundle->classifier().feature_identity());
+      summary_.engine = bundle->engine();
+      summary_.engine_note = bundle->engine_note();
     }
-    const RecordingFrame& frame = recording.frames()[i];
+    pipeline_.SetClassifier(std::move(classifier));
+    summary_.recording = recording.folder().string();
+    summary_.out_dir = out_dir.string();
+    summary_.evaluated = recording.has_labels();
+  }
+
+  DetectionSummary Run() {
+    size_t count = recording_.size();
+    if (options_.max_frames > 0) count = std::min(count, static_cast<size_t>(options_.max_frames));
+    fs::create_directories(out_dir_ / "frames");
+    if (progress_) progress_->Start("detect frames", count);
+    for (size_t i = 0; i < count; ++i) {
+      if (cancel_) {
+        cancel_->ThrowIfCancelled(std::to_string(summary_.frames) + " finished frames are written");
+      }
+      ProcessFrame(i);
+      if (progress_) progress_->Advance();
+    }
+    if (progress_) progress_->Finish();
+
+    AverageTimings();
+    if (summary_.evaluated && options_.write_crops) {
+      WriteFileAtomically(out_dir_ / "crops" / "index.jsonl", validation_index_);
+      summary_.validation_index = (out_dir_ / "crops" / "index.jsonl").string();
+    }
+    if (summary_.evaluated) FinishEvaluation();
+    summary_.seconds = elapsed_.Seconds();
+    WriteFileAtomically(out_dir_ / "summary.json", summary_.ToJson().dump(2) + "\n");
+    return std::move(summary_);
+  }
+
+ private:
+  void ProcessFrame(size_t i) {
     cv::Mat rgb, depth;
     FrameResult result;
     try {
-      rgb = recording.ReadRgb(i);
-      depth = recording.ReadDepth(i);
-      result = pipeline.Process(rgb, depth);
+      rgb = recording_.ReadRgb(i);
+      depth = recording_.ReadDepth(i);
+      result = pipeline_.Process(rgb, depth);
     } catch (const Error& error) {
       // The summary counts reasons; the log says which file and list line to look at.
       LogWarning("frame " + std::to_string(i) + " skipped: " + error.what());
-      ++summary.failed_frames;
-      ++summary.failures[error.reason()];
-      if (progress) progress->Advance();
-      continue;
+      ++summary_.failed_frames;
+      ++summary_.failures[error.reason()];
+      return;
     }
-    ++summary.frames;
-    ++timed_frames;
-    timing_sums.segmentation_ms += result.timings.segmentation_ms;
-    timing_sums.roi_ms += result.timings.roi_ms;
-    timing_sums.classification_ms += result.timings.classification_ms;
-    timing_sums.feature_ms += result.timings.feature_ms;
-    timing_sums.decision_ms += result.timings.decision_ms;
-    timing_sums.total_ms += result.timings.total_ms;
-    if (result.plane_check.status != PlaneStatus::kValid) summary.plane_warning_frames.push_back(i);
-    summary.obstacles += result.obstacles.size();
+    ++summary_.frames;
+    AddTimings(result.timings);
+    if (result.plane_check.status != PlaneStatus::kValid) {
+      summary_.plane_warning_frames.push_back(i);
+    }
+    summary_.obstacles += result.obstacles.size();
 
     // Labels and matches of this frame.
-    const std::vector<LabelledObject>& labels = recording.labels(i);
+    const std::vector<LabelledObject>& labels = recording_.labels(i);
     std::vector<cv::Rect2d> label_windows;
     for (const LabelledObject& label : labels)
-      label_windows.push_back(LabelWindow(label, calibration));
+      label_windows.push_back(LabelWindow(label, calibration_));
     std::vector<int> matched_label(result.obstacles.size(), -1);
     nlohmann::json matches_json = nlohmann::json::array();
-    if (summary.evaluated) {
-      const std::vector<DetectionMatch> matches =
-          MatchDetections(labels, result.obstacles, calibration, options.match_iou);
-      evaluation.labels += labels.size();
-      for (const LabelledObject& label : labels) ++evaluation.per_class[label.class_name].labels;
-      for (const Obstacle& obstacle : result.obstacles) {
-        if (!obstacle.roi.visible) continue;
-        ++evaluation.detections;
-        for (const std::string& name : obstacle.candidate_classes) {
-          ++evaluation.per_class[name].candidates;
-        }
-      }
-      for (const DetectionMatch& match : matches) {
-        matched_label[match.obstacle] = static_cast<int>(match.label);
-        const LabelledObject& label = labels[match.label];
-        const Obstacle& obstacle = result.obstacles[match.obstacle];
-        ClassDetection& per_class = evaluation.per_class[label.class_name];
-        ++per_class.matched_labels;
-        const auto& candidates = obstacle.candidate_classes;
-        if (std::find(candidates.begin(), candidates.end(), label.class_name) != candidates.end()) {
-          ++per_class.matched_candidates;
-        }
-        if (!obstacle.class_name.empty()) {
-          ++per_class.classified;
-          if (obstacle.class_name == label.class_name) ++per_class.correctly_classified;
-        }
-        ++evaluation.matched;
-        iou_sum += match.iou;
-        if (label.box_vehicle) {
-          const Box3d& truth = *label.box_vehicle;
-          const Box3d& found = obstacle.cluster.box;
-          const Eigen::Vector2d offset = (truth.Center() - found.Center()).head<2>();
-          const Eigen::Vector3d truth_size = truth.Size();
-          center_error_sum += offset.norm();
-          width_error_sum +=
-              std::abs(std::max(truth_size.x(), truth_size.y()) - obstacle.cluster.width_m);
-          height_error_sum += std::abs(truth.max.z() - obstacle.cluster.height_m);
-          ++evaluation.matches_3d;
-        }
-        matches_json.push_back({{"label", match.label},
-                                {"obstacle", match.obstacle},
-                                {"class", label.class_name},
-                                {"iou", match.iou}});
+    if (summary_.evaluated) matches_json = EvaluateFrame(labels, result.obstacles, matched_label);
+
+    const RecordingFrame& frame = recording_.frames()[i];
+    const std::string stem = Stem(frame.rgb_path);
+    nlohmann::json frame_json =
+        FrameToJson(i, frame, result, ObstaclesToJson(i, stem, rgb, result, labels, matched_label));
+    if (summary_.evaluated) frame_json["matches"] = matches_json;
+    WriteFileAtomically(out_dir_ / "frames" / (stem + ".json"), frame_json.dump(2) + "\n");
+    if (options_.write_annotated) {
+      WritePng(out_dir_ / "annotated" / (stem + ".png"),
+               Annotate(rgb, result.obstacles, label_windows, result.plane_check));
+    }
+  }
+
+  void AddTimings(const FrameTimings& timings) {
+    ++timed_frames_;
+    timing_sums_.segmentation_ms += timings.segmentation_ms;
+    timing_sums_.roi_ms += timings.roi_ms;
+    timing_sums_.classification_ms += timings.classification_ms;
+    timing_sums_.feature_ms += timings.feature_ms;
+    timing_sums_.decision_ms += timings.decision_ms;
+    timing_sums_.total_ms += timings.total_ms;
+  }
+
+  // Counts a frame's labels, detections and matches; returns the matches as JSON and sets
+  // matched_label[obstacle] to the label each matched obstacle has.
+  nlohmann::json EvaluateFrame(const std::vector<LabelledObject>& labels,
+                               const std::vector<Obstacle>& obstacles,
+                               std::vector<int>& matched_label) {
+    DetectionEvaluation& evaluation = summary_.evaluation;
+    const std::vector<DetectionMatch> matches =
+        MatchDetections(labels, obstacles, calibration_, options_.match_iou);
+    evaluation.labels += labels.size();
+    for (const LabelledObject& label : labels) ++evaluation.per_class[label.class_name].labels;
+    for (const Obstacle& obstacle : obstacles) {
+      if (!obstacle.roi.visible) continue;
+      ++evaluation.detections;
+      for (const std::string& name : obstacle.candidate_classes) {
+        ++evaluation.per_class[name].candidates;
       }
     }
+    nlohmann::json matches_json = nlohmann::json::array();
+    for (const DetectionMatch& match : matches) {
+      matched_label[match.obstacle] = static_cast<int>(match.label);
+      const LabelledObject& label = labels[match.label];
+      CountMatch(match, label, obstacles[match.obstacle]);
+      matches_json.push_back({{"label", match.label},
+                              {"obstacle", match.obstacle},
+                              {"class", label.class_name},
+                              {"iou", match.iou}});
+    }
+    return matches_json;
+  }
 
-    const std::string stem = Stem(frame.rgb_path);
+  void CountMatch(const DetectionMatch& match,
+                  const LabelledObject& label,
+                  const Obstacle& obstacle) {
+    DetectionEvaluation& evaluation = summary_.evaluation;
+    ClassDetection& per_class = evaluation.per_class[label.class_name];
+    ++per_class.matched_labels;
+    const auto& candidates = obstacle.candidate_classes;
+    if (std::find(candidates.begin(), candidates.end(), label.class_name) != candidates.end()) {
+      ++per_class.matched_candidates;
+    }
+    if (!obstacle.class_name.empty()) {
+      ++per_class.classified;
+      if (obstacle.class_name == label.class_name) ++per_class.correctly_classified;
+    }
+    ++evaluation.matched;
+    iou_sum_ += match.iou;
+    if (label.box_vehicle) {
+      const Box3d& truth = *label.box_vehicle;
+      const Box3d& found = obstacle.cluster.box;
+      const Eigen::Vector2d offset = (truth.Center() - found.Center()).head<2>();
+      const Eigen::Vector3d truth_size = truth.Size();
+      center_error_sum_ += offset.norm();
+      width_error_sum_ +=
+          std::abs(std::max(truth_size.x(), truth_size.y()) - obstacle.cluster.width_m);
+      height_error_sum_ += std::abs(truth.max.z() - obstacle.cluster.height_m);
+      ++evaluation.matches_3d;
+    }
+  }
+
+  // The obstacles of frame i as JSON, writing the crops of those the camera sees.
+  nlohmann::json ObstaclesToJson(size_t i,
+                                 const std::string& stem,
+                                 const cv::Mat& rgb,
+                                 const FrameResult& result,
+                                 const std::vector<LabelledObject>& labels,
+                                 const std::vector<int>& matched_label) {
     nlohmann::json obstacles_json = nlohmann::json::array();
     for (size_t k = 0; k < result.obstacles.size(); ++k) {
       const Obstacle& obstacle = result.obstacles[k];
-      if (!obstacle.candidate_classes.empty()) ++summary.obstacles_with_candidates;
+      if (!obstacle.candidate_classes.empty()) ++summary_.obstacles_with_candidates;
       nlohmann::json entry = ObstacleToJson(obstacle);
-      if (options.write_crops && obstacle.roi.visible) {
-        const std::string folder = matched_label[k] >= 0
-                                       ? labels[static_cast<size_t>(matched_label[k])].class_name
-                                       : "unlabelled";
-        const std::string name = stem + "_" + std::to_string(k);
-        // LoadRecording checks label classes; this also covers labels made in memory.
-        RequireSafeName(folder, "a label class name", {"labels", 0, "frame " + std::to_string(i)});
-        const fs::path crop = fs::path("crops") / folder / (name + ".png");
-        const std::string png = WritePng(out_dir / crop, rgb(obstacle.roi.rect));
-        entry["crop"] = crop.string();
-        if (matched_label[k] >= 0) {
-          const nlohmann::json record = {{"id", name},
-                                         {"class", folder},
-                                         {"split", kValidationSplit},
-                                         {"path", folder + "/" + name + ".png"},
-                                         {"sha256", Sha256Hex(png)},
-                                         {"frame", i},
-                                         {"distance_m", obstacle.cluster.distance_m}};
-          validation_index += record.dump() + "\n";
-        }
-        ++summary.crops;
+      if (options_.write_crops && obstacle.roi.visible) {
+        const LabelledObject* label =
+            matched_label[k] >= 0 ? &labels[static_cast<size_t>(matched_label[k])] : nullptr;
+        entry["crop"] = WriteCrop(i, stem + "_" + std::to_string(k), rgb, obstacle, label);
       }
       obstacles_json.push_back(std::move(entry));
     }
-    nlohmann::json frame_json = {{"frame", i},
-                                 {"rgb", Utf8ForJson(frame.rgb_path)},
-                                 {"depth", Utf8ForJson(frame.depth_path)},
-                                 {"rgb_timestamp_s", frame.rgb_timestamp_s},
-                                 {"plane_check", PlaneCheckToJson(result.plane_check)},
-                                 {"timings_ms",
-                                  {{"segmentation", result.timings.segmentation_ms},
-                                   {"roi", result.timings.roi_ms},
-                                   {"classification", result.timings.classification_ms},
-                                   {"features", result.timings.feature_ms},
-                                   {"decision", result.timings.decision_ms},
-                                   {"total", result.timings.total_ms}}},
-                                 {"obstacles", obstacles_json}};
-    if (summary.evaluated) frame_json["matches"] = matches_json;
-    WriteFileAtomically(out_dir / "frames" / (stem + ".json"), frame_json.dump(2) + "\n");
-    if (options.write_annotated) {
-      WritePng(out_dir / "annotated" / (stem + ".png"),
-               Annotate(rgb, result.obstacles, label_windows, result.plane_check));
-    }
-    if (progress) progress->Advance();
+    return obstacles_json;
   }
-  if (progress) progress->Finish();
 
-  if (timed_frames > 0) {
-    const double n = static_cast<double>(timed_frames);
-    summary.mean_timings.segmentation_ms = timing_sums.segmentation_ms / n;
-    summary.mean_timings.roi_ms = timing_sums.roi_ms / n;
-    summary.mean_timings.classification_ms = timing_sums.classification_ms / n;
-    summary.mean_timings.feature_ms = timing_sums.feature_ms / n;
-    summary.mean_timings.decision_ms = timing_sums.decision_ms / n;
-    summary.mean_timings.total_ms = timing_sums.total_ms / n;
+  // Writes crops/<class>/<name>.png and returns that path; the crop of an obstacle matched to a
+  // label also goes into the validation index.
+  std::string WriteCrop(size_t i,
+                        const std::string& name,
+                        const cv::Mat& rgb,
+                        const Obstacle& obstacle,
+                        const LabelledObject* label) {
+    const std::string folder = label != nullptr ? label->class_name : "unlabelled";
+    // LoadRecording checks label classes; this also covers labels made in memory.
+    RequireSafeName(folder, "a label class name", {"labels", 0, "frame " + std::to_string(i)});
+    const fs::path crop = fs::path("crops") / folder / (name + ".png");
+    const std::string png = WritePng(out_dir_ / crop, rgb(obstacle.roi.rect));
+    if (label != nullptr) {
+      const nlohmann::json record = {{"id", name},
+                                     {"class", folder},
+                                     {"split", kValidationSplit},
+                                     {"path", folder + "/" + name + ".png"},
+                                     {"sha256", Sha256Hex(png)},
+                                     {"frame", i},
+                                     {"distance_m", obstacle.cluster.distance_m}};
+      validation_index_ += record.dump() + "\n";
+    }
+    ++summary_.crops;
+    return crop.string();
   }
-  if (summary.evaluated && options.write_crops) {
-    WriteFileAtomically(out_dir / "crops" / "index.jsonl", validation_index);
-    summary.validation_index = (out_dir / "crops" / "index.jsonl").string();
+
+  static nlohmann::json FrameToJson(size_t i,
+                                    const RecordingFrame& frame,
+                                    const FrameResult& result,
+                                    nlohmann::json obstacles_json) {
+    return {{"frame", i},
+            {"rgb", Utf8ForJson(frame.rgb_path)},
+            {"depth", Utf8ForJson(frame.depth_path)},
+            {"rgb_timestamp_s", frame.rgb_timestamp_s},
+            {"plane_check", PlaneCheckToJson(result.plane_check)},
+            {"timings_ms",
+             {{"segmentation", result.timings.segmentation_ms},
+              {"roi", result.timings.roi_ms},
+              {"classification", result.timings.classification_ms},
+              {"features", result.timings.feature_ms},
+              {"decision", result.timings.decision_ms},
+              {"total", result.timings.total_ms}}},
+            {"obstacles", std::move(obstacles_json)}};
   }
-  if (summary.evaluated) {
+
+  void AverageTimings() {
+    if (timed_frames_ == 0) return;
+    const double n = static_cast<double>(timed_frames_);
+    summary_.mean_timings.segmentation_ms = timing_sums_.segmentation_ms / n;
+    summary_.mean_timings.roi_ms = timing_sums_.roi_ms / n;
+    summary_.mean_timings.classification_ms = timing_sums_.classification_ms / n;
+    summary_.mean_timings.feature_ms = timing_sums_.feature_ms / n;
+    summary_.mean_timings.decision_ms = timing_sums_.decision_ms / n;
+    summary_.mean_timings.total_ms = timing_sums_.total_ms / n;
+  }
+
+  // Recall, precision and the mean errors from the counts and sums of all frames.
+  void FinishEvaluation() {
+    DetectionEvaluation& evaluation = summary_.evaluation;
     evaluation.unmatched_labels = evaluation.labels - evaluation.matched;
     evaluation.unmatched_detections = evaluation.detections - evaluation.matched;
     evaluation.recall = Ratio(evaluation.matched, evaluation.labels);
     evaluation.precision = Ratio(evaluation.matched, evaluation.detections);
     evaluation.mean_iou =
-        evaluation.matched > 0 ? iou_sum / static_cast<double>(evaluation.matched) : 0;
+        evaluation.matched > 0 ? iou_sum_ / static_cast<double>(evaluation.matched) : 0;
     for (auto& [name, c] : evaluation.per_class) {
       c.recall = Ratio(c.matched_labels, c.labels);
       c.precision = Ratio(c.matched_candidates, c.candidates);
@@ -459,14 +524,40 @@ DetectionSummary RunDetection(const Recording& recording,
     }
     if (evaluation.matches_3d > 0) {
       const double n = static_cast<double>(evaluation.matches_3d);
-      evaluation.mean_center_error_m = center_error_sum / n;
-      evaluation.mean_width_error_m = width_error_sum / n;
-      evaluation.mean_height_error_m = height_error_sum / n;
+      evaluation.mean_center_error_m = center_error_sum_ / n;
+      evaluation.mean_width_error_m = width_error_sum_ / n;
+      evaluation.mean_height_error_m = height_error_sum_ / n;
     }
   }
-  summary.seconds = elapsed.Seconds();
-  WriteFileAtomically(out_dir / "summary.json", summary.ToJson().dump(2) + "\n");
-  return summary;
+
+  const Recording& recording_;
+  const fs::path& out_dir_;
+  const DetectionOptions& options_;
+  ProgressReporter* progress_;
+  const CancellationToken* cancel_;
+  const internal::Stopwatch elapsed_;
+  const Calibration& calibration_;
+  Pipeline pipeline_;
+  DetectionSummary summary_;
+
+  // Sums over the processed frames (timings) and the matched labels (IoU, 3D errors).
+  FrameTimings timing_sums_;
+  size_t timed_frames_ = 0;
+  double iou_sum_ = 0;
+  double center_error_sum_ = 0, width_error_sum_ = 0, height_error_sum_ = 0;
+  std::string validation_index_;  // index.jsonl lines of the labelled crops.
+};
+
+}  // namespace
+
+DetectionSummary RunDetection(const Recording& recording,
+                              const fs::path& out_dir,
+                              const DetectionOptions& options,
+                              std::shared_ptr<ObstacleClassifier> classifier,
+                              ProgressReporter* progress,
+                              const CancellationToken* cancel) {
+  options.Check();
+  return DetectionRun(recording, out_dir, options, std::move(classifier), progress, cancel).Run();
 }
 
 }  // namespace woc

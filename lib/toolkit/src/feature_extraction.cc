@@ -271,7 +271,8 @@ std::string JoinReasons(const std::map<std::string, size_t>& by_reason) {
 std::optional<std::string> CacheEngine(
     const FeatureExtractionSummary& summary,
     const std::vector<std::unique_ptr<FeatureExtractor>>& extractors,
-    const std::optional<std::string>& existing_engine) {
+    const std::optional<std::string>& existing_engine,
+    const std::optional<std::string>& resumed_engine) {
   std::optional<std::string> engine = std::string();
   if (summary.rows_computed > 0 || summary.rows_written == 0) {
     for (const auto& extractor : extractors) {
@@ -279,9 +280,7 @@ std::optional<std::string> CacheEngine(
     }
   }
   if (summary.rows_reused > 0) engine = CombineFeatureEngines(engine, existing_engine);
-  // The journal does not record which engine computed its rows; without a network (HOG) the
-  // identity says there was none.
-  if (summary.rows_resumed > 0 && !summary.engine.empty()) engine = std::nullopt;
+  if (summary.rows_resumed > 0) engine = CombineFeatureEngines(engine, resumed_engine);
   return engine;
 }
 
@@ -424,250 +423,356 @@ nlohmann::json FeatureExtractionSummary::ToJson() const {
   };
 }
 
-FeatureExtractionSummary ExtractFeatures(const FeatureExtractionOptions& options,
-                                         const FeatureExtractorFactory& factory,
-                                         ProgressReporter* progress,
-                                         const CancellationToken* cancel) {
-  const Stopwatch total;
-  options.Check();
-  WOC_CHECK(static_cast<bool>(factory), "ExtractFeatures needs an extractor factory");
-  const Shard shard = ParseShard(options.shard);
-  FeatureExtractionSummary summary;
-  summary.dataset = options.dataset;
-  summary.output = options.output;
-  summary.shard = ToString(shard);
-  const int workers = options.workers == 0 ? HardwareThreadCount() : options.workers;
-  const std::string output_name = options.output.string();
+namespace {
 
-  // Read the dataset, make the first extractor (it says which features this run computes) and
-  // check the existing cache against it.
-  Stopwatch step;
-  const ImageDataset dataset = ReadImageDataset(options.dataset, options.dataset_options);
-  std::vector<const DatasetImage*> images;
-  for (const DatasetImage& image : dataset.images) {
-    if (InShard(image.id, shard)) images.push_back(&image);
+// One ExtractFeatures call: the state its phases hand on to each other.
+class FeatureExtractionRun {
+ public:
+  FeatureExtractionRun(const FeatureExtractionOptions& options,
+                       const FeatureExtractorFactory& factory,
+                       ProgressReporter* progress,
+                       const CancellationToken* cancel)
+      : options_(options), factory_(factory), progress_(progress), cancel_(cancel) {}
+
+  FeatureExtractionSummary Run() {
+    const Stopwatch total;
+    options_.Check();
+    WOC_CHECK(static_cast<bool>(factory_), "ExtractFeatures needs an extractor factory");
+    shard_ = ParseShard(options_.shard);
+    summary_.dataset = options_.dataset;
+    summary_.output = options_.output;
+    summary_.shard = ToString(shard_);
+    workers_ = options_.workers == 0 ? HardwareThreadCount() : options_.workers;
+
+    // Read the dataset, make the first extractor (it says which features this run computes) and
+    // check the existing cache against it.
+    Stopwatch step;
+    ReadDatasetAndShard();
+    MakeFirstExtractor();
+    LoadExistingCache();
+    ReplayJournal();
+    summary_.read_seconds = step.Seconds();
+
+    step.Restart();
+    HashImages();
+    summary_.hash_seconds = step.Seconds();
+
+    const std::vector<const DatasetImage*> to_compute = PlanRows();
+    step.Restart();
+    ComputeRows(to_compute);
+    summary_.extract_seconds = step.Seconds();
+    if (cancel_ != nullptr && cancel_->IsCancelled()) {
+      cancel_->ThrowIfCancelled(std::to_string(computed_.size() - resumable_.size()) +
+                                " finished rows are kept in " + journal_->path().string() +
+                                "; run again to resume");
+    }
+
+    const FeatureSet result = AssembleCache();
+    step.Restart();
+    WriteCacheAndRemoveJournal(result);
+    summary_.write_seconds = step.Seconds();
+    summary_.total_seconds = total.Seconds();
+    return std::move(summary_);
   }
-  summary.dataset_images = dataset.images.size();
-  summary.shard_images = images.size();
-  std::vector<std::unique_ptr<FeatureExtractor>> extractors;
-  extractors.push_back(factory());
-  WOC_CHECK(extractors.front() != nullptr, "the extractor factory returned null");
-  const FeatureIdentity identity = extractors.front()->identity();
-  WOC_CHECK(identity.dimension > 0, "extractor " + ToString(identity) + " has no dimension");
-  summary.identity = identity;
-  summary.engine = extractors.front()->engine();
-  summary.engine_note = extractors.front()->engine_note();
 
-  std::optional<FeatureSet> existing;
-  std::string existing_shard;
-  bool existing_checksummed = false;
-  std::optional<std::string> existing_engine;
-  std::error_code fs_error;
-  if (fs::exists(options.output, fs_error)) {
+ private:
+  void ReadDatasetAndShard() {
+    dataset_ = ReadImageDataset(options_.dataset, options_.dataset_options);
+    for (const DatasetImage& image : dataset_.images) {
+      if (InShard(image.id, shard_)) images_.push_back(&image);
+    }
+    summary_.dataset_images = dataset_.images.size();
+    summary_.shard_images = images_.size();
+  }
+
+  void MakeFirstExtractor() {
+    extractors_.push_back(factory_());
+    WOC_CHECK(extractors_.front() != nullptr, "the extractor factory returned null");
+    identity_ = extractors_.front()->identity();
+    WOC_CHECK(identity_.dimension > 0, "extractor " + ToString(identity_) + " has no dimension");
+    summary_.identity = identity_;
+    summary_.engine = extractors_.front()->engine();
+    summary_.engine_note = extractors_.front()->engine_note();
+  }
+
+  // Loads the cache already at the output, if any, and refuses (or, when asked, drops) one that
+  // is unreadable or holds other features.
+  void LoadExistingCache() {
+    const std::string output_name = options_.output.string();
+    std::error_code fs_error;
+    if (!fs::exists(options_.output, fs_error)) return;
     try {
       FeatureCacheInfo info;
-      existing = LoadFeatureCache(options.output, &info);
-      existing_shard = info.shard;
-      existing_checksummed = info.checksummed;
-      existing_engine = info.engine;
+      existing_ = LoadFeatureCache(options_.output, &info);
+      existing_shard_ = info.shard;
+      existing_checksummed_ = info.checksummed;
+      existing_engine_ = info.engine;
     } catch (const InputError& error) {
-      if (!options.replace_mismatched) {
+      if (!options_.replace_mismatched) {
         throw InputError("refusing to replace a file that is not a readable feature cache (" +
                              std::string(error.what()) +
                              "); remove it, choose another output, or ask to replace it",
                          {output_name});
       }
-      summary.replaced_mismatched = true;
+      summary_.replaced_mismatched = true;
     }
-    if (existing && !(existing->identity == identity)) {
-      if (!options.replace_mismatched) {
+    if (existing_ && !(existing_->identity == identity_)) {
+      if (!options_.replace_mismatched) {
         throw InputError(
-            ExpectedFound("a cache of " + ToString(identity) + " (what this run computes)",
-                          ToString(existing->identity) +
+            ExpectedFound("a cache of " + ToString(identity_) + " (what this run computes)",
+                          ToString(existing_->identity) +
                               "; another model, layer or preprocessing is another cache: choose "
                               "another output, or ask to replace it"),
             {output_name});
       }
-      existing.reset();
-      summary.replaced_mismatched = true;
+      existing_.reset();
+      summary_.replaced_mismatched = true;
     }
   }
-  RemoveStaleTemporaries(options.output);
-  std::vector<internal::JournalRow> replayed;
-  internal::FeatureJournal journal(options.output, identity, &replayed, &summary.journal_discarded);
-  std::unordered_map<std::string, std::vector<float>> computed;  // By RowKey.
-  std::unordered_set<std::string> resumable;
-  for (internal::JournalRow& row : replayed) {
-    const std::string key = RowKey(row.id, row.sha256);
-    resumable.insert(key);
-    computed[key] = std::move(row.values);
+
+  // Opens the journal; the rows a killed run finished count as computed and resumable.
+  void ReplayJournal() {
+    RemoveStaleTemporaries(options_.output);
+    std::vector<internal::JournalRow> replayed;
+    journal_.emplace(options_.output, identity_, summary_.engine, &replayed, &resumed_engine_,
+                     &summary_.journal_discarded);
+    for (internal::JournalRow& row : replayed) {
+      const std::string key = RowKey(row.id, row.sha256);
+      resumable_.insert(key);
+      computed_[key] = std::move(row.values);
+    }
   }
-  replayed.clear();
-  summary.read_seconds = step.Seconds();
 
   // Hash every image: the SHA-256 decides what is new or changed.
-  step.Restart();
-  std::vector<std::string> digests(images.size());
-  std::vector<std::optional<FailedImage>> hash_failures(images.size());
-  if (progress != nullptr) progress->Start("hashing", images.size());
-  internal::ParallelFor(
-      images.size(),
-      workers,
-      [&](size_t i) {
-        const DatasetImage& image = *images[i];
-        try {
-          digests[i] = Sha256OfFile(image.path);
-        } catch (const Error& error) {
-          hash_failures[i] = ImageFailure(image, "unreadable", error.reason());
-        }
-        if (!hash_failures[i] && !image.sha256.empty() && image.sha256 != digests[i]) {
-          hash_failures[i] =
-              ImageFailure(image,
-                           "sha256_mismatch",
-                           ExpectedFound("sha256 " + image.sha256 + " (the index)", digests[i]));
-        }
-        if (progress != nullptr) progress->Advance();
-      },
-      [cancel] { return cancel != nullptr && cancel->IsCancelled(); });
-  if (progress != nullptr) progress->Finish();
-  if (cancel != nullptr) cancel->ThrowIfCancelled("no features were computed yet");
-  summary.hash_seconds = step.Seconds();
+  void HashImages() {
+    digests_.resize(images_.size());
+    hash_failures_.resize(images_.size());
+    if (progress_ != nullptr) progress_->Start("hashing", images_.size());
+    internal::ParallelFor(
+        images_.size(),
+        workers_,
+        [this](size_t i) {
+          HashImage(i);
+          if (progress_ != nullptr) progress_->Advance();
+        },
+        [this] { return cancel_ != nullptr && cancel_->IsCancelled(); });
+    if (progress_ != nullptr) progress_->Finish();
+    if (cancel_ != nullptr) cancel_->ThrowIfCancelled("no features were computed yet");
+  }
 
-  // Plan: reuse rows of the cache, then rows of the journal, and compute the rest.
-  std::unordered_map<std::string, int> existing_rows;
-  if (existing) {
-    for (size_t r = 0; r < existing->rows.size(); ++r) {
-      existing_rows[existing->rows[r].id] = static_cast<int>(r);
+  void HashImage(size_t i) {
+    const DatasetImage& image = *images_[i];
+    try {
+      digests_[i] = Sha256OfFile(image.path);
+    } catch (const Error& error) {
+      hash_failures_[i] = ImageFailure(image, "unreadable", error.reason());
+    }
+    if (!hash_failures_[i] && !image.sha256.empty() && image.sha256 != digests_[i]) {
+      hash_failures_[i] =
+          ImageFailure(image,
+                       "sha256_mismatch",
+                       ExpectedFound("sha256 " + image.sha256 + " (the index)", digests_[i]));
     }
   }
-  std::vector<const DatasetImage*> to_compute;
-  for (size_t i = 0; i < images.size(); ++i) {
-    if (hash_failures[i]) continue;
-    const auto it = existing_rows.find(images[i]->id);
-    if (it != existing_rows.end() &&
-        existing->rows[static_cast<size_t>(it->second)].sha256 == digests[i]) {
-      continue;
+
+  // Plan: reuse rows of the cache, then rows of the journal, and compute the rest.
+  std::vector<const DatasetImage*> PlanRows() {
+    if (existing_) {
+      for (size_t r = 0; r < existing_->rows.size(); ++r) {
+        existing_rows_[existing_->rows[r].id] = static_cast<int>(r);
+      }
     }
-    if (computed.count(RowKey(images[i]->id, digests[i])) > 0) continue;
-    to_compute.push_back(images[i]);
-    if (it != existing_rows.end()) ++summary.rows_changed;
+    std::vector<const DatasetImage*> to_compute;
+    for (size_t i = 0; i < images_.size(); ++i) {
+      if (hash_failures_[i]) continue;
+      if (ExistingValues(i) != nullptr) continue;
+      if (computed_.count(RowKey(images_[i]->id, digests_[i])) > 0) continue;
+      to_compute.push_back(images_[i]);
+      if (existing_rows_.count(images_[i]->id) > 0) ++summary_.rows_changed;
+    }
+    return to_compute;
+  }
+
+  // The row of image i in the existing cache when it has the same content, else nullptr.
+  const float* ExistingValues(size_t i) const {
+    const auto it = existing_rows_.find(images_[i]->id);
+    if (it == existing_rows_.end() ||
+        existing_->rows[static_cast<size_t>(it->second)].sha256 != digests_[i]) {
+      return nullptr;
+    }
+    return existing_->features.ptr<float>(it->second);
   }
 
   // Compute: whole batches per worker; the journal is written on this thread only.
-  step.Restart();
-  std::vector<std::vector<const DatasetImage*>> batches;
-  for (size_t i = 0; i < to_compute.size(); i += static_cast<size_t>(options.batch_size)) {
-    const size_t end = std::min(to_compute.size(), i + static_cast<size_t>(options.batch_size));
-    batches.emplace_back(to_compute.begin() + static_cast<std::ptrdiff_t>(i),
-                         to_compute.begin() + static_cast<std::ptrdiff_t>(end));
-  }
-  const size_t worker_count =
-      std::max<size_t>(1, std::min(static_cast<size_t>(workers), batches.size()));
-  summary.workers = static_cast<int>(worker_count);
-  std::vector<FailedImage> extract_failures;
-  if (!batches.empty()) {
-    while (extractors.size() < worker_count) {
-      extractors.push_back(factory());
-      WOC_CHECK(extractors.back() != nullptr && extractors.back()->identity() == identity,
+  void ComputeRows(const std::vector<const DatasetImage*>& to_compute) {
+    const std::vector<std::vector<const DatasetImage*>> batches = PlanBatches(to_compute);
+    const size_t worker_count =
+        std::max<size_t>(1, std::min(static_cast<size_t>(workers_), batches.size()));
+    summary_.workers = static_cast<int>(worker_count);
+    if (batches.empty()) return;
+    while (extractors_.size() < worker_count) {
+      extractors_.push_back(factory_());
+      WOC_CHECK(extractors_.back() != nullptr && extractors_.back()->identity() == identity_,
                 "the extractor factory made extractors of different features");
     }
-    if (progress != nullptr) progress->Start("features", to_compute.size());
+    RunWorkers(batches, to_compute.size());
+  }
+
+  std::vector<std::vector<const DatasetImage*>> PlanBatches(
+      const std::vector<const DatasetImage*>& to_compute) const {
+    const size_t batch_size = static_cast<size_t>(options_.batch_size);
+    std::vector<std::vector<const DatasetImage*>> batches;
+    for (size_t i = 0; i < to_compute.size(); i += batch_size) {
+      const size_t end = std::min(to_compute.size(), i + batch_size);
+      batches.emplace_back(to_compute.begin() + static_cast<std::ptrdiff_t>(i),
+                           to_compute.begin() + static_cast<std::ptrdiff_t>(end));
+    }
+    return batches;
+  }
+
+  void RunWorkers(const std::vector<std::vector<const DatasetImage*>>& batches, size_t images) {
+    if (progress_ != nullptr) progress_->Start("features", images);
     {
-      BatchPipeline pipeline(extractors, batches, identity.dimension, options.max_pixels, cancel);
+      BatchPipeline pipeline(
+          extractors_, batches, identity_.dimension, options_.max_pixels, cancel_);
       while (std::optional<BatchResult> result = pipeline.Next()) {
-        if (!result->rows.empty()) journal.Append(result->rows);
+        if (!result->rows.empty()) journal_->Append(result->rows);
         for (internal::JournalRow& row : result->rows) {
-          computed[RowKey(row.id, row.sha256)] = std::move(row.values);
+          computed_[RowKey(row.id, row.sha256)] = std::move(row.values);
         }
         for (FailedImage& failure : result->failures)
-          extract_failures.push_back(std::move(failure));
-        if (progress != nullptr) progress->Advance(result->images);
+          extract_failures_.push_back(std::move(failure));
+        if (progress_ != nullptr) progress_->Advance(result->images);
       }
     }
-    if (progress != nullptr) progress->Finish();
-  }
-  summary.extract_seconds = step.Seconds();
-  if (cancel != nullptr && cancel->IsCancelled()) {
-    cancel->ThrowIfCancelled(std::to_string(computed.size() - resumable.size()) +
-                             " finished rows are kept in " + journal.path().string() +
-                             "; run again to resume");
+    if (progress_ != nullptr) progress_->Finish();
   }
 
   // Assemble the new cache in id order, the order of the dataset.
-  std::unordered_map<std::string, const FailedImage*> failed_by_id;
-  for (const FailedImage& failure : extract_failures) failed_by_id[failure.id] = &failure;
-  FeatureSet result;
-  result.identity = identity;
-  if (const Int8Calibration* int8 = extractors.front()->int8_calibration()) result.int8 = *int8;
-  result.class_names = dataset.class_names;
-  std::vector<const float*> sources;
-  for (size_t i = 0; i < images.size(); ++i) {
-    const DatasetImage& image = *images[i];
-    if (hash_failures[i]) {
-      summary.failures.push_back(*hash_failures[i]);
-      continue;
+  FeatureSet AssembleCache() {
+    std::unordered_map<std::string, const FailedImage*> failed_by_id;
+    for (const FailedImage& failure : extract_failures_) failed_by_id[failure.id] = &failure;
+    FeatureSet result;
+    result.identity = identity_;
+    if (const Int8Calibration* int8 = extractors_.front()->int8_calibration()) result.int8 = *int8;
+    result.class_names = dataset_.class_names;
+    std::vector<const float*> sources;
+    for (size_t i = 0; i < images_.size(); ++i) {
+      const DatasetImage& image = *images_[i];
+      if (hash_failures_[i]) {
+        summary_.failures.push_back(*hash_failures_[i]);
+        continue;
+      }
+      if (const auto failed = failed_by_id.find(image.id); failed != failed_by_id.end()) {
+        summary_.failures.push_back(*failed->second);
+        continue;
+      }
+      const float* values = TakeRowValues(i);
+      if (values == nullptr) continue;
+      FeatureRow row;
+      row.id = image.id;
+      row.path = image.relative_path;
+      row.label = image.label;
+      row.split = image.split;
+      row.sha256 = digests_[i];
+      result.rows.push_back(std::move(row));
+      sources.push_back(values);
     }
-    if (const auto failed = failed_by_id.find(image.id); failed != failed_by_id.end()) {
-      summary.failures.push_back(*failed->second);
-      continue;
+    result.features.create(static_cast<int>(sources.size()), identity_.dimension, CV_32F);
+    for (size_t r = 0; r < sources.size(); ++r) {
+      std::memcpy(result.features.ptr<float>(static_cast<int>(r)),
+                  sources[r],
+                  sizeof(float) * static_cast<size_t>(identity_.dimension));
     }
-    const float* values = nullptr;
-    const auto it = existing_rows.find(image.id);
-    const std::string key = RowKey(image.id, digests[i]);
-    if (it != existing_rows.end() &&
-        existing->rows[static_cast<size_t>(it->second)].sha256 == digests[i]) {
-      values = existing->features.ptr<float>(it->second);
-      ++summary.rows_reused;
-    } else if (const auto found = computed.find(key); found != computed.end()) {
-      values = found->second.data();
-      ++(resumable.count(key) > 0 ? summary.rows_resumed : summary.rows_computed);
-    } else {
-      // The file changed between hashing and extraction; its new row is under another key.
-      summary.failures.push_back(ImageFailure(
-          image, "changed_during_run", "the file changed while features were computed"));
-      continue;
+    CountDroppedRows(result);
+    for (const FailedImage& failure : summary_.failures) {
+      summary_.failures_by_reason[failure.reason]++;
     }
-    FeatureRow row;
-    row.id = image.id;
-    row.path = image.relative_path;
-    row.label = image.label;
-    row.split = image.split;
-    row.sha256 = digests[i];
-    result.rows.push_back(std::move(row));
-    sources.push_back(values);
+    summary_.rows_written = result.rows.size();
+    return result;
   }
-  result.features.create(static_cast<int>(sources.size()), identity.dimension, CV_32F);
-  for (size_t r = 0; r < sources.size(); ++r) {
-    std::memcpy(result.features.ptr<float>(static_cast<int>(r)),
-                sources[r],
-                sizeof(float) * static_cast<size_t>(identity.dimension));
+
+  // The values of image i, from the existing cache or from this run's rows, counted as reused,
+  // resumed or computed; nullptr, recorded as a failure, when neither has them.
+  const float* TakeRowValues(size_t i) {
+    const DatasetImage& image = *images_[i];
+    if (const float* values = ExistingValues(i)) {
+      ++summary_.rows_reused;
+      return values;
+    }
+    const std::string key = RowKey(image.id, digests_[i]);
+    if (const auto found = computed_.find(key); found != computed_.end()) {
+      ++(resumable_.count(key) > 0 ? summary_.rows_resumed : summary_.rows_computed);
+      return found->second.data();
+    }
+    // The file changed between hashing and extraction; its new row is under another key.
+    summary_.failures.push_back(ImageFailure(
+        image, "changed_during_run", "the file changed while features were computed"));
+    return nullptr;
   }
-  if (existing) {
+
+  void CountDroppedRows(const FeatureSet& result) {
+    if (!existing_) return;
     std::unordered_set<std::string> kept;
     for (const FeatureRow& row : result.rows) kept.insert(row.id);
-    for (const FeatureRow& row : existing->rows) {
-      if (kept.count(row.id) == 0) ++summary.rows_dropped;
+    for (const FeatureRow& row : existing_->rows) {
+      if (kept.count(row.id) == 0) ++summary_.rows_dropped;
     }
   }
-  for (const FailedImage& failure : summary.failures) summary.failures_by_reason[failure.reason]++;
-  summary.rows_written = result.rows.size();
 
   // Write only when something changed, so an up-to-date cache keeps its bytes; a cache of an
   // older woc gains the checksum over its values.
-  step.Restart();
-  summary.cache_engine = CacheEngine(summary, extractors, existing_engine);
-  if (!existing || !SameFeatureSet(result, *existing) || existing_shard != summary.shard ||
-      !existing_checksummed || summary.cache_engine != existing_engine) {
-    FeatureCacheWriteOptions write_options = options.write_options;
-    write_options.shard = summary.shard;
-    write_options.engine = summary.cache_engine;
-    WriteFeatureCache(options.output, result, write_options);
-    summary.cache_written = true;
+  void WriteCacheAndRemoveJournal(const FeatureSet& result) {
+    summary_.cache_engine = CacheEngine(summary_, extractors_, existing_engine_, resumed_engine_);
+    if (!existing_ || !SameFeatureSet(result, *existing_) || existing_shard_ != summary_.shard ||
+        !existing_checksummed_ || summary_.cache_engine != existing_engine_) {
+      FeatureCacheWriteOptions write_options = options_.write_options;
+      write_options.shard = summary_.shard;
+      write_options.engine = summary_.cache_engine;
+      WriteFeatureCache(options_.output, result, write_options);
+      summary_.cache_written = true;
+    }
+    journal_->Remove();
   }
-  journal.Remove();
-  summary.write_seconds = step.Seconds();
-  summary.total_seconds = total.Seconds();
-  return summary;
+
+  const FeatureExtractionOptions& options_;
+  const FeatureExtractorFactory& factory_;
+  ProgressReporter* progress_;
+  const CancellationToken* cancel_;
+  Shard shard_;
+  int workers_ = 1;
+  FeatureExtractionSummary summary_;
+
+  ImageDataset dataset_;
+  std::vector<const DatasetImage*> images_;  // The shard's images, in dataset order.
+  std::vector<std::unique_ptr<FeatureExtractor>> extractors_;
+  FeatureIdentity identity_;
+
+  std::optional<FeatureSet> existing_;  // The cache at the output, when it is kept.
+  std::string existing_shard_;
+  bool existing_checksummed_ = false;
+  std::optional<std::string> existing_engine_;
+  std::optional<std::string> resumed_engine_;  // Of the rows the journal had (FeatureJournal).
+  std::unordered_map<std::string, int> existing_rows_;  // Row of each id in existing_.
+
+  std::optional<internal::FeatureJournal> journal_;
+  std::unordered_map<std::string, std::vector<float>> computed_;  // By RowKey.
+  std::unordered_set<std::string> resumable_;                     // Keys replayed from the journal.
+
+  // Per image of images_.
+  std::vector<std::string> digests_;
+  std::vector<std::optional<FailedImage>> hash_failures_;
+
+  std::vector<FailedImage> extract_failures_;  // Of the images the workers were given.
+};
+
+}  // namespace
+
+FeatureExtractionSummary ExtractFeatures(const FeatureExtractionOptions& options,
+                                         const FeatureExtractorFactory& factory,
+                                         ProgressReporter* progress,
+                                         const CancellationToken* cancel) {
+  return FeatureExtractionRun(options, factory, progress, cancel).Run();
 }
 
 }  // namespace woc

@@ -11,6 +11,7 @@
 #include "woc/runtime/json_input.h"
 #include "woc/runtime/log.h"
 #include "woc/runtime/sha256.h"
+#include "woc/toolkit/feature_cache.h"
 
 namespace woc::internal {
 namespace {
@@ -23,6 +24,7 @@ constexpr char kRecordMagic[] = "WOCJ";
 constexpr size_t kRecordHeaderSize = 4 + 4 + 8;
 constexpr size_t kDigestSize = 64;
 constexpr uint32_t kIdentityRecord = 1;
+constexpr uint32_t kEngineRecord = 3;
 constexpr uint32_t kBatchRecord = 2;
 
 std::string ErrnoText() { return std::strerror(errno); }
@@ -127,7 +129,10 @@ bool ParseBatch(const std::string& payload, int dimension, std::vector<JournalRo
 // identity record is missing, damaged or of other features).
 size_t Replay(const std::string& bytes,
               const FeatureIdentity& identity,
-              std::vector<JournalRow>& rows) {
+              std::vector<JournalRow>& rows,
+              std::optional<std::string>& rows_engine) {
+  std::optional<std::string> current;  // The engine of the batches that follow; unknown first.
+  rows_engine = std::string();
   if (bytes.size() < kFileMagicSize || bytes.compare(0, kFileMagicSize, kFileMagic) != 0) return 0;
   size_t offset = kFileMagicSize;
   bool identity_seen = false;
@@ -146,7 +151,11 @@ size_t Replay(const std::string& bytes,
     if (!identity_seen) {
       if (type != kIdentityRecord || payload != IdentityJson(identity)) return 0;
       identity_seen = true;
-    } else if (type != kBatchRecord || !ParseBatch(payload, identity.dimension, rows)) {
+    } else if (type == kEngineRecord) {
+      current = payload;
+    } else if (type == kBatchRecord && ParseBatch(payload, identity.dimension, rows)) {
+      rows_engine = current ? CombineFeatureEngines(rows_engine, current) : std::nullopt;
+    } else {
       break;
     }
     offset += kRecordHeaderSize + size + kDigestSize;
@@ -172,7 +181,9 @@ fs::path JournalPathFor(const fs::path& cache) {
 
 FeatureJournal::FeatureJournal(const fs::path& cache,
                                const FeatureIdentity& identity,
+                               const std::string& engine,
                                std::vector<JournalRow>* replayed,
+                               std::optional<std::string>* replayed_engine,
                                bool* discarded)
     : path_(JournalPathFor(cache)), dimension_(identity.dimension) {
   if (discarded != nullptr) *discarded = false;
@@ -197,7 +208,8 @@ FeatureJournal::FeatureJournal(const fs::path& cache,
     }
   }
   std::vector<JournalRow> rows;
-  const size_t valid_end = Replay(bytes, identity, rows);
+  std::optional<std::string> rows_engine;
+  const size_t valid_end = Replay(bytes, identity, rows, rows_engine);
   if (valid_end == 0) {
     if (!bytes.empty()) {
       LogWarning("discarding journal " + path_.string() +
@@ -222,7 +234,10 @@ FeatureJournal::FeatureJournal(const fs::path& cache,
     }
     ::lseek(fd_, static_cast<off_t>(valid_end), SEEK_SET);
   }
+  WriteAll(Record(kEngineRecord, engine));
+  Sync();
   if (replayed != nullptr) *replayed = std::move(rows);
+  if (replayed_engine != nullptr) *replayed_engine = rows_engine;
 }
 
 FeatureJournal::~FeatureJournal() {

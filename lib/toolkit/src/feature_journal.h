@@ -8,12 +8,15 @@
 // File: the 8 bytes "WOCFJRN1", then records
 //   "WOCJ" | u32 type | u64 payload size | payload | SHA-256 of payload (64 hex digits)
 // (integers little-endian). The first record (type 1) holds the FeatureIdentity as JSON; each
-// later record (type 2) a batch of rows: u32 count, then per row u32-length-prefixed id and
-// sha256, u32 dimension and the float32 values. A record that is cut short or fails its SHA-256
+// later record either a batch of rows (type 2: u32 count, then per row u32-length-prefixed id
+// and sha256, u32 dimension and the float32 values) or the inference engine of the run that
+// appends the batches after it (type 3: FeatureExtractor::engine() as text; each run that opens
+// the journal writes one, so rows resumed by a later run keep the engine that computed them). A record that is cut short or fails its SHA-256
 // (the batch in flight when the process died) ends the replay; the file is truncated there.
 #pragma once
 
 #include <filesystem>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -32,13 +35,17 @@ std::filesystem::path JournalPathFor(const std::filesystem::path& cache);
 
 class FeatureJournal {
  public:
-  // Opens the journal beside `cache`, or creates it. Rows of a previous run with the same
-  // identity are returned in `replayed`; a journal of other features or a damaged header is
-  // started afresh (`discarded` says so). Holds an exclusive lock on the file while open:
+  // Opens the journal beside `cache`, or creates it, and records `engine` for the batches this
+  // run appends. Rows of a previous run with the same identity are returned in `replayed`, and
+  // in `replayed_engine` the engines that computed them (sorted, '+'-joined; nullopt when some
+  // batch has no engine record: a journal of an older woc); a journal of other features or a
+  // damaged header is started afresh (`discarded` says so). Holds an exclusive lock on the file while open:
   // throws IoError when another process holds it or the file cannot be written.
   FeatureJournal(const std::filesystem::path& cache,
                  const FeatureIdentity& identity,
+                 const std::string& engine,
                  std::vector<JournalRow>* replayed,
+                 std::optional<std::string>* replayed_engine,
                  bool* discarded);
   ~FeatureJournal();
   FeatureJournal(const FeatureJournal&) = delete;

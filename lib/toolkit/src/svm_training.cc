@@ -543,170 +543,248 @@ LinearClassifier TrainLinearSvmAtC(const cv::Mat& features,
       class_names, options.scheme, std::move(normalizer), std::move(weights), std::move(bias));
 }
 
+namespace {
+
+// One TrainLinearSvm call: the training rows, the cross-validation slots and the summary.
+class SvmTraining {
+ public:
+  SvmTraining(const FeatureSet& set,
+              const TrainingOptions& options,
+              const std::string& source,
+              ProgressReporter* progress,
+              const CancellationToken* cancel)
+      : set_(set),
+        options_(options),
+        source_(source),
+        progress_(progress),
+        cancel_(cancel),
+        k_(static_cast<int>(set.class_names.size())) {}
+
+  TrainedClassifier Run() {
+    const Stopwatch total;
+    options_.Check();
+    CheckFeatureSet(set_, source_);
+    CheckClassCount();
+    SelectSplitRows();
+    CountRowsPerClass();
+    threads_ = ResolveThreadCount(options_.threads);
+    summary_.threads_used = threads_;
+    problems_ = LinearClassifier::BinaryProblems(options_.scheme, k_);
+
+    // Cross-validation: every (C, fold) pair is one task writing its own slot.
+    const size_t grid = options_.c_grid.size();
+    const size_t folds = static_cast<size_t>(std::max(options_.folds, 1));
+    predictions_.assign(grid, std::vector<int>(rows_.size(), -1));
+    out_of_fold_.assign(grid, Eigen::MatrixXd(rows_.size(), problems_.size()));
+    task_seconds_.assign(grid, std::vector<double>(folds, 0.0));
+    fold_accuracy_.assign(grid, std::vector<double>(folds, 0.0));
+    double chosen_c = options_.c_grid.front();
+    if (options_.folds >= 2) {
+      CrossValidate();
+      chosen_c = ChooseC(chosen_c);
+    }
+    summary_.chosen_c = chosen_c;
+
+    LinearClassifier model = TrainFinalModel(chosen_c);
+    summary_.total_seconds = total.Seconds();
+    return {std::move(model), std::move(summary_)};
+  }
+
+ private:
+  void CheckClassCount() const {
+    if (k_ < 2) {
+      throw InputError(
+          ExpectedFound("at least 2 classes to train a classifier",
+                        std::to_string(k_) + (k_ == 1 ? " ('" + set_.class_names[0] + "')" : "")),
+          {source_});
+    }
+  }
+
+  // The rows of the training split, their features and labels.
+  void SelectSplitRows() {
+    for (size_t i = 0; i < set_.rows.size(); ++i) {
+      if (set_.rows[i].split == options_.split) rows_.push_back(static_cast<int>(i));
+    }
+    if (rows_.empty()) {
+      throw InputError(ExpectedFound("rows of split '" + options_.split + "'",
+                                     "none (splits present: " + DescribeSplits(set_) + ")"),
+                       {source_});
+    }
+    features_ = SelectRows(set_.features, rows_);
+    for (const int row : rows_) labels_.push_back(set_.rows[row].label);
+  }
+
+  void CountRowsPerClass() {
+    summary_.options = options_;
+    summary_.class_names = set_.class_names;
+    summary_.rows = static_cast<int64_t>(rows_.size());
+    summary_.dimension = set_.features.cols;
+    summary_.rows_per_class.assign(k_, 0);
+    for (const int label : labels_) ++summary_.rows_per_class[label];
+    for (int c = 0; c < k_; ++c) {
+      const std::string& name = set_.class_names[c];
+      if (summary_.rows_per_class[c] == 0) {
+        throw InputError("class '" + name + "' has no rows in split '" + options_.split +
+                             "': every class needs training examples",
+                         {source_, 0, "class '" + name + "'"});
+      }
+      if (options_.folds > 0 && summary_.rows_per_class[c] < options_.folds) {
+        throw InputError(
+            ExpectedFound("at least " + std::to_string(options_.folds) + " rows per class for " +
+                              std::to_string(options_.folds) + "-fold cross-validation",
+                          std::to_string(summary_.rows_per_class[c]) + " rows of '" + name + "'"),
+            {source_, 0, "class '" + name + "'"});
+      }
+    }
+  }
+
+  void CrossValidate() {
+    const int folds = options_.folds;
+    const size_t grid = options_.c_grid.size();
+    const std::vector<int> fold_of = StratifiedFolds(labels_, k_, folds, options_.seed);
+    // Larger C trains longer: start those first so the pool ends together.
+    std::vector<size_t> c_order(grid);
+    for (size_t g = 0; g < grid; ++g) c_order[g] = g;
+    std::sort(c_order.begin(), c_order.end(), [&](size_t a, size_t b) {
+      return options_.c_grid[a] > options_.c_grid[b];
+    });
+    const size_t tasks = grid * folds;
+    if (progress_ != nullptr) progress_->Start("cross-validation", tasks);
+    const Stopwatch cross_validation;
+    internal::ParallelFor(
+        tasks,
+        threads_,
+        [&](size_t task) {
+          TrainAndTestFold(c_order[task / folds], static_cast<int>(task % folds), fold_of);
+          if (progress_ != nullptr) progress_->Advance();
+        },
+        [this] { return cancel_ != nullptr && cancel_->IsCancelled(); });
+    if (cancel_ != nullptr) cancel_->ThrowIfCancelled("nothing is written until training ends");
+    if (progress_ != nullptr) progress_->Finish();
+    summary_.cross_validation_seconds = cross_validation.Seconds();
+  }
+
+  // Trains at the g-th C without `fold` and fills the slots of that fold's rows.
+  void TrainAndTestFold(size_t g, int fold, const std::vector<int>& fold_of) {
+    std::vector<int> train_index, test_index;
+    for (size_t i = 0; i < rows_.size(); ++i) {
+      (fold_of[i] == fold ? test_index : train_index).push_back(static_cast<int>(i));
+    }
+    std::vector<int> train_labels, test_labels;
+    for (const int i : train_index) train_labels.push_back(labels_[i]);
+    for (const int i : test_index) test_labels.push_back(labels_[i]);
+    const Stopwatch task_time;
+    const LinearClassifier model = TrainLinearSvmAtC(SelectRows(features_, train_index),
+                                                     train_labels,
+                                                     set_.class_names,
+                                                     options_.c_grid[g],
+                                                     options_);
+    task_seconds_[g][fold] = task_time.Seconds();
+    const cv::Mat test = SelectRows(features_, test_index);
+    const Eigen::MatrixXd decisions = model.DecisionValues(test);
+    const std::vector<int> predicted = model.PredictClasses(test);
+    for (size_t t = 0; t < test_index.size(); ++t) {
+      predictions_[g][test_index[t]] = predicted[t];
+      out_of_fold_[g].row(test_index[t]) = decisions.row(static_cast<Eigen::Index>(t));
+    }
+    fold_accuracy_[g][fold] = Accuracy(test_labels, predicted);
+  }
+
+  // Records each C's cross-validation point and returns the best C (the smallest on a tie).
+  double ChooseC(double chosen_c) {
+    double best = -1;
+    for (size_t g = 0; g < options_.c_grid.size(); ++g) {
+      CrossValidationPoint point;
+      point.c = options_.c_grid[g];
+      point.accuracy = Accuracy(labels_, predictions_[g]);
+      point.balanced_accuracy = BalancedAccuracy(labels_, predictions_[g], k_);
+      point.fold_accuracy = fold_accuracy_[g];
+      for (const double s : task_seconds_[g]) point.train_seconds += s;
+      const double score =
+          options_.cv_metric == CvMetric::kAccuracy ? point.accuracy : point.balanced_accuracy;
+      if (score > best || (score == best && point.c < chosen_c)) {
+        best = score;
+        chosen_c = point.c;
+      }
+      summary_.cross_validation.push_back(std::move(point));
+    }
+    return chosen_c;
+  }
+
+  // Final model on all training rows.
+  LinearClassifier TrainFinalModel(double chosen_c) {
+    if (progress_ != nullptr) progress_->Start("final training", 1);
+    const Stopwatch final_training;
+    LinearClassifier model = TrainLinearSvmAtC(
+        features_, labels_, set_.class_names, chosen_c, options_, &summary_.support_vectors);
+    if (options_.probability) {
+      model = LinearClassifier(model.class_names(),
+                               model.scheme(),
+                               model.normalizer(),
+                               model.weights(),
+                               model.bias(),
+                               FitSigmoids(chosen_c));
+    }
+    summary_.final_training_seconds = final_training.Seconds();
+    if (progress_ != nullptr) {
+      progress_->Advance();
+      progress_->Finish();
+    }
+    return model;
+  }
+
+  // One Platt sigmoid per binary problem, fitted to the out-of-fold decision values at chosen_c.
+  std::vector<PlattSigmoid> FitSigmoids(double chosen_c) const {
+    const size_t g = static_cast<size_t>(
+        std::find(options_.c_grid.begin(), options_.c_grid.end(), chosen_c) -
+        options_.c_grid.begin());
+    std::vector<PlattSigmoid> sigmoids;
+    for (size_t p = 0; p < problems_.size(); ++p) {
+      std::vector<double> decisions;
+      std::vector<char> positive;
+      for (size_t i = 0; i < rows_.size(); ++i) {
+        const bool in_pair = problems_[p].negative < 0 || labels_[i] == problems_[p].positive ||
+                             labels_[i] == problems_[p].negative;
+        if (!in_pair) continue;
+        decisions.push_back(
+            out_of_fold_[g](static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(p)));
+        positive.push_back(labels_[i] == problems_[p].positive);
+      }
+      sigmoids.push_back(FitPlattSigmoid(decisions, positive));
+    }
+    return sigmoids;
+  }
+
+  const FeatureSet& set_;
+  const TrainingOptions& options_;
+  const std::string& source_;
+  ProgressReporter* progress_;
+  const CancellationToken* cancel_;
+  const int k_;  // Classes.
+  int threads_ = 1;
+  std::vector<BinaryProblem> problems_;
+  TrainingSummary summary_;
+
+  std::vector<int> rows_;  // Rows of set_ in the training split.
+  cv::Mat features_;       // Their features and labels.
+  std::vector<int> labels_;
+
+  // Per C of the grid: out-of-fold predictions and decision values per training row, and per
+  // fold the training time and accuracy.
+  std::vector<std::vector<int>> predictions_;
+  std::vector<Eigen::MatrixXd> out_of_fold_;
+  std::vector<std::vector<double>> task_seconds_;
+  std::vector<std::vector<double>> fold_accuracy_;
+};
+
+}  // namespace
+
 TrainedClassifier TrainLinearSvm(const FeatureSet& set,
                                  const TrainingOptions& options,
                                  const std::string& source,
                                  ProgressReporter* progress,
                                  const CancellationToken* cancel) {
-  const Stopwatch total;
-  options.Check();
-  CheckFeatureSet(set, source);
-  const int k = static_cast<int>(set.class_names.size());
-  if (k < 2) {
-    throw InputError(
-        ExpectedFound("at least 2 classes to train a classifier",
-                      std::to_string(k) + (k == 1 ? " ('" + set.class_names[0] + "')" : "")),
-        {source});
-  }
-  std::vector<int> rows;
-  for (size_t i = 0; i < set.rows.size(); ++i) {
-    if (set.rows[i].split == options.split) rows.push_back(static_cast<int>(i));
-  }
-  if (rows.empty()) {
-    throw InputError(ExpectedFound("rows of split '" + options.split + "'",
-                                   "none (splits present: " + DescribeSplits(set) + ")"),
-                     {source});
-  }
-  const cv::Mat features = SelectRows(set.features, rows);
-  std::vector<int> labels;
-  for (const int row : rows) labels.push_back(set.rows[row].label);
-
-  TrainingSummary summary;
-  summary.options = options;
-  summary.class_names = set.class_names;
-  summary.rows = static_cast<int64_t>(rows.size());
-  summary.dimension = set.features.cols;
-  summary.rows_per_class.assign(k, 0);
-  for (const int label : labels) ++summary.rows_per_class[label];
-  for (int c = 0; c < k; ++c) {
-    if (summary.rows_per_class[c] == 0) {
-      throw InputError("class '" + set.class_names[c] + "' has no rows in split '" + options.split +
-                           "': every class needs training examples",
-                       {source, 0, "class '" + set.class_names[c] + "'"});
-    }
-    if (options.folds > 0 && summary.rows_per_class[c] < options.folds) {
-      throw InputError(
-          ExpectedFound(
-              "at least " + std::to_string(options.folds) + " rows per class for " +
-                  std::to_string(options.folds) + "-fold cross-validation",
-              std::to_string(summary.rows_per_class[c]) + " rows of '" + set.class_names[c] + "'"),
-          {source, 0, "class '" + set.class_names[c] + "'"});
-    }
-  }
-  const int threads = ResolveThreadCount(options.threads);
-  summary.threads_used = threads;
-  const auto problems = LinearClassifier::BinaryProblems(options.scheme, k);
-
-  // Cross-validation: every (C, fold) pair is one task writing its own slot.
-  const int folds = options.folds;
-  const size_t grid = options.c_grid.size();
-  std::vector<std::vector<int>> predictions(grid, std::vector<int>(rows.size(), -1));
-  std::vector<Eigen::MatrixXd> out_of_fold(grid, Eigen::MatrixXd(rows.size(), problems.size()));
-  std::vector<std::vector<double>> task_seconds(grid, std::vector<double>(std::max(folds, 1), 0.0));
-  std::vector<std::vector<double>> fold_accuracy(grid,
-                                                 std::vector<double>(std::max(folds, 1), 0.0));
-  double chosen_c = options.c_grid.front();
-  if (folds >= 2) {
-    const std::vector<int> fold_of = StratifiedFolds(labels, k, folds, options.seed);
-    // Larger C trains longer: start those first so the pool ends together.
-    std::vector<size_t> c_order(grid);
-    for (size_t g = 0; g < grid; ++g) c_order[g] = g;
-    std::sort(c_order.begin(), c_order.end(), [&](size_t a, size_t b) {
-      return options.c_grid[a] > options.c_grid[b];
-    });
-    const size_t tasks = grid * folds;
-    if (progress != nullptr) progress->Start("cross-validation", tasks);
-    const Stopwatch cross_validation;
-    internal::ParallelFor(
-        tasks,
-        threads,
-        [&](size_t task) {
-          const size_t g = c_order[task / folds];
-          const int fold = static_cast<int>(task % folds);
-          std::vector<int> train_index, test_index;
-          for (size_t i = 0; i < rows.size(); ++i) {
-            (fold_of[i] == fold ? test_index : train_index).push_back(static_cast<int>(i));
-          }
-          std::vector<int> train_labels, test_labels;
-          for (const int i : train_index) train_labels.push_back(labels[i]);
-          for (const int i : test_index) test_labels.push_back(labels[i]);
-          const Stopwatch task_time;
-          const LinearClassifier model = TrainLinearSvmAtC(SelectRows(features, train_index),
-                                                           train_labels,
-                                                           set.class_names,
-                                                           options.c_grid[g],
-                                                           options);
-          task_seconds[g][fold] = task_time.Seconds();
-          const cv::Mat test = SelectRows(features, test_index);
-          const Eigen::MatrixXd decisions = model.DecisionValues(test);
-          const std::vector<int> predicted = model.PredictClasses(test);
-          for (size_t t = 0; t < test_index.size(); ++t) {
-            predictions[g][test_index[t]] = predicted[t];
-            out_of_fold[g].row(test_index[t]) = decisions.row(static_cast<Eigen::Index>(t));
-          }
-          fold_accuracy[g][fold] = Accuracy(test_labels, predicted);
-          if (progress != nullptr) progress->Advance();
-        },
-        [cancel] { return cancel != nullptr && cancel->IsCancelled(); });
-    if (cancel != nullptr) cancel->ThrowIfCancelled("nothing is written until training ends");
-    if (progress != nullptr) progress->Finish();
-    summary.cross_validation_seconds = cross_validation.Seconds();
-
-    double best = -1;
-    for (size_t g = 0; g < grid; ++g) {
-      CrossValidationPoint point;
-      point.c = options.c_grid[g];
-      point.accuracy = Accuracy(labels, predictions[g]);
-      point.balanced_accuracy = BalancedAccuracy(labels, predictions[g], k);
-      point.fold_accuracy = fold_accuracy[g];
-      for (const double s : task_seconds[g]) point.train_seconds += s;
-      const double score =
-          options.cv_metric == CvMetric::kAccuracy ? point.accuracy : point.balanced_accuracy;
-      if (score > best || (score == best && point.c < chosen_c)) {
-        best = score;
-        chosen_c = point.c;
-      }
-      summary.cross_validation.push_back(std::move(point));
-    }
-  }
-  summary.chosen_c = chosen_c;
-
-  // Final model on all training rows.
-  if (progress != nullptr) progress->Start("final training", 1);
-  const Stopwatch final_training;
-  LinearClassifier model = TrainLinearSvmAtC(
-      features, labels, set.class_names, chosen_c, options, &summary.support_vectors);
-  if (options.probability) {
-    const size_t g = static_cast<size_t>(
-        std::find(options.c_grid.begin(), options.c_grid.end(), chosen_c) - options.c_grid.begin());
-    std::vector<PlattSigmoid> sigmoids;
-    for (size_t p = 0; p < problems.size(); ++p) {
-      std::vector<double> decisions;
-      std::vector<char> positive;
-      for (size_t i = 0; i < rows.size(); ++i) {
-        const bool in_pair = problems[p].negative < 0 || labels[i] == problems[p].positive ||
-                             labels[i] == problems[p].negative;
-        if (!in_pair) continue;
-        decisions.push_back(
-            out_of_fold[g](static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(p)));
-        positive.push_back(labels[i] == problems[p].positive);
-      }
-      sigmoids.push_back(FitPlattSigmoid(decisions, positive));
-    }
-    model = LinearClassifier(model.class_names(),
-                             model.scheme(),
-                             model.normalizer(),
-                             model.weights(),
-                             model.bias(),
-                             std::move(sigmoids));
-  }
-  summary.final_training_seconds = final_training.Seconds();
-  if (progress != nullptr) {
-    progress->Advance();
-    progress->Finish();
-  }
-  summary.total_seconds = total.Seconds();
-  return {std::move(model), std::move(summary)};
+  return SvmTraining(set, options, source, progress, cancel).Run();
 }
 
 std::string TrainingSummary::BriefReport() const {

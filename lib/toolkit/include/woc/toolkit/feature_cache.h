@@ -26,8 +26,8 @@
 // joined with '+' ("onednn+opencv"; after rows are dropped it may name an engine none of the
 // remaining rows came from). The attribute is absent, and reads as unknown, in caches written
 // before woc recorded it and in caches holding rows whose engine nobody recorded (an older
-// cache brought up to date, or rows resumed from an interrupted run's journal, which does
-// not record it). Its absence is never an error.
+// cache brought up to date, or rows resumed from the journal of a run by an older woc, whose
+// journal did not record it; journals now do). Its absence is never an error.
 #pragma once
 
 #include <cstdint>
