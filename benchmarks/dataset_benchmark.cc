@@ -139,7 +139,13 @@ BENCHMARK(BM_Probe)->Unit(benchmark::kMicrosecond)->UseRealTime();
 BENCHMARK(BM_DecodeChecked)->Unit(benchmark::kMicrosecond)->UseRealTime();
 BENCHMARK(BM_PerceptualHash)->Unit(benchmark::kMicrosecond)->UseRealTime();
 BENCHMARK(BM_DifferenceHash)->Unit(benchmark::kMicrosecond)->UseRealTime();
-BENCHMARK(BM_NearPairsIndex)->Arg(10000)->Arg(100000)->Unit(benchmark::kMillisecond)->UseRealTime();
+// 1M only on the index: all pairs would be 5e11 comparisons (about 17 minutes).
+BENCHMARK(BM_NearPairsIndex)
+    ->Arg(10000)
+    ->Arg(100000)
+    ->Arg(1000000)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
 // At 100k one pass is 5e9 comparisons (about 10 s): Google Benchmark then runs one iteration.
 BENCHMARK(BM_NearPairsAllPairs)
     ->Arg(10000)
@@ -183,7 +189,7 @@ class RatioReporter : public benchmark::ConsoleReporter {
 
   void PrintNearPairRatios() const {
     bool header = false;
-    for (const char* n : {"10000", "100000"}) {
+    for (const char* n : {"10000", "100000", "1000000"}) {
       const auto index = seconds_.find(std::string("BM_NearPairsIndex/") + n);
       const auto all_pairs = seconds_.find(std::string("BM_NearPairsAllPairs/") + n);
       if (index == seconds_.end()) continue;
@@ -194,12 +200,25 @@ class RatioReporter : public benchmark::ConsoleReporter {
         header = true;
       }
       if (all_pairs == seconds_.end()) {
-        std::printf("  %6s hashes: index only (the all-pairs search was not run)\n", n);
+        std::printf("  %7s hashes: index only (the all-pairs search was not run)\n", n);
       } else {
-        std::printf("  %6s hashes: all pairs / index = x%.1f (both measured in this run)\n",
+        std::printf("  %7s hashes: all pairs / index = x%.1f (both measured in this run)\n",
                     n,
                     all_pairs->second / index->second);
       }
+    }
+    PrintIndexGrowth();
+  }
+
+  // How the index's time grows per 10x more hashes: x100 is quadratic, x10 linear.
+  void PrintIndexGrowth() const {
+    const char* sizes[] = {"10000", "100000", "1000000"};
+    for (size_t i = 0; i + 1 < 3; ++i) {
+      const auto small = seconds_.find(std::string("BM_NearPairsIndex/") + sizes[i]);
+      const auto large = seconds_.find(std::string("BM_NearPairsIndex/") + sizes[i + 1]);
+      if (small == seconds_.end() || large == seconds_.end()) continue;
+      std::printf("  index time from %s to %s hashes: x%.1f (quadratic would be x100)\n",
+                  sizes[i], sizes[i + 1], large->second / small->second);
     }
   }
 
