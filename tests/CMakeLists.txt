@@ -76,6 +76,7 @@ woc_add_test(toolkit/manifest_test SOURCES toolkit/manifest_test.cc LIBS woc::to
 woc_add_test(toolkit/deep_json_test SOURCES toolkit/deep_json_test.cc LIBS woc::toolkit)
 woc_add_test(toolkit/importers_test SOURCES toolkit/importers_test.cc LIBS woc::toolkit)
 woc_add_test(toolkit/tar_reader_test SOURCES toolkit/tar_reader_test.cc LIBS woc::toolkit)
+woc_add_test(toolkit/summary_partial_test SOURCES toolkit/summary_partial_test.cc LIBS woc::toolkit)
 woc_add_test(toolkit/shipped_manifests_test SOURCES toolkit/shipped_manifests_test.cc
              LIBS woc::toolkit)
 woc_add_test(toolkit/parser_property_test

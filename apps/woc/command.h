@@ -25,6 +25,12 @@ enum ExitCode : int {
   kExitInterrupted = 130,   // Stopped by Ctrl-C (128 + SIGINT; SIGTERM gives 143).
 };
 
+// The status of a run that finished: 3 when its summary says some items failed (partial()).
+template <typename Summary>
+int ExitStatusOf(const Summary& summary) {
+  return summary.partial() ? kExitPartialFailure : kExitSuccess;
+}
+
 // Options every command accepts. Defaults live here and nowhere else.
 struct CommonOptions {
   bool verbose = false;     // More detail; stack traces with errors.

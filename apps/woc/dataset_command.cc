@@ -261,7 +261,7 @@ class DatasetFetchCommand : public Command {
                      &InterruptToken());
     console.out() << summary.BriefReport() << "full summary: "
                   << (options_.out_dir / kDatasetSummaryName).string() << '\n';
-    return summary.failures.empty() ? kExitSuccess : kExitPartialFailure;
+    return ExitStatusOf(summary);
   }
 
  private:

@@ -107,7 +107,7 @@ class DetectCommand : public Command {
     const DetectionSummary summary =
         RunDetection(recording, out_, options_, classifier, progress.get(), &InterruptToken());
     console.out() << summary.BriefReport();
-    return summary.failed_frames > 0 ? kExitPartialFailure : kExitSuccess;
+    return ExitStatusOf(summary);
   }
 
  private:

@@ -144,7 +144,7 @@ class FeaturesCommand : public Command {
         summary_path_.empty() ? std::filesystem::path(output_ + ".summary.json")
                               : std::filesystem::path(summary_path_);
     WriteFileAtomically(summary_path, summary.ToJson().dump(2) + "\n");
-    return summary.failures.empty() ? kExitSuccess : kExitPartialFailure;
+    return ExitStatusOf(summary);
   }
 
  private:

@@ -90,7 +90,7 @@ class ModelFetchCommand : public Command {
     const ModelFetchSummary summary =
         FetchModel(name_, SearchPath(model_dirs_), options_, progress.get(), &InterruptToken());
     Report(console, summary, json_, summary_path_);
-    return summary.failed > 0 ? kExitPartialFailure : kExitSuccess;
+    return ExitStatusOf(summary);
   }
 
  private:

@@ -94,9 +94,7 @@ class ReproduceCommand : public Command {
     const ReproductionSummary summary =
         RunReproduction(options_, progress.get(), &InterruptToken());
     console.out() << summary.BriefReport();
-    const bool partial = summary.main.failed_images > 0 ||
-                         (!options_.validation_recording.empty() && !summary.validation);
-    return partial ? kExitPartialFailure : kExitSuccess;
+    return ExitStatusOf(summary);
   }
 
  private:

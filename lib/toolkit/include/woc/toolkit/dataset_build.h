@@ -209,6 +209,8 @@ struct DatasetBuildSummary {
 
   // Records, images per split, failures per reason, success rate per source, and the first
   // failures by id and reason.
+  // Some records or crops failed (exit status 3); they are listed in `failures`.
+  bool partial() const { return !failures.empty(); }
   std::string BriefReport() const;
   // Everything, including every failure, drop and duplicate pair.
   nlohmann::json ToJson() const;

@@ -98,6 +98,8 @@ struct DetectionSummary {
   DetectionEvaluation evaluation;
   double seconds = 0;
 
+  // Some frames could not be read or processed (exit status 3).
+  bool partial() const { return failed_frames > 0; }
   std::string BriefReport() const;
   nlohmann::json ToJson() const;
 };

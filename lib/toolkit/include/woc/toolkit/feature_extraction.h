@@ -114,6 +114,8 @@ struct FeatureExtractionSummary {
   double write_seconds = 0;    // Writing the cache.
   double total_seconds = 0;
 
+  // Some images have no features (exit status 3); they are listed in `failures`.
+  bool partial() const { return !failures.empty(); }
   // A few lines: the engine, rows computed / reused / dropped / failed, where the cache is.
   std::string BriefReport() const;
   // Everything, including each failure.

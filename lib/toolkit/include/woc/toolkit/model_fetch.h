@@ -72,6 +72,8 @@ struct ModelFetchSummary {
   int failed = 0;
   double seconds = 0;
 
+  // Some files failed (exit status 3); each says why in its `error`.
+  bool partial() const { return failed > 0; }
   std::string BriefReport() const;
   std::string ToJson() const;
 };

@@ -111,6 +111,11 @@ struct ReproductionSummary {
   std::vector<std::filesystem::path> written;  // Files written under out_dir.
   double seconds = 0;
 
+  // Some images of the main run have no features, or a validation recording was given and no
+  // Table 3 came of it (exit status 3; validation_note says why).
+  bool partial() const {
+    return main.failed_images > 0 || (!options.validation_recording.empty() && !validation);
+  }
   std::string BriefReport() const;
   nlohmann::json ToJson() const;
 };
