@@ -175,8 +175,10 @@ std::vector<cv::Mat> Int8CalibrationCrops(const std::string& model) {
         if (entry.path().extension() == ".png") files.push_back(entry.path());
       }
       std::sort(files.begin(), files.end());
-      for (size_t i = 0; i < files.size() && i < 22; ++i) {
-        const cv::Mat crop = cv::imread(files[i * files.size() / std::min<size_t>(files.size(), 22)].string());
+      // 22 per class, spread over the sorted names.
+      const size_t count = std::min<size_t>(files.size(), 22);
+      for (size_t i = 0; i < count; ++i) {
+        const cv::Mat crop = cv::imread(files[i * files.size() / count].string());
         if (!crop.empty()) crops.push_back(crop);
       }
     }

@@ -35,7 +35,7 @@ Fp32Peak MeasureFp32Peak(int trials = 5, double seconds_per_trial = 0.2);
 std::string Describe(const Fp32Peak& peak);
 
 // The crops an int8 case calibrates on (DnnFeatureExtractor::CalibrateInt8), which choose the
-// steps that run on int8 and so the speed: for "tiny-darknet", 64 of the real training crops in
+// steps that run on int8 and so the speed: for "tiny-darknet", 22 real training crops per class (66) in
 // ../shared/realdata/crops/train (spread over the classes); otherwise, and when those are
 // absent, 32 blurred noise crops (CaffeNet's weights are random, so no real crop is more real).
 std::vector<cv::Mat> Int8CalibrationCrops(const std::string& model);

@@ -107,7 +107,8 @@ class DnnFeatureExtractor : public FeatureExtractor {
   // Measures the int8 input ranges of the network on `crops` (in batches, FP32), then each
   // quantizable step's error alone on kInt8TrialCrops of them, and keeps in FP32 the steps
   // beyond kInt8FeatureErrorBudget. Throws InputError when oneDNN does not run this
-  // extractor's network in FP32 or the extractor was made without keep_opencv_network.
+  // extractor's network in FP32. Calling it on an extractor made without keep_opencv_network,
+  // or with no crops, is a programming error (InternalError).
   Int8Calibration CalibrateInt8(const std::vector<cv::Mat>& crops);
   const Int8Calibration* int8_calibration() const override {
     return options_.int8 ? &*options_.int8 : nullptr;
