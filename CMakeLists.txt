@@ -53,6 +53,10 @@ if(WOC_BUILD_TOOLKIT)
 endif()
 
 add_subdirectory(lib/runtime)
+# Rendered RGB-D frames: for `woc synth` and for the tests of the runtime's depth stages.
+if(WOC_BUILD_TOOLKIT OR WOC_BUILD_TESTS)
+  add_subdirectory(lib/synthetic)
+endif()
 if(WOC_BUILD_TOOLKIT)
   add_subdirectory(lib/toolkit)
   add_subdirectory(apps/woc)

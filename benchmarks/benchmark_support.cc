@@ -12,6 +12,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <thread>
+#include <unistd.h>
 #include <vector>
 
 #include "woc/runtime/onednn_network.h"
@@ -116,7 +117,111 @@ double RunTrial(const Kernel& kernel, int threads, double seconds) {
   return total_flops / std::chrono::duration<double>(end - start).count() / 1e9;
 }
 
+// "BM_NearPairsIndex/10000/real_time" -> "BM_NearPairsIndex/10000": the name and arguments the
+// benchmark registered, without the options Google Benchmark appends, so that a summary can
+// look a case up whatever flags it ran with. Threads() cases stay apart.
+std::string CaseName(const RunRecorder::Run& run) {
+  std::string name = run.run_name.function_name;
+  for (const std::string* part : {&run.run_name.args, &run.run_name.threads}) {
+    if (!part->empty()) name += "/" + *part;
+  }
+  return name;
+}
+
 }  // namespace
+
+RunRecorder::RunRecorder()
+    : ConsoleReporter(isatty(STDOUT_FILENO) != 0 ? OO_Defaults : OO_Tabular) {}
+
+void RunRecorder::ReportRuns(const std::vector<Run>& runs) {
+  for (const Run& run : runs) {
+    // An errored or empty run has no time per iteration to compare.
+    if (run.run_type != Run::RT_Iteration || run.error_occurred || run.iterations == 0) continue;
+    runs_[CaseName(run)].push_back(run);
+  }
+  ConsoleReporter::ReportRuns(runs);
+}
+
+std::vector<std::string> RunRecorder::Names() const {
+  std::vector<std::string> names;
+  for (const auto& [name, runs] : runs_) names.push_back(name);
+  return names;
+}
+
+const std::vector<RunRecorder::Run>& RunRecorder::Runs(const std::string& name) const {
+  static const std::vector<Run> none;
+  const auto it = runs_.find(name);
+  return it == runs_.end() ? none : it->second;
+}
+
+const RunRecorder::Run* RunRecorder::MedianRun(const std::string& name,
+                                               const std::function<double(const Run&)>& key) const {
+  std::vector<const Run*> sorted;
+  for (const Run& run : Runs(name)) sorted.push_back(&run);
+  if (sorted.empty()) return nullptr;
+  std::sort(sorted.begin(), sorted.end(), [&key](const Run* a, const Run* b) {
+    return key(*a) < key(*b);
+  });
+  return sorted[sorted.size() / 2];
+}
+
+std::optional<double> RunRecorder::Seconds(const std::string& name) const {
+  const Run* run = MedianRun(name, RealSeconds);
+  return run != nullptr ? std::optional<double>(RealSeconds(*run)) : std::nullopt;
+}
+
+std::optional<double> RunRecorder::CpuSeconds(const std::string& name) const {
+  const auto cpu_seconds = [](const Run& run) {
+    return run.cpu_accumulated_time / static_cast<double>(run.iterations);
+  };
+  const Run* run = MedianRun(name, cpu_seconds);
+  return run != nullptr ? std::optional<double>(cpu_seconds(*run)) : std::nullopt;
+}
+
+std::optional<double> RunRecorder::Counter(const std::string& name,
+                                           const std::string& counter) const {
+  // A case sets the same counters in every repetition: one without it sorts as 0.
+  const Run* run =
+      MedianRun(name, [&counter](const Run& r) { return CounterValue(r, counter).value_or(0.0); });
+  return run != nullptr ? CounterValue(*run, counter) : std::nullopt;
+}
+
+std::optional<double> RunRecorder::Ratio(const std::string& name,
+                                         const std::string& baseline) const {
+  const std::optional<double> seconds = Seconds(name);
+  const std::optional<double> baseline_seconds = Seconds(baseline);
+  if (!seconds || !baseline_seconds || *baseline_seconds <= 0) return std::nullopt;
+  return *seconds / *baseline_seconds;
+}
+
+double RealSeconds(const RunRecorder::Run& run) {
+  return run.real_accumulated_time / static_cast<double>(run.iterations);
+}
+
+std::optional<double> CounterValue(const RunRecorder::Run& run, const std::string& counter) {
+  const auto it = run.counters.find(counter);
+  if (it == run.counters.end()) return std::nullopt;
+  return it->second.value;
+}
+
+void RegisterWallTimeCase(const std::string& name,
+                          const std::function<void(benchmark::State&)>& run) {
+  benchmark::RegisterBenchmark(name.c_str(), run)->Unit(benchmark::kMillisecond)->UseRealTime();
+}
+
+int RunBenchmarks(int argc,
+                  char** argv,
+                  const std::function<void(const RunRecorder&)>& print_summary,
+                  const std::function<void()>& before_runs) {
+  benchmark::Initialize(&argc, argv);
+  if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
+  if (before_runs) before_runs();
+  RunRecorder recorder;
+  benchmark::RunSpecifiedBenchmarks(&recorder);
+  if (!recorder.Names().empty()) print_summary(recorder);
+  benchmark::Shutdown();
+  return 0;
+}
 
 fs::path SourceDir() {
   const char* dir = std::getenv("WOC_SOURCE_DIR");

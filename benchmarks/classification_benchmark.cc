@@ -17,8 +17,11 @@
 
 #include <iomanip>
 #include <iostream>
-#include <map>
+#include <optional>
 #include <random>
+#include <string>
+
+#include "benchmark_support.h"
 
 #include "woc/toolkit/svm_training.h"
 
@@ -166,44 +169,34 @@ BENCHMARK(BM_CollapsedPredictStandardized)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_TrainCrossValidated720x4096)->Arg(1)->Arg(2)->Iterations(1)->Unit(benchmark::kSecond);
 BENCHMARK(BM_TrainOnce20000x512)->Iterations(1)->Unit(benchmark::kSecond);
 
-// Keeps each case's real time per iteration, in seconds, for the ratios.
-class RecordingReporter : public benchmark::ConsoleReporter {
- public:
-  void ReportRuns(const std::vector<Run>& runs) override {
-    for (const Run& run : runs) {
-      if (run.run_type != Run::RT_Iteration) continue;
-      seconds[run.benchmark_name()] =
-          run.GetAdjustedRealTime() / benchmark::GetTimeUnitMultiplier(run.time_unit);
-    }
-    ConsoleReporter::ReportRuns(runs);
-  }
-  std::map<std::string, double> seconds;
-};
+// "<label>: 2.61e+03 x (BM_LibsvmPredict 0.00431 s, BM_CollapsedPredict 1.65e-06 s)" when both
+// ran.
+void PrintRatio(const bench::RunRecorder& runs,
+                const std::string& label,
+                const std::string& slow,
+                const std::string& fast) {
+  const std::optional<double> ratio = runs.Ratio(slow, fast);
+  if (!ratio) return;
+  std::cout << std::setprecision(3) << label << ": " << *ratio << " x (" << slow << " "
+            << *runs.Seconds(slow) << " s, " << fast << " " << *runs.Seconds(fast) << " s)\n";
+}
 
-void PrintRatio(const RecordingReporter& reporter, const std::string& label,
-                const std::string& slow, const std::string& fast) {
-  const auto a = reporter.seconds.find(slow);
-  const auto b = reporter.seconds.find(fast);
-  if (a == reporter.seconds.end() || b == reporter.seconds.end() || b->second <= 0) return;
-  std::cout << std::setprecision(3) << label << ": " << a->second / b->second << " x ("
-            << slow << " " << a->second << " s, " << fast << " " << b->second << " s)\n";
+void PrintRatios(const bench::RunRecorder& runs) {
+  PrintRatio(runs,
+             "collapsed model faster than svm_predict by",
+             "BM_LibsvmPredict",
+             "BM_CollapsedPredict");
+  PrintRatio(runs,
+             "collapsed model (standardising) faster than svm_predict by",
+             "BM_LibsvmPredict",
+             "BM_CollapsedPredictStandardized");
+  PrintRatio(runs,
+             "cross-validation speed-up with 2 threads",
+             "BM_TrainCrossValidated720x4096/1",
+             "BM_TrainCrossValidated720x4096/2");
 }
 
 }  // namespace
 }  // namespace woc
 
-int main(int argc, char** argv) {
-  benchmark::Initialize(&argc, argv);
-  if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
-  woc::RecordingReporter reporter;
-  benchmark::RunSpecifiedBenchmarks(&reporter);
-  woc::PrintRatio(reporter, "collapsed model faster than svm_predict by", "BM_LibsvmPredict",
-                  "BM_CollapsedPredict");
-  woc::PrintRatio(reporter, "collapsed model (standardising) faster than svm_predict by",
-                  "BM_LibsvmPredict", "BM_CollapsedPredictStandardized");
-  woc::PrintRatio(reporter, "cross-validation speed-up with 2 threads",
-                  "BM_TrainCrossValidated720x4096/1/iterations:1",
-                  "BM_TrainCrossValidated720x4096/2/iterations:1");
-  benchmark::Shutdown();
-  return 0;
-}
+int main(int argc, char** argv) { return woc::bench::RunBenchmarks(argc, argv, woc::PrintRatios); }

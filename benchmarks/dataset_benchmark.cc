@@ -12,9 +12,12 @@
 #include <map>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
+#include <optional>
 #include <random>
 #include <string>
 #include <vector>
+
+#include "benchmark_support.h"
 
 #include "woc/toolkit/hamming_index.h"
 #include "woc/toolkit/image_check.h"
@@ -153,87 +156,59 @@ BENCHMARK(BM_NearPairsAllPairs)
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
 
-class RatioReporter : public benchmark::ConsoleReporter {
- public:
-  void ReportRuns(const std::vector<Run>& runs) override {
-    for (const Run& run : runs) {
-      if (run.run_type == Run::RT_Iteration && !run.error_occurred) {
-        std::string name = run.benchmark_name();
-        // "BM_Imdecode/real_time" -> "BM_Imdecode"; "BM_NearPairsIndex/10000/real_time" ->
-        // "BM_NearPairsIndex/10000".
-        name = name.substr(0, name.rfind("/real_time"));
-        seconds_[name] = run.GetAdjustedRealTime();
-      }
+void PrintImageRatios(const bench::RunRecorder& runs) {
+  if (!runs.Seconds("BM_Imdecode")) return;
+  std::printf("\nPer image, relative to cv::imdecode of the same 640x480 JPEG (time ratio)\n");
+  for (const char* name :
+       {"BM_Probe", "BM_DecodeChecked", "BM_PerceptualHash", "BM_DifferenceHash"}) {
+    const std::optional<double> ratio = runs.Ratio(name, "BM_Imdecode");
+    if (ratio) std::printf("  %-20s x%.3f\n", name + 3, *ratio);
+  }
+}
+
+// How the index's time grows per 10x more hashes: x100 is quadratic, x10 linear.
+void PrintIndexGrowth(const bench::RunRecorder& runs) {
+  const char* sizes[] = {"10000", "100000", "1000000"};
+  for (size_t i = 0; i + 1 < 3; ++i) {
+    const std::optional<double> growth =
+        runs.Ratio(std::string("BM_NearPairsIndex/") + sizes[i + 1],
+                   std::string("BM_NearPairsIndex/") + sizes[i]);
+    if (!growth) continue;
+    std::printf("  index time from %s to %s hashes: x%.1f (quadratic would be x100)\n",
+                sizes[i],
+                sizes[i + 1],
+                *growth);
+  }
+}
+
+void PrintNearPairRatios(const bench::RunRecorder& runs) {
+  bool header = false;
+  for (const char* n : {"10000", "100000", "1000000"}) {
+    const std::string index = std::string("BM_NearPairsIndex/") + n;
+    if (!runs.Seconds(index)) continue;
+    if (!header) {
+      std::printf("\nNear-duplicate search, distance %d, random hashes with 10%% planted copies\n",
+                  kNearDistance);
+      header = true;
     }
-    ConsoleReporter::ReportRuns(runs);
-  }
-
-  void PrintRatios() const {
-    PrintImageRatios();
-    PrintNearPairRatios();
-  }
-
- private:
-  void PrintImageRatios() const {
-    const auto baseline = seconds_.find("BM_Imdecode");
-    if (baseline == seconds_.end()) return;
-    std::printf("\nPer image, relative to cv::imdecode of the same 640x480 JPEG (time ratio)\n");
-    for (const char* name :
-         {"BM_Probe", "BM_DecodeChecked", "BM_PerceptualHash", "BM_DifferenceHash"}) {
-      const auto it = seconds_.find(name);
-      if (it != seconds_.end()) {
-        std::printf("  %-20s x%.3f\n", name + 3, it->second / baseline->second);
-      }
-    }
-  }
-
-  void PrintNearPairRatios() const {
-    bool header = false;
-    for (const char* n : {"10000", "100000", "1000000"}) {
-      const auto index = seconds_.find(std::string("BM_NearPairsIndex/") + n);
-      const auto all_pairs = seconds_.find(std::string("BM_NearPairsAllPairs/") + n);
-      if (index == seconds_.end()) continue;
-      if (!header) {
-        std::printf(
-            "\nNear-duplicate search, distance %d, random hashes with 10%% planted copies\n",
-            kNearDistance);
-        header = true;
-      }
-      if (all_pairs == seconds_.end()) {
-        std::printf("  %7s hashes: index only (the all-pairs search was not run)\n", n);
-      } else {
-        std::printf("  %7s hashes: all pairs / index = x%.1f (both measured in this run)\n",
-                    n,
-                    all_pairs->second / index->second);
-      }
-    }
-    PrintIndexGrowth();
-  }
-
-  // How the index's time grows per 10x more hashes: x100 is quadratic, x10 linear.
-  void PrintIndexGrowth() const {
-    const char* sizes[] = {"10000", "100000", "1000000"};
-    for (size_t i = 0; i + 1 < 3; ++i) {
-      const auto small = seconds_.find(std::string("BM_NearPairsIndex/") + sizes[i]);
-      const auto large = seconds_.find(std::string("BM_NearPairsIndex/") + sizes[i + 1]);
-      if (small == seconds_.end() || large == seconds_.end()) continue;
-      std::printf("  index time from %s to %s hashes: x%.1f (quadratic would be x100)\n",
-                  sizes[i], sizes[i + 1], large->second / small->second);
+    const std::optional<double> speed_up =
+        runs.Ratio(std::string("BM_NearPairsAllPairs/") + n, index);
+    if (!speed_up) {
+      std::printf("  %7s hashes: index only (the all-pairs search was not run)\n", n);
+    } else {
+      std::printf(
+          "  %7s hashes: all pairs / index = x%.1f (both measured in this run)\n", n, *speed_up);
     }
   }
+  PrintIndexGrowth(runs);
+}
 
-  std::map<std::string, double> seconds_;
-};
+void PrintRatios(const bench::RunRecorder& runs) {
+  PrintImageRatios(runs);
+  PrintNearPairRatios(runs);
+}
 
 }  // namespace
 }  // namespace woc
 
-int main(int argc, char** argv) {
-  benchmark::Initialize(&argc, argv);
-  if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
-  woc::RatioReporter reporter;
-  benchmark::RunSpecifiedBenchmarks(&reporter);
-  reporter.PrintRatios();
-  benchmark::Shutdown();
-  return 0;
-}
+int main(int argc, char** argv) { return woc::bench::RunBenchmarks(argc, argv, woc::PrintRatios); }

@@ -10,10 +10,12 @@
 #include <benchmark/benchmark.h>
 #include <cstdio>
 #include <filesystem>
-#include <map>
+#include <optional>
 #include <string>
 #include <unistd.h>
 #include <vector>
+
+#include "benchmark_support.h"
 
 #include "woc/toolkit/atomic_file.h"
 #include "woc/toolkit/feature_cache.h"
@@ -126,55 +128,33 @@ BENCHMARK(BM_Hdf5Write)->Apply(Cases);
 BENCHMARK(BM_BinaryRead)->Apply(Cases);
 BENCHMARK(BM_Hdf5Read)->Apply(Cases);
 
-// Keeps each run's time so HDF5 can be printed relative to its baseline.
-class RatioReporter : public benchmark::ConsoleReporter {
- public:
-  void ReportRuns(const std::vector<Run>& runs) override {
-    for (const Run& run : runs) {
-      if (run.run_type == Run::RT_Iteration && !run.error_occurred) {
-        seconds_[run.benchmark_name()] = run.GetAdjustedRealTime();
-        file_mb_[run.benchmark_name()] =
-            run.counters.count("file_MB") ? static_cast<double>(run.counters.at("file_MB")) : 0.0;
-      }
-    }
-    ConsoleReporter::ReportRuns(runs);
-  }
-
-  void PrintRatios() const {
-    std::printf("\nHDF5 relative to the plain binary file (time ratio; > 1 = HDF5 slower)\n");
-    for (const auto& [name, seconds] : seconds_) {
-      for (const char* kind : {"Write", "Read"}) {
-        const std::string prefix = std::string("BM_Hdf5") + kind + "/";
-        if (name.rfind(prefix, 0) != 0) continue;
-        const std::string args = name.substr(prefix.size());
-        const auto baseline = seconds_.find(std::string("BM_Binary") + kind + "/" + args);
-        if (baseline == seconds_.end()) continue;
-        std::printf("  %-5s %-22s time x%.2f   file %.1f MB vs %.1f MB\n",
-                    kind,
-                    args.c_str(),
-                    seconds / baseline->second,
-                    file_mb_.at(name),
-                    file_mb_.at(baseline->first));
-      }
+// Each HDF5 case against the binary case of the same arguments, in the order of their names.
+void PrintRatios(const bench::RunRecorder& runs) {
+  std::printf("\nHDF5 relative to the plain binary file (time ratio; > 1 = HDF5 slower)\n");
+  for (const std::string& name : runs.Names()) {
+    for (const char* kind : {"Write", "Read"}) {
+      const std::string prefix = std::string("BM_Hdf5") + kind + "/";
+      if (name.rfind(prefix, 0) != 0) continue;
+      const std::string args = name.substr(prefix.size());
+      const std::string baseline = std::string("BM_Binary") + kind + "/" + args;
+      const std::optional<double> ratio = runs.Ratio(name, baseline);
+      if (!ratio) continue;
+      std::printf("  %-5s %-22s time x%.2f   file %.1f MB vs %.1f MB\n",
+                  kind,
+                  args.c_str(),
+                  *ratio,
+                  runs.Counter(name, "file_MB").value_or(0.0),
+                  runs.Counter(baseline, "file_MB").value_or(0.0));
     }
   }
-
- private:
-  std::map<std::string, double> seconds_;
-  std::map<std::string, double> file_mb_;
-};
+}
 
 }  // namespace
 }  // namespace woc
 
 int main(int argc, char** argv) {
-  benchmark::Initialize(&argc, argv);
-  if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
-  woc::RatioReporter reporter;
-  benchmark::RunSpecifiedBenchmarks(&reporter);
-  reporter.PrintRatios();
-  benchmark::Shutdown();
+  const int status = woc::bench::RunBenchmarks(argc, argv, woc::PrintRatios);
   std::error_code error;
   std::filesystem::remove_all(woc::ScratchDir(), error);
-  return 0;
+  return status;
 }

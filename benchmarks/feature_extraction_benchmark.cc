@@ -26,7 +26,6 @@
 // multiply-adds counted from the architecture), % of the measured peak, and throughput relative
 // to the OpenCV case of the same network, batch, workers and threads (> 1 = faster than
 // OpenCV). Nothing passes or fails on time.
-#include <algorithm>
 #include <benchmark/benchmark.h>
 #include <cstdio>
 #include <filesystem>
@@ -36,8 +35,6 @@
 #include <optional>
 #include <string>
 #include <thread>
-#include <unistd.h>
-#include <utility>
 #include <vector>
 
 #include "benchmark_support.h"
@@ -207,108 +204,86 @@ void RunCase(benchmark::State& state, const Case& c) {
   cv::setNumThreads(HardwareThreadCount());
 }
 
-// Keeps each case's crops/s to print the summary; with --benchmark_repetitions the median of
-// the repetitions.
-class SummaryReporter : public benchmark::ConsoleReporter {
- public:
-  // Colours only on a terminal (a custom reporter does not follow --benchmark_color).
-  explicit SummaryReporter(bench::Fp32Peak peak_before)
-      : ConsoleReporter(isatty(STDOUT_FILENO) != 0 ? OO_Defaults : OO_Tabular),
-        peak_before_(std::move(peak_before)) {}
+std::string Format(const char* format, double value) {
+  char text[32];
+  std::snprintf(text, sizeof(text), format, value);
+  return text;
+}
 
-  void ReportRuns(const std::vector<Run>& runs) override {
-    for (const Run& run : runs) {
-      if (run.run_type != Run::RT_Iteration || run.error_occurred) continue;
-      const auto items = run.counters.find("items_per_second");
-      if (items == run.counters.end()) continue;
-      std::string name = run.benchmark_name();
-      name = name.substr(0, name.find("/real_time"));
-      name = name.substr(0, name.find("/repeats:"));
-      crops_per_second_[name].push_back(static_cast<double>(items->second));
-    }
-    ConsoleReporter::ReportRuns(runs);
+// The peaks, the engines, what the int8 cases ran and the column titles.
+void PrintSummaryHeading(const bench::Fp32Peak& peak_before, const bench::Fp32Peak& peak_after) {
+  std::printf("\n%s before the cases, %.1f after\n",
+              bench::Describe(peak_before).c_str(),
+              peak_after.gflops);
+  std::printf(
+      "%s, %d hardware threads. ratio = crops/s over the OpenCV case of the same network, "
+      "batch, workers and threads (> 1 = faster)\n",
+      bench::EngineVersions().c_str(),
+      HardwareThreadCount());
+  for (const auto& [model, precision] : Int8Precisions()) {
+    std::printf("%s/onednn-int8: %s\n", model.c_str(), precision.c_str());
   }
+  std::printf("%-52s %4s %9s %9s %9s %7s %8s\n",
+              "case",
+              "runs",
+              "ms/crop",
+              "crops/s",
+              "GFLOP/s",
+              "% peak",
+              "ratio");
+}
 
-  // `peak_after` is measured after the cases; % peak uses the higher of the two measurements.
-  void PrintSummary(const bench::Fp32Peak& peak_after) const {
-    const bench::Fp32Peak& peak =
-        peak_after.gflops > peak_before_.gflops ? peak_after : peak_before_;
-    std::printf("\n%s before the cases, %.1f after\n",
-                bench::Describe(peak_before_).c_str(),
-                peak_after.gflops);
-    std::printf(
-        "%s, %d hardware threads. ratio = crops/s over the OpenCV case of the same network, "
-        "batch, workers and threads (> 1 = faster)\n",
-        bench::EngineVersions().c_str(),
-        HardwareThreadCount());
-    for (const auto& [model, precision] : Int8Precisions()) {
-      std::printf("%s/onednn-int8: %s\n", model.c_str(), precision.c_str());
-    }
-    std::printf("%-52s %4s %9s %9s %9s %7s %8s\n",
-                "case",
-                "runs",
-                "ms/crop",
-                "crops/s",
-                "GFLOP/s",
-                "% peak",
-                "ratio");
-    for (const Case& c : Cases()) {  // In a fixed order, whatever order they ran in.
-      const std::optional<double> rate = Median(c.Name());
-      if (!rate) continue;
-      const double gflops = *rate * 2 * MacsPerCrop(c.model) / 1e9;
-      const std::optional<double> opencv = c.engine.empty() ? std::nullopt : Median(c.OpenCvName());
-      std::printf("%-52s %4zu %9.2f %9.1f %9s %7s %8s\n",
-                  c.Name().c_str(),
-                  crops_per_second_.at(c.Name()).size(),
-                  1000.0 / *rate,
-                  *rate,
-                  gflops > 0 ? Format("%.1f", gflops).c_str() : "-",
-                  gflops > 0 && peak.gflops > 0
-                      ? Format("%.1f", 100.0 * gflops / peak.gflops).c_str()
-                      : "-",
-                  opencv ? Format("%.2f", *rate / *opencv).c_str() : "-");
-    }
-    std::printf(
-        "(medians over runs; ms/crop is wall time per crop: with 2 workers, 1 / total "
-        "throughput)\n");
+// One row per case that ran, from its median crops/s over the repetitions. `peak_after` is
+// measured after the cases; % peak uses the higher of the two measurements.
+void PrintSummary(const bench::RunRecorder& runs,
+                  const bench::Fp32Peak& peak_before,
+                  const bench::Fp32Peak& peak_after) {
+  const bench::Fp32Peak& peak = peak_after.gflops > peak_before.gflops ? peak_after : peak_before;
+  PrintSummaryHeading(peak_before, peak_after);
+  const auto crops_per_second = [&runs](const std::string& name) {
+    return runs.Counter(name, "items_per_second");
+  };
+  for (const Case& c : Cases()) {  // In a fixed order, whatever order they ran in.
+    const std::optional<double> rate = crops_per_second(c.Name());
+    if (!rate) continue;
+    const double gflops = *rate * 2 * MacsPerCrop(c.model) / 1e9;
+    const std::optional<double> opencv =
+        c.engine.empty() ? std::nullopt : crops_per_second(c.OpenCvName());
+    std::printf("%-52s %4zu %9.2f %9.1f %9s %7s %8s\n",
+                c.Name().c_str(),
+                runs.Runs(c.Name()).size(),
+                1000.0 / *rate,
+                *rate,
+                gflops > 0 ? Format("%.1f", gflops).c_str() : "-",
+                gflops > 0 && peak.gflops > 0
+                    ? Format("%.1f", 100.0 * gflops / peak.gflops).c_str()
+                    : "-",
+                opencv ? Format("%.2f", *rate / *opencv).c_str() : "-");
   }
+  std::printf(
+      "(medians over runs; ms/crop is wall time per crop: with 2 workers, 1 / total "
+      "throughput)\n");
+}
 
- private:
-  static std::string Format(const char* format, double value) {
-    char text[32];
-    std::snprintf(text, sizeof(text), format, value);
-    return text;
+void RegisterCases() {
+  for (const Case& c : Cases()) {
+    bench::RegisterWallTimeCase(c.Name(), [c](benchmark::State& state) { RunCase(state, c); });
   }
-
-  std::optional<double> Median(const std::string& name) const {
-    const auto it = crops_per_second_.find(name);
-    if (it == crops_per_second_.end() || it->second.empty()) return std::nullopt;
-    std::vector<double> rates = it->second;
-    std::sort(rates.begin(), rates.end());
-    return rates[rates.size() / 2];
-  }
-
-  bench::Fp32Peak peak_before_;
-  std::map<std::string, std::vector<double>> crops_per_second_;
-};
+}
 
 }  // namespace
 }  // namespace woc
 
+// The FP32 peak is measured once the flags are known good, and again after the cases.
 int main(int argc, char** argv) {
-  for (const woc::Case& c : woc::Cases()) {
-    benchmark::RegisterBenchmark(c.Name().c_str(),
-                                 [c](benchmark::State& state) { woc::RunCase(state, c); })
-        ->Unit(benchmark::kMillisecond)
-        ->UseRealTime();
-  }
-  benchmark::Initialize(&argc, argv);
-  if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
-  const woc::bench::Fp32Peak peak = woc::bench::MeasureFp32Peak();
-  std::printf("%s\n", woc::bench::Describe(peak).c_str());
-  woc::SummaryReporter reporter(peak);
-  benchmark::RunSpecifiedBenchmarks(&reporter);
-  reporter.PrintSummary(woc::bench::MeasureFp32Peak());
-  benchmark::Shutdown();
-  return 0;
+  woc::RegisterCases();
+  woc::bench::Fp32Peak peak_before;
+  const auto measure_peak_before = [&peak_before] {
+    peak_before = woc::bench::MeasureFp32Peak();
+    std::printf("%s\n", woc::bench::Describe(peak_before).c_str());
+  };
+  const auto print_summary = [&peak_before](const woc::bench::RunRecorder& runs) {
+    woc::PrintSummary(runs, peak_before, woc::bench::MeasureFp32Peak());
+  };
+  return woc::bench::RunBenchmarks(argc, argv, print_summary, measure_peak_before);
 }

@@ -338,233 +338,211 @@ void RunCase(benchmark::State& state, const Case& c) {
   state.SetItemsProcessed(static_cast<int64_t>(state.iterations()) * kFrames);
 }
 
-// Keeps each case's per-frame counters to print the Table 4 blocks; with
-// --benchmark_repetitions the run with the median total.
-class SummaryReporter : public benchmark::ConsoleReporter {
- public:
-  // Colours only on a terminal (a custom reporter does not follow --benchmark_color).
-  SummaryReporter() : ConsoleReporter(isatty(STDOUT_FILENO) != 0 ? OO_Defaults : OO_Tabular) {}
-
-  void ReportRuns(const std::vector<Run>& runs) override {
-    ConsoleReporter::ReportRuns(runs);
-    for (const Run& run : runs) {
-      if (run.run_type != Run::RT_Iteration || run.error_occurred || run.iterations == 0) continue;
-      std::string name = run.benchmark_name();
-      name = name.substr(0, name.find("/real_time"));
-      name = name.substr(0, name.find("/repeats:"));
-      const auto value = [&run](const char* counter) {
-        const auto it = run.counters.find(counter);
-        return it == run.counters.end() ? 0.0 : static_cast<double>(it->second);
-      };
-      results_[name].push_back(
-          {value("seg_ms") + value("roi_ms"),
-           value("feat_ms"),
-           value("dec_ms"),
-           value("total_ms"),
-           value("rois"),
-           value("obstacles"),
-           run.real_accumulated_time * 1000.0 / (static_cast<double>(run.iterations) * kFrames)});
-    }
-  }
-
-  void PrintSummary() const {
-    std::printf(
-        "\nTable 4 layout: ms per 640x480 frame (mean over %d synthetic warehouse frames), "
-        "one frame at a time, extractor on all %d hardware threads; %s.\n"
-        "Times depend on the machine; the paper's are from a dual-core laptop.\n",
-        kFrames,
-        HardwareThreadCount(),
-        bench::EngineVersions().c_str());
-    const Figures* baseline = Median("segmentation-only");
-    const std::vector<Case> cases = Cases();
-    for (size_t i = 0; i < cases.size(); ++i) {
-      if (i > 0 && cases[i - 1].model == cases[i].model) continue;  // Printed with the first.
-      std::vector<Column> columns;
-      for (const Case& c : cases) {
-        const Figures* f = c.model == cases[i].model ? Median(c.Name()) : nullptr;
-        if (f != nullptr) columns.push_back({c, f, results_.at(c.Name()).size()});
-      }
-      if (columns.size() == 1) PrintBlock(columns.front(), baseline);
-      if (columns.size() > 1) PrintEngines(columns, baseline);
-    }
-    if (!fs::is_directory(TinyDarknetFiles())) {
-      std::printf("\ntiny-darknet: skipped, no %s\n", TinyDarknetFiles().string().c_str());
-    }
-  }
-
- private:
-  struct Figures {
-    double segmentation_ms;  // Segmentation and ROIs (projection, size filter).
-    double feature_ms;
-    double decision_ms;
-    double total_ms;
-    double rois;  // Classified per frame.
-    double obstacles;
-    double wall_ms;  // Google Benchmark's real time per frame.
-  };
-  struct Column {
-    Case c;
-    const Figures* figures;
-    size_t runs;
-  };
-
-  // One case: stage | woc ms/frame | paper ms | woc/paper.
-  static void PrintBlock(const Column& column, const Figures* baseline) {
-    const Figures& f = *column.figures;
-    std::printf("\n%s (%s): %zu run(s), %.2f obstacles/frame, %.2f ROIs classified/frame\n",
-                column.c.Name().c_str(),
-                column.c.description.c_str(),
-                column.runs,
-                f.obstacles,
-                f.rois);
-    std::printf("  %-36s %14s %10s %10s\n", "stage", "woc ms/frame", "paper ms", "woc/paper");
-    PrintRow("segmentation (depth to ROIs)", f.segmentation_ms, PaperMs("segmentation"));
-    PrintRow("feature extraction (all ROIs)", f.feature_ms, PaperMs("features"));
-    if (f.rois > 0) {
-      std::printf("  %-36s %14.2f %10s %10s\n", "  per ROI", f.feature_ms / f.rois, "-", "-");
-    }
-    PrintRow("classification (SVMs + size prior)", f.decision_ms, PaperMs("classification"));
-    PrintRow("total", f.total_ms, PaperMs("total"));
-    std::printf("  %-36s %14.2f\n", "(wall time per frame)", f.wall_ms);
-    if (baseline != nullptr && baseline->total_ms > 0) {
-      std::printf("  total / segmentation-only baseline (%.2f ms): %.2fx\n",
-                  baseline->total_ms,
-                  f.total_ms / baseline->total_ms);
-    }
-  }
-
-  // One network on several engines: stage | <engine> ms per column | <engine>/<first> per
-  // further column | paper ms. The ratios are against the first column (OpenCV) and shown for
-  // the CNN stage and the whole frame only: the other stages do not depend on the engine.
-  static void PrintEngines(const std::vector<Column>& columns, const Figures* baseline) {
-    PrintEnginesHeading(columns);
-    const auto row = [&columns](const char* stage, auto value, bool with_ratio, double paper) {
-      PrintEngineRow(columns, stage, value, with_ratio, paper);
-    };
-    row("segmentation (depth to ROIs)",
-        [](const Figures& f) { return f.segmentation_ms; },
-        false,
-        PaperMs("segmentation"));
-    row("feature extraction (all ROIs)",
-        [](const Figures& f) { return f.feature_ms; },
-        true,
-        PaperMs("features"));
-    const bool all_have_rois = std::all_of(
-        columns.begin(), columns.end(), [](const Column& c) { return c.figures->rois > 0; });
-    if (all_have_rois) {
-      row("  per ROI", [](const Figures& f) { return f.feature_ms / f.rois; }, true, 0);
-    }
-    row("classification (SVMs + size prior)",
-        [](const Figures& f) { return f.decision_ms; },
-        false,
-        PaperMs("classification"));
-    row("total", [](const Figures& f) { return f.total_ms; }, true, PaperMs("total"));
-    row("(wall time per frame)", [](const Figures& f) { return f.wall_ms; }, true, 0);
-    row("ROIs classified per frame", [](const Figures& f) { return f.rois; }, false, 0);
-    if (baseline != nullptr && baseline->total_ms > 0) {
-      std::printf("  total / segmentation-only baseline (%.2f ms):", baseline->total_ms);
-      for (const Column& c : columns) {
-        std::printf("%s %.2fx %s",
-                    &c == &columns.front() ? "" : ",",
-                    c.figures->total_ms / baseline->total_ms,
-                    c.c.engine.c_str());
-      }
-      std::printf("\n");
-    }
-  }
-
-  // A number's column is at least 10 wide, or as wide as its title.
-  static int Width(const std::string& title) {
-    return std::max(10, static_cast<int>(title.size()));
-  }
-  static std::string MsTitle(const Column& column) { return column.c.engine + " ms"; }
-  static std::string RatioTitle(const Column& column, const Column& first) {
-    return column.c.engine + "/" + first.c.engine;
-  }
-
-  // "<model> (<description>): 3 + 3 + 3 run(s), ..." and the column titles.
-  static void PrintEnginesHeading(const std::vector<Column>& columns) {
-    const Column& first = columns.front();
-    std::string runs;
-    for (const Column& c : columns) runs += (runs.empty() ? "" : " + ") + std::to_string(c.runs);
-    std::printf("\n%s (%s): %s run(s), %.2f obstacles/frame\n",
-                first.c.model.c_str(),
-                first.c.description.c_str(),
-                runs.c_str(),
-                first.figures->obstacles);
-    std::printf("  %-36s", "stage");
-    for (const Column& c : columns) std::printf(" %*s", Width(MsTitle(c)), MsTitle(c).c_str());
-    for (size_t i = 1; i < columns.size(); ++i) {
-      const std::string title = RatioTitle(columns[i], first);
-      std::printf(" %*s", Width(title), title.c_str());
-    }
-    std::printf(" %10s\n", "paper ms");
-  }
-
-  // One row of PrintEngines: `value` of each column, then its ratio to the first column's when
-  // `with_ratio` (else "-"), then `paper` ms when > 0 (else "-").
-  template <typename Value>
-  static void PrintEngineRow(const std::vector<Column>& columns,
-                             const char* stage,
-                             Value value,
-                             bool with_ratio,
-                             double paper) {
-    const Column& first = columns.front();
-    std::printf("  %-36s", stage);
-    for (const Column& c : columns) std::printf(" %*.2f", Width(MsTitle(c)), value(*c.figures));
-    const double first_value = value(*first.figures);
-    for (size_t i = 1; i < columns.size(); ++i) {
-      const int width = Width(RatioTitle(columns[i], first));
-      if (with_ratio && first_value > 0) {
-        std::printf(" %*.3f", width, value(*columns[i].figures) / first_value);
-      } else {
-        std::printf(" %*s", width, "-");
-      }
-    }
-    if (paper > 0) {
-      std::printf(" %10.2f\n", paper);
-    } else {
-      std::printf(" %10s\n", "-");
-    }
-  }
-
-  static void PrintRow(const char* stage, double woc_ms, double paper_ms) {
-    std::printf("  %-36s %14.2f %10.2f %10.3f\n", stage, woc_ms, paper_ms, woc_ms / paper_ms);
-  }
-
-  const Figures* Median(const std::string& name) const {
-    const auto it = results_.find(name);
-    if (it == results_.end() || it->second.empty()) return nullptr;
-    std::vector<const Figures*> sorted;
-    for (const Figures& f : it->second) sorted.push_back(&f);
-    std::sort(sorted.begin(), sorted.end(), [](const Figures* a, const Figures* b) {
-      return a->total_ms < b->total_ms;
-    });
-    return sorted[sorted.size() / 2];
-  }
-
-  std::map<std::string, std::vector<Figures>> results_;
+// A case's figures per frame, from the counters of one of its runs.
+struct Figures {
+  double segmentation_ms;  // Segmentation and ROIs (projection, size filter).
+  double feature_ms;
+  double decision_ms;
+  double total_ms;
+  double rois;  // Classified per frame.
+  double obstacles;
+  double wall_ms;  // Google Benchmark's real time per frame.
 };
+
+Figures FiguresOf(const bench::RunRecorder::Run& run) {
+  const auto value = [&run](const char* counter) {
+    return bench::CounterValue(run, counter).value_or(0.0);
+  };
+  return {value("seg_ms") + value("roi_ms"),
+          value("feat_ms"),
+          value("dec_ms"),
+          value("total_ms"),
+          value("rois"),
+          value("obstacles"),
+          bench::RealSeconds(run) * 1000.0 / kFrames};
+}
+
+// With --benchmark_repetitions the run with the median total; nullopt when the case did not run.
+std::optional<Figures> MedianFigures(const bench::RunRecorder& runs, const std::string& name) {
+  const bench::RunRecorder::Run* run = runs.MedianRun(name, [](const bench::RunRecorder::Run& r) {
+    return bench::CounterValue(r, "total_ms").value_or(0.0);
+  });
+  return run != nullptr ? std::optional<Figures>(FiguresOf(*run)) : std::nullopt;
+}
+
+struct Column {
+  Case c;
+  Figures figures;
+  size_t runs;
+};
+
+void PrintRow(const char* stage, double woc_ms, double paper_ms) {
+  std::printf("  %-36s %14.2f %10.2f %10.3f\n", stage, woc_ms, paper_ms, woc_ms / paper_ms);
+}
+
+// One case: stage | woc ms/frame | paper ms | woc/paper.
+void PrintBlock(const Column& column, const std::optional<Figures>& baseline) {
+  const Figures& f = column.figures;
+  std::printf("\n%s (%s): %zu run(s), %.2f obstacles/frame, %.2f ROIs classified/frame\n",
+              column.c.Name().c_str(),
+              column.c.description.c_str(),
+              column.runs,
+              f.obstacles,
+              f.rois);
+  std::printf("  %-36s %14s %10s %10s\n", "stage", "woc ms/frame", "paper ms", "woc/paper");
+  PrintRow("segmentation (depth to ROIs)", f.segmentation_ms, PaperMs("segmentation"));
+  PrintRow("feature extraction (all ROIs)", f.feature_ms, PaperMs("features"));
+  if (f.rois > 0) {
+    std::printf("  %-36s %14.2f %10s %10s\n", "  per ROI", f.feature_ms / f.rois, "-", "-");
+  }
+  PrintRow("classification (SVMs + size prior)", f.decision_ms, PaperMs("classification"));
+  PrintRow("total", f.total_ms, PaperMs("total"));
+  std::printf("  %-36s %14.2f\n", "(wall time per frame)", f.wall_ms);
+  if (baseline && baseline->total_ms > 0) {
+    std::printf("  total / segmentation-only baseline (%.2f ms): %.2fx\n",
+                baseline->total_ms,
+                f.total_ms / baseline->total_ms);
+  }
+}
+
+// A number's column is at least 10 wide, or as wide as its title.
+int Width(const std::string& title) { return std::max(10, static_cast<int>(title.size())); }
+std::string MsTitle(const Column& column) { return column.c.engine + " ms"; }
+std::string RatioTitle(const Column& column, const Column& first) {
+  return column.c.engine + "/" + first.c.engine;
+}
+
+// "<model> (<description>): 3 + 3 + 3 run(s), ..." and the column titles.
+void PrintEnginesHeading(const std::vector<Column>& columns) {
+  const Column& first = columns.front();
+  std::string runs;
+  for (const Column& c : columns) runs += (runs.empty() ? "" : " + ") + std::to_string(c.runs);
+  std::printf("\n%s (%s): %s run(s), %.2f obstacles/frame\n",
+              first.c.model.c_str(),
+              first.c.description.c_str(),
+              runs.c_str(),
+              first.figures.obstacles);
+  std::printf("  %-36s", "stage");
+  for (const Column& c : columns) std::printf(" %*s", Width(MsTitle(c)), MsTitle(c).c_str());
+  for (size_t i = 1; i < columns.size(); ++i) {
+    const std::string title = RatioTitle(columns[i], first);
+    std::printf(" %*s", Width(title), title.c_str());
+  }
+  std::printf(" %10s\n", "paper ms");
+}
+
+// One row of PrintEngines: `value` of each column, then its ratio to the first column's when
+// `with_ratio` (else "-"), then `paper` ms when > 0 (else "-").
+template <typename Value>
+void PrintEngineRow(const std::vector<Column>& columns,
+                    const char* stage,
+                    Value value,
+                    bool with_ratio,
+                    double paper) {
+  const Column& first = columns.front();
+  std::printf("  %-36s", stage);
+  for (const Column& c : columns) std::printf(" %*.2f", Width(MsTitle(c)), value(c.figures));
+  const double first_value = value(first.figures);
+  for (size_t i = 1; i < columns.size(); ++i) {
+    const int width = Width(RatioTitle(columns[i], first));
+    if (with_ratio && first_value > 0) {
+      std::printf(" %*.3f", width, value(columns[i].figures) / first_value);
+    } else {
+      std::printf(" %*s", width, "-");
+    }
+  }
+  if (paper > 0) {
+    std::printf(" %10.2f\n", paper);
+  } else {
+    std::printf(" %10s\n", "-");
+  }
+}
+
+// One network on several engines: stage | <engine> ms per column | <engine>/<first> per
+// further column | paper ms. The ratios are against the first column (OpenCV) and shown for
+// the CNN stage and the whole frame only: the other stages do not depend on the engine.
+void PrintEngines(const std::vector<Column>& columns, const std::optional<Figures>& baseline) {
+  PrintEnginesHeading(columns);
+  const auto row = [&columns](const char* stage, auto value, bool with_ratio, double paper) {
+    PrintEngineRow(columns, stage, value, with_ratio, paper);
+  };
+  row("segmentation (depth to ROIs)",
+      [](const Figures& f) { return f.segmentation_ms; },
+      false,
+      PaperMs("segmentation"));
+  row("feature extraction (all ROIs)",
+      [](const Figures& f) { return f.feature_ms; },
+      true,
+      PaperMs("features"));
+  const bool all_have_rois = std::all_of(
+      columns.begin(), columns.end(), [](const Column& c) { return c.figures.rois > 0; });
+  if (all_have_rois) {
+    row("  per ROI", [](const Figures& f) { return f.feature_ms / f.rois; }, true, 0);
+  }
+  row("classification (SVMs + size prior)",
+      [](const Figures& f) { return f.decision_ms; },
+      false,
+      PaperMs("classification"));
+  row("total", [](const Figures& f) { return f.total_ms; }, true, PaperMs("total"));
+  row("(wall time per frame)", [](const Figures& f) { return f.wall_ms; }, true, 0);
+  row("ROIs classified per frame", [](const Figures& f) { return f.rois; }, false, 0);
+  if (baseline && baseline->total_ms > 0) {
+    std::printf("  total / segmentation-only baseline (%.2f ms):", baseline->total_ms);
+    for (const Column& c : columns) {
+      std::printf("%s %.2fx %s",
+                  &c == &columns.front() ? "" : ",",
+                  c.figures.total_ms / baseline->total_ms,
+                  c.c.engine.c_str());
+    }
+    std::printf("\n");
+  }
+}
+
+// One block per model, in the order of Cases(): the cases of a model that ran, side by side.
+void PrintSummary(const bench::RunRecorder& runs) {
+  std::printf(
+      "\nTable 4 layout: ms per 640x480 frame (mean over %d synthetic warehouse frames), "
+      "one frame at a time, extractor on all %d hardware threads; %s.\n"
+      "Times depend on the machine; the paper's are from a dual-core laptop.\n",
+      kFrames,
+      HardwareThreadCount(),
+      bench::EngineVersions().c_str());
+  const std::optional<Figures> baseline = MedianFigures(runs, "segmentation-only");
+  const std::vector<Case> cases = Cases();
+  for (size_t i = 0; i < cases.size(); ++i) {
+    if (i > 0 && cases[i - 1].model == cases[i].model) continue;  // Printed with the first.
+    std::vector<Column> columns;
+    for (const Case& c : cases) {
+      if (c.model != cases[i].model) continue;
+      const std::optional<Figures> f = MedianFigures(runs, c.Name());
+      if (f) columns.push_back({c, *f, runs.Runs(c.Name()).size()});
+    }
+    if (columns.size() == 1) PrintBlock(columns.front(), baseline);
+    if (columns.size() > 1) PrintEngines(columns, baseline);
+  }
+  if (!fs::is_directory(TinyDarknetFiles())) {
+    std::printf("\ntiny-darknet: skipped, no %s\n", TinyDarknetFiles().string().c_str());
+  }
+}
+
+void RegisterCases() {
+  for (const Case& c : Cases()) {
+    bench::RegisterWallTimeCase(c.Name(), [c](benchmark::State& state) { RunCase(state, c); });
+  }
+}
+
+// Before the runs, so the note stands above Google Benchmark's table.
+void NoteMissingTinyDarknet() {
+  if (!fs::is_directory(TinyDarknetFiles())) {
+    std::printf("note: no %s, the tiny-darknet case is skipped\n",
+                TinyDarknetFiles().string().c_str());
+  }
+}
 
 }  // namespace
 }  // namespace woc
 
 int main(int argc, char** argv) {
-  for (const woc::Case& c : woc::Cases()) {
-    benchmark::RegisterBenchmark(c.Name().c_str(),
-                                 [c](benchmark::State& state) { woc::RunCase(state, c); })
-        ->Unit(benchmark::kMillisecond)
-        ->UseRealTime();
-  }
-  benchmark::Initialize(&argc, argv);
-  if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
-  if (!std::filesystem::is_directory(woc::TinyDarknetFiles())) {
-    std::printf("note: no %s, the tiny-darknet case is skipped\n",
-                woc::TinyDarknetFiles().string().c_str());
-  }
-  woc::SummaryReporter reporter;
-  benchmark::RunSpecifiedBenchmarks(&reporter);
-  reporter.PrintSummary();
-  benchmark::Shutdown();
-  return 0;
+  woc::RegisterCases();
+  return woc::bench::RunBenchmarks(argc, argv, woc::PrintSummary, woc::NoteMissingTinyDarknet);
 }

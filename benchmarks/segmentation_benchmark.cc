@@ -5,12 +5,13 @@
 #include <benchmark/benchmark.h>
 #include <chrono>
 #include <cstdio>
-#include <map>
 #include <nanoflann.hpp>
 #include <unordered_map>
 
+#include "benchmark_support.h"
+
 #include "woc/runtime/depth_segmentation.h"
-#include "woc/toolkit/synthetic_scene.h"
+#include "woc/synthetic/synthetic_scene.h"
 
 namespace woc {
 namespace {
@@ -128,46 +129,11 @@ void BM_BaselineRadius3d(benchmark::State& state) {
 }
 BENCHMARK(BM_BaselineRadius3d)->Unit(benchmark::kMillisecond)->MinTime(1.0);
 
-// Keeps each benchmark's time per iteration for the table printed at the end.
-class TableReporter : public benchmark::ConsoleReporter {
- public:
-  void ReportRuns(const std::vector<Run>& runs) override {
-    ConsoleReporter::ReportRuns(runs);
-    for (const Run& run : runs) {
-      if (run.run_type != Run::RT_Iteration || run.iterations == 0) continue;
-      // "BM_Segmentation/min_time:1.000" -> "BM_Segmentation". CPU time: the machine is shared.
-      const std::string name = run.benchmark_name().substr(0, run.benchmark_name().find('/'));
-      milliseconds_[name] = run.cpu_accumulated_time * 1000.0 / static_cast<double>(run.iterations);
-      const auto it = run.counters.find("clusters");
-      if (it != run.counters.end()) clusters_[name] = it->second.value;
-    }
-  }
-  double Milliseconds(const std::string& name) const {
-    const auto it = milliseconds_.find(name);
-    return it == milliseconds_.end() ? 0 : it->second;
-  }
-  double Clusters(const std::string& name) const {
-    const auto it = clusters_.find(name);
-    return it == clusters_.end() ? 0 : it->second;
-  }
-
- private:
-  std::map<std::string, double> milliseconds_;
-  std::map<std::string, double> clusters_;
-};
-
-}  // namespace
-}  // namespace woc
-
-int main(int argc, char** argv) {
-  benchmark::Initialize(&argc, argv);
-  if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
-  woc::TableReporter reporter;
-  benchmark::RunSpecifiedBenchmarks(&reporter);
-  benchmark::Shutdown();
-  const double ours = reporter.Milliseconds("BM_Segmentation");
-  const double baseline = reporter.Milliseconds("BM_BaselineRadius3d");
-  if (ours <= 0 || baseline <= 0) return 0;  // Filtered out: no table.
+// CPU time, not wall time: the machine is shared.
+void PrintTable(const bench::RunRecorder& runs) {
+  const double ours = runs.CpuSeconds("BM_Segmentation").value_or(0.0) * 1000.0;
+  const double baseline = runs.CpuSeconds("BM_BaselineRadius3d").value_or(0.0) * 1000.0;
+  if (ours <= 0 || baseline <= 0) return;  // Filtered out: no table.
   std::printf(
       "\nTable 4 layout (CPU ms per 640x480 frame, crowded scene of ten objects, 1 thread)\n");
   std::printf(
@@ -179,10 +145,14 @@ int main(int argc, char** argv) {
               baseline,
               baseline / ours);
   std::printf("clusters found: woc %.0f, baseline %.0f (ten objects placed)\n",
-              reporter.Clusters("BM_Segmentation"),
-              reporter.Clusters("BM_BaselineRadius3d"));
+              runs.Counter("BM_Segmentation", "clusters").value_or(0.0),
+              runs.Counter("BM_BaselineRadius3d", "clusters").value_or(0.0));
   std::printf(
       "(feature extraction, classification and total rows come with the classifier "
       "benchmark)\n");
-  return 0;
 }
+
+}  // namespace
+}  // namespace woc
+
+int main(int argc, char** argv) { return woc::bench::RunBenchmarks(argc, argv, woc::PrintTable); }

@@ -39,9 +39,12 @@ woc_add_test(runtime/hog_feature_extractor_test SOURCES runtime/hog_feature_extr
              LIBS woc::runtime)
 woc_add_test(runtime/feature_extractor_factory_test
              SOURCES runtime/feature_extractor_factory_test.cc LIBS woc_test_networks)
+woc_add_test(runtime/feature_pooling_test SOURCES runtime/feature_pooling_test.cc LIBS woc::runtime)
 woc_add_test(runtime/tiny_darknet_test SOURCES runtime/tiny_darknet_test.cc LIBS woc_test_networks)
 woc_add_test(runtime/utf8_for_json_test SOURCES runtime/utf8_for_json_test.cc LIBS woc::runtime)
 woc_add_test(runtime/int8_calibration_test SOURCES runtime/int8_calibration_test.cc LIBS woc::runtime)
+woc_add_test(runtime/assignment_test SOURCES runtime/assignment_test.cc LIBS woc::runtime)
+woc_add_test(runtime/tracker_test SOURCES runtime/tracker_test.cc LIBS woc::runtime)
 
 # Installs the runtime into a scratch prefix and builds a small vehicle-side project against it.
 add_test(NAME install/consumer_test
@@ -54,6 +57,12 @@ add_test(NAME install/consumer_test
                  -P "${CMAKE_CURRENT_SOURCE_DIR}/install/consumer_test.cmake")
 set_tests_properties(install/consumer_test PROPERTIES TIMEOUT 600)
 
+# The segmentation and pipeline tests render their depth frames with woc::synthetic's ray caster,
+# which needs only the runtime, so they run in a runtime-only build too.
+woc_add_test(runtime/depth_segmentation_test SOURCES runtime/depth_segmentation_test.cc
+             LIBS woc::synthetic)
+woc_add_test(runtime/pipeline_test SOURCES runtime/pipeline_test.cc LIBS woc::synthetic)
+
 # Everything below links woc::toolkit or runs the woc command.
 if(NOT WOC_BUILD_TOOLKIT)
   return()
@@ -64,10 +73,6 @@ add_library(woc_test_http STATIC support/http_test_server.cc)
 target_include_directories(woc_test_http PUBLIC "${CMAKE_CURRENT_SOURCE_DIR}/support")
 woc_set_warnings(woc_test_http)
 
-# The segmentation and pipeline tests render their depth frames with the toolkit's ray caster.
-woc_add_test(runtime/depth_segmentation_test SOURCES runtime/depth_segmentation_test.cc
-             LIBS woc::toolkit)
-woc_add_test(runtime/pipeline_test SOURCES runtime/pipeline_test.cc LIBS woc::toolkit)
 woc_add_test(runtime/bundle_obstacle_classifier_test SOURCES runtime/bundle_obstacle_classifier_test.cc
              LIBS woc::toolkit woc_test_networks)
 
@@ -101,6 +106,7 @@ woc_add_test(toolkit/real_crops_training_test SOURCES toolkit/real_crops_trainin
 woc_add_test(toolkit/engine_equivalence_test SOURCES toolkit/engine_equivalence_test.cc
              LIBS woc::toolkit woc_test_networks)
 woc_add_test(toolkit/image_dataset_test SOURCES toolkit/image_dataset_test.cc LIBS woc::toolkit)
+woc_add_test(toolkit/csv_reader_test SOURCES toolkit/csv_reader_test.cc LIBS woc::toolkit)
 # The kill-and-resume tests run feature_cache_helper (ExtractFeatures with a slow fake extractor)
 # as a child process and SIGKILL it.
 add_executable(feature_cache_helper toolkit/feature_cache_helper.cc)

@@ -56,7 +56,8 @@ class FeaturesCommand : public Command {
            "--model", extractor_.model, "Model description name in the model search path, or hog")
         ->check(NotEmpty("a model name"))
         ->capture_default_str();
-    app.add_option("--layer", extractor_.layer, "Layer to read (default: the description's)");
+    app.add_option("--layer", extractor_.layer,
+                   "Layer or recipe to make (default: the description's default_layer)");
     AddEngineOption(app, extractor_.engine);
     app.add_flag("--int8",
                  int8_,
@@ -93,6 +94,12 @@ class FeaturesCommand : public Command {
                    "Class order, comma-separated (default: sorted names)")
         ->check(NotEmpty("a class name"))
         ->delimiter(',');
+    app.add_option("--groups",
+                   options_.dataset_options.groups_file,
+                   "CSV giving each image its source photo, so cross-validation keeps a photo's "
+                   "crops in one fold: a \"path\" column (relative to the CSV's folder) and a "
+                   "\"group\" or \"photo\" column")
+        ->type_name("FILE.csv");
     app.add_option(
            "--layout", layout_, "Dataset form: auto, index, class-folders, split-class-folders")
         ->check(OneOf(LayoutNames()))

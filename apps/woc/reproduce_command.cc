@@ -36,15 +36,23 @@ class ReproduceCommand : public Command {
                    options_.feature_model,
                    "Feature model description name (models/NAME.json), or hog")
         ->capture_default_str();
-    app.add_option("--layer", options_.layer, "Layer of the main run (default: the description's)");
+    app.add_option("--layer", options_.layer,
+                   "Layer or feature recipe of the main run (default: the description's)");
+    app.add_option("--groups", options_.groups_file,
+                   "CSV of the dataset's images and source photos (columns path and group or "
+                   "photo): cross-validation keeps a photo's crops in one fold")
+        ->check(CLI::ExistingFile);
     AddEngineOption(app, options_.engine);
     app.add_flag("--int8",
                  options_.int8,
                  "Features on int8 (oneDNN), each layer calibrated on the training split first; "
                  "the models then run int8 in detection too");
-    app.add_option("--compare-layers",
+    app.add_option("--compare-recipes,--compare-layers",
                    options_.compare_layers,
-                   "More layers to train and test for the layer comparison (e.g. fc6 pool5)");
+                   "More feature recipes or layers to train and test beside the main run (e.g. "
+                   "leaky18-meanmax, or fc6 pool5): cross-validated accuracy on the training "
+                   "split, test accuracy per class with bootstrap intervals, and McNemar's test "
+                   "against the main run (--layer), in layers.md");
     app.add_option("--clutter-class",
                    options_.clutter_class,
                    "A dataset class left out of the main run and added in a second one");

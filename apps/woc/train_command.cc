@@ -1,5 +1,6 @@
 // woc train: linear SVMs on a feature cache's training split, C by cross-validation, written
-// as a trained model folder (manifest.json, weights.bin, training_summary.json).
+// as a trained model folder (manifest.json, weights.bin, training_summary.json); with
+// --select-recipe, first the features themselves chosen among several caches by cross-validation.
 #include <functional>
 
 #include "command.h"
@@ -29,9 +30,14 @@ CLI::Option* AddEnumOption(CLI::App& app, const std::string& name, Enum& field,
 class TrainCommand : public Command {
  public:
   void Configure(CLI::App& app) override {
-    app.add_option("cache", cache_, "Feature cache (HDF5) with a training split")
+    app.add_option("cache", caches_,
+                   "Feature cache (HDF5) with a training split; with --select-recipe, several "
+                   "caches of the same images with different features (one per recipe)")
         ->required()
         ->check(CLI::ExistingFile);
+    app.add_flag("--select-recipe", select_,
+                 "Cross-validate every cache given on the training split and train on the one "
+                 "with the best balanced accuracy (the test split is never read)");
     app.add_option("--out", out_, "Trained model folder to write, e.g. models/trained/NAME")
         ->required();
     AddEnumOption<SvmTrainer>(app, "--trainer", options_.trainer,
@@ -50,7 +56,8 @@ class TrainCommand : public Command {
         ->delimiter(',')
         ->capture_default_str();
     app.add_option("--folds", options_.folds,
-                   "Stratified cross-validation folds (0 = none; needs a single C)")
+                   "Stratified cross-validation folds, by group when the cache's rows have "
+                   "groups (woc features --groups), else by row (0 = none; needs a single C)")
         ->check(FoldCount())
         ->capture_default_str();
     AddEnumOption<ClassWeighting>(app, "--class-weights", options_.class_weights,
@@ -78,16 +85,26 @@ class TrainCommand : public Command {
     options_.threads = console.common().threads;
     options_.Check();
     auto progress = console.MakeProgress();
+    if (caches_.size() > 1 && !select_) {
+      throw UsageError(ExpectedFound("one feature cache (or --select-recipe to choose among " +
+                                         std::to_string(caches_.size()) + ")",
+                                     std::to_string(caches_.size()) + " caches"));
+    }
     const TrainModelSummary summary =
-        TrainModelFromCache(cache_, out_, options_, progress.get(), &InterruptToken());
-    console.out() << summary.training.BriefReport() << "model written to " << out_
+        select_ ? TrainModelSelectingFeatures({caches_.begin(), caches_.end()}, out_, options_,
+                                              progress.get(), &InterruptToken())
+                : TrainModelFromCache(caches_.front(), out_, options_, progress.get(),
+                                      &InterruptToken());
+    console.out() << summary.SelectionReport() << summary.training.BriefReport()
+                  << "model written to " << out_
                   << " (full summary in " << (std::filesystem::path(out_) / kTrainingSummaryFileName).string()
                   << ")\n";
     return kExitSuccess;
   }
 
  private:
-  std::string cache_;
+  std::vector<std::string> caches_;
+  bool select_ = false;
   std::string out_;
   TrainingOptions options_;
 };

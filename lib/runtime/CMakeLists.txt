@@ -27,7 +27,9 @@ add_library(woc_runtime SHARED
   src/file_reading.cc
   src/dnn_feature_extractor.cc
   src/feature_extractor_factory.cc
+  src/feature_pooling.cc
   src/hog_feature_extractor.cc
+  src/internal/assignment.cc
   src/internal/json_object_reader.cc
   src/internal/parallel.cc
   src/internal/stopwatch.cc
@@ -44,6 +46,7 @@ add_library(woc_runtime SHARED
   src/size_filter.cc
   src/system_info.cc
   src/threading.cc
+  src/tracker.cc
   "${WOC_BUILD_INFO_CC}"
 )
 add_library(woc::runtime ALIAS woc_runtime)

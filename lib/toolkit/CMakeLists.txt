@@ -4,6 +4,7 @@
 add_library(woc_toolkit STATIC
   src/atomic_file.cc
   src/bundle_export.cc
+  src/csv_reader.cc
   src/demo.cc
   src/dataset_build.cc
   src/dataset_dedupe.cc
@@ -37,7 +38,6 @@ add_library(woc_toolkit STATIC
   src/svm_training.cc
   src/detection_run.cc
   src/recording.cc
-  src/synthetic_scene.cc
   src/synthetic_warehouse.cc
   src/teach_in.cc
   src/system_info.cc
@@ -45,6 +45,6 @@ add_library(woc_toolkit STATIC
 add_library(woc::toolkit ALIAS woc_toolkit)
 target_include_directories(woc_toolkit PUBLIC "${CMAKE_CURRENT_SOURCE_DIR}/include")
 target_link_libraries(woc_toolkit
-  PUBLIC woc::runtime opencv_ml
+  PUBLIC woc::runtime woc::synthetic opencv_ml
   PRIVATE hdf5::hdf5_cpp hdf5::hdf5 LIBSVM::LIBSVM CURL::libcurl pugixml::pugixml)
 woc_set_warnings(woc_toolkit)

@@ -84,6 +84,78 @@ TEST(FeaturesCommandTest, BuildsDescribesAndKeepsAnUpToDateCache) {
   EXPECT_EQ(ReadFile(cache), before);
 }
 
+// Crops cut from one photo: `woc features --groups` records each crop's photo in the cache, and
+// `woc train` then deals its cross-validation folds by photo.
+TEST(FeaturesCommandTest, GroupsFileGroupsTheRowsAndTrainFoldsByThem) {
+  TemporaryDirectory dir;
+  MakeDataset(dir / "data", 40);
+  // Three crops of a class per photo, paths relative to the CSV's folder as in crops.csv.
+  std::string csv = "path,class,photo,box_in_photo\n";
+  for (const char* name : {"forklift", "human", "pallet"}) {
+    for (int i = 0; i < 40; ++i) {
+      csv += std::string("data/") + (i % 4 == 0 ? "test/" : "train/") + name + "/" +
+             std::to_string(i) + ".png," + name + "," + name + "-photo-" + std::to_string(i / 3) +
+             ",\"0,0,10,10\"\n";
+    }
+  }
+  csv += "data/train/pallet/gone.png,pallet,pallet-photo-99,\"0,0,1,1\"\n";
+  testing::WriteTextFile(dir / "photos.csv", csv);
+  const std::string cache = (dir / "cache.h5").string();
+  auto result = Woc({"features",
+                     (dir / "data").string(),
+                     "--out",
+                     cache,
+                     "--model",
+                     "hog",
+                     "--groups",
+                     (dir / "photos.csv").string()});
+  ASSERT_EQ(result.exit_code, 0) << result.err;
+  EXPECT_NE(result.out.find("groups   120 of 120 rows in 42 groups\n"), std::string::npos)
+      << result.out;
+  EXPECT_NE(result.out.find("photos.csv, column \"photo\", 121 rows\n"), std::string::npos)
+      << result.out;
+  EXPECT_NE(result.out.find("120 images listed, 0 not listed (no group); 1 paths not in the "
+                            "dataset\n"),
+            std::string::npos)
+      << result.out;
+
+  result = Woc({"features", "info", cache});
+  ASSERT_EQ(result.exit_code, 0) << result.err;
+  EXPECT_NE(result.out.find("groups       42 groups over 120 rows"), std::string::npos)
+      << result.out;
+  result = Woc({"features", "info", cache, "--json"});
+  ASSERT_EQ(result.exit_code, 0) << result.err;
+  EXPECT_EQ(nlohmann::json::parse(result.out)["rows_with_group"], 120);
+
+  const std::string model = (dir / "model").string();
+  result = Woc({"train", cache, "--out", model, "--c-grid", "0.1", "--folds", "3", "-q"});
+  ASSERT_EQ(result.exit_code, 0) << result.err;
+  // 14 photos per class hold training crops.
+  EXPECT_NE(result.out.find("3-fold cross-validation by group (42 groups; seed 1"),
+            std::string::npos)
+      << result.out;
+  const auto summary =
+      nlohmann::json::parse(ReadFile(std::filesystem::path(model) / "training_summary.json"));
+  EXPECT_EQ(summary["training"]["folds_by"], "group");
+  EXPECT_EQ(summary["training"]["cv_groups"], 42);
+
+  // A groups file without a photo column is refused, naming the file.
+  testing::WriteTextFile(dir / "bad.csv", "path,class\ndata/train/pallet/1.png,pallet\n");
+  result = Woc({"features",
+                (dir / "data").string(),
+                "--out",
+                cache,
+                "--model",
+                "hog",
+                "--groups",
+                (dir / "bad.csv").string()});
+  EXPECT_EQ(result.exit_code, 1) << result.out;
+  EXPECT_NE(result.err.find("bad.csv:1: expected a header with the columns \"path\" and "
+                            "\"group\" (or \"photo\"), found the columns path, class"),
+            std::string::npos)
+      << result.err;
+}
+
 TEST(FeaturesCommandTest, ShardsMergedEqualOneRun) {
   TemporaryDirectory dir;
   MakeDataset(dir / "data", 20);

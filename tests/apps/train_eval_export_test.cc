@@ -73,6 +73,60 @@ TEST(TrainEvalExportTest, TrainEvalExportClassify) {
   EXPECT_EQ(correct, diagonal);
 }
 
+// Two caches of the same images, one with barely separable features: cross-validation on the
+// training split picks the other, whatever the order, and the model is trained on it.
+TEST(TrainEvalExportTest, SelectRecipeTrainsOnTheCacheThatCrossValidatesBest) {
+  testing::TemporaryDirectory dir;
+  testing::GeneratedFeaturesOptions weak_options;
+  weak_options.separation = 0.3;
+  FeatureSet weak = testing::GeneratedFeatures(weak_options);
+  weak.identity.layer = "weak";
+  FeatureSet strong = testing::GeneratedFeatures();
+  strong.identity.layer = "strong";
+  WriteFeatureCache(dir / "weak.h5", weak);
+  WriteFeatureCache(dir / "strong.h5", strong);
+  const std::string model = (dir / "chosen").string();
+  const std::vector<std::string> common = {"--out", model, "--c-grid", "0.01,0.1", "--folds",
+                                           "3", "--threads", "2", "-q"};
+  std::vector<std::string> args = {"train", (dir / "weak.h5").string(),
+                                   (dir / "strong.h5").string(), "--select-recipe"};
+  args.insert(args.end(), common.begin(), common.end());
+  auto result = Woc(args);
+  ASSERT_EQ(result.exit_code, 0) << result.err;
+  EXPECT_NE(result.out.find("  * strong (50-d"), std::string::npos) << result.out;
+  EXPECT_NE(result.out.find("    weak (50-d"), std::string::npos) << result.out;
+  const nlohmann::json summary =
+      nlohmann::json::parse(ReadFile(std::filesystem::path(model) / "training_summary.json"));
+  EXPECT_EQ(summary["feature_selection"]["chosen"], 1);
+  EXPECT_GT(summary["feature_selection"]["candidates"][1]["cv_balanced_accuracy"].get<double>(),
+            summary["feature_selection"]["candidates"][0]["cv_balanced_accuracy"].get<double>());
+  EXPECT_EQ(Classifier::Load(model).class_names().size(), 3u);
+  const nlohmann::json manifest =
+      nlohmann::json::parse(ReadFile(std::filesystem::path(model) / "manifest.json"));
+  EXPECT_NE(manifest.dump().find("strong"), std::string::npos);
+
+  // Several caches need --select-recipe; selecting needs several caches of the same images.
+  args = {"train", (dir / "weak.h5").string(), (dir / "strong.h5").string()};
+  args.insert(args.end(), common.begin(), common.end());
+  result = Woc(args);
+  EXPECT_EQ(result.exit_code, 2) << result.err;
+  EXPECT_NE(result.err.find("--select-recipe"), std::string::npos) << result.err;
+  args = {"train", (dir / "weak.h5").string(), "--select-recipe"};
+  args.insert(args.end(), common.begin(), common.end());
+  result = Woc(args);
+  EXPECT_EQ(result.exit_code, 2) << result.err;
+  EXPECT_NE(result.err.find("at least two feature caches"), std::string::npos) << result.err;
+  testing::GeneratedFeaturesOptions fewer;
+  fewer.train_per_class = {50, 60, 60};
+  WriteFeatureCache(dir / "fewer.h5", testing::GeneratedFeatures(fewer));
+  args = {"train", (dir / "strong.h5").string(), (dir / "fewer.h5").string(), "--select-recipe"};
+  args.insert(args.end(), common.begin(), common.end());
+  result = Woc(args);
+  EXPECT_EQ(result.exit_code, 1) << result.err;
+  EXPECT_NE(result.err.find("fewer.h5"), std::string::npos) << result.err;
+  EXPECT_NE(result.err.find("the same 180 'train' images"), std::string::npos) << result.err;
+}
+
 TEST(TrainEvalExportTest, AlteredBundleAndBadOptionsExitWithTheirCodes) {
   testing::TemporaryDirectory dir;
   const FeatureSet set = testing::GeneratedFeatures();

@@ -18,6 +18,7 @@
 #include "woc/runtime/model_description.h"
 #include "woc/runtime/sha256.h"
 #include "woc/runtime/size_filter.h"
+#include "woc/toolkit/csv_reader.h"
 #include "woc/toolkit/dataset_build.h"
 #include "woc/toolkit/fetch.h"
 #include "woc/toolkit/image_check.h"
@@ -207,6 +208,37 @@ void FuzzDatasetIndex(const uint8_t* data, size_t size) {
   }
 }
 
+void FuzzCsv(const uint8_t* data, size_t size) {
+  std::optional<CsvTable> table;
+  try {
+    table = ParseCsv(AsText(data, size), "fuzz");
+  } catch (const InputError&) {
+    return;
+  }
+  std::string text = FormatCsvRecord(table->header);
+  for (size_t i = 0; i < table->rows.size(); ++i) {
+    const CsvRow& row = table->rows[i];
+    WOC_CHECK(row.fields.size() == table->header.size(), "CSV row of another width accepted");
+    WOC_CHECK(row.line > (i == 0 ? table->header_line : table->rows[i - 1].line),
+              "CSV rows out of line order");
+    text += FormatCsvRecord(row.fields);
+  }
+  CsvTable again;
+  try {
+    again = ParseCsv(text, "written");
+  } catch (const Error& error) {
+    WOC_CHECK(false,
+              std::string("csv: the written table does not parse: ") + error.what() +
+                  "; text: " + Excerpt(text));
+  }
+  WOC_CHECK(again.header == table->header, "csv: the header changed in a round trip");
+  WOC_CHECK(again.rows.size() == table->rows.size(), "csv: rows lost in a round trip");
+  for (size_t i = 0; i < again.rows.size(); ++i) {
+    WOC_CHECK(again.rows[i].fields == table->rows[i].fields,
+              "csv: row " + std::to_string(i) + " changed in a round trip");
+  }
+}
+
 void FuzzModelDescription(const uint8_t* data, size_t size) {
   std::optional<ModelDescription> description;
   try {
@@ -216,7 +248,13 @@ void FuzzModelDescription(const uint8_t* data, size_t size) {
   }
   WOC_CHECK(!description->variants.empty() && !description->layers.empty(),
             "description without a variant or layer accepted");
-  WOC_CHECK(description->Layer("").name == description->default_layer, "default layer missing");
+  WOC_CHECK(description->Recipe("").name == description->default_layer, "default layer missing");
+  for (const FeatureRecipe& recipe : description->recipes) {
+    WOC_CHECK(!recipe.parts.empty() && recipe.dimension > 0, "empty recipe accepted");
+    for (const RecipePart& part : recipe.parts) {
+      WOC_CHECK(description->variants[0].blobs.count(part.layer) == 1, "recipe part without a layer");
+    }
+  }
   for (const ModelVariant& variant : description->variants) {
     WOC_CHECK(variant.File(ModelFileRole::kWeights) != nullptr, "variant without weights");
     WOC_CHECK(variant.blobs.size() == description->layers.size(), "variant misses a blob");

@@ -30,6 +30,9 @@ void FuzzBingResponse(const uint8_t* data, size_t size);     // bing: a Bing sea
 
 // dataset_index: the text of a dataset's index.jsonl (ParseDatasetIndex).
 void FuzzDatasetIndex(const uint8_t* data, size_t size);
+// csv: a CSV file with a header row, such as a groups file (ParseCsv). What parses is written
+// back with FormatCsvRecord, and must parse again to the same header and rows.
+void FuzzCsv(const uint8_t* data, size_t size);
 // model_description: a models/<name>.json (ParseModelDescription).
 void FuzzModelDescription(const uint8_t* data, size_t size);
 // calibration: a recording's calibration.json (ParseCalibration).

@@ -388,5 +388,228 @@ TEST_F(DnnFeatureExtractorTest, InputSizeTheNetworkCannotTakeNamesTheFile) {
   EXPECT_NE(message.find(files_.prototxt.string()), std::string::npos) << message;
 }
 
+// Recipes on the tiny network: relu1 is 4 x 6 x 6, relu7 has 5 values.
+Json WithRecipes(Json json) {
+  json["recipes"] = {
+      {"conv1+fc7",
+       {{"parts",
+         {{{"layer", "conv1_max"}, {"pooling", "pyramid:1,2"}, {"l2", true}},
+          {{"layer", "fc7"}, {"pooling", "none"}}}},
+        {"dimension", 25}}},
+      {"conv1-meanmax",
+       {{"parts", {{{"layer", "conv1"}, {"pooling", "mean+max"}}}}, {"dimension", 8}}},
+      {"fc7-flip",
+       {{"parts", {{{"layer", "fc7"}, {"pooling", "none"}}}},
+        {"flip_average", true},
+        {"dimension", 5}}},
+      {"fc7-flip-l2",
+       {{"parts", {{{"layer", "fc7"}, {"pooling", "none"}, {"l2", true}}}},
+        {"flip_average", true},
+        {"dimension", 5}}}};
+  return json;
+}
+
+std::vector<float> Normalized(std::vector<float> values) {
+  double squares = 0;
+  for (const float value : values) squares += double{value} * value;
+  for (float& value : values) value = static_cast<float>(value / std::sqrt(squares));
+  return values;
+}
+
+// conv1+fc7 by hand from the reference pass: relu1's 4 channel means, then the means of its 2 x 2
+// grid of 3 x 3 cells (cell-major, channels innermost), scaled to unit length; then relu7.
+std::vector<float> HandMadeConv1Fc7(const testing::TinyNetworkOutputs& outputs) {
+  std::vector<float> pyramid;
+  const auto cell_mean = [&](int channel, int y0, int y1, int x0, int x1) {
+    double sum = 0;
+    for (int y = y0; y < y1; ++y) {
+      for (int x = x0; x < x1; ++x) sum += outputs.relu1[(channel * 6 + y) * 6 + x];
+    }
+    return static_cast<float>(sum / ((y1 - y0) * (x1 - x0)));
+  };
+  for (int c = 0; c < 4; ++c) pyramid.push_back(cell_mean(c, 0, 6, 0, 6));
+  for (int row = 0; row < 2; ++row) {
+    for (int column = 0; column < 2; ++column) {
+      for (int c = 0; c < 4; ++c) {
+        pyramid.push_back(cell_mean(c, 3 * row, 3 * row + 3, 3 * column, 3 * column + 3));
+      }
+    }
+  }
+  std::vector<float> feature = Normalized(pyramid);
+  feature.insert(feature.end(), outputs.relu7.begin(), outputs.relu7.end());
+  return feature;
+}
+
+// A crop whose right half mirrors its left half.
+cv::Mat SymmetricCrop(uint32_t seed) {
+  cv::Mat crop = RandomCrops(1, 6, 6, seed)[0];
+  cv::Mat left = crop.colRange(0, 3);
+  cv::flip(left, crop.colRange(3, 6), 1);
+  return crop;
+}
+
+TEST_F(DnnFeatureExtractorTest, RecipeFeaturesArePooledAndConcatenatedBlobs) {
+  WriteDescription(WithRecipes(testing::TinyModelDescription(files_, net_)));
+  for (const InferenceEngine engine : {InferenceEngine::kOpenCv, InferenceEngine::kOneDnn}) {
+    SCOPED_TRACE(std::string(ToString(engine)));
+    DnnFeatureExtractor extractor = Make({"conv1+fc7", "conv1-meanmax"}, 8, engine);
+    const std::vector<cv::Mat> crops = RandomCrops(3, 6, 6, 17);
+    const std::vector<cv::Mat> features = extractor.ExtractLayers(crops);
+    ASSERT_EQ(features.size(), 2u);
+    for (int i = 0; i < 3; ++i) {
+      const testing::TinyNetworkOutputs expected = net_.Forward(ExpectedInput(crops[i]));
+      ExpectRowNear(features[0], i, HandMadeConv1Fc7(expected), 1e-4, "conv1+fc7");
+      std::vector<float> mean_max(8, 0.0f);
+      for (int f = 0; f < 4; ++f) {
+        for (int p = 0; p < 36; ++p) {
+          mean_max[f] += expected.relu1[f * 36 + p] / 36.0f;
+          mean_max[4 + f] = std::max(mean_max[4 + f], expected.relu1[f * 36 + p]);
+        }
+      }
+      ExpectRowNear(features[1], i, mean_max, 1e-4, "conv1-meanmax");
+    }
+  }
+}
+
+// Several layers and recipes cost one forward pass per batch: the blobs they share are read once.
+TEST_F(DnnFeatureExtractorTest, SeveralRecipesComeFromOneForwardPass) {
+  WriteDescription(WithRecipes(testing::TinyModelDescription(files_, net_)));
+  const std::vector<std::string> names = {"conv1+fc7", "fc7", "conv1-meanmax", "conv1_mean"};
+  DnnFeatureExtractor together = Make(names, 8);
+  EXPECT_EQ(together.blob_names(), (std::vector<std::string>{"relu1", "relu7"}));
+  EXPECT_EQ(together.blob_shapes()[0], (std::vector<int>{1, 4, 6, 6}));
+  const std::vector<cv::Mat> crops = RandomCrops(8, 7, 9, 5);
+  const std::vector<cv::Mat> features = together.ExtractLayers(crops);
+  EXPECT_EQ(together.forward_passes(), 1);
+  ASSERT_EQ(features.size(), names.size());
+  for (size_t i = 0; i < names.size(); ++i) {
+    DnnFeatureExtractor alone = Make({names[i]}, 8);
+    EXPECT_EQ(alone.identity(), together.layer_identities()[i]) << names[i];
+    EXPECT_LT(cv::norm(alone.Extract(crops), features[i], cv::NORM_INF), 1e-5) << names[i];
+  }
+  together.ExtractLayers(RandomCrops(9, 6, 6, 2));  // 8 + 1.
+  EXPECT_EQ(together.forward_passes(), 3);
+}
+
+TEST_F(DnnFeatureExtractorTest, FlipAverageOfASymmetricCropIsThePlainFeature) {
+  WriteDescription(WithRecipes(testing::TinyModelDescription(files_, net_)));
+  for (const InferenceEngine engine : {InferenceEngine::kOpenCv, InferenceEngine::kOneDnn}) {
+    SCOPED_TRACE(std::string(ToString(engine)));
+    DnnFeatureExtractor flipped = Make({"fc7-flip", "fc7", "fc7-flip-l2"}, 3, engine);
+    const std::vector<cv::Mat> symmetric = {SymmetricCrop(1), SymmetricCrop(2)};
+    const std::vector<cv::Mat> features = flipped.ExtractLayers(symmetric);
+    EXPECT_LT(cv::norm(features[0], features[1], cv::NORM_INF), 1e-5);
+    double max_value = 0;
+    cv::minMaxLoc(features[1], nullptr, &max_value);
+    EXPECT_GT(max_value, 0.0);  // Otherwise the equality above would prove little.
+
+    // Any other crop: the mean of the crop's and its mirror's features, scaled to unit length
+    // after the mean for the l2 part.
+    const std::vector<cv::Mat> crops = RandomCrops(4, 6, 6, 9);
+    std::vector<cv::Mat> mirrors;
+    for (const cv::Mat& crop : crops) {
+      mirrors.emplace_back();
+      cv::flip(crop, mirrors.back(), 1);
+    }
+    DnnFeatureExtractor plain = Make({"fc7"}, 3, engine);
+    const cv::Mat average = (plain.Extract(crops) + plain.Extract(mirrors)) * 0.5;
+    const std::vector<cv::Mat> averaged = flipped.ExtractLayers(crops);
+    EXPECT_LT(cv::norm(averaged[0], average, cv::NORM_INF), 1e-5);
+    EXPECT_LT(cv::norm(averaged[2], L2NormalizedRows(average), cv::NORM_INF), 1e-5);
+    // These crops are not symmetric: the average is not the plain feature.
+    EXPECT_GT(cv::norm(averaged[0], averaged[1], cv::NORM_INF), 1e-3);
+  }
+}
+
+TEST_F(DnnFeatureExtractorTest, RecipeIdentityHoldsTheRecipe) {
+  WriteDescription(WithRecipes(testing::TinyModelDescription(files_, net_)));
+  const std::string input =
+      "input=6x6 resize=stretch interpolation=linear channel_order=bgr mean=10,20,30 "
+      "scale=0.00999999978";
+  DnnFeatureExtractor extractor = Make({"conv1+fc7", "fc7-flip", "fc7", "conv1_max"});
+  const std::vector<FeatureIdentity>& identities = extractor.layer_identities();
+  EXPECT_EQ(identities[0].layer, "conv1+fc7");
+  EXPECT_EQ(identities[0].dimension, 25);
+  EXPECT_EQ(identities[0].preprocessing,
+            input + " recipe=conv1+fc7 parts=relu1:pyramid:1,2:l2|relu7:none flip_average=0");
+  EXPECT_EQ(identities[1].preprocessing,
+            input + " recipe=fc7-flip parts=relu7:none flip_average=1");
+  // Plain layers keep the text they had before recipes existed (captured from that code).
+  EXPECT_EQ(identities[2].layer, "relu7");
+  EXPECT_EQ(identities[2].preprocessing, input + " blob=relu7 pooling=none");
+  EXPECT_EQ(identities[3].preprocessing, input + " blob=relu1 pooling=spatial_max");
+
+  // The ONNX copy's recipe names its own blobs.
+  std::filesystem::remove(files_.caffemodel);
+  EXPECT_EQ(Make({"conv1+fc7"}).identity().preprocessing,
+            input + " recipe=conv1+fc7 parts=conv1_2:pyramid:1,2:l2|fc7_2:none flip_average=0");
+}
+
+// "mean" is a new name of "spatial_mean": a layer written either way has the same identity.
+TEST_F(DnnFeatureExtractorTest, OldAndNewPoolingNamesGiveOneIdentity) {
+  const FeatureIdentity old_name = Make({"conv1_mean"}).identity();
+  Json json = testing::TinyModelDescription(files_, net_);
+  json["layers"][3]["pooling"] = "mean";
+  WriteDescription(json);
+  EXPECT_EQ(Make({"conv1_mean"}).identity(), old_name);
+}
+
+TEST_F(DnnFeatureExtractorTest, RecipeDimensionNotAsDescribedNamesTheRecipe) {
+  Json json = WithRecipes(testing::TinyModelDescription(files_, net_));
+  json["recipes"]["conv1+fc7"]["dimension"] = 26;
+  WriteDescription(json);
+  EXPECT_THROW(Make({"conv1+fc7"}), InputError);
+  const std::string message = testing::ErrorMessage([&] { Make({"conv1+fc7"}); });
+  EXPECT_NE(message.find("expected 26 values for recipe \"conv1+fc7\" (tiny.json "
+                         "recipes.conv1+fc7.dimension)"),
+            std::string::npos)
+      << message;
+  EXPECT_NE(message.find("found 25 from blob \"relu1\" of shape 1x4x6x6 with pooling "
+                         "pyramid:1,2 + blob \"relu7\""),
+            std::string::npos)
+      << message;
+  EXPECT_NE(message.find(files_.prototxt.string()), std::string::npos) << message;
+  EXPECT_EQ(Make({"fc7-flip"}).dimension(), 5);  // The other recipes still load.
+}
+
+TEST_F(DnnFeatureExtractorTest, PyramidLevelLargerThanTheBlobNamesTheRecipe) {
+  Json json = WithRecipes(testing::TinyModelDescription(files_, net_));
+  json["recipes"]["conv1+fc7"]["parts"][0]["pooling"] = "pyramid:1,7";
+  WriteDescription(json);
+  const std::string message = testing::ErrorMessage([&] { Make({"conv1+fc7"}); });
+  EXPECT_NE(message.find("recipe \"conv1+fc7\" part 0 (layer \"conv1_max\") reads blob \"relu1\" "
+                         "(tiny.json recipes.conv1+fc7.parts[0].pooling)"),
+            std::string::npos)
+      << message;
+  EXPECT_NE(message.find("level 7"), std::string::npos) << message;
+  EXPECT_NE(message.find("1x4x6x6"), std::string::npos) << message;
+}
+
+// int8 measures its error on the recipes' features, mirrors included.
+TEST_F(DnnFeatureExtractorTest, Int8CalibratesOnRecipes) {
+  WriteDescription(WithRecipes(testing::TinyModelDescription(files_, net_)));
+  DnnExtractorOptions options;
+  options.layers = {"conv1+fc7", "fc7-flip-l2"};
+  options.engine = InferenceEngine::kOneDnn;
+  options.keep_opencv_network = true;
+  DnnFeatureExtractor fp32(Resolve(), options);
+  const std::vector<cv::Mat> crops = RandomCrops(12, 6, 6, 31);
+  options.int8 = fp32.CalibrateInt8(crops);
+  EXPECT_LE(options.int8->feature_error, kInt8FeatureErrorBudget);
+  options.keep_opencv_network = false;
+  DnnFeatureExtractor int8(Resolve(), options);
+  EXPECT_EQ(int8.engine(), "onednn-int8");
+  const std::string& text = int8.identity().preprocessing;
+  EXPECT_NE(text.find(" recipe=conv1+fc7 parts=relu1:pyramid:1,2:l2|relu7:none flip_average=0 "
+                      "int8=" + Int8Digest(*options.int8)),
+            std::string::npos)
+      << text;
+  const std::vector<cv::Mat> expected = fp32.ExtractLayers(crops);
+  const std::vector<cv::Mat> actual = int8.ExtractLayers(crops);
+  for (size_t i = 0; i < expected.size(); ++i) {
+    EXPECT_LT(cv::norm(expected[i], actual[i]) / cv::norm(expected[i]), 0.1) << options.layers[i];
+  }
+}
+
 }  // namespace
 }  // namespace woc

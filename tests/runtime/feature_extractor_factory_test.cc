@@ -137,5 +137,80 @@ TEST(FeatureExtractorFactoryTest, RecreatesTheFeaturesOfAnAlternative) {
   }
 }
 
+// The tiny model with a recipe whose parts are `l2_first` (L2 on the pyramid part or not).
+void WriteModelWithRecipe(const testing::TemporaryDirectory& dir, bool l2_first) {
+  const testing::TinyNetwork net = testing::TinyNetwork::Random(3);
+  const testing::TinyModelFiles files = testing::WriteTinyModel(dir.path(), net);
+  nlohmann::json json = testing::TinyModelDescription(files, net);
+  json["recipes"] = {
+      {"conv1+fc7",
+       {{"parts",
+         {{{"layer", "conv1_max"}, {"pooling", "pyramid:1,2"}, {"l2", l2_first}},
+          {{"layer", "fc7"}, {"pooling", "none"}}}},
+        {"dimension", 25}}},
+      {"fc7-flip",
+       {{"parts", {{{"layer", "fc7"}, {"pooling", "none"}}}},
+        {"flip_average", true},
+        {"dimension", 5}}}};
+  testing::WriteTextFile(files.description, json.dump(2));
+}
+
+TEST(FeatureExtractorFactoryTest, RecipesAreMadeByNameAndRebuiltFromTheirIdentity) {
+  testing::TemporaryDirectory dir;
+  WriteModelWithRecipe(dir, true);
+  FeatureExtractorOptions options;
+  options.model = "tiny";
+  options.model_search_path = {dir.path()};
+  options.threads = 1;
+  for (const char* recipe : {"conv1+fc7", "fc7-flip"}) {
+    options.layer = recipe;
+    const auto made = CreateFeatureExtractor(options);
+    const FeatureIdentity wanted = made->identity();
+    EXPECT_EQ(wanted.layer, recipe);
+    const auto rebuilt = CreateFeatureExtractorFor(wanted, {dir.path()}, 2, 1);
+    EXPECT_EQ(rebuilt->identity(), wanted) << recipe;
+    const std::vector<cv::Mat> crops = {cv::Mat(6, 6, CV_8UC3, cv::Scalar(50, 100, 150)),
+                                        cv::Mat(8, 5, CV_8UC3, cv::Scalar(200, 10, 90))};
+    EXPECT_LT(cv::norm(made->Extract(crops), rebuilt->Extract(crops), cv::NORM_INF), 1e-6);
+  }
+  options.layer = "fc7-flop";
+  const std::string unknown = testing::ErrorMessage([&] { CreateFeatureExtractor(options); });
+  EXPECT_THROW(CreateFeatureExtractor(options), UsageError);
+  EXPECT_NE(unknown.find("recipes: conv1+fc7, fc7-flip"), std::string::npos) << unknown;
+}
+
+// A cache or bundle made with a recipe that the description has since changed is refused, and
+// the message shows the recipe both ways.
+TEST(FeatureExtractorFactoryTest, AChangedRecipeIsRefusedNamingBoth) {
+  testing::TemporaryDirectory dir;
+  WriteModelWithRecipe(dir, true);
+  FeatureExtractorOptions options;
+  options.model = "tiny";
+  options.model_search_path = {dir.path()};
+  options.threads = 1;
+  options.layer = "conv1+fc7";
+  const FeatureIdentity made = CreateFeatureExtractor(options)->identity();
+  WriteModelWithRecipe(dir, false);
+  EXPECT_THROW(CreateFeatureExtractorFor(made, {dir.path()}), InputError);
+  const std::string message =
+      testing::ErrorMessage([&] { CreateFeatureExtractorFor(made, {dir.path()}); });
+  EXPECT_NE(message.find("made with recipe 'recipe=conv1+fc7 "
+                         "parts=relu1:pyramid:1,2:l2|relu7:none flip_average=0'"),
+            std::string::npos)
+      << message;
+  EXPECT_NE(message.find("the description's recipe is now 'recipe=conv1+fc7 "
+                         "parts=relu1:pyramid:1,2|relu7:none flip_average=0'"),
+            std::string::npos)
+      << message;
+
+  // A recipe the description no longer has is named, with what it has instead.
+  FeatureIdentity gone = made;
+  gone.layer = "conv1+fc8";
+  const std::string missing =
+      testing::ErrorMessage([&] { CreateFeatureExtractorFor(gone, {dir.path()}); });
+  EXPECT_NE(missing.find("'conv1+fc8'"), std::string::npos) << missing;
+  EXPECT_NE(missing.find("recipes conv1+fc7, fc7-flip"), std::string::npos) << missing;
+}
+
 }  // namespace
 }  // namespace woc

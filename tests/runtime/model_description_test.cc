@@ -78,6 +78,135 @@ TEST_F(ModelDescriptionTest, UnknownLayerIsAUsageErrorListingLayers) {
   EXPECT_NE(message.find("fc7_pre_relu"), std::string::npos) << message;
 }
 
+// Two recipes on the tiny network's blobs, for the tests below.
+Json WithRecipes(Json json) {
+  json["recipes"] = {
+      {"conv1+fc7",
+       {{"parts",
+         {{{"layer", "conv1_max"}, {"pooling", "pyramid:1,2"}, {"l2", true}},
+          {{"layer", "fc7"}, {"pooling", "none"}}}},
+        {"dimension", 25},
+        {"note", "a test"}}},
+      {"fc7-flip",
+       {{"parts", {{{"layer", "fc7"}, {"pooling", "none"}, {"l2", false}}}},
+        {"flip_average", true},
+        {"dimension", 5}}}};
+  return json;
+}
+
+TEST_F(ModelDescriptionTest, ParsesRecipes) {
+  WriteDescription(WithRecipes(Description()));
+  const ModelDescription description = LoadModelDescription(files_.description);
+  ASSERT_EQ(description.recipes.size(), 2u);
+  const FeatureRecipe& joined = description.recipes[0];
+  EXPECT_EQ(joined.name, "conv1+fc7");
+  ASSERT_EQ(joined.parts.size(), 2u);
+  // A part names the layer, and takes its own pooling rather than the layer's (spatial_max).
+  EXPECT_EQ(joined.parts[0].layer, "conv1_max");
+  EXPECT_EQ(joined.parts[0].pooling, FeaturePooling(FeaturePooling::kPyramid, {1, 2}));
+  EXPECT_TRUE(joined.parts[0].l2);
+  EXPECT_EQ(joined.parts[1].pooling, FeaturePooling::kNone);
+  EXPECT_FALSE(joined.parts[1].l2);  // The default.
+  EXPECT_FALSE(joined.flip_average);  // The default.
+  EXPECT_EQ(joined.dimension, 25);
+  EXPECT_EQ(joined.note, "a test");
+  EXPECT_FALSE(joined.is_layer);
+  EXPECT_TRUE(description.recipes[1].flip_average);
+
+  // Recipe() gives a recipe by name, and a layer as a one-part recipe of its own pooling.
+  EXPECT_EQ(description.Recipe("fc7-flip").dimension, 5);
+  const FeatureRecipe layer = description.Recipe("conv1_mean");
+  EXPECT_TRUE(layer.is_layer);
+  ASSERT_EQ(layer.parts.size(), 1u);
+  EXPECT_EQ(layer.parts[0].layer, "conv1_mean");
+  EXPECT_EQ(layer.parts[0].pooling, FeaturePooling::kMean);
+  EXPECT_FALSE(layer.parts[0].l2);
+  EXPECT_FALSE(layer.flip_average);
+  EXPECT_EQ(layer.dimension, 4);
+  EXPECT_EQ(description.Recipe("").name, "fc7");
+  EXPECT_EQ(description.FeatureNames(),
+            (std::vector<std::string>{"fc7", "fc7_pre_relu", "conv1", "conv1_mean", "conv1_max",
+                                      "prob", "conv1+fc7", "fc7-flip"}));
+
+  const std::string message = testing::ErrorMessage([&] { description.Recipe("fc9"); });
+  EXPECT_THROW(description.Recipe("fc9"), UsageError);
+  EXPECT_NE(message.find("no layer or recipe \"fc9\""), std::string::npos) << message;
+  EXPECT_NE(message.find("fc7_pre_relu"), std::string::npos) << message;
+  EXPECT_NE(message.find("recipes: conv1+fc7, fc7-flip"), std::string::npos) << message;
+}
+
+TEST_F(ModelDescriptionTest, DefaultLayerMayNameARecipe) {
+  Json json = WithRecipes(Description());
+  json["default_layer"] = "fc7-flip";
+  WriteDescription(json);
+  const ModelDescription description = LoadModelDescription(files_.description);
+  EXPECT_EQ(description.Recipe("").name, "fc7-flip");
+  EXPECT_TRUE(description.Recipe("").flip_average);
+  // Layer("") gives layers only, and says the default is not one.
+  const std::string message = testing::ErrorMessage([&] { description.Layer(""); });
+  EXPECT_NE(message.find("no layer \"fc7-flip\""), std::string::npos) << message;
+}
+
+// Each broken recipe is refused with the file, the key and what is wrong.
+TEST_F(ModelDescriptionTest, BadRecipesNameTheRecipe) {
+  struct Case {
+    std::string what;
+    std::function<void(Json&)> edit;
+    std::vector<std::string> expected;  // In the message.
+  };
+  const std::vector<Case> cases = {
+      {"unknown layer",
+       [](Json& j) { j["recipes"]["conv1+fc7"]["parts"][1]["layer"] = "fc9"; },
+       {"recipes.conv1+fc7.parts[1].layer", "recipe \"conv1+fc7\" part 1", "\"fc9\"",
+        "layers: fc7, fc7_pre_relu, conv1"}},
+      {"a blob is not a layer",
+       [](Json& j) { j["recipes"]["fc7-flip"]["parts"][0]["layer"] = "relu7"; },
+       {"recipes.fc7-flip.parts[0].layer", "\"relu7\""}},
+      {"bad pooling",
+       [](Json& j) { j["recipes"]["fc7-flip"]["parts"][0]["pooling"] = "avg"; },
+       {"recipes.fc7-flip.parts[0].pooling", "mean+max", "\"avg\""}},
+      {"pyramid level 0",
+       [](Json& j) { j["recipes"]["conv1+fc7"]["parts"][0]["pooling"] = "pyramid:0,2"; },
+       {"recipes.conv1+fc7.parts[0].pooling", "\"pyramid:0,2\""}},
+      {"missing dimension",
+       [](Json& j) { j["recipes"]["fc7-flip"].erase("dimension"); },
+       {"recipes.fc7-flip", "dimension"}},
+      {"zero dimension",
+       [](Json& j) { j["recipes"]["fc7-flip"]["dimension"] = 0; },
+       {"recipes.fc7-flip.dimension"}},
+      {"name of a layer",
+       [](Json& j) { j["recipes"]["conv1"] = j["recipes"]["fc7-flip"]; },
+       {"recipes.conv1", "has the name of a layer"}},
+      {"name with a space",
+       [](Json& j) { j["recipes"]["fc7 flip"] = j["recipes"]["fc7-flip"]; },
+       {"recipes.fc7 flip", "A-Z a-z 0-9 . _ - +"}},
+      {"no parts", [](Json& j) { j["recipes"]["fc7-flip"]["parts"] = Json::array(); },
+       {"recipes.fc7-flip.parts", "at least one part"}},
+      {"unknown recipe key", [](Json& j) { j["recipes"]["fc7-flip"]["flip"] = true; },
+       {"recipes.fc7-flip.flip"}},
+      {"unknown part key", [](Json& j) { j["recipes"]["fc7-flip"]["parts"][0]["blob"] = "x"; },
+       {"recipes.fc7-flip.parts[0].blob"}},
+      {"l2 not a boolean", [](Json& j) { j["recipes"]["fc7-flip"]["parts"][0]["l2"] = 1; },
+       {"recipes.fc7-flip.parts[0].l2"}},
+      {"recipes not an object", [](Json& j) { j["recipes"] = Json::array(); }, {"recipes"}},
+      {"default names neither", [](Json& j) { j["default_layer"] = "fc7-flop"; },
+       {"default_layer", "or of a recipe", "\"fc7-flop\""}},
+  };
+  for (const Case& test_case : cases) {
+    Json json = WithRecipes(Description());
+    test_case.edit(json);
+    WriteDescription(json);
+    EXPECT_THROW(LoadModelDescription(files_.description), InputError) << test_case.what;
+    const std::string message =
+        testing::ErrorMessage([&] { LoadModelDescription(files_.description); });
+    EXPECT_NE(message.find(files_.description.string()), std::string::npos)
+        << test_case.what << ": " << message;
+    for (const std::string& expected : test_case.expected) {
+      EXPECT_NE(message.find(expected), std::string::npos) << test_case.what << ": " << message;
+    }
+  }
+}
+
 TEST_F(ModelDescriptionTest, ShippedDescriptionsAreValid) {
   const auto models = testing::SourceDir() / "models";
   const ModelDescription caffenet = LoadModelDescription(models / "caffenet.json");
@@ -113,6 +242,20 @@ TEST_F(ModelDescriptionTest, ShippedDescriptionsAreValid) {
   EXPECT_EQ(darknet.Layer("leaky_18").dimension, 512);
   EXPECT_EQ(darknet.Layer("avgpool_20").dimension, 1000);
   EXPECT_EQ(darknet.Layer("softmax_21").dimension, 1000);
+  // The recipes the comparison of issue 13 runs.
+  const std::vector<std::pair<std::string, int>> darknet_recipes = {
+      {"leaky18+avgpool20", 1512}, {"leaky18-mean", 512}, {"leaky18-mean-flip", 512},
+      {"leaky18-meanmax", 1024}, {"leaky18-pyramid", 2560}};
+  ASSERT_EQ(darknet.recipes.size(), darknet_recipes.size());
+  for (size_t i = 0; i < darknet_recipes.size(); ++i) {
+    EXPECT_EQ(darknet.recipes[i].name, darknet_recipes[i].first);
+    EXPECT_EQ(darknet.recipes[i].dimension, darknet_recipes[i].second) << darknet_recipes[i].first;
+  }
+  EXPECT_TRUE(darknet.Recipe("leaky18-mean-flip").flip_average);
+  EXPECT_EQ(darknet.Recipe("leaky18-pyramid").parts[0].pooling,
+            FeaturePooling(FeaturePooling::kPyramid, {1, 2}));
+  EXPECT_EQ(caffenet.Recipe("fc6+fc7").dimension, 8192);
+  EXPECT_EQ(caffenet.Recipe("pool5-pyramid").dimension, 3584);
 }
 
 // Each broken description is refused with a message naming the file and the JSON key.
@@ -136,6 +279,9 @@ TEST_F(ModelDescriptionTest, BadDescriptionsNameFileAndKey) {
       {"two weights", [](Json& j) { j["files"][0]["role"] = "weights"; }, "files[1].role"},
       {"caffe without config", [](Json& j) { j["files"].erase(0); }, "files"},
       {"bad pooling", [](Json& j) { j["layers"][3]["pooling"] = "avg"; }, "layers[3].pooling"},
+      {"bad pyramid",
+       [](Json& j) { j["layers"][3]["pooling"] = "pyramid:x"; },
+       "layers[3].pooling"},
       {"zero dimension", [](Json& j) { j["layers"][1]["dimension"] = 0; }, "layers[1].dimension"},
       {"dimension not an integer",
        [](Json& j) { j["layers"][1]["dimension"] = "5"; },
@@ -212,16 +358,42 @@ TEST(ModelEnumsTest, RoundTripAndListValidValues) {
                            ModelFramework::kDarknet}) {
     EXPECT_EQ(ParseModelFramework(ToString(value)), value);
   }
-  for (const auto value :
-       {FeaturePooling::kNone, FeaturePooling::kSpatialMean, FeaturePooling::kSpatialMax}) {
-    EXPECT_EQ(ParseFeaturePooling(ToString(value)), value);
-  }
   EXPECT_EQ(ParseResizePolicy("shorter_side_center_crop"), ResizePolicy::kShorterSideCenterCrop);
   EXPECT_EQ(ParseChannelOrder("rgb"), ChannelOrder::kRgb);
   EXPECT_EQ(ParseModelFileRole("labels"), ModelFileRole::kLabels);
-  const std::string message = testing::ErrorMessage([] { ParseFeaturePooling("mean"); });
-  EXPECT_NE(message.find("none | spatial_mean | spatial_max"), std::string::npos) << message;
-  EXPECT_NE(message.find("\"mean\""), std::string::npos) << message;
+}
+
+TEST(FeaturePoolingTextTest, RoundTripsWithTheOldNamesAsSynonyms) {
+  const std::vector<std::pair<std::string, FeaturePooling>> forms = {
+      {"none", FeaturePooling::kNone},
+      {"mean", FeaturePooling::kMean},
+      {"max", FeaturePooling::kMax},
+      {"mean+max", FeaturePooling::kMeanMax},
+      {"pyramid:1,2", FeaturePooling(FeaturePooling::kPyramid, {1, 2})},
+      {"pyramid:3,1", FeaturePooling(FeaturePooling::kPyramid, {3, 1})}};
+  for (const auto& [text, pooling] : forms) {
+    EXPECT_EQ(ParseFeaturePooling(text), pooling) << text;
+    EXPECT_EQ(ToString(pooling), text);
+  }
+  EXPECT_EQ(ParseFeaturePooling("spatial_mean"), FeaturePooling::kMean);
+  EXPECT_EQ(ParseFeaturePooling("spatial_max"), FeaturePooling::kMax);
+  EXPECT_NE(FeaturePooling(FeaturePooling::kPyramid, {1, 2}),
+            FeaturePooling(FeaturePooling::kPyramid, {2, 1}));
+  // A plain layer's identity keeps the old names, so its text is what it was.
+  EXPECT_EQ(LayerPoolingText(FeaturePooling::kMean), "spatial_mean");
+  EXPECT_EQ(LayerPoolingText(FeaturePooling::kMax), "spatial_max");
+  EXPECT_EQ(LayerPoolingText(FeaturePooling::kMeanMax), "mean+max");
+
+  for (const char* bad : {"avg", "Mean", "pyramid:", "pyramid:0", "pyramid:65", "pyramid:1,1",
+                          "pyramid:1,x", "pyramid:1,", "pyramid:-1", "pyramid:1 2"}) {
+    EXPECT_THROW(ParseFeaturePooling(bad), InputError) << bad;
+    const std::string message = testing::ErrorMessage([&] { ParseFeaturePooling(bad); });
+    EXPECT_NE(message.find("none | mean | max | mean+max | pyramid:L1,L2,..."), std::string::npos)
+        << message;
+    EXPECT_NE(message.find("\"" + std::string(bad) + "\""), std::string::npos) << message;
+  }
+  const std::string twice = testing::ErrorMessage([] { ParseFeaturePooling("pyramid:2,1,2"); });
+  EXPECT_NE(twice.find("level 2 is given twice"), std::string::npos) << twice;
 }
 
 TEST_F(ModelDescriptionTest, SearchPathFindsTheFirstDescription) {

@@ -3,7 +3,7 @@
 #include <gtest/gtest.h>
 
 #include "woc/runtime/error.h"
-#include "woc/toolkit/synthetic_scene.h"
+#include "woc/synthetic/synthetic_scene.h"
 
 namespace woc {
 namespace {
@@ -95,6 +95,98 @@ TEST(PipelineTest, AClassifierPlugsInWithoutChangingTheSegmentation) {
   }
   pipeline.SetClassifier(nullptr);
   EXPECT_FALSE(pipeline.has_classifier());
+}
+
+// FirstCandidateClassifier that counts the obstacles it is given, as a CNN would count crops.
+class CountingClassifier : public FirstCandidateClassifier {
+ public:
+  ClassificationTimings Classify(const cv::Mat& rgb, std::vector<Obstacle>& obstacles) override {
+    given += obstacles.size();
+    return FirstCandidateClassifier::Classify(rgb, obstacles);
+  }
+  size_t given = 0;
+};
+
+// The person and the pallet standing still, with fresh depth noise in every frame.
+std::vector<RenderedFrame> StaticSceneFrames(int count) {
+  const Frame frame = PersonAndPallet();
+  std::vector<RenderedFrame> frames;
+  for (int i = 0; i < count; ++i) {
+    DepthNoiseModel noise;
+    noise.seed = 100 + static_cast<uint64_t>(i);
+    frames.push_back(RenderScene(frame.scene, frame.calibration, noise));
+  }
+  return frames;
+}
+
+TEST(PipelineTest, TrackingClassifiesFarFewerObstaclesAndKeepsTheirClasses) {
+  const Calibration calibration = PersonAndPallet().calibration;
+  const std::vector<RenderedFrame> frames = StaticSceneFrames(8);
+  Pipeline untracked(calibration);
+  auto every_frame = std::make_shared<CountingClassifier>();
+  untracked.SetClassifier(every_frame);
+  PipelineOptions options;
+  options.tracking = TrackerOptions{};
+  Pipeline tracked(calibration, options);
+  auto once = std::make_shared<CountingClassifier>();
+  tracked.SetClassifier(once);
+  size_t crops_untracked = 0;
+  size_t crops_tracked = 0;
+  for (size_t i = 0; i < frames.size(); ++i) {
+    const FrameResult plain = untracked.Process(frames[i].rgb, frames[i].depth);
+    // Alternately with and without a frame time: the two-argument form steps frame_interval_s.
+    const FrameResult result = i % 2 == 0
+                                   ? tracked.Process(frames[i].rgb, frames[i].depth, i / 30.0)
+                                   : tracked.Process(frames[i].rgb, frames[i].depth);
+    crops_untracked += plain.classified_obstacles;
+    crops_tracked += result.classified_obstacles;
+    ASSERT_EQ(result.obstacles.size(), 2u) << "frame " << i;
+    ASSERT_EQ(result.tracks.size(), 2u) << "frame " << i;
+    EXPECT_TRUE(result.ended_tracks.empty());
+    EXPECT_TRUE(plain.tracks.empty());
+    for (size_t k = 0; k < result.obstacles.size(); ++k) {
+      const Obstacle& obstacle = result.obstacles[k];
+      EXPECT_EQ(obstacle.class_name, plain.obstacles[k].class_name) << "frame " << i;
+      EXPECT_EQ(obstacle.track_id, static_cast<int64_t>(obstacle.class_name == "pallet" ? 1 : 2))
+          << "frame " << i;
+      ASSERT_EQ(obstacle.scores.size(), 1u);
+      EXPECT_DOUBLE_EQ(obstacle.scores[0].score, 1.0);  // The track's posterior.
+      EXPECT_EQ(plain.obstacles[k].track_id, 0);
+    }
+    EXPECT_EQ(result.tracks[0].state, i < 2 ? TrackState::kTentative : TrackState::kConfirmed);
+    EXPECT_GE(result.timings.tracking_ms, 0.0);
+  }
+  EXPECT_EQ(crops_untracked, 16u);
+  EXPECT_EQ(every_frame->given, 16u);
+  EXPECT_EQ(crops_tracked, 2u);  // Each track once, in the first frame.
+  EXPECT_EQ(once->given, 2u);
+  EXPECT_EQ(once->calls, 1);
+  // A static scene with a static truck: the tracks stand still.
+  const FrameResult last = tracked.Process(frames[0].rgb, frames[0].depth, 1.0);
+  for (const Track& track : last.tracks) EXPECT_LT(track.velocity_mps.norm(), 0.1);
+  EXPECT_EQ(ObstacleToJson(last.obstacles[0])["track_id"], last.obstacles[0].track_id);
+  EXPECT_FALSE(ObstacleToJson(Obstacle{}).contains("track_id"));
+}
+
+TEST(PipelineTest, TrackingRefusesFrameTimesThatDoNotIncrease) {
+  const Frame frame = PersonAndPallet();
+  PipelineOptions options;
+  options.tracking = TrackerOptions{};
+  Pipeline pipeline(frame.calibration, options);
+  pipeline.Process(frame.rendered.rgb, frame.rendered.depth, 2.0);
+  try {
+    pipeline.Process(frame.rendered.rgb, frame.rendered.depth, 2.0);
+    ADD_FAILURE() << "a repeated frame time was accepted";
+  } catch (const InputError& error) {
+    EXPECT_NE(std::string(error.what()).find("after the previous frame's 2 s, found 2 s"),
+              std::string::npos)
+        << error.what();
+  }
+  // A new recording may start again at any time.
+  pipeline.ResetTracking();
+  const FrameResult result = pipeline.Process(frame.rendered.rgb, frame.rendered.depth, 0.0);
+  ASSERT_FALSE(result.tracks.empty());
+  EXPECT_EQ(result.tracks.front().id, 1);
 }
 
 TEST(PipelineTest, RefusesFramesThatDoNotMatchTheCalibration) {

@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <fstream>
 #include <iostream>
+#include <map>
 #include <numeric>
 #include <opencv2/imgcodecs.hpp>
 
@@ -110,6 +111,46 @@ TEST_F(TinyDarknetTest, NearestClassMeanSeparatesTheClasses) {
   // (0.92 on all crops), so ask for twice chance: features that did not separate the classes, or
   // a preprocessing bug (wrong channel order, scale or pooling), would not get there.
   EXPECT_GE(balanced_accuracy, 2.0 / 3.0) << "balanced accuracy " << balanced_accuracy;
+}
+
+// The recipes of models/tiny-darknet.json load on the real network with the dimensions they
+// declare, all from one forward pass per batch.
+TEST_F(TinyDarknetTest, RecipesLoadWithTheirDeclaredDimensions) {
+  const ModelDescription description =
+      LoadModelDescription(FindModelDescription("tiny-darknet", options_.model_search_path));
+  DnnExtractorOptions options;
+  options.layers = description.FeatureNames();
+  DnnFeatureExtractor extractor(ResolveModel(description, options_.model_search_path), options);
+  const std::vector<cv::Mat> crops = LoadCrops(real_ / "crops" / "test" / "pallet", 4);
+  ASSERT_EQ(crops.size(), 4u);
+  const std::vector<cv::Mat> features = extractor.ExtractLayers(crops);
+  EXPECT_EQ(extractor.forward_passes(), 1);
+  std::map<std::string, cv::Mat> by_name;
+  for (size_t i = 0; i < features.size(); ++i) {
+    const FeatureRecipe& recipe = extractor.recipes()[i];
+    EXPECT_EQ(features[i].rows, 4) << recipe.name;
+    EXPECT_EQ(features[i].cols, recipe.dimension) << recipe.name;
+    by_name[recipe.name] = features[i];
+  }
+  const std::map<std::string, int> declared = {{"leaky18-mean", 512},
+                                               {"leaky18-meanmax", 1024},
+                                               {"leaky18-pyramid", 2560},
+                                               {"leaky18+avgpool20", 1512},
+                                               {"leaky18-mean-flip", 512}};
+  for (const auto& [name, dimension] : declared) {
+    ASSERT_EQ(by_name.count(name), 1u) << name;
+    EXPECT_EQ(by_name[name].cols, dimension) << name;
+  }
+  // leaky18-mean is the layer leaky_18 under a recipe's name; the pyramid starts with it.
+  EXPECT_LT(cv::norm(by_name["leaky18-mean"], by_name["leaky_18"], cv::NORM_INF), 1e-6);
+  EXPECT_LT(cv::norm(by_name["leaky18-pyramid"].colRange(0, 512), by_name["leaky_18"],
+                     cv::NORM_INF),
+            1e-5);
+  // Both parts of leaky18+avgpool20 have unit length.
+  for (int i = 0; i < 4; ++i) {
+    EXPECT_NEAR(cv::norm(by_name["leaky18+avgpool20"].row(i).colRange(0, 512)), 1.0, 1e-5);
+    EXPECT_NEAR(cv::norm(by_name["leaky18+avgpool20"].row(i).colRange(512, 1512)), 1.0, 1e-5);
+  }
 }
 
 }  // namespace

@@ -6,7 +6,7 @@
 
 #include "woc/runtime/roi.h"
 #include "woc/toolkit/detection_run.h"
-#include "woc/toolkit/synthetic_scene.h"
+#include "woc/synthetic/synthetic_scene.h"
 
 namespace woc {
 namespace {

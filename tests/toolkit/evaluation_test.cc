@@ -1,5 +1,5 @@
 // Evaluation: a confusion matrix and its metrics computed by hand, bootstrap intervals,
-// evaluating a model on features, and the report files.
+// evaluating a model on features, the report files, and McNemar's paired test.
 #include "woc/toolkit/evaluation.h"
 
 #include <gtest/gtest.h>
@@ -7,6 +7,7 @@
 #include <cmath>
 #include <opencv2/imgcodecs.hpp>
 
+#include "error_message.h"
 #include "generated_features.h"
 #include "test_support.h"
 #include "woc/runtime/error.h"
@@ -197,6 +198,63 @@ TEST(EvaluationTest, WritesAReportThatNamesItsData) {
   EXPECT_GT(png.rows, 3 * 110);
   const cv::Mat drawn = DrawConfusionHeatmap(HandCase(), {"caption"});
   EXPECT_EQ(drawn.type(), CV_8UC3);
+}
+
+// Exact binomial tails worked out by hand: n = b + c discordant rows, p = 2 P(X <= min(b, c)).
+TEST(PairedComparisonTest, McNemarExactPValueByHand) {
+  EXPECT_DOUBLE_EQ(McNemarExactPValue(0, 0), 1.0);
+  // Summed in log space (lgamma), so equal to a few ulps rather than exactly.
+  EXPECT_NEAR(McNemarExactPValue(0, 5), 2.0 / 32, 1e-14);         // 2 * 1/2^5.
+  EXPECT_NEAR(McNemarExactPValue(9, 1), 22.0 / 1024, 1e-14);      // 2 * (1 + 10) / 2^10.
+  EXPECT_DOUBLE_EQ(McNemarExactPValue(3, 3), 1.0);                // 2 * 42/64, capped.
+  EXPECT_NEAR(McNemarExactPValue(2, 8), 2 * 56.0 / 1024, 1e-15);  // (1 + 10 + 45) / 2^10.
+  // Thousands of rows: no underflow to NaN, symmetric in b and c.
+  const double balanced = McNemarExactPValue(1000, 1000);
+  EXPECT_GT(balanced, 0.9);
+  EXPECT_LE(balanced, 1.0);
+  EXPECT_EQ(McNemarExactPValue(0, 3000), 0.0);  // 2^-2999 is below the smallest double.
+  EXPECT_DOUBLE_EQ(McNemarExactPValue(40, 60), McNemarExactPValue(60, 40));
+  EXPECT_LT(McNemarExactPValue(40, 60), 0.06);
+  EXPECT_GT(McNemarExactPValue(40, 60), 0.04);  // The normal approximation gives ~0.057.
+}
+
+ModelEvaluation EvaluationOf(const std::vector<std::pair<std::string, bool>>& rows) {
+  ModelEvaluation evaluation;
+  evaluation.result.class_names = {"a", "b"};
+  for (const auto& [id, right] : rows) {
+    RowPrediction row;
+    row.id = id;
+    row.truth = 0;
+    row.predicted = right ? 0 : 1;
+    evaluation.rows.push_back(row);
+  }
+  return evaluation;
+}
+
+TEST(PairedComparisonTest, CountsDisagreementsOnSharedIdsOnly) {
+  const ModelEvaluation first =
+      EvaluationOf({{"r1", true}, {"r2", true}, {"r3", false}, {"r4", true}, {"only1", true}});
+  const ModelEvaluation second =
+      EvaluationOf({{"r4", true}, {"r3", true}, {"r2", false}, {"r1", false}, {"only2", false}});
+  const PairedComparison comparison = CompareEvaluations(first, second);
+  EXPECT_EQ(comparison.rows, 4);
+  EXPECT_EQ(comparison.only_first, 2);   // r1, r2.
+  EXPECT_EQ(comparison.only_second, 1);  // r3.
+  EXPECT_DOUBLE_EQ(comparison.p_value, McNemarExactPValue(2, 1));
+  EXPECT_EQ(comparison.ToJson().at("only_first_right"), 2);
+}
+
+TEST(PairedComparisonTest, RefusesEvaluationsOfOtherRowsOrClasses) {
+  const std::string other_rows = testing::ErrorMessage(
+      [] { CompareEvaluations(EvaluationOf({{"x", true}}), EvaluationOf({{"y", true}})); });
+  EXPECT_NE(other_rows.find("same rows"), std::string::npos) << other_rows;
+  EXPECT_NE(other_rows.find("no id in common"), std::string::npos) << other_rows;
+  ModelEvaluation other_classes = EvaluationOf({{"x", true}});
+  other_classes.result.class_names = {"a", "b", "c"};
+  const std::string classes = testing::ErrorMessage(
+      [&] { CompareEvaluations(EvaluationOf({{"x", true}}), other_classes); });
+  EXPECT_NE(classes.find("same classes"), std::string::npos) << classes;
+  EXPECT_NE(classes.find("2 and 3"), std::string::npos) << classes;
 }
 
 }  // namespace

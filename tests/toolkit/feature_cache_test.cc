@@ -7,6 +7,7 @@
 #include <fstream>
 #include <gtest/gtest.h>
 #include <hdf5.h>
+#include <map>
 #include <random>
 #include <set>
 #include <signal.h>
@@ -23,6 +24,7 @@
 #include "woc/runtime/build_info.h"
 #include "woc/runtime/error.h"
 #include "woc/toolkit/atomic_file.h"
+#include "woc/toolkit/csv_reader.h"
 #include "woc/toolkit/feature_extraction.h"
 
 namespace woc {
@@ -367,6 +369,205 @@ TEST(FeatureCacheTest, MergeJoinsSortsAndChecksAgreement) {
   EXPECT_NE(message.find("split 'test' vs 'validation'"), std::string::npos) << message;
   EXPECT_FALSE(fs::exists(dir / "m.h5"));
   EXPECT_THROW(MergeFeatureCaches({}, dir / "m.h5"), UsageError);
+}
+
+// --- Groups -----------------------------------------------------------------------------------
+
+bool HasDataset(const fs::path& path, const char* name) {
+  const hid_t file = H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
+  if (file < 0) return false;
+  const bool exists = H5Lexists(file, name, H5P_DEFAULT) > 0;
+  H5Fclose(file);
+  return exists;
+}
+
+// Rows 0, 3, 6, ... have no group; the others share a photo two by two.
+FeatureSet GroupedSet(size_t rows, uint64_t seed) {
+  FeatureSet set = RandomSet(rows, 5, seed);
+  for (size_t i = 0; i < set.rows.size(); ++i) {
+    set.rows[i].group = i % 3 == 0 ? "" : "photo-" + std::to_string(i / 2);
+  }
+  return set;
+}
+
+TEST(FeatureCacheTest, GroupsRoundTripAndCachesWithoutThemReadAsNone) {
+  TemporaryDirectory dir;
+  const FeatureSet set = GroupedSet(20, 3);
+  WriteFeatureCache(dir / "grouped.h5", set);
+  EXPECT_TRUE(HasDataset(dir / "grouped.h5", "rows/group"));
+  FeatureCacheInfo info;
+  const FeatureSet loaded = LoadFeatureCache(dir / "grouped.h5", &info);
+  EXPECT_TRUE(SameFeatureSet(loaded, set));
+  EXPECT_EQ(loaded.rows[1].group, "photo-0");
+  EXPECT_EQ(loaded.rows[3].group, "");
+  const GroupCount expected = CountGroups(set.rows);
+  EXPECT_EQ(info.rows_with_group, 13u);
+  EXPECT_EQ(info.rows_with_group, expected.rows_with_group);
+  EXPECT_EQ(info.groups, expected.groups);
+  EXPECT_EQ(ReadFeatureCacheInfo(dir / "grouped.h5").groups, expected.groups);
+  const std::string text = FormatFeatureCacheInfo(info);
+  EXPECT_NE(
+      text.find("groups       " + std::to_string(expected.groups) + " groups over 13 of 20 rows"),
+      std::string::npos)
+      << text;
+  EXPECT_EQ(ToJson(info)["rows_with_group"], 13);
+  EXPECT_EQ(ToJson(info)["groups"], expected.groups);
+
+  // A set without groups is written as before groups existed, and such a cache (or one whose
+  // groups an older woc never wrote) reads as groups "".
+  const FeatureSet plain = RandomSet(20, 5, 3);
+  WriteFeatureCache(dir / "plain.h5", plain);
+  EXPECT_FALSE(HasDataset(dir / "plain.h5", "rows/group"));
+  Edit(dir / "grouped.h5", [](hid_t f) { H5Ldelete(f, "rows/group", H5P_DEFAULT); });
+  const FeatureSet old = LoadFeatureCache(dir / "grouped.h5", &info);
+  EXPECT_TRUE(SameFeatureSet(old, plain));
+  for (const FeatureRow& row : old.rows) EXPECT_EQ(row.group, "") << row.id;
+  EXPECT_EQ(info.rows_with_group, 0u);
+  EXPECT_NE(FormatFeatureCacheInfo(info).find("groups       none"), std::string::npos);
+}
+
+TEST(FeatureCacheTest, GroupsThatDifferAreNotTheSameSet) {
+  const FeatureSet set = GroupedSet(6, 1);
+  FeatureSet regrouped = set;
+  regrouped.rows[1].group = "another photo";
+  EXPECT_FALSE(SameFeatureSet(set, regrouped));
+  EXPECT_TRUE(SameFeatureSet(set, set));
+}
+
+TEST(FeatureCacheTest, MergeKeepsGroupsAndRefusesRowsWhoseGroupsDiffer) {
+  TemporaryDirectory dir;
+  const FeatureSet all = GroupedSet(12, 5);
+  FeatureSet even, odd;
+  for (FeatureSet* part : {&even, &odd}) {
+    part->identity = all.identity;
+    part->class_names = all.class_names;
+  }
+  for (size_t i = 0; i < all.rows.size(); ++i) {
+    FeatureSet& part = i % 2 == 0 ? even : odd;
+    part.rows.push_back(all.rows[i]);
+    part.features.push_back(all.features.row(static_cast<int>(i)));
+  }
+  WriteFeatureCache(dir / "even.h5", even);
+  WriteFeatureCache(dir / "odd.h5", odd);
+  MergeFeatureCaches({dir / "even.h5", dir / "odd.h5"}, dir / "merged.h5");
+  EXPECT_TRUE(SameFeatureSet(LoadFeatureCache(dir / "merged.h5"), all));
+
+  FeatureSet conflicting = even;
+  conflicting.rows[1].group = "photo-x";  // Row 2 of `all`, which `even` holds with photo-1.
+  WriteFeatureCache(dir / "conflict.h5", conflicting);
+  const std::string message = testing::ErrorMessage([&] {
+    MergeFeatureCaches({dir / "even.h5", dir / "conflict.h5"}, dir / "m.h5");
+  });
+  EXPECT_NE(message.find("row 'img-1002'"), std::string::npos) << message;
+  EXPECT_NE(message.find("group 'photo-1' vs 'photo-x'"), std::string::npos) << message;
+}
+
+// A groups file for MakeDataset's images: crops i and i + 1 of a class share a photo; image
+// img5 of each class is left out, and one row names an image that does not exist.
+std::map<std::string, std::string> WriteGroupsFile(const fs::path& csv,
+                                                   const fs::path& dataset,
+                                                   int per_class,
+                                                   const std::string& prefix) {
+  std::map<std::string, std::string> groups;
+  std::string text = "path,photo,note\n";
+  for (const char* name : {"forklift", "human", "pallet"}) {
+    for (int i = 0; i < per_class; ++i) {
+      if (i == 5) continue;
+      const std::string id = std::string(i % 3 == 0 ? "test" : "train") + "/" + name + "/img" +
+                             std::to_string(i) + ".png";
+      const std::string photo = prefix + name + "-" + std::to_string(i / 2);
+      const fs::path relative = (dataset / id).lexically_relative(csv.parent_path());
+      text += FormatCsvRecord({relative.generic_string(), photo, "a, note"});
+      groups[id] = photo;
+    }
+  }
+  text += FormatCsvRecord({"elsewhere/none.png", "x", ""});
+  testing::WriteTextFile(csv, text);
+  return groups;
+}
+
+std::map<std::string, std::string> GroupsById(const FeatureSet& set) {
+  std::map<std::string, std::string> groups;
+  for (const FeatureRow& row : set.rows) {
+    if (!row.group.empty()) groups[row.id] = row.group;
+  }
+  return groups;
+}
+
+TEST(FeatureExtractionTest, GroupsComeFromTheGroupsFileAndChangeWithoutRecomputing) {
+  TemporaryDirectory dir;
+  MakeDataset(dir / "data", 7);
+  const auto groups = WriteGroupsFile(dir / "groups.csv", dir / "data", 7, "");
+  FeatureExtractionOptions options = Options(dir / "data", dir / "cache.h5");
+  options.dataset_options.groups_file = dir / "groups.csv";
+  FeatureExtractionSummary summary = ExtractFeatures(options, FakeFactory());
+  EXPECT_EQ(GroupsById(LoadFeatureCache(dir / "cache.h5")), groups);
+  EXPECT_EQ(summary.rows_with_group, 18u);
+  EXPECT_EQ(summary.groups, 12u);
+  EXPECT_EQ(summary.groups_file.images_listed, 18u);
+  EXPECT_EQ(summary.groups_file.images_unlisted, 3u);
+  EXPECT_EQ(summary.groups_file.paths_not_in_dataset, 1u);
+  const std::string report = summary.BriefReport();
+  EXPECT_NE(report.find("groups   18 of 21 rows in 12 groups\n"), std::string::npos) << report;
+  EXPECT_NE(report.find("column \"photo\", 19 rows\n"), std::string::npos) << report;
+  EXPECT_NE(report.find("18 images listed, 3 not listed (no group); 1 paths not in the dataset\n"),
+            std::string::npos)
+      << report;
+  EXPECT_EQ(summary.ToJson()["groups_file"]["images_unlisted"], 3);
+
+  // The same groups again: nothing to do.
+  summary = ExtractFeatures(options, FakeFactory());
+  EXPECT_FALSE(summary.cache_written);
+  EXPECT_EQ(summary.rows_regrouped, 0u);
+
+  // New groups: the cache is rewritten with them, and no features are computed.
+  const auto renamed = WriteGroupsFile(dir / "groups.csv", dir / "data", 7, "new-");
+  summary = ExtractFeatures(options, FakeFactory());
+  EXPECT_EQ(summary.rows_computed, 0u);
+  EXPECT_EQ(summary.rows_reused, 21u);
+  EXPECT_EQ(summary.rows_regrouped, 18u);
+  EXPECT_TRUE(summary.cache_written);
+  EXPECT_EQ(GroupsById(LoadFeatureCache(dir / "cache.h5")), renamed);
+
+  // Without a groups file the rows lose their groups, and the summary says so.
+  summary = ExtractFeatures(Options(dir / "data", dir / "cache.h5"), FakeFactory());
+  EXPECT_EQ(summary.rows_regrouped, 18u);
+  EXPECT_NE(summary.BriefReport().find("groups   none; 18 kept rows changed group"),
+            std::string::npos)
+      << summary.BriefReport();
+  EXPECT_TRUE(GroupsById(LoadFeatureCache(dir / "cache.h5")).empty());
+}
+
+TEST(FeatureExtractionTest, GroupsSurviveTheJournalAndShardMerges) {
+  TemporaryDirectory dir;
+  MakeDataset(dir / "data", 12);
+  WriteGroupsFile(dir / "groups.csv", dir / "data", 12, "");
+  auto grouped = [&](const fs::path& output) {
+    FeatureExtractionOptions options = Options(dir / "data", output);
+    options.dataset_options.groups_file = dir / "groups.csv";
+    return options;
+  };
+  ExtractFeatures(grouped(dir / "clean.h5"), FakeFactory());
+  const FeatureSet clean = LoadFeatureCache(dir / "clean.h5");
+  EXPECT_EQ(CountGroups(clean.rows).rows_with_group, 33u);
+
+  CancellationToken token;
+  CancelAfter progress(token, 3);
+  EXPECT_THROW(ExtractFeatures(grouped(dir / "cache.h5"), FakeFactory(), &progress, &token),
+               CancelledError);
+  const auto resumed = ExtractFeatures(grouped(dir / "cache.h5"), FakeFactory());
+  EXPECT_GT(resumed.rows_resumed, 0u);
+  EXPECT_TRUE(SameFeatureSet(LoadFeatureCache(dir / "cache.h5"), clean));
+
+  std::vector<fs::path> shards;
+  for (int k = 0; k < 3; ++k) {
+    FeatureExtractionOptions options = grouped(dir / ("part" + std::to_string(k) + ".h5"));
+    options.shard = std::to_string(k) + "/3";
+    ExtractFeatures(options, FakeFactory());
+    shards.push_back(options.output);
+  }
+  MergeFeatureCaches(shards, dir / "merged.h5");
+  EXPECT_TRUE(SameFeatureSet(LoadFeatureCache(dir / "merged.h5"), clean));
 }
 
 // --- Extraction -------------------------------------------------------------------------------

@@ -3,6 +3,7 @@
 #include "woc/toolkit/image_dataset.h"
 
 #include <gtest/gtest.h>
+#include <map>
 #include <random>
 #include <set>
 
@@ -127,6 +128,136 @@ TEST(ImageDatasetTest, ReadsTheIndex) {
   EXPECT_EQ(dataset.images[1].split, "test");
   EXPECT_EQ(dataset.images[1].label, 1);
   EXPECT_EQ(dataset.images[1].sha256, sha_b);
+}
+
+TEST(ImageDatasetTest, ReadsTheIndexGroupAndRefusesOtherTypes) {
+  TemporaryDirectory dir;
+  const std::string sha = Sha256Hex("x");
+  auto record = [&](const std::string& id, const std::string& group_field) {
+    return "{\"id\":\"" + id + "\",\"class\":\"pallet\",\"split\":\"train\",\"path\":\"" + id +
+           ".png\",\"sha256\":\"" + sha + "\"" + group_field + "}\n";
+  };
+  WriteTextFile(dir / "index.jsonl",
+                record("a", ",\"group\":\"photo-1\"") + record("b", ",\"group\":\"photo-1\"") +
+                    record("c", "") + record("d", ",\"group\":\"\""));
+  const ImageDataset dataset = ReadImageDataset(dir.path());
+  ASSERT_EQ(dataset.images.size(), 4u);
+  EXPECT_EQ(dataset.images[0].group, "photo-1");
+  EXPECT_EQ(dataset.images[1].group, "photo-1");
+  EXPECT_EQ(dataset.images[2].group, "");
+  EXPECT_EQ(dataset.images[3].group, "");
+  EXPECT_TRUE(dataset.groups_file.path.empty());
+
+  for (const std::string& bad : {std::string("7"), std::string("null"), std::string("[\"p\"]")}) {
+    const std::string text = record("a", "") + record("b", ",\"group\":" + bad);
+    const std::string message =
+        testing::ErrorMessage([&] { ParseDatasetIndex(text, "data/index.jsonl"); });
+    EXPECT_NE(message.find("data/index.jsonl:2: id 'b': expected a string for \"group\""),
+              std::string::npos)
+        << message;
+    EXPECT_THROW(ParseDatasetIndex(text, "data/index.jsonl"), InputError);
+  }
+}
+
+// ROOT/SPLIT/CLASS/*.png as in ../shared/realdata/crops, for the groups-file tests.
+void MakeCropFolders(const fs::path& root) {
+  testing::WriteRandomPng(root / "train/forklift/a.png", 1);
+  testing::WriteRandomPng(root / "train/forklift/b.png", 2);
+  testing::WriteRandomPng(root / "train/human/c.png", 3);
+  testing::WriteRandomPng(root / "test/pallet/d.png", 4);
+  testing::WriteRandomPng(root / "train/pallet/e.png", 5);
+}
+
+TEST(ImageDatasetTest, GroupsFileGivesFolderImagesTheirPhoto) {
+  TemporaryDirectory dir;
+  MakeCropFolders(dir / "crops");
+  // Paths relative to the CSV's folder, as in ../shared/realdata/crops.csv; a path may be
+  // written unnormalised, listed twice with the same group, or name no image of the dataset.
+  WriteTextFile(dir / "crops.csv",
+                "path,split,photo,box_in_photo\r\n"
+                "crops/train/forklift/a.png,train,fk:1,\"28,0,416,381\"\r\n"
+                "crops/train/./forklift/b.png,train,fk:1,\"0,0,5,5\"\r\n"
+                "crops/train/human/c.png,train,fk:2,\"1,1,2,2\"\r\n"
+                "crops/test/pallet/d.png,test,,\"1,1,2,2\"\r\n"
+                "crops/test/pallet/gone.png,test,fk:9,\"1,1,2,2\"\r\n"
+                "crops/train/forklift/a.png,train,fk:1,\"28,0,416,381\"\r\n");
+  ImageDatasetOptions options;
+  options.groups_file = dir / "crops.csv";
+  const ImageDataset dataset = ReadImageDataset(dir / "crops", options);
+  std::map<std::string, std::string> groups;
+  for (const DatasetImage& image : dataset.images) groups[image.id] = image.group;
+  EXPECT_EQ(groups,
+            (std::map<std::string, std::string>{{"test/pallet/d.png", ""},
+                                                {"train/forklift/a.png", "fk:1"},
+                                                {"train/forklift/b.png", "fk:1"},
+                                                {"train/human/c.png", "fk:2"},
+                                                {"train/pallet/e.png", ""}}));
+  const DatasetGroupsFile& file = dataset.groups_file;
+  EXPECT_EQ(file.path, dir / "crops.csv");
+  EXPECT_EQ(file.column, "photo");
+  EXPECT_EQ(file.rows, 6u);
+  EXPECT_EQ(file.paths_not_in_dataset, 1u);  // gone.png
+  EXPECT_EQ(file.images_listed, 4u);
+  EXPECT_EQ(file.images_unlisted, 1u);  // e.png
+
+  // A "group" column wins over "photo".
+  WriteTextFile(dir / "both.csv", "photo,path,group\nfk:1,crops/train/human/c.png,person-7\n");
+  options.groups_file = dir / "both.csv";
+  const ImageDataset both = ReadImageDataset(dir / "crops", options);
+  EXPECT_EQ(both.groups_file.column, "group");
+  ASSERT_EQ(both.images[3].id, "train/human/c.png");
+  EXPECT_EQ(both.images[3].group, "person-7");
+  EXPECT_EQ(both.groups_file.images_unlisted, 4u);
+}
+
+TEST(ImageDatasetTest, RefusesBadGroupsFilesNamingTheFileAndLine) {
+  TemporaryDirectory dir;
+  MakeCropFolders(dir / "crops");
+  const std::string csv = (dir / "groups.csv").string();
+  auto refusal = [&](const std::string& text) {
+    WriteTextFile(csv, text);
+    ImageDatasetOptions options;
+    options.groups_file = csv;
+    return testing::ErrorMessage([&] { ReadImageDataset(dir / "crops", options); });
+  };
+  const std::vector<std::pair<std::string, std::string>> bad = {
+      {"file,photo\ncrops/train/human/c.png,p\n",
+       csv + ":1: expected a header with the columns \"path\" and \"group\" (or \"photo\"), "
+             "found the columns file, photo"},
+      {"path,split\ncrops/train/human/c.png,train\n", "found the columns path, split"},
+      {"path,photo\ncrops/train/human/c.png,p1\ncrops/train/forklift/a.png\n",
+       csv + ":3: expected 2 fields, as the header on line 1 has, found 1"},
+      {"path,photo\ncrops/train/human/c.png,p1\ncrops/train/./human/c.png,p2\n",
+       csv + ":3: path 'crops/train/./human/c.png': expected one group per image, found 'p2' "
+             "here and 'p1' on line 2"},
+      {"path,photo\n,p1\n", csv + ":2: expected an image path in column \"path\""},
+      {"path,photo\n\"crops/a.png,p1\n", csv + ":2: field 1: expected a closing quote"},
+  };
+  for (const auto& [text, expected] : bad) {
+    const std::string message = refusal(text);
+    EXPECT_NE(message.find(expected), std::string::npos) << message;
+  }
+  ImageDatasetOptions missing;
+  missing.groups_file = dir / "missing.csv";
+  EXPECT_THROW(ReadImageDataset(dir / "crops", missing), IoError);
+
+  // A groups file may not contradict the index's own group for an image.
+  const std::string sha = Sha256Hex("x");
+  const std::string record = "{\"id\":\"a\",\"class\":\"pallet\",\"split\":\"train\","
+                             "\"path\":\"a.png\",\"sha256\":\"" + sha + "\",\"group\":\"g1\"}\n";
+  WriteTextFile(dir / "indexed/index.jsonl", record);
+  WriteTextFile(dir / "indexed/agree.csv", "path,group\na.png,g1\n");
+  ImageDatasetOptions options;
+  options.groups_file = dir / "indexed/agree.csv";
+  EXPECT_EQ(ReadImageDataset(dir / "indexed", options).images[0].group, "g1");
+  WriteTextFile(dir / "indexed/other.csv", "path,group\na.png,g2\n");
+  options.groups_file = dir / "indexed/other.csv";
+  const std::string message =
+      testing::ErrorMessage([&] { ReadImageDataset(dir / "indexed", options); });
+  EXPECT_NE(message.find("other.csv:2: expected the group the dataset index gives image 'a' "
+                         "('g1'), found 'g2'"),
+            std::string::npos)
+      << message;
 }
 
 struct BadLine {
@@ -277,6 +408,27 @@ TEST(ImageDatasetTest, ReadsTheRealCrops) {
   EXPECT_TRUE(std::is_sorted(dataset.images.begin(),
                              dataset.images.end(),
                              [](const auto& a, const auto& b) { return a.id < b.id; }));
+}
+
+// Every real crop gets its photo from ../shared/realdata/crops.csv.
+TEST(ImageDatasetTest, RealCropsCsvGroupsEveryRealCrop) {
+  const auto real = testing::RealDataDir();
+  if (!real) GTEST_SKIP() << testing::RealDataMissingMessage();
+  if (!fs::exists(*real / "crops.csv")) GTEST_SKIP() << "no crops.csv in " << real->string();
+  ImageDatasetOptions options;
+  options.groups_file = *real / "crops.csv";
+  const ImageDataset dataset = ReadImageDataset(*real / "crops", options);
+  EXPECT_EQ(dataset.groups_file.column, "photo");
+  EXPECT_EQ(dataset.groups_file.images_unlisted, 0u);
+  EXPECT_EQ(dataset.groups_file.images_listed, dataset.images.size());
+  std::set<std::string> photos;
+  for (const DatasetImage& image : dataset.images) {
+    EXPECT_FALSE(image.group.empty()) << image.id;
+    photos.insert(image.group);
+  }
+  // Several crops come from one photo, so there are fewer photos than crops.
+  EXPECT_LT(photos.size(), dataset.images.size());
+  EXPECT_GT(photos.size(), 1u);
 }
 
 }  // namespace

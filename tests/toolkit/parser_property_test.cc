@@ -24,6 +24,7 @@
 #include "woc/runtime/model_bundle.h"
 #include "woc/runtime/model_description.h"
 #include "woc/runtime/size_filter.h"
+#include "woc/toolkit/csv_reader.h"
 #include "woc/toolkit/dataset_build.h"
 #include "woc/toolkit/fetch.h"
 #include "woc/toolkit/image_check.h"
@@ -143,6 +144,7 @@ TEST(ParserPropertyTest, InriaAnnotation) { RunMutations("inria", fuzz::FuzzInri
 TEST(ParserPropertyTest, VocAnnotation) { RunMutations("voc", fuzz::FuzzVocAnnotation); }
 TEST(ParserPropertyTest, BingResponse) { RunMutations("bing", fuzz::FuzzBingResponse); }
 TEST(ParserPropertyTest, DatasetIndex) { RunMutations("dataset_index", fuzz::FuzzDatasetIndex); }
+TEST(ParserPropertyTest, Csv) { RunMutations("csv", fuzz::FuzzCsv); }
 TEST(ParserPropertyTest, ModelDescription) {
   RunMutations("model_description", fuzz::FuzzModelDescription);
 }
@@ -172,6 +174,9 @@ TEST(ParserPropertyTest, SeedsParse) {
   }
   for (const std::string& seed : ReadCorpus("dataset_index", /*valid_only=*/true)) {
     EXPECT_FALSE(ParseDatasetIndex(seed, "seed").empty()) << seed;
+  }
+  for (const std::string& seed : ReadCorpus("csv", /*valid_only=*/true)) {
+    EXPECT_FALSE(ParseCsv(seed, "seed").rows.empty()) << seed;
   }
   for (const std::string& seed : ReadCorpus("rejects", /*valid_only=*/true)) {
     EXPECT_FALSE(ParseRejects(seed, "seed").empty()) << seed;

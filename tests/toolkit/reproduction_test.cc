@@ -83,6 +83,13 @@ TEST(ReproductionTablesTest, AccuracyTableHasThePapersLayoutAndFigures) {
   EXPECT_NE(clutter.find("| clutter | 0 | 1 | 100.0 |  |"), std::string::npos) << clutter;
 }
 
+// Mean and sample sd of the folds, in percent: (0.9, 1.0) -> 95.0 and sqrt(2 * 0.05^2 / 1).
+TEST(ReproductionTablesTest, FoldAccuracyIsMeanAndSampleSd) {
+  EXPECT_EQ(FormatFoldAccuracy({0.9, 1.0}), "95.0 ± 7.1");
+  EXPECT_EQ(FormatFoldAccuracy({0.8}), "80.0 ± 0.0");
+  EXPECT_EQ(FormatFoldAccuracy({}), "-");
+}
+
 TEST(ReproductionTablesTest, TimingTableSumsSegmentationAndRoisAndShowsThePaper) {
   DetectionSummary detection;
   detection.frames = 4;
@@ -177,10 +184,31 @@ TEST_F(ReproductionTest, WritesEveryTableFromFilesOnDisk) {
   EXPECT_EQ(summary.layer_runs[0].dimension, 5);  // The tiny net's fc7.
   EXPECT_EQ(summary.layer_runs[1].dimension, 4);  // Its conv1, averaged over space.
   const std::string layers = ReadFile(reports / "layers.md");
-  EXPECT_NE(layers.find("| layer | dimension | C | forklift Acc | pallet Acc | human Acc |"),
+  EXPECT_NE(layers.find("| features | dimension | C | CV accuracy | CV balanced | forklift Acc "
+                        "(95 % CI) | pallet Acc (95 % CI) | human Acc (95 % CI) |"),
             std::string::npos)
       << layers;
   EXPECT_NE(layers.find("| " + summary.layer_runs[1].layer + " | 4 | "), std::string::npos)
+      << layers;
+  // Each run's CV figures are those of its chosen C, over the 2 folds of the training split.
+  for (const ReproductionRun& run : summary.layer_runs) {
+    EXPECT_EQ(run.cross_validation.c, run.chosen_c);
+    ASSERT_EQ(run.cross_validation.fold_accuracy.size(), 2u) << run.layer;
+    EXPECT_NE(layers.find(FormatFoldAccuracy(run.cross_validation.fold_accuracy)),
+              std::string::npos)
+        << layers;
+  }
+  // McNemar against the main run, from the two runs' test predictions.
+  EXPECT_FALSE(summary.layer_runs[0].versus_main.has_value());
+  ASSERT_TRUE(summary.layer_runs[1].versus_main.has_value());
+  const PairedComparison paired =
+      CompareEvaluations(summary.layer_runs[0].test, summary.layer_runs[1].test);
+  EXPECT_EQ(summary.layer_runs[1].versus_main->rows, 12);
+  EXPECT_EQ(summary.layer_runs[1].versus_main->only_first, paired.only_first);
+  EXPECT_EQ(summary.layer_runs[1].versus_main->only_second, paired.only_second);
+  EXPECT_NE(layers.find(std::to_string(paired.only_first) + " / " +
+                        std::to_string(paired.only_second) + ", p = "),
+            std::string::npos)
       << layers;
 
   // Table 3: every detection matched to a label is a validation row.

@@ -6,8 +6,11 @@
 #include <gtest/gtest.h>
 #include <iostream>
 #include <libsvm/svm.h>
+#include <map>
 #include <memory>
 #include <opencv2/ml.hpp>
+#include <random>
+#include <set>
 
 #include "error_message.h"
 #include "generated_features.h"
@@ -397,6 +400,262 @@ TEST(SvmTrainingTest, StratifiedFoldsAreBalancedAndSeeded) {
       1);
   EXPECT_EQ(StratifiedFolds(labels, 3, 5, 42), folds);
   EXPECT_NE(StratifiedFolds(labels, 3, 5, 43), folds);
+}
+
+// Random labels and groups: some rows without a group, groups of mixed classes and sizes.
+struct GroupedRows {
+  std::vector<int> labels;
+  std::vector<std::string> groups;
+  int classes = 0;
+};
+
+GroupedRows RandomGroupedRows(std::mt19937_64& rng, bool one_class_per_group) {
+  GroupedRows rows;
+  rows.classes = 2 + static_cast<int>(rng() % 3);
+  const int group_count = 5 + static_cast<int>(rng() % 60);
+  for (int g = 0; g < group_count; ++g) {
+    const int size = 1 + static_cast<int>(rng() % 7);
+    const int group_class = static_cast<int>(rng() % rows.classes);
+    const bool named = rng() % 5 != 0;  // One group in five is rows of group "".
+    for (int i = 0; i < size; ++i) {
+      rows.labels.push_back(one_class_per_group ? group_class
+                                                : static_cast<int>(rng() % rows.classes));
+      rows.groups.push_back(named ? "photo-" + std::to_string(g) : "");
+    }
+  }
+  return rows;
+}
+
+// The group of row i, a row of group "" being a group of its own.
+std::string GroupKey(const GroupedRows& rows, size_t i) {
+  return rows.groups[i].empty() ? "row " + std::to_string(i) : rows.groups[i];
+}
+
+// Per class, the largest minus the smallest count over the folds.
+std::vector<int> ClassSpread(const GroupedRows& rows, const std::vector<int>& fold, int folds) {
+  std::vector<std::vector<int>> counts(rows.classes, std::vector<int>(folds, 0));
+  for (size_t i = 0; i < fold.size(); ++i) ++counts[rows.labels[i]][fold[i]];
+  std::vector<int> spread;
+  for (const auto& per_fold : counts) {
+    spread.push_back(*std::max_element(per_fold.begin(), per_fold.end()) -
+                     *std::min_element(per_fold.begin(), per_fold.end()));
+  }
+  return spread;
+}
+
+TEST(SvmTrainingTest, GroupedFoldsNeverSplitAGroup) {
+  std::mt19937_64 rng(2024);
+  for (int iteration = 0; iteration < 300; ++iteration) {
+    const GroupedRows rows = RandomGroupedRows(rng, false);
+    const int folds = 2 + static_cast<int>(rng() % 5);
+    const uint64_t seed = rng();
+    const std::vector<int> fold =
+        StratifiedGroupFolds(rows.labels, rows.groups, rows.classes, folds, seed);
+    ASSERT_EQ(fold.size(), rows.labels.size());
+    std::map<std::string, int> fold_of_group;
+    std::set<int> used;
+    size_t dealt = 0;  // Groups, each row of group "" counting as one.
+    for (size_t i = 0; i < fold.size(); ++i) {
+      ASSERT_GE(fold[i], 0);
+      ASSERT_LT(fold[i], folds);
+      used.insert(fold[i]);
+      if (rows.groups[i].empty()) {
+        ++dealt;
+        continue;
+      }
+      const auto [it, first] = fold_of_group.emplace(rows.groups[i], fold[i]);
+      dealt += first ? 1 : 0;
+      EXPECT_EQ(it->second, fold[i])
+          << "group " << rows.groups[i] << " split, iteration " << iteration;
+    }
+    // Enough groups leave no fold empty, and the folds come from the seed alone.
+    if (dealt >= static_cast<size_t>(folds)) {
+      EXPECT_EQ(used.size(), static_cast<size_t>(folds));
+    }
+    EXPECT_EQ(StratifiedGroupFolds(rows.labels, rows.groups, rows.classes, folds, seed), fold);
+  }
+}
+
+TEST(SvmTrainingTest, GroupedFoldsKeepEachClassBalanced) {
+  std::mt19937_64 rng(77);
+  for (int iteration = 0; iteration < 300; ++iteration) {
+    // Groups of one class each: a class's fold counts differ by at most its largest group.
+    const GroupedRows rows = RandomGroupedRows(rng, true);
+    const int folds = 2 + static_cast<int>(rng() % 5);
+    const std::vector<int> fold =
+        StratifiedGroupFolds(rows.labels, rows.groups, rows.classes, folds, rng());
+    std::map<std::string, int> group_size;
+    for (size_t i = 0; i < rows.groups.size(); ++i) ++group_size[GroupKey(rows, i)];
+    std::vector<int> largest(rows.classes, 0);
+    for (size_t i = 0; i < rows.groups.size(); ++i) {
+      largest[rows.labels[i]] = std::max(largest[rows.labels[i]], group_size[GroupKey(rows, i)]);
+    }
+    const std::vector<int> spread = ClassSpread(rows, fold, folds);
+    for (int c = 0; c < rows.classes; ++c) {
+      EXPECT_LE(spread[c], largest[c]) << "class " << c << ", iteration " << iteration;
+    }
+  }
+  // Groups of mixed classes: no exact bound, but the deal stays far better than dealing the
+  // same groups at random.
+  double dealt_spread = 0, random_spread = 0;
+  for (int iteration = 0; iteration < 200; ++iteration) {
+    const GroupedRows rows = RandomGroupedRows(rng, false);
+    const int folds = 3;
+    const std::vector<int> fold =
+        StratifiedGroupFolds(rows.labels, rows.groups, rows.classes, folds, rng());
+    std::map<std::string, int> random_fold;
+    std::vector<int> random(rows.labels.size());
+    for (size_t i = 0; i < random.size(); ++i) {
+      random[i] =
+          random_fold.emplace(GroupKey(rows, i), static_cast<int>(rng() % folds)).first->second;
+    }
+    for (const int spread : ClassSpread(rows, fold, folds)) dealt_spread += spread;
+    for (const int spread : ClassSpread(rows, random, folds)) random_spread += spread;
+  }
+  EXPECT_LT(dealt_spread, 0.25 * random_spread);
+}
+
+TEST(SvmTrainingTest, WithoutGroupsGroupedFoldsAreTheStratifiedFolds) {
+  std::mt19937_64 rng(5);
+  for (int iteration = 0; iteration < 50; ++iteration) {
+    std::vector<int> labels(20 + rng() % 200);
+    for (int& label : labels) label = static_cast<int>(rng() % 3);
+    const std::vector<std::string> none(labels.size());
+    const int folds = 2 + static_cast<int>(rng() % 6);
+    const uint64_t seed = rng();
+    EXPECT_EQ(StratifiedGroupFolds(labels, none, 3, folds, seed),
+              StratifiedFolds(labels, 3, folds, seed));
+  }
+  // Groups per class: a group holding two classes counts for both; rows of "" one each.
+  EXPECT_EQ(GroupsPerClass({0, 0, 1, 1, 2, 0}, {"a", "a", "a", "", "", ""}, 3),
+            (std::vector<int64_t>{2, 2, 1}));
+}
+
+// Training rows of each class in photos of `per_photo` crops: "<class>-photo-<i / per_photo>".
+FeatureSet GroupedFeatures(int per_photo) {
+  FeatureSet set = testing::GeneratedFeatures();
+  std::map<int, int> seen;
+  for (FeatureRow& row : set.rows) {
+    if (row.split != "train") continue;
+    row.group =
+        set.class_names[row.label] + "-photo-" + std::to_string(seen[row.label]++ / per_photo);
+  }
+  return set;
+}
+
+TEST(SvmTrainingTest, RowsWithGroupsAreCrossValidatedByGroup) {
+  const FeatureSet set = GroupedFeatures(3);  // 60 training rows per class: 20 photos each.
+  const TrainedClassifier trained = TrainLinearSvm(set, FastOptions());
+  const TrainingSummary& summary = trained.summary;
+  EXPECT_EQ(summary.cv_groups, 60);
+  ASSERT_EQ(summary.fold_rows.size(), 3u);
+  EXPECT_EQ(summary.fold_rows[0] + summary.fold_rows[1] + summary.fold_rows[2], 180);
+  for (const int64_t rows : summary.fold_rows) EXPECT_EQ(rows % 3, 0);  // Whole photos.
+  for (const CrossValidationPoint& point : summary.cross_validation) {
+    ASSERT_EQ(point.fold_balanced_accuracy.size(), 3u);
+    ASSERT_EQ(point.fold_accuracy.size(), 3u);
+    for (const double value : point.fold_balanced_accuracy) {
+      EXPECT_GT(value, 0.5);
+      EXPECT_LE(value, 1.0);
+    }
+  }
+  EXPECT_NE(summary.BriefReport().find("3-fold cross-validation by group (60 groups; seed 1"),
+            std::string::npos)
+      << summary.BriefReport();
+  const nlohmann::json json = summary.ToJson();
+  EXPECT_EQ(json["folds_by"], "group");
+  EXPECT_EQ(json["cv_groups"], 60);
+  EXPECT_EQ(json["cross_validation"][0]["fold_balanced_accuracy"].size(), 3u);
+
+  // The folds CrossValidationFolds reports are the ones training used: given back, they give
+  // the same cross-validation.
+  const FoldAssignment folds = CrossValidationFolds(set, FastOptions(), "cache.h5");
+  EXPECT_TRUE(folds.by_group());
+  EXPECT_EQ(folds.groups, 60);
+  ASSERT_EQ(folds.ids.size(), 180u);
+  EXPECT_EQ(folds.ids.front(), "train-forklift-0");
+  const TrainedClassifier again = TrainLinearSvmWithFolds(set, FastOptions(), folds, "cache.h5");
+  ASSERT_EQ(again.summary.cross_validation.size(), summary.cross_validation.size());
+  for (size_t g = 0; g < summary.cross_validation.size(); ++g) {
+    EXPECT_EQ(again.summary.cross_validation[g].fold_accuracy,
+              summary.cross_validation[g].fold_accuracy);
+  }
+  EXPECT_EQ(again.summary.cv_groups, 60);
+  EXPECT_EQ(again.summary.chosen_c, summary.chosen_c);
+
+  // Without groups: dealt by row, as before groups existed.
+  const TrainedClassifier plain = TrainLinearSvm(testing::GeneratedFeatures(), FastOptions());
+  EXPECT_EQ(plain.summary.cv_groups, 0);
+  EXPECT_NE(plain.summary.BriefReport().find("3-fold cross-validation by row (seed 1"),
+            std::string::npos);
+  EXPECT_EQ(plain.summary.ToJson()["folds_by"], "row");
+  const FoldAssignment row_folds =
+      CrossValidationFolds(testing::GeneratedFeatures(), FastOptions());
+  EXPECT_FALSE(row_folds.by_group());
+  std::vector<int> labels;
+  for (const FeatureRow& row : SelectSplit(testing::GeneratedFeatures(), "train").rows) {
+    labels.push_back(row.label);
+  }
+  EXPECT_EQ(row_folds.fold, StratifiedFolds(labels, 3, 3, 1));
+}
+
+TEST(SvmTrainingTest, RefusesFewerGroupsThanFoldsNamingTheClass) {
+  FeatureSet set = GroupedFeatures(3);
+  for (FeatureRow& row : set.rows) {
+    if (row.split == "train" && row.label == 1) row.group = row.id < "train-pallet-3" ? "p1" : "p2";
+  }
+  const std::string message =
+      testing::ErrorMessage([&] { TrainLinearSvm(set, FastOptions(), "cache.h5"); });
+  EXPECT_NE(message.find("cache.h5: class 'pallet': expected at least 3 groups (source photos) "
+                         "per class for 3-fold cross-validation by group, found 2 groups of "
+                         "'pallet' (60 rows)"),
+            std::string::npos)
+      << message;
+  EXPECT_THROW(CrossValidationFolds(set, FastOptions()), InputError);
+  TrainingOptions two = FastOptions();
+  two.folds = 2;
+  EXPECT_EQ(TrainLinearSvm(set, two).summary.cv_groups, 42);
+}
+
+TEST(SvmTrainingTest, GivenFoldsMustBeOfTheTrainingRows) {
+  const FeatureSet set = GroupedFeatures(3);
+  const FoldAssignment good = CrossValidationFolds(set, FastOptions());
+  const auto refusal = [&](const std::function<void(FoldAssignment&)>& change) {
+    FoldAssignment folds = good;
+    change(folds);
+    return testing::ErrorMessage(
+        [&] { TrainLinearSvmWithFolds(set, FastOptions(), folds, "cache.h5"); });
+  };
+  EXPECT_NE(refusal([](FoldAssignment& f) { f.folds = 4; }).find("a fold assignment of 3 folds"),
+            std::string::npos);
+  EXPECT_NE(refusal([](FoldAssignment& f) {
+              f.ids.pop_back();
+            }).find("the 180 rows of split 'train', found 179 ids and 180 folds"),
+            std::string::npos);
+  EXPECT_NE(refusal([](FoldAssignment& f) { std::swap(f.ids[0], f.ids[1]); })
+                .find("row 'train-forklift-0': expected the fold assignment's row 0 to be "
+                      "'train-forklift-0', found 'train-forklift-1'"),
+            std::string::npos);
+  EXPECT_NE(refusal([](FoldAssignment& f) { f.fold[5] = 3; }).find("a fold in 0..2, found 3"),
+            std::string::npos);
+  EXPECT_NE(refusal([](FoldAssignment& f) {
+              for (int& fold : f.fold) fold = fold == 2 ? 1 : fold;
+            }).find("rows in every fold, found none in fold 2"),
+            std::string::npos);
+  const std::string all_in_one = refusal([&](FoldAssignment& f) {
+    for (size_t i = 0; i < f.ids.size(); ++i) {
+      if (f.ids[i].rfind("train-human-", 0) == 0) f.fold[i] = 0;
+    }
+  });
+  EXPECT_NE(all_in_one.find("class 'human': expected rows of every class outside each fold to "
+                            "train on, found all 60 rows of 'human' in fold 0"),
+            std::string::npos)
+      << all_in_one;
+  TrainingOptions no_cv = FastOptions();
+  no_cv.folds = 0;
+  no_cv.c_grid = {1};
+  EXPECT_THROW(TrainLinearSvmWithFolds(set, no_cv, good), UsageError);
+  EXPECT_THROW(CrossValidationFolds(set, no_cv), UsageError);
 }
 
 TEST(SvmTrainingTest, RefusesBadInputNamingTheSource) {

@@ -72,30 +72,61 @@ cv::Mat ResizeCrop(const cv::Mat& bgr, ResizePolicy policy, int width, int heigh
   return resized(centre).clone();
 }
 
-// Fills blob rows [0, end - begin) from crops [begin, end); error messages use the crop's index in
-// the caller's list.
-cv::Mat Preprocess(const std::vector<cv::Mat>& crops, size_t begin, size_t end,
-                   const Preprocessing& preprocessing, int width, int height) {
-  const int sizes[] = {static_cast<int>(end - begin), 3, height, width};
-  cv::Mat blob(4, sizes, CV_32F);
-  for (size_t i = begin; i < end; ++i) {
-    const cv::Mat resized = ResizeCrop(ToBgr(crops[i], i), preprocessing.resize, width, height);
-    const bool rgb = preprocessing.channel_order == ChannelOrder::kRgb;
-    for (int c = 0; c < 3; ++c) {
-      // Network channel c is BGR channel c, or 2 - c when the network wants RGB.
-      const int source_channel = rgb ? 2 - c : c;
-      const float mean = static_cast<float>(preprocessing.mean[c]);
-      const float scale = static_cast<float>(preprocessing.scale);
-      float* plane = blob.ptr<float>(static_cast<int>(i - begin), c);
-      for (int y = 0; y < height; ++y) {
-        const uint8_t* row = resized.ptr<uint8_t>(y);
-        for (int x = 0; x < width; ++x) {
-          plane[y * width + x] = (static_cast<float>(row[3 * x + source_channel]) - mean) * scale;
-        }
+// Writes one BGR crop, resized, into sample `sample` of `blob`.
+void PreprocessInto(const cv::Mat& bgr, const Preprocessing& preprocessing, int width, int height,
+                    cv::Mat& blob, int sample) {
+  const cv::Mat resized = ResizeCrop(bgr, preprocessing.resize, width, height);
+  const bool rgb = preprocessing.channel_order == ChannelOrder::kRgb;
+  for (int c = 0; c < 3; ++c) {
+    // Network channel c is BGR channel c, or 2 - c when the network wants RGB.
+    const int source_channel = rgb ? 2 - c : c;
+    const float mean = static_cast<float>(preprocessing.mean[c]);
+    const float scale = static_cast<float>(preprocessing.scale);
+    float* plane = blob.ptr<float>(sample, c);
+    for (int y = 0; y < height; ++y) {
+      const uint8_t* row = resized.ptr<uint8_t>(y);
+      for (int x = 0; x < width; ++x) {
+        plane[y * width + x] = (static_cast<float>(row[3 * x + source_channel]) - mean) * scale;
       }
     }
   }
+}
+
+// Fills blob rows [0, end - begin) from crops [begin, end), and with `mirrors` rows
+// [end - begin, 2 * (end - begin)) from their horizontal mirror images; error messages use the
+// crop's index in the caller's list.
+cv::Mat Preprocess(const std::vector<cv::Mat>& crops, size_t begin, size_t end,
+                   const Preprocessing& preprocessing, int width, int height,
+                   bool mirrors = false) {
+  const int count = static_cast<int>(end - begin);
+  const int sizes[] = {mirrors ? 2 * count : count, 3, height, width};
+  cv::Mat blob(4, sizes, CV_32F);
+  for (size_t i = begin; i < end; ++i) {
+    const cv::Mat bgr = ToBgr(crops[i], i);
+    const int sample = static_cast<int>(i - begin);
+    PreprocessInto(bgr, preprocessing, width, height, blob, sample);
+    if (!mirrors) continue;
+    cv::Mat mirrored;
+    cv::flip(bgr, mirrored, 1);
+    PreprocessInto(mirrored, preprocessing, width, height, blob, count + sample);
+  }
   return blob;
+}
+
+// The first `count` samples of a continuous blob, without a copy.
+cv::Mat FirstSamples(const cv::Mat& blob, int count) {
+  std::vector<int> sizes(blob.size.p, blob.size.p + blob.dims);
+  sizes[0] = count;
+  return cv::Mat(blob.dims, sizes.data(), blob.type(), const_cast<uchar*>(blob.data));
+}
+
+// The mean of rows [0, n) and rows [n, 2n): each crop's values with its mirror image's.
+cv::Mat AverageWithMirrors(const cv::Mat& pooled) {
+  const int count = pooled.rows / 2;
+  cv::Mat average;
+  cv::addWeighted(pooled.rowRange(0, count), 0.5, pooled.rowRange(count, 2 * count), 0.5, 0,
+                  average);
+  return average;
 }
 
 // The OpenCV layer for a described blob: the exact layer name, or for ONNX the one layer that
@@ -147,7 +178,9 @@ void DnnExtractorOptions::Check() const {
     throw UsageError(ExpectedFound("a thread count >= 0 (0 = all cores)", std::to_string(threads)));
   }
   for (const std::string& layer : layers) {
-    if (layer.empty()) throw UsageError(ExpectedFound("layer names", "an empty layer name"));
+    if (layer.empty()) {
+      throw UsageError(ExpectedFound("layer or recipe names", "an empty name"));
+    }
   }
   if (int8 && engine == InferenceEngine::kOpenCv) {
     throw UsageError("int8 features run on the oneDNN engine only, not on engine opencv");
@@ -160,81 +193,71 @@ cv::Mat PreprocessCrops(const std::vector<cv::Mat>& crops, const Preprocessing& 
   return Preprocess(crops, 0, crops.size(), preprocessing, input_width, input_height);
 }
 
-std::string CanonicalPreprocessing(const Preprocessing& preprocessing, int input_width,
-                                   int input_height, const std::string& blob,
-                                   FeaturePooling pooling) {
+namespace {
+
+// The part of the identity text that every feature of a network input shares.
+std::string InputText(const Preprocessing& preprocessing, int input_width, int input_height) {
   return "input=" + std::to_string(input_width) + "x" + std::to_string(input_height) +
          " resize=" + std::string(ToString(preprocessing.resize)) +
          " interpolation=linear channel_order=" + std::string(ToString(preprocessing.channel_order)) +
          " mean=" + FormatNumber(preprocessing.mean[0]) + "," + FormatNumber(preprocessing.mean[1]) +
-         "," + FormatNumber(preprocessing.mean[2]) + " scale=" + FormatNumber(preprocessing.scale) +
-         " blob=" + blob + " pooling=" + std::string(ToString(pooling));
+         "," + FormatNumber(preprocessing.mean[2]) + " scale=" + FormatNumber(preprocessing.scale);
 }
 
-cv::Mat PoolBlob(const cv::Mat& blob, FeaturePooling pooling) {
-  WOC_CHECK(blob.type() == CV_32F && blob.dims >= 1 && blob.isContinuous(),
-            "network outputs are continuous CV_32F blobs");
-  const int samples = blob.size[0];
-  const size_t total = blob.total();
-  WOC_CHECK(samples > 0 && total % static_cast<size_t>(samples) == 0, "blob shape");
-  const int per_sample = static_cast<int>(total / static_cast<size_t>(samples));
-  const cv::Mat flat(samples, per_sample, CV_32F, const_cast<float*>(blob.ptr<float>()));
-  if (pooling == FeaturePooling::kNone) return flat.clone();
+}  // namespace
 
-  const int channels = blob.dims >= 2 ? blob.size[1] : 1;
-  const int spatial = per_sample / channels;
-  cv::Mat pooled(samples, channels, CV_32F);
-  for (int n = 0; n < samples; ++n) {
-    const float* sample = flat.ptr<float>(n);
-    float* out = pooled.ptr<float>(n);
-    for (int c = 0; c < channels; ++c) {
-      const float* values = sample + static_cast<size_t>(c) * spatial;
-      if (pooling == FeaturePooling::kSpatialMax) {
-        out[c] = *std::max_element(values, values + spatial);
-      } else {
-        double sum = 0;
-        for (int i = 0; i < spatial; ++i) sum += values[i];
-        out[c] = static_cast<float>(sum / spatial);
-      }
-    }
+std::string CanonicalPreprocessing(const Preprocessing& preprocessing, int input_width,
+                                   int input_height, const std::string& blob,
+                                   const FeaturePooling& pooling) {
+  return InputText(preprocessing, input_width, input_height) + " blob=" + blob +
+         " pooling=" + LayerPoolingText(pooling);
+}
+
+std::string CanonicalRecipe(const FeatureRecipe& recipe, const ModelVariant& variant) {
+  std::string parts;
+  for (const RecipePart& part : recipe.parts) {
+    parts += (parts.empty() ? "" : "|") + variant.blobs.at(part.layer) + ":" +
+             ToString(part.pooling) + (part.l2 ? ":l2" : "");
   }
-  return pooled;
+  return "recipe=" + recipe.name + " parts=" + parts +
+         " flip_average=" + (recipe.flip_average ? "1" : "0");
 }
 
-DnnFeatureExtractor::DnnFeatureExtractor(ResolvedModel model, DnnExtractorOptions options)
-    : model_(std::move(model)), options_(std::move(options)), net_(std::make_unique<Network>()) {
-  options_.Check();
-  threads_ = ResolveThreadCount(options_.threads);
-  const ModelDescription& description = model_.description;
-  const ModelVariant& variant = model_.variant();
-  if (options_.layers.empty()) options_.layers.push_back(description.default_layer);
-  for (const std::string& name : options_.layers) layers_.push_back(description.Layer(name));
+std::string CanonicalPreprocessing(const Preprocessing& preprocessing, const ModelVariant& variant,
+                                   const FeatureRecipe& recipe) {
+  if (recipe.is_layer) {
+    const RecipePart& part = recipe.parts.front();
+    return CanonicalPreprocessing(preprocessing, variant.input_width, variant.input_height,
+                                  variant.blobs.at(part.layer), part.pooling);
+  }
+  return InputText(preprocessing, variant.input_width, variant.input_height) + " " +
+         CanonicalRecipe(recipe, variant);
+}
 
-  const ResolvedFile* config = model_.File(ModelFileRole::kConfig);
-  const ResolvedFile* weights = model_.File(ModelFileRole::kWeights);
-  WOC_CHECK(weights != nullptr, "a resolved model has a weights file");
-  const std::string files_text =
-      (config != nullptr ? config->path.string() + " + " : std::string()) + weights->path.string();
+namespace {
 
-  const internal::Stopwatch load_time;
+// Reads the network from the resolved files' content (the bytes that were hashed).
+cv::dnn::Net ReadNetwork(const ModelVariant& variant, const ResolvedFile* config,
+                         const ResolvedFile& weights, const std::string& files_text) {
+  cv::dnn::Net net;
   try {
-    const std::string& w = weights->content;
+    const std::string& w = weights.content;
     switch (variant.framework) {
       case ModelFramework::kCaffe:
-        net_->net = cv::dnn::readNetFromCaffe(config->content.data(), config->content.size(),
-                                              w.data(), w.size());
+        net = cv::dnn::readNetFromCaffe(config->content.data(), config->content.size(), w.data(),
+                                        w.size());
         break;
       case ModelFramework::kOnnx:
-        net_->net = cv::dnn::readNetFromONNX(w.data(), w.size());
+        net = cv::dnn::readNetFromONNX(w.data(), w.size());
         break;
       case ModelFramework::kTensorflow:
-        net_->net = cv::dnn::readNetFromTensorflow(
+        net = cv::dnn::readNetFromTensorflow(
             w.data(), w.size(), config != nullptr ? config->content.data() : nullptr,
             config != nullptr ? config->content.size() : 0);
         break;
       case ModelFramework::kDarknet:
-        net_->net = cv::dnn::readNetFromDarknet(config->content.data(), config->content.size(),
-                                                w.data(), w.size());
+        net = cv::dnn::readNetFromDarknet(config->content.data(), config->content.size(),
+                                          w.data(), w.size());
         break;
     }
   } catch (const cv::Exception& error) {
@@ -244,34 +267,53 @@ DnnFeatureExtractor::DnnFeatureExtractor(ResolvedModel model, DnnExtractorOption
     throw InputError("OpenCV cannot read the " + std::string(ToString(variant.framework)) +
                          " network from " + files_text + " (is a file truncated or of another "
                          "format?): " + message,
-                     {(config_at_fault ? config : weights)->path.string()});
+                     {(config_at_fault ? config : &weights)->path.string()});
   }
-  if (net_->net.empty()) {
-    throw InputError("OpenCV read no layers from " + files_text, {weights->path.string()});
+  if (net.empty()) {
+    throw InputError("OpenCV read no layers from " + files_text, {weights.path.string()});
   }
-  net_->net.setPreferableBackend(cv::dnn::DNN_BACKEND_OPENCV);
-  net_->net.setPreferableTarget(cv::dnn::DNN_TARGET_CPU);
+  net.setPreferableBackend(cv::dnn::DNN_BACKEND_OPENCV);
+  net.setPreferableTarget(cv::dnn::DNN_TARGET_CPU);
+  return net;
+}
+
+// "layers[2]": where a layer is in the description, for messages.
+std::string LayerKey(const ModelDescription& description, const std::string& layer_name) {
+  size_t index = 0;
+  while (index < description.layers.size() && description.layers[index].name != layer_name) ++index;
+  return "layers[" + std::to_string(index) + "]";
+}
+
+}  // namespace
+
+DnnFeatureExtractor::DnnFeatureExtractor(ResolvedModel model, DnnExtractorOptions options)
+    : model_(std::move(model)), options_(std::move(options)), net_(std::make_unique<Network>()) {
+  options_.Check();
+  threads_ = ResolveThreadCount(options_.threads);
+  const ModelDescription& description = model_.description;
+  const ModelVariant& variant = model_.variant();
+  if (options_.layers.empty()) options_.layers.push_back(description.default_layer);
+  for (const std::string& name : options_.layers) {
+    recipes_.push_back(description.Recipe(name));
+    mirrors_ = mirrors_ || recipes_.back().flip_average;
+  }
+
+  const ResolvedFile* config = model_.File(ModelFileRole::kConfig);
+  const ResolvedFile* weights = model_.File(ModelFileRole::kWeights);
+  WOC_CHECK(weights != nullptr, "a resolved model has a weights file");
+  const std::string files_text =
+      (config != nullptr ? config->path.string() + " + " : std::string()) + weights->path.string();
+  const internal::Stopwatch load_time;
+  net_->net = ReadNetwork(variant, config, *weights, files_text);
   load_seconds_ = load_time.Seconds();
+  const std::filesystem::path structure = (config != nullptr ? config : weights)->path;
   for (ResolvedFile& file : model_.files) std::string().swap(file.content);
 
   const std::string description_file = description.source.filename().string();
-  const ResolvedFile* structure = config != nullptr ? config : weights;
-  for (size_t i = 0; i < layers_.size(); ++i) {
-    const std::string& blob = variant.blobs.at(layers_[i].name);
-    const std::string opencv_layer = FindOpenCvLayer(net_->net, blob);
-    if (opencv_layer.empty()) {
-      throw InputError("layer \"" + layers_[i].name + "\" reads blob \"" + blob + "\" (" +
-                           description_file + " " + BlobKey(description, variant, layers_[i].name) +
-                           "), which the network does not have (or has more than once); its "
-                           "layers: " + LayerList(net_->net),
-                       {structure->path.string()});
-    }
-    opencv_layers_.push_back(opencv_layer);
-  }
+  FindBlobs(description_file, structure);
+  ChooseEngine(files_text, structure);
 
-  ChooseEngine(files_text, structure->path);
-
-  // One pass on a gray crop proves every layer exists with the described size, before any real
+  // One pass on a gray crop proves every blob exists with the described size, before any real
   // crop is spent on a wrong description.
   const internal::Stopwatch check_time;
   const std::vector<cv::Mat> gray = {cv::Mat(variant.input_height, variant.input_width, CV_8UC3,
@@ -285,34 +327,104 @@ DnnFeatureExtractor::DnnFeatureExtractor(ResolvedModel model, DnnExtractorOption
                          std::to_string(variant.input_width) + "x" +
                          std::to_string(variant.input_height) + " input (" + description_file +
                          " input): " + OneLine(error.msg),
-                     {structure->path.string()});
+                     {structure.string()});
   }
   check_seconds_ = check_time.Seconds();
-  for (size_t i = 0; i < layers_.size(); ++i) {
-    const LayerDescription& layer = layers_[i];
-    const std::string& blob = variant.blobs.at(layer.name);
-    blob_shapes_.push_back(ShapeOf(outputs[i]));
-    const cv::Mat pooled = PoolBlob(outputs[i], layer.pooling);
-    if (pooled.cols != layer.dimension) {
-      std::string key = BlobKey(description, model_.description.variants[0], layer.name);
-      key.replace(key.size() - 4, 4, "dimension");  // "layers[i].blob" -> "layers[i].dimension"
-      throw InputError(ExpectedFound(std::to_string(layer.dimension) + " values for layer \"" +
-                                         layer.name + "\" (" + description_file + " " + key + ")",
-                                     std::to_string(pooled.cols) + " from blob \"" + blob +
-                                         "\" of shape " + ShapeText(blob_shapes_.back()) +
-                                         " with pooling " + std::string(ToString(layer.pooling))),
-                       {structure->path.string()});
+  for (const cv::Mat& output : outputs) blob_shapes_.push_back(ShapeOf(output));
+  CheckRecipes(description_file, structure);
+}
+
+void DnnFeatureExtractor::FindBlobs(const std::string& description_file,
+                                    const std::filesystem::path& structure) {
+  const ModelDescription& description = model_.description;
+  const ModelVariant& variant = model_.variant();
+  for (const FeatureRecipe& recipe : recipes_) {
+    std::vector<size_t> indices;
+    for (const RecipePart& part : recipe.parts) {
+      const std::string& blob = variant.blobs.at(part.layer);
+      const auto known = std::find(blobs_.begin(), blobs_.end(), blob);
+      indices.push_back(static_cast<size_t>(known - blobs_.begin()));
+      if (known != blobs_.end()) continue;
+      const std::string opencv_layer = FindOpenCvLayer(net_->net, blob);
+      if (opencv_layer.empty()) {
+        throw InputError("layer \"" + part.layer + "\"" +
+                             (recipe.is_layer ? "" : " (in recipe \"" + recipe.name + "\")") +
+                             " reads blob \"" + blob + "\" (" + description_file + " " +
+                             BlobKey(description, variant, part.layer) +
+                             "), which the network does not have (or has more than once); its "
+                             "layers: " + LayerList(net_->net),
+                         {structure.string()});
+      }
+      blobs_.push_back(blob);
+      opencv_layers_.push_back(opencv_layer);
+    }
+    part_blobs_.push_back(indices);
+  }
+}
+
+namespace {
+
+// 'recipe "x"' or 'layer "x"', as messages name what was asked for.
+std::string Named(const FeatureRecipe& recipe) {
+  return (recipe.is_layer ? "layer \"" : "recipe \"") + recipe.name + "\"";
+}
+
+// The length that the parts of `recipe` give on blobs of `shapes` (part p reads blob
+// part_blobs[p]), and in *parts_text how. Throws InputError at `structure` naming the recipe,
+// the part and `key` (its place in the description) when a pooling does not fit its blob.
+int PartsDimension(const FeatureRecipe& recipe, const std::vector<size_t>& part_blobs,
+                   const std::vector<std::string>& blobs,
+                   const std::vector<std::vector<int>>& shapes, const std::string& key,
+                   const std::filesystem::path& structure, std::string* parts_text) {
+  int dimension = 0;
+  for (size_t p = 0; p < recipe.parts.size(); ++p) {
+    const RecipePart& part = recipe.parts[p];
+    const size_t blob = part_blobs[p];
+    const std::string part_key = recipe.is_layer ? key : key + ".parts[" + std::to_string(p) + "]";
+    try {
+      dimension += PooledDimension(part.pooling, shapes[blob]);
+    } catch (const InputError& error) {
+      throw InputError(Named(recipe) +
+                           (recipe.is_layer ? "" : " part " + std::to_string(p) + " (layer \"" +
+                                                       part.layer + "\")") +
+                           " reads blob \"" + blobs[blob] + "\" (" + part_key +
+                           ".pooling): " + error.reason(),
+                       {structure.string()});
+    }
+    *parts_text += (parts_text->empty() ? "" : " + ") + ("blob \"" + blobs[blob]) +
+                   "\" of shape " + ShapeText(shapes[blob]) + " with pooling " +
+                   (recipe.is_layer ? LayerPoolingText(part.pooling) : ToString(part.pooling));
+  }
+  return dimension;
+}
+
+}  // namespace
+
+void DnnFeatureExtractor::CheckRecipes(const std::string& description_file,
+                                       const std::filesystem::path& structure) {
+  const ModelDescription& description = model_.description;
+  const ModelVariant& variant = model_.variant();
+  for (size_t r = 0; r < recipes_.size(); ++r) {
+    const FeatureRecipe& recipe = recipes_[r];
+    const std::string key = description_file + " " +
+                            (recipe.is_layer ? LayerKey(description, recipe.name)
+                                             : "recipes." + recipe.name);
+    std::string parts_text;
+    const int dimension =
+        PartsDimension(recipe, part_blobs_[r], blobs_, blob_shapes_, key, structure, &parts_text);
+    if (dimension != recipe.dimension) {
+      throw InputError(ExpectedFound(std::to_string(recipe.dimension) + " values for " +
+                                         Named(recipe) + " (" + key + ".dimension)",
+                                     std::to_string(dimension) + " from " + parts_text),
+                       {structure.string()});
     }
     FeatureIdentity identity;
     identity.model_name = description.name;
     identity.model_sha256 = model_.model_sha256;
-    identity.layer = blob;
-    identity.preprocessing = CanonicalPreprocessing(description.preprocessing, variant.input_width,
-                                                    variant.input_height, blob, layer.pooling);
-    if (options_.int8) {
-      identity.preprocessing += " int8=" + Int8Digest(*options_.int8);
-    }
-    identity.dimension = layer.dimension;
+    identity.layer = recipe.is_layer ? variant.blobs.at(recipe.parts.front().layer) : recipe.name;
+    identity.preprocessing = CanonicalPreprocessing(description.preprocessing, variant, recipe);
+    if (options_.int8) identity.preprocessing += " int8=" + Int8Digest(*options_.int8);
+    identity.dimension = recipe.dimension;
     identities_.push_back(identity);
   }
 }
@@ -381,23 +493,44 @@ Int8Calibration DnnFeatureExtractor::CalibrateInt8(const std::vector<cv::Mat>& c
   }
   WOC_CHECK(options_.keep_opencv_network, "int8 calibration needs keep_opencv_network");
   WOC_CHECK(!crops.empty(), "int8 calibration needs crops");
-  const ModelVariant& variant = model_.variant();
   Int8Calibration calibration;
   const size_t batch = static_cast<size_t>(options_.batch_size);
   for (size_t begin = 0; begin < crops.size(); begin += batch) {
     const size_t end = std::min(crops.size(), begin + batch);
-    onednn_->Calibrate(Preprocess(crops, begin, end, model_.description.preprocessing,
-                                  variant.input_width, variant.input_height),
-                       options_.threads, &calibration);
+    onednn_->Calibrate(PassInput(crops, begin, end), options_.threads, &calibration);
   }
   ChooseFp32Steps(crops, &calibration);
   return calibration;
 }
 
-std::vector<cv::Mat> DnnFeatureExtractor::PooledFeatures(const std::vector<cv::Mat>& outputs) const {
-  std::vector<cv::Mat> pooled;
-  for (size_t i = 0; i < layers_.size(); ++i) pooled.push_back(PoolBlob(outputs[i], layers_[i].pooling));
-  return pooled;
+cv::Mat DnnFeatureExtractor::PassInput(const std::vector<cv::Mat>& crops, size_t begin,
+                                       size_t end) const {
+  const ModelVariant& variant = model_.variant();
+  return Preprocess(crops, begin, end, model_.description.preprocessing, variant.input_width,
+                    variant.input_height, mirrors_);
+}
+
+std::vector<cv::Mat> DnnFeatureExtractor::PooledFeatures(const std::vector<cv::Mat>& outputs,
+                                                         int crops) const {
+  std::vector<cv::Mat> features;
+  for (size_t r = 0; r < recipes_.size(); ++r) {
+    const FeatureRecipe& recipe = recipes_[r];
+    std::vector<cv::Mat> parts;
+    for (size_t p = 0; p < recipe.parts.size(); ++p) {
+      const RecipePart& part = recipe.parts[p];
+      const cv::Mat& blob = outputs[part_blobs_[r][p]];
+      // Mirrors are averaged before the L2 step: the part is one vector per crop by then.
+      cv::Mat pooled = recipe.flip_average
+                           ? AverageWithMirrors(PoolBlob(blob, part.pooling))
+                           : PoolBlob(mirrors_ ? FirstSamples(blob, crops) : blob, part.pooling);
+      if (part.l2) pooled = L2NormalizedRows(pooled);
+      parts.push_back(pooled);
+    }
+    features.push_back(ConcatenateParts(parts));
+    WOC_CHECK(features.back().rows == crops && features.back().cols == recipe.dimension,
+              "a checked recipe keeps its dimension");
+  }
+  return features;
 }
 
 namespace {
@@ -427,18 +560,18 @@ double DnnFeatureExtractor::Int8FeatureError(const cv::Mat& blob,
       OneDnnNetwork::Create(net_->net, {1, 3, variant.input_height, variant.input_width},
                             opencv_layers_, &unsupported, &calibration);
   if (network == nullptr) throw InputError("oneDNN cannot run the network on int8: " + unsupported);
-  return MeanRelativeError(reference, PooledFeatures(network->Forward(blob, options_.threads)));
+  return MeanRelativeError(reference, PooledFeatures(network->Forward(blob, options_.threads),
+                                                     reference.front().rows));
 }
 
 void DnnFeatureExtractor::ChooseFp32Steps(const std::vector<cv::Mat>& crops,
                                           Int8Calibration* calibration) {
-  const ModelVariant& variant = model_.variant();
   std::vector<cv::Mat> trial;
   const size_t count = std::min(crops.size(), kInt8TrialCrops);
   for (size_t i = 0; i < count; ++i) trial.push_back(crops[i * crops.size() / count]);
-  const cv::Mat blob = Preprocess(trial, 0, trial.size(), model_.description.preprocessing,
-                                  variant.input_width, variant.input_height);
-  const std::vector<cv::Mat> reference = PooledFeatures(onednn_->Forward(blob, options_.threads));
+  const cv::Mat blob = PassInput(trial, 0, trial.size());
+  const std::vector<cv::Mat> reference =
+      PooledFeatures(onednn_->Forward(blob, options_.threads), static_cast<int>(trial.size()));
   const std::vector<std::string> steps = onednn_->QuantizableSteps();
   const std::set<std::string> all(steps.begin(), steps.end());
   std::vector<std::pair<double, std::string>> by_error;
@@ -523,22 +656,18 @@ cv::Mat DnnFeatureExtractor::Extract(const std::vector<cv::Mat>& crops) {
 }
 
 std::vector<cv::Mat> DnnFeatureExtractor::ExtractLayers(const std::vector<cv::Mat>& crops) {
-  const ModelVariant& variant = model_.variant();
   std::vector<cv::Mat> features;
-  for (const LayerDescription& layer : layers_) {
-    features.emplace_back(static_cast<int>(crops.size()), layer.dimension, CV_32F);
+  for (const FeatureRecipe& recipe : recipes_) {
+    features.emplace_back(static_cast<int>(crops.size()), recipe.dimension, CV_32F);
   }
   const size_t batch = static_cast<size_t>(options_.batch_size);
   for (size_t begin = 0; begin < crops.size(); begin += batch) {
     const size_t end = std::min(crops.size(), begin + batch);
-    const cv::Mat input = Preprocess(crops, begin, end, model_.description.preprocessing,
-                                     variant.input_width, variant.input_height);
-    const std::vector<cv::Mat> outputs = Forward(input);
-    for (size_t i = 0; i < layers_.size(); ++i) {
-      const cv::Mat pooled = PoolBlob(outputs[i], layers_[i].pooling);
-      WOC_CHECK(pooled.rows == static_cast<int>(end - begin) && pooled.cols == layers_[i].dimension,
-                "the checked layer keeps its dimension");
-      pooled.copyTo(features[i].rowRange(static_cast<int>(begin), static_cast<int>(end)));
+    const std::vector<cv::Mat> pooled =
+        PooledFeatures(Forward(PassInput(crops, begin, end)), static_cast<int>(end - begin));
+    ++forward_passes_;
+    for (size_t r = 0; r < recipes_.size(); ++r) {
+      pooled[r].copyTo(features[r].rowRange(static_cast<int>(begin), static_cast<int>(end)));
     }
   }
   return features;

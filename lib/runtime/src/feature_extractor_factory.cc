@@ -34,7 +34,7 @@ std::unique_ptr<FeatureExtractor> CreateFeatureExtractor(const FeatureExtractorO
   if (options.model == "hog") return std::make_unique<HogFeatureExtractor>();
   const std::filesystem::path path = FindModelDescription(options.model, options.model_search_path);
   const ModelDescription description = LoadModelDescription(path);
-  description.Layer(options.layer);  // An unknown layer is a usage error before any hashing.
+  description.Recipe(options.layer);  // An unknown name is a usage error before any hashing.
   DnnExtractorOptions dnn_options;
   if (!options.layer.empty()) dnn_options.layers.push_back(options.layer);
   dnn_options.batch_size = options.batch_size;
@@ -45,6 +45,55 @@ std::unique_ptr<FeatureExtractor> CreateFeatureExtractor(const FeatureExtractorO
   return std::make_unique<DnnFeatureExtractor>(
       ResolveModel(description, options.model_search_path), dnn_options);
 }
+
+namespace {
+
+// The recipe part of an identity's preprocessing text ("recipe=... flip_average=0"), or "".
+std::string RecipeText(const std::string& preprocessing) {
+  const size_t begin = preprocessing.find(" recipe=");
+  if (begin == std::string::npos) return "";
+  const size_t end = preprocessing.find(" int8=", begin);
+  return preprocessing.substr(begin + 1, end == std::string::npos ? std::string::npos
+                                                                  : end - begin - 1);
+}
+
+// The names in `description` whose features could be `identity`'s: the recipe it names, and
+// the layers whose blob (in any variant) or name it is.
+std::vector<std::string> Candidates(const ModelDescription& description,
+                                    const FeatureIdentity& identity) {
+  std::vector<std::string> names;
+  for (const FeatureRecipe& recipe : description.recipes) {
+    if (recipe.name == identity.layer) names.push_back(recipe.name);
+  }
+  // A bundle trained on an alternative (e.g. the ONNX copy) names that variant's blob.
+  for (const LayerDescription& layer : description.layers) {
+    const bool reads = layer.name == identity.layer || layer.blob == identity.layer ||
+                       std::any_of(description.variants.begin(), description.variants.end(),
+                                   [&](const ModelVariant& variant) {
+                                     return variant.blobs.at(layer.name) == identity.layer;
+                                   });
+    if (reads) names.push_back(layer.name);
+  }
+  return names;
+}
+
+[[noreturn]] void ThrowNoCandidate(const ModelDescription& description,
+                                   const FeatureIdentity& identity) {
+  std::string names;
+  for (const LayerDescription& layer : description.layers) {
+    names += (names.empty() ? "" : ", ") + layer.name + " (" + layer.blob + ")";
+  }
+  std::string recipes;
+  for (const FeatureRecipe& recipe : description.recipes) {
+    recipes += (recipes.empty() ? "" : ", ") + recipe.name;
+  }
+  throw InputError(ExpectedFound("a layer named or reading '" + identity.layer +
+                                     "', or a recipe of that name, in model " + identity.model_name,
+                                 "layers " + names +
+                                     (recipes.empty() ? "" : "; recipes " + recipes)));
+}
+
+}  // namespace
 
 std::unique_ptr<FeatureExtractor> CreateFeatureExtractorFor(
     const FeatureIdentity& identity,
@@ -61,40 +110,33 @@ std::unique_ptr<FeatureExtractor> CreateFeatureExtractorFor(
   options.batch_size = batch_size;
   options.threads = threads;
   std::string mismatches;
-  const auto try_layer = [&](const std::string& layer) -> std::unique_ptr<FeatureExtractor> {
-    options.layer = layer;
+  const auto try_name = [&](const std::string& name) -> std::unique_ptr<FeatureExtractor> {
+    options.layer = name;
     std::unique_ptr<FeatureExtractor> extractor = CreateFeatureExtractor(options);
     const std::string mismatch = DescribeIdentityMismatch(identity, extractor->identity());
     if (mismatch.empty()) return extractor;
-    mismatches += (mismatches.empty() ? "" : "; ") + std::string("layer ") +
-                  (layer.empty() ? "(default)" : layer) + ": " + mismatch;
+    // A changed recipe is said first, both ways, before the field-by-field comparison.
+    const std::string made_with = RecipeText(identity.preprocessing);
+    const std::string described = RecipeText(extractor->identity().preprocessing);
+    std::string recipe_change;
+    if (!made_with.empty() && !described.empty() && made_with != described) {
+      recipe_change = "the features were made with recipe '" + made_with +
+                      "', the description's recipe is now '" + described + "'; ";
+    }
+    mismatches += (mismatches.empty() ? "" : "; ") +
+                  std::string(described.empty() ? "layer " : "recipe ") +
+                  (name.empty() ? "(default)" : name) + ": " + recipe_change + mismatch;
     return nullptr;
   };
   if (identity.model_name == "hog") {
-    if (auto extractor = try_layer("")) return extractor;
+    if (auto extractor = try_name("")) return extractor;
   } else {
     const ModelDescription description =
         LoadModelDescription(FindModelDescription(identity.model_name, model_search_path));
-    // A bundle trained on an alternative (e.g. the ONNX copy) names that variant's blob.
-    const auto reads_blob = [&](const LayerDescription& layer) {
-      if (layer.name == identity.layer || layer.blob == identity.layer) return true;
-      return std::any_of(description.variants.begin(), description.variants.end(),
-                         [&](const ModelVariant& variant) {
-                           return variant.blobs.at(layer.name) == identity.layer;
-                         });
-    };
-    for (const LayerDescription& layer : description.layers) {
-      if (!reads_blob(layer)) continue;
-      if (auto extractor = try_layer(layer.name)) return extractor;
-    }
-    if (mismatches.empty()) {
-      std::string names;
-      for (const LayerDescription& layer : description.layers) {
-        names += (names.empty() ? "" : ", ") + layer.name + " (" + layer.blob + ")";
-      }
-      throw InputError(ExpectedFound("a layer named or reading '" + identity.layer + "' in model " +
-                                         identity.model_name,
-                                     "layers " + names));
+    const std::vector<std::string> candidates = Candidates(description, identity);
+    if (candidates.empty()) ThrowNoCandidate(description, identity);
+    for (const std::string& name : candidates) {
+      if (auto extractor = try_name(name)) return extractor;
     }
   }
   throw InputError("no extractor of model " + identity.model_name + " gives the features " +

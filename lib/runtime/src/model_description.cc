@@ -37,9 +37,18 @@ constexpr EnumNames<ResizePolicy, 2> kResizeNames{
      {ResizePolicy::kShorterSideCenterCrop, "shorter_side_center_crop"}}};
 constexpr EnumNames<ChannelOrder, 2> kChannelNames{{{ChannelOrder::kBgr, "bgr"},
                                                     {ChannelOrder::kRgb, "rgb"}}};
-constexpr EnumNames<FeaturePooling, 3> kPoolingNames{{{FeaturePooling::kNone, "none"},
-                                                      {FeaturePooling::kSpatialMean, "spatial_mean"},
-                                                      {FeaturePooling::kSpatialMax, "spatial_max"}}};
+constexpr EnumNames<FeaturePooling::Kind, 6> kPoolingNames{
+    {{FeaturePooling::kNone, "none"},
+     {FeaturePooling::kMean, "mean"},
+     {FeaturePooling::kMax, "max"},
+     {FeaturePooling::kMeanMax, "mean+max"},
+     {FeaturePooling::kMean, "spatial_mean"},
+     {FeaturePooling::kMax, "spatial_max"}}};
+constexpr const char* kPoolingForms =
+    "a pooling (none | mean | max | mean+max | pyramid:L1,L2,... such as pyramid:1,2 | "
+    "spatial_mean | spatial_max)";
+constexpr std::string_view kPyramidPrefix = "pyramid:";
+constexpr int kMaxPyramidLevel = 64;
 constexpr EnumNames<InferenceEngine, 3> kEngineNames{{{InferenceEngine::kAuto, "auto"},
                                                       {InferenceEngine::kOpenCv, "opencv"},
                                                       {InferenceEngine::kOneDnn, "onednn"}}};
@@ -153,6 +162,15 @@ Preprocessing ParsePreprocessing(const ObjectReader& parent) {
   return preprocessing;
 }
 
+FeaturePooling ReadPooling(const ObjectReader& reader) {
+  const std::string text = reader.String("pooling", true);
+  try {
+    return ParseFeaturePooling(text);
+  } catch (const InputError& error) {
+    reader.Fail(reader.Child("pooling"), error.reason());
+  }
+}
+
 LayerDescription ParseLayer(const Json& value, const std::string& key, const std::string& source) {
   ObjectReader reader(value, {source, 0, key}, {"name", "blob", "pooling", "dimension", "note"});
   LayerDescription layer;
@@ -160,10 +178,93 @@ LayerDescription ParseLayer(const Json& value, const std::string& key, const std
   if (layer.name.empty()) reader.Fail(reader.Child("name"), ExpectedFound("a layer name", "\"\""));
   layer.blob = reader.String("blob", true);
   if (layer.blob.empty()) reader.Fail(reader.Child("blob"), ExpectedFound("a blob name", "\"\""));
-  layer.pooling = reader.ParseEnum("pooling", kPoolingNames, "a pooling");
+  layer.pooling = ReadPooling(reader);
   layer.dimension = static_cast<int>(reader.Integer("dimension", 1, 1 << 28));
   layer.note = reader.String("note", false);
   return layer;
+}
+
+bool IsFeatureName(std::string_view name) {
+  if (name.empty() || name.size() > kMaxNameLength || name.front() == '.') return false;
+  return std::all_of(name.begin(), name.end(), [](char c) {
+    return (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') ||
+           c == '.' || c == '_' || c == '-' || c == '+';
+  });
+}
+
+std::string LayerNames(const std::vector<LayerDescription>& layers) {
+  std::string names;
+  for (const LayerDescription& layer : layers) names += (names.empty() ? "" : ", ") + layer.name;
+  return names;
+}
+
+RecipePart ParseRecipePart(const Json& value, const std::string& key, const std::string& source,
+                           const std::string& recipe, size_t index,
+                           const std::vector<LayerDescription>& layers) {
+  ObjectReader reader(value, {source, 0, key}, {"layer", "pooling", "l2", "note"});
+  RecipePart part;
+  part.layer = reader.String("layer", true);
+  const bool known = std::any_of(layers.begin(), layers.end(), [&](const LayerDescription& layer) {
+    return layer.name == part.layer;
+  });
+  if (!known) {
+    reader.Fail(reader.Child("layer"),
+                "recipe \"" + recipe + "\" part " + std::to_string(index) + " names layer \"" +
+                    part.layer + "\", which is not in \"layers\" (layers: " + LayerNames(layers) +
+                    ")");
+  }
+  part.pooling = ReadPooling(reader);
+  if (reader.Has("l2")) part.l2 = reader.Boolean("l2");
+  return part;
+}
+
+FeatureRecipe ParseRecipe(const ObjectReader& recipes, const std::string& name,
+                          const std::vector<LayerDescription>& layers) {
+  const std::string key = recipes.Child(name);
+  if (!IsFeatureName(name)) {
+    recipes.Fail(key, ExpectedFound(std::string("a recipe name of ") + kFeatureNameRule,
+                                    "\"" + Utf8ForJson(name) + "\""));
+  }
+  for (const LayerDescription& layer : layers) {
+    if (layer.name == name) {
+      recipes.Fail(key, "recipe \"" + name + "\" has the name of a layer; a name users ask for "
+                        "must say which one it means");
+    }
+  }
+  const ObjectReader reader = recipes.Object(name, {"parts", "flip_average", "dimension", "note"});
+  FeatureRecipe recipe;
+  recipe.name = name;
+  const Json& parts = reader.Array("parts");
+  if (parts.empty()) reader.Fail(reader.Child("parts"), ExpectedFound("at least one part", "[]"));
+  for (size_t i = 0; i < parts.size(); ++i) {
+    recipe.parts.push_back(ParseRecipePart(parts[i], Indexed(reader.Child("parts"), i),
+                                           recipes.source(), name, i, layers));
+  }
+  if (reader.Has("flip_average")) recipe.flip_average = reader.Boolean("flip_average");
+  recipe.dimension = static_cast<int>(reader.Integer("dimension", 1, 1 << 28));
+  recipe.note = reader.String("note", false);
+  return recipe;
+}
+
+std::vector<FeatureRecipe> ParseRecipes(const ObjectReader& top,
+                                        const std::vector<LayerDescription>& layers) {
+  std::vector<FeatureRecipe> recipes;
+  if (!top.Has("recipes")) return recipes;
+  const ObjectReader reader = top.Object("recipes");
+  for (const auto& item : reader.value().items()) {
+    recipes.push_back(ParseRecipe(reader, item.key(), layers));
+  }
+  return recipes;
+}
+
+FeatureRecipe LayerAsRecipe(const LayerDescription& layer) {
+  FeatureRecipe recipe;
+  recipe.name = layer.name;
+  recipe.parts.push_back({layer.name, layer.pooling, false});
+  recipe.dimension = layer.dimension;
+  recipe.note = layer.note;
+  recipe.is_layer = true;
+  return recipe;
 }
 
 ModelVariant ParseAlternative(const Json& value, const std::string& key,
@@ -283,7 +384,6 @@ std::string_view ToString(ModelFramework framework) { return kFrameworkNames.Nam
 std::string_view ToString(ModelFileRole role) { return kRoleNames.Name(role); }
 std::string_view ToString(ResizePolicy policy) { return kResizeNames.Name(policy); }
 std::string_view ToString(ChannelOrder order) { return kChannelNames.Name(order); }
-std::string_view ToString(FeaturePooling pooling) { return kPoolingNames.Name(pooling); }
 std::string_view ToString(InferenceEngine engine) { return kEngineNames.Name(engine); }
 
 ModelFramework ParseModelFramework(std::string_view text) {
@@ -298,8 +398,59 @@ ResizePolicy ParseResizePolicy(std::string_view text) {
 ChannelOrder ParseChannelOrder(std::string_view text) {
   return kChannelNames.Parse(text, "a channel order");
 }
+bool operator==(const FeaturePooling& a, const FeaturePooling& b) {
+  return a.kind == b.kind && a.pyramid_levels == b.pyramid_levels;
+}
+
+std::string ToString(const FeaturePooling& pooling) {
+  if (pooling.kind != FeaturePooling::kPyramid) {
+    return std::string(kPoolingNames.Name(pooling.kind));
+  }
+  std::string text(kPyramidPrefix);
+  for (size_t i = 0; i < pooling.pyramid_levels.size(); ++i) {
+    text += (i == 0 ? "" : ",") + std::to_string(pooling.pyramid_levels[i]);
+  }
+  return text;
+}
+
+std::string LayerPoolingText(const FeaturePooling& pooling) {
+  if (pooling.kind == FeaturePooling::kMean) return "spatial_mean";
+  if (pooling.kind == FeaturePooling::kMax) return "spatial_max";
+  return ToString(pooling);
+}
+
 FeaturePooling ParseFeaturePooling(std::string_view text) {
-  return kPoolingNames.Parse(text, "a pooling");
+  const std::string quoted = "\"" + std::string(text) + "\"";
+  if (text.substr(0, kPyramidPrefix.size()) != kPyramidPrefix) {
+    for (const auto& [kind, name] : kPoolingNames.entries) {
+      if (name == text) return kind;
+    }
+    throw InputError(ExpectedFound(kPoolingForms, quoted));
+  }
+  const auto refuse = [&](const std::string& why) {
+    throw InputError(ExpectedFound(std::string(kPoolingForms) + "; " + why, quoted));
+  };
+  FeaturePooling pooling(FeaturePooling::kPyramid);
+  std::string_view rest = text.substr(kPyramidPrefix.size());
+  while (true) {
+    const size_t comma = rest.find(',');
+    const std::string_view item = rest.substr(0, comma);
+    const bool digits = !item.empty() && item.size() <= 2 &&
+                        std::all_of(item.begin(), item.end(),
+                                    [](char c) { return c >= '0' && c <= '9'; });
+    const int level = digits ? std::stoi(std::string(item)) : 0;
+    if (level < 1 || level > kMaxPyramidLevel) {
+      refuse("a pyramid level is a grid size from 1 to " + std::to_string(kMaxPyramidLevel));
+    }
+    if (std::find(pooling.pyramid_levels.begin(), pooling.pyramid_levels.end(), level) !=
+        pooling.pyramid_levels.end()) {
+      refuse("pyramid level " + std::to_string(level) + " is given twice");
+    }
+    pooling.pyramid_levels.push_back(level);
+    if (comma == std::string_view::npos) break;
+    rest = rest.substr(comma + 1);
+  }
+  return pooling;
 }
 InferenceEngine ParseInferenceEngine(std::string_view text) {
   return kEngineNames.Parse(text, "an inference engine");
@@ -321,22 +472,54 @@ const ModelFile* ModelVariant::File(ModelFileRole role) const {
   return nullptr;
 }
 
+namespace {
+
+[[noreturn]] void ThrowUnknownFeature(const ModelDescription& description, std::string_view wanted,
+                                      const char* what) {
+  std::string recipes;
+  for (const FeatureRecipe& recipe : description.recipes) {
+    recipes += (recipes.empty() ? "" : ", ") + recipe.name;
+  }
+  throw UsageError("model " + description.name + " (" + description.source.string() + ") has no " +
+                   what + " \"" + std::string(wanted) + "\" (layers: " +
+                   LayerNames(description.layers) +
+                   (recipes.empty() ? std::string() : "; recipes: " + recipes) + ")");
+}
+
+}  // namespace
+
 const LayerDescription& ModelDescription::Layer(std::string_view layer_name) const {
   const std::string_view wanted = layer_name.empty() ? std::string_view(default_layer) : layer_name;
   for (const LayerDescription& layer : layers) {
     if (layer.name == wanted) return layer;
   }
-  std::string valid;
-  for (const LayerDescription& layer : layers) valid += (valid.empty() ? "" : ", ") + layer.name;
-  throw UsageError("model " + name + " (" + source.string() + ") has no layer \"" +
-                   std::string(wanted) + "\" (layers: " + valid + ")");
+  ThrowUnknownFeature(*this, wanted, "layer");
+}
+
+FeatureRecipe ModelDescription::Recipe(std::string_view recipe_name) const {
+  const std::string_view wanted =
+      recipe_name.empty() ? std::string_view(default_layer) : recipe_name;
+  for (const FeatureRecipe& recipe : recipes) {
+    if (recipe.name == wanted) return recipe;
+  }
+  for (const LayerDescription& layer : layers) {
+    if (layer.name == wanted) return LayerAsRecipe(layer);
+  }
+  ThrowUnknownFeature(*this, wanted, "layer or recipe");
+}
+
+std::vector<std::string> ModelDescription::FeatureNames() const {
+  std::vector<std::string> names;
+  for (const LayerDescription& layer : layers) names.push_back(layer.name);
+  for (const FeatureRecipe& recipe : recipes) names.push_back(recipe.name);
+  return names;
 }
 
 ModelDescription ParseModelDescription(std::string_view json_text, const std::string& source) {
   const Json json = ParseJson(json_text, {source});
   ObjectReader top(json, {source},
                    {"name", "summary", "note", "framework", "files", "input", "preprocessing",
-                    "layers", "default_layer", "engine", "alternatives"});
+                    "layers", "recipes", "default_layer", "engine", "alternatives"});
   ModelDescription description;
   description.source = source;
   description.name = top.String("name", true);
@@ -374,9 +557,14 @@ ModelDescription ParseModelDescription(std::string_view json_text, const std::st
   }
   for (const LayerDescription& layer : description.layers) primary.blobs[layer.name] = layer.blob;
 
+  description.recipes = ParseRecipes(top, description.layers);
+
   description.default_layer = top.String("default_layer", true);
-  if (primary.blobs.count(description.default_layer) == 0) {
-    top.Fail("default_layer", ExpectedFound("the name of a layer in \"layers\"",
+  const bool default_is_recipe = std::any_of(
+      description.recipes.begin(), description.recipes.end(),
+      [&](const FeatureRecipe& recipe) { return recipe.name == description.default_layer; });
+  if (primary.blobs.count(description.default_layer) == 0 && !default_is_recipe) {
+    top.Fail("default_layer", ExpectedFound("the name of a layer in \"layers\" or of a recipe",
                                             "\"" + description.default_layer + "\""));
   }
   if (top.Has("engine")) {

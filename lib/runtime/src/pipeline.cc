@@ -1,5 +1,7 @@
 #include "woc/runtime/pipeline.h"
 
+#include <algorithm>
+#include <cmath>
 #include <sstream>
 
 #include "woc/internal/stopwatch.h"
@@ -29,6 +31,15 @@ void PipelineOptions::Check() const {
   CheckStage(segmentation, "segmentation");
   CheckStage(plane_check, "plane_check");
   CheckStage(roi, "roi");
+  if (tracking) CheckStage(*tracking, "tracking");
+  RequireOption(std::isfinite(frame_interval_s) && frame_interval_s > 0,
+                "frame_interval_s",
+                "a time > 0 s",
+                frame_interval_s);
+}
+
+bool IsClassifiable(const Obstacle& obstacle) {
+  return obstacle.roi.visible && !obstacle.roi.rect.empty() && !obstacle.candidate_classes.empty();
 }
 
 void CheckRgbFrame(const cv::Mat& rgb, int width, int height, const std::string& what) {
@@ -51,7 +62,9 @@ void CheckRgbFrame(const cv::Mat& rgb, int width, int height, const std::string&
 Pipeline::Pipeline(Calibration calibration, PipelineOptions options)
     : calibration_(std::move(calibration)),
       options_((options.Check(), std::move(options))),
-      segmenter_(calibration_, options_.segmentation, options_.plane_check) {}
+      segmenter_(calibration_, options_.segmentation, options_.plane_check) {
+  if (options_.tracking) tracker_.emplace(*options_.tracking);
+}
 
 Pipeline::~Pipeline() = default;
 Pipeline::Pipeline(Pipeline&&) noexcept = default;
@@ -65,7 +78,20 @@ bool Pipeline::has_classifier() const { return classifier_ != nullptr; }
 const Calibration& Pipeline::calibration() const { return calibration_; }
 const PipelineOptions& Pipeline::options() const { return options_; }
 
+void Pipeline::ResetTracking() {
+  if (options_.tracking) tracker_.emplace(*options_.tracking);
+  last_time_s_.reset();
+}
+
 FrameResult Pipeline::Process(const cv::Mat& rgb, const cv::Mat& depth) {
+  const double time_s = last_time_s_ ? *last_time_s_ + options_.frame_interval_s : 0;
+  return Process(rgb, depth, time_s, nullptr);
+}
+
+FrameResult Pipeline::Process(const cv::Mat& rgb,
+                              const cv::Mat& depth,
+                              double time_s,
+                              const RigidTransform* world_from_vehicle) {
   CheckRgbFrame(rgb, calibration_.rgb.width, calibration_.rgb.height, "rgb frame");
   CheckDepthFrame(depth, calibration_.depth.width, calibration_.depth.height, "depth frame");
   FrameResult result;
@@ -96,15 +122,56 @@ FrameResult Pipeline::Process(const cv::Mat& rgb, const cv::Mat& depth) {
   }
   result.timings.roi_ms = roi_time.Milliseconds();
 
-  if (classifier_) {
+  if (tracker_) {
+    ClassifyTracked(rgb, time_s, world_from_vehicle, result);
+  } else if (classifier_) {
     const Stopwatch classify_time;
     const ClassificationTimings timings = classifier_->Classify(rgb, result.obstacles);
     result.timings.feature_ms = timings.feature_ms;
     result.timings.decision_ms = timings.decision_ms;
     result.timings.classification_ms = classify_time.Milliseconds();
+    result.classified_obstacles = static_cast<size_t>(
+        std::count_if(result.obstacles.begin(), result.obstacles.end(), IsClassifiable));
   }
   result.timings.total_ms = frame_time.Milliseconds();
   return result;
+}
+
+void Pipeline::ClassifyTracked(const cv::Mat& rgb,
+                               double time_s,
+                               const RigidTransform* world_from_vehicle,
+                               FrameResult& result) {
+  const Stopwatch tracking_time;
+  std::vector<Obstacle>& obstacles = result.obstacles;
+  tracker_->Update(obstacles, time_s, world_from_vehicle);
+  last_time_s_ = time_s;
+  std::vector<size_t> chosen;
+  if (classifier_) chosen = tracker_->SelectForClassification();
+  double classification_ms = 0;
+  if (!chosen.empty()) {
+    // The classifier classifies every obstacle it is given, so it gets only the chosen ones.
+    std::vector<Obstacle> subset;
+    subset.reserve(chosen.size());
+    for (const size_t i : chosen) subset.push_back(obstacles[i]);
+    const Stopwatch classify_time;
+    const ClassificationTimings timings = classifier_->Classify(rgb, subset);
+    classification_ms = classify_time.Milliseconds();
+    result.timings.feature_ms = timings.feature_ms;
+    result.timings.decision_ms = timings.decision_ms;
+    result.timings.classification_ms = classification_ms;
+    for (size_t k = 0; k < chosen.size(); ++k) tracker_->AddClassification(chosen[k], subset[k]);
+    result.classified_obstacles = chosen.size();
+  }
+  for (size_t i = 0; i < obstacles.size(); ++i) {
+    const Track& track = tracker_->TrackOf(i);
+    obstacles[i].track_id = track.id;
+    if (track.classifications == 0) continue;
+    obstacles[i].class_name = track.class_name;
+    obstacles[i].scores = track.posterior;
+  }
+  result.tracks = tracker_->tracks();
+  result.ended_tracks = tracker_->ended();
+  result.timings.tracking_ms = tracking_time.Milliseconds() - classification_ms;
 }
 
 nlohmann::json ObstacleToJson(const Obstacle& obstacle) {
@@ -114,25 +181,27 @@ nlohmann::json ObstacleToJson(const Obstacle& obstacle) {
     scores.push_back({{"class", score.class_name}, {"score", score.score}});
   }
   const cv::Rect& r = obstacle.roi.rect;
-  return {{"box_m",
-           {{"min", {c.box.min.x(), c.box.min.y(), c.box.min.z()}},
-            {"max", {c.box.max.x(), c.box.max.y(), c.box.max.z()}}}},
-          {"point_count", c.point_count},
-          {"raw_point_count", c.raw_point_count},
-          {"distance_m", c.distance_m},
-          {"width_m", c.width_m},
-          {"height_m", c.height_m},
-          {"roi",
-           {{"x", r.x},
-            {"y", r.y},
-            {"width", r.width},
-            {"height", r.height},
-            {"visible", obstacle.roi.visible},
-            {"at_border", obstacle.roi.at_border},
-            {"behind_camera", obstacle.roi.behind_camera}}},
-          {"candidate_classes", obstacle.candidate_classes},
-          {"class", obstacle.class_name},
-          {"scores", scores}};
+  nlohmann::json json = {{"box_m",
+                          {{"min", {c.box.min.x(), c.box.min.y(), c.box.min.z()}},
+                           {"max", {c.box.max.x(), c.box.max.y(), c.box.max.z()}}}},
+                         {"point_count", c.point_count},
+                         {"raw_point_count", c.raw_point_count},
+                         {"distance_m", c.distance_m},
+                         {"width_m", c.width_m},
+                         {"height_m", c.height_m},
+                         {"roi",
+                          {{"x", r.x},
+                           {"y", r.y},
+                           {"width", r.width},
+                           {"height", r.height},
+                           {"visible", obstacle.roi.visible},
+                           {"at_border", obstacle.roi.at_border},
+                           {"behind_camera", obstacle.roi.behind_camera}}},
+                         {"candidate_classes", obstacle.candidate_classes},
+                         {"class", obstacle.class_name},
+                         {"scores", scores}};
+  if (obstacle.track_id != 0) json["track_id"] = obstacle.track_id;
+  return json;
 }
 
 }  // namespace woc

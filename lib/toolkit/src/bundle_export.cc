@@ -4,8 +4,11 @@
 #include <stdio.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <cstring>
+#include <iomanip>
+#include <optional>
 #include <sstream>
 
 #include "woc/runtime/build_info.h"
@@ -173,33 +176,144 @@ void WriteModelBundle(const ModelBundle& bundle, const std::filesystem::path& fo
 }
 
 nlohmann::json TrainModelSummary::ToJson() const {
-  return {{"cache", Utf8ForJson(cache.string())},
-          {"cache_sha256", cache_sha256},
-          {"model", Utf8ForJson(model.string())},
-          {"training", training.ToJson()}};
+  nlohmann::json json = {{"cache", Utf8ForJson(cache.string())},
+                         {"cache_sha256", cache_sha256},
+                         {"model", Utf8ForJson(model.string())},
+                         {"training", training.ToJson()}};
+  if (!candidates.empty()) {
+    nlohmann::json list = nlohmann::json::array();
+    for (const FeatureCandidate& candidate : candidates) {
+      list.push_back({{"cache", Utf8ForJson(candidate.cache.string())},
+                      {"feature", Utf8ForJson(ToString(candidate.identity))},
+                      {"c", candidate.cross_validation.c},
+                      {"cv_accuracy", candidate.cross_validation.accuracy},
+                      {"cv_balanced_accuracy", candidate.cross_validation.balanced_accuracy},
+                      {"fold_accuracy", candidate.cross_validation.fold_accuracy}});
+    }
+    json["feature_selection"] = {{"candidates", list},
+                                 {"chosen", chosen_candidate},
+                                 {"by", "cross-validated balanced accuracy (training split)"}};
+  }
+  return json;
 }
+
+namespace {
+
+// A cache read for training, and the classifier trained on its training split.
+struct TrainedCache {
+  FeatureSet set;
+  FeatureCacheInfo info;
+  std::string sha256;
+  TrainedClassifier trained;
+};
+
+TrainedCache TrainOnCache(const std::filesystem::path& cache, const TrainingOptions& options,
+                          ProgressReporter* progress, const CancellationToken* cancel) {
+  TrainedCache result;
+  result.set = LoadFeatureCache(cache, &result.info);
+  RequireUtf8Names(result.set, cache);
+  result.sha256 = Sha256OfFile(cache);
+  result.trained = TrainLinearSvm(result.set, options, cache.string(), progress, cancel);
+  return result;
+}
+
+TrainModelSummary WriteTrainedModel(const TrainedCache& cache, const std::filesystem::path& path,
+                                    const std::filesystem::path& out,
+                                    TrainModelSummary summary) {
+  summary.cache = path;
+  summary.cache_sha256 = cache.sha256;
+  summary.model = out;
+  summary.training = cache.trained.summary;
+  // The engine is provenance read from the file: shown escaped rather than refused.
+  std::optional<std::string> engine = cache.info.engine;
+  if (engine) engine = Utf8ForJson(*engine);
+  const ModelBundle bundle = MakeTrainedModel(
+      cache.trained, cache.set.identity, {path.string(), cache.sha256, engine, cache.set.int8});
+  WriteModelBundle(bundle, out, {{kTrainingSummaryFileName, summary.ToJson().dump(2) + "\n"}});
+  return summary;
+}
+
+// The ids of the rows in `split`, sorted: what must agree for two caches to be compared fairly.
+std::vector<std::string> SplitIds(const FeatureSet& set, const std::string& split) {
+  std::vector<std::string> ids;
+  for (const FeatureRow& row : set.rows) {
+    if (row.split == split) ids.push_back(row.id);
+  }
+  std::sort(ids.begin(), ids.end());
+  return ids;
+}
+
+const CrossValidationPoint& ChosenPoint(const TrainingSummary& training) {
+  for (const CrossValidationPoint& point : training.cross_validation) {
+    if (point.c == training.chosen_c) return point;
+  }
+  throw InternalError("the chosen C " + std::to_string(training.chosen_c) +
+                      " has no cross-validation point");
+}
+
+}  // namespace
 
 TrainModelSummary TrainModelFromCache(const std::filesystem::path& cache,
                                       const std::filesystem::path& out,
                                       const TrainingOptions& options, ProgressReporter* progress,
                                       const CancellationToken* cancel) {
   options.Check();
-  FeatureCacheInfo info;
-  const FeatureSet set = LoadFeatureCache(cache, &info);
-  RequireUtf8Names(set, cache);
+  return WriteTrainedModel(TrainOnCache(cache, options, progress, cancel), cache, out, {});
+}
+
+TrainModelSummary TrainModelSelectingFeatures(const std::vector<std::filesystem::path>& caches,
+                                              const std::filesystem::path& out,
+                                              const TrainingOptions& options,
+                                              ProgressReporter* progress,
+                                              const CancellationToken* cancel) {
+  options.Check();
+  if (caches.size() < 2) {
+    throw UsageError(ExpectedFound("at least two feature caches to choose from",
+                                   std::to_string(caches.size())));
+  }
+  if (options.folds < 2) {
+    throw UsageError(ExpectedFound("cross-validation (--folds 2 or more) to choose the features",
+                                   "--folds " + std::to_string(options.folds)));
+  }
   TrainModelSummary summary;
-  summary.cache = cache;
-  summary.cache_sha256 = Sha256OfFile(cache);
-  summary.model = out;
-  TrainedClassifier trained = TrainLinearSvm(set, options, cache.string(), progress, cancel);
-  summary.training = trained.summary;
-  // The engine is provenance read from the file: shown escaped rather than refused.
-  std::optional<std::string> engine = info.engine;
-  if (engine) engine = Utf8ForJson(*engine);
-  const ModelBundle bundle =
-      MakeTrainedModel(trained, set.identity, {cache.string(), summary.cache_sha256, engine, set.int8});
-  WriteModelBundle(bundle, out, {{kTrainingSummaryFileName, summary.ToJson().dump(2) + "\n"}});
-  return summary;
+  std::optional<TrainedCache> best;
+  std::vector<std::string> first_ids;
+  for (size_t i = 0; i < caches.size(); ++i) {
+    TrainedCache candidate = TrainOnCache(caches[i], options, progress, cancel);
+    const std::vector<std::string> ids = SplitIds(candidate.set, options.split);
+    if (i == 0) first_ids = ids;
+    if (ids != first_ids) {
+      throw InputError(ExpectedFound("the same " + std::to_string(first_ids.size()) + " '" +
+                                         options.split + "' images as " + caches[0].string(),
+                                     std::to_string(ids.size()) + " images, not all the same"),
+                       {caches[i].string()});
+    }
+    const CrossValidationPoint& point = ChosenPoint(candidate.trained.summary);
+    summary.candidates.push_back({caches[i], candidate.set.identity, point});
+    const double best_score =
+        summary.candidates[summary.chosen_candidate].cross_validation.balanced_accuracy;
+    if (!best || point.balanced_accuracy > best_score) {
+      summary.chosen_candidate = i;
+      best = std::move(candidate);
+    }
+  }
+  return WriteTrainedModel(*best, caches[summary.chosen_candidate], out, std::move(summary));
+}
+
+std::string TrainModelSummary::SelectionReport() const {
+  if (candidates.empty()) return "";
+  std::ostringstream out;
+  out << "features chosen by cross-validated balanced accuracy on the training split:\n";
+  for (size_t i = 0; i < candidates.size(); ++i) {
+    const FeatureCandidate& candidate = candidates[i];
+    out << (i == chosen_candidate ? "  * " : "    ") << candidate.identity.layer << " ("
+        << candidate.identity.dimension << "-d, " << candidate.cache.string()
+        << "): balanced " << std::fixed << std::setprecision(3)
+        << candidate.cross_validation.balanced_accuracy << ", accuracy "
+        << candidate.cross_validation.accuracy << " at C " << std::defaultfloat
+        << candidate.cross_validation.c << "\n";
+  }
+  return out.str();
 }
 
 void ExportOptions::Check() const {

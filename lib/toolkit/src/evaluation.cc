@@ -325,4 +325,57 @@ ModelEvaluation EvaluateModelOnCache(const std::filesystem::path& model,
   return evaluation;
 }
 
+double McNemarExactPValue(int64_t only_first, int64_t only_second) {
+  WOC_CHECK(only_first >= 0 && only_second >= 0, "discordant counts cannot be negative");
+  const int64_t n = only_first + only_second;
+  if (n == 0) return 1;
+  const int64_t k = std::min(only_first, only_second);
+  // P(X <= k) for X ~ Binomial(n, 1/2), summed in log space: n can be in the thousands, where
+  // 2^-n underflows long before the sum is small.
+  const double log_half_n = static_cast<double>(n) * std::log(0.5);
+  const double log_n_factorial = std::lgamma(static_cast<double>(n) + 1);
+  double tail = 0;
+  for (int64_t i = 0; i <= k; ++i) {
+    const double log_choose = log_n_factorial - std::lgamma(static_cast<double>(i) + 1) -
+                              std::lgamma(static_cast<double>(n - i) + 1);
+    tail += std::exp(log_choose + log_half_n);
+  }
+  return std::min(1.0, 2 * tail);
+}
+
+PairedComparison CompareEvaluations(const ModelEvaluation& first, const ModelEvaluation& second) {
+  if (first.result.class_names != second.result.class_names) {
+    throw InputError(ExpectedFound("two evaluations of the same classes",
+                                   std::to_string(first.result.class_names.size()) + " and " +
+                                       std::to_string(second.result.class_names.size()) +
+                                       " classes that differ"));
+  }
+  std::map<std::string, bool> first_right;
+  for (const RowPrediction& row : first.rows) first_right[row.id] = row.predicted == row.truth;
+  PairedComparison comparison;
+  for (const RowPrediction& row : second.rows) {
+    const auto it = first_right.find(row.id);
+    if (it == first_right.end()) continue;
+    ++comparison.rows;
+    const bool second_right = row.predicted == row.truth;
+    if (it->second && !second_right) ++comparison.only_first;
+    if (!it->second && second_right) ++comparison.only_second;
+  }
+  if (comparison.rows == 0) {
+    throw InputError(ExpectedFound("two evaluations of the same rows (ids)",
+                                   std::to_string(first.rows.size()) + " and " +
+                                       std::to_string(second.rows.size()) +
+                                       " rows with no id in common"));
+  }
+  comparison.p_value = McNemarExactPValue(comparison.only_first, comparison.only_second);
+  return comparison;
+}
+
+nlohmann::json PairedComparison::ToJson() const {
+  return {{"rows", rows},
+          {"only_first_right", only_first},
+          {"only_second_right", only_second},
+          {"mcnemar_exact_p", p_value}};
+}
+
 }  // namespace woc

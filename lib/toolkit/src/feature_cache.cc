@@ -256,19 +256,21 @@ void WriteCacheFile(const fs::path& path,
       H5Gcreate2(file.get(), "rows", H5P_DEFAULT, group_properties.get(), H5P_DEFAULT),
       H5Gclose,
       "H5Gcreate2");
-  std::vector<std::string> ids, paths, splits, digests;
+  std::vector<std::string> ids, paths, splits, digests, photo_groups;
   std::vector<int32_t> labels;
   for (const FeatureRow& row : set.rows) {
     ids.push_back(row.id);
     paths.push_back(row.path);
     splits.push_back(row.split);
     digests.push_back(row.sha256);
+    photo_groups.push_back(row.group);
     labels.push_back(row.label);
   }
   WriteStrings(group.get(), "id", ids);
   WriteStrings(group.get(), "path", paths);
   WriteStrings(group.get(), "split", splits);
   WriteStrings(group.get(), "sha256", digests);
+  if (CountGroups(set.rows).rows_with_group > 0) WriteStrings(group.get(), "group", photo_groups);
   WriteLabels(group.get(), labels);
 }
 
@@ -371,6 +373,12 @@ class CacheReader {
     const H5::DataSpace space = dataset.getSpace();
     H5Dvlen_reclaim(type.getId(), space.getId(), H5P_DEFAULT, pointers.data());
     return values;
+  }
+
+  // An optional per-row string dataset: "" for every row when the file has none.
+  std::vector<std::string> OptionalStrings(const std::string& name, size_t expected_count) {
+    if (!Exists(name)) return std::vector<std::string>(expected_count);
+    return Strings(name, expected_count, true);
   }
 
   std::vector<int32_t> Labels(size_t expected_count) {
@@ -488,6 +496,7 @@ class CacheReader {
     const std::vector<std::string> paths = Strings("/rows/path", info.rows, true);
     const std::vector<std::string> splits = Strings("/rows/split", info.rows, true);
     const std::vector<std::string> digests = Strings("/rows/sha256", info.rows, true);
+    const std::vector<std::string> groups = OptionalStrings("/rows/group", info.rows);
     const std::vector<int32_t> labels = Labels(info.rows);
     set.identity = info.identity;
     set.int8 = info.int8;
@@ -500,6 +509,7 @@ class CacheReader {
       row.path = paths[i];
       row.split = splits[i];
       row.sha256 = digests[i];
+      row.group = groups[i];
       row.label = labels[i];
       if (!seen.insert(row.id).second) {
         throw InputError(ExpectedFound("each row id once", "'" + row.id + "' twice"),
@@ -512,6 +522,9 @@ class CacheReader {
       }
       info.counts[info.class_names[static_cast<size_t>(row.label)]][row.split]++;
     }
+    const GroupCount group_count = CountGroups(set.rows);
+    info.rows_with_group = group_count.rows_with_group;
+    info.groups = group_count.groups;
     std::error_code error;
     info.file_size_bytes = fs::file_size(path_, error);
     return features;
@@ -567,6 +580,7 @@ std::string RowDifference(const FeatureRow& a,
   }
   if (a.split != b.split) return "split '" + a.split + "' vs '" + b.split + "'";
   if (a.sha256 != b.sha256) return "sha256 " + a.sha256 + " vs " + b.sha256;
+  if (a.group != b.group) return "group '" + a.group + "' vs '" + b.group + "'";
   return "";
 }
 
@@ -584,6 +598,15 @@ void ReadValues(H5::DataSet& dataset, cv::Mat& values, const CacheReader& reader
   }
   throw InputError("cannot read the values (damaged file?): " + LastHdf5Error(),
                    reader.Context("/features"));
+}
+
+// "180 groups over 412 of 440 rows", or "none" when no row has a group.
+std::string DescribeGroups(const FeatureCacheInfo& info) {
+  if (info.rows_with_group == 0) return "none (every row its own group)";
+  std::string text = std::to_string(info.groups) + (info.groups == 1 ? " group" : " groups") +
+                     " over " + std::to_string(info.rows_with_group);
+  if (info.rows_with_group != info.rows) text += " of " + std::to_string(info.rows);
+  return text + " rows";
 }
 
 bool SameRowBytes(const cv::Mat& a, int row_a, const cv::Mat& b, int row_b) {
@@ -664,6 +687,7 @@ std::string FormatFeatureCacheInfo(const FeatureCacheInfo& info) {
       << "  preprocessing " << info.identity.preprocessing << '\n'
       << "  dimension    " << info.identity.dimension << '\n'
       << "  rows         " << info.rows << '\n'
+      << "  groups       " << DescribeGroups(info) << '\n'
       << "  shard        " << (info.shard.empty() ? "all images" : info.shard) << '\n'
       << "  engine       " << DescribeFeatureEngine(info.engine) << '\n'
       << "  precision    " << DescribePrecision(info.int8) << '\n'
@@ -734,6 +758,8 @@ nlohmann::json ToJson(const FeatureCacheInfo& info) {
       {"compression", Utf8ForJson(info.compression)},
       {"checksum", info.checksummed ? "fletcher32" : "none"},
       {"rows", info.rows},
+      {"rows_with_group", info.rows_with_group},
+      {"groups", info.groups},
       {"file_size_bytes", info.file_size_bytes},
       {"counts", counts},
   };
@@ -774,7 +800,7 @@ bool SameFeatureSet(const FeatureSet& a, const FeatureSet& b) {
     const FeatureRow& x = a.rows[i];
     const FeatureRow& y = b.rows[i];
     if (x.id != y.id || x.path != y.path || x.label != y.label || x.split != y.split ||
-        x.sha256 != y.sha256) {
+        x.sha256 != y.sha256 || x.group != y.group) {
       return false;
     }
     if (!SameRowBytes(a.features, static_cast<int>(i), b.features, static_cast<int>(i))) {

@@ -338,6 +338,34 @@ void FeatureExtractionOptions::Check() const {
   write_options.Check();
 }
 
+namespace {
+
+// The groups lines of BriefReport: nothing for a dataset without groups, unless a groups file was
+// given (its counts show why it matched nothing) or the cache's groups were removed.
+void AppendGroupLines(const FeatureExtractionSummary& summary, std::ostream& out) {
+  const DatasetGroupsFile& file = summary.groups_file;
+  const bool has_file = !file.path.empty();
+  if (summary.rows_with_group == 0 && !has_file && summary.rows_regrouped == 0) return;
+  out << "  groups   ";
+  if (summary.rows_with_group == 0) {
+    out << "none";
+  } else {
+    out << summary.rows_with_group << " of " << summary.rows_written << " rows in "
+        << summary.groups << " groups";
+  }
+  if (summary.rows_regrouped > 0) {
+    out << "; " << summary.rows_regrouped << " kept rows changed group";
+  }
+  out << '\n';
+  if (!has_file) return;
+  out << "           file " << file.path.string() << ", column \"" << file.column << "\", "
+      << file.rows << " rows\n"
+      << "           " << file.images_listed << " images listed, " << file.images_unlisted
+      << " not listed (no group); " << file.paths_not_in_dataset << " paths not in the dataset\n";
+}
+
+}  // namespace
+
 std::string FeatureExtractionSummary::BriefReport() const {
   std::ostringstream out;
   out << "features " << ToString(identity) << (shard.empty() ? "" : " shard " + shard) << '\n'
@@ -359,6 +387,7 @@ std::string FeatureExtractionSummary::BriefReport() const {
     }
     if (shown < failures.size()) out << "    ... (" << failures.size() - shown << " more)\n";
   }
+  AppendGroupLines(*this, out);
   out << "  cache    " << output.string() << ": " << rows_written << " rows, "
       << (cache_written ? "written" : "unchanged");
   if (cache_engine != engine) out << ", engine " << DescribeFeatureEngine(cache_engine);
@@ -409,6 +438,18 @@ nlohmann::json FeatureExtractionSummary::ToJson() const {
       {"rows_reused", rows_reused},
       {"rows_dropped", rows_dropped},
       {"rows_written", rows_written},
+      {"rows_with_group", rows_with_group},
+      {"groups", groups},
+      {"rows_regrouped", rows_regrouped},
+      {"groups_file",
+       groups_file.path.empty()
+           ? nlohmann::json()
+           : nlohmann::json{{"path", Utf8ForJson(groups_file.path.string())},
+                            {"column", groups_file.column},
+                            {"rows", groups_file.rows},
+                            {"paths_not_in_dataset", groups_file.paths_not_in_dataset},
+                            {"images_listed", groups_file.images_listed},
+                            {"images_unlisted", groups_file.images_unlisted}}},
       {"cache_written", cache_written},
       {"replaced_mismatched", replaced_mismatched},
       {"journal_discarded", journal_discarded},
@@ -483,6 +524,7 @@ class FeatureExtractionRun {
     }
     summary_.dataset_images = dataset_.images.size();
     summary_.shard_images = images_.size();
+    summary_.groups_file = dataset_.groups_file;
   }
 
   void MakeFirstExtractor() {
@@ -675,6 +717,7 @@ class FeatureExtractionRun {
       row.label = image.label;
       row.split = image.split;
       row.sha256 = digests_[i];
+      row.group = image.group;
       result.rows.push_back(std::move(row));
       sources.push_back(values);
     }
@@ -684,11 +727,14 @@ class FeatureExtractionRun {
                   sources[r],
                   sizeof(float) * static_cast<size_t>(identity_.dimension));
     }
-    CountDroppedRows(result);
+    CompareWithExistingRows(result);
     for (const FailedImage& failure : summary_.failures) {
       summary_.failures_by_reason[failure.reason]++;
     }
     summary_.rows_written = result.rows.size();
+    const GroupCount group_count = CountGroups(result.rows);
+    summary_.rows_with_group = group_count.rows_with_group;
+    summary_.groups = group_count.groups;
     return result;
   }
 
@@ -711,12 +757,19 @@ class FeatureExtractionRun {
     return nullptr;
   }
 
-  void CountDroppedRows(const FeatureSet& result) {
+  // Counts the existing cache's rows that are gone, and those kept whose group changed: groups
+  // are not part of the features, so a new groups file regroups rows without computing them.
+  void CompareWithExistingRows(const FeatureSet& result) {
     if (!existing_) return;
-    std::unordered_set<std::string> kept;
-    for (const FeatureRow& row : result.rows) kept.insert(row.id);
+    std::unordered_map<std::string, const FeatureRow*> kept;
+    for (const FeatureRow& row : result.rows) kept[row.id] = &row;
     for (const FeatureRow& row : existing_->rows) {
-      if (kept.count(row.id) == 0) ++summary_.rows_dropped;
+      const auto it = kept.find(row.id);
+      if (it == kept.end()) {
+        ++summary_.rows_dropped;
+      } else if (it->second->sha256 == row.sha256 && it->second->group != row.group) {
+        ++summary_.rows_regrouped;
+      }
     }
   }
 

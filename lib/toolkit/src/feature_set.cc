@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <map>
+#include <unordered_set>
 
 #include "woc/runtime/error.h"
 
@@ -52,6 +53,18 @@ void CheckFeatureSet(const FeatureSet& set, const std::string& source) {
       }
     }
   }
+}
+
+GroupCount CountGroups(const std::vector<FeatureRow>& rows) {
+  GroupCount count;
+  std::unordered_set<std::string> groups;
+  for (const FeatureRow& row : rows) {
+    if (row.group.empty()) continue;
+    ++count.rows_with_group;
+    groups.insert(row.group);
+  }
+  count.groups = groups.size();
+  return count;
 }
 
 std::string DescribeSplits(const FeatureSet& set) {

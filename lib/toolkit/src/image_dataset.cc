@@ -12,6 +12,7 @@
 #include "woc/runtime/json_input.h"
 #include "woc/runtime/sha256.h"
 #include "woc/toolkit/atomic_file.h"
+#include "woc/toolkit/csv_reader.h"
 
 namespace woc {
 namespace {
@@ -216,6 +217,7 @@ DatasetIndexRecord ParseRecord(std::string_view line,
     throw InputError(ExpectedFound("64 hex digits for \"sha256\"", "'" + result.sha256 + "'"),
                      named);
   }
+  if (record.contains("group")) result.group = FieldString(record, "group", true, named);
   return result;
 }
 
@@ -231,6 +233,7 @@ void ReadIndex(ImageDataset& dataset) {
     image.split = std::move(record.split);
     image.path = dataset.root / image.relative_path;
     image.sha256 = std::move(record.sha256);
+    image.group = std::move(record.group);
     dataset.images.push_back(std::move(image));
   }
 }
@@ -260,6 +263,74 @@ void AssignLabels(ImageDataset& dataset, const ImageDatasetOptions& options) {
     }
     image.label = it->second;
   }
+}
+
+struct GroupEntry {
+  std::string group;
+  int64_t line = 0;
+};
+
+// The groups file's rows by the lexically normal absolute path they name.
+std::unordered_map<std::string, GroupEntry> ReadGroupsFile(const fs::path& file,
+                                                           DatasetGroupsFile& found) {
+  const std::string source = file.string();
+  std::error_code error;
+  found.path = fs::absolute(file, error).lexically_normal();
+  if (error) throw IoError("cannot resolve path: " + error.message(), {source});
+  const CsvTable table = ReadCsvFile(file);
+  const int path_column = table.Column("path");
+  found.column = table.Column("group") >= 0 ? "group" : "photo";
+  const int group_column = table.Column(found.column);
+  if (path_column < 0 || group_column < 0) {
+    throw InputError(
+        ExpectedFound("a header with the columns \"path\" and \"group\" (or \"photo\")",
+                      "the columns " + table.DescribeColumns()),
+        {source, table.header_line});
+  }
+  const fs::path folder = found.path.parent_path();
+  std::unordered_map<std::string, GroupEntry> by_path;
+  for (const CsvRow& row : table.rows) {
+    const std::string& path = row.fields[static_cast<size_t>(path_column)];
+    const std::string& group = row.fields[static_cast<size_t>(group_column)];
+    if (path.empty()) {
+      throw InputError(ExpectedFound("an image path in column \"path\"", "an empty field"),
+                       {source, row.line});
+    }
+    const std::string key = (folder / path).lexically_normal().generic_string();
+    const auto [it, inserted] = by_path.emplace(key, GroupEntry{group, row.line});
+    if (!inserted && it->second.group != group) {
+      throw InputError(ExpectedFound("one group per image",
+                                     "'" + group + "' here and '" + it->second.group +
+                                         "' on line " + std::to_string(it->second.line)),
+                       {source, row.line, "path '" + path + "'"});
+    }
+  }
+  found.rows = table.rows.size();
+  return by_path;
+}
+
+void ApplyGroupsFile(ImageDataset& dataset, const fs::path& file) {
+  DatasetGroupsFile& found = dataset.groups_file;
+  const std::unordered_map<std::string, GroupEntry> by_path = ReadGroupsFile(file, found);
+  for (DatasetImage& image : dataset.images) {
+    const auto it = by_path.find(image.path.lexically_normal().generic_string());
+    if (it == by_path.end()) {
+      ++found.images_unlisted;
+      continue;
+    }
+    ++found.images_listed;
+    const std::string& group = it->second.group;
+    if (group.empty()) continue;
+    if (!image.group.empty() && image.group != group) {
+      throw InputError(ExpectedFound("the group the dataset index gives image '" + image.id +
+                                         "' ('" + image.group + "')",
+                                     "'" + group + "'"),
+                       {file.string(), it->second.line});
+    }
+    image.group = group;
+  }
+  // Dataset images have distinct paths, so each listed image matched a path of its own.
+  found.paths_not_in_dataset = by_path.size() - found.images_listed;
 }
 
 }  // namespace
@@ -364,6 +435,7 @@ ImageDataset ReadImageDataset(const fs::path& root, const ImageDatasetOptions& o
             dataset.images.end(),
             [](const DatasetImage& a, const DatasetImage& b) { return a.id < b.id; });
   AssignLabels(dataset, options);
+  if (!options.groups_file.empty()) ApplyGroupsFile(dataset, options.groups_file);
   return dataset;
 }
 

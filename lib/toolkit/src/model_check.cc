@@ -1,5 +1,6 @@
 #include "woc/toolkit/model_check.h"
 
+#include <algorithm>
 #include <cstdio>
 #include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
@@ -8,6 +9,8 @@
 
 #include "woc/internal/stopwatch.h"
 #include "woc/runtime/dnn_feature_extractor.h"
+#include "woc/runtime/error.h"
+#include "woc/runtime/feature_pooling.h"
 #include "woc/runtime/json_input.h"
 
 namespace woc {
@@ -18,6 +21,31 @@ std::string ShapeText(const std::vector<int>& shape) {
   std::string text;
   for (const int dim : shape) text += (text.empty() ? "" : "x") + std::to_string(dim);
   return text.empty() ? "(empty)" : text;
+}
+
+// The shape of the blob `layer` reads in `extractor`'s forward pass.
+std::vector<int> BlobShape(const DnnFeatureExtractor& extractor, const std::string& layer) {
+  const std::string& blob = extractor.model().variant().blobs.at(layer);
+  const std::vector<std::string>& names = extractor.blob_names();
+  const auto found = std::find(names.begin(), names.end(), blob);
+  const size_t index = static_cast<size_t>(found - names.begin());
+  WOC_CHECK(index < names.size(), "every described layer was read");
+  return extractor.blob_shapes()[index];
+}
+
+ModelCheckSummary::Recipe DescribeRecipe(const DnnFeatureExtractor& extractor,
+                                         const FeatureRecipe& recipe) {
+  ModelCheckSummary::Recipe described;
+  described.name = recipe.name;
+  described.flip_average = recipe.flip_average;
+  described.dimension = recipe.dimension;
+  for (const RecipePart& part : recipe.parts) {
+    const std::vector<int> shape = BlobShape(extractor, part.layer);
+    described.parts.push_back({part.layer, extractor.model().variant().blobs.at(part.layer),
+                               ToString(part.pooling), part.l2, shape,
+                               PooledDimension(part.pooling, shape)});
+  }
+  return described;
 }
 
 }  // namespace
@@ -41,13 +69,23 @@ std::string ModelCheckSummary::BriefReport() const {
         << ShapeText(layer.blob_shape) << ", " << layer.pooling << " -> " << layer.dimension
         << " values\n";
   }
-  char times[160];
+  for (const Recipe& recipe : recipes) {
+    out << "  recipe " << recipe.name << ": " << recipe.dimension << " values =";
+    for (size_t i = 0; i < recipe.parts.size(); ++i) {
+      const RecipePart& part = recipe.parts[i];
+      out << (i == 0 ? " " : " + ") << part.layer << " " << part.pooling << (part.l2 ? " l2" : "")
+          << " (" << part.dimension << ")";
+    }
+    out << (recipe.flip_average ? ", averaged with the mirror image" : "") << "\n";
+  }
+  char times[192];
   std::snprintf(times,
                 sizeof(times),
-                "verify %.2f s, load %.2f s, forward %.1f ms (1 crop, %d thread%s)\n",
+                "verify %.2f s, load %.2f s, forward %.1f ms (1 crop%s, %d thread%s)\n",
                 verify_seconds,
                 load_seconds,
                 forward_seconds * 1000,
+                forward_mirrored ? " and its mirror image" : "",
                 threads,
                 threads == 1 ? "" : "s");
   out << times;  // Warnings went to the log when they arose; the JSON keeps them too.
@@ -81,11 +119,28 @@ std::string ModelCheckSummary::ToJson() const {
                               {"blob_shape", layer.blob_shape},
                               {"dimension", layer.dimension}});
   }
+  json["recipes"] = nlohmann::json::array();
+  for (const Recipe& recipe : recipes) {
+    nlohmann::json parts = nlohmann::json::array();
+    for (const RecipePart& part : recipe.parts) {
+      parts.push_back({{"layer", part.layer},
+                       {"blob", part.blob},
+                       {"pooling", part.pooling},
+                       {"l2", part.l2},
+                       {"blob_shape", part.blob_shape},
+                       {"dimension", part.dimension}});
+    }
+    json["recipes"].push_back({{"name", recipe.name},
+                               {"parts", parts},
+                               {"flip_average", recipe.flip_average},
+                               {"dimension", recipe.dimension}});
+  }
   json["warnings"] = nlohmann::json::array();
   for (const std::string& warning : warnings) json["warnings"].push_back(Utf8ForJson(warning));
   json["verify_seconds"] = verify_seconds;
   json["load_seconds"] = load_seconds;
   json["forward_seconds"] = forward_seconds;
+  json["forward_mirrored"] = forward_mirrored;
   json["threads"] = threads;
   return json.dump(2);
 }
@@ -118,7 +173,7 @@ ModelCheckSummary CheckModel(const std::string& name,
   }
 
   DnnExtractorOptions options;
-  for (const LayerDescription& layer : description.layers) options.layers.push_back(layer.name);
+  options.layers = description.FeatureNames();
   options.batch_size = 1;
   options.threads = threads;
   options.engine = engine;
@@ -133,13 +188,18 @@ ModelCheckSummary CheckModel(const std::string& name,
   const internal::Stopwatch forward_time;
   extractor.ExtractLayers({gray});
   summary.forward_seconds = forward_time.Seconds();
-  for (size_t i = 0; i < extractor.layers().size(); ++i) {
-    const LayerDescription& layer = extractor.layers()[i];
-    summary.layers.push_back({layer.name,
-                              extractor.layer_identities()[i].layer,
-                              std::string(ToString(layer.pooling)),
-                              extractor.blob_shapes()[i],
-                              layer.dimension});
+  for (const FeatureRecipe& recipe : extractor.recipes()) {
+    summary.forward_mirrored = summary.forward_mirrored || recipe.flip_average;
+    if (!recipe.is_layer) {
+      summary.recipes.push_back(DescribeRecipe(extractor, recipe));
+      continue;
+    }
+    const RecipePart& part = recipe.parts.front();
+    summary.layers.push_back({recipe.name,
+                              extractor.model().variant().blobs.at(part.layer),
+                              LayerPoolingText(part.pooling),
+                              BlobShape(extractor, part.layer),
+                              recipe.dimension});
   }
   return summary;
 }

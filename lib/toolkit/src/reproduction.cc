@@ -128,6 +128,7 @@ class Reproduction {
         summary_.main = run;
         main_cache = cache;
       }
+      if (i > 0) run.versus_main = CompareEvaluations(summary_.main.test, run.test);
       summary_.layer_runs.push_back(std::move(run));
     }
     if (!options_.clutter_class.empty()) {
@@ -176,6 +177,8 @@ class Reproduction {
     const std::string layer_name = layer.empty() ? "default" : layer;
     FeatureExtractionOptions options;
     options.dataset = dataset;
+    // The photo groups belong to the training dataset, not to the validation crops.
+    if (dataset == options_.dataset) options.dataset_options.groups_file = options_.groups_file;
     options.output = work_dir_ / "features" /
                      (SafeName(options_.feature_model + "-" + layer_name) + suffix + ".h5");
     options.workers = workers_;
@@ -238,6 +241,9 @@ class Reproduction {
     const TrainModelSummary trained =
         TrainModelFromCache(run.cache, run.model, options_.training, progress_, cancel_);
     run.chosen_c = trained.training.chosen_c;
+    for (const CrossValidationPoint& point : trained.training.cross_validation) {
+      if (point.c == run.chosen_c) run.cross_validation = point;
+    }
     run.dimension = trained.training.dimension;
     EvaluationOptions evaluation = options_.evaluation;
     evaluation.split = "test";
@@ -398,7 +404,15 @@ nlohmann::json RunToJson(const ReproductionRun& run) {
           {"failed_images", run.failed_images},
           {"engine", run.engine},
           {"engine_note", Utf8ForJson(run.engine_note)},
-          {"test", EvaluationReportJson(run.test)}};
+          {"test", EvaluationReportJson(run.test)},
+          {"cross_validation",
+           {{"c", run.cross_validation.c},
+            {"accuracy", run.cross_validation.accuracy},
+            {"balanced_accuracy", run.cross_validation.balanced_accuracy},
+            {"fold_accuracy", run.cross_validation.fold_accuracy},
+            {"fold_balanced_accuracy", run.cross_validation.fold_balanced_accuracy}}},
+          {"versus_main",
+           run.versus_main ? run.versus_main->ToJson() : nlohmann::json(nullptr)}};
 }
 
 }  // namespace
@@ -435,6 +449,9 @@ void ReproductionOptions::Check() const {
   if (!validation_recording.empty() && !fs::is_directory(validation_recording)) {
     throw UsageError(ExpectedFound("a recording folder", "no such folder"),
                      {validation_recording.string()});
+  }
+  if (!groups_file.empty() && !fs::is_regular_file(groups_file)) {
+    throw UsageError(ExpectedFound("a groups CSV file", "no such file"), {groups_file.string()});
   }
   if (out_dir.empty()) throw UsageError(ExpectedFound("an output folder", "none"));
   if (feature_model.empty()) throw UsageError(ExpectedFound("a feature model name", "none"));
@@ -526,34 +543,80 @@ std::string FormatTimingTable(const DetectionSummary& detection) {
   return out.str();
 }
 
-std::string FormatLayerTable(const std::vector<ReproductionRun>& runs) {
-  std::ostringstream out;
-  out << "Layer comparison (test split)\n\n| layer | dimension | C |";
+std::string FormatFoldAccuracy(const std::vector<double>& fold_accuracy) {
+  if (fold_accuracy.empty()) return "-";
+  double mean = 0;
+  for (const double a : fold_accuracy) mean += a;
+  mean /= static_cast<double>(fold_accuracy.size());
+  double squares = 0;
+  for (const double a : fold_accuracy) squares += (a - mean) * (a - mean);
+  const double sd = fold_accuracy.size() > 1
+                        ? std::sqrt(squares / static_cast<double>(fold_accuracy.size() - 1))
+                        : 0.0;
+  return Percent(mean) + " ± " + Percent(sd);
+}
+
+namespace {
+
+// The paper's classes first, in its order, then the others of the first run.
+std::vector<std::string> TableClasses(const std::vector<std::string>& names) {
   std::vector<std::string> classes;
   for (const std::string& name : PaperFigures::Classes()) {
-    const std::vector<std::string>& names = runs.front().test.result.class_names;
     if (std::find(names.begin(), names.end(), name) != names.end()) classes.push_back(name);
   }
-  for (const std::string& name : runs.front().test.result.class_names) {
+  for (const std::string& name : names) {
     if (std::find(classes.begin(), classes.end(), name) == classes.end()) classes.push_back(name);
   }
-  for (const std::string& name : classes) out << " " << name << " Acc |";
-  out << " overall | balanced |\n|---|---:|---:|";
-  for (size_t i = 0; i < classes.size() + 2; ++i) out << "---:|";
+  return classes;
+}
+
+// "92.5 (88.1-96.2)": a class's test accuracy and its bootstrap interval; "-" when absent.
+std::string ClassAccuracyCell(const EvaluationResult& r, const std::string& name) {
+  const auto it = std::find(r.class_names.begin(), r.class_names.end(), name);
+  if (it == r.class_names.end()) return "-";
+  const ClassMetrics& metrics = r.classes[static_cast<size_t>(it - r.class_names.begin())];
+  std::string cell = Percent(metrics.accuracy);
+  const ConfidenceInterval& interval = metrics.accuracy_interval;
+  if (std::isfinite(interval.low) && std::isfinite(interval.high)) {
+    cell += " (" + Percent(interval.low) + "-" + Percent(interval.high) + ")";
+  }
+  return cell;
+}
+
+std::string PairedCell(const std::optional<PairedComparison>& paired) {
+  if (!paired) return "baseline";
+  return std::to_string(paired->only_first) + " / " + std::to_string(paired->only_second) +
+         ", p = " + Fixed(paired->p_value, 3);
+}
+
+}  // namespace
+
+std::string FormatLayerTable(const std::vector<ReproductionRun>& runs) {
+  std::ostringstream out;
+  const ReproductionRun& main = runs.front();
+  const std::vector<std::string> classes = TableClasses(main.test.result.class_names);
+  const int folds = static_cast<int>(main.cross_validation.fold_accuracy.size());
+  out << "Feature comparison: cross-validated on the training split"
+      << (folds > 0 ? " (" + std::to_string(folds) + " folds at the chosen C)" : "")
+      << ", then tested on the test split\n\n"
+      << "| features | dimension | C | CV accuracy | CV balanced |";
+  for (const std::string& name : classes) out << " " << name << " Acc (95 % CI) |";
+  out << " test overall | test balanced | vs " << main.layer << ": b / c, McNemar p |\n"
+      << "|---|---:|---:|---:|---:|";
+  for (size_t i = 0; i < classes.size() + 3; ++i) out << "---:|";
   out << "\n";
   for (const ReproductionRun& run : runs) {
     const EvaluationResult& r = run.test.result;
-    out << "| " << run.layer << " | " << run.dimension << " | " << run.chosen_c << " |";
-    for (const std::string& name : classes) {
-      const auto it = std::find(r.class_names.begin(), r.class_names.end(), name);
-      out << " "
-          << (it == r.class_names.end()
-                  ? std::string("-")
-                  : Percent(r.classes[static_cast<size_t>(it - r.class_names.begin())].accuracy))
-          << " |";
-    }
-    out << " " << Percent(r.accuracy) << " | " << Percent(r.balanced_accuracy) << " |\n";
+    out << "| " << run.layer << " | " << run.dimension << " | " << run.chosen_c << " | "
+        << FormatFoldAccuracy(run.cross_validation.fold_accuracy) << " | "
+        << FormatFoldAccuracy(run.cross_validation.fold_balanced_accuracy) << " |";
+    for (const std::string& name : classes) out << " " << ClassAccuracyCell(r, name) << " |";
+    out << " " << Percent(r.accuracy) << " | " << Percent(r.balanced_accuracy) << " | "
+        << PairedCell(run.versus_main) << " |\n";
   }
+  out << "\nCV accuracy and CV balanced (mean per-class recall): mean ± sample sd over the "
+         "folds. b / c: test crops only the baseline / only this row gets right; p: exact "
+         "two-sided McNemar test.\n";
   return out.str();
 }
 
@@ -606,7 +669,11 @@ std::string ReproductionSummary::BriefReport() const {
   }
   for (const ReproductionRun& run : layer_runs) {
     if (layer_runs.size() > 1) {
-      out << "layer " << run.layer << ": overall " << Percent(run.test.result.accuracy) << " %\n";
+      out << "features " << run.layer << ": CV "
+          << FormatFoldAccuracy(run.cross_validation.fold_accuracy) << " %, test overall "
+          << Percent(run.test.result.accuracy) << " %";
+      if (run.versus_main) out << ", McNemar p " << Fixed(run.versus_main->p_value, 3);
+      out << "\n";
     }
   }
   if (clutter_run) {

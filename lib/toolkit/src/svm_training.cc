@@ -10,6 +10,7 @@
 #include <random>
 #include <set>
 #include <sstream>
+#include <unordered_map>
 
 #include "woc/internal/parallel.h"
 #include "woc/internal/stopwatch.h"
@@ -408,6 +409,134 @@ std::vector<int> StratifiedFolds(const std::vector<int>& labels,
   return fold;
 }
 
+namespace {
+
+// The rows of each group, groups in the order they first appear; a row of group "" is a group
+// of its own.
+std::vector<std::vector<int>> GroupMembers(const std::vector<std::string>& groups) {
+  std::vector<std::vector<int>> members;
+  std::unordered_map<std::string, size_t> index;
+  for (size_t i = 0; i < groups.size(); ++i) {
+    if (groups[i].empty()) {
+      members.push_back({static_cast<int>(i)});
+      continue;
+    }
+    const auto [it, inserted] = index.emplace(groups[i], members.size());
+    if (inserted) members.emplace_back();
+    members[it->second].push_back(static_cast<int>(i));
+  }
+  return members;
+}
+
+bool AnyGroup(const std::vector<std::string>& groups) {
+  return std::any_of(groups.begin(), groups.end(), [](const std::string& g) { return !g.empty(); });
+}
+
+// Deals whole groups to folds; see StratifiedGroupFolds in the header for the rule.
+class GroupDealer {
+ public:
+  GroupDealer(const std::vector<int>& labels, int num_classes, int folds)
+      : labels_(labels),
+        k_(num_classes),
+        fold_counts_(static_cast<size_t>(folds), std::vector<int64_t>(num_classes, 0)),
+        fold_rows_(static_cast<size_t>(folds), 0),
+        weight_(num_classes, 0.0),
+        target_(num_classes, 0.0) {
+    std::vector<int64_t> totals(num_classes, 0);
+    for (const int label : labels) ++totals[label];
+    for (int c = 0; c < k_; ++c) {
+      target_[c] = static_cast<double>(totals[c]) / folds;
+      if (totals[c] > 0) weight_[c] = 1.0 / (target_[c] * target_[c]);
+    }
+  }
+
+  // The fold group `members` goes to; its rows are counted there.
+  int Deal(const std::vector<int>& members) {
+    std::vector<int64_t> counts(k_, 0);
+    for (const int row : members) ++counts[labels_[row]];
+    int best = 0;
+    double best_cost = 0;
+    for (size_t f = 0; f < fold_counts_.size(); ++f) {
+      const double cost = Cost(counts, fold_counts_[f]);
+      if (f == 0 || cost < best_cost ||
+          (cost == best_cost && fold_rows_[f] < fold_rows_[static_cast<size_t>(best)])) {
+        best = static_cast<int>(f);
+        best_cost = cost;
+      }
+    }
+    for (int c = 0; c < k_; ++c) fold_counts_[static_cast<size_t>(best)][c] += counts[c];
+    fold_rows_[static_cast<size_t>(best)] += static_cast<int64_t>(members.size());
+    return best;
+  }
+
+ private:
+  // How much the weighted squared deviation from the targets grows when `counts` join a fold:
+  // (n + g - t)^2 - (n - t)^2 = g (2 (n - t) + g) per class.
+  double Cost(const std::vector<int64_t>& counts, const std::vector<int64_t>& fold) const {
+    double cost = 0;
+    for (int c = 0; c < k_; ++c) {
+      if (counts[c] == 0) continue;
+      const double g = static_cast<double>(counts[c]);
+      cost += weight_[c] * g * (2 * (static_cast<double>(fold[c]) - target_[c]) + g);
+    }
+    return cost;
+  }
+
+  const std::vector<int>& labels_;
+  const int k_;
+  std::vector<std::vector<int64_t>> fold_counts_;  // Per fold, rows per class.
+  std::vector<int64_t> fold_rows_;
+  std::vector<double> weight_;  // 1 / target^2 per class (0 for a class without rows).
+  std::vector<double> target_;  // Rows per class / folds.
+};
+
+}  // namespace
+
+std::vector<int> StratifiedGroupFolds(const std::vector<int>& labels,
+                                      const std::vector<std::string>& groups,
+                                      int num_classes,
+                                      int folds,
+                                      uint64_t seed) {
+  WOC_CHECK(folds >= 1, "folds must be positive");
+  WOC_CHECK(labels.size() == groups.size(), "labels and groups differ in length");
+  for (const int label : labels) {
+    WOC_CHECK(label >= 0 && label < num_classes, "label out of range");
+  }
+  // Dealt by row as before when nothing is grouped, so results without groups do not change.
+  if (!AnyGroup(groups)) return StratifiedFolds(labels, num_classes, folds, seed);
+  const std::vector<std::vector<int>> members = GroupMembers(groups);
+  std::vector<int> order(members.size());
+  for (size_t g = 0; g < order.size(); ++g) order[g] = static_cast<int>(g);
+  std::mt19937_64 rng(seed);
+  DeterministicShuffle(order, rng);
+  std::stable_sort(order.begin(), order.end(), [&](int a, int b) {
+    return members[static_cast<size_t>(a)].size() > members[static_cast<size_t>(b)].size();
+  });
+  GroupDealer dealer(labels, num_classes, folds);
+  std::vector<int> fold(labels.size(), 0);
+  for (const int g : order) {
+    const int f = dealer.Deal(members[static_cast<size_t>(g)]);
+    for (const int row : members[static_cast<size_t>(g)]) fold[static_cast<size_t>(row)] = f;
+  }
+  return fold;
+}
+
+std::vector<int64_t> GroupsPerClass(const std::vector<int>& labels,
+                                    const std::vector<std::string>& groups,
+                                    int num_classes) {
+  WOC_CHECK(labels.size() == groups.size(), "labels and groups differ in length");
+  std::vector<int64_t> count(num_classes, 0);
+  for (const std::vector<int>& members : GroupMembers(groups)) {
+    std::set<int> classes;
+    for (const int row : members) classes.insert(labels[static_cast<size_t>(row)]);
+    for (const int c : classes) {
+      WOC_CHECK(c >= 0 && c < num_classes, "label out of range");
+      ++count[c];
+    }
+  }
+  return count;
+}
+
 PlattSigmoid FitPlattSigmoid(const std::vector<double>& decision_values,
                              const std::vector<char>& is_positive) {
   WOC_CHECK(decision_values.size() == is_positive.size(),
@@ -548,25 +677,25 @@ namespace {
 // One TrainLinearSvm call: the training rows, the cross-validation slots and the summary.
 class SvmTraining {
  public:
+  // `given_folds`, when not null, replaces the folds TrainLinearSvm would deal.
   SvmTraining(const FeatureSet& set,
               const TrainingOptions& options,
               const std::string& source,
               ProgressReporter* progress,
-              const CancellationToken* cancel)
+              const CancellationToken* cancel,
+              const FoldAssignment* given_folds = nullptr)
       : set_(set),
         options_(options),
         source_(source),
         progress_(progress),
         cancel_(cancel),
+        given_folds_(given_folds),
         k_(static_cast<int>(set.class_names.size())) {}
 
   TrainedClassifier Run() {
     const Stopwatch total;
-    options_.Check();
-    CheckFeatureSet(set_, source_);
-    CheckClassCount();
-    SelectSplitRows();
-    CountRowsPerClass();
+    ReadTrainingRows();
+    if (options_.folds >= 2) AssignFolds();
     threads_ = ResolveThreadCount(options_.threads);
     summary_.threads_used = threads_;
     problems_ = LinearClassifier::BinaryProblems(options_.scheme, k_);
@@ -578,6 +707,7 @@ class SvmTraining {
     out_of_fold_.assign(grid, Eigen::MatrixXd(rows_.size(), problems_.size()));
     task_seconds_.assign(grid, std::vector<double>(folds, 0.0));
     fold_accuracy_.assign(grid, std::vector<double>(folds, 0.0));
+    fold_balanced_accuracy_.assign(grid, std::vector<double>(folds, 0.0));
     double chosen_c = options_.c_grid.front();
     if (options_.folds >= 2) {
       CrossValidate();
@@ -590,7 +720,31 @@ class SvmTraining {
     return {std::move(model), std::move(summary_)};
   }
 
+  // The folds Run() would use (options.folds >= 2).
+  FoldAssignment Folds() {
+    if (options_.folds < 2) {
+      throw UsageError(
+          ExpectedFound("folds >= 2 for a fold assignment", std::to_string(options_.folds)));
+    }
+    ReadTrainingRows();
+    AssignFolds();
+    FoldAssignment folds;
+    for (const int row : rows_) folds.ids.push_back(set_.rows[static_cast<size_t>(row)].id);
+    folds.fold = fold_of_;
+    folds.folds = options_.folds;
+    folds.groups = summary_.cv_groups;
+    return folds;
+  }
+
  private:
+  void ReadTrainingRows() {
+    options_.Check();
+    CheckFeatureSet(set_, source_);
+    CheckClassCount();
+    SelectSplitRows();
+    CountRowsPerClass();
+  }
+
   void CheckClassCount() const {
     if (k_ < 2) {
       throw InputError(
@@ -611,7 +765,10 @@ class SvmTraining {
                        {source_});
     }
     features_ = SelectRows(set_.features, rows_);
-    for (const int row : rows_) labels_.push_back(set_.rows[row].label);
+    for (const int row : rows_) {
+      labels_.push_back(set_.rows[row].label);
+      groups_.push_back(set_.rows[row].group);
+    }
   }
 
   void CountRowsPerClass() {
@@ -638,10 +795,102 @@ class SvmTraining {
     }
   }
 
+  // The given folds, checked, or folds dealt by group when any training row has a group, else
+  // by row; either way every fold must leave rows of each class to train on.
+  void AssignFolds() {
+    if (given_folds_ != nullptr) {
+      CheckGivenFolds(*given_folds_);
+      fold_of_ = given_folds_->fold;
+      summary_.cv_groups = given_folds_->groups;
+    } else if (AnyGroup(groups_)) {
+      CheckGroupsPerClass();
+      fold_of_ = StratifiedGroupFolds(labels_, groups_, k_, options_.folds, options_.seed);
+      summary_.cv_groups = static_cast<int64_t>(GroupMembers(groups_).size());
+    } else {
+      fold_of_ = StratifiedFolds(labels_, k_, options_.folds, options_.seed);
+    }
+    summary_.fold_rows.assign(static_cast<size_t>(options_.folds), 0);
+    for (const int f : fold_of_) ++summary_.fold_rows[static_cast<size_t>(f)];
+    CheckEveryFoldTrainsEveryClass();
+  }
+
+  void CheckGroupsPerClass() const {
+    const std::vector<int64_t> groups = GroupsPerClass(labels_, groups_, k_);
+    for (int c = 0; c < k_; ++c) {
+      if (groups[c] >= options_.folds) continue;
+      const std::string& name = set_.class_names[c];
+      throw InputError(
+          ExpectedFound("at least " + std::to_string(options_.folds) + " groups (source photos) " +
+                            "per class for " + std::to_string(options_.folds) +
+                            "-fold cross-validation by group",
+                        std::to_string(groups[c]) + " groups of '" + name + "' (" +
+                            std::to_string(summary_.rows_per_class[c]) +
+                            " rows); use fewer folds or more photos"),
+          {source_, 0, "class '" + name + "'"});
+    }
+  }
+
+  void CheckGivenFolds(const FoldAssignment& given) const {
+    if (given.folds != options_.folds) {
+      throw InputError(ExpectedFound("a fold assignment of " + std::to_string(options_.folds) +
+                                         " folds (the training options')",
+                                     std::to_string(given.folds) + " folds"),
+                       {source_});
+    }
+    if (given.ids.size() != rows_.size() || given.fold.size() != rows_.size()) {
+      throw InputError(ExpectedFound("a fold assignment of the " + std::to_string(rows_.size()) +
+                                         " rows of split '" + options_.split + "'",
+                                     std::to_string(given.ids.size()) + " ids and " +
+                                         std::to_string(given.fold.size()) + " folds"),
+                       {source_});
+    }
+    std::vector<int64_t> fold_rows(static_cast<size_t>(given.folds), 0);
+    for (size_t i = 0; i < rows_.size(); ++i) {
+      const std::string& id = set_.rows[static_cast<size_t>(rows_[i])].id;
+      if (given.ids[i] != id) {
+        throw InputError(
+            ExpectedFound("the fold assignment's row " + std::to_string(i) + " to be '" + id + "'",
+                          "'" + given.ids[i] + "' (folds made for other rows?)"),
+            {source_, 0, "row '" + id + "'"});
+      }
+      if (given.fold[i] < 0 || given.fold[i] >= given.folds) {
+        throw InputError(ExpectedFound("a fold in 0.." + std::to_string(given.folds - 1),
+                                       std::to_string(given.fold[i])),
+                         {source_, 0, "row '" + id + "'"});
+      }
+      ++fold_rows[static_cast<size_t>(given.fold[i])];
+    }
+    for (size_t f = 0; f < fold_rows.size(); ++f) {
+      if (fold_rows[f] == 0) {
+        throw InputError(ExpectedFound("rows in every fold", "none in fold " + std::to_string(f)),
+                         {source_});
+      }
+    }
+  }
+
+  // A fold holding all rows of a class would train a model without it.
+  void CheckEveryFoldTrainsEveryClass() const {
+    std::vector<std::vector<int64_t>> counts(static_cast<size_t>(options_.folds),
+                                             std::vector<int64_t>(k_, 0));
+    for (size_t i = 0; i < labels_.size(); ++i) {
+      ++counts[static_cast<size_t>(fold_of_[i])][labels_[i]];
+    }
+    for (size_t f = 0; f < counts.size(); ++f) {
+      for (int c = 0; c < k_; ++c) {
+        if (counts[f][c] < summary_.rows_per_class[c]) continue;
+        const std::string& name = set_.class_names[c];
+        throw InputError(ExpectedFound("rows of every class outside each fold to train on",
+                                       "all " + std::to_string(counts[f][c]) + " rows of '" + name +
+                                           "' in fold " + std::to_string(f)),
+                         {source_, 0, "class '" + name + "'"});
+      }
+    }
+  }
+
   void CrossValidate() {
     const int folds = options_.folds;
     const size_t grid = options_.c_grid.size();
-    const std::vector<int> fold_of = StratifiedFolds(labels_, k_, folds, options_.seed);
+    const std::vector<int>& fold_of = fold_of_;
     // Larger C trains longer: start those first so the pool ends together.
     std::vector<size_t> c_order(grid);
     for (size_t g = 0; g < grid; ++g) c_order[g] = g;
@@ -688,6 +937,7 @@ class SvmTraining {
       out_of_fold_[g].row(test_index[t]) = decisions.row(static_cast<Eigen::Index>(t));
     }
     fold_accuracy_[g][fold] = Accuracy(test_labels, predicted);
+    fold_balanced_accuracy_[g][fold] = BalancedAccuracy(test_labels, predicted, k_);
   }
 
   // Records each C's cross-validation point and returns the best C (the smallest on a tie).
@@ -699,6 +949,7 @@ class SvmTraining {
       point.accuracy = Accuracy(labels_, predictions_[g]);
       point.balanced_accuracy = BalancedAccuracy(labels_, predictions_[g], k_);
       point.fold_accuracy = fold_accuracy_[g];
+      point.fold_balanced_accuracy = fold_balanced_accuracy_[g];
       for (const double s : task_seconds_[g]) point.train_seconds += s;
       const double score =
           options_.cv_metric == CvMetric::kAccuracy ? point.accuracy : point.balanced_accuracy;
@@ -760,14 +1011,17 @@ class SvmTraining {
   const std::string& source_;
   ProgressReporter* progress_;
   const CancellationToken* cancel_;
+  const FoldAssignment* given_folds_;
   const int k_;  // Classes.
   int threads_ = 1;
   std::vector<BinaryProblem> problems_;
   TrainingSummary summary_;
 
   std::vector<int> rows_;  // Rows of set_ in the training split.
-  cv::Mat features_;       // Their features and labels.
+  cv::Mat features_;       // Their features, labels and groups.
   std::vector<int> labels_;
+  std::vector<std::string> groups_;
+  std::vector<int> fold_of_;  // Fold of each training row (with folds >= 2).
 
   // Per C of the grid: out-of-fold predictions and decision values per training row, and per
   // fold the training time and accuracy.
@@ -775,6 +1029,7 @@ class SvmTraining {
   std::vector<Eigen::MatrixXd> out_of_fold_;
   std::vector<std::vector<double>> task_seconds_;
   std::vector<std::vector<double>> fold_accuracy_;
+  std::vector<std::vector<double>> fold_balanced_accuracy_;
 };
 
 }  // namespace
@@ -787,6 +1042,25 @@ TrainedClassifier TrainLinearSvm(const FeatureSet& set,
   return SvmTraining(set, options, source, progress, cancel).Run();
 }
 
+FoldAssignment CrossValidationFolds(const FeatureSet& set,
+                                    const TrainingOptions& options,
+                                    const std::string& source) {
+  return SvmTraining(set, options, source, nullptr, nullptr).Folds();
+}
+
+TrainedClassifier TrainLinearSvmWithFolds(const FeatureSet& set,
+                                          const TrainingOptions& options,
+                                          const FoldAssignment& folds,
+                                          const std::string& source,
+                                          ProgressReporter* progress,
+                                          const CancellationToken* cancel) {
+  if (options.folds < 2) {
+    throw UsageError(
+        ExpectedFound("folds >= 2 to train with a fold assignment", std::to_string(options.folds)));
+  }
+  return SvmTraining(set, options, source, progress, cancel, &folds).Run();
+}
+
 std::string TrainingSummary::BriefReport() const {
   std::ostringstream out;
   out << "trained " << ToString(options.scheme) << " linear SVMs (" << ToString(options.trainer)
@@ -797,7 +1071,9 @@ std::string TrainingSummary::BriefReport() const {
   }
   out << "\n";
   if (!cross_validation.empty()) {
-    out << options.folds << "-fold cross-validation (seed " << options.seed << ", " << threads_used
+    out << options.folds << "-fold cross-validation "
+        << (cv_groups > 0 ? "by group (" + std::to_string(cv_groups) + " groups; " : "by row (")
+        << "seed " << options.seed << ", " << threads_used
         << (threads_used == 1 ? " thread, " : " threads, ") << std::fixed << std::setprecision(1)
         << cross_validation_seconds << " s):\n";
     out << "         C   accuracy   balanced\n";
@@ -827,6 +1103,7 @@ nlohmann::json TrainingSummary::ToJson() const {
                   {"accuracy", point.accuracy},
                   {"balanced_accuracy", point.balanced_accuracy},
                   {"fold_accuracy", point.fold_accuracy},
+                  {"fold_balanced_accuracy", point.fold_balanced_accuracy},
                   {"train_seconds", point.train_seconds}});
   }
   return {{"options", options.ToJson()},
@@ -836,6 +1113,11 @@ nlohmann::json TrainingSummary::ToJson() const {
           {"dimension", dimension},
           {"threads_used", threads_used},
           {"cross_validation", cv},
+          {"folds_by",
+           cross_validation.empty() ? nlohmann::json()
+                                    : nlohmann::json(cv_groups > 0 ? "group" : "row")},
+          {"cv_groups", cv_groups},
+          {"fold_rows", fold_rows},
           {"chosen_c", chosen_c},
           {"support_vectors", support_vectors},
           {"cross_validation_seconds", cross_validation_seconds},

@@ -12,7 +12,7 @@
 #include "woc/runtime/roi.h"
 #include "woc/toolkit/atomic_file.h"
 #include "woc/toolkit/recording.h"
-#include "woc/toolkit/synthetic_scene.h"
+#include "woc/synthetic/synthetic_scene.h"
 
 namespace woc {
 namespace {

@@ -1,8 +1,11 @@
 // CNN features: any network a model description names (Caffe, ONNX, TensorFlow, Darknet), read
-// by OpenCV's importers and run by OpenCV dnn or by oneDNN (onednn_network.h), one or several
-// layers read in one forward pass, batched, with the description's preprocessing and pooling.
+// by OpenCV's importers and run by OpenCV dnn or by oneDNN (onednn_network.h), batched, with the
+// description's preprocessing. One extractor makes one or several features (layers or recipes,
+// model_description.h) from the same forward passes: the network runs once per batch up to the
+// union of the blobs they read, and each feature pools its parts (feature_pooling.h).
 #pragma once
 
+#include <cstdint>
 #include <filesystem>
 #include <memory>
 #include <opencv2/core.hpp>
@@ -11,6 +14,7 @@
 #include <vector>
 
 #include "woc/runtime/feature_extractor.h"
+#include "woc/runtime/feature_pooling.h"
 #include "woc/runtime/model_description.h"
 #include "woc/runtime/onednn_network.h"
 
@@ -32,8 +36,12 @@ inline constexpr double kInt8FeatureErrorBudget = 0.05;
 inline constexpr size_t kInt8TrialCrops = 32;
 
 struct DnnExtractorOptions {
-  std::vector<std::string> layers;  // Layer names of the description; empty = its default layer.
-  int batch_size = 8;               // Crops per forward pass (>= 1).
+  // Names of layers or recipes of the description (ModelDescription::Recipe), all made from
+  // the same forward passes; empty = its default_layer.
+  std::vector<std::string> layers;
+  // Crops per forward pass (>= 1). When a requested recipe has flip_average, each pass also
+  // runs the mirror images of its crops: twice the images.
+  int batch_size = 8;
   // Threads of a forward pass; 0 = all cores. With oneDNN the count is set for the calling
   // thread only (OpenMP's per-thread setting), so extractors on different threads may differ.
   // OpenCV's count is process-wide: with the OpenCV engine each pass sets it
@@ -62,50 +70,62 @@ struct DnnExtractorOptions {
 cv::Mat PreprocessCrops(const std::vector<cv::Mat>& crops, const Preprocessing& preprocessing,
                         int input_width, int input_height);
 
-// Canonical text of what turns a crop into a feature vector besides the weights, e.g.
-// "input=227x227 resize=stretch interpolation=linear channel_order=bgr mean=104,117,123 scale=1
-//  blob=relu7 pooling=none". Equal text means equal preprocessing.
+// Canonical text of what turns a crop into a plain layer's feature vector besides the weights,
+// e.g. "input=227x227 resize=stretch interpolation=linear channel_order=bgr mean=104,117,123
+// scale=1 blob=relu7 pooling=none" (the pooling as LayerPoolingText spells it, so the text is
+// what it was before recipes existed). Equal text means equal preprocessing.
 std::string CanonicalPreprocessing(const Preprocessing& preprocessing, int input_width,
                                    int input_height, const std::string& blob,
-                                   FeaturePooling pooling);
+                                   const FeaturePooling& pooling);
 
-// Applies `pooling` to a network output (N x C x H x W, or N x D) and returns N rows:
-// none flattens each sample in C,H,W order, spatial_mean / spatial_max reduce H and W.
-cv::Mat PoolBlob(const cv::Mat& blob, FeaturePooling pooling);
+// "recipe=leaky18-meanmax parts=leaky_18:mean+max:l2|avgpool_20:none flip_average=0": a recipe
+// exactly, each part as <blob>:<pooling>[:l2] with the blob `variant` reads for its layer.
+std::string CanonicalRecipe(const FeatureRecipe& recipe, const ModelVariant& variant);
+
+// The identity's preprocessing text of `recipe` read from `variant` (its input size): for a
+// plain layer (recipe.is_layer) the text above; for a recipe the same text up to "scale=...",
+// then " " and CanonicalRecipe, e.g. "input=224x224 ... scale=0.00392156863 recipe=leaky18-meanmax
+// parts=leaky_18:mean+max:l2|avgpool_20:none flip_average=0".
+std::string CanonicalPreprocessing(const Preprocessing& preprocessing, const ModelVariant& variant,
+                                   const FeatureRecipe& recipe);
 
 class DnnFeatureExtractor : public FeatureExtractor {
  public:
   // Loads the network from the resolved files' content (the bytes that were hashed), plans it on
-  // the chosen engine, then runs one forward pass on a gray crop to check each requested layer:
-  // its blob must exist in the network and give the described dimension after pooling. Throws
-  // UsageError for an unknown layer name, InputError naming the model file and what is wrong
-  // (unreadable or truncated file, blob missing from the network, dimension not as described,
+  // the chosen engine, then runs one forward pass on a gray crop to check each requested layer
+  // or recipe: each blob it reads must exist in the network, each pooling must fit its blob
+  // (a pyramid level no larger than the blob), and the pooled parts must give the described
+  // dimension. Throws UsageError for an unknown name, InputError naming the model file, the
+  // layer or recipe and what is wrong (unreadable or truncated file, blob missing from the
+  // network, pooling that does not fit, dimension not as described with expected and found,
   // engine "onednn" asked for a network it cannot run).
   DnnFeatureExtractor(ResolvedModel model, DnnExtractorOptions options);
   ~DnnFeatureExtractor() override;
   DnnFeatureExtractor(const DnnFeatureExtractor&) = delete;
   DnnFeatureExtractor& operator=(const DnnFeatureExtractor&) = delete;
 
-  // Identity of the first requested layer.
+  // Identity of the first requested layer or recipe.
   const FeatureIdentity& identity() const override { return identities_.front(); }
-  // Identities of all requested layers, in the order asked for.
+  // Identities of all requested layers and recipes, in the order asked for. A plain layer's
+  // layer is its blob; a recipe's is the recipe's name (see CanonicalPreprocessing).
   const std::vector<FeatureIdentity>& layer_identities() const { return identities_; }
-  // The layers read, as in the description.
-  const std::vector<LayerDescription>& layers() const { return layers_; }
+  // What is made, in the order asked for (a plain layer as a one-part recipe, is_layer).
+  const std::vector<FeatureRecipe>& recipes() const { return recipes_; }
   // "opencv", "onednn" or "onednn-int8": the engine that runs the network.
   std::string engine() const override;
   // Why the OpenCV engine runs a network that "auto" would have given to oneDNN (the first
   // layer oneDNN cannot run, or a blob where it did not match OpenCV); "" otherwise.
   std::string engine_note() const override { return engine_note_; }
 
-  // Features of the first requested layer.
+  // Features of the first requested layer or recipe.
   cv::Mat Extract(const std::vector<cv::Mat>& crops) override;
-  // Features of every requested layer from the same forward passes: one crops.size() x
-  // dimension CV_32F matrix per layer.
+  // Features of every requested layer and recipe from the same forward passes: one
+  // crops.size() x dimension CV_32F matrix per name, in the order asked for.
   std::vector<cv::Mat> ExtractLayers(const std::vector<cv::Mat>& crops);
 
-  // Measures the int8 input ranges of the network on `crops` (in batches, FP32), then each
-  // quantizable step's error alone on kInt8TrialCrops of them, and keeps in FP32 the steps
+  // Measures the int8 input ranges of the network on `crops` (in batches, FP32, with their
+  // mirror images when a recipe flips), then each quantizable step's error on the features of
+  // the requested layers and recipes for kInt8TrialCrops of them, and keeps in FP32 the steps
   // beyond kInt8FeatureErrorBudget. Throws InputError when oneDNN does not run this
   // extractor's network in FP32. Calling it on an extractor made without keep_opencv_network,
   // or with no crops, is a programming error (InternalError).
@@ -114,8 +134,13 @@ class DnnFeatureExtractor : public FeatureExtractor {
     return options_.int8 ? &*options_.int8 : nullptr;
   }
 
-  // Shape of each requested blob at batch 1 before pooling, e.g. {1, 512, 14, 14}.
+  // The blobs each forward pass reads (the union over the requested layers and recipes, each
+  // once, in the order first needed), as the loaded variant names them.
+  const std::vector<std::string>& blob_names() const { return blobs_; }
+  // Shape of each of blob_names() at batch 1 before pooling, e.g. {1, 512, 14, 14}.
   const std::vector<std::vector<int>>& blob_shapes() const { return blob_shapes_; }
+  // Forward passes run so far on crops (the checks at load not counted): one per batch.
+  int64_t forward_passes() const { return forward_passes_; }
   // The model as resolved (file contents released after loading).
   const ResolvedModel& model() const { return model_; }
   double load_seconds() const { return load_seconds_; }         // Reading the net from memory.
@@ -128,8 +153,17 @@ class DnnFeatureExtractor : public FeatureExtractor {
   void ChooseEngine(const std::string& files_text, const std::filesystem::path& structure);
   // Replaces the checked FP32 oneDNN network by the int8 one.
   void UseInt8(const std::string& files_text, const std::filesystem::path& structure);
-  // The pooled features of every requested layer for one preprocessed blob.
-  std::vector<cv::Mat> PooledFeatures(const std::vector<cv::Mat>& outputs) const;
+  // Finds each requested blob in the network (sets opencv_layers_).
+  void FindBlobs(const std::string& description_file, const std::filesystem::path& structure);
+  // Checks each recipe's poolings and dimension against the blob shapes of the load-time pass
+  // and makes its identity.
+  void CheckRecipes(const std::string& description_file, const std::filesystem::path& structure);
+  // The features of every requested recipe from the outputs of one pass over `crops` crops
+  // (followed by their mirror images when mirrors_).
+  std::vector<cv::Mat> PooledFeatures(const std::vector<cv::Mat>& outputs, int crops) const;
+  // Crops [begin, end) as the network's input, with their mirror images after them when
+  // mirrors_.
+  cv::Mat PassInput(const std::vector<cv::Mat>& crops, size_t begin, size_t end) const;
   // Measures each step's error alone and fills calibration->fp32_steps, step_errors and
   // feature_error (see kInt8FeatureErrorBudget).
   void ChooseFp32Steps(const std::vector<cv::Mat>& crops, Int8Calibration* calibration);
@@ -147,10 +181,14 @@ class DnnFeatureExtractor : public FeatureExtractor {
   std::unique_ptr<Network> net_;
   std::unique_ptr<OneDnnNetwork> onednn_;  // Set when oneDNN runs the network.
   std::string engine_note_;
-  std::vector<LayerDescription> layers_;
-  std::vector<std::string> opencv_layers_;  // The OpenCV layer name of each requested blob.
+  std::vector<FeatureRecipe> recipes_;
+  std::vector<std::vector<size_t>> part_blobs_;  // Per recipe and part: its index in blobs_.
+  bool mirrors_ = false;                         // A recipe averages over mirror images.
+  std::vector<std::string> blobs_;               // Described blob names, each once.
+  std::vector<std::string> opencv_layers_;       // The OpenCV layer of each of blobs_.
   std::vector<FeatureIdentity> identities_;
   std::vector<std::vector<int>> blob_shapes_;
+  int64_t forward_passes_ = 0;
   double load_seconds_ = 0;
   double check_seconds_ = 0;
 };

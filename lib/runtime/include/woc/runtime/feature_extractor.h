@@ -17,8 +17,11 @@ namespace woc {
 struct FeatureIdentity {
   std::string model_name;     // Name of the model description, e.g. "caffenet", or "hog".
   std::string model_sha256;   // SHA-256 over the model files' digests; "" for HOG.
-  std::string layer;          // Layer read, e.g. "relu7", "leaky_18"; "hog" for HOG.
-  std::string preprocessing;  // Canonical text of the preprocessing (and pooling) applied.
+  // Blob read, e.g. "relu7", "leaky_18"; a recipe's name ("leaky18+avgpool20"); "hog" for HOG.
+  std::string layer;
+  // Canonical text of the preprocessing and pooling applied (a recipe's exactly, see
+  // CanonicalPreprocessing in dnn_feature_extractor.h).
+  std::string preprocessing;
   int dimension = 0;          // Length of each feature vector.
 
   // Equal when every member is (written out, not defaulted: the header is C++17). A new member

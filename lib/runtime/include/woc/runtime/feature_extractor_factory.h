@@ -16,7 +16,7 @@ namespace woc {
 
 struct FeatureExtractorOptions {
   std::string model = "hog";   // Model description name (e.g. "caffenet", "tiny-darknet"), or "hog".
-  std::string layer;           // Layer to read; "" = the description's default layer.
+  std::string layer;           // Layer or recipe to make; "" = the description's default_layer.
   std::vector<std::filesystem::path> model_search_path;  // Folders with <model>.json and its files.
   int batch_size = 8;          // Crops per forward pass.
   int threads = 0;             // Threads of one extractor (0 = all cores).
@@ -33,16 +33,19 @@ struct FeatureExtractorOptions {
 // runs on the calling thread, batch_size and threads do not apply);
 // any other name a DnnFeatureExtractor: the description <model>.json is found in
 // model_search_path, its files are found there too and verified, the network is loaded and the
-// layer checked. Throws UsageError for bad options or an unknown layer, IoError when the
-// description or its files are missing, InputError for files that fail verification or loading.
+// layer or recipe checked (ModelDescription::Recipe resolves the name). Throws UsageError for bad
+// options or an unknown name, IoError when the description or its files are missing, InputError
+// for files that fail verification or loading.
 std::unique_ptr<FeatureExtractor> CreateFeatureExtractor(const FeatureExtractorOptions& options);
 
 // The extractor that computes exactly the features `identity` describes (a model bundle's or a
-// feature cache's): HOG, or the layer of the named description whose name or blob is
-// identity.layer and whose identity then matches in every field (int8 features need the same
-// `int8` calibration: its digest is part of the identity). Throws IoError when the
-// description or its files are missing, InputError naming the differing fields when no layer
-// of the description gives these features (e.g. the model files have changed).
+// feature cache's): HOG, or the recipe of the named description called identity.layer, or the
+// layer whose name or blob is identity.layer, whose identity then matches in every field (int8
+// features need the same `int8` calibration: its digest is part of the identity). Throws
+// IoError when the description or its files are missing, InputError naming the differing
+// fields when nothing in the description gives these features (e.g. the model files have
+// changed); for a recipe that has changed, the message gives the recipe the features were made
+// with and the description's, both as CanonicalRecipe writes them.
 std::unique_ptr<FeatureExtractor> CreateFeatureExtractorFor(
     const FeatureIdentity& identity,
     const std::vector<std::filesystem::path>& model_search_path,

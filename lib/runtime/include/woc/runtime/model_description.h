@@ -1,5 +1,6 @@
 // Model descriptions: one JSON file per feature network (models/<name>.json) that says which
-// files make the network, how to verify them, how to preprocess a crop and which layers to read.
+// files make the network, how to verify them, how to preprocess a crop, which layers to read and
+// which recipes (features of several pooled, concatenated parts) to make of them.
 //
 // A description, e.g. models/tiny-darknet.json:
 //
@@ -20,7 +21,13 @@
 //       {"name": "leaky_18", "blob": "leaky_18", "pooling": "spatial_mean", "dimension": 512,
 //        "note": "optional text"}
 //     ],
-//     "default_layer": "leaky_18",
+//     "recipes": {                            // optional: features made of several parts
+//       "leaky18+avgpool20": {
+//         "parts": [{"layer": "leaky_18", "pooling": "mean", "l2": true},
+//                   {"layer": "avgpool_20", "pooling": "none", "l2": true}],
+//         "flip_average": false, "dimension": 1512, "note": "optional text"}
+//     },
+//     "default_layer": "leaky_18",            // a layer or a recipe
 //     "engine": "auto",                       // optional: auto | opencv | onednn
 //     "alternatives": [                       // optional: other copies of the same network
 //       {"name": "onnx", "framework": "onnx", "files": [...],
@@ -51,8 +58,28 @@
 //    gives as the output of layer "relu7" (its "fc7" output is before the ReLU). For ONNX a blob
 //    may also be given as the node's output name (OpenCV 4.6 calls the layer
 //    "onnx_node_output_0!<output>" or "onnx_node!<node name>").
-//  * layers[].pooling: "none" (the blob flattened in C,H,W order), "spatial_mean" or
-//    "spatial_max" (over H and W: one value per channel); dimension is the resulting length.
+//  * layers[].pooling (and recipes' parts[].pooling): how each sample of a N x C x H x W blob
+//    becomes a vector (a N x D blob counts as N x D x 1 x 1):
+//      "none"      the blob flattened in C,H,W order (C*H*W values);
+//      "mean"      the mean over H and W, one value per channel (C); "spatial_mean" is the same;
+//      "max"       the maximum over H and W (C); "spatial_max" is the same;
+//      "mean+max"  the C means, then the C maxima (2*C);
+//      "pyramid:L1,L2,..."  for each level L in the order given, H and W cut into L x L cells
+//                  (row i spans floor(i*H/L) .. floor((i+1)*H/L), columns alike) and the mean of
+//                  each cell per channel; values ordered by level, then cell (row-major), then
+//                  channel (C * sum of L^2). Every cell must hold a value: L <= min(H, W), checked
+//                  when the network is loaded.
+//    dimension is the resulting length; the network's own output is checked against it at load.
+//  * recipes: a feature made of parts that one forward pass gives. Each part reads the blob of a
+//    layer in "layers" (so alternatives' blob names apply), pools it as its "pooling" says
+//    (whatever the layer's own pooling is) and, with "l2": true, scales each sample's values to
+//    unit L2 norm (a zero vector stays zero); the parts are concatenated in order. With
+//    "flip_average": true each crop's horizontal mirror image runs in the same batch and each
+//    part is the mean of the crop's and the mirror's values before its L2 step: twice the CNN
+//    work. "dimension" (required) is the concatenated length, checked when the network is
+//    loaded. A recipe name follows the rule of kFeatureNameRule and is not a layer's name.
+//    Wherever a layer or recipe is asked for by name (--layer, default_layer), a layer counts as
+//    a one-part recipe: its own pooling, no L2, no flip.
 //  * engine: which inference engine runs the network (see onednn_network.h). "auto" (the
 //    default) uses oneDNN when it can run every layer the described blobs need and OpenCV dnn
 //    otherwise; "opencv" always uses OpenCV dnn; "onednn" refuses a network it cannot run.
@@ -72,6 +99,7 @@
 #include <optional>
 #include <string>
 #include <string_view>
+#include <utility>
 #include <vector>
 
 namespace woc {
@@ -80,25 +108,50 @@ enum class ModelFramework { kCaffe, kOnnx, kTensorflow, kDarknet };
 enum class ModelFileRole { kConfig, kWeights, kLabels };
 enum class ResizePolicy { kStretch, kShorterSideCenterCrop };
 enum class ChannelOrder { kBgr, kRgb };
-enum class FeaturePooling { kNone, kSpatialMean, kSpatialMax };
 enum class InferenceEngine { kAuto, kOpenCv, kOneDnn };
+
+// How each sample of a blob is reduced to a vector (see "layers[].pooling" above; the arithmetic
+// is in feature_pooling.h). A Kind converts implicitly: PoolBlob(blob, FeaturePooling::kMean).
+struct FeaturePooling {
+  enum Kind { kNone, kMean, kMax, kMeanMax, kPyramid };
+  // The names of kMean and kMax before recipes existed, as layer identities still spell them.
+  static constexpr Kind kSpatialMean = kMean;
+  static constexpr Kind kSpatialMax = kMax;
+
+  // Implicit: a Kind is a pooling.
+  FeaturePooling(Kind kind = kNone, std::vector<int> pyramid_levels = {})  // NOLINT
+      : kind(kind), pyramid_levels(std::move(pyramid_levels)) {}
+
+  Kind kind;
+  std::vector<int> pyramid_levels;  // kPyramid only: the grid sizes L in order, each >= 1.
+};
+bool operator==(const FeaturePooling& a, const FeaturePooling& b);
+inline bool operator!=(const FeaturePooling& a, const FeaturePooling& b) { return !(a == b); }
 
 // "caffe", "onnx", "tensorflow", "darknet" and back; parsing throws InputError listing the valid
 // values. The same holds for the other enums: "config" | "weights" | "labels", "stretch" |
-// "shorter_side_center_crop", "bgr" | "rgb", "none" | "spatial_mean" | "spatial_max",
-// "auto" | "opencv" | "onednn".
+// "shorter_side_center_crop", "bgr" | "rgb", "auto" | "opencv" | "onednn".
 std::string_view ToString(ModelFramework framework);
 std::string_view ToString(ModelFileRole role);
 std::string_view ToString(ResizePolicy policy);
 std::string_view ToString(ChannelOrder order);
-std::string_view ToString(FeaturePooling pooling);
 std::string_view ToString(InferenceEngine engine);
 ModelFramework ParseModelFramework(std::string_view text);
 ModelFileRole ParseModelFileRole(std::string_view text);
 ResizePolicy ParseResizePolicy(std::string_view text);
 ChannelOrder ParseChannelOrder(std::string_view text);
-FeaturePooling ParseFeaturePooling(std::string_view text);
 InferenceEngine ParseInferenceEngine(std::string_view text);
+
+// "none", "mean", "max", "mean+max" or "pyramid:1,2": the canonical text of a pooling.
+std::string ToString(const FeaturePooling& pooling);
+// What a plain layer's identity and `woc model check` call it: as ToString, except that mean
+// and max keep their old names "spatial_mean" and "spatial_max", so caches and bundles made
+// before recipes existed keep their identity text.
+std::string LayerPoolingText(const FeaturePooling& pooling);
+// The inverse of ToString; also takes "spatial_mean" and "spatial_max". Throws InputError
+// listing the valid forms for anything else, including a pyramid without levels, a level < 1
+// or > 64, or a level given twice.
+FeaturePooling ParseFeaturePooling(std::string_view text);
 
 // Whether this build of OpenCV can read networks of `framework` (OpenCV 5 dropped Caffe).
 bool FrameworkSupported(ModelFramework framework);
@@ -129,6 +182,30 @@ struct LayerDescription {
   std::string note;
 };
 
+// The rule for recipe names, in words: like the file name rule (names.h) with '+' allowed too,
+// since a recipe often joins parts ("leaky18+avgpool20").
+inline constexpr const char* kFeatureNameRule =
+    "1-128 characters of A-Z a-z 0-9 . _ - +, not starting with '.'";
+
+// One part of a recipe.
+struct RecipePart {
+  std::string layer;       // A name in "layers": the blob it reads (per variant).
+  FeaturePooling pooling;  // Applied to that blob (not the layer's own pooling).
+  bool l2 = false;         // Each sample's pooled values scaled to unit L2 norm.
+};
+
+// A feature as the extractor makes it: the parts of one forward pass, concatenated.
+struct FeatureRecipe {
+  std::string name;  // What users ask for: a recipe's name, or a layer's for a plain layer.
+  std::vector<RecipePart> parts;
+  bool flip_average = false;  // Each part averaged over the crop and its mirror image.
+  int dimension = 0;          // Length of the concatenated vector.
+  std::string note;
+  // True for a plain layer seen as a recipe (one part, its own pooling): its features keep a
+  // layer's identity (blob name and pooling), not a recipe's.
+  bool is_layer = false;
+};
+
 // One concrete set of files for the network: the primary one or an alternative.
 struct ModelVariant {
   std::string name;  // "primary", or the alternative's name.
@@ -149,12 +226,20 @@ struct ModelDescription {
   std::filesystem::path source;  // The JSON file it was read from ("" when parsed from text).
   Preprocessing preprocessing;   // Input size of the primary variant.
   std::vector<LayerDescription> layers;
-  std::string default_layer;
+  std::vector<FeatureRecipe> recipes;  // The "recipes" object, in name order.
+  std::string default_layer;           // A layer's or a recipe's name.
   InferenceEngine engine = InferenceEngine::kAuto;
   std::vector<ModelVariant> variants;  // variants[0] is the primary, then the alternatives.
 
-  // The layer called `name`; "" means the default layer. Throws UsageError listing the layers.
+  // The layer called `name`; "" means the default layer. Throws UsageError listing the layers
+  // (and the recipes: the default or the name may be a recipe, which this does not give).
   const LayerDescription& Layer(std::string_view name) const;
+  // What to extract for a name users give (--layer): the recipe called `name`, or a layer as a
+  // one-part recipe (is_layer); "" means default_layer. Throws UsageError listing the layers
+  // and the recipes when there is neither.
+  FeatureRecipe Recipe(std::string_view name) const;
+  // Every name Recipe() takes: the layers in file order, then the recipes.
+  std::vector<std::string> FeatureNames() const;
 };
 
 // Parses and validates a description. `source` names the file in error messages. Throws

@@ -55,12 +55,25 @@ ModelBundle MakeTrainedModel(const TrainedClassifier& trained, const FeatureIden
 void WriteModelBundle(const ModelBundle& bundle, const std::filesystem::path& folder,
                       const std::map<std::string, std::string>& extra_files = {});
 
+// One cache considered by TrainModelSelectingFeatures.
+struct FeatureCandidate {
+  std::filesystem::path cache;
+  FeatureIdentity identity;
+  CrossValidationPoint cross_validation;  // At the C this cache's cross-validation chose.
+};
+
 struct TrainModelSummary {
   std::filesystem::path cache;
   std::string cache_sha256;
   std::filesystem::path model;
   TrainingSummary training;
+  // The caches TrainModelSelectingFeatures compared, in the order given, and which one won;
+  // empty after TrainModelFromCache.
+  std::vector<FeatureCandidate> candidates;
+  size_t chosen_candidate = 0;
 
+  // The candidates' cross-validated figures, the chosen one marked; "" without candidates.
+  std::string SelectionReport() const;
   nlohmann::json ToJson() const;
 };
 
@@ -73,6 +86,19 @@ TrainModelSummary TrainModelFromCache(const std::filesystem::path& cache,
                                       const TrainingOptions& options,
                                       ProgressReporter* progress = nullptr,
                                       const CancellationToken* cancel = nullptr);
+
+// Chooses the features by cross-validation on the training split alone, then trains on them:
+// each cache (the same images with other features, e.g. one per recipe) is cross-validated with
+// `options` (the same folds, since they depend only on the rows and the seed), the one whose
+// chosen C has the best balanced accuracy wins (ties: the earlier cache), and its model is
+// written to `out` as TrainModelFromCache does. The test split is never read. Throws UsageError
+// for fewer than two caches, InputError when the caches hold different training images (ids),
+// and as TrainModelFromCache for each cache.
+TrainModelSummary TrainModelSelectingFeatures(const std::vector<std::filesystem::path>& caches,
+                                              const std::filesystem::path& out,
+                                              const TrainingOptions& options,
+                                              ProgressReporter* progress = nullptr,
+                                              const CancellationToken* cancel = nullptr);
 
 struct ExportOptions {
   std::string size_table;  // JSON size table (SizeTable::ToJson form) to use; "" keeps the model's.

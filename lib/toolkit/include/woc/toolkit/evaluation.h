@@ -117,4 +117,26 @@ ModelEvaluation EvaluateModelOnCache(const std::filesystem::path& model,
                                      const std::filesystem::path& cache,
                                      const EvaluationOptions& options);
 
+// McNemar's test of two classifiers on the same rows: only the rows where exactly one of them is
+// right carry information about which is better.
+struct PairedComparison {
+  int64_t rows = 0;           // Rows both evaluations have (matched by row id).
+  int64_t only_first = 0;     // Right by the first, wrong by the second (b).
+  int64_t only_second = 0;    // Wrong by the first, right by the second (c).
+  // Two-sided exact p-value: twice the binomial(b + c, 1/2) tail at min(b, c), at most 1; 1 when
+  // b + c = 0 (no evidence either way). Exact rather than the chi-square approximation because
+  // b + c is often small here (a few dozen discordant crops).
+  double p_value = 1;
+
+  nlohmann::json ToJson() const;
+};
+
+// Pairs the rows of two evaluations by id (an id in one only is skipped) and counts where they
+// disagree on being right. Throws InputError when no id is shared or the two have different
+// class lists (then "right" would mean different things).
+PairedComparison CompareEvaluations(const ModelEvaluation& first, const ModelEvaluation& second);
+
+// The two-sided exact McNemar p-value for b and c discordant rows (see PairedComparison).
+double McNemarExactPValue(int64_t only_first, int64_t only_second);
+
 }  // namespace woc

@@ -10,6 +10,10 @@
 //   /rows/label      N int32: index into /class_names
 //   /rows/split      N strings: "train", "test", ... or ""
 //   /rows/sha256     N strings: SHA-256 of the image file
+//   /rows/group      N strings, optional: the source photo of each row, "" for none
+//                    (FeatureRow::group). Written only when some row has a group, so caches
+//                    without groups keep the bytes they had; a cache without it (written before
+//                    groups, or with none) reads as groups "". Older woc ignore it.
 //   /class_names     C strings
 //   attributes of /: format, format_version, model_name, model_sha256, layer, preprocessing,
 //                    dimension, woc_version, woc_commit, shard ("K/N", or "" for all images),
@@ -94,6 +98,8 @@ struct FeatureCacheInfo {
   uint64_t file_size_bytes = 0;
   // Row counts by class name, then by split ("" for rows without a split).
   std::map<std::string, std::map<std::string, size_t>> counts;
+  size_t rows_with_group = 0;  // Rows whose group is not "".
+  size_t groups = 0;           // Distinct groups among them.
 };
 
 // Reads the attributes and row descriptions of a cache (not the feature matrix). Fails like
@@ -127,14 +133,15 @@ struct FeatureCacheMergeSummary {
 // written atomically (`output` may be one of the inputs). The output records the inputs'
 // engines combined (CombineFeatureEngines), whatever options.engine says. Throws InputError
 // naming the files when the inputs' identities or class lists differ, or when a row id appears
-// in two inputs with different content (path, label, split, SHA-256 or features: a row two
-// engines computed differs in its last bits, and the message then names the engines);
+// in two inputs with different content (path, label, split, SHA-256, group or features: a row
+// two engines computed differs in its last bits, and the message then names the engines);
 // UsageError when `inputs` is empty.
 FeatureCacheMergeSummary MergeFeatureCaches(const std::vector<std::filesystem::path>& inputs,
                                             const std::filesystem::path& output,
                                             const FeatureCacheWriteOptions& options = {});
 
-// True when two sets hold the same identity, class names, rows and feature bytes.
+// True when two sets hold the same identity, class names, rows (groups included) and feature
+// bytes.
 bool SameFeatureSet(const FeatureSet& a, const FeatureSet& b);
 
 }  // namespace woc

@@ -6,7 +6,9 @@
 //   are dropped. A cache of other features (model, layer, preprocessing) is never mixed in: the
 //   run refuses, or replaces it when asked. The inference engine is not part of the features'
 //   identity, so a cache made by one engine is brought up to date by another; its "engine"
-//   attribute then names both (feature_cache.h says how, and when it says unknown).
+//   attribute then names both (feature_cache.h says how, and when it says unknown). Rows'
+//   groups (image_dataset.h) are metadata, not identity: they come from this run's dataset and
+//   groups file, and a change of groups alone rewrites the cache without computing anything.
 // * Crash-safe: finished batches go to a journal beside the cache ("<cache>.journal"), each one
 //   fsync'd; the cache itself is only ever replaced by an atomic rename. A run killed at any
 //   moment leaves the previous cache as it was and loses at most the batches in flight; the
@@ -103,6 +105,10 @@ struct FeatureExtractionSummary {
   size_t rows_reused = 0;            // Rows kept from the existing cache.
   size_t rows_dropped = 0;           // Rows of the existing cache that are gone.
   size_t rows_written = 0;           // Rows in the cache now.
+  size_t rows_with_group = 0;        // Of those, rows with a group (image_dataset.h).
+  size_t groups = 0;                 // Distinct groups among them.
+  size_t rows_regrouped = 0;         // Rows kept from the existing cache whose group changed.
+  DatasetGroupsFile groups_file;     // What the groups file matched, when one was given.
   bool cache_written = false;        // False when the cache was already up to date.
   bool replaced_mismatched = false;  // An output of other features was replaced.
   bool journal_discarded = false;    // A journal of other features was thrown away.
@@ -116,7 +122,8 @@ struct FeatureExtractionSummary {
 
   // Some images have no features (exit status 3); they are listed in `failures`.
   bool partial() const { return !failures.empty(); }
-  // A few lines: the engine, rows computed / reused / dropped / failed, where the cache is.
+  // A few lines: the engine, rows computed / reused / dropped / failed, the groups (when there
+  // are any, or a groups file was given, or groups changed), where the cache is.
   std::string BriefReport() const;
   // Everything, including each failure.
   nlohmann::json ToJson() const;

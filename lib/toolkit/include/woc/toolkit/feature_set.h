@@ -17,6 +17,9 @@ struct FeatureRow {
   int label = -1;      // Index into FeatureSet::class_names.
   std::string split;   // "train", "test", "validation", or "" when the dataset has no split.
   std::string sha256;  // SHA-256 of the image file the features came from.
+  // Source photo (image_dataset.h); "" = a group of its own. Cross-validation keeps a group in
+  // one fold, so a row derived from another (a mirrored crop) must carry its original's group.
+  std::string group;
 };
 
 struct FeatureSet {
@@ -34,6 +37,13 @@ struct FeatureSet {
 // "'test' x 120, 'train' x 240": the splits present and their row counts, for messages; "no
 // rows" for an empty set.
 std::string DescribeSplits(const FeatureSet& set);
+
+// How many rows have a group, and how many distinct groups they form.
+struct GroupCount {
+  size_t rows_with_group = 0;
+  size_t groups = 0;
+};
+GroupCount CountGroups(const std::vector<FeatureRow>& rows);
 
 // The rows whose split equals `split`, in order, with their features copied.
 FeatureSet SelectSplit(const FeatureSet& set, const std::string& split);

@@ -3,12 +3,19 @@
 //
 // Three forms are read:
 //  * the dataset index `ROOT/index.jsonl` that `woc dataset build` writes: one JSON object per
-//    line with at least "id", "class", "split", "path" (relative to ROOT) and "sha256";
+//    line with at least "id", "class", "split", "path" (relative to ROOT) and "sha256", and
+//    optionally "group" (a string: the source photo the image was cut from; below);
 //  * class folders `ROOT/CLASS/*` (no split: every image's split is "");
 //  * split folders `ROOT/SPLIT/CLASS/*`, as in ../shared/realdata/crops (train/test).
 // In the folder forms an image is a file whose extension is one of ImageDatasetOptions::
 // extensions (case-insensitive); other files and names starting with '.' are ignored, and an
 // image's id is its path relative to ROOT with '/' separators.
+//
+// Groups: crops cut from one source photo share a group, so that cross-validation keeps them in
+// one fold (svm_training.h) instead of testing on a near-copy of a training crop. An image's
+// group comes from the index's "group" field or from a groups file (ImageDatasetOptions::
+// groups_file), which works with every form; "" means no group: the image is a group of its own.
+// A derived row (a mirrored crop, an augmentation) belongs in its original's group.
 #pragma once
 
 #include <cstdint>
@@ -39,6 +46,13 @@ struct ImageDatasetOptions {
   // File extensions (lower case, with the dot) that count as images in the folder forms.
   std::vector<std::string> extensions = {
       ".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp", ".pgm", ".ppm"};
+  // A CSV file (csv_reader.h) giving images their group; empty = none. Its header names a
+  // "path" column and a "group" column (or, when it has none, a "photo" column). A path is
+  // relative to the CSV file's folder (or absolute) and names an image by its lexically normal
+  // absolute path, as ../shared/realdata/crops.csv names the images of crops/. An empty group
+  // cell gives no group. Rows naming no image of the dataset are counted, not refused; images
+  // the file does not list keep the index's group or "" and are counted too.
+  std::filesystem::path groups_file;
 
   // Throws UsageError for duplicate or empty class names or a malformed extension.
   void Check() const;
@@ -52,6 +66,17 @@ struct DatasetImage {
   std::string split;           // "train", "test", ... or "" when the dataset has no split.
   std::filesystem::path path;  // Absolute path of the image file.
   std::string sha256;          // SHA-256 from the index (lower case); "" in the folder forms.
+  std::string group;           // Source photo (see the top of this file); "" = its own group.
+};
+
+// What a groups file matched (ImageDatasetOptions::groups_file).
+struct DatasetGroupsFile {
+  std::filesystem::path path;       // Absolute path of the file; empty when none was given.
+  std::string column;               // The column the groups came from: "group" or "photo".
+  size_t rows = 0;                  // Data rows in the file.
+  size_t paths_not_in_dataset = 0;  // Distinct paths of the file naming no image of the dataset.
+  size_t images_listed = 0;         // Images of the dataset the file lists.
+  size_t images_unlisted = 0;       // Images of the dataset the file does not list.
 };
 
 struct ImageDataset {
@@ -59,13 +84,17 @@ struct ImageDataset {
   DatasetLayout layout = DatasetLayout::kAuto;  // The form that was read (never kAuto).
   std::vector<std::string> class_names;         // Label i is class_names[i].
   std::vector<DatasetImage> images;             // Sorted by id (byte-wise).
+  DatasetGroupsFile groups_file;                // What the groups file gave, if one was read.
 };
 
-// Reads the dataset at `root`. Throws IoError when `root` or the index cannot be read, and
-// InputError naming the file (and line for the index) for an empty dataset, a mixed or
-// unrecognised folder layout, an image of an unlisted class, a malformed index record or
-// duplicate ids. Image files are not opened: an index entry whose file is missing is found
-// when the features are computed.
+// Reads the dataset at `root`. Throws IoError when `root`, the index or the groups file cannot
+// be read, and InputError naming the file (and line for the index and the groups file) for an
+// empty dataset, a mixed or unrecognised folder layout, an image of an unlisted class, a
+// malformed index record or duplicate ids; and for a groups file without a "path" column or
+// without a "group" or "photo" column, a malformed CSV (csv_reader.h), an empty path, a path
+// listed twice with different groups, or a group that differs from the index's "group" for the
+// same image. Image files are not opened: an index entry whose file is missing is found when
+// the features are computed.
 ImageDataset ReadImageDataset(const std::filesystem::path& root,
                               const ImageDatasetOptions& options = {});
 
@@ -77,12 +106,14 @@ struct DatasetIndexRecord {
   std::string split;       // May be "".
   std::string path;        // Relative, inside the root: no "..", not absolute.
   std::string sha256;      // 64 hex digits, lower-cased.
+  std::string group;       // "group" when present (a string), else "".
 };
 
 // Parses the text of an index.jsonl. Blank lines are skipped; other fields of a record are
 // ignored. Throws InputError with ErrorContext{source, line} for a line that is not a JSON
-// object, a missing or mistyped field, an unsafe path or a malformed SHA-256, and for an id or
-// path that appears twice (naming both lines). Never throws anything else on any input.
+// object, a missing or mistyped field (a "group" that is present but not a string, too), an
+// unsafe path or a malformed SHA-256, and for an id or path that appears twice (naming both
+// lines). Never throws anything else on any input.
 std::vector<DatasetIndexRecord> ParseDatasetIndex(std::string_view text, const std::string& source);
 
 }  // namespace woc

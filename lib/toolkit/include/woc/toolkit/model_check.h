@@ -1,5 +1,5 @@
 // Trying out a described feature network (`woc model check`): find and verify its files, load it,
-// read every described layer once and report shapes and times. Offline-only: a vehicle loads its
+// make every described layer and recipe once and report shapes, dimensions and times. Offline-only: a vehicle loads its
 // network through DnnFeatureExtractor (woc/runtime/dnn_feature_extractor.h) and needs no report.
 #pragma once
 
@@ -30,6 +30,20 @@ struct ModelCheckSummary {
     std::vector<int> blob_shape;  // At batch 1, before pooling.
     int dimension = 0;
   };
+  struct RecipePart {
+    std::string layer;
+    std::string blob;
+    std::string pooling;
+    bool l2 = false;
+    std::vector<int> blob_shape;  // At batch 1, before pooling.
+    int dimension = 0;            // Values this part adds.
+  };
+  struct Recipe {
+    std::string name;
+    std::vector<RecipePart> parts;
+    bool flip_average = false;
+    int dimension = 0;
+  };
   std::string model;
   std::filesystem::path description;
   std::string variant;  // "primary" or the alternative's name.
@@ -41,18 +55,24 @@ struct ModelCheckSummary {
   int input_height = 0;
   std::vector<File> files;
   std::vector<Layer> layers;
+  std::vector<Recipe> recipes;  // The description's recipes, in its order.
   std::vector<std::string> warnings;
   double verify_seconds = 0;   // Finding, reading and hashing the files.
   double load_seconds = 0;     // Building the network.
-  double forward_seconds = 0;  // One forward pass of one crop, all layers.
+  // One forward pass of one crop for all layers and recipes (and the crop's mirror image when
+  // a recipe averages over it: forward_mirrored).
+  double forward_seconds = 0;
+  bool forward_mirrored = false;
   int threads = 0;
 
   std::string BriefReport() const;  // A few lines for the console.
   std::string ToJson() const;       // Everything, as a JSON object.
 };
 
-// Finds `name`.json and its files in `search_dirs`, verifies them, loads the network, reads every
-// described layer in one forward pass of a gray crop and reports shapes and times. Throws as
+// Finds `name`.json and its files in `search_dirs`, verifies them, loads the network, makes every
+// described layer and recipe in one forward pass of a gray crop and reports shapes, dimensions
+// and times. A recipe whose pooling or dimension does not fit the network is an InputError, as
+// the extractor's check at load makes it. Throws as
 // FindModelDescription, ResolveModel and DnnFeatureExtractor do.
 ModelCheckSummary CheckModel(const std::string& name,
                              const std::vector<std::filesystem::path>& search_dirs,

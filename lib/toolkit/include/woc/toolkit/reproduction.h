@@ -46,11 +46,18 @@ struct PaperFigures {
 struct ReproductionOptions {
   std::filesystem::path dataset;               // Train and test images: index.jsonl or folders.
   std::filesystem::path validation_recording;  // Recording with labels.json; "" = no Tables 3, 4.
+  // CSV of the dataset's images and their source photos (ImageDatasetOptions::groups_file):
+  // cross-validation then keeps every crop of a photo in one fold. "" = the index's "group"
+  // fields, or none.
+  std::filesystem::path groups_file;
   std::filesystem::path out_dir = "reports";   // Tables and reports.
   std::filesystem::path work_dir;              // Caches, models, detections; "" = out_dir/work.
   std::string feature_model = "caffenet";      // Model description name, or "hog".
   std::string layer;                           // Layer of the main run; "" = the description's.
-  std::vector<std::string> compare_layers;     // More layers (e.g. fc6, pool5) to compare.
+  // More layers or feature recipes (model_description.h) to train and test beside the main run
+  // (e.g. fc6 pool5, or leaky18-meanmax): one table of cross-validated and test accuracy, with
+  // McNemar's test of each against the main run.
+  std::vector<std::string> compare_layers;
   std::string clutter_class;  // A dataset class left out of the main run and added in a second
                               // one, whose table shows its effect; "" = none.
   std::vector<std::filesystem::path> model_search_path;  // Where model descriptions are.
@@ -91,6 +98,11 @@ struct ReproductionRun {
   std::string engine;
   std::string engine_note;
   ModelEvaluation test;
+  // Cross-validation on the training split at the chosen C (fold_accuracy empty with folds 0):
+  // how the comparison table ranks features without looking at the test split.
+  CrossValidationPoint cross_validation;
+  // McNemar on the test split against the main run; unset for the main run itself.
+  std::optional<PairedComparison> versus_main;
 };
 
 struct ReproductionSummary {
@@ -128,8 +140,12 @@ std::string FormatAccuracyTable(const std::string& title,
                                 const std::map<std::string, double>& paper_percent);
 // Stage, woc's mean ms per frame, the paper's ms; and per-ROI feature time.
 std::string FormatTimingTable(const DetectionSummary& detection);
-// Layer, dimension, overall, balanced and per-class accuracy of each run.
+// Per run (the main run first): layer or recipe, dimension, C, cross-validated accuracy on the
+// training split (mean ± sd over folds) and balanced accuracy, test-split accuracy per class with
+// its bootstrap interval, overall and balanced, and McNemar's b / c and p against the main run.
 std::string FormatLayerTable(const std::vector<ReproductionRun>& runs);
+// "93.1 ± 1.4" (percent, sample standard deviation over the folds); "-" without folds.
+std::string FormatFoldAccuracy(const std::vector<double>& fold_accuracy);
 // Per-class accuracy without and with the clutter class.
 std::string FormatClutterTable(const ReproductionRun& without, const ReproductionRun& with);
 

@@ -2,6 +2,11 @@
 // final training on all training rows with the best C, collapsed to one weight vector and bias
 // per binary classifier (w = sum_i alpha_i y_i x_i) so the truck evaluates dot products only.
 //
+// Folds by group: when any training row has a group (FeatureRow::group, the source photo), the
+// folds are dealt by group (StratifiedGroupFolds), so crops of one photo, and a crop and its
+// mirror image, are never on both sides of a fold: testing on a near-copy of a training crop
+// would flatter the score. Without groups the folds are dealt by row (StratifiedFolds).
+//
 // Two solvers give the same model format: libsvm's C-SVC (the paper's, the default) and
 // OpenCV's cv::ml::SVM. Both are single-threaded; the cross-validation runs its folds x grid
 // points as independent tasks on a pool of threads. Results are the same for any thread count:
@@ -42,7 +47,7 @@ struct TrainingOptions {
   ClassifierScheme scheme = ClassifierScheme::kOneVsOne;     // Binary decomposition.
   FeatureNormalization normalization = FeatureNormalization::kStandardize;  // Fitted on train.
   std::vector<double> c_grid = {1e-4, 1e-3, 1e-2, 1e-1, 1, 10, 100};  // C values tried.
-  int folds = 5;                         // Stratified CV folds; 0 = no CV (needs one C value).
+  int folds = 5;  // Stratified CV folds (by group when rows have groups); 0 = no CV (one C).
   ClassWeighting class_weights = ClassWeighting::kNone;  // "balanced": C * n / (K * n_class).
   CvMetric cv_metric = CvMetric::kAccuracy;  // What the best C maximises (ties: smaller C).
   uint64_t seed = 1;                     // Seed of the fold assignment.
@@ -65,7 +70,21 @@ struct CrossValidationPoint {
   double accuracy = 0;           // Out-of-fold predictions correct / rows, pooled over folds.
   double balanced_accuracy = 0;  // Mean over classes of out-of-fold recall.
   std::vector<double> fold_accuracy;  // Accuracy on each held-out fold.
+  // Balanced accuracy on each held-out fold (over the classes present in the fold): with
+  // fold_accuracy, what a mean and standard deviation over folds are computed from.
+  std::vector<double> fold_balanced_accuracy;
   double train_seconds = 0;      // Solver time summed over the folds.
+};
+
+// Which held-out fold each training row is in.
+struct FoldAssignment {
+  std::vector<std::string> ids;  // Ids of the rows of the training split, in the set's order.
+  std::vector<int> fold;         // fold[i] in 0 .. folds-1 is the fold of ids[i].
+  int folds = 0;
+  // Groups the rows were dealt by (each row of group "" counting as one); 0 = dealt by row.
+  int64_t groups = 0;
+
+  bool by_group() const { return groups > 0; }
 };
 
 struct TrainingSummary {
@@ -76,6 +95,8 @@ struct TrainingSummary {
   int dimension = 0;
   int threads_used = 1;
   std::vector<CrossValidationPoint> cross_validation;  // Empty with folds 0.
+  int64_t cv_groups = 0;           // Groups the folds were dealt by; 0 = by row (or no CV).
+  std::vector<int64_t> fold_rows;  // Rows in each fold; empty with folds 0.
   double chosen_c = 0;
   int support_vectors = 0;  // Support vectors of the final model: distinct ones over all pairs
                             // (one-vs-one), the most of any one binary (one-vs-rest).
@@ -83,7 +104,8 @@ struct TrainingSummary {
   double final_training_seconds = 0;    // Wall time, including the Platt fit.
   double total_seconds = 0;
 
-  // A few lines: rows per class, CV accuracy per C (the chosen one marked), the chosen C.
+  // A few lines: rows per class, how the folds were dealt (by group or by row), CV accuracy
+  // per C (the chosen one marked), the chosen C.
   std::string BriefReport() const;
   nlohmann::json ToJson() const;
 };
@@ -97,12 +119,34 @@ struct TrainedClassifier {
 // messages (e.g. the cache path). Throws UsageError for bad options and InputError naming the
 // source (and row or class) for: an inconsistent set (CheckFeatureSet: NaN, dimension mismatch,
 // bad label), fewer than two classes, no rows in the split (listing the splits present), a class
-// without training rows, a class with fewer rows than folds. Throws CancelledError when
-// `cancel` fires. `progress` gets one item per CV task and one for the final training.
+// without training rows, a class with fewer rows than folds, and, when folds are dealt by group,
+// a class with fewer groups than folds. Throws CancelledError when `cancel` fires. `progress`
+// gets one item per CV task and one for the final training.
 TrainedClassifier TrainLinearSvm(const FeatureSet& set, const TrainingOptions& options,
                                  const std::string& source = "feature set",
                                  ProgressReporter* progress = nullptr,
                                  const CancellationToken* cancel = nullptr);
+
+// The folds TrainLinearSvm deals for `set` and `options` (options.folds >= 2): the rows of
+// options.split, by group when any of them has one. Throws what TrainLinearSvm throws for the
+// set and its training rows, and UsageError for folds 0.
+FoldAssignment CrossValidationFolds(const FeatureSet& set,
+                                    const TrainingOptions& options,
+                                    const std::string& source = "feature set");
+
+// TrainLinearSvm with the folds given instead of dealt, e.g. the same folds for the caches of
+// several feature recipes of one dataset, so that their cross-validation points are paired.
+// `folds` must name the rows of options.split in order (ids) and have folds.folds ==
+// options.folds, every fold holding a row; the group-count check is the caller's, the summary's
+// cv_groups is folds.groups. Throws InputError naming the source for folds of other rows, a fold
+// outside 0 .. folds-1 or an empty fold, and a class without rows in some fold's training part;
+// else as TrainLinearSvm.
+TrainedClassifier TrainLinearSvmWithFolds(const FeatureSet& set,
+                                          const TrainingOptions& options,
+                                          const FoldAssignment& folds,
+                                          const std::string& source = "feature set",
+                                          ProgressReporter* progress = nullptr,
+                                          const CancellationToken* cancel = nullptr);
 
 // One solver run at a fixed C on raw feature rows (normalisation fitted on them; no CV, no
 // Platt). `labels` index `class_names`; every class must have rows. The building block of
@@ -122,5 +166,27 @@ PlattSigmoid FitPlattSigmoid(const std::vector<double>& decision_values,
 // one row and in each class's count by at most one.
 std::vector<int> StratifiedFolds(const std::vector<int>& labels, int num_classes, int folds,
                                  uint64_t seed);
+
+// The fold (0 .. folds-1) of each row with every row of a group in one fold; a row of group ""
+// is a group of its own, and when no row has a group the result is StratifiedFolds'. The groups
+// are shuffled with the seed, sorted by size (largest first, ties in shuffled order) and each is
+// given to the fold where it least raises the squared deviation of the folds' class counts from
+// their targets (a class's rows / folds), each class weighted by 1 / target^2 so a small class
+// counts as much as a large one; ties go to the fold with fewer rows, then the lower index. For
+// groups of one class each, a class's counts in two folds then differ by at most its largest
+// group; a fold stays empty only when there are fewer groups than folds, and a class with fewer
+// groups than folds is missing from some folds (TrainLinearSvm refuses that; GroupsPerClass
+// counts them). WOC_CHECKs equal lengths and labels in 0 .. num_classes-1.
+std::vector<int> StratifiedGroupFolds(const std::vector<int>& labels,
+                                      const std::vector<std::string>& groups,
+                                      int num_classes,
+                                      int folds,
+                                      uint64_t seed);
+
+// For each class, the number of distinct groups holding a row of it (a row of group "" counts
+// as a group of its own).
+std::vector<int64_t> GroupsPerClass(const std::vector<int>& labels,
+                                    const std::vector<std::string>& groups,
+                                    int num_classes);
 
 }  // namespace woc

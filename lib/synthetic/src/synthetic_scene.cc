@@ -1,4 +1,4 @@
-#include "woc/toolkit/synthetic_scene.h"
+#include "woc/synthetic/synthetic_scene.h"
 
 #include <algorithm>
 #include <cmath>
