@@ -237,7 +237,11 @@ TEST_F(ModelDescriptionTest, ShippedDescriptionsAreValid) {
   EXPECT_EQ(darknet.variants[0].framework, ModelFramework::kDarknet);
   EXPECT_EQ(darknet.preprocessing.channel_order, ChannelOrder::kRgb);
   EXPECT_NEAR(darknet.preprocessing.scale, 1.0 / 255, 1e-12);
-  EXPECT_EQ(darknet.Layer("").name, "leaky_18");
+  // The default is a recipe, chosen by cross-validation on the real crops' training split
+  // (README, "Feature recipes").
+  EXPECT_EQ(darknet.default_layer, "leaky18-meanmax");
+  EXPECT_EQ(darknet.Recipe("").name, "leaky18-meanmax");
+  EXPECT_EQ(darknet.Recipe("").dimension, 1024);
   EXPECT_EQ(darknet.Layer("leaky_18").pooling, FeaturePooling::kSpatialMean);
   EXPECT_EQ(darknet.Layer("leaky_18").dimension, 512);
   EXPECT_EQ(darknet.Layer("avgpool_20").dimension, 1000);

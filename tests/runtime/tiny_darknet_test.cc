@@ -76,6 +76,7 @@ TEST_F(TinyDarknetTest, NearestClassMeanSeparatesTheClasses) {
   // A subset keeps the run short: the first 40 train and 25 test crops of each class.
   const std::vector<std::string> classes = {"forklift", "pallet", "human"};
   options_.threads = 0;
+  options_.layer = "leaky_18";  // The plain layer (the default recipe adds the maxima).
   const auto extractor = CreateFeatureExtractor(options_);  // leaky_18, spatial mean, 512-d.
   ASSERT_EQ(extractor->dimension(), 512);
   const auto features_of = [&](const std::string& split, const std::string& name, size_t count) {
