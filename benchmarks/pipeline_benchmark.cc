@@ -18,6 +18,14 @@
 //   caffenet/<engine>      the paper's network: models/bvlc_reference_caffenet_deploy.prototxt
 //                          with random weights (~61 M parameters), read to fc7 (4096-d)
 //   tiny-darknet/<engine>  ../shared/realdata/models/tiny-darknet (leaky_18, 512-d), when present
+//   drive/<network>/untracked, drive/<network>/tracked   (caffenet, tiny-darknet when present)
+//                          a 30-frame drive (woc synth --motion at 10 Hz, poses included) with
+//                          the network on oneDNN, without and with tracking (default
+//                          TrackerOptions, decision values: the bundles have no sigmoids),
+//                          fresh tracks each iteration; counters: mean and 95th-percentile ms
+//                          per frame, CNN crops per frame, tracker ms per frame
+//   tracker/20-tracks      the Tracker alone: 20 boxes walking at 1.2 m/s for 100 frames
+//                          (Update, SelectForClassification, AddClassification, tracks())
 // where <engine> is opencv (OpenCV dnn), onednn (oneDNN, FP32) or onednn-int8 (oneDNN with int8
 // convolutions and inner products); a case whose extractor reports another engine than asked is
 // skipped with an error. Each network's bundle has random standardised one-vs-one SVMs for
@@ -32,10 +40,15 @@
 // onednn/opencv | onednn-int8/opencv | paper ms, the ratios (against the first column, OpenCV,
 // measured in the same run; < 1 = faster than OpenCV) for feature extraction, per ROI, the total
 // and the wall time. Each block ends with the ROIs classified per frame and the total relative
-// to the segmentation-only baseline. Times depend on the machine: the paper measured on a
-// dual-core laptop, so compare ratios, not milliseconds. Nothing passes or fails on time.
+// to the segmentation-only baseline. A tracking block follows: per network the untracked and
+// tracked mean and p95 ms, crops and tracker ms per frame, and tracked / untracked ratios (the
+// issue's goal: at most 1/3 of the mean time with CaffeNet-sized features), then the tracker's
+// own ms per frame with 20 tracks (goal: under 0.1 ms). Times depend on the machine: the paper
+// measured on a dual-core laptop, so compare ratios, not milliseconds. Nothing passes or fails
+// on time.
 #include <algorithm>
 #include <benchmark/benchmark.h>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -64,6 +77,7 @@
 #include "woc/runtime/pipeline.h"
 #include "woc/runtime/sha256.h"
 #include "woc/runtime/threading.h"
+#include "woc/runtime/tracker.h"
 #include "woc/toolkit/atomic_file.h"
 #include "woc/toolkit/bundle_export.h"
 #include "woc/toolkit/recording.h"
@@ -525,10 +539,208 @@ void PrintSummary(const bench::RunRecorder& runs) {
   }
 }
 
+// --- Tracking: a drive through the warehouse, with and without the tracker. ---
+
+constexpr int kDriveFrames = 30;  // 3 s of woc synth --motion at 10 Hz.
+constexpr double kDriveRateHz = 10;
+constexpr uint64_t kDriveSeed = 4;
+constexpr int kTrackerTracks = 20;
+constexpr int kTrackerFrames = 100;
+
+struct Drive {
+  Frames frames;
+  std::vector<double> time_s;
+  std::vector<RigidTransform> world_from_vehicle;
+};
+
+// The drive, rendered once (woc synth --motion) and read back through Recording with its poses.
+const Drive& GetDrive() {
+  static const Drive drive = [] {
+    SynthOptions options;
+    options.motion = true;
+    options.frames = kDriveFrames;
+    options.frame_rate_hz = kDriveRateHz;
+    options.seed = kDriveSeed;
+    options.empty_frames = 0;
+    options.crops = false;
+    WriteSyntheticWarehouse(Scratch() / "drive", options);
+    const Recording recording = Recording::Open(Scratch() / "drive" / "recording");
+    if (!recording.has_poses()) throw std::runtime_error("drive without poses: " + recording.pose_note());
+    Drive result;
+    result.frames.calibration = recording.calibration();
+    for (size_t i = 0; i < recording.size(); ++i) {
+      result.frames.rgb.push_back(recording.ReadRgb(i));
+      result.frames.depth.push_back(recording.ReadDepth(i));
+      result.time_s.push_back(recording.frames()[i].rgb_timestamp_s);
+      result.world_from_vehicle.push_back(*recording.world_from_vehicle(i));
+    }
+    return result;
+  }();
+  return drive;
+}
+
+// The networks of the drive cases, on oneDNN (FP32).
+std::vector<Case> DriveNetworks() {
+  std::vector<Case> networks;
+  for (const Case& c : Cases()) {
+    if (c.engine == "onednn") networks.push_back(c);
+  }
+  return networks;
+}
+
+std::string DriveName(const Case& network, bool tracked) {
+  return "drive/" + network.model + (tracked ? "/tracked" : "/untracked");
+}
+
+// One iteration: the whole drive, frame by frame; with tracking from fresh tracks each time.
+// Counters per frame: mean total ms, CNN crops, tracker ms; p95_ms over all frames run.
+void RunDrive(benchmark::State& state, const Case& network, bool tracked) {
+  std::unique_ptr<Pipeline> pipeline;
+  const Drive* drive = nullptr;
+  try {
+    drive = &GetDrive();
+    PipelineOptions options;
+    if (tracked) {
+      options.tracking.emplace();
+      options.tracking->score_kind = ScoreKind::kDecisionValue;  // RandomBundle: no sigmoids.
+    }
+    pipeline = std::make_unique<Pipeline>(drive->frames.calibration, options);
+    pipeline->SetClassifier(LoadClassifier(network));
+    // Warm up on the whole drive: the first batches of a network pay for its set-up.
+    for (int i = 0; i < kDriveFrames; ++i) {
+      pipeline->Process(drive->frames.rgb[i], drive->frames.depth[i], drive->time_s[i],
+                        &drive->world_from_vehicle[i]);
+    }
+  } catch (const std::exception& error) {
+    state.SkipWithError(error.what());
+    return;
+  }
+  std::vector<double> frame_ms;
+  double crops = 0, tracking_ms = 0;
+  for (auto _ : state) {
+    pipeline->ResetTracking();
+    for (int i = 0; i < kDriveFrames; ++i) {
+      const FrameResult result = pipeline->Process(drive->frames.rgb[i],
+                                                   drive->frames.depth[i],
+                                                   drive->time_s[i],
+                                                   &drive->world_from_vehicle[i]);
+      frame_ms.push_back(result.timings.total_ms);
+      crops += static_cast<double>(result.classified_obstacles);
+      tracking_ms += result.timings.tracking_ms;
+    }
+  }
+  const double frames = static_cast<double>(frame_ms.size());
+  double total = 0;
+  for (const double ms : frame_ms) total += ms;
+  std::sort(frame_ms.begin(), frame_ms.end());
+  const size_t rank = static_cast<size_t>(std::ceil(0.95 * frames));
+  state.counters["total_ms"] = total / frames;
+  state.counters["p95_ms"] = frame_ms[std::max<size_t>(rank, 1) - 1];
+  state.counters["crops"] = crops / frames;
+  state.counters["track_ms"] = tracking_ms / frames;
+  state.SetItemsProcessed(static_cast<int64_t>(frame_ms.size()));
+}
+
+// kTrackerTracks boxes walking at 1.2 m/s in all directions, with a score for each
+// classification the tracker asks for: the tracker's own cost per frame, without images.
+void RunTrackerAlone(benchmark::State& state) {
+  std::vector<Obstacle> obstacles(kTrackerTracks);
+  const auto place = [&obstacles](int frame) {
+    for (int k = 0; k < kTrackerTracks; ++k) {
+      const double heading = 2 * 3.14159265358979 * k / kTrackerTracks;
+      const double t = frame / kDriveRateHz;
+      const Eigen::Vector3d centre(2.0 + (k % 5) * 1.5 + 1.2 * t * std::cos(heading),
+                                   -3.0 + (k / 5) * 1.5 + 1.2 * t * std::sin(heading),
+                                   0.85);
+      Obstacle& o = obstacles[static_cast<size_t>(k)];
+      o.cluster.box.min = centre - Eigen::Vector3d(0.2, 0.25, 0.85);
+      o.cluster.box.max = centre + Eigen::Vector3d(0.2, 0.25, 0.85);
+      o.cluster.width_m = 0.5;
+      o.cluster.height_m = 1.7;
+      o.cluster.distance_m = centre.head<2>().norm();
+      o.roi.visible = true;
+      o.roi.rect = cv::Rect(10 * k, 100, 40, 120);
+      o.candidate_classes = {"human", "pallet"};
+    }
+  };
+  Obstacle classified;
+  classified.class_name = "human";
+  classified.scores = {{"human", 0.9}, {"pallet", 0.1}};
+  double frames = 0;
+  for (auto _ : state) {
+    Tracker tracker;
+    for (int frame = 0; frame < kTrackerFrames; ++frame) {
+      place(frame);
+      tracker.Update(obstacles, frame / kDriveRateHz);
+      for (const size_t i : tracker.SelectForClassification()) {
+        tracker.AddClassification(i, classified);
+      }
+      benchmark::DoNotOptimize(tracker.tracks());
+    }
+    frames += kTrackerFrames;
+  }
+  state.counters["frames"] = frames;
+  state.SetItemsProcessed(static_cast<int64_t>(frames));
+}
+
+// Tracked against untracked, per network, as measured in this run; then the tracker alone.
+void PrintTrackingSummary(const bench::RunRecorder& runs) {
+  std::printf(
+      "\nTracking: ms per frame over a %d-frame drive (woc synth --motion, %.0f Hz, seed %llu), "
+      "CNN on oneDNN; each iteration starts with fresh tracks.\n",
+      kDriveFrames,
+      kDriveRateHz,
+      static_cast<unsigned long long>(kDriveSeed));
+  std::printf("  %-14s %-10s %10s %10s %12s %10s\n", "network", "", "mean ms", "p95 ms",
+              "crops/frame", "tracker ms");
+  const auto counter = [&runs](const std::string& name, const char* key) {
+    return runs.Counter(name, key).value_or(0.0);
+  };
+  for (const Case& network : DriveNetworks()) {
+    const std::string plain = DriveName(network, false), tracked = DriveName(network, true);
+    if (runs.Runs(plain).empty() && runs.Runs(tracked).empty()) continue;
+    for (const auto& [name, label] : {std::pair{plain, "untracked"}, std::pair{tracked, "tracked"}}) {
+      if (runs.Runs(name).empty()) continue;
+      std::printf("  %-14s %-10s %10.2f %10.2f %12.2f %10.3f\n", network.model.c_str(), label,
+                  counter(name, "total_ms"), counter(name, "p95_ms"), counter(name, "crops"),
+                  counter(name, "track_ms"));
+    }
+    if (!runs.Runs(plain).empty() && !runs.Runs(tracked).empty() &&
+        counter(plain, "total_ms") > 0 && counter(tracked, "crops") > 0) {
+      std::printf("  %-14s tracked / untracked: mean time %.3fx (goal <= 0.333 for CaffeNet), "
+                  "p95 %.3fx, crops %.3fx\n",
+                  network.model.c_str(),
+                  counter(tracked, "total_ms") / counter(plain, "total_ms"),
+                  counter(tracked, "p95_ms") / counter(plain, "p95_ms"),
+                  counter(tracked, "crops") / counter(plain, "crops"));
+    }
+  }
+  const std::string alone = "tracker/" + std::to_string(kTrackerTracks) + "-tracks";
+  if (const std::optional<double> seconds = runs.Seconds(alone)) {
+    std::printf("  tracker alone, %d tracks: %.4f ms per frame (goal < 0.1 ms)\n",
+                kTrackerTracks,
+                *seconds * 1000 / kTrackerFrames);
+  }
+}
+
+void PrintAll(const bench::RunRecorder& runs) {
+  PrintSummary(runs);
+  PrintTrackingSummary(runs);
+}
+
 void RegisterCases() {
   for (const Case& c : Cases()) {
     bench::RegisterWallTimeCase(c.Name(), [c](benchmark::State& state) { RunCase(state, c); });
   }
+  for (const Case& network : DriveNetworks()) {
+    for (const bool tracked : {false, true}) {
+      bench::RegisterWallTimeCase(DriveName(network, tracked), [network, tracked](benchmark::State& state) {
+        RunDrive(state, network, tracked);
+      });
+    }
+  }
+  bench::RegisterWallTimeCase("tracker/" + std::to_string(kTrackerTracks) + "-tracks",
+                              RunTrackerAlone);
 }
 
 // Before the runs, so the note stands above Google Benchmark's table.
@@ -544,5 +756,5 @@ void NoteMissingTinyDarknet() {
 
 int main(int argc, char** argv) {
   woc::RegisterCases();
-  return woc::bench::RunBenchmarks(argc, argv, woc::PrintSummary, woc::NoteMissingTinyDarknet);
+  return woc::bench::RunBenchmarks(argc, argv, woc::PrintAll, woc::NoteMissingTinyDarknet);
 }

@@ -92,6 +92,8 @@ woc_add_test(toolkit/recording_test SOURCES toolkit/recording_test.cc LIBS woc::
 woc_add_test(toolkit/teach_in_test SOURCES toolkit/teach_in_test.cc LIBS woc::toolkit)
 woc_add_test(toolkit/detection_matching_test SOURCES toolkit/detection_matching_test.cc
              LIBS woc::toolkit)
+woc_add_test(toolkit/tracking_metrics_test SOURCES toolkit/tracking_metrics_test.cc
+  LIBS woc::toolkit)
 woc_add_test(toolkit/synthetic_warehouse_test SOURCES toolkit/synthetic_warehouse_test.cc
              LIBS woc::toolkit)
 woc_add_test(toolkit/svm_training_test SOURCES toolkit/svm_training_test.cc
@@ -107,6 +109,8 @@ woc_add_test(toolkit/engine_equivalence_test SOURCES toolkit/engine_equivalence_
              LIBS woc::toolkit woc_test_networks)
 woc_add_test(toolkit/image_dataset_test SOURCES toolkit/image_dataset_test.cc LIBS woc::toolkit)
 woc_add_test(toolkit/csv_reader_test SOURCES toolkit/csv_reader_test.cc LIBS woc::toolkit)
+woc_add_test(toolkit/recipe_set_test SOURCES toolkit/recipe_set_test.cc
+             LIBS woc::toolkit woc_test_networks)
 # The kill-and-resume tests run feature_cache_helper (ExtractFeatures with a slow fake extractor)
 # as a child process and SIGKILL it.
 add_executable(feature_cache_helper toolkit/feature_cache_helper.cc)
@@ -145,6 +149,7 @@ woc_add_test(apps/model_command_test SOURCES apps/model_command_test.cc
 woc_add_test(apps/train_eval_export_test SOURCES apps/train_eval_export_test.cc LIBS woc::toolkit)
 woc_add_test(apps/detect_command_test SOURCES apps/detect_command_test.cc
              LIBS woc::toolkit woc_test_networks)
+woc_add_test(apps/track_command_test SOURCES apps/track_command_test.cc LIBS woc::toolkit)
 woc_add_test(apps/demo_reproduce_command_test SOURCES apps/demo_reproduce_command_test.cc
              LIBS woc::toolkit)
 woc_add_test(apps/non_utf8_paths_test SOURCES apps/non_utf8_paths_test.cc LIBS woc::toolkit)

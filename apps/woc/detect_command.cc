@@ -1,5 +1,5 @@
 // woc detect: the runtime pipeline over a recording, with pictures, crops and (with labels)
-// detection recall and precision.
+// detection recall and precision; with --track, tracks and the tracking metrics.
 #include "command.h"
 #include "option_checks.h"
 #include "shared_options.h"
@@ -84,6 +84,43 @@ class DetectCommand : public Command {
                    model_dirs_,
                    "Folder with feature model descriptions and files (repeatable; then models/)");
     AddEngineOption(app, engine_);
+    AddTrackingOptions(app);
+  }
+
+  // --track and the tracker's options; the defaults are TrackerOptions'.
+  void AddTrackingOptions(CLI::App& app) {
+    app.add_flag("--track",
+                 track_,
+                 "Follow obstacles from frame to frame (ids, velocities, fused classes, "
+                 "tracks.json); classify a track when new, every --reclassify-every frames or "
+                 "when unsure");
+    app.add_flag("!--no-poses",
+                 options_.use_poses,
+                 "With --track: ignore groundtruth.txt and track in the vehicle frame");
+    tracking_flags_ = {
+        app.add_option("--reclassify-every",
+                       tracker_.reclassify_every,
+                       "With --track: frames between a track's classifications (0 = only when "
+                       "unsure or its shape changed)")
+            ->check(AtLeast(0, "a frame count"))
+            ->capture_default_str(),
+        app.add_option("--max-crops-per-frame",
+                       tracker_.max_crops_per_frame,
+                       "With --track: CNN crops per frame at most, new tracks first (0 = no limit)")
+            ->check(AtLeast(0, "a crop count"))
+            ->capture_default_str(),
+        app.add_option("--confirm-hits",
+                       tracker_.confirm_hits,
+                       "With --track: frames in a row with a detection until a track is confirmed")
+            ->check(AtLeast(1, "a frame count"))
+            ->capture_default_str(),
+        app.add_option("--max-misses",
+                       tracker_.max_misses,
+                       "With --track: frames in a row a confirmed track may miss before it ends")
+            ->check(AtLeast(0, "a frame count"))
+            ->capture_default_str(),
+        app.get_option("--no-poses"),
+    };
   }
 
   int Run(Console& console) override {
@@ -91,6 +128,12 @@ class DetectCommand : public Command {
     if (engine_ && model_.empty()) {
       throw UsageError("--engine needs --model: the engine runs the bundle's feature network");
     }
+    for (const CLI::Option* option : tracking_flags_) {
+      if (!track_ && option->count() > 0) {
+        throw UsageError(option->get_name() + " needs --track");
+      }
+    }
+    if (track_) options_.pipeline.tracking = tracker_;
     std::shared_ptr<BundleObstacleClassifier> classifier;
     if (!model_.empty()) {
       classifier = BundleObstacleClassifier::Load(model_,
@@ -119,6 +162,9 @@ class DetectCommand : public Command {
   std::optional<InferenceEngine> engine_;
   RecordingOptions recording_options_;
   DetectionOptions options_;
+  bool track_ = false;
+  TrackerOptions tracker_;
+  std::vector<const CLI::Option*> tracking_flags_;  // Options that mean nothing without --track.
 };
 
 }  // namespace

@@ -15,6 +15,7 @@
 #include "woc/toolkit/feature_cache.h"
 #include "woc/toolkit/feature_extraction.h"
 #include "woc/toolkit/int8_dataset_calibration.h"
+#include "woc/toolkit/recipe_set.h"
 
 namespace woc::cli {
 namespace {
@@ -56,8 +57,10 @@ class FeaturesCommand : public Command {
            "--model", extractor_.model, "Model description name in the model search path, or hog")
         ->check(NotEmpty("a model name"))
         ->capture_default_str();
-    app.add_option("--layer", extractor_.layer,
-                   "Layer or recipe to make (default: the description's default_layer)");
+    app.add_option("--layer", layers_,
+                   "Layer or recipe to make (default: the description's default_layer); repeat "
+                   "it for several recipes side by side in one cache from one forward pass "
+                   "(then train on one with woc train --recipe, or choose with --select-recipe)");
     AddEngineOption(app, extractor_.engine);
     app.add_flag("--int8",
                  int8_,
@@ -100,6 +103,10 @@ class FeaturesCommand : public Command {
                    "crops in one fold: a \"path\" column (relative to the CSV's folder) and a "
                    "\"group\" or \"photo\" column")
         ->type_name("FILE.csv");
+    AddAugmentOption(app, options_.dataset_options.augmentation,
+                     "Also compute each image's mirror image (flip: rows \"<id>#flip\" in the "
+                     "image's group), extra training rows for woc train --augment flip; a cache "
+                     "made without gains them, one made with loses them on a run without");
     app.add_option(
            "--layout", layout_, "Dataset form: auto, index, class-folders, split-class-folders")
         ->check(OneOf(LayoutNames()))
@@ -135,15 +142,22 @@ class FeaturesCommand : public Command {
     if (extractor_.threads == 0) extractor_.threads = std::max(1, threads / options_.workers);
     extractor_.batch_size = options_.batch_size;
     extractor_.model_search_path = DefaultModelSearchPath(model_dirs_);
+    if (layers_.size() == 1) extractor_.layer = layers_.front();
     extractor_.Check();
     options_.Check();
+    if (int8_ && layers_.size() > 1) {
+      throw UsageError(ExpectedFound("one --layer with --int8 (each recipe is calibrated alone)",
+                                     std::to_string(layers_.size()) + " layers"));
+    }
 
     if (int8_) Calibrate(console);
     auto progress = console.MakeProgress();
     const FeatureExtractorOptions extractor = extractor_;
+    const std::vector<std::string> layers =
+        layers_.empty() ? std::vector<std::string>{""} : layers_;
     const FeatureExtractionSummary summary = ExtractFeatures(
         options_,
-        [extractor] { return CreateFeatureExtractor(extractor); },
+        [extractor, layers] { return CreateRecipeSetExtractor(extractor, layers); },
         progress.get(),
         &InterruptToken());
     console.out() << summary.BriefReport();
@@ -159,6 +173,8 @@ class FeaturesCommand : public Command {
   void Calibrate(Console& console) {
     calibration_.dataset = options_.dataset;
     calibration_.dataset_options = options_.dataset_options;
+    // The ranges come from the images themselves; mirror images would only count them twice.
+    calibration_.dataset_options.augmentation = Augmentation::kNone;
     calibration_.max_pixels = options_.max_pixels;
     const Int8DatasetCalibration measured = CalibrateInt8OnDataset(calibration_, extractor_);
     extractor_.int8 = measured.calibration;
@@ -179,6 +195,7 @@ class FeaturesCommand : public Command {
   std::string layout_{ToString(DatasetLayout::kAuto)};
   std::string summary_path_;
   std::vector<std::filesystem::path> model_dirs_;
+  std::vector<std::string> layers_;
   FeatureExtractionOptions options_;
   FeatureExtractorOptions extractor_;
 };

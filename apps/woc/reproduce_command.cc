@@ -43,6 +43,9 @@ class ReproduceCommand : public Command {
                    "photo): cross-validation keeps a photo's crops in one fold")
         ->check(CLI::ExistingFile);
     AddEngineOption(app, options_.engine);
+    AddAugmentOption(app, options_.training.augment,
+                     "Features of the dataset's mirror images too (flip), trained on as extra "
+                     "training rows in their originals' folds; never tested");
     app.add_flag("--int8",
                  options_.int8,
                  "Features on int8 (oneDNN), each layer calibrated on the training split first; "

@@ -18,4 +18,15 @@ void AddEngineOption(CLI::App& app, std::optional<InferenceEngine>& engine) {
       ->type_name("ENGINE");
 }
 
+void AddAugmentOption(CLI::App& app, Augmentation& augmentation, const std::string& what) {
+  app.add_option_function<std::string>(
+         "--augment",
+         [&augmentation](const std::string& text) { augmentation = AugmentationFromString(text); },
+         what)
+      ->check(OneOf(
+          {std::string(ToString(Augmentation::kNone)), std::string(ToString(Augmentation::kFlip))}))
+      ->default_str(std::string(ToString(augmentation)))
+      ->type_name("AUGMENTATION");
+}
+
 }  // namespace woc::cli

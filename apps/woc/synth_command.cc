@@ -36,10 +36,27 @@ class SynthCommand : public Command {
         ->check(Interval(0, 0.1, "[)", "a sigma % m per squared metre of depth"))
         ->capture_default_str();
     app.add_flag("!--no-crops", options_.crops, "Do not write per-class crops");
+    app.add_flag("--motion",
+                 options_.motion,
+                 "One drive: the truck moves, people cross, forklifts drive; poses in "
+                 "recording/groundtruth.txt and object ids in labels.json");
+    app.add_option("--fps", options_.frame_rate_hz, "Frames per second (timestamps, the drive)")
+        ->check(Interval(1, 1000, "[]", "a rate % Hz"))
+        ->capture_default_str();
+    app.add_option("--min-speed", options_.min_speed_mps, "With --motion: slowest truck (m/s)")
+        ->check(Interval(0, 5, "[]", "a speed % m/s"))
+        ->capture_default_str();
+    app.add_option("--max-speed", options_.max_speed_mps, "With --motion: fastest truck (m/s)")
+        ->check(Interval(0, 5, "[]", "a speed % m/s"))
+        ->capture_default_str();
   }
 
   std::map<std::string, std::string> FlagsOfFields() const override {
-    return {{"pitch_down_deg", "--pitch"}, {"sigma_per_m2", "--noise"}};
+    return {{"pitch_down_deg", "--pitch"},
+            {"sigma_per_m2", "--noise"},
+            {"frame_rate_hz", "--fps"},
+            {"min_speed_mps", "--min-speed"},
+            {"max_speed_mps", "--max-speed"}};
   }
 
   int Run(Console& console) override {

@@ -5,6 +5,7 @@
 
 #include "command.h"
 #include "option_checks.h"
+#include "shared_options.h"
 #include "woc/runtime/error.h"
 #include "woc/toolkit/bundle_export.h"
 
@@ -36,8 +37,13 @@ class TrainCommand : public Command {
         ->required()
         ->check(CLI::ExistingFile);
     app.add_flag("--select-recipe", select_,
-                 "Cross-validate every cache given on the training split and train on the one "
-                 "with the best balanced accuracy (the test split is never read)");
+                 "Cross-validate every cache given, and every recipe of a cache that holds "
+                 "several, on the training split and train on the one with the best balanced "
+                 "accuracy (the test split is never read)");
+    app.add_option("--recipe", recipe_,
+                   "The recipe to train on, of a cache that holds several (woc features with "
+                   "several --layer)")
+        ->excludes("--select-recipe");
     app.add_option("--out", out_, "Trained model folder to write, e.g. models/trained/NAME")
         ->required();
     AddEnumOption<SvmTrainer>(app, "--trainer", options_.trainer,
@@ -76,6 +82,10 @@ class TrainCommand : public Command {
     app.add_option("--cache-mb", options_.cache_mb, "libsvm kernel cache per training (MB)")
         ->check(AtLeast(1, "a cache size in MB"))
         ->capture_default_str();
+    AddAugmentOption(app, options_.augment,
+                     "Train on the cache's derived rows too (flip: the mirror images of woc "
+                     "features --augment flip): in each training fold beside their originals, "
+                     "never held out; without it they are ignored");
     app.add_option("--split", options_.split, "Split to train on")
         ->check(NotEmpty("a split name (e.g. train)"))
         ->capture_default_str();
@@ -94,7 +104,7 @@ class TrainCommand : public Command {
         select_ ? TrainModelSelectingFeatures({caches_.begin(), caches_.end()}, out_, options_,
                                               progress.get(), &InterruptToken())
                 : TrainModelFromCache(caches_.front(), out_, options_, progress.get(),
-                                      &InterruptToken());
+                                      &InterruptToken(), recipe_);
     console.out() << summary.SelectionReport() << summary.training.BriefReport()
                   << "model written to " << out_
                   << " (full summary in " << (std::filesystem::path(out_) / kTrainingSummaryFileName).string()
@@ -105,6 +115,7 @@ class TrainCommand : public Command {
  private:
   std::vector<std::string> caches_;
   bool select_ = false;
+  std::string recipe_;
   std::string out_;
   TrainingOptions options_;
 };

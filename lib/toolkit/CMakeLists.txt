@@ -34,12 +34,14 @@ add_library(woc_toolkit STATIC
   src/image_dataset.cc
   src/progress.cc
   src/report.cc
+  src/recipe_set.cc
   src/reproduction.cc
   src/svm_training.cc
   src/detection_run.cc
   src/recording.cc
   src/synthetic_warehouse.cc
   src/teach_in.cc
+  src/tracking_metrics.cc
   src/system_info.cc
 )
 add_library(woc::toolkit ALIAS woc_toolkit)

@@ -156,6 +156,64 @@ TEST(FeaturesCommandTest, GroupsFileGroupsTheRowsAndTrainFoldsByThem) {
       << result.err;
 }
 
+TEST(FeaturesCommandTest, AugmentFlipGivesMirrorRowsThatTrainAugmentTrainsOn) {
+  TemporaryDirectory dir;
+  MakeDataset(dir / "data", 40);
+  const std::string data = (dir / "data").string();
+  const std::string cache = (dir / "cache.h5").string();
+  auto result = Woc({"features", data, "--out", cache, "--model", "hog", "--augment", "flip"});
+  ASSERT_EQ(result.exit_code, 0) << result.err;
+  EXPECT_NE(result.out.find("240 computed"), std::string::npos) << result.out;
+  EXPECT_NE(result.out.find("augment  flip: 120 of the images are mirror images"),
+            std::string::npos)
+      << result.out;
+  result = Woc({"features", "info", cache, "--json"});
+  ASSERT_EQ(result.exit_code, 0) << result.err;
+  EXPECT_EQ(nlohmann::json::parse(result.out)["rows_augmented"], 120);
+
+  const std::string model = (dir / "model").string();
+  result = Woc({"train", cache, "--out", model, "--c-grid", "0.1", "--folds", "3", "--augment",
+                "flip", "-q"});
+  ASSERT_EQ(result.exit_code, 0) << result.err;
+  EXPECT_NE(result.out.find("on 90 rows"), std::string::npos) << result.out;
+  EXPECT_NE(result.out.find("+ 90 flip rows (derived from training rows)"), std::string::npos)
+      << result.out;
+  const auto summary =
+      nlohmann::json::parse(ReadFile(std::filesystem::path(model) / "training_summary.json"));
+  EXPECT_EQ(summary["training"]["augmented_rows"], 90);
+  EXPECT_EQ(summary["training"]["options"]["augment"], "flip");
+
+  // Without --augment the mirror rows are left out, and the summary says so.
+  result = Woc({"train", cache, "--out", (dir / "plain").string(), "--c-grid", "0.1", "--folds",
+                "3", "-q"});
+  ASSERT_EQ(result.exit_code, 0) << result.err;
+  EXPECT_NE(result.out.find("90 derived rows of split 'train' not trained on (train with "
+                            "--augment to use them)"),
+            std::string::npos)
+      << result.out;
+
+  // Evaluation scores the test split's own 30 images only.
+  result = Woc({"eval", model, cache, "--out", (dir / "report").string(), "--bootstrap", "0"});
+  ASSERT_EQ(result.exit_code, 0) << result.err;
+  EXPECT_NE(result.err.find("skipped 30 derived rows (--augment) of split 'test'"),
+            std::string::npos)
+      << result.err;
+  EXPECT_EQ(nlohmann::json::parse(ReadFile(dir / "report" / "evaluation.json"))["result"]["rows"],
+            30);
+
+  // A run without --augment drops the mirror rows again; an unknown augmentation is a usage
+  // error naming the valid ones.
+  result = Woc({"features", data, "--out", cache, "--model", "hog"});
+  ASSERT_EQ(result.exit_code, 0) << result.err;
+  EXPECT_NE(result.out.find("0 computed, 0 resumed, 120 reused, 120 dropped (120 derived rows"),
+            std::string::npos)
+      << result.out;
+  result = Woc({"features", data, "--out", cache, "--model", "hog", "--augment", "mirror"});
+  EXPECT_EQ(result.exit_code, 2) << result.out;
+  EXPECT_NE(result.err.find("none"), std::string::npos) << result.err;
+  EXPECT_NE(result.err.find("flip"), std::string::npos) << result.err;
+}
+
 TEST(FeaturesCommandTest, ShardsMergedEqualOneRun) {
   TemporaryDirectory dir;
   MakeDataset(dir / "data", 20);
@@ -381,6 +439,63 @@ TEST(FeaturesCommandTest, Int8IsCalibratedOnTrainingImagesAndTravelsToTheBundle)
       << result.err;
   EXPECT_FALSE(fs::exists(dir / "x.h5"));
   EXPECT_FALSE(fs::exists(dir / "y.h5"));
+}
+
+// Several --layer: one cache of the recipes side by side, equal column by column to caches of
+// each alone; training takes one (--recipe) or chooses (--select-recipe), eval finds the model's.
+TEST(FeaturesCommandTest, SeveralLayersGiveOneCacheThatTrainAndEvalTakeApart) {
+  TemporaryDirectory dir;
+  MakeDataset(dir / "data", 8);
+  const auto model = TinyModelArgs(dir / "models");
+  std::vector<std::string> both = model;
+  both.insert(both.end(), {"--layer", "fc7", "--layer", "conv1_mean"});
+  const fs::path cache = dir / "both.h5";
+  auto result = Features(dir / "data", cache, both, "onednn");
+  ASSERT_EQ(result.exit_code, 0) << result.err;
+  const FeatureSet set = LoadFeatureCache(cache);
+  EXPECT_EQ(set.identity.layer, "recipes:relu7,relu1");
+  EXPECT_EQ(set.identity.dimension, 9);  // 5 + 4.
+  for (const auto& [layer, first_column] : {std::pair<std::string, int>{"fc7", 0},
+                                            std::pair<std::string, int>{"conv1_mean", 5}}) {
+    std::vector<std::string> alone = model;
+    alone.insert(alone.end(), {"--layer", layer});
+    const fs::path single = dir / (layer + ".h5");
+    ASSERT_EQ(Features(dir / "data", single, alone, "onednn").exit_code, 0);
+    const FeatureSet part = LoadFeatureCache(single);
+    ASSERT_EQ(part.rows.size(), set.rows.size());
+    EXPECT_LT(cv::norm(part.features,
+                       set.features.colRange(first_column, first_column + part.identity.dimension),
+                       cv::NORM_INF),
+              1e-6)
+        << layer;
+  }
+  result = Woc({"features", "info", cache.string()});
+  ASSERT_EQ(result.exit_code, 0) << result.err;
+  EXPECT_NE(result.out.find("  recipe       relu7: columns 0-4, "), std::string::npos) << result.out;
+  EXPECT_NE(result.out.find("  recipe       relu1: columns 5-8, "), std::string::npos) << result.out;
+
+  const std::string trained = (dir / "model").string();
+  result = Woc({"train", cache.string(), "--out", trained, "--folds", "2", "-q"});
+  EXPECT_EQ(result.exit_code, 2) << result.err;
+  EXPECT_NE(result.err.find("a cache of 2 recipes: relu7, relu1"), std::string::npos) << result.err;
+  result = Woc({"train", cache.string(), "--recipe", "relu1", "--out", trained, "--folds", "2",
+                "-q"});
+  ASSERT_EQ(result.exit_code, 0) << result.err;
+  result = Woc({"eval", trained, cache.string(), "--out", (dir / "report").string()});
+  ASSERT_EQ(result.exit_code, 0) << result.err;
+  const auto evaluation = nlohmann::json::parse(ReadFile(dir / "report" / "evaluation.json"));
+  EXPECT_EQ(evaluation["result"]["rows"], 6);
+  EXPECT_NE(evaluation["provenance"]["feature"].get<std::string>().find("relu1"),
+            std::string::npos);
+  result = Woc({"train", cache.string(), "--select-recipe", "--out", (dir / "chosen").string(),
+                "--folds", "2"});
+  ASSERT_EQ(result.exit_code, 0) << result.err;
+  EXPECT_NE(result.out.find(" relu7 (5-d, "), std::string::npos) << result.out;
+  EXPECT_NE(result.out.find(" relu1 (4-d, "), std::string::npos) << result.out;
+  result = Woc({"train", cache.string(), "--recipe", "nope", "--out", trained, "-q"});
+  EXPECT_EQ(result.exit_code, 2) << result.err;
+  EXPECT_NE(result.err.find("one of the cache's recipes (relu7, relu1)"), std::string::npos)
+      << result.err;
 }
 
 TEST(FeaturesCommandTest, AutoSaysWhyItFellBackToOpenCv) {

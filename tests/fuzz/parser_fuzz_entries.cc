@@ -318,6 +318,18 @@ void FuzzRecordingLists(const uint8_t* data, size_t size) {
     WOC_CHECK(i == 0 || entries[i].timestamp_s > entries[i - 1].timestamp_s,
               "timestamps out of order accepted");
   }
+  std::vector<RecordingPose> poses;
+  try {
+    poses = ParseTrajectory(text, "fuzz");
+  } catch (const InputError&) {
+    poses.clear();
+  }
+  for (size_t i = 0; i < poses.size(); ++i) {
+    // Check throws InputError for a rotation that is not one: a parser bug here.
+    poses[i].world_from_camera.Check("fuzz", "pose");
+    WOC_CHECK(i == 0 || poses[i].timestamp_s > poses[i - 1].timestamp_s,
+              "pose timestamps out of order accepted");
+  }
   std::vector<RecordingAssociation> associations;
   try {
     associations = ParseAssociations(text, "fuzz");
@@ -487,6 +499,7 @@ void CheckLabelsRoundTrip(const std::vector<RecordingFrame>& frames,
       const std::string object = frame + " object " + std::to_string(i);
       trip.Same(a.class_name == b.class_name, object + " class");
       trip.Same(a.box_rgb == b.box_rgb, object + " box_rgb");
+      trip.Same(a.object == b.object, object + " object id");
       trip.Same(a.box_vehicle.has_value() == b.box_vehicle.has_value() &&
                     (!a.box_vehicle || (a.box_vehicle->min == b.box_vehicle->min &&
                                         a.box_vehicle->max == b.box_vehicle->max)),

@@ -40,8 +40,8 @@ void FuzzCalibration(const uint8_t* data, size_t size);
 // labels: a recording's labels.json (ParseLabels) for the frames whose RGB images are
 // rgb/0001.png, rgb/0002.png and rgb/0003.png.
 void FuzzRecordingLabels(const uint8_t* data, size_t size);
-// recording_lists: the same bytes as rgb.txt / depth.txt (ParseTimestampList) and as
-// associations.txt (ParseAssociations).
+// recording_lists: the same bytes as rgb.txt / depth.txt (ParseTimestampList), as
+// groundtruth.txt (ParseTrajectory) and as associations.txt (ParseAssociations).
 void FuzzRecordingLists(const uint8_t* data, size_t size);
 // size_table: a size table JSON file (ParseSizeTable).
 void FuzzSizeTable(const uint8_t* data, size_t size);

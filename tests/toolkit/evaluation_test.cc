@@ -11,6 +11,7 @@
 #include "generated_features.h"
 #include "test_support.h"
 #include "woc/runtime/error.h"
+#include "woc/runtime/log.h"
 #include "woc/toolkit/atomic_file.h"
 #include "woc/toolkit/bundle_export.h"
 #include "woc/toolkit/report.h"
@@ -131,6 +132,28 @@ TEST(EvaluationTest, EvaluatesAModelOnFeaturesMatchingClassesByName) {
   for (FeatureRow& row : reordered.rows) row.label = (row.label + 1) % 3;
   const ModelEvaluation same = EvaluateModel(bundle, reordered, {}, "generated.h5");
   EXPECT_EQ(same.result.confusion, evaluation.result.confusion);
+}
+
+TEST(EvaluationTest, DerivedRowsAreNeverScoredAndTheSkipIsLogged) {
+  const FeatureSet set = testing::GeneratedFeatures();
+  const FeatureSet mirrored = testing::WithMirrorRows(set);
+  const ModelBundle bundle = TrainedBundle(set);
+  std::vector<std::string> logged;
+  SetLogSink([&](LogLevel, std::string_view message) { logged.emplace_back(message); });
+  const ModelEvaluation plain = EvaluateModel(bundle, set, {}, "plain.h5");
+  EXPECT_TRUE(logged.empty());
+  const ModelEvaluation skipping = EvaluateModel(bundle, mirrored, {}, "mirrored.h5");
+  SetLogSink(nullptr);
+  EXPECT_EQ(skipping.result.rows, 120);
+  EXPECT_EQ(skipping.result.confusion, plain.result.confusion);
+  ASSERT_EQ(skipping.rows.size(), plain.rows.size());
+  for (const RowPrediction& row : skipping.rows) {
+    EXPECT_EQ(row.id.find('#'), std::string::npos) << row.id;
+  }
+  ASSERT_EQ(logged.size(), 1u);
+  EXPECT_EQ(logged[0],
+            "evaluation: skipped 120 derived rows (--augment) of split 'test' in mirrored.h5; "
+            "only the dataset's own images are scored");
 }
 
 TEST(EvaluationTest, RefusesOtherFeaturesUnknownClassesAndEmptySplits) {

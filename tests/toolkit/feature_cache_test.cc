@@ -23,6 +23,7 @@
 
 #include "woc/runtime/build_info.h"
 #include "woc/runtime/error.h"
+#include "woc/runtime/hog_feature_extractor.h"
 #include "woc/toolkit/atomic_file.h"
 #include "woc/toolkit/csv_reader.h"
 #include "woc/toolkit/feature_extraction.h"
@@ -1318,6 +1319,180 @@ TEST(FeatureExtractionTest, RowsOfUnrecordedEnginesMakeTheRecordUnknown) {
   EXPECT_GT(summary.rows_resumed, 0u);
   EXPECT_EQ(summary.cache_engine, "");
   EXPECT_EQ(ReadFeatureCacheInfo(dir / "none.h5").engine, "");
+}
+
+// --- Augmentation (--augment flip) --------------------------------------------------------
+
+// GroupedSet with each odd row the mirror image of the row before it.
+FeatureSet AugmentedSet(size_t rows, uint64_t seed) {
+  FeatureSet set = GroupedSet(rows, seed);
+  for (size_t i = 1; i < set.rows.size(); i += 2) {
+    set.rows[i].id = set.rows[i - 1].id + "#flip";
+    set.rows[i].augmentation = "flip";
+  }
+  return set;
+}
+
+TEST(FeatureCacheTest, AugmentationsRoundTripAndCachesWithoutThemReadAsNone) {
+  TemporaryDirectory dir;
+  const FeatureSet set = AugmentedSet(12, 4);
+  WriteFeatureCache(dir / "augmented.h5", set);
+  EXPECT_TRUE(HasDataset(dir / "augmented.h5", "rows/augmentation"));
+  FeatureCacheInfo info;
+  const FeatureSet loaded = LoadFeatureCache(dir / "augmented.h5", &info);
+  EXPECT_TRUE(SameFeatureSet(loaded, set));
+  EXPECT_EQ(loaded.rows[1].augmentation, "flip");
+  EXPECT_EQ(loaded.rows[1].id, loaded.rows[0].id + "#flip");
+  EXPECT_EQ(loaded.rows[2].augmentation, "");
+  EXPECT_EQ(info.rows_augmented, 6u);
+  EXPECT_EQ(ToJson(info)["rows_augmented"], 6);
+  EXPECT_NE(FormatFeatureCacheInfo(info).find("  augmented    6 derived rows"), std::string::npos)
+      << FormatFeatureCacheInfo(info);
+
+  // A set without augmentations keeps the bytes it had; an older cache reads as "".
+  WriteFeatureCache(dir / "plain.h5", GroupedSet(12, 4));
+  EXPECT_FALSE(HasDataset(dir / "plain.h5", "rows/augmentation"));
+  EXPECT_EQ(FormatFeatureCacheInfo(ReadFeatureCacheInfo(dir / "plain.h5")).find("augmented"),
+            std::string::npos);
+  Edit(dir / "augmented.h5", [](hid_t f) { H5Ldelete(f, "rows/augmentation", H5P_DEFAULT); });
+  for (const FeatureRow& row : LoadFeatureCache(dir / "augmented.h5").rows) {
+    EXPECT_EQ(row.augmentation, "") << row.id;
+  }
+
+  FeatureSet other = set;
+  other.rows[3].augmentation = "";
+  EXPECT_FALSE(SameFeatureSet(set, other));
+  WriteFeatureCache(dir / "a.h5", set);
+  WriteFeatureCache(dir / "b.h5", other);
+  const std::string message =
+      testing::ErrorMessage([&] { MergeFeatureCaches({dir / "a.h5", dir / "b.h5"}, dir / "m.h5"); });
+  EXPECT_NE(message.find("row '" + set.rows[3].id + "'"), std::string::npos) << message;
+  EXPECT_NE(message.find("augmentation 'flip' vs ''"), std::string::npos) << message;
+}
+
+TEST(FeatureExtractionTest, AugmentAddsMirrorRowsAndARunWithoutDropsThem) {
+  TemporaryDirectory dir;
+  MakeDataset(dir / "data", 7);
+  WriteGroupsFile(dir / "groups.csv", dir / "data", 7, "");
+  FeatureExtractionOptions options = Options(dir / "data", dir / "cache.h5");
+  options.dataset_options.groups_file = dir / "groups.csv";
+  FeatureExtractionSummary summary = ExtractFeatures(options, FakeFactory());
+  EXPECT_EQ(summary.rows_written, 21u);
+  EXPECT_EQ(summary.BriefReport().find("augment"), std::string::npos);
+
+  // The cache made without gains the mirror rows; only they are computed.
+  FeatureExtractionOptions augmented = options;
+  augmented.dataset_options.augmentation = Augmentation::kFlip;
+  summary = ExtractFeatures(augmented, FakeFactory());
+  EXPECT_EQ(summary.dataset_images, 42u);
+  EXPECT_EQ(summary.augmented_images, 21u);
+  EXPECT_EQ(summary.rows_computed, 21u);
+  EXPECT_EQ(summary.rows_reused, 21u);
+  EXPECT_EQ(summary.rows_written, 42u);
+  EXPECT_EQ(summary.rows_augmented, 21u);
+  EXPECT_EQ(summary.ToJson()["rows_augmented"], 21);
+  EXPECT_NE(summary.BriefReport().find("  augment  flip: 21 of the images are mirror images, 21 "
+                                       "rows of them in the cache (training rows only)\n"),
+            std::string::npos)
+      << summary.BriefReport();
+  const FeatureSet set = LoadFeatureCache(dir / "cache.h5");
+  std::map<std::string, const FeatureRow*> by_id;
+  for (const FeatureRow& row : set.rows) by_id[row.id] = &row;
+  for (const FeatureRow& row : set.rows) {
+    if (row.augmentation.empty()) continue;
+    EXPECT_EQ(row.augmentation, "flip");
+    const FeatureRow& original = *by_id.at(OriginalImageId(row.id, "flip"));
+    EXPECT_EQ(row.group, original.group) << row.id;
+    EXPECT_EQ(row.label, original.label) << row.id;
+    EXPECT_EQ(row.split, original.split) << row.id;
+    EXPECT_EQ(row.sha256, original.sha256) << row.id;
+    EXPECT_EQ(row.path, original.path) << row.id;
+  }
+  EXPECT_EQ(by_id.at("train/forklift/img1.png#flip")->group, "forklift-0");
+  EXPECT_EQ(by_id.at("train/forklift/img5.png#flip")->group, "");  // Not in the groups file.
+
+  // Up to date: nothing is computed or written.
+  summary = ExtractFeatures(augmented, FakeFactory());
+  EXPECT_FALSE(summary.cache_written);
+  EXPECT_EQ(summary.rows_computed, 0u);
+
+  // A run without --augment drops them again, and says so.
+  summary = ExtractFeatures(options, FakeFactory());
+  EXPECT_EQ(summary.rows_dropped, 21u);
+  EXPECT_EQ(summary.derived_dropped, 21u);
+  EXPECT_EQ(summary.rows_written, 21u);
+  EXPECT_NE(summary.BriefReport().find("21 dropped (21 derived rows: this run has no such "
+                                       "--augment)"),
+            std::string::npos)
+      << summary.BriefReport();
+  EXPECT_EQ(CountAugmented(LoadFeatureCache(dir / "cache.h5").rows), 0u);
+}
+
+TEST(FeatureExtractionTest, MirrorRowsSurviveTheJournalAndShardMerges) {
+  TemporaryDirectory dir;
+  MakeDataset(dir / "data", 12);
+  auto flipped = [&](const fs::path& output) {
+    FeatureExtractionOptions options = Options(dir / "data", output);
+    options.dataset_options.augmentation = Augmentation::kFlip;
+    return options;
+  };
+  ExtractFeatures(flipped(dir / "clean.h5"), FakeFactory());
+  const FeatureSet clean = LoadFeatureCache(dir / "clean.h5");
+  EXPECT_EQ(CountAugmented(clean.rows), 36u);
+
+  CancellationToken token;
+  CancelAfter progress(token, 3);
+  EXPECT_THROW(ExtractFeatures(flipped(dir / "cache.h5"), FakeFactory(), &progress, &token),
+               CancelledError);
+  const auto resumed = ExtractFeatures(flipped(dir / "cache.h5"), FakeFactory());
+  EXPECT_GT(resumed.rows_resumed, 0u);
+  EXPECT_TRUE(SameFeatureSet(LoadFeatureCache(dir / "cache.h5"), clean));
+
+  // A mirror image is computed in its original's shard, so each shard trains on its own.
+  std::vector<fs::path> shards;
+  for (int k = 0; k < 3; ++k) {
+    FeatureExtractionOptions options = flipped(dir / ("part" + std::to_string(k) + ".h5"));
+    options.shard = std::to_string(k) + "/3";
+    ExtractFeatures(options, FakeFactory());
+    std::set<std::string> ids;
+    for (const FeatureRow& row : LoadFeatureCache(options.output).rows) ids.insert(row.id);
+    for (const std::string& id : ids) {
+      EXPECT_EQ(ids.count(id.find('#') == std::string::npos ? id + "#flip"
+                                                             : OriginalImageId(id, "flip")),
+                1u)
+          << id << " without its twin in shard " << options.shard;
+    }
+    shards.push_back(options.output);
+  }
+  MergeFeatureCaches(shards, dir / "merged.h5");
+  EXPECT_TRUE(SameFeatureSet(LoadFeatureCache(dir / "merged.h5"), clean));
+}
+
+// The features of a mirror row are those of the mirrored file: HOG, whose cells see left from
+// right, on an image and on its mirror image written as a second file.
+TEST(FeatureExtractionTest, AMirrorRowHasTheFeaturesOfTheMirroredImage) {
+  TemporaryDirectory dir;
+  testing::WriteRandomPng(dir / "data/train/forklift/a.png", 3, 40, 70);
+  testing::WriteRandomPng(dir / "data/train/human/b.png", 4, 40, 70);
+  cv::Mat mirrored;
+  cv::flip(cv::imread((dir / "data/train/forklift/a.png").string()), mirrored, 1);
+  ASSERT_TRUE(cv::imwrite((dir / "data/train/forklift/mirrored.png").string(), mirrored));
+  FeatureExtractionOptions options = Options(dir / "data", dir / "hog.h5");
+  options.dataset_options.augmentation = Augmentation::kFlip;
+  ExtractFeatures(options, [] { return std::make_unique<HogFeatureExtractor>(); });
+  const FeatureSet set = LoadFeatureCache(dir / "hog.h5");
+  std::map<std::string, int> row_of;
+  for (size_t i = 0; i < set.rows.size(); ++i) row_of[set.rows[i].id] = static_cast<int>(i);
+  const auto features = [&](const std::string& id) {
+    return cv::Mat(set.features.row(row_of.at(id)));
+  };
+  const cv::Mat flip = features("train/forklift/a.png#flip");
+  EXPECT_EQ(cv::norm(flip, features("train/forklift/mirrored.png"), cv::NORM_INF), 0.0);
+  EXPECT_EQ(cv::norm(features("train/forklift/mirrored.png#flip"),
+                     features("train/forklift/a.png"),
+                     cv::NORM_INF),
+            0.0);
+  EXPECT_GT(cv::norm(flip, features("train/forklift/a.png"), cv::NORM_INF), 0.01);
 }
 
 }  // namespace

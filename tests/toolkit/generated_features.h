@@ -72,4 +72,29 @@ inline FeatureSet GeneratedFeatures(const GeneratedFeaturesOptions& options = {}
   return set;
 }
 
+// `set` with a derived "flip" row right after each row (augmentation "flip", id "<id>#flip",
+// the same path, class, split, SHA-256 and group), as `woc features --augment flip` makes them;
+// its features are the original's plus `noise` times a standard normal draw (seeded).
+inline FeatureSet WithMirrorRows(const FeatureSet& set, double noise = 0.3, uint64_t seed = 11) {
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> normal(0.0, 1.0);
+  FeatureSet out = set;
+  out.rows.clear();
+  out.features.create(2 * set.features.rows, set.features.cols, CV_32F);
+  for (size_t i = 0; i < set.rows.size(); ++i) {
+    const int r = static_cast<int>(i);
+    FeatureRow mirror = set.rows[i];
+    mirror.id += "#flip";
+    mirror.augmentation = "flip";
+    out.rows.push_back(set.rows[i]);
+    out.rows.push_back(std::move(mirror));
+    set.features.row(r).copyTo(out.features.row(2 * r));
+    for (int j = 0; j < set.features.cols; ++j) {
+      out.features.at<float>(2 * r + 1, j) =
+          static_cast<float>(set.features.at<float>(r, j) + noise * normal(rng));
+    }
+  }
+  return out;
+}
+
 }  // namespace woc::testing

@@ -210,6 +210,89 @@ TEST(ImageDatasetTest, GroupsFileGivesFolderImagesTheirPhoto) {
   EXPECT_EQ(both.groups_file.images_unlisted, 4u);
 }
 
+TEST(ImageDatasetTest, FlipAugmentationAddsAMirrorTwinInTheOriginalsGroup) {
+  TemporaryDirectory dir;
+  MakeCropFolders(dir / "crops");
+  WriteTextFile(dir / "crops.csv",
+                "path,photo\ncrops/train/forklift/a.png,fk:1\ncrops/train/forklift/b.png,fk:1\n");
+  ImageDatasetOptions options;
+  options.groups_file = dir / "crops.csv";
+  const ImageDataset plain = ReadImageDataset(dir / "crops", options);
+  options.augmentation = Augmentation::kFlip;
+  const ImageDataset dataset = ReadImageDataset(dir / "crops", options);
+  ASSERT_EQ(dataset.images.size(), 2 * plain.images.size());
+  for (size_t i = 0; i < plain.images.size(); ++i) {
+    const DatasetImage& original = dataset.images[2 * i];
+    const DatasetImage& twin = dataset.images[2 * i + 1];
+    EXPECT_EQ(original.id, plain.images[i].id);
+    EXPECT_EQ(original.augmentation, "");
+    EXPECT_EQ(original.group, plain.images[i].group);
+    EXPECT_EQ(twin.id, original.id + "#flip");
+    EXPECT_EQ(twin.augmentation, "flip");
+    EXPECT_EQ(twin.path, original.path);
+    EXPECT_EQ(twin.relative_path, original.relative_path);
+    EXPECT_EQ(twin.class_name, original.class_name);
+    EXPECT_EQ(twin.label, original.label);
+    EXPECT_EQ(twin.split, original.split);
+    EXPECT_EQ(twin.sha256, original.sha256);
+    // The groups file's photo; an image without one has none, and so has its twin (training
+    // ties a twin to its original's fold by id, groups or not: svm_training.h).
+    EXPECT_EQ(twin.group, original.group) << twin.id;
+    EXPECT_EQ(OriginalImageId(twin.id, twin.augmentation), original.id);
+  }
+  ASSERT_EQ(dataset.images[3].id, "train/forklift/a.png#flip");
+  EXPECT_EQ(dataset.images[3].group, "fk:1");
+  ASSERT_EQ(dataset.images[1].id, "test/pallet/d.png#flip");
+  EXPECT_EQ(dataset.images[1].group, "");
+
+  // The index form, and ids whose twins do not sort right after them.
+  const std::string sha = Sha256Hex("x");
+  auto record = [&](const std::string& id, const std::string& group) {
+    return "{\"id\":\"" + id + "\",\"class\":\"pallet\",\"split\":\"train\",\"path\":\"" + id +
+           ".png\",\"sha256\":\"" + sha + "\",\"group\":\"" + group + "\"}\n";
+  };
+  WriteTextFile(dir / "index/index.jsonl", record("a", "p") + record("a!b", ""));
+  ImageDatasetOptions flip;
+  flip.augmentation = Augmentation::kFlip;
+  std::vector<std::pair<std::string, std::string>> ids;
+  for (const DatasetImage& image : ReadImageDataset(dir / "index", flip).images) {
+    ids.emplace_back(image.id, image.group);
+  }
+  EXPECT_EQ(ids,
+            (std::vector<std::pair<std::string, std::string>>{
+                {"a", "p"}, {"a!b", ""}, {"a!b#flip", ""}, {"a#flip", "p"}}));
+
+  // An image whose id is another's twin's is refused, naming both.
+  WriteTextFile(dir / "index/index.jsonl", record("a", "") + record("a#flip", ""));
+  EXPECT_EQ(ReadImageDataset(dir / "index").images.size(), 2u);
+  const std::string message =
+      testing::ErrorMessage([&] { ReadImageDataset(dir / "index", flip); });
+  EXPECT_NE(message.find("image 'a#flip': expected no image id ending in \"#flip\" (the ids of "
+                         "the mirror images of --augment flip), found image 'a#flip' beside "
+                         "image 'a'"),
+            std::string::npos)
+      << message;
+  EXPECT_NE(message.find("index.jsonl"), std::string::npos) << message;
+}
+
+TEST(ImageDatasetTest, AugmentationNamesAndIdsGoBothWays) {
+  EXPECT_EQ(ToString(Augmentation::kNone), "none");
+  EXPECT_EQ(ToString(Augmentation::kFlip), "flip");
+  EXPECT_EQ(AugmentationFromString("flip"), Augmentation::kFlip);
+  EXPECT_EQ(AugmentationFromString("none"), Augmentation::kNone);
+  const std::string message = testing::ErrorMessage([] { AugmentationFromString("mirror"); });
+  EXPECT_NE(message.find("expected an augmentation (none, flip), found 'mirror'"),
+            std::string::npos)
+      << message;
+  EXPECT_THROW(AugmentationFromString("mirror"), UsageError);
+  EXPECT_EQ(AugmentedImageId("a/b.png", Augmentation::kFlip), "a/b.png#flip");
+  EXPECT_EQ(AugmentedImageId("a/b.png", Augmentation::kNone), "a/b.png");
+  EXPECT_EQ(OriginalImageId("a/b.png#flip", "flip"), "a/b.png");
+  EXPECT_EQ(OriginalImageId("a/b.png", ""), "a/b.png");
+  EXPECT_EQ(OriginalImageId("a/b.png", "flip"), "");
+  EXPECT_EQ(OriginalImageId("#flip", "flip"), "");
+}
+
 TEST(ImageDatasetTest, RefusesBadGroupsFilesNamingTheFileAndLine) {
   TemporaryDirectory dir;
   MakeCropFolders(dir / "crops");

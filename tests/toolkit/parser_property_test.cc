@@ -193,12 +193,16 @@ TEST(ParserPropertyTest, SeedsParse) {
     EXPECT_NO_THROW(ParseLabels(seed, "seed", frames)) << seed;
   }
   for (const std::string& seed : ReadCorpus("recording_lists", /*valid_only=*/true)) {
-    // A seed is either an rgb.txt / depth.txt or an associations.txt.
+    // A seed is an rgb.txt / depth.txt, an associations.txt or a groundtruth.txt.
     size_t entries = 0;
     try {
       entries = ParseTimestampList(seed, "seed").size();
     } catch (const InputError&) {
-      entries = ParseAssociations(seed, "seed").size();
+      try {
+        entries = ParseAssociations(seed, "seed").size();
+      } catch (const InputError&) {
+        entries = ParseTrajectory(seed, "seed").size();
+      }
     }
     EXPECT_GT(entries, 0u) << seed;
   }

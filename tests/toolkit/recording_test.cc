@@ -1,5 +1,7 @@
 #include "woc/toolkit/recording.h"
 
+#include <Eigen/Geometry>
+#include <cmath>
 #include <gtest/gtest.h>
 #include <opencv2/imgcodecs.hpp>
 
@@ -7,6 +9,7 @@
 #include "test_support.h"
 
 #include "woc/runtime/error.h"
+#include "woc/runtime/file_reading.h"
 
 namespace woc {
 namespace {
@@ -241,6 +244,145 @@ TEST(RecordingTest, ParsersReadTextAsOpenReadsFiles) {
   EXPECT_TRUE(labels[0].empty());
   ASSERT_EQ(labels[1].size(), 1u);
   EXPECT_EQ(labels[1][0].box_rgb->height, 4);
+}
+
+// calibration.json of a camera 1 m above the floor looking along the vehicle's x axis.
+Calibration TruckCalibration() {
+  Calibration calibration = SmallCalibration();
+  calibration.vehicle_from_camera.rotation << 0, 0, 1, -1, 0, 0, 0, -1, 0;
+  calibration.vehicle_from_camera.translation = Eigen::Vector3d(0, 0, 1.0);
+  return calibration;
+}
+
+// groundtruth.txt at 100 Hz from `from_s` to `to_s`: the truck at x = 2 (t - 1000) m, turned
+// by 0.1 rad, seen as the camera's poses.
+std::string TruckTrajectory(const Calibration& calibration, double from_s, double to_s) {
+  std::vector<RecordingPose> poses;
+  for (double t = from_s; t <= to_s + 1e-9; t += 0.01) {
+    RigidTransform world_from_vehicle;
+    world_from_vehicle.rotation = Eigen::AngleAxisd(0.1, Eigen::Vector3d::UnitZ()).matrix();
+    world_from_vehicle.translation = Eigen::Vector3d(2 * (t - 1000), 0.5, 0);
+    poses.push_back({t, world_from_vehicle * calibration.vehicle_from_camera, 0});
+  }
+  testing::TemporaryDirectory dir;
+  WriteTrajectory(dir / "groundtruth.txt", poses);
+  return ReadFile(dir / "groundtruth.txt");
+}
+
+TEST(RecordingTest, ReadsCameraPosesAsTruckPosesMatchedByTimestamp) {
+  testing::TemporaryDirectory dir;
+  WriteRecording(dir.path(), 3);  // Frames at 1000.0, 1000.1, 1000.2 s.
+  const Calibration calibration = TruckCalibration();
+  SaveCalibration(calibration, dir / "calibration.json");
+  testing::WriteTextFile(dir / "groundtruth.txt", TruckTrajectory(calibration, 999.95, 1000.25));
+  const Recording recording = Recording::Open(dir.path());
+  ASSERT_TRUE(recording.has_poses()) << recording.pose_note();
+  EXPECT_EQ(recording.pose_note(), "");
+  const RigidTransform* pose = recording.world_from_vehicle(1);
+  ASSERT_NE(pose, nullptr);
+  EXPECT_NEAR(pose->translation.x(), 0.2, 1e-5);
+  EXPECT_NEAR(pose->translation.y(), 0.5, 1e-5);
+  EXPECT_NEAR(pose->translation.z(), 0.0, 1e-5);
+  EXPECT_NEAR(std::atan2(pose->rotation(1, 0), pose->rotation(0, 0)), 0.1, 1e-6);
+  EXPECT_NEAR(pose->rotation(2, 2), 1.0, 1e-9);  // Up is up.
+  // The camera pose as the file has it: 1 m above the truck.
+  EXPECT_NEAR(recording.world_from_camera(2)->translation.z(), 1.0, 1e-5);
+}
+
+TEST(RecordingTest, PosesThatDoNotFitTheFramesAreLeftOutWithANote) {
+  testing::TemporaryDirectory dir;
+  WriteRecording(dir.path(), 3);
+  const Calibration calibration = TruckCalibration();
+  SaveCalibration(calibration, dir / "calibration.json");
+  // Poses for the first two frames only.
+  testing::WriteTextFile(dir / "groundtruth.txt", TruckTrajectory(calibration, 999.95, 1000.15));
+  Recording recording = Recording::Open(dir.path());
+  EXPECT_FALSE(recording.has_poses());
+  EXPECT_EQ(recording.world_from_vehicle(0), nullptr);
+  EXPECT_EQ(recording.size(), 3u);  // The frames are all there.
+  EXPECT_NE(recording.pose_note().find("groundtruth.txt: no pose within 0.02 s of frame 2 "
+                                       "(rgb/2.png, t = 1000.2 s; nearest: line 23"),
+            std::string::npos)
+      << recording.pose_note();
+  // Camera poses taken for the truck's (the calibration's extrinsics forgotten) lean 90 degrees;
+  // line 8 is the pose of frame 0 (two comment lines, then 1000 s is the sixth pose).
+  SaveCalibration(SmallCalibration(), dir / "calibration.json");
+  testing::WriteTextFile(dir / "groundtruth.txt", TruckTrajectory(calibration, 999.95, 1000.25));
+  recording = Recording::Open(dir.path());
+  EXPECT_FALSE(recording.has_poses());
+  EXPECT_NE(recording.pose_note().find("groundtruth.txt:8: the truck's up axis"),
+            std::string::npos)
+      << recording.pose_note();
+  EXPECT_NE(recording.pose_note().find("leans 90 degrees"), std::string::npos)
+      << recording.pose_note();
+  // A file without poses.
+  testing::WriteTextFile(dir / "groundtruth.txt", "# nothing\n");
+  EXPECT_EQ(Recording::Open(dir.path()).pose_note(), (dir / "groundtruth.txt").string() + ": no poses");
+}
+
+TEST(RecordingTest, BadTrajectoryLinesNameFileAndLine) {
+  testing::TemporaryDirectory dir;
+  WriteRecording(dir.path(), 2);
+  auto open = [&] { Recording::Open(dir.path()); };
+  testing::WriteTextFile(dir / "groundtruth.txt", "# t x y z qx qy qz qw\n1000 0 0 1 0 0 0\n");
+  ExpectInputError(open, "groundtruth.txt", 2, "\"timestamp tx ty tz qx qy qz qw\", found 7");
+  testing::WriteTextFile(dir / "groundtruth.txt", "1000 0 0 1 0 0 0 1\n1000.1 0 0 1 0 0 0 2\n");
+  ExpectInputError(open, "groundtruth.txt", 2, "expected a unit quaternion qx qy qz qw");
+  testing::WriteTextFile(dir / "groundtruth.txt", "1000 0 nan 1 0 0 0 1\n");
+  ExpectInputError(open, "groundtruth.txt", 1, "expected a translation in metres, found 'nan'");
+  testing::WriteTextFile(dir / "groundtruth.txt", "1000.1 0 0 1 0 0 0 1\n1000 0 0 1 0 0 0 1\n");
+  ExpectInputError(open, "groundtruth.txt", 2, "increasing order");
+  // A quaternion within 1 % of unit length is normalised.
+  const std::vector<RecordingPose> poses =
+      ParseTrajectory("1 1 2 3 0 0 0.7071 0.7071\n", "groundtruth.txt");
+  ASSERT_EQ(poses.size(), 1u);
+  EXPECT_NEAR(poses[0].world_from_camera.rotation(1, 0), 1.0, 1e-9);
+  EXPECT_NO_THROW(poses[0].world_from_camera.Check("test", "pose"));
+}
+
+TEST(RecordingTest, LabelsCarryObjectIds) {
+  testing::TemporaryDirectory dir;
+  WriteRecording(dir.path(), 2);
+  testing::WriteTextFile(dir / "labels.json", R"({"frames": [
+      {"rgb": "rgb/0.png", "objects": [{"class": "human", "box_rgb": [1, 2, 3, 4], "object": 7},
+                                       {"class": "pallet", "box_rgb": [9, 2, 3, 4], "object": 0}]},
+      {"rgb": "rgb/1.png", "objects": [{"class": "human", "box_rgb": [2, 2, 3, 4], "object": 7}]}]})");
+  Recording recording = Recording::Open(dir.path());
+  EXPECT_TRUE(recording.labels_have_object_ids());
+  EXPECT_EQ(recording.labels(0)[0].object, 7);
+  EXPECT_EQ(recording.labels(0)[1].object, 0);
+  // They round-trip through LabelsToJson.
+  testing::WriteTextFile(
+      dir / "labels.json",
+      LabelsToJson(recording.frames(), {recording.labels(0), recording.labels(1)}).dump());
+  EXPECT_EQ(Recording::Open(dir.path()).labels(1)[0].object, 7);
+
+  // Without ids the labels are still read; only the count says so.
+  testing::WriteTextFile(dir / "labels.json", R"({"frames": [
+      {"rgb": "rgb/0.png", "objects": [{"class": "human", "box_rgb": [1, 2, 3, 4]},
+                                       {"class": "pallet", "box_rgb": [9, 2, 3, 4], "object": 1}]}]})");
+  recording = Recording::Open(dir.path());
+  EXPECT_FALSE(recording.labels_have_object_ids());
+  EXPECT_EQ(recording.labels_without_object_id(), 1u);
+  EXPECT_FALSE(recording.labels(0)[0].object.has_value());
+
+  const std::vector<std::pair<std::string, std::string>> bad = {
+      {R"({"frames": [{"rgb": "rgb/0.png", "objects": [
+          {"class": "human", "box_rgb": [1, 2, 3, 4], "object": -1}]}]})",
+       "frames[0].objects[0].object: expected an object id (an integer >= 0)"},
+      {R"({"frames": [{"rgb": "rgb/0.png", "objects": [
+          {"class": "human", "box_rgb": [1, 2, 3, 4], "object": 1.5}]}]})",
+       "frames[0].objects[0].object"},
+      {R"({"frames": [{"rgb": "rgb/0.png", "objects": [
+          {"class": "human", "box_rgb": [1, 2, 3, 4], "object": 3},
+          {"class": "pallet", "box_rgb": [5, 2, 3, 4], "object": 3}]}]})",
+       "frames[0].objects[1].object: expected each object id once per frame, found object 3 "
+       "again"},
+  };
+  for (const auto& [content, text] : bad) {
+    testing::WriteTextFile(dir / "labels.json", content);
+    ExpectInputError([&] { Recording::Open(dir.path()); }, "labels.json", 0, text);
+  }
 }
 
 TEST(RecordingTest, SaveCalibrationWritesACheckedFile) {

@@ -3,6 +3,7 @@
 #include "woc/toolkit/svm_training.h"
 
 #include <cmath>
+#include <functional>
 #include <gtest/gtest.h>
 #include <iostream>
 #include <libsvm/svm.h>
@@ -759,6 +760,169 @@ TEST(SvmTrainingTest, NoCrossValidationWithOneC) {
   const TrainedClassifier trained = TrainLinearSvm(set, options);
   EXPECT_TRUE(trained.summary.cross_validation.empty());
   EXPECT_EQ(trained.summary.chosen_c, 0.1);
+}
+
+// --- Derived rows (--augment flip) ---------------------------------------------------------
+
+bool SameModel(const LinearClassifier& a, const LinearClassifier& b) {
+  return a.weights() == b.weights() && a.bias() == b.bias();
+}
+
+TEST(SvmTrainingTest, WithoutAugmentDerivedRowsAreIgnored) {
+  const FeatureSet set = GroupedFeatures(3);
+  const FeatureSet mirrored = testing::WithMirrorRows(set);
+  const TrainedClassifier plain = TrainLinearSvm(set, FastOptions());
+  const TrainedClassifier ignoring = TrainLinearSvm(mirrored, FastOptions());
+  EXPECT_TRUE(SameModel(plain.classifier, ignoring.classifier));
+  EXPECT_EQ(ignoring.summary.chosen_c, plain.summary.chosen_c);
+  ASSERT_EQ(ignoring.summary.cross_validation.size(), plain.summary.cross_validation.size());
+  for (size_t g = 0; g < plain.summary.cross_validation.size(); ++g) {
+    EXPECT_EQ(ignoring.summary.cross_validation[g].fold_accuracy,
+              plain.summary.cross_validation[g].fold_accuracy);
+  }
+  EXPECT_EQ(ignoring.summary.rows, 180);
+  EXPECT_EQ(ignoring.summary.augmented_rows, 0);
+  EXPECT_EQ(ignoring.summary.augmented_rows_unused, 180);  // The test split's are not counted.
+  EXPECT_NE(ignoring.summary.BriefReport().find(
+                "180 derived rows of split 'train' not trained on (train with --augment to use "
+                "them)"),
+            std::string::npos)
+      << ignoring.summary.BriefReport();
+  EXPECT_EQ(plain.summary.BriefReport().find("derived"), std::string::npos);
+  EXPECT_EQ(CrossValidationFolds(mirrored, FastOptions()).fold,
+            CrossValidationFolds(set, FastOptions()).fold);
+}
+
+TEST(SvmTrainingTest, WithAugmentMirrorsTrainBesideTheirOriginalsAndAreNeverHeldOut) {
+  const FeatureSet set = testing::WithMirrorRows(GroupedFeatures(3));
+  TrainingOptions options = FastOptions();
+  options.augment = Augmentation::kFlip;
+  const TrainedClassifier trained = TrainLinearSvm(set, options, "cache.h5");
+  const TrainingSummary& summary = trained.summary;
+  EXPECT_EQ(summary.rows, 180);
+  EXPECT_EQ(summary.augmented_rows, 180);
+  EXPECT_EQ(summary.augmented_rows_unused, 0);
+  EXPECT_EQ(summary.fold_rows[0] + summary.fold_rows[1] + summary.fold_rows[2], 180);
+  EXPECT_NE(summary.BriefReport().find("+ 180 flip rows (derived from training rows) in every "
+                                       "training fold and the final model; never held out"),
+            std::string::npos)
+      << summary.BriefReport();
+  EXPECT_EQ(summary.ToJson()["augmented_rows"], 180);
+  EXPECT_EQ(summary.ToJson()["options"]["augment"], "flip");
+  EXPECT_EQ(TrainingOptions().ToJson()["augment"], "none");
+
+  // The folds are those of the originals alone; no derived row is named in them.
+  const FoldAssignment folds = CrossValidationFolds(set, options);
+  EXPECT_EQ(folds.fold, CrossValidationFolds(GroupedFeatures(3), FastOptions()).fold);
+  for (const std::string& id : folds.ids) EXPECT_EQ(id.find('#'), std::string::npos) << id;
+
+  // Each fold, redone by hand: trained on the originals outside it and on the mirrors whose
+  // original is outside it, scored on the originals in it, gives the summary's accuracy.
+  std::map<std::string, int> fold_of;
+  for (size_t i = 0; i < folds.ids.size(); ++i) fold_of[folds.ids[i]] = folds.fold[i];
+  for (size_t g = 0; g < options.c_grid.size(); ++g) {
+    for (int f = 0; f < options.folds; ++f) {
+      std::vector<int> original, derived, held_out;
+      for (size_t r = 0; r < set.rows.size(); ++r) {
+        const FeatureRow& row = set.rows[r];
+        if (row.split != "train") continue;
+        const int fold = fold_of.at(OriginalImageId(row.id, row.augmentation));
+        if (!row.augmentation.empty()) {
+          if (fold != f) derived.push_back(static_cast<int>(r));
+        } else {
+          (fold == f ? held_out : original).push_back(static_cast<int>(r));
+        }
+      }
+      original.insert(original.end(), derived.begin(), derived.end());
+      cv::Mat x;
+      std::vector<int> labels;
+      for (const int r : original) {
+        x.push_back(set.features.row(r));
+        labels.push_back(set.rows[static_cast<size_t>(r)].label);
+      }
+      const LinearClassifier model =
+          TrainLinearSvmAtC(x, labels, set.class_names, options.c_grid[g], options);
+      int correct = 0;
+      for (const int r : held_out) {
+        const int predicted = model.PredictClasses(set.features.row(r))[0];
+        correct += predicted == set.rows[static_cast<size_t>(r)].label ? 1 : 0;
+      }
+      EXPECT_DOUBLE_EQ(summary.cross_validation[g].fold_accuracy[static_cast<size_t>(f)],
+                       static_cast<double>(correct) / static_cast<double>(held_out.size()))
+          << "C " << options.c_grid[g] << " fold " << f;
+    }
+  }
+  EXPECT_FALSE(SameModel(trained.classifier, TrainLinearSvm(set, FastOptions()).classifier));
+}
+
+// Classes without any signal in 300 dimensions: a model scores above chance on a held-out row
+// only when a near-copy of it was trained on. With the mirrors kept in their original's fold,
+// cross-validation stays near chance, with or without photo groups, for each seed; the same
+// near-copies as ordinary rows dealt by row leak, and the check sees it.
+TEST(SvmTrainingTest, AMirrorNeverTrainsAFoldThatHoldsItsOriginalOut) {
+  testing::GeneratedFeaturesOptions noise;
+  noise.separation = 0;
+  noise.dimension = 300;
+  noise.train_per_class = {30, 30, 30};
+  noise.test_per_class = {3, 3, 3};
+  TrainingOptions options = FastOptions();
+  options.c_grid = {100};
+  options.folds = 5;  // A pair dealt by row is split 4 times in 5.
+  options.augment = Augmentation::kFlip;
+  for (const uint64_t seed : {1, 2, 3}) {
+    noise.seed = seed;
+    options.seed = seed;
+    const FeatureSet base = testing::GeneratedFeatures(noise);
+    FeatureSet grouped_base = base;  // Three crops of a class per photo.
+    std::map<int, int> seen;
+    for (FeatureRow& row : grouped_base.rows) {
+      row.group = std::to_string(row.label) + "-" + std::to_string(seen[row.label]++ / 3);
+    }
+    const FeatureSet set = testing::WithMirrorRows(base, 0.01, seed);
+    const FeatureSet grouped = testing::WithMirrorRows(grouped_base, 0.01, seed);
+    for (const FeatureSet* candidate : {&set, &grouped}) {
+      const TrainingSummary summary = TrainLinearSvm(*candidate, options).summary;
+      EXPECT_EQ(summary.augmented_rows, 90);
+      EXPECT_LT(summary.cross_validation[0].accuracy, 0.55) << "seed " << seed;
+    }
+    FeatureSet leaking = set;
+    for (FeatureRow& row : leaking.rows) row.augmentation = "";
+    const double leaked = TrainLinearSvm(leaking, options).summary.cross_validation[0].accuracy;
+    EXPECT_GT(leaked, 0.7) << "seed " << seed;
+  }
+}
+
+TEST(SvmTrainingTest, DerivedRowsMustNameTheirOriginalAndShareItsClass) {
+  const FeatureSet good = testing::WithMirrorRows(testing::GeneratedFeatures());
+  TrainingOptions options = FastOptions();
+  options.augment = Augmentation::kFlip;
+  const auto refusal = [&](const std::function<void(FeatureSet&)>& change) {
+    FeatureSet set = good;
+    change(set);
+    return testing::ErrorMessage([&] { TrainLinearSvm(set, options, "cache.h5"); });
+  };
+  EXPECT_NE(refusal([](FeatureSet& set) { set.rows[1].id = "train-forklift-0-mirrored"; })
+                .find("cache.h5: row 'train-forklift-0-mirrored': expected the id of a 'flip' "
+                      "row to end in \"#flip\" after its original's"),
+            std::string::npos);
+  EXPECT_NE(refusal([](FeatureSet& set) { set.rows[1].label = 2; })
+                .find("row 'train-forklift-0#flip': expected the class of its original "
+                      "'train-forklift-0' ('forklift'), found 'human'"),
+            std::string::npos);
+  // A mirror whose original is not a training row (its image failed, or it is of another
+  // split), or of an augmentation not asked for, is left out and counted.
+  FeatureSet orphans = good;
+  orphans.rows[0].split = "test";
+  orphans.rows[3].augmentation = "rotate";
+  orphans.rows[3].id = "train-forklift-1#rotate";
+  const TrainingSummary summary = TrainLinearSvm(orphans, options).summary;
+  EXPECT_EQ(summary.rows, 179);
+  EXPECT_EQ(summary.augmented_rows, 178);
+  EXPECT_EQ(summary.augmented_rows_unused, 2);
+  EXPECT_NE(summary.BriefReport().find("2 derived rows of split 'train' not trained on (not of "
+                                       "--augment flip, or without their original)"),
+            std::string::npos)
+      << summary.BriefReport();
 }
 
 TEST(SvmTrainingTest, CancellationStopsTraining) {

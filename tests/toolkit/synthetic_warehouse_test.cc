@@ -1,11 +1,13 @@
 #include "woc/toolkit/synthetic_warehouse.h"
 
 #include <gtest/gtest.h>
+#include <map>
 
 #include "error_message.h"
 #include "test_support.h"
 
 #include "woc/runtime/error.h"
+#include "woc/runtime/file_reading.h"
 #include "woc/toolkit/atomic_file.h"
 #include "woc/toolkit/recording.h"
 
@@ -61,6 +63,69 @@ TEST(SyntheticWarehouseTest, WritesALoadableLabelledRecordingDeterministically) 
   EXPECT_EQ(crops, counted);
 }
 
+TEST(SyntheticWarehouseTest, MotionIsOneDriveWithPosesAndObjectIds) {
+  testing::TemporaryDirectory dir;
+  SynthOptions options;
+  options.motion = true;
+  options.frames = 24;
+  options.frame_rate_hz = 10;
+  options.seed = 2;
+  options.crops = false;
+  const SynthSummary first = WriteSyntheticWarehouse(dir / "a", options);
+  WriteSyntheticWarehouse(dir / "b", options);
+  for (const char* file :
+       {"recording/labels.json", "recording/groundtruth.txt", "recording/depth/00020.png"}) {
+    EXPECT_EQ(ReadFile(dir / "a" / file), ReadFile(dir / "b" / file)) << file;
+  }
+  EXPECT_TRUE(first.motion);
+  EXPECT_GE(first.truck_speed_mps, 1.0);
+  EXPECT_LE(first.truck_speed_mps, 2.0);
+  EXPECT_NE(first.BriefReport().find("drive at"), std::string::npos);
+
+  const Recording recording = Recording::Open(dir / "a" / "recording");
+  ASSERT_TRUE(recording.has_poses()) << recording.pose_note();
+  ASSERT_TRUE(recording.labels_have_object_ids());
+  // The truck stands through the two teach-in frames, then drives at the summary's speed; the
+  // timestamps say when.
+  for (size_t i = 0; i < recording.size(); ++i) {
+    const double drive_s = i < 2 ? 0 : (static_cast<double>(i) - 2) / 10;
+    EXPECT_NEAR(recording.frames()[i].rgb_timestamp_s, 1 + static_cast<double>(i) / 10, 1e-6);
+    EXPECT_NEAR(recording.world_from_vehicle(i)->translation.x(),
+                first.truck_speed_mps * drive_s,
+                1e-5);
+  }
+  // Seen from the world, a pallet stands still and nothing moves faster than 2 m/s: the poses
+  // and the labels' vehicle-frame boxes agree, and each id is one object throughout.
+  std::map<int64_t, std::pair<size_t, Eigen::Vector3d>> last_seen;
+  size_t labels = 0;
+  for (size_t i = 0; i < recording.size(); ++i) {
+    for (const LabelledObject& label : recording.labels(i)) {
+      ++labels;
+      const Eigen::Vector3d center = *recording.world_from_vehicle(i) * label.box_vehicle->Center();
+      const auto previous = last_seen.find(*label.object);
+      if (previous != last_seen.end()) {
+        const double seconds = static_cast<double>(i - previous->second.first) / 10;
+        const double moved = (center - previous->second.second).head<2>().norm();
+        if (label.class_name == "pallet") {
+          EXPECT_LT(moved, 1e-4) << "pallet " << *label.object << " frame " << i;
+        }
+        EXPECT_LE(moved, 2.0 * seconds + 0.3) << "object " << *label.object << " frame " << i;
+      }
+      last_seen[*label.object] = {i, center};
+    }
+  }
+  EXPECT_GE(last_seen.size(), 3u);
+  EXPECT_GE(labels, 20u);
+
+  // Without motion nothing of it is written.
+  options.motion = false;
+  WriteSyntheticWarehouse(dir / "c", options);
+  EXPECT_FALSE(std::filesystem::exists(dir / "c" / "recording" / "groundtruth.txt"));
+  EXPECT_EQ(ReadFile(dir / "c" / "recording" / "labels.json").find("\"object\""),
+            std::string::npos);
+  EXPECT_EQ(ReadFile(dir / "c" / "summary.json").find("motion"), std::string::npos);
+}
+
 TEST(SyntheticWarehouseTest, RefusesBadOptions) {
   SynthOptions options;
   options.frames = 0;
@@ -78,6 +143,13 @@ TEST(SyntheticWarehouseTest, RefusesBadOptions) {
   EXPECT_THROW(options.Check(), InputError);
   options = {};
   options.edge_dropout = 1.5;
+  EXPECT_THROW(options.Check(), InputError);
+  options = {};
+  options.min_speed_mps = 2.5;  // Above max_speed_mps.
+  const std::string speeds = testing::ErrorMessage([&] { options.Check(); });
+  EXPECT_NE(speeds.find("max_speed_mps"), std::string::npos) << speeds;
+  options = {};
+  options.frame_rate_hz = 0;
   EXPECT_THROW(options.Check(), InputError);
 }
 

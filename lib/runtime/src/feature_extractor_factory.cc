@@ -32,11 +32,29 @@ void FeatureExtractorOptions::Check() const {
 std::unique_ptr<FeatureExtractor> CreateFeatureExtractor(const FeatureExtractorOptions& options) {
   options.Check();
   if (options.model == "hog") return std::make_unique<HogFeatureExtractor>();
+  return CreateDnnFeatureExtractor(options, {options.layer});
+}
+
+std::unique_ptr<DnnFeatureExtractor> CreateDnnFeatureExtractor(
+    const FeatureExtractorOptions& options, const std::vector<std::string>& names) {
+  options.Check();
+  if (options.model == "hog") {
+    throw UsageError("model hog has one feature; several layers or recipes need a CNN model");
+  }
+  if (names.empty()) throw UsageError(ExpectedFound("a layer or recipe name", "none"));
   const std::filesystem::path path = FindModelDescription(options.model, options.model_search_path);
   const ModelDescription description = LoadModelDescription(path);
-  description.Recipe(options.layer);  // An unknown name is a usage error before any hashing.
   DnnExtractorOptions dnn_options;
-  if (!options.layer.empty()) dnn_options.layers.push_back(options.layer);
+  for (const std::string& name : names) {
+    // An unknown name is a usage error before any hashing.
+    const std::string resolved = description.Recipe(name).name;
+    for (const std::string& earlier : dnn_options.layers) {
+      if (description.Recipe(earlier).name == resolved) {
+        throw UsageError("the feature '" + resolved + "' is asked for twice");
+      }
+    }
+    dnn_options.layers.push_back(name.empty() ? resolved : name);
+  }
   dnn_options.batch_size = options.batch_size;
   dnn_options.threads = options.threads;
   dnn_options.engine = options.engine;

@@ -17,6 +17,7 @@
 #include "woc/runtime/sha256.h"
 #include "woc/toolkit/atomic_file.h"
 #include "woc/toolkit/feature_cache.h"
+#include "woc/toolkit/recipe_set.h"
 
 namespace woc {
 namespace {
@@ -207,13 +208,12 @@ struct TrainedCache {
   TrainedClassifier trained;
 };
 
-TrainedCache TrainOnCache(const std::filesystem::path& cache, const TrainingOptions& options,
-                          ProgressReporter* progress, const CancellationToken* cancel) {
+// One recipe of a cache (recipe_set.h: "" for a cache of one recipe), read for training.
+TrainedCache ReadForTraining(const std::filesystem::path& cache, const std::string& recipe) {
   TrainedCache result;
-  result.set = LoadFeatureCache(cache, &result.info);
+  result.set = SelectRecipe(LoadFeatureCache(cache, &result.info), recipe, cache.string());
   RequireUtf8Names(result.set, cache);
   result.sha256 = Sha256OfFile(cache);
-  result.trained = TrainLinearSvm(result.set, options, cache.string(), progress, cancel);
   return result;
 }
 
@@ -256,10 +256,30 @@ const CrossValidationPoint& ChosenPoint(const TrainingSummary& training) {
 TrainModelSummary TrainModelFromCache(const std::filesystem::path& cache,
                                       const std::filesystem::path& out,
                                       const TrainingOptions& options, ProgressReporter* progress,
-                                      const CancellationToken* cancel) {
+                                      const CancellationToken* cancel,
+                                      const std::string& recipe) {
   options.Check();
-  return WriteTrainedModel(TrainOnCache(cache, options, progress, cancel), cache, out, {});
+  TrainedCache input = ReadForTraining(cache, recipe);
+  input.trained = TrainLinearSvm(input.set, options, cache.string(), progress, cancel);
+  return WriteTrainedModel(input, cache, out, {});
 }
+
+namespace {
+
+// Every (cache, recipe) to choose among: each recipe of each cache, in the order given.
+std::vector<std::pair<std::filesystem::path, std::string>> FeatureChoices(
+    const std::vector<std::filesystem::path>& caches) {
+  std::vector<std::pair<std::filesystem::path, std::string>> choices;
+  for (const std::filesystem::path& cache : caches) {
+    const FeatureIdentity identity = ReadFeatureCacheInfo(cache).identity;
+    for (const FeatureIdentity& part : RecipeSetParts(identity, cache.string())) {
+      choices.emplace_back(cache, IsRecipeSet(identity) ? part.layer : "");
+    }
+  }
+  return choices;
+}
+
+}  // namespace
 
 TrainModelSummary TrainModelSelectingFeatures(const std::vector<std::filesystem::path>& caches,
                                               const std::filesystem::path& out,
@@ -267,29 +287,33 @@ TrainModelSummary TrainModelSelectingFeatures(const std::vector<std::filesystem:
                                               ProgressReporter* progress,
                                               const CancellationToken* cancel) {
   options.Check();
-  if (caches.size() < 2) {
-    throw UsageError(ExpectedFound("at least two feature caches to choose from",
-                                   std::to_string(caches.size())));
-  }
   if (options.folds < 2) {
     throw UsageError(ExpectedFound("cross-validation (--folds 2 or more) to choose the features",
                                    "--folds " + std::to_string(options.folds)));
   }
+  const auto choices = FeatureChoices(caches);
+  if (choices.size() < 2) {
+    throw UsageError(ExpectedFound("at least two feature caches or recipes to choose from",
+                                   std::to_string(choices.size())));
+  }
   TrainModelSummary summary;
   std::optional<TrainedCache> best;
   std::vector<std::string> first_ids;
-  for (size_t i = 0; i < caches.size(); ++i) {
-    TrainedCache candidate = TrainOnCache(caches[i], options, progress, cancel);
+  for (size_t i = 0; i < choices.size(); ++i) {
+    const std::filesystem::path& cache = choices[i].first;
+    TrainedCache candidate = ReadForTraining(cache, choices[i].second);
     const std::vector<std::string> ids = SplitIds(candidate.set, options.split);
     if (i == 0) first_ids = ids;
     if (ids != first_ids) {
       throw InputError(ExpectedFound("the same " + std::to_string(first_ids.size()) + " '" +
-                                         options.split + "' images as " + caches[0].string(),
+                                         options.split + "' images as " +
+                                         choices[0].first.string(),
                                      std::to_string(ids.size()) + " images, not all the same"),
-                       {caches[i].string()});
+                       {cache.string()});
     }
+    candidate.trained = TrainLinearSvm(candidate.set, options, cache.string(), progress, cancel);
     const CrossValidationPoint& point = ChosenPoint(candidate.trained.summary);
-    summary.candidates.push_back({caches[i], candidate.set.identity, point});
+    summary.candidates.push_back({cache, candidate.set.identity, point});
     const double best_score =
         summary.candidates[summary.chosen_candidate].cross_validation.balanced_accuracy;
     if (!best || point.balanced_accuracy > best_score) {
@@ -297,7 +321,8 @@ TrainModelSummary TrainModelSelectingFeatures(const std::vector<std::filesystem:
       best = std::move(candidate);
     }
   }
-  return WriteTrainedModel(*best, caches[summary.chosen_candidate], out, std::move(summary));
+  return WriteTrainedModel(*best, choices[summary.chosen_candidate].first, out,
+                           std::move(summary));
 }
 
 std::string TrainModelSummary::SelectionReport() const {

@@ -12,8 +12,10 @@
 #include "woc/runtime/classifier.h"
 #include "woc/runtime/error.h"
 #include "woc/runtime/json_input.h"
+#include "woc/runtime/log.h"
 #include "woc/runtime/sha256.h"
 #include "woc/toolkit/feature_cache.h"
+#include "woc/toolkit/recipe_set.h"
 
 namespace woc {
 namespace {
@@ -260,8 +262,14 @@ ModelEvaluation EvaluateModel(const ModelBundle& bundle,
     to_model[c] = classifier.ClassIndex(set.class_names[c]);
   }
   std::vector<int> rows;
+  size_t derived_skipped = 0;
   for (size_t i = 0; i < set.rows.size(); ++i) {
     if (set.rows[i].split != options.split) continue;
+    // A mirror image beside its original would count one crop twice.
+    if (!set.rows[i].augmentation.empty()) {
+      ++derived_skipped;
+      continue;
+    }
     if (to_model[set.rows[i].label] < 0) {
       std::string known;
       for (const std::string& name : classifier.class_names())
@@ -271,6 +279,11 @@ ModelEvaluation EvaluateModel(const ModelBundle& bundle,
                        {source, 0, "row '" + set.rows[i].id + "'"});
     }
     rows.push_back(static_cast<int>(i));
+  }
+  if (derived_skipped > 0) {
+    LogInfo("evaluation: skipped " + std::to_string(derived_skipped) +
+            " derived rows (--augment) of split '" + options.split + "' in " + source +
+            "; only the dataset's own images are scored");
   }
   if (rows.empty()) {
     throw InputError(ExpectedFound("rows of split '" + options.split + "'",
@@ -317,7 +330,11 @@ ModelEvaluation EvaluateModelOnCache(const std::filesystem::path& model,
                                      const EvaluationOptions& options) {
   options.Check();
   const ModelBundle bundle = LoadModelBundle(model);
-  const FeatureSet set = LoadFeatureCache(cache);
+  FeatureSet set = LoadFeatureCache(cache);
+  // A cache of several recipes (recipe_set.h) is evaluated on the one the model was trained on.
+  if (std::optional<FeatureSet> part = SelectRecipeByIdentity(set, bundle.feature, cache.string())) {
+    set = std::move(*part);
+  }
   ModelEvaluation evaluation = EvaluateModel(bundle, set, options, cache.string());
   evaluation.provenance.model_path = model.string();
   evaluation.provenance.data_path = cache.string();

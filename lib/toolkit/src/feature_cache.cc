@@ -15,6 +15,7 @@
 #include "woc/runtime/json_input.h"
 #include "woc/runtime/log.h"
 #include "woc/toolkit/atomic_file.h"
+#include "woc/toolkit/recipe_set.h"
 
 namespace woc {
 namespace {
@@ -256,7 +257,7 @@ void WriteCacheFile(const fs::path& path,
       H5Gcreate2(file.get(), "rows", H5P_DEFAULT, group_properties.get(), H5P_DEFAULT),
       H5Gclose,
       "H5Gcreate2");
-  std::vector<std::string> ids, paths, splits, digests, photo_groups;
+  std::vector<std::string> ids, paths, splits, digests, photo_groups, augmentations;
   std::vector<int32_t> labels;
   for (const FeatureRow& row : set.rows) {
     ids.push_back(row.id);
@@ -264,6 +265,7 @@ void WriteCacheFile(const fs::path& path,
     splits.push_back(row.split);
     digests.push_back(row.sha256);
     photo_groups.push_back(row.group);
+    augmentations.push_back(row.augmentation);
     labels.push_back(row.label);
   }
   WriteStrings(group.get(), "id", ids);
@@ -271,6 +273,7 @@ void WriteCacheFile(const fs::path& path,
   WriteStrings(group.get(), "split", splits);
   WriteStrings(group.get(), "sha256", digests);
   if (CountGroups(set.rows).rows_with_group > 0) WriteStrings(group.get(), "group", photo_groups);
+  if (CountAugmented(set.rows) > 0) WriteStrings(group.get(), "augmentation", augmentations);
   WriteLabels(group.get(), labels);
 }
 
@@ -497,6 +500,7 @@ class CacheReader {
     const std::vector<std::string> splits = Strings("/rows/split", info.rows, true);
     const std::vector<std::string> digests = Strings("/rows/sha256", info.rows, true);
     const std::vector<std::string> groups = OptionalStrings("/rows/group", info.rows);
+    const std::vector<std::string> augmentations = OptionalStrings("/rows/augmentation", info.rows);
     const std::vector<int32_t> labels = Labels(info.rows);
     set.identity = info.identity;
     set.int8 = info.int8;
@@ -510,6 +514,7 @@ class CacheReader {
       row.split = splits[i];
       row.sha256 = digests[i];
       row.group = groups[i];
+      row.augmentation = augmentations[i];
       row.label = labels[i];
       if (!seen.insert(row.id).second) {
         throw InputError(ExpectedFound("each row id once", "'" + row.id + "' twice"),
@@ -525,6 +530,7 @@ class CacheReader {
     const GroupCount group_count = CountGroups(set.rows);
     info.rows_with_group = group_count.rows_with_group;
     info.groups = group_count.groups;
+    info.rows_augmented = CountAugmented(set.rows);
     std::error_code error;
     info.file_size_bytes = fs::file_size(path_, error);
     return features;
@@ -581,6 +587,9 @@ std::string RowDifference(const FeatureRow& a,
   if (a.split != b.split) return "split '" + a.split + "' vs '" + b.split + "'";
   if (a.sha256 != b.sha256) return "sha256 " + a.sha256 + " vs " + b.sha256;
   if (a.group != b.group) return "group '" + a.group + "' vs '" + b.group + "'";
+  if (a.augmentation != b.augmentation) {
+    return "augmentation '" + a.augmentation + "' vs '" + b.augmentation + "'";
+  }
   return "";
 }
 
@@ -683,12 +692,26 @@ std::string FormatFeatureCacheInfo(const FeatureCacheInfo& info) {
       << "  model        " << info.identity.model_name << '\n'
       << "  model sha256 "
       << (info.identity.model_sha256.empty() ? "-" : info.identity.model_sha256) << '\n'
-      << "  layer        " << info.identity.layer << '\n'
-      << "  preprocessing " << info.identity.preprocessing << '\n'
-      << "  dimension    " << info.identity.dimension << '\n'
+      << "  layer        " << info.identity.layer << '\n';
+  if (IsRecipeSet(info.identity)) {
+    // Each recipe with its own identity, in column order, rather than the raw JSON list.
+    int column = 0;
+    for (const FeatureIdentity& part : RecipeSetParts(info.identity, info.path.string())) {
+      out << "  recipe       " << part.layer << ": columns " << column << "-"
+          << column + part.dimension - 1 << ", " << part.preprocessing << '\n';
+      column += part.dimension;
+    }
+  } else {
+    out << "  preprocessing " << info.identity.preprocessing << '\n';
+  }
+  out << "  dimension    " << info.identity.dimension << '\n'
       << "  rows         " << info.rows << '\n'
-      << "  groups       " << DescribeGroups(info) << '\n'
-      << "  shard        " << (info.shard.empty() ? "all images" : info.shard) << '\n'
+      << "  groups       " << DescribeGroups(info) << '\n';
+  if (info.rows_augmented > 0) {
+    out << "  augmented    " << info.rows_augmented
+        << " derived rows (mirror images; trained on with --augment, never evaluated)\n";
+  }
+  out << "  shard        " << (info.shard.empty() ? "all images" : info.shard) << '\n'
       << "  engine       " << DescribeFeatureEngine(info.engine) << '\n'
       << "  precision    " << DescribePrecision(info.int8) << '\n'
       << "  compression  " << info.compression << '\n'
@@ -760,6 +783,7 @@ nlohmann::json ToJson(const FeatureCacheInfo& info) {
       {"rows", info.rows},
       {"rows_with_group", info.rows_with_group},
       {"groups", info.groups},
+      {"rows_augmented", info.rows_augmented},
       {"file_size_bytes", info.file_size_bytes},
       {"counts", counts},
   };
@@ -800,7 +824,7 @@ bool SameFeatureSet(const FeatureSet& a, const FeatureSet& b) {
     const FeatureRow& x = a.rows[i];
     const FeatureRow& y = b.rows[i];
     if (x.id != y.id || x.path != y.path || x.label != y.label || x.split != y.split ||
-        x.sha256 != y.sha256 || x.group != y.group) {
+        x.sha256 != y.sha256 || x.group != y.group || x.augmentation != y.augmentation) {
       return false;
     }
     if (!SameRowBytes(a.features, static_cast<int>(i), b.features, static_cast<int>(i))) {

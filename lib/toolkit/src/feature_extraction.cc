@@ -8,6 +8,7 @@
 #include <deque>
 #include <exception>
 #include <mutex>
+#include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <optional>
 #include <signal.h>
@@ -127,6 +128,9 @@ BatchResult RunBatch(FeatureExtractor& extractor,
       result.failures.push_back(ImageFailure(
           *image, too_large ? "too_large_pixels" : "undecodable", decoded_image.failure->detail));
       continue;
+    }
+    if (image->augmentation == ToString(Augmentation::kFlip)) {
+      cv::flip(decoded_image.image, decoded_image.image, 1);
     }
     crops.push_back(std::move(decoded_image.image));
     pending.push_back(std::move(row));
@@ -376,7 +380,15 @@ std::string FeatureExtractionSummary::BriefReport() const {
   out << '\n' << "  rows     " << rows_computed << " computed";
   if (rows_changed > 0) out << " (" << rows_changed << " changed)";
   out << ", " << rows_resumed << " resumed, " << rows_reused << " reused, " << rows_dropped
-      << " dropped\n";
+      << " dropped";
+  if (derived_dropped > 0) {
+    out << " (" << derived_dropped << " derived rows: this run has no such --augment)";
+  }
+  out << '\n';
+  if (augmented_images > 0) {
+    out << "  augment  flip: " << augmented_images << " of the images are mirror images, "
+        << rows_augmented << " rows of them in the cache (training rows only)\n";
+  }
   if (!failures.empty()) {
     out << "  failed   " << failures.size() << " images (" << JoinReasons(failures_by_reason)
         << ")\n";
@@ -441,6 +453,9 @@ nlohmann::json FeatureExtractionSummary::ToJson() const {
       {"rows_with_group", rows_with_group},
       {"groups", groups},
       {"rows_regrouped", rows_regrouped},
+      {"augmented_images", augmented_images},
+      {"rows_augmented", rows_augmented},
+      {"derived_dropped", derived_dropped},
       {"groups_file",
        groups_file.path.empty()
            ? nlohmann::json()
@@ -519,8 +534,11 @@ class FeatureExtractionRun {
  private:
   void ReadDatasetAndShard() {
     dataset_ = ReadImageDataset(options_.dataset, options_.dataset_options);
+    // A twin goes to its original's shard, so that each shard's cache can be trained on.
     for (const DatasetImage& image : dataset_.images) {
-      if (InShard(image.id, shard_)) images_.push_back(&image);
+      if (!InShard(OriginalImageId(image.id, image.augmentation), shard_)) continue;
+      images_.push_back(&image);
+      if (!image.augmentation.empty()) ++summary_.augmented_images;
     }
     summary_.dataset_images = dataset_.images.size();
     summary_.shard_images = images_.size();
@@ -718,6 +736,7 @@ class FeatureExtractionRun {
       row.split = image.split;
       row.sha256 = digests_[i];
       row.group = image.group;
+      row.augmentation = image.augmentation;
       result.rows.push_back(std::move(row));
       sources.push_back(values);
     }
@@ -735,6 +754,7 @@ class FeatureExtractionRun {
     const GroupCount group_count = CountGroups(result.rows);
     summary_.rows_with_group = group_count.rows_with_group;
     summary_.groups = group_count.groups;
+    summary_.rows_augmented = CountAugmented(result.rows);
     return result;
   }
 
@@ -767,6 +787,7 @@ class FeatureExtractionRun {
       const auto it = kept.find(row.id);
       if (it == kept.end()) {
         ++summary_.rows_dropped;
+        if (!row.augmentation.empty()) ++summary_.derived_dropped;
       } else if (it->second->sha256 == row.sha256 && it->second->group != row.group) {
         ++summary_.rows_regrouped;
       }

@@ -67,6 +67,12 @@ GroupCount CountGroups(const std::vector<FeatureRow>& rows) {
   return count;
 }
 
+size_t CountAugmented(const std::vector<FeatureRow>& rows) {
+  size_t count = 0;
+  for (const FeatureRow& row : rows) count += row.augmentation.empty() ? 0 : 1;
+  return count;
+}
+
 std::string DescribeSplits(const FeatureSet& set) {
   std::map<std::string, int> counts;
   for (const FeatureRow& row : set.rows) ++counts[row.split];

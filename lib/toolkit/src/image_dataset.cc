@@ -238,10 +238,14 @@ void ReadIndex(ImageDataset& dataset) {
   }
 }
 
+// The file or folder the images were listed from, for messages.
+std::string DatasetSource(const ImageDataset& dataset) {
+  return dataset.layout == DatasetLayout::kIndex ? (dataset.root / kIndexName).string()
+                                                 : dataset.root.string();
+}
+
 void AssignLabels(ImageDataset& dataset, const ImageDatasetOptions& options) {
-  const std::string source = dataset.layout == DatasetLayout::kIndex
-                                 ? (dataset.root / kIndexName).string()
-                                 : dataset.root.string();
+  const std::string source = DatasetSource(dataset);
   if (options.class_names.empty()) {
     std::set<std::string> found;
     for (const DatasetImage& image : dataset.images) found.insert(image.class_name);
@@ -333,6 +337,34 @@ void ApplyGroupsFile(ImageDataset& dataset, const fs::path& file) {
   found.paths_not_in_dataset = by_path.size() - found.images_listed;
 }
 
+// Each image followed by its twin; the twin keeps the group (already final: after the groups
+// file), so the two stay together wherever groups are used.
+void AddTwins(ImageDataset& dataset, Augmentation augmentation, const std::string& source) {
+  std::vector<DatasetImage> images;
+  images.reserve(2 * dataset.images.size());
+  std::unordered_map<std::string, const DatasetImage*> by_id;
+  for (const DatasetImage& image : dataset.images) by_id.emplace(image.id, &image);
+  for (const DatasetImage& image : dataset.images) {
+    DatasetImage twin = image;
+    twin.id = AugmentedImageId(image.id, augmentation);
+    twin.augmentation = std::string(ToString(augmentation));
+    if (const auto clash = by_id.find(twin.id); clash != by_id.end()) {
+      throw InputError(ExpectedFound("no image id ending in \"#" + twin.augmentation +
+                                         "\" (the ids of the mirror images of --augment " +
+                                         twin.augmentation + ")",
+                                     "image '" + twin.id + "' beside image '" + image.id + "'"),
+                       {source, 0, "image '" + twin.id + "'"});
+    }
+    images.push_back(image);
+    images.push_back(std::move(twin));
+  }
+  // A twin need not sort right after its original ("a" < "a!b" < "a#flip"): sort again.
+  std::sort(images.begin(), images.end(), [](const DatasetImage& a, const DatasetImage& b) {
+    return a.id < b.id;
+  });
+  dataset.images = std::move(images);
+}
+
 }  // namespace
 
 std::string_view ToString(DatasetLayout layout) {
@@ -340,6 +372,30 @@ std::string_view ToString(DatasetLayout layout) {
     if (entry.layout == layout) return entry.name;
   }
   return "unknown";
+}
+
+std::string_view ToString(Augmentation augmentation) {
+  return augmentation == Augmentation::kFlip ? "flip" : "none";
+}
+
+Augmentation AugmentationFromString(std::string_view text) {
+  if (text == "none") return Augmentation::kNone;
+  if (text == "flip") return Augmentation::kFlip;
+  throw UsageError(ExpectedFound("an augmentation (none, flip)", "'" + std::string(text) + "'"));
+}
+
+std::string AugmentedImageId(const std::string& id, Augmentation augmentation) {
+  if (augmentation == Augmentation::kNone) return id;
+  return id + "#" + std::string(ToString(augmentation));
+}
+
+std::string OriginalImageId(const std::string& id, std::string_view augmentation) {
+  if (augmentation.empty()) return id;
+  const std::string suffix = "#" + std::string(augmentation);
+  if (id.size() <= suffix.size() || id.compare(id.size() - suffix.size(), suffix.size(), suffix)) {
+    return "";
+  }
+  return id.substr(0, id.size() - suffix.size());
 }
 
 DatasetLayout DatasetLayoutFromString(std::string_view text) {
@@ -426,16 +482,16 @@ ImageDataset ReadImageDataset(const fs::path& root, const ImageDatasetOptions& o
     ReadFolders(dataset, options);
   }
   if (dataset.images.empty()) {
-    const std::string source = dataset.layout == DatasetLayout::kIndex
-                                   ? (dataset.root / kIndexName).string()
-                                   : dataset.root.string();
-    throw InputError(ExpectedFound("at least one image", "none"), {source});
+    throw InputError(ExpectedFound("at least one image", "none"), {DatasetSource(dataset)});
   }
   std::sort(dataset.images.begin(),
             dataset.images.end(),
             [](const DatasetImage& a, const DatasetImage& b) { return a.id < b.id; });
   AssignLabels(dataset, options);
   if (!options.groups_file.empty()) ApplyGroupsFile(dataset, options.groups_file);
+  if (options.augmentation != Augmentation::kNone) {
+    AddTwins(dataset, options.augmentation, DatasetSource(dataset));
+  }
   return dataset;
 }
 

@@ -1,10 +1,12 @@
 #include "woc/toolkit/recording.h"
 
+#include <Eigen/Geometry>
 #include <algorithm>
 #include <charconv>
 #include <cmath>
 #include <fstream>
 #include <iomanip>
+#include <limits>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <sstream>
@@ -31,13 +33,21 @@ std::vector<std::string> SplitFields(const std::string& line) {
   return fields;
 }
 
-double ParseTimestamp(const std::string& text, const std::string& file, int64_t line) {
+// A finite number that is the whole of `text`; `what` says what was expected.
+double ParseNumber(const std::string& text,
+                   const char* what,
+                   const std::string& file,
+                   int64_t line) {
   double value = 0;
   const auto [end, error] = std::from_chars(text.data(), text.data() + text.size(), value);
   if (error != std::errc() || end != text.data() + text.size() || !std::isfinite(value)) {
-    throw InputError(ExpectedFound("a timestamp in seconds", "'" + text + "'"), {file, line});
+    throw InputError(ExpectedFound(what, "'" + text + "'"), {file, line});
   }
   return value;
+}
+
+double ParseTimestamp(const std::string& text, const std::string& file, int64_t line) {
+  return ParseNumber(text, "a timestamp in seconds", file, line);
 }
 
 // Calls parse(fields, line) for each non-comment line of a list file's text.
@@ -154,6 +164,29 @@ Eigen::Vector3d ParsePoint(const nlohmann::json& value,
   return {value[0].get<double>(), value[1].get<double>(), value[2].get<double>()};
 }
 
+// The object id of a label, when it has one.
+std::optional<int64_t> ParseObjectId(const nlohmann::json& object,
+                                     const std::string& file,
+                                     const std::string& record) {
+  if (!object.contains("object")) return std::nullopt;
+  const nlohmann::json& value = object["object"];
+  if (!value.is_number_integer() || (!value.is_number_unsigned() && value.get<int64_t>() < 0)) {
+    throw InputError(ExpectedFound("an object id (an integer >= 0)", DescribeJson(value)),
+                     {file, 0, record + ".object"});
+  }
+  if (value.is_number_unsigned() &&
+      value.get<uint64_t>() > static_cast<uint64_t>(std::numeric_limits<int64_t>::max())) {
+    throw InputError(ExpectedFound("an object id that fits 64 bits", DescribeJson(value)),
+                     {file, 0, record + ".object"});
+  }
+  return value.get<int64_t>();
+}
+
+double TiltDegrees(const RigidTransform& world_from_vehicle) {
+  const double cosine = std::clamp(world_from_vehicle.rotation(2, 2), -1.0, 1.0);
+  return std::acos(cosine) * 180 / 3.14159265358979323846;
+}
+
 std::string FormatTimestamp(double seconds) {
   std::ostringstream text;
   text << std::fixed << std::setprecision(6) << seconds;
@@ -214,6 +247,43 @@ std::vector<RecordingAssociation> ParseAssociations(std::string_view text,
     entries.push_back(std::move(entry));
   });
   return entries;
+}
+
+std::vector<RecordingPose> ParseTrajectory(std::string_view text, const std::string& source) {
+  std::vector<RecordingPose> poses;
+  const std::string& file = source;
+  ParseListText(text, [&](const std::vector<std::string>& fields, int64_t line) {
+    if (fields.size() != 8) {
+      throw InputError(ExpectedFound("\"timestamp tx ty tz qx qy qz qw\"",
+                                     std::to_string(fields.size()) + " fields"),
+                       {file, line});
+    }
+    RecordingPose pose;
+    pose.line = line;
+    pose.timestamp_s = ParseTimestamp(fields[0], file, line);
+    double values[7];
+    for (int k = 0; k < 7; ++k) {
+      values[k] = ParseNumber(fields[static_cast<size_t>(k) + 1],
+                              k < 3 ? "a translation in metres" : "a quaternion component",
+                              file,
+                              line);
+    }
+    const Eigen::Quaterniond q(values[6], values[3], values[4], values[5]);
+    if (!(std::abs(q.norm() - 1) <= 0.01)) {
+      throw InputError(ExpectedFound("a unit quaternion qx qy qz qw",
+                                     "one of norm " + NumberText(q.norm())),
+                       {file, line});
+    }
+    pose.world_from_camera.rotation = q.normalized().toRotationMatrix();
+    pose.world_from_camera.translation = Eigen::Vector3d(values[0], values[1], values[2]);
+    CheckIncreasing(poses.empty() ? 0 : poses.back().timestamp_s,
+                    pose.timestamp_s,
+                    !poses.empty(),
+                    file,
+                    line);
+    poses.push_back(pose);
+  });
+  return poses;
 }
 
 std::vector<std::vector<LabelledObject>> ParseLabels(std::string_view json_text,
@@ -281,7 +351,16 @@ std::vector<std::vector<LabelledObject>> ParseLabels(std::string_view json_text,
         throw InputError(ExpectedFound("\"box_rgb\" or \"box_vehicle_m\"", DescribeJson(object)),
                          {file, 0, object_record});
       }
-      labels[it->second].push_back(std::move(label));
+      label.object = ParseObjectId(object, file, object_record);
+      std::vector<LabelledObject>& frame_labels = labels[it->second];
+      if (label.object && std::any_of(frame_labels.begin(),
+                                      frame_labels.end(),
+                                      [&](const LabelledObject& l) { return l.object == label.object; })) {
+        throw InputError(ExpectedFound("each object id once per frame",
+                                       "object " + std::to_string(*label.object) + " again"),
+                         {file, 0, object_record + ".object"});
+      }
+      frame_labels.push_back(std::move(label));
     }
   }
   return labels;
@@ -358,8 +437,78 @@ Recording Recording::Open(const fs::path& folder, const RecordingOptions& option
     recording.labels_ =
         ParseLabels(ReadInputFile(labels, "labels file"), labels.string(), recording.frames_);
     recording.has_labels_ = true;
+    for (const std::vector<LabelledObject>& frame_labels : recording.labels_) {
+      recording.labelled_objects_ += frame_labels.size();
+      for (const LabelledObject& label : frame_labels) {
+        if (!label.object) ++recording.labels_without_object_id_;
+      }
+    }
+  }
+  const fs::path trajectory = folder / "groundtruth.txt";
+  if (fs::exists(trajectory)) {
+    recording.MatchPoses(
+        ParseTrajectory(ReadInputFile(trajectory, "trajectory file"), trajectory.string()),
+        trajectory.string(),
+        options.max_time_difference_s);
   }
   return recording;
+}
+
+void Recording::MatchPoses(const std::vector<RecordingPose>& poses,
+                           const std::string& file,
+                           double max_time_difference_s) {
+  if (poses.empty()) {
+    pose_note_ = file + ": no poses";
+    return;
+  }
+  if (frames_.empty()) return;
+  const RigidTransform camera_from_vehicle = calibration_.vehicle_from_camera.Inverse();
+  std::vector<RigidTransform> world_from_camera, world_from_vehicle;
+  for (size_t i = 0; i < frames_.size(); ++i) {
+    const double t = frames_[i].rgb_timestamp_s;
+    const auto after = std::lower_bound(
+        poses.begin(), poses.end(), t, [](const RecordingPose& p, double time) {
+          return p.timestamp_s < time;
+        });
+    const RecordingPose* best = after != poses.end() ? &*after : nullptr;
+    if (after != poses.begin() &&
+        (best == nullptr || t - (after - 1)->timestamp_s < best->timestamp_s - t)) {
+      best = &*(after - 1);
+    }
+    if (std::abs(best->timestamp_s - t) > max_time_difference_s) {
+      std::ostringstream note;
+      note << std::setprecision(17) << file << ": no pose within "
+           << NumberText(max_time_difference_s) << " s of frame " << i << " ("
+           << frames_[i].rgb_path << ", t = " << t << " s; nearest: line " << best->line
+           << ", t = " << best->timestamp_s << " s; " << poses.size() << " poses for "
+           << frames_.size() << " frames)";
+      pose_note_ = note.str();
+      return;
+    }
+    const RigidTransform vehicle = best->world_from_camera * camera_from_vehicle;
+    const double tilt = TiltDegrees(vehicle);
+    if (tilt > kMaxPoseTiltDeg) {
+      pose_note_ = file + ":" + std::to_string(best->line) + ": the truck's up axis (this camera "
+                   "pose with calibration.json's extrinsics) leans " + NumberText(tilt) +
+                   " degrees from the world's z axis, more than " + NumberText(kMaxPoseTiltDeg) +
+                   ": tracking needs a world whose x-y plane is the floor";
+      return;
+    }
+    world_from_camera.push_back(best->world_from_camera);
+    world_from_vehicle.push_back(vehicle);
+  }
+  world_from_camera_ = std::move(world_from_camera);
+  world_from_vehicle_ = std::move(world_from_vehicle);
+}
+
+const RigidTransform* Recording::world_from_vehicle(size_t i) const {
+  WOC_CHECK(i < frames_.size(), "frame index out of range");
+  return world_from_vehicle_.empty() ? nullptr : &world_from_vehicle_[i];
+}
+
+const RigidTransform* Recording::world_from_camera(size_t i) const {
+  WOC_CHECK(i < frames_.size(), "frame index out of range");
+  return world_from_camera_.empty() ? nullptr : &world_from_camera_[i];
 }
 
 const std::vector<LabelledObject>& Recording::labels(size_t i) const {
@@ -439,6 +588,20 @@ void WriteRecordingLists(const fs::path& folder, const std::vector<RecordingFram
   WriteFileAtomically(folder / "associations.txt", associations);
 }
 
+void WriteTrajectory(const fs::path& path, const std::vector<RecordingPose>& poses) {
+  std::ostringstream text;
+  text << "# world_from_camera of the depth camera (TUM RGB-D layout)\n"
+          "# timestamp tx ty tz qx qy qz qw\n";
+  for (const RecordingPose& pose : poses) {
+    const Eigen::Quaterniond q(pose.world_from_camera.rotation);
+    const Eigen::Vector3d& t = pose.world_from_camera.translation;
+    text << FormatTimestamp(pose.timestamp_s) << std::fixed << std::setprecision(6) << ' '
+         << t.x() << ' ' << t.y() << ' ' << t.z() << std::setprecision(9) << ' ' << q.x() << ' '
+         << q.y() << ' ' << q.z() << ' ' << q.w() << '\n';
+  }
+  WriteFileAtomically(path, text.str());
+}
+
 nlohmann::json LabelsToJson(const std::vector<RecordingFrame>& frames,
                             const std::vector<std::vector<LabelledObject>>& labels) {
   WOC_CHECK(frames.size() == labels.size(), "one label list per frame");
@@ -456,6 +619,7 @@ nlohmann::json LabelsToJson(const std::vector<RecordingFrame>& frames,
         object["box_vehicle_m"] = {{"min", {b.min.x(), b.min.y(), b.min.z()}},
                                    {"max", {b.max.x(), b.max.y(), b.max.z()}}};
       }
+      if (label.object) object["object"] = *label.object;
       objects.push_back(std::move(object));
     }
     list.push_back({{"rgb", frames[i].rgb_path}, {"objects", std::move(objects)}});

@@ -21,6 +21,7 @@
 #include "woc/toolkit/feature_cache.h"
 #include "woc/toolkit/feature_extraction.h"
 #include "woc/toolkit/int8_dataset_calibration.h"
+#include "woc/toolkit/recipe_set.h"
 #include "woc/toolkit/recording.h"
 #include "woc/toolkit/report.h"
 #include "woc/toolkit/teach_in.h"
@@ -121,8 +122,9 @@ class Reproduction {
       if (std::find(layers.begin(), layers.end(), layer) == layers.end()) layers.push_back(layer);
     }
     CacheInfo main_cache;
+    const std::vector<CacheInfo> caches = ComputeLayerCaches(layers);
     for (size_t i = 0; i < layers.size(); ++i) {
-      const CacheInfo cache = ComputeFeatures(options_.dataset, layers[i], "");
+      const CacheInfo& cache = caches[i];
       ReproductionRun run = TrainAndTest(cache, options_.clutter_class);
       if (i == 0) {
         summary_.main = run;
@@ -163,10 +165,38 @@ class Reproduction {
     std::string engine_note;   // Why "auto" left the network to OpenCV, or "".
   };
 
-  // Brings work_dir/features/<model>-<layer><suffix>.h5 up to date with `dataset`.
+  // One cache per layer, in order. Several CNN layers or recipes are computed in one forward
+  // pass into one cache of them all (recipe_set.h), then split into a cache per recipe, which
+  // the runs train and test on. int8 calibrates each layer alone, so it computes them one by one.
+  std::vector<CacheInfo> ComputeLayerCaches(const std::vector<std::string>& layers) {
+    std::vector<CacheInfo> caches;
+    if (layers.size() == 1 || options_.int8 || options_.feature_model == "hog") {
+      for (const std::string& layer : layers) {
+        caches.push_back(ComputeFeatures(options_.dataset, {layer}, ""));
+      }
+      return caches;
+    }
+    const CacheInfo all = ComputeFeatures(options_.dataset, layers, "");
+    const FeatureSet set = LoadFeatureCache(all.path);
+    FeatureCacheWriteOptions write_options;
+    write_options.engine = all.engine.empty() ? std::nullopt : std::optional<std::string>(all.engine);
+    for (const std::string& name : RecipeNames(set, all.path.string())) {
+      CacheInfo part = all;
+      part.layer = name;
+      part.path = all.path.parent_path() /
+                  (all.path.stem().string() + "-" + SafeName(name) + all.path.extension().string());
+      WriteFeatureCache(part.path, SelectRecipe(set, name, all.path.string()), write_options);
+      caches.push_back(std::move(part));
+    }
+    return caches;
+  }
+
+  // Brings work_dir/features/<model>-<layer><suffix>.h5 (or <model>-recipes<suffix>.h5 for
+  // several layers, side by side) up to date with `dataset`.
   CacheInfo ComputeFeatures(const fs::path& dataset,
-                            const std::string& layer,
+                            const std::vector<std::string>& layers,
                             const std::string& suffix) {
+    const std::string& layer = layers.front();
     FeatureExtractorOptions extractor = ExtractorOptions(layer);
     if (options_.int8) {
       Int8DatasetCalibrationOptions calibration;
@@ -174,11 +204,15 @@ class Reproduction {
       LogInfo("reproduce: int8 calibration on the training split of " + dataset.string());
       extractor.int8 = CalibrateInt8OnDataset(calibration, extractor).calibration;
     }
-    const std::string layer_name = layer.empty() ? "default" : layer;
+    const std::string layer_name = layers.size() > 1 ? "recipes" : layer.empty() ? "default" : layer;
     FeatureExtractionOptions options;
     options.dataset = dataset;
-    // The photo groups belong to the training dataset, not to the validation crops.
-    if (dataset == options_.dataset) options.dataset_options.groups_file = options_.groups_file;
+    // The photo groups and the mirror images belong to the training dataset, not to the
+    // validation crops.
+    if (dataset == options_.dataset) {
+      options.dataset_options.groups_file = options_.groups_file;
+      options.dataset_options.augmentation = options_.training.augment;
+    }
     options.output = work_dir_ / "features" /
                      (SafeName(options_.feature_model + "-" + layer_name) + suffix + ".h5");
     options.workers = workers_;
@@ -189,8 +223,8 @@ class Reproduction {
     LogInfo("reproduce: features of " + dataset.string() + " -> " + options.output.string());
     // The factory runs on this thread (once per worker), and every worker gets the same engine.
     CacheInfo info;
-    const auto factory = [&extractor, &info] {
-      std::unique_ptr<FeatureExtractor> made = CreateFeatureExtractor(extractor);
+    const auto factory = [&extractor, &layers, &info] {
+      std::unique_ptr<FeatureExtractor> made = CreateRecipeSetExtractor(extractor, layers);
       info.engine = made->engine();
       info.engine_note = made->engine_note();
       return made;
@@ -284,7 +318,7 @@ class Reproduction {
     }
     // The matched crops are the warehouse-validation split.
     const CacheInfo validation_cache =
-        ComputeFeatures(detect_dir / "crops", options_.layer, "-validation");
+        ComputeFeatures(detect_dir / "crops", {options_.layer}, "-validation");
     summary_.validation_cache = validation_cache.path;
     summary_.validation_engine = validation_cache.engine;
     summary_.validation_cache_sha256 = Sha256OfFile(summary_.validation_cache);

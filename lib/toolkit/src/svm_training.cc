@@ -384,7 +384,8 @@ nlohmann::json TrainingOptions::ToJson() const {
           {"probability", probability},
           {"tolerance", tolerance},
           {"cache_mb", cache_mb},
-          {"split", Utf8ForJson(split)}};
+          {"split", Utf8ForJson(split)},
+          {"augment", ToString(augment)}};
 }
 
 std::vector<int> StratifiedFolds(const std::vector<int>& labels,
@@ -754,10 +755,13 @@ class SvmTraining {
     }
   }
 
-  // The rows of the training split, their features and labels.
+  // The rows of the training split, their features and labels; derived rows apart.
   void SelectSplitRows() {
+    std::vector<int> derived;
     for (size_t i = 0; i < set_.rows.size(); ++i) {
-      if (set_.rows[i].split == options_.split) rows_.push_back(static_cast<int>(i));
+      const FeatureRow& row = set_.rows[i];
+      if (row.split != options_.split) continue;
+      (row.augmentation.empty() ? rows_ : derived).push_back(static_cast<int>(i));
     }
     if (rows_.empty()) {
       throw InputError(ExpectedFound("rows of split '" + options_.split + "'",
@@ -769,6 +773,71 @@ class SvmTraining {
       labels_.push_back(set_.rows[row].label);
       groups_.push_back(set_.rows[row].group);
     }
+    SelectDerivedRows(derived);
+  }
+
+  // The derived rows of options.augment whose original is a training row, each tied to it;
+  // the rest are counted as unused.
+  void SelectDerivedRows(const std::vector<int>& derived) {
+    std::unordered_map<std::string, int> position;  // Of each training row in rows_.
+    for (size_t i = 0; i < rows_.size(); ++i) {
+      position.emplace(set_.rows[static_cast<size_t>(rows_[i])].id, static_cast<int>(i));
+    }
+    const std::string wanted(ToString(options_.augment));
+    std::vector<int> used;
+    for (const int r : derived) {
+      const FeatureRow& row = set_.rows[static_cast<size_t>(r)];
+      if (options_.augment == Augmentation::kNone || row.augmentation != wanted) {
+        ++summary_.augmented_rows_unused;
+        continue;
+      }
+      const std::string original = OriginalImageId(row.id, row.augmentation);
+      if (original.empty()) {
+        throw InputError(ExpectedFound("the id of a '" + wanted + "' row to end in \"#" + wanted +
+                                           "\" after its original's",
+                                       "'" + row.id + "'"),
+                         {source_, 0, "row '" + row.id + "'"});
+      }
+      const auto it = position.find(original);
+      if (it == position.end()) {
+        ++summary_.augmented_rows_unused;
+        continue;
+      }
+      const int original_label = labels_[static_cast<size_t>(it->second)];
+      if (original_label != row.label) {
+        throw InputError(
+            ExpectedFound("the class of its original '" + original + "' ('" +
+                              set_.class_names[static_cast<size_t>(original_label)] + "')",
+                          "'" + set_.class_names[static_cast<size_t>(row.label)] + "'"),
+            {source_, 0, "row '" + row.id + "'"});
+      }
+      used.push_back(r);
+      derived_original_.push_back(it->second);
+      derived_labels_.push_back(row.label);
+    }
+    derived_features_ = SelectRows(set_.features, used);
+    summary_.augmented_rows = static_cast<int64_t>(used.size());
+  }
+
+  // What a model is trained on without `fold` (-1: nothing held out): the training rows outside
+  // it, then the derived rows whose original is outside it.
+  std::pair<cv::Mat, std::vector<int>> TrainingPart(int fold) const {
+    std::vector<int> index, derived_index;
+    for (size_t i = 0; i < rows_.size(); ++i) {
+      if (fold < 0 || fold_of_[i] != fold) index.push_back(static_cast<int>(i));
+    }
+    for (size_t j = 0; j < derived_original_.size(); ++j) {
+      const size_t original = static_cast<size_t>(derived_original_[j]);
+      if (fold < 0 || fold_of_[original] != fold) derived_index.push_back(static_cast<int>(j));
+    }
+    std::vector<int> labels;
+    for (const int i : index) labels.push_back(labels_[static_cast<size_t>(i)]);
+    if (derived_index.empty()) return {SelectRows(features_, index), labels};
+    for (const int j : derived_index) labels.push_back(derived_labels_[static_cast<size_t>(j)]);
+    cv::Mat features;
+    cv::vconcat(
+        SelectRows(features_, index), SelectRows(derived_features_, derived_index), features);
+    return {features, labels};
   }
 
   void CountRowsPerClass() {
@@ -913,21 +982,19 @@ class SvmTraining {
     summary_.cross_validation_seconds = cross_validation.Seconds();
   }
 
-  // Trains at the g-th C without `fold` and fills the slots of that fold's rows.
+  // Trains at the g-th C without `fold` and fills the slots of that fold's rows (original rows
+  // only: derived rows are never held out).
   void TrainAndTestFold(size_t g, int fold, const std::vector<int>& fold_of) {
-    std::vector<int> train_index, test_index;
+    std::vector<int> test_index;
     for (size_t i = 0; i < rows_.size(); ++i) {
-      (fold_of[i] == fold ? test_index : train_index).push_back(static_cast<int>(i));
+      if (fold_of[i] == fold) test_index.push_back(static_cast<int>(i));
     }
-    std::vector<int> train_labels, test_labels;
-    for (const int i : train_index) train_labels.push_back(labels_[i]);
+    std::vector<int> test_labels;
     for (const int i : test_index) test_labels.push_back(labels_[i]);
+    const auto [train_features, train_labels] = TrainingPart(fold);
     const Stopwatch task_time;
-    const LinearClassifier model = TrainLinearSvmAtC(SelectRows(features_, train_index),
-                                                     train_labels,
-                                                     set_.class_names,
-                                                     options_.c_grid[g],
-                                                     options_);
+    const LinearClassifier model = TrainLinearSvmAtC(
+        train_features, train_labels, set_.class_names, options_.c_grid[g], options_);
     task_seconds_[g][fold] = task_time.Seconds();
     const cv::Mat test = SelectRows(features_, test_index);
     const Eigen::MatrixXd decisions = model.DecisionValues(test);
@@ -966,8 +1033,9 @@ class SvmTraining {
   LinearClassifier TrainFinalModel(double chosen_c) {
     if (progress_ != nullptr) progress_->Start("final training", 1);
     const Stopwatch final_training;
+    const auto [features, labels] = TrainingPart(-1);
     LinearClassifier model = TrainLinearSvmAtC(
-        features_, labels_, set_.class_names, chosen_c, options_, &summary_.support_vectors);
+        features, labels, set_.class_names, chosen_c, options_, &summary_.support_vectors);
     if (options_.probability) {
       model = LinearClassifier(model.class_names(),
                                model.scheme(),
@@ -1022,6 +1090,11 @@ class SvmTraining {
   std::vector<int> labels_;
   std::vector<std::string> groups_;
   std::vector<int> fold_of_;  // Fold of each training row (with folds >= 2).
+  // Derived rows trained on (options.augment): their features and labels, and the position in
+  // rows_ of each one's original.
+  cv::Mat derived_features_;
+  std::vector<int> derived_labels_;
+  std::vector<int> derived_original_;
 
   // Per C of the grid: out-of-fold predictions and decision values per training row, and per
   // fold the training time and accuracy.
@@ -1070,6 +1143,20 @@ std::string TrainingSummary::BriefReport() const {
     out << (c ? ", " : " ") << class_names[c] << " " << rows_per_class[c];
   }
   out << "\n";
+  if (augmented_rows > 0) {
+    out << "  + " << augmented_rows << " " << ToString(options.augment)
+        << " rows (derived from training rows) in every training fold and the final model; "
+           "never held out\n";
+  }
+  if (augmented_rows_unused > 0) {
+    out << "  " << augmented_rows_unused << " derived rows of split '" << options.split
+        << "' not trained on ("
+        << (options.augment == Augmentation::kNone
+                ? std::string("train with --augment to use them")
+                : "not of --augment " + std::string(ToString(options.augment)) +
+                      ", or without their original")
+        << ")\n";
+  }
   if (!cross_validation.empty()) {
     out << options.folds << "-fold cross-validation "
         << (cv_groups > 0 ? "by group (" + std::to_string(cv_groups) + " groups; " : "by row (")
@@ -1110,6 +1197,8 @@ nlohmann::json TrainingSummary::ToJson() const {
           {"classes", classes},
           {"rows", rows},
           {"rows_per_class", per_class},
+          {"augmented_rows", augmented_rows},
+          {"augmented_rows_unused", augmented_rows_unused},
           {"dimension", dimension},
           {"threads_used", threads_used},
           {"cross_validation", cv},

@@ -14,6 +14,8 @@
 
 namespace woc {
 
+class DnnFeatureExtractor;
+
 struct FeatureExtractorOptions {
   std::string model = "hog";   // Model description name (e.g. "caffenet", "tiny-darknet"), or "hog".
   std::string layer;           // Layer or recipe to make; "" = the description's default_layer.
@@ -37,6 +39,13 @@ struct FeatureExtractorOptions {
 // options or an unknown name, IoError when the description or its files are missing, InputError
 // for files that fail verification or loading.
 std::unique_ptr<FeatureExtractor> CreateFeatureExtractor(const FeatureExtractorOptions& options);
+
+// The CNN extractor of several layers or recipes of one description at once (options.layer is
+// ignored; `names` in the order wanted, "" = the default): one forward pass serves them all
+// (DnnFeatureExtractor::ExtractLayers). Fails as CreateFeatureExtractor does, and with
+// UsageError for model "hog", no names or a name given twice.
+std::unique_ptr<DnnFeatureExtractor> CreateDnnFeatureExtractor(
+    const FeatureExtractorOptions& options, const std::vector<std::string>& names);
 
 // The extractor that computes exactly the features `identity` describes (a model bundle's or a
 // feature cache's): HOG, or the recipe of the named description called identity.layer, or the

@@ -81,19 +81,22 @@ struct TrainModelSummary {
 // table and training_summary.json. Fails as those do, and with InputError before training when
 // a class name or the feature identity is not valid UTF-8 (manifest.json must hold it exactly).
 // Paths in the JSON files are written as Utf8ForJson (woc/runtime/json_input.h) gives them.
+// `recipe` picks one recipe of a cache that holds several (recipe_set.h); "" for a cache of one.
 TrainModelSummary TrainModelFromCache(const std::filesystem::path& cache,
                                       const std::filesystem::path& out,
                                       const TrainingOptions& options,
                                       ProgressReporter* progress = nullptr,
-                                      const CancellationToken* cancel = nullptr);
+                                      const CancellationToken* cancel = nullptr,
+                                      const std::string& recipe = "");
 
-// Chooses the features by cross-validation on the training split alone, then trains on them:
-// each cache (the same images with other features, e.g. one per recipe) is cross-validated with
-// `options` (the same folds, since they depend only on the rows and the seed), the one whose
-// chosen C has the best balanced accuracy wins (ties: the earlier cache), and its model is
+// Chooses the features by cross-validation on the training split alone, then trains on them.
+// The candidates are every cache given (the same images with other features, e.g. one per
+// recipe) and every recipe of a cache that holds several (recipe_set.h). Each is cross-validated
+// with `options` (the same folds, since they depend only on the rows, groups and seed); the one
+// whose chosen C has the best balanced accuracy wins (ties: the earlier), and its model is
 // written to `out` as TrainModelFromCache does. The test split is never read. Throws UsageError
-// for fewer than two caches, InputError when the caches hold different training images (ids),
-// and as TrainModelFromCache for each cache.
+// for fewer than two candidates or folds below 2, InputError when the candidates hold different
+// training images (ids), and as TrainModelFromCache for each.
 TrainModelSummary TrainModelSelectingFeatures(const std::vector<std::filesystem::path>& caches,
                                               const std::filesystem::path& out,
                                               const TrainingOptions& options,

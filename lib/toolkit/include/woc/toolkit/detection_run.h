@@ -10,22 +10,37 @@
 //                           "validation" (id, class, split, path, sha256, frame, distance_m), so
 //                           `woc features OUT/crops` + `woc eval --split validation` give Table 3
 //   summary.json            DetectionSummary::ToJson
+//   tracks.json             with tracking: each track's life (TrackLife::ToJson), in id order
+//
+// Tracking (DetectionOptions::pipeline.tracking set, `woc detect --track`): each frame goes to
+// the pipeline at its RGB timestamp with the truck's pose when the recording has poses
+// (recording.h; otherwise, or with use_poses off, the tracks live in the vehicle frame and the
+// summary says why). The frame JSON then adds "tracks" and "ended_tracks" (TrackToJson), the
+// obstacles their "track_id", and the annotated image each track's id, class and a velocity
+// arrow (where it will be in 1 s). With a BundleObstacleClassifier the tracker's score kind is
+// set from the bundle: probabilities when it has Platt sigmoids, decision values otherwise.
+// Against labels the summary adds the tracking metrics of tracking_metrics.h; the per-frame
+// matching is MatchDetections between the labels and the obstacles of confirmed tracks.
 // <stem> is the RGB image's file name without extension, made UTF-8 by Utf8ForJson (a byte that
 // is not UTF-8 becomes the text \xHH) so that the JSON files can name it. Paths and messages in
 // the JSON files are written the same way.
 #pragma once
 
+#include <Eigen/Core>
+#include <cstdint>
 #include <filesystem>
 #include <map>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include "woc/runtime/pipeline.h"
 #include "woc/toolkit/progress.h"
 #include "woc/toolkit/recording.h"
+#include "woc/toolkit/tracking_metrics.h"
 
 namespace woc {
 
@@ -38,6 +53,7 @@ struct DetectionOptions {
   bool write_annotated = true;  // Write annotated/<stem>.png.
   bool write_crops = true;      // Write crops/<class>/<stem>_<k>.png.
   int max_frames = 0;           // Process at most this many frames; 0 = all.
+  bool use_poses = true;        // With tracking: track in the world frame when there are poses.
 
   // Throws InputError naming the option when a value is out of range.
   void Check() const;
@@ -76,6 +92,59 @@ struct DetectionEvaluation {
   double mean_height_error_m = 0;
 };
 
+// One track over a recording, for tracks.json. Frames are the recording's frame indices.
+struct TrackLife {
+  struct Sighting {
+    int64_t frame = 0;
+    double time_s = 0;
+    Eigen::Vector2d position_m = Eigen::Vector2d::Zero();  // Track frame (Track::world_frame).
+    double distance_m = 0;                                 // Floor-plane distance to the truck.
+  };
+  struct ClassChange {
+    int64_t frame = 0;
+    std::string class_name;
+    double certainty = 0;
+  };
+  int64_t id = 0;
+  bool world_frame = false;
+  bool confirmed = false;  // Was confirmed at some frame.
+  Sighting first_seen;     // Its first detection; distance_m is Cluster::distance_m then.
+  Sighting last_seen;      // Its last detection.
+  std::vector<ClassChange> classes;  // The fused class each time it changed, from the start.
+  std::string class_name;            // The last fused class and its certainty.
+  double certainty = 0;
+  int hits = 0;                      // Frames with a detection.
+  int missed_frames = 0;             // Frames it lived through without one.
+  int classifications = 0;           // CNN crops spent on it.
+  Eigen::Vector2d mean_velocity_mps = Eigen::Vector2d::Zero();  // Over its confirmed frames.
+  int velocity_frames = 0;           // The frames averaged.
+  std::optional<int64_t> ended_frame;  // The frame that ended it; unset when alive at the end.
+  std::map<int64_t, size_t> matched_objects;  // Labelled object id -> frames matched to it.
+
+  nlohmann::json ToJson() const;
+};
+
+// What tracking did over a run, with the crops it saved.
+struct TrackingRunSummary {
+  bool world_frame = false;  // Tracks in the world frame (the recording's poses).
+  std::string pose_note;     // Why not, when the recording has groundtruth.txt or poses were off.
+  std::string score_kind;    // ToString(ScoreKind) the tracker fused.
+  size_t tracks = 0;         // Tracks started.
+  size_t confirmed_tracks = 0;
+  // CNN crops: those the tracker let the classifier classify, and those a run without tracking
+  // classifies (the classifiable obstacles, IsClassifiable) in the same frames. Both 0 without
+  // a classifier.
+  size_t crops = 0;
+  size_t crops_without_tracking = 0;
+  double crops_per_frame = 0;
+  double crops_per_frame_without_tracking = 0;
+  std::string tracks_file;  // tracks.json.
+  bool evaluated = false;   // Labels were there: `evaluation` holds the tracking metrics.
+  TrackingEvaluation evaluation;
+
+  nlohmann::json ToJson() const;
+};
+
 struct DetectionSummary {
   std::string recording;
   std::string out_dir;
@@ -87,6 +156,7 @@ struct DetectionSummary {
   size_t crops = 0;
   std::vector<size_t> plane_warning_frames;  // Frames whose plane check was not valid.
   FrameTimings mean_timings;  // Per stage, averaged over the processed frames.
+  double p95_total_ms = 0;    // 95th percentile of the frames' total time (nearest rank).
   // With a BundleObstacleClassifier: its features (ToString(FeatureIdentity)), the inference
   // engine that computed them ("opencv" or "onednn"; "" for HOG) and, when the engine was left
   // to "auto" and OpenCV runs a network oneDNN cannot, why. All "" without a classifier.
@@ -96,6 +166,7 @@ struct DetectionSummary {
   std::string validation_index;  // crops/index.jsonl when written (labels and crops), else "".
   bool evaluated = false;  // labels.json was present.
   DetectionEvaluation evaluation;
+  std::optional<TrackingRunSummary> tracking;  // With tracking.
   double seconds = 0;
 
   // Some frames could not be read or processed (exit status 3).

@@ -112,7 +112,8 @@ ModelEvaluation EvaluateModel(const ModelBundle& bundle, const FeatureSet& set,
                               const EvaluationOptions& options, const std::string& source);
 
 // LoadModelBundle(model) + LoadFeatureCache(cache) + EvaluateModel, with the provenance filled
-// (cache SHA-256 included).
+// (cache SHA-256 included). From a cache of several recipes (recipe_set.h) the model's recipe is
+// taken.
 ModelEvaluation EvaluateModelOnCache(const std::filesystem::path& model,
                                      const std::filesystem::path& cache,
                                      const EvaluationOptions& options);

@@ -14,6 +14,10 @@
 //                    (FeatureRow::group). Written only when some row has a group, so caches
 //                    without groups keep the bytes they had; a cache without it (written before
 //                    groups, or with none) reads as groups "". Older woc ignore it.
+//   /rows/augmentation N strings, optional: "" for a dataset image's row, "flip" for its mirror
+//                    image's (FeatureRow::augmentation). Written only when some row has one, as
+//                    /rows/group; absent reads as "". Older woc ignore it, and would train on
+//                    such rows as ordinary ones.
 //   /class_names     C strings
 //   attributes of /: format, format_version, model_name, model_sha256, layer, preprocessing,
 //                    dimension, woc_version, woc_commit, shard ("K/N", or "" for all images),
@@ -100,6 +104,7 @@ struct FeatureCacheInfo {
   std::map<std::string, std::map<std::string, size_t>> counts;
   size_t rows_with_group = 0;  // Rows whose group is not "".
   size_t groups = 0;           // Distinct groups among them.
+  size_t rows_augmented = 0;   // Derived rows (FeatureRow::augmentation not "").
 };
 
 // Reads the attributes and row descriptions of a cache (not the feature matrix). Fails like
@@ -133,15 +138,15 @@ struct FeatureCacheMergeSummary {
 // written atomically (`output` may be one of the inputs). The output records the inputs'
 // engines combined (CombineFeatureEngines), whatever options.engine says. Throws InputError
 // naming the files when the inputs' identities or class lists differ, or when a row id appears
-// in two inputs with different content (path, label, split, SHA-256, group or features: a row
-// two engines computed differs in its last bits, and the message then names the engines);
-// UsageError when `inputs` is empty.
+// in two inputs with different content (path, label, split, SHA-256, group, augmentation or
+// features: a row two engines computed differs in its last bits, and the message then names the
+// engines); UsageError when `inputs` is empty.
 FeatureCacheMergeSummary MergeFeatureCaches(const std::vector<std::filesystem::path>& inputs,
                                             const std::filesystem::path& output,
                                             const FeatureCacheWriteOptions& options = {});
 
-// True when two sets hold the same identity, class names, rows (groups included) and feature
-// bytes.
+// True when two sets hold the same identity, class names, rows (groups and augmentations
+// included) and feature bytes.
 bool SameFeatureSet(const FeatureSet& a, const FeatureSet& b);
 
 }  // namespace woc

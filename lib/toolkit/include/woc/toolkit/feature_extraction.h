@@ -9,6 +9,10 @@
 //   attribute then names both (feature_cache.h says how, and when it says unknown). Rows'
 //   groups (image_dataset.h) are metadata, not identity: they come from this run's dataset and
 //   groups file, and a change of groups alone rewrites the cache without computing anything.
+// * Augmented: with dataset_options.augmentation (`--augment flip`) each image's twin (its mirror
+//   image, id "<id>#flip", image_dataset.h) is one more row, computed from the mirrored pixels.
+//   Twins are rows like any other: a cache made without them gains them on the next run with
+//   the augmentation (only the twins are computed) and loses them (dropped) on a run without.
 // * Crash-safe: finished batches go to a journal beside the cache ("<cache>.journal"), each one
 //   fsync'd; the cache itself is only ever replaced by an atomic rename. A run killed at any
 //   moment leaves the previous cache as it was and loses at most the batches in flight; the
@@ -17,7 +21,8 @@
 //   are not thread-safe), read, decode and extract whole batches. The cache's rows are sorted
 //   by image id, so the result does not depend on the number of workers.
 // * Shards: with shard "K/N" only the images whose id hashes to slice K are computed, so N
-//   processes on N machines split a dataset; MergeFeatureCaches joins their files.
+//   processes on N machines split a dataset; MergeFeatureCaches joins their files. A twin is
+//   in its original's shard.
 #pragma once
 
 #include <cstddef>
@@ -97,7 +102,7 @@ struct FeatureExtractionSummary {
   std::optional<std::string> cache_engine;
   std::string shard;                 // "K/N" or "".
   int workers = 0;                   // Effective worker count.
-  size_t dataset_images = 0;         // Images in the dataset.
+  size_t dataset_images = 0;         // Images in the dataset, twins included.
   size_t shard_images = 0;           // Of those, the images of this shard.
   size_t rows_computed = 0;          // Rows computed by this run (new or changed images).
   size_t rows_changed = 0;           // Of those, images whose SHA-256 changed.
@@ -108,6 +113,9 @@ struct FeatureExtractionSummary {
   size_t rows_with_group = 0;        // Of those, rows with a group (image_dataset.h).
   size_t groups = 0;                 // Distinct groups among them.
   size_t rows_regrouped = 0;         // Rows kept from the existing cache whose group changed.
+  size_t augmented_images = 0;       // Twins (mirror images) among the shard's images.
+  size_t rows_augmented = 0;         // Derived rows in the cache now.
+  size_t derived_dropped = 0;        // Of rows_dropped, derived rows (a run without --augment).
   DatasetGroupsFile groups_file;     // What the groups file matched, when one was given.
   bool cache_written = false;        // False when the cache was already up to date.
   bool replaced_mismatched = false;  // An output of other features was replaced.

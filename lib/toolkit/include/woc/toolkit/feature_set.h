@@ -20,6 +20,10 @@ struct FeatureRow {
   // Source photo (image_dataset.h); "" = a group of its own. Cross-validation keeps a group in
   // one fold, so a row derived from another (a mirrored crop) must carry its original's group.
   std::string group;
+  // "" for the row of a dataset image; for a derived row, the augmentation that made it ("flip":
+  // the mirror image of row OriginalImageId(id, augmentation), image_dataset.h). Derived rows
+  // are training rows only: cross-validation never holds them out, evaluation skips them.
+  std::string augmentation;
 };
 
 struct FeatureSet {
@@ -44,6 +48,9 @@ struct GroupCount {
   size_t groups = 0;
 };
 GroupCount CountGroups(const std::vector<FeatureRow>& rows);
+
+// How many rows are derived rows (augmentation not "").
+size_t CountAugmented(const std::vector<FeatureRow>& rows);
 
 // The rows whose split equals `split`, in order, with their features copied.
 FeatureSet SelectSplit(const FeatureSet& set, const std::string& split);

@@ -16,6 +16,14 @@
 // group comes from the index's "group" field or from a groups file (ImageDatasetOptions::
 // groups_file), which works with every form; "" means no group: the image is a group of its own.
 // A derived row (a mirrored crop, an augmentation) belongs in its original's group.
+//
+// Augmentation: with ImageDatasetOptions::augmentation kFlip, every image is followed by a
+// virtual twin, its mirror image: id "<id>#flip", the same file, SHA-256, class, split and group,
+// and DatasetImage::augmentation "flip"; the feature computation mirrors the decoded pixels
+// (left-right). Twins are ordinary rows of a feature cache (keyed by id), so incremental
+// updates, the journal, shards and merges treat them like any image. They are training rows
+// only: training (svm_training.h) ties each to its original's cross-validation fold and never
+// scores it, and evaluation skips them.
 #pragma once
 
 #include <cstdint>
@@ -38,6 +46,22 @@ std::string_view ToString(DatasetLayout layout);
 // The inverse of ToString; throws UsageError listing the valid names.
 DatasetLayout DatasetLayoutFromString(std::string_view text);
 
+// Derived images made from each image's file (see the top of this file).
+enum class Augmentation {
+  kNone,  // The images only.
+  kFlip,  // Each image and its mirror image ("<id>#flip").
+};
+
+// "none", "flip". An augmented row's FeatureRow::augmentation is this name ("" for none).
+std::string_view ToString(Augmentation augmentation);
+// The inverse of ToString; throws UsageError listing the valid names.
+Augmentation AugmentationFromString(std::string_view text);
+// The id of the twin of image `id`: "<id>#<name>" ("<id>#flip"); `id` itself for kNone.
+std::string AugmentedImageId(const std::string& id, Augmentation augmentation);
+// The id of the image a twin was made from: `id` without its "#<augmentation>" suffix, or ""
+// when it has none (not a twin's id). `id` itself for augmentation "".
+std::string OriginalImageId(const std::string& id, std::string_view augmentation);
+
 struct ImageDatasetOptions {
   DatasetLayout layout = DatasetLayout::kAuto;  // Which form to read; kAuto detects it.
   // Class order (label i = class_names[i]); empty = the classes found, sorted by name. When
@@ -53,6 +77,7 @@ struct ImageDatasetOptions {
   // cell gives no group. Rows naming no image of the dataset are counted, not refused; images
   // the file does not list keep the index's group or "" and are counted too.
   std::filesystem::path groups_file;
+  Augmentation augmentation = Augmentation::kNone;  // Twins to add (see the top of this file).
 
   // Throws UsageError for duplicate or empty class names or a malformed extension.
   void Check() const;
@@ -67,6 +92,9 @@ struct DatasetImage {
   std::filesystem::path path;  // Absolute path of the image file.
   std::string sha256;          // SHA-256 from the index (lower case); "" in the folder forms.
   std::string group;           // Source photo (see the top of this file); "" = its own group.
+  // "" for an image of the dataset; for a twin, how it is derived from its file ("flip": the
+  // decoded pixels mirrored left-right).
+  std::string augmentation;
 };
 
 // What a groups file matched (ImageDatasetOptions::groups_file).
@@ -83,7 +111,7 @@ struct ImageDataset {
   std::filesystem::path root;                   // Absolute path of the dataset root.
   DatasetLayout layout = DatasetLayout::kAuto;  // The form that was read (never kAuto).
   std::vector<std::string> class_names;         // Label i is class_names[i].
-  std::vector<DatasetImage> images;             // Sorted by id (byte-wise).
+  std::vector<DatasetImage> images;             // Sorted by id (byte-wise), twins included.
   DatasetGroupsFile groups_file;                // What the groups file gave, if one was read.
 };
 
@@ -93,8 +121,9 @@ struct ImageDataset {
 // malformed index record or duplicate ids; and for a groups file without a "path" column or
 // without a "group" or "photo" column, a malformed CSV (csv_reader.h), an empty path, a path
 // listed twice with different groups, or a group that differs from the index's "group" for the
-// same image. Image files are not opened: an index entry whose file is missing is found when
-// the features are computed.
+// same image; and, with an augmentation, for an image whose id is that of another image's twin
+// ("a.png#flip" beside "a.png"). Image files are not opened: an index entry whose file is
+// missing is found when the features are computed.
 ImageDataset ReadImageDataset(const std::filesystem::path& root,
                               const ImageDatasetOptions& options = {});
 

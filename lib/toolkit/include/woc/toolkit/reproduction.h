@@ -72,7 +72,9 @@ struct ReproductionOptions {
   // Features on int8 (oneDNN), each layer calibrated on the dataset's training split first; the
   // trained models, and so the detection of Table 3 and 4, run int8 too.
   bool int8 = false;
-  TrainingOptions training;  // Its split is the training split ("train").
+  // Its split is the training split ("train"). Its augment also makes the dataset's features
+  // with that augmentation (the mirror images for kFlip), so the training can use them.
+  TrainingOptions training;
   EvaluationOptions evaluation;  // Its split is ignored: "test", then "validation".
   DetectionOptions detection;    // Segmentation and matching on the validation recording.
   std::string data_note;         // Shown above the tables, e.g. that the data are synthetic.

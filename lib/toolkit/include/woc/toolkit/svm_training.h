@@ -7,6 +7,14 @@
 // mirror image, are never on both sides of a fold: testing on a near-copy of a training crop
 // would flatter the score. Without groups the folds are dealt by row (StratifiedFolds).
 //
+// Derived rows (FeatureRow::augmentation, e.g. the mirror images of `woc features --augment
+// flip`) are trained on only when options.augment names their augmentation, and then only as
+// training rows: the folds are dealt over the dataset's own rows, each derived row follows its
+// original into the training part of every fold its original is not held out in, and a
+// held-out fold is scored on original rows alone (a mirror image scored beside its original
+// would count one crop twice). The final model trains on both. Without options.augment the
+// derived rows are ignored, so a cache with them trains exactly as one without.
+//
 // Two solvers give the same model format: libsvm's C-SVC (the paper's, the default) and
 // OpenCV's cv::ml::SVM. Both are single-threaded; the cross-validation runs its folds x grid
 // points as independent tasks on a pool of threads. Results are the same for any thread count:
@@ -26,6 +34,7 @@
 
 #include "woc/runtime/linear_classifier.h"
 #include "woc/toolkit/feature_set.h"
+#include "woc/toolkit/image_dataset.h"
 #include "woc/toolkit/progress.h"
 
 namespace woc {
@@ -56,6 +65,8 @@ struct TrainingOptions {
   double tolerance = 1e-3;               // Solver stopping tolerance (libsvm eps).
   double cache_mb = 100;                 // libsvm kernel cache per running training, in MB.
   std::string split = "train";           // Rows of this split are trained on.
+  // Derived rows of this augmentation (image_dataset.h) join the training rows (see the top).
+  Augmentation augment = Augmentation::kNone;
 
   // Throws UsageError naming the option: empty or non-positive or repeated C values, folds 1 or
   // negative, folds 0 with several C values or with probability, bad threads/tolerance/cache,
@@ -78,7 +89,9 @@ struct CrossValidationPoint {
 
 // Which held-out fold each training row is in.
 struct FoldAssignment {
-  std::vector<std::string> ids;  // Ids of the rows of the training split, in the set's order.
+  // Ids of the rows of the training split, in the set's order; derived rows are never among
+  // them (each is in its original's fold).
+  std::vector<std::string> ids;
   std::vector<int> fold;         // fold[i] in 0 .. folds-1 is the fold of ids[i].
   int folds = 0;
   // Groups the rows were dealt by (each row of group "" counting as one); 0 = dealt by row.
@@ -90,8 +103,13 @@ struct FoldAssignment {
 struct TrainingSummary {
   TrainingOptions options;
   std::vector<std::string> class_names;
-  std::vector<int64_t> rows_per_class;  // Training rows per class.
-  int64_t rows = 0;                     // Training rows.
+  std::vector<int64_t> rows_per_class;  // Training rows per class (derived rows not counted).
+  int64_t rows = 0;                     // Training rows (derived rows not counted).
+  // Derived rows of options.augment added to the training folds and the final model.
+  int64_t augmented_rows = 0;
+  // Derived rows of the split not trained on: another augmentation than options.augment (any,
+  // without it), or an original that is not a training row (its image failed).
+  int64_t augmented_rows_unused = 0;
   int dimension = 0;
   int threads_used = 1;
   std::vector<CrossValidationPoint> cross_validation;  // Empty with folds 0.
@@ -104,8 +122,9 @@ struct TrainingSummary {
   double final_training_seconds = 0;    // Wall time, including the Platt fit.
   double total_seconds = 0;
 
-  // A few lines: rows per class, how the folds were dealt (by group or by row), CV accuracy
-  // per C (the chosen one marked), the chosen C.
+  // A few lines: rows per class, the derived rows added or left unused (when there are any),
+  // how the folds were dealt (by group or by row), CV accuracy per C (the chosen one marked),
+  // the chosen C.
   std::string BriefReport() const;
   nlohmann::json ToJson() const;
 };
@@ -120,8 +139,9 @@ struct TrainedClassifier {
 // source (and row or class) for: an inconsistent set (CheckFeatureSet: NaN, dimension mismatch,
 // bad label), fewer than two classes, no rows in the split (listing the splits present), a class
 // without training rows, a class with fewer rows than folds, and, when folds are dealt by group,
-// a class with fewer groups than folds. Throws CancelledError when `cancel` fires. `progress`
-// gets one item per CV task and one for the final training.
+// a class with fewer groups than folds; and, with options.augment, for a derived row whose id
+// does not end in "#<augmentation>" or whose class is not its original's. Throws CancelledError
+// when `cancel` fires. `progress` gets one item per CV task and one for the final training.
 TrainedClassifier TrainLinearSvm(const FeatureSet& set, const TrainingOptions& options,
                                  const std::string& source = "feature set",
                                  ProgressReporter* progress = nullptr,

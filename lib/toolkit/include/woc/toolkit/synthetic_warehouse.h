@@ -11,7 +11,26 @@
 // others add 1..max_objects pallets with goods, people and forklifts at random distances and
 // angles. An object is labelled when it lies within label_range_m and at least
 // min_label_pixels of its depth pixels are seen; labels carry the 3-D box (vehicle frame) and
-// the projected 2-D box.
+// the projected 2-D box. Frame i's RGB timestamp is 1 + i / frame_rate_hz seconds, its depth
+// timestamp 1 ms later.
+//
+// With `motion` the frames are one drive instead of unrelated scenes. The world frame has the
+// floor at z = 0, z up and x along the aisle; the truck starts at the origin heading along +x,
+// stands still through the empty frames (the aisle without objects, for the teach-in) and then
+// drives forward at a constant speed drawn from [min_speed_mps, max_speed_mps] while
+// max_objects objects (fewer when they do not fit) live in the aisle for the whole drive:
+//   * two people crossing the truck's path the same way, both straight ahead (3-3.4 m and
+//     0.9-1.2 m farther) at the same moment, the farther one faster, so that it overtakes the
+//     nearer one in the image and is hidden behind it once for 0.2-0.6 s (as far as 50 random
+//     tries find such a pair; with max_objects >= 2);
+//   * then in turn a pallet standing beside the path, a forklift driving along the aisle
+//     beside the path (either way, 1-2 m/s), and a person walking from the racks towards the
+//     path and stopping at its edge.
+// Objects never come within 0.5 m of each other, of the racks or of the truck. Labels carry
+// "object", the object's id (1, 2, ...) in every frame, and recording/groundtruth.txt the
+// depth camera's pose (world_from_camera = world_from_vehicle * vehicle_from_camera, the
+// layout and meaning of recording.h) at each frame's RGB timestamp. The objects are placed
+// along the whole drive, so a longer recording is another drive, not a longer one.
 #pragma once
 
 #include <cstdint>
@@ -43,6 +62,10 @@ struct SynthOptions {
   double label_range_m = 5.0;    // Label objects whose footprint starts within this distance.
   int min_label_pixels = 150;    // ... and of which at least this many depth pixels are seen.
   bool crops = true;             // Write crops/<class>/.
+  double frame_rate_hz = 30;     // Frames per second of the timestamps (and of the drive).
+  bool motion = false;           // One drive with moving objects and poses (see above).
+  double min_speed_mps = 1.0;    // With motion: the truck's speed is drawn from
+  double max_speed_mps = 2.0;    // [min_speed_mps, max_speed_mps].
 
   // Throws InputError naming the option when a value is out of range.
   void Check() const;
@@ -54,6 +77,13 @@ struct SynthSummary {
   std::map<std::string, size_t> labels;  // Labelled objects per class.
   std::map<std::string, size_t> crops;   // Crops written per class.
   size_t unlabelled_objects = 0;         // Placed but out of range or hidden.
+  // With motion (in summary.json only then): the truck's speed, the objects of the drive per
+  // class (each counted once), and the frames in which an object was not labelled (out of
+  // range or hidden) between two frames in which it was: occlusions, mostly.
+  bool motion = false;
+  double truck_speed_mps = 0;
+  std::map<std::string, size_t> objects;
+  size_t gap_frames = 0;
   double seconds = 0;
 
   std::string BriefReport() const;
