@@ -1346,12 +1346,31 @@ TEST(FeatureCacheTest, AugmentationsRoundTripAndCachesWithoutThemReadAsNone) {
   EXPECT_EQ(loaded.rows[2].augmentation, "");
   EXPECT_EQ(info.rows_augmented, 6u);
   EXPECT_EQ(ToJson(info)["rows_augmented"], 6);
+  // Derived rows raise the format version, so a woc that knows only version 1 refuses the cache
+  // rather than training on the mirrors as images of their own.
+  EXPECT_EQ(info.format_version, kFeatureCacheAugmentedFormatVersion);
+  EXPECT_EQ(ReadFeatureCacheInfo(dir / "augmented.h5").format_version, 2);
   EXPECT_NE(FormatFeatureCacheInfo(info).find("  augmented    6 derived rows"), std::string::npos)
       << FormatFeatureCacheInfo(info);
 
   // A set without augmentations keeps the bytes it had; an older cache reads as "".
   WriteFeatureCache(dir / "plain.h5", GroupedSet(12, 4));
   EXPECT_FALSE(HasDataset(dir / "plain.h5", "rows/augmentation"));
+  EXPECT_EQ(ReadFeatureCacheInfo(dir / "plain.h5").format_version, kFeatureCacheFormatVersion);
+  Edit(dir / "plain.h5", [](hid_t f) {
+    H5Adelete(f, "format_version");
+    const hid_t space = H5Screate(H5S_SCALAR);
+    const hid_t attribute =
+        H5Acreate2(f, "format_version", H5T_STD_I32LE, space, H5P_DEFAULT, H5P_DEFAULT);
+    const int32_t value = 3;
+    H5Awrite(attribute, H5T_NATIVE_INT32, &value);
+    H5Aclose(attribute);
+    H5Sclose(space);
+  });
+  const std::string newer = testing::ErrorMessage([&] { ReadFeatureCacheInfo(dir / "plain.h5"); });
+  EXPECT_NE(newer.find("format version 1 or 2 (a newer woc wrote this cache?)"), std::string::npos)
+      << newer;
+  WriteFeatureCache(dir / "plain.h5", GroupedSet(12, 4));
   EXPECT_EQ(FormatFeatureCacheInfo(ReadFeatureCacheInfo(dir / "plain.h5")).find("augmented"),
             std::string::npos);
   Edit(dir / "augmented.h5", [](hid_t f) { H5Ldelete(f, "rows/augmentation", H5P_DEFAULT); });

@@ -235,7 +235,9 @@ void WriteCacheFile(const fs::path& path,
       H5Fcreate(path.c_str(), H5F_ACC_TRUNC, creation.get(), access.get()), H5Fclose, "H5Fcreate");
   const BuildInfo& build = GetBuildInfo();
   WriteStringAttribute(file.get(), "format", kFeatureCacheFormat);
-  WriteIntAttribute(file.get(), "format_version", kFeatureCacheFormatVersion);
+  WriteIntAttribute(file.get(), "format_version",
+                    CountAugmented(set.rows) > 0 ? kFeatureCacheAugmentedFormatVersion
+                                                 : kFeatureCacheFormatVersion);
   WriteStringAttribute(file.get(), "model_name", set.identity.model_name);
   WriteStringAttribute(file.get(), "model_sha256", set.identity.model_sha256);
   WriteStringAttribute(file.get(), "layer", set.identity.layer);
@@ -461,9 +463,11 @@ class CacheReader {
                        Context("attribute format"));
     }
     info.format_version = IntAttribute("format_version");
-    if (info.format_version != kFeatureCacheFormatVersion) {
+    if (info.format_version != kFeatureCacheFormatVersion &&
+        info.format_version != kFeatureCacheAugmentedFormatVersion) {
       throw InputError(
-          ExpectedFound("format version " + std::to_string(kFeatureCacheFormatVersion) +
+          ExpectedFound("format version " + std::to_string(kFeatureCacheFormatVersion) + " or " +
+                            std::to_string(kFeatureCacheAugmentedFormatVersion) +
                             " (a newer woc wrote this cache?)",
                         std::to_string(info.format_version)),
           Context("attribute format_version"));

@@ -52,6 +52,11 @@ namespace woc {
 
 constexpr char kFeatureCacheFormat[] = "woc-feature-cache";
 constexpr int kFeatureCacheFormatVersion = 1;
+// The version of a cache with derived rows (/rows/augmentation, e.g. "<id>#flip"). A woc that
+// reads only version 1 would take those rows for images of their own and train and test on the
+// mirrors, so such caches carry a version it refuses; every other cache stays version 1 and
+// readable by it.
+constexpr int kFeatureCacheAugmentedFormatVersion = 2;
 
 struct FeatureCacheWriteOptions {
   // Level 1: in feature_cache_benchmark higher levels took ~1.5x the time for ~2% smaller files.
