@@ -565,7 +565,8 @@ const Drive& GetDrive() {
     options.crops = false;
     WriteSyntheticWarehouse(Scratch() / "drive", options);
     const Recording recording = Recording::Open(Scratch() / "drive" / "recording");
-    if (!recording.has_poses()) throw std::runtime_error("drive without poses: " + recording.pose_note());
+    if (!recording.has_poses())
+      throw std::runtime_error("drive without poses: " + recording.pose_note());
     Drive result;
     result.frames.calibration = recording.calibration();
     for (size_t i = 0; i < recording.size(); ++i) {
@@ -608,7 +609,9 @@ void RunDrive(benchmark::State& state, const Case& network, bool tracked) {
     pipeline->SetClassifier(LoadClassifier(network));
     // Warm up on the whole drive: the first batches of a network pay for its set-up.
     for (int i = 0; i < kDriveFrames; ++i) {
-      pipeline->Process(drive->frames.rgb[i], drive->frames.depth[i], drive->time_s[i],
+      pipeline->Process(drive->frames.rgb[i],
+                        drive->frames.depth[i],
+                        drive->time_s[i],
                         &drive->world_from_vehicle[i]);
     }
   } catch (const std::exception& error) {
@@ -691,28 +694,39 @@ void PrintTrackingSummary(const bench::RunRecorder& runs) {
       kDriveFrames,
       kDriveRateHz,
       static_cast<unsigned long long>(kDriveSeed));
-  std::printf("  %-14s %-10s %10s %10s %12s %10s\n", "network", "", "mean ms", "p95 ms",
-              "crops/frame", "tracker ms");
+  std::printf("  %-14s %-10s %10s %10s %12s %10s\n",
+              "network",
+              "",
+              "mean ms",
+              "p95 ms",
+              "crops/frame",
+              "tracker ms");
   const auto counter = [&runs](const std::string& name, const char* key) {
     return runs.Counter(name, key).value_or(0.0);
   };
   for (const Case& network : DriveNetworks()) {
     const std::string plain = DriveName(network, false), tracked = DriveName(network, true);
     if (runs.Runs(plain).empty() && runs.Runs(tracked).empty()) continue;
-    for (const auto& [name, label] : {std::pair{plain, "untracked"}, std::pair{tracked, "tracked"}}) {
+    for (const auto& [name, label] :
+         {std::pair{plain, "untracked"}, std::pair{tracked, "tracked"}}) {
       if (runs.Runs(name).empty()) continue;
-      std::printf("  %-14s %-10s %10.2f %10.2f %12.2f %10.3f\n", network.model.c_str(), label,
-                  counter(name, "total_ms"), counter(name, "p95_ms"), counter(name, "crops"),
+      std::printf("  %-14s %-10s %10.2f %10.2f %12.2f %10.3f\n",
+                  network.model.c_str(),
+                  label,
+                  counter(name, "total_ms"),
+                  counter(name, "p95_ms"),
+                  counter(name, "crops"),
                   counter(name, "track_ms"));
     }
     if (!runs.Runs(plain).empty() && !runs.Runs(tracked).empty() &&
         counter(plain, "total_ms") > 0 && counter(tracked, "crops") > 0) {
-      std::printf("  %-14s tracked / untracked: mean time %.3fx (goal <= 0.333 for CaffeNet), "
-                  "p95 %.3fx, crops %.3fx\n",
-                  network.model.c_str(),
-                  counter(tracked, "total_ms") / counter(plain, "total_ms"),
-                  counter(tracked, "p95_ms") / counter(plain, "p95_ms"),
-                  counter(tracked, "crops") / counter(plain, "crops"));
+      std::printf(
+          "  %-14s tracked / untracked: mean time %.3fx (goal <= 0.333 for CaffeNet), "
+          "p95 %.3fx, crops %.3fx\n",
+          network.model.c_str(),
+          counter(tracked, "total_ms") / counter(plain, "total_ms"),
+          counter(tracked, "p95_ms") / counter(plain, "p95_ms"),
+          counter(tracked, "crops") / counter(plain, "crops"));
     }
   }
   const std::string alone = "tracker/" + std::to_string(kTrackerTracks) + "-tracks";
@@ -734,9 +748,9 @@ void RegisterCases() {
   }
   for (const Case& network : DriveNetworks()) {
     for (const bool tracked : {false, true}) {
-      bench::RegisterWallTimeCase(DriveName(network, tracked), [network, tracked](benchmark::State& state) {
-        RunDrive(state, network, tracked);
-      });
+      bench::RegisterWallTimeCase(
+          DriveName(network, tracked),
+          [network, tracked](benchmark::State& state) { RunDrive(state, network, tracked); });
     }
   }
   bench::RegisterWallTimeCase("tracker/" + std::to_string(kTrackerTracks) + "-tracks",

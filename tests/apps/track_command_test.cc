@@ -23,8 +23,8 @@ Json ReadJson(const fs::path& path) { return Json::parse(ReadFile(path)); }
 
 // A model bundle trained on HOG features of the static warehouse's crops (woc synth, seed 11).
 fs::path TrainModel(const fs::path& dir) {
-  auto result = Woc({"synth", "--out", (dir / "train").string(), "--frames", "40", "--seed",
-                     "11", "-q"});
+  auto result =
+      Woc({"synth", "--out", (dir / "train").string(), "--frames", "40", "--seed", "11", "-q"});
   EXPECT_EQ(result.exit_code, 0) << result.err;
   const fs::path dataset = dir / "dataset";
   fs::create_directories(dataset);
@@ -40,9 +40,18 @@ fs::path TrainModel(const fs::path& dir) {
 
 // A drive of `frames` frames at 10 Hz (woc synth --motion), its ground plane taught in.
 fs::path MakeDrive(const fs::path& dir, int frames, int seed) {
-  auto result = Woc({"synth", "--motion", "--out", dir.string(), "--frames",
-                     std::to_string(frames), "--fps", "10", "--seed", std::to_string(seed),
-                     "--no-crops", "-q"});
+  auto result = Woc({"synth",
+                     "--motion",
+                     "--out",
+                     dir.string(),
+                     "--frames",
+                     std::to_string(frames),
+                     "--fps",
+                     "10",
+                     "--seed",
+                     std::to_string(seed),
+                     "--no-crops",
+                     "-q"});
   EXPECT_EQ(result.exit_code, 0) << result.err;
   EXPECT_NE(result.out.find("drive at"), std::string::npos) << result.out;
   const fs::path recording = dir / "recording";
@@ -57,13 +66,17 @@ TEST(TrackCommandTest, TrackingClassifiesFewerCropsAndKeepsTheClasses) {
   const fs::path recording = MakeDrive(dir / "drive", 60, 4);
   // Occluded objects keep their full box in the labels; a lower IoU still finds them.
   const std::vector<std::string> common = {"--model", model.string(), "--match-iou", "0.3", "-q"};
-  std::vector<std::string> plain = {"detect", recording.string(), "--out",
-                                    (dir / "plain").string(), "--no-crops", "--no-annotated"};
+  std::vector<std::string> plain = {"detect",
+                                    recording.string(),
+                                    "--out",
+                                    (dir / "plain").string(),
+                                    "--no-crops",
+                                    "--no-annotated"};
   plain.insert(plain.end(), common.begin(), common.end());
   auto result = Woc(plain);
   ASSERT_EQ(result.exit_code, 0) << result.err << result.out;
-  std::vector<std::string> tracked = {"detect", recording.string(), "--out",
-                                      (dir / "tracked").string(), "--track"};
+  std::vector<std::string> tracked = {
+      "detect", recording.string(), "--out", (dir / "tracked").string(), "--track"};
   tracked.insert(tracked.end(), common.begin(), common.end());
   result = Woc(tracked);
   ASSERT_EQ(result.exit_code, 0) << result.err << result.out;
@@ -98,8 +111,8 @@ TEST(TrackCommandTest, TrackingClassifiesFewerCropsAndKeepsTheClasses) {
   for (const auto& [name, share] : evaluation["per_class"].items()) {
     const Json& alone = untracked["evaluation"]["per_class"][name];
     ASSERT_GT(share["matched_frames"].get<size_t>(), 0u) << name;
-    const double per_frame = alone["correctly_classified"].get<double>() /
-                             alone["matched_labels"].get<double>();
+    const double per_frame =
+        alone["correctly_classified"].get<double>() / alone["matched_labels"].get<double>();
     EXPECT_GE(share["share"].get<double>(), per_frame)
         << name << ": " << share.dump() << " vs " << alone.dump();
   }
@@ -141,8 +154,8 @@ TEST(TrackCommandTest, BadInputGivesAMessageOrTracksWithoutTheMissingPart) {
   testing::TemporaryDirectory dir;
   const fs::path recording = MakeDrive(dir / "drive", 8, 3);
   const auto detect = [&](const std::string& out, std::vector<std::string> extra = {}) {
-    std::vector<std::string> args = {"detect", recording.string(), "--out",
-                                     (dir / out).string(), "--track", "--no-crops"};
+    std::vector<std::string> args = {
+        "detect", recording.string(), "--out", (dir / out).string(), "--track", "--no-crops"};
     args.insert(args.end(), extra.begin(), extra.end());
     return Woc(args);
   };
@@ -154,8 +167,7 @@ TEST(TrackCommandTest, BadInputGivesAMessageOrTracksWithoutTheMissingPart) {
   auto result = detect("short");
   ASSERT_EQ(result.exit_code, 0) << result.err << result.out;
   EXPECT_NE(result.err.find("tracking in the vehicle frame"), std::string::npos) << result.err;
-  EXPECT_NE(result.err.find("no pose within 0.02 s of frame 5 (rgb/00005.png"),
-            std::string::npos)
+  EXPECT_NE(result.err.find("no pose within 0.02 s of frame 5 (rgb/00005.png"), std::string::npos)
       << result.err;
   Json summary = ReadJson(dir / "short" / "summary.json");
   EXPECT_FALSE(summary["tracking"]["world_frame"].get<bool>());
@@ -190,11 +202,23 @@ TEST(TrackCommandTest, BadInputGivesAMessageOrTracksWithoutTheMissingPart) {
   EXPECT_NE(result.err.find("--max-misses needs --track"), std::string::npos) << result.err;
 
   // A recording of one frame: one set of tentative tracks, nothing to fail on.
-  result = Woc({"synth", "--motion", "--out", (dir / "one").string(), "--frames", "1",
-                "--empty-frames", "0", "--no-crops", "-q"});
+  result = Woc({"synth",
+                "--motion",
+                "--out",
+                (dir / "one").string(),
+                "--frames",
+                "1",
+                "--empty-frames",
+                "0",
+                "--no-crops",
+                "-q"});
   ASSERT_EQ(result.exit_code, 0) << result.err;
-  result = Woc({"detect", (dir / "one" / "recording").string(), "--out",
-                (dir / "one_out").string(), "--track", "-q"});
+  result = Woc({"detect",
+                (dir / "one" / "recording").string(),
+                "--out",
+                (dir / "one_out").string(),
+                "--track",
+                "-q"});
   ASSERT_EQ(result.exit_code, 0) << result.err << result.out;
   const Json tracks = ReadJson(dir / "one_out" / "tracks.json");
   EXPECT_EQ(tracks["frames"], 1);

@@ -252,7 +252,8 @@ void FuzzModelDescription(const uint8_t* data, size_t size) {
   for (const FeatureRecipe& recipe : description->recipes) {
     WOC_CHECK(!recipe.parts.empty() && recipe.dimension > 0, "empty recipe accepted");
     for (const RecipePart& part : recipe.parts) {
-      WOC_CHECK(description->variants[0].blobs.count(part.layer) == 1, "recipe part without a layer");
+      WOC_CHECK(description->variants[0].blobs.count(part.layer) == 1,
+                "recipe part without a layer");
     }
   }
   for (const ModelVariant& variant : description->variants) {

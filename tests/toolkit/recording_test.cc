@@ -310,14 +310,14 @@ TEST(RecordingTest, PosesThatDoNotFitTheFramesAreLeftOutWithANote) {
   testing::WriteTextFile(dir / "groundtruth.txt", TruckTrajectory(calibration, 999.95, 1000.25));
   recording = Recording::Open(dir.path());
   EXPECT_FALSE(recording.has_poses());
-  EXPECT_NE(recording.pose_note().find("groundtruth.txt:8: the truck's up axis"),
-            std::string::npos)
+  EXPECT_NE(recording.pose_note().find("groundtruth.txt:8: the truck's up axis"), std::string::npos)
       << recording.pose_note();
   EXPECT_NE(recording.pose_note().find("leans 90 degrees"), std::string::npos)
       << recording.pose_note();
   // A file without poses.
   testing::WriteTextFile(dir / "groundtruth.txt", "# nothing\n");
-  EXPECT_EQ(Recording::Open(dir.path()).pose_note(), (dir / "groundtruth.txt").string() + ": no poses");
+  EXPECT_EQ(Recording::Open(dir.path()).pose_note(),
+            (dir / "groundtruth.txt").string() + ": no poses");
 }
 
 TEST(RecordingTest, BadTrajectoryLinesNameFileAndLine) {

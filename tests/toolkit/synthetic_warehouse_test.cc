@@ -90,9 +90,8 @@ TEST(SyntheticWarehouseTest, MotionIsOneDriveWithPosesAndObjectIds) {
   for (size_t i = 0; i < recording.size(); ++i) {
     const double drive_s = i < 2 ? 0 : (static_cast<double>(i) - 2) / 10;
     EXPECT_NEAR(recording.frames()[i].rgb_timestamp_s, 1 + static_cast<double>(i) / 10, 1e-6);
-    EXPECT_NEAR(recording.world_from_vehicle(i)->translation.x(),
-                first.truck_speed_mps * drive_s,
-                1e-5);
+    EXPECT_NEAR(
+        recording.world_from_vehicle(i)->translation.x(), first.truck_speed_mps * drive_s, 1e-5);
   }
   // Seen from the world, a pallet stands still and nothing moves faster than 2 m/s: the poses
   // and the labels' vehicle-frame boxes agree, and each id is one object throughout.

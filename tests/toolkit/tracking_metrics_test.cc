@@ -48,10 +48,8 @@ TrackHypothesis Hyp(int64_t track, const std::string& class_name = "human") {
 TEST(TrackingMetricsTest, PerfectTracksScoreOne) {
   std::vector<TrackingFrame> frames;
   for (int i = 0; i < 5; ++i) {
-    frames.push_back(Frame(i,
-                           {Label(1), Label(2, "pallet")},
-                           {Hyp(10), Hyp(11, "pallet")},
-                           {{1, 10}, {2, 11}}));
+    frames.push_back(
+        Frame(i, {Label(1), Label(2, "pallet")}, {Hyp(10), Hyp(11, "pallet")}, {{1, 10}, {2, 11}}));
   }
   const ClearMot mot = ComputeClearMot(frames);
   EXPECT_EQ(mot.labels, 10u);
@@ -137,8 +135,7 @@ TEST(TrackingMetricsTest, IdentityPairsMaximiseMatchedFramesNotPairs) {
   std::vector<TrackingFrame> frames;
   for (int i = 0; i < 5; ++i) frames.push_back(Frame(i, {Label(1)}, {Hyp(100)}, {{1, 100}}));
   for (int i = 5; i < 7; ++i) {
-    frames.push_back(
-        Frame(i, {Label(1), Label(2)}, {Hyp(100), Hyp(200)}, {{1, 200}, {2, 100}}));
+    frames.push_back(Frame(i, {Label(1), Label(2)}, {Hyp(100), Hyp(200)}, {{1, 200}, {2, 100}}));
   }
   const IdentityScores identity = ComputeIdentityScores(frames);
   EXPECT_EQ(identity.idtp, 5u);
@@ -150,12 +147,12 @@ TEST(TrackingMetricsTest, IdentityPairsMaximiseMatchedFramesNotPairs) {
 
 TEST(TrackingMetricsTest, RangesAreTheFirstMatchAndTheFirstRightClass) {
   std::vector<TrackingFrame> frames = {
-      Frame(10, {Label(3, "human", 6.0)}, {}, {}),                      // Seen, not tracked.
-      Frame(11, {Label(3, "human", 5.5)}, {Hyp(1, "")}, {{3, 1}}),      // Tracked, no class.
+      Frame(10, {Label(3, "human", 6.0)}, {}, {}),                  // Seen, not tracked.
+      Frame(11, {Label(3, "human", 5.5)}, {Hyp(1, "")}, {{3, 1}}),  // Tracked, no class.
       Frame(12, {Label(3, "human", 5.0)}, {Hyp(1, "pallet")}, {{3, 1}}),
       Frame(13, {Label(3, "human", 4.5)}, {Hyp(1, "human")}, {{3, 1}}),
       Frame(14, {Label(3, "human", 4.0)}, {Hyp(1, "human")}, {{3, 1}}),
-      Frame(15, {Label(8, "pallet", 4.0)}, {}, {}),                     // Never tracked.
+      Frame(15, {Label(8, "pallet", 4.0)}, {}, {}),  // Never tracked.
   };
   const std::vector<ObjectRange> ranges = ComputeObjectRanges(frames);
   ASSERT_EQ(ranges.size(), 2u);

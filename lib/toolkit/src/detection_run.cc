@@ -134,6 +134,7 @@ cv::Mat Annotate(const cv::Mat& rgb,
 
 std::string Distance(const std::optional<double>& distance_m) {
   if (!distance_m) return "never";
+  if (std::isnan(*distance_m)) return "an unknown distance";  // A label without a 3-D box.
   std::ostringstream text;
   text << std::fixed << std::setprecision(1) << *distance_m << " m";
   return text.str();
@@ -149,9 +150,8 @@ std::string TrackingReport(const TrackingRunSummary& t) {
   if (t.crops_without_tracking == 0) {
     out << "no CNN crops (no classifier, or nothing to classify)";
   } else {
-    out << "CNN crops " << t.crops_per_frame << " per frame (" << t.crops
-        << "), without tracking " << t.crops_per_frame_without_tracking << " ("
-        << t.crops_without_tracking << ")";
+    out << "CNN crops " << t.crops_per_frame << " per frame (" << t.crops << "), without tracking "
+        << t.crops_per_frame_without_tracking << " (" << t.crops_without_tracking << ")";
   }
   if (t.crops > 0) {
     out << ": " << static_cast<double>(t.crops_without_tracking) / static_cast<double>(t.crops)
@@ -162,10 +162,10 @@ std::string TrackingReport(const TrackingRunSummary& t) {
   const TrackingEvaluation& e = t.evaluation;
   if (e.clear_mot && e.identity) {
     const ClearMot& m = *e.clear_mot;
-    out << "  tracks against labels: MOTA " << m.mota << " (" << m.labels << " labels: "
-        << m.misses << " missed, " << m.false_positives << " false positive(s), "
-        << m.id_switches << " id switch(es), " << m.fragmentations << " fragmentation(s)), IDF1 "
-        << e.identity->idf1 << "\n";
+    out << "  tracks against labels: MOTA " << m.mota << " (" << m.labels << " labels: " << m.misses
+        << " missed, " << m.false_positives << " false positive(s), " << m.id_switches
+        << " id switch(es), " << m.fragmentations << " fragmentation(s)), IDF1 " << e.identity->idf1
+        << "\n";
   } else {
     out << "  MOTA, IDF1 and ranges skipped: " << e.note << "\n";
   }
@@ -444,16 +444,21 @@ PipelineOptions PipelineOptionsFor(const DetectionOptions& options,
 // Each track's life over the run, for tracks.json.
 class TrackBook {
  public:
-  // The tracks after recording frame `frame` (the tracker's next frame) at `time_s`.
+  // Recording frame `frame` is about to go to the tracker at `time_s`. Tracks name frames by
+  // their time: a frame that fails after the tracker took it (in the classifier) still counts.
+  void Expect(int64_t frame, double time_s) { frame_at_.emplace(time_s, frame); }
+
+  // The tracks after recording frame `frame` at `time_s`.
   void Add(int64_t frame, double time_s, const FrameResult& result) {
-    recording_frame_.push_back(frame);
+    ++frames_;
     for (const Track& track : result.tracks) {
       auto [entry, added] = lives_.try_emplace(track.id);
       TrackLife& life = entry->second;
       if (added) {
+        const auto first = frame_at_.find(track.first_seen_time_s);
         life.id = track.id;
         life.world_frame = track.world_frame;
-        life.first_seen = {recording_frame_.at(static_cast<size_t>(track.first_seen_frame)),
+        life.first_seen = {first != frame_at_.end() ? first->second : frame,
                            track.first_seen_time_s,
                            track.first_seen_position_m,
                            track.first_seen_distance_m};
@@ -501,13 +506,14 @@ class TrackBook {
       }
       list.push_back(life.ToJson());
     }
-    return {{"frames", recording_frame_.size()}, {"tracks", std::move(list)}};
+    return {{"frames", frames_}, {"tracks", std::move(list)}};
   }
 
  private:
   std::map<int64_t, TrackLife> lives_;
   std::map<int64_t, Eigen::Vector2d> velocity_sum_;
-  std::vector<int64_t> recording_frame_;  // Per tracker frame, the recording's frame.
+  std::map<double, int64_t> frame_at_;  // Recording frame by its time.
+  size_t frames_ = 0;                   // Frames added.
 };
 
 // One RunDetection call: the pipeline, the running sums over frames and the summary.
@@ -573,6 +579,7 @@ class DetectionRun {
     try {
       rgb = recording_.ReadRgb(i);
       depth = recording_.ReadDepth(i);
+      if (summary_.tracking) track_book_.Expect(static_cast<int64_t>(i), TimeOf(i));
       result = pipeline_.Process(rgb, depth, TimeOf(i), PoseOf(i));
     } catch (const Error& error) {
       // The summary counts reasons; the log says which file and list line to look at.
@@ -623,7 +630,7 @@ class DetectionRun {
   double TimeOf(size_t i) const { return recording_.frames()[i].rgb_timestamp_s; }
   const RigidTransform* PoseOf(size_t i) const {
     return summary_.tracking && summary_.tracking->world_frame ? recording_.world_from_vehicle(i)
-                                                              : nullptr;
+                                                               : nullptr;
   }
 
   void StartTracking() {
@@ -643,11 +650,10 @@ class DetectionRun {
   // The frame's tracks, crops and pose into its JSON, and the crop counts into the summary.
   void AddTrackingToFrame(size_t i, const FrameResult& result, nlohmann::json& frame_json) {
     TrackingRunSummary& tracking = *summary_.tracking;
-    const size_t classifiable = has_classifier_
-                                    ? static_cast<size_t>(std::count_if(result.obstacles.begin(),
-                                                                        result.obstacles.end(),
-                                                                        IsClassifiable))
-                                    : 0;
+    const size_t classifiable =
+        has_classifier_ ? static_cast<size_t>(std::count_if(
+                              result.obstacles.begin(), result.obstacles.end(), IsClassifiable))
+                        : 0;
     tracking.crops += result.classified_obstacles;
     tracking.crops_without_tracking += classifiable;
     nlohmann::json tracks = nlohmann::json::array(), ended = nlohmann::json::array();
@@ -670,9 +676,9 @@ class DetectionRun {
     frame.frame = static_cast<int64_t>(i);
     std::vector<Obstacle> reported;
     for (const Obstacle& obstacle : result.obstacles) {
-      const auto track = std::find_if(result.tracks.begin(), result.tracks.end(), [&](const Track& t) {
-        return t.id == obstacle.track_id;
-      });
+      const auto track = std::find_if(result.tracks.begin(),
+                                      result.tracks.end(),
+                                      [&](const Track& t) { return t.id == obstacle.track_id; });
       if (track == result.tracks.end() || track->state != TrackState::kConfirmed) continue;
       reported.push_back(obstacle);
       frame.hypotheses.push_back({track->id, track->class_name});
@@ -707,9 +713,9 @@ class DetectionRun {
     tracking.confirmed_tracks = track_book_.confirmed();
     tracking.evaluated = summary_.evaluated;
     if (summary_.evaluated) {
-      const std::string note = "labels.json: " +
-                               std::to_string(recording_.labels_without_object_id()) +
-                               " label(s) without an \"object\" id";
+      const std::string note =
+          "labels.json: " + std::to_string(recording_.labels_without_object_id()) +
+          " label(s) without an \"object\" id";
       tracking.evaluation = EvaluateTracking(tracking_frames_, note);
     }
     const fs::path tracks_file = out_dir_ / "tracks.json";

@@ -270,17 +270,14 @@ std::vector<RecordingPose> ParseTrajectory(std::string_view text, const std::str
     }
     const Eigen::Quaterniond q(values[6], values[3], values[4], values[5]);
     if (!(std::abs(q.norm() - 1) <= 0.01)) {
-      throw InputError(ExpectedFound("a unit quaternion qx qy qz qw",
-                                     "one of norm " + NumberText(q.norm())),
-                       {file, line});
+      throw InputError(
+          ExpectedFound("a unit quaternion qx qy qz qw", "one of norm " + NumberText(q.norm())),
+          {file, line});
     }
     pose.world_from_camera.rotation = q.normalized().toRotationMatrix();
     pose.world_from_camera.translation = Eigen::Vector3d(values[0], values[1], values[2]);
-    CheckIncreasing(poses.empty() ? 0 : poses.back().timestamp_s,
-                    pose.timestamp_s,
-                    !poses.empty(),
-                    file,
-                    line);
+    CheckIncreasing(
+        poses.empty() ? 0 : poses.back().timestamp_s, pose.timestamp_s, !poses.empty(), file, line);
     poses.push_back(pose);
   });
   return poses;
@@ -353,9 +350,10 @@ std::vector<std::vector<LabelledObject>> ParseLabels(std::string_view json_text,
       }
       label.object = ParseObjectId(object, file, object_record);
       std::vector<LabelledObject>& frame_labels = labels[it->second];
-      if (label.object && std::any_of(frame_labels.begin(),
-                                      frame_labels.end(),
-                                      [&](const LabelledObject& l) { return l.object == label.object; })) {
+      if (label.object &&
+          std::any_of(frame_labels.begin(), frame_labels.end(), [&](const LabelledObject& l) {
+            return l.object == label.object;
+          })) {
         throw InputError(ExpectedFound("each object id once per frame",
                                        "object " + std::to_string(*label.object) + " again"),
                          {file, 0, object_record + ".object"});
@@ -466,8 +464,8 @@ void Recording::MatchPoses(const std::vector<RecordingPose>& poses,
   std::vector<RigidTransform> world_from_camera, world_from_vehicle;
   for (size_t i = 0; i < frames_.size(); ++i) {
     const double t = frames_[i].rgb_timestamp_s;
-    const auto after = std::lower_bound(
-        poses.begin(), poses.end(), t, [](const RecordingPose& p, double time) {
+    const auto after =
+        std::lower_bound(poses.begin(), poses.end(), t, [](const RecordingPose& p, double time) {
           return p.timestamp_s < time;
         });
     const RecordingPose* best = after != poses.end() ? &*after : nullptr;
@@ -488,9 +486,11 @@ void Recording::MatchPoses(const std::vector<RecordingPose>& poses,
     const RigidTransform vehicle = best->world_from_camera * camera_from_vehicle;
     const double tilt = TiltDegrees(vehicle);
     if (tilt > kMaxPoseTiltDeg) {
-      pose_note_ = file + ":" + std::to_string(best->line) + ": the truck's up axis (this camera "
-                   "pose with calibration.json's extrinsics) leans " + NumberText(tilt) +
-                   " degrees from the world's z axis, more than " + NumberText(kMaxPoseTiltDeg) +
+      pose_note_ = file + ":" + std::to_string(best->line) +
+                   ": the truck's up axis (this camera "
+                   "pose with calibration.json's extrinsics) leans " +
+                   NumberText(tilt) + " degrees from the world's z axis, more than " +
+                   NumberText(kMaxPoseTiltDeg) +
                    ": tracking needs a world whose x-y plane is the floor";
       return;
     }
@@ -595,9 +595,9 @@ void WriteTrajectory(const fs::path& path, const std::vector<RecordingPose>& pos
   for (const RecordingPose& pose : poses) {
     const Eigen::Quaterniond q(pose.world_from_camera.rotation);
     const Eigen::Vector3d& t = pose.world_from_camera.translation;
-    text << FormatTimestamp(pose.timestamp_s) << std::fixed << std::setprecision(6) << ' '
-         << t.x() << ' ' << t.y() << ' ' << t.z() << std::setprecision(9) << ' ' << q.x() << ' '
-         << q.y() << ' ' << q.z() << ' ' << q.w() << '\n';
+    text << FormatTimestamp(pose.timestamp_s) << std::fixed << std::setprecision(6) << ' ' << t.x()
+         << ' ' << t.y() << ' ' << t.z() << std::setprecision(9) << ' ' << q.x() << ' ' << q.y()
+         << ' ' << q.z() << ' ' << q.w() << '\n';
   }
   WriteFileAtomically(path, text.str());
 }

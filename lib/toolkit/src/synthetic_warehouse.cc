@@ -4,8 +4,8 @@
 #include <cmath>
 #include <iomanip>
 #include <map>
-#include <optional>
 #include <opencv2/imgcodecs.hpp>
+#include <optional>
 #include <random>
 #include <sstream>
 
@@ -229,8 +229,8 @@ struct MovingObject {
     const double c = std::cos(heading_rad), s = std::sin(heading_rad);
     for (SceneBox box : parts) {
       const Eigen::Vector2d local = box.center_xy_m;
-      box.center_xy_m = position + Eigen::Vector2d(c * local.x() - s * local.y(),
-                                                   s * local.x() + c * local.y());
+      box.center_xy_m =
+          position + Eigen::Vector2d(c * local.x() - s * local.y(), s * local.x() + c * local.y());
       box.center_xy_m.x() -= offset_x;
       box.yaw_rad += heading_rad;
       box.object = index;
@@ -673,9 +673,8 @@ SynthSummary WriteSyntheticWarehouse(const fs::path& out_dir,
       scene = world->SceneAt(drive_s, !empty);
       RigidTransform world_from_vehicle;
       world_from_vehicle.translation.x() = world->TruckX(drive_s);
-      poses.push_back({entry.rgb_timestamp_s,
-                       world_from_vehicle * calibration.vehicle_from_camera,
-                       0});
+      poses.push_back(
+          {entry.rgb_timestamp_s, world_from_vehicle * calibration.vehicle_from_camera, 0});
     } else {
       scene = MakeFrameScene(options, calibration, empty, random);
     }
@@ -691,8 +690,8 @@ SynthSummary WriteSyntheticWarehouse(const fs::path& out_dir,
     WritePng(recording / entry.rgb_path, frame.rgb);
     WritePng(recording / entry.depth_path, frame.depth);
     frames.push_back(entry);
-    labels.push_back(LabelFrame(out_dir, name, scene, frame, calibration, options, world.has_value(),
-                                summary));
+    labels.push_back(
+        LabelFrame(out_dir, name, scene, frame, calibration, options, world.has_value(), summary));
     ++summary.frames;
     if (progress) progress->Advance();
   }

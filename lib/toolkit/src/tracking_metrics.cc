@@ -27,12 +27,12 @@ std::vector<int64_t> HypothesisOfLabel(const TrackingFrame& frame) {
   std::vector<bool> taken(frame.hypotheses.size(), false);
   for (const LabelTrackMatch& match : frame.matches) {
     if (match.label >= frame.labels.size() || match.hypothesis >= frame.hypotheses.size()) {
-      Refuse(frame,
-             ExpectedFound("matches within " + std::to_string(frame.labels.size()) +
-                               " label(s) and " + std::to_string(frame.hypotheses.size()) +
-                               " hypothesis(es)",
-                           "label " + std::to_string(match.label) + " with hypothesis " +
-                               std::to_string(match.hypothesis)));
+      Refuse(
+          frame,
+          ExpectedFound("matches within " + std::to_string(frame.labels.size()) + " label(s) and " +
+                            std::to_string(frame.hypotheses.size()) + " hypothesis(es)",
+                        "label " + std::to_string(match.label) + " with hypothesis " +
+                            std::to_string(match.hypothesis)));
     }
     if (of_label[match.label] >= 0 || taken[match.hypothesis]) {
       Refuse(frame,
@@ -98,10 +98,10 @@ ClearMot ComputeClearMot(const std::vector<TrackingFrame>& frames) {
   }
   mot.misses = mot.labels - mot.matches;
   mot.false_positives = mot.hypotheses - mot.matches;
-  mot.mota = mot.labels == 0 ? 1.0
-                             : 1.0 - static_cast<double>(mot.misses + mot.false_positives +
-                                                         mot.id_switches) /
-                                         static_cast<double>(mot.labels);
+  mot.mota = mot.labels == 0
+                 ? 1.0
+                 : 1.0 - static_cast<double>(mot.misses + mot.false_positives + mot.id_switches) /
+                             static_cast<double>(mot.labels);
   return mot;
 }
 
@@ -118,7 +118,8 @@ IdentityScores ComputeIdentityScores(const std::vector<TrackingFrame>& frames) {
       if (hypothesis_of[l] < 0) continue;
       const int64_t object = *frame.labels[l].object;
       const int64_t track = frame.hypotheses[static_cast<size_t>(hypothesis_of[l])].track;
-      const int o = object_index.emplace(object, static_cast<int>(object_index.size())).first->second;
+      const int o =
+          object_index.emplace(object, static_cast<int>(object_index.size())).first->second;
       const int t = track_index.emplace(track, static_cast<int>(track_index.size())).first->second;
       ++together[{o, t}];
     }
@@ -260,8 +261,8 @@ nlohmann::json TrackingEvaluation::ToJson() const {
   nlohmann::json per_class_json = nlohmann::json::object();
   for (const auto& [name, share] : per_class) {
     per_class_json[Utf8ForJson(name)] = {{"matched_frames", share.matched_frames},
-                            {"correct_frames", share.correct_frames},
-                            {"share", share.share}};
+                                         {"correct_frames", share.correct_frames},
+                                         {"share", share.share}};
   }
   json["per_class"] = std::move(per_class_json);
   return json;

@@ -10,7 +10,8 @@
 //                           "validation" (id, class, split, path, sha256, frame, distance_m), so
 //                           `woc features OUT/crops` + `woc eval --split validation` give Table 3
 //   summary.json            DetectionSummary::ToJson
-//   tracks.json             with tracking: each track's life (TrackLife::ToJson), in id order
+//   tracks.json             with tracking: {"frames": frames tracked, "tracks": [each track's
+//                           life (TrackLife::ToJson), in id order]}
 //
 // Tracking (DetectionOptions::pipeline.tracking set, `woc detect --track`): each frame goes to
 // the pipeline at its RGB timestamp with the truck's pose when the recording has poses
@@ -107,20 +108,25 @@ struct TrackLife {
   };
   int64_t id = 0;
   bool world_frame = false;
-  bool confirmed = false;  // Was confirmed at some frame.
-  Sighting first_seen;     // Its first detection; distance_m is Cluster::distance_m then.
-  Sighting last_seen;      // Its last detection.
+  bool confirmed = false;            // Was confirmed at some frame.
+  Sighting first_seen;               // Its first detection; distance_m is Cluster::distance_m then.
+  Sighting last_seen;                // Its last detection.
   std::vector<ClassChange> classes;  // The fused class each time it changed, from the start.
   std::string class_name;            // The last fused class and its certainty.
   double certainty = 0;
-  int hits = 0;                      // Frames with a detection.
-  int missed_frames = 0;             // Frames it lived through without one.
-  int classifications = 0;           // CNN crops spent on it.
+  int hits = 0;             // Frames with a detection.
+  int missed_frames = 0;    // Frames it lived through without one.
+  int classifications = 0;  // CNN crops spent on it.
   Eigen::Vector2d mean_velocity_mps = Eigen::Vector2d::Zero();  // Over its confirmed frames.
-  int velocity_frames = 0;           // The frames averaged.
+  int velocity_frames = 0;                                      // The frames averaged.
   std::optional<int64_t> ended_frame;  // The frame that ended it; unset when alive at the end.
   std::map<int64_t, size_t> matched_objects;  // Labelled object id -> frames matched to it.
 
+  // {"id", "world_frame", "confirmed", "first_seen" and "last_seen": {"frame", "time_s",
+  // "position_m": [x, y], "distance_m"}, "class", "certainty", "class_changes": [{"frame",
+  // "class", "certainty"}], "hits", "missed_frames", "classifications", "mean_velocity_mps":
+  // [x, y], "mean_speed_mps", "velocity_frames", "ended_frame" (null while alive),
+  // "matched_objects": {"<object id>": frames}}.
   nlohmann::json ToJson() const;
 };
 
@@ -155,8 +161,8 @@ struct DetectionSummary {
   size_t obstacles_with_candidates = 0;
   size_t crops = 0;
   std::vector<size_t> plane_warning_frames;  // Frames whose plane check was not valid.
-  FrameTimings mean_timings;  // Per stage, averaged over the processed frames.
-  double p95_total_ms = 0;    // 95th percentile of the frames' total time (nearest rank).
+  FrameTimings mean_timings;                 // Per stage, averaged over the processed frames.
+  double p95_total_ms = 0;  // 95th percentile of the frames' total time (nearest rank).
   // With a BundleObstacleClassifier: its features (ToString(FeatureIdentity)), the inference
   // engine that computed them ("opencv" or "onednn"; "" for HOG) and, when the engine was left
   // to "auto" and OpenCV runs a network oneDNN cannot, why. All "" without a classifier.
@@ -164,7 +170,7 @@ struct DetectionSummary {
   std::string engine;
   std::string engine_note;
   std::string validation_index;  // crops/index.jsonl when written (labels and crops), else "".
-  bool evaluated = false;  // labels.json was present.
+  bool evaluated = false;        // labels.json was present.
   DetectionEvaluation evaluation;
   std::optional<TrackingRunSummary> tracking;  // With tracking.
   double seconds = 0;
