@@ -17,7 +17,11 @@
 //   hog                    HOG features (3780-d)
 //   caffenet/<engine>      the paper's network: models/bvlc_reference_caffenet_deploy.prototxt
 //                          with random weights (~61 M parameters), read to fc7 (4096-d)
-//   tiny-darknet/<engine>  ../shared/realdata/models/tiny-darknet (leaky_18, 512-d), when present
+//   tiny-darknet/<engine>  ../shared/realdata/models/tiny-darknet (its default recipe,
+//                          leaky18-meanmax, 1024-d), when present
+//   <network>/onednn/<recipe>  the cost of "flip_average" (each crop and its mirror image):
+//                          caffenet fc7-flip beside caffenet/onednn (fc7), tiny-darknet
+//                          leaky18-mean-flip beside leaky18-mean
 //   drive/<network>/untracked, drive/<network>/tracked   (caffenet, tiny-darknet when present)
 //                          a 30-frame drive (woc synth --motion at 10 Hz, poses included) with
 //                          the network on oneDNN, without and with tracking (default
@@ -210,8 +214,12 @@ struct Case {
   std::string model;   // "segmentation-only", "hog", "caffenet" or "tiny-darknet".
   std::string engine;  // "opencv", "onednn" or "onednn-int8" for a CNN; "" otherwise.
   std::string description;
-  // Google Benchmark's name: "caffenet/onednn", "hog".
-  std::string Name() const { return engine.empty() ? model : model + "/" + engine; }
+  std::string recipe;  // Layer or recipe of the network; "" = the description's default.
+  // Google Benchmark's name: "caffenet/onednn", "hog", "tiny-darknet/onednn/leaky18-mean".
+  std::string Name() const {
+    const std::string base = engine.empty() ? model : model + "/" + engine;
+    return recipe.empty() ? base : base + "/" + recipe;
+  }
   bool Int8() const { return engine == "onednn-int8"; }
 };
 
@@ -226,12 +234,25 @@ std::vector<Case> Cases() {
   std::vector<std::pair<std::string, std::string>> networks = {
       {"caffenet", "CaffeNet to fc7, random weights, 4096-d"}};
   if (fs::is_directory(TinyDarknetFiles())) {
-    networks.push_back({"tiny-darknet", "Tiny Darknet to leaky_18, 512-d"});
+    networks.push_back({"tiny-darknet", "Tiny Darknet, leaky18-meanmax, 1024-d"});
   }
   for (const auto& [model, description] : networks) {
     for (const char* engine : kEngines) cases.push_back({model, engine, description});
   }
   return cases;
+}
+
+// Pairs of recipes of one network on oneDNN, plain then flip-averaged: what "flip_average" costs.
+std::vector<std::pair<Case, Case>> FlipCases() {
+  std::vector<std::pair<Case, Case>> pairs = {
+      {{"caffenet", "onednn", "CaffeNet fc7", ""},
+       {"caffenet", "onednn", "CaffeNet fc7 over crop and mirror", "fc7-flip"}}};
+  if (fs::is_directory(TinyDarknetFiles())) {
+    pairs.push_back({{"tiny-darknet", "onednn", "leaky_18 mean", "leaky18-mean"},
+                     {"tiny-darknet", "onednn", "leaky_18 mean over crop and mirror",
+                      "leaky18-mean-flip"}});
+  }
+  return pairs;
 }
 
 // The model search path of a network's features.
@@ -256,6 +277,7 @@ BundleFeatures FeaturesOf(const Case& c) {
   if (c.model == "hog") return {HogFeatureExtractor().identity(), std::nullopt};
   FeatureExtractorOptions options;
   options.model = c.model;
+  options.layer = c.recipe;
   options.model_search_path = ModelSearchPath(c.model);
   if (!c.Int8()) return {CreateFeatureExtractor(options)->identity(), std::nullopt};
   options.engine = InferenceEngine::kOneDnn;
@@ -271,7 +293,8 @@ BundleFeatures FeaturesOf(const Case& c) {
 // share theirs, the int8 case has its own (other features, and the calibration to rebuild them).
 fs::path BundleFor(const Case& c) {
   static std::map<std::string, fs::path> bundles;
-  const std::string name = c.Int8() ? c.model + "-int8" : c.model;
+  const std::string name =
+      (c.Int8() ? c.model + "-int8" : c.model) + (c.recipe.empty() ? "" : "-" + c.recipe);
   const auto it = bundles.find(name);
   if (it != bundles.end()) return it->second;
   const BundleFeatures features = FeaturesOf(c);
@@ -737,14 +760,43 @@ void PrintTrackingSummary(const bench::RunRecorder& runs) {
   }
 }
 
+// Per network: feature and total ms per frame of the plain and the flip-averaged recipe, and
+// flip / plain, both measured in this run.
+void PrintFlipSummary(const bench::RunRecorder& runs) {
+  bool header = false;
+  for (const auto& [plain, flip] : FlipCases()) {
+    const std::optional<Figures> a = MedianFigures(runs, plain.Name());
+    const std::optional<Figures> b = MedianFigures(runs, flip.Name());
+    if (!a || !b || a->feature_ms <= 0 || a->total_ms <= 0) continue;
+    if (!header) {
+      std::printf("\nflip_average (each crop and its mirror), oneDNN, ms per frame\n");
+      header = true;
+    }
+    std::printf("  %-34s features %8.2f, total %8.2f\n", plain.Name().c_str(), a->feature_ms,
+                a->total_ms);
+    std::printf("  %-34s features %8.2f, total %8.2f  (flip / plain: features %.2fx, total "
+                "%.2fx)\n",
+                flip.Name().c_str(), b->feature_ms, b->total_ms, b->feature_ms / a->feature_ms,
+                b->total_ms / a->total_ms);
+  }
+}
+
 void PrintAll(const bench::RunRecorder& runs) {
   PrintSummary(runs);
   PrintTrackingSummary(runs);
+  PrintFlipSummary(runs);
 }
 
 void RegisterCases() {
   for (const Case& c : Cases()) {
     bench::RegisterWallTimeCase(c.Name(), [c](benchmark::State& state) { RunCase(state, c); });
+  }
+  for (const auto& [plain, flip] : FlipCases()) {
+    for (const Case& c : {plain, flip}) {
+      // caffenet/onednn is a case already; the pair only reads its figures.
+      if (c.recipe.empty()) continue;
+      bench::RegisterWallTimeCase(c.Name(), [c](benchmark::State& state) { RunCase(state, c); });
+    }
   }
   for (const Case& network : DriveNetworks()) {
     for (const bool tracked : {false, true}) {

@@ -1,5 +1,6 @@
-// woc reproduce: the paper's Tables 2, 3 and 4 (and the layer and clutter experiments) from one
-// command or one --config file, each beside the paper's figures.
+// woc reproduce: the paper's Tables 2, 3 and 4 (and the layer and clutter experiments, and with
+// --track Table 4b on tracking) from one command or one --config file, each beside the paper's
+// figures.
 #include "command.h"
 #include "option_checks.h"
 #include "shared_options.h"
@@ -93,6 +94,11 @@ class ReproduceCommand : public Command {
                    "Use at most this many frames of the recording (0 = all)")
         ->check(AtLeast(0, "a frame count % (0 = all)"))
         ->capture_default_str();
+    app.add_flag("--track",
+                 options_.track,
+                 "Run the validation recording again with tracking (the tracker's defaults, as "
+                 "woc detect --track): Table 4b, time and CNN crops per frame without and with "
+                 "tracking, MOTA, IDF1, class shares and first-detection ranges");
     app.add_option("--note", options_.data_note, "A line shown above the tables");
   }
 

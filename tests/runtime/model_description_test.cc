@@ -260,6 +260,9 @@ TEST_F(ModelDescriptionTest, ShippedDescriptionsAreValid) {
             FeaturePooling(FeaturePooling::kPyramid, {1, 2}));
   EXPECT_EQ(caffenet.Recipe("fc6+fc7").dimension, 8192);
   EXPECT_EQ(caffenet.Recipe("pool5-pyramid").dimension, 3584);
+  EXPECT_TRUE(caffenet.Recipe("fc7-flip").flip_average);
+  EXPECT_FALSE(caffenet.Recipe("").flip_average);  // The truck's default stays one pass per crop.
+  EXPECT_FALSE(darknet.Recipe("").flip_average);
 }
 
 // Each broken description is refused with a message naming the file and the JSON key.

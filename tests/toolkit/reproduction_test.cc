@@ -110,6 +110,160 @@ TEST(ReproductionTablesTest, TimingTableSumsSegmentationAndRoisAndShowsThePaper)
       << table;
 }
 
+// A tracked run over 10 frames of a recording with ids and poses: two objects, a human seen well
+// and a pallet whose class the tracks never got right.
+std::pair<DetectionSummary, DetectionSummary> HandMadeTrackingPair() {
+  DetectionSummary untracked;
+  untracked.frames = 10;
+  untracked.mean_timings.total_ms = 30;
+  untracked.p95_total_ms = 40;
+  untracked.evaluated = true;
+  ClassDetection& human = untracked.evaluation.per_class["human"];
+  human.labels = 10;
+  human.classified = 8;
+  human.correctly_classified = 6;
+  human.classification_accuracy = 0.75;
+  untracked.evaluation.per_class["pallet"].labels = 5;        // Never classified.
+  untracked.evaluation.per_class["forklift"].candidates = 3;  // Only a candidate: no row.
+
+  DetectionSummary tracked;
+  tracked.frames = 10;
+  tracked.mean_timings.total_ms = 9;
+  tracked.mean_timings.tracking_ms = 0.05;
+  tracked.p95_total_ms = 12;
+  tracked.evaluated = true;
+  TrackingRunSummary& t = tracked.tracking.emplace();
+  t.world_frame = true;
+  t.tracks = 3;
+  t.confirmed_tracks = 2;
+  t.crops = 5;
+  t.crops_without_tracking = 20;
+  t.crops_per_frame = 0.5;
+  t.crops_per_frame_without_tracking = 2.0;
+  t.evaluated = true;
+  t.evaluation.has_object_ids = true;
+  t.evaluation.clear_mot = ClearMot{15, 12, 11, 4, 1, 1, 0, 1 - 6.0 / 15};
+  t.evaluation.identity = IdentityScores{9, 1, 6, 0.72, 0.9, 0.6};
+  t.evaluation.per_class["human"] = ClassShare{9, 9, 1.0};
+  t.evaluation.per_class["pallet"] = ClassShare{4, 2, 0.5};
+  ObjectRange person;
+  person.object = 1;
+  person.class_name = "human";
+  person.labelled_frames = 10;
+  person.matched_frames = 9;
+  person.first_labelled_frame = 0;
+  person.first_labelled_distance_m = 4.9;
+  person.first_detected_frame = 2;
+  person.first_detected_distance_m = 4.2;
+  person.first_correct_frame = 3;
+  person.first_correct_distance_m = 3.9;
+  ObjectRange pallet;
+  pallet.object = 2;
+  pallet.class_name = "pallet";
+  pallet.labelled_frames = 5;
+  pallet.matched_frames = 4;
+  pallet.first_labelled_frame = 5;
+  pallet.first_labelled_distance_m = 4.5;
+  pallet.first_detected_frame = 6;
+  pallet.first_detected_distance_m = 4.25;
+  t.evaluation.objects = {person, pallet};
+  return {untracked, tracked};
+}
+
+TEST(ReproductionTablesTest, TrackingTableShowsBothRunsFigures) {
+  const auto [untracked, tracked] = HandMadeTrackingPair();
+  const std::string table = FormatTrackingTable(untracked, tracked);
+  for (const char* line : {
+           "| per frame | without tracking | with tracking | with / without |",
+           "| time, mean (ms) | 30.00 | 9.00 | 0.30 |",
+           "| time, 95th percentile (ms) | 40.00 | 12.00 | 0.30 |",
+           "| CNN crops | 2.00 | 0.50 | 0.25 |",
+           "| tracker (ms) | - | 0.050 | - |",
+           "10 frame(s) without and 10 with tracking, tracked in the world frame: 3 track(s), 2 "
+           "confirmed; 20 CNN crop(s) without tracking (every classifiable obstacle), 5 with.",
+           "MOTA 0.600 (15 label(s): 4 missed, 1 false positive(s), 1 id switch(es), 0 "
+           "fragmentation(s)); IDF1 0.720 (IDP 0.900, IDR 0.600).",
+           // The paper's class order; the untracked run never classified a pallet.
+           "| pallet | 4 | 50.0 | 0 | - |\n| human | 9 | 100.0 | 8 | 75.0 |\n",
+           "| 1 | human | 10 | 9 | 4.90 m (frame 0) | 4.20 m (frame 2) | 3.90 m (frame 3) |",
+           "| 2 | pallet | 5 | 4 | 4.50 m (frame 5) | 4.25 m (frame 6) | never |",
+       }) {
+    EXPECT_NE(table.find(line), std::string::npos) << line << "\n" << table;
+  }
+  EXPECT_EQ(table.find("| forklift |"), std::string::npos) << table;
+  EXPECT_EQ(table.find("Notes:"), std::string::npos) << table;
+}
+
+TEST(ReproductionTablesTest, TrackingTableSummarisesManyObjectsPerClass) {
+  auto [untracked, tracked] = HandMadeTrackingPair();
+  std::vector<ObjectRange>& objects = tracked.tracking->evaluation.objects;
+  objects.clear();
+  for (size_t i = 0; i <= kMaxTrackingObjectRows; ++i) {
+    ObjectRange object;
+    object.object = static_cast<int64_t>(i + 1);
+    object.class_name = "human";
+    object.first_detected_frame = 1;
+    object.first_detected_distance_m = 3.0 + static_cast<double>(i % 3);  // 3, 4, 5, 3, ...
+    if (i == 0) {
+      object.first_correct_frame = 2;
+      object.first_correct_distance_m = 2.5;
+    }
+    objects.push_back(object);
+  }
+  const std::string table = FormatTrackingTable(untracked, tracked);
+  // 13 objects: 3 + 4 + 5 four times, then 3: mean 51 / 13 = 3.92.
+  EXPECT_NE(table.find("| human | 13 | 13 | 3.92 / 3.00 / 5.00 | 1 | 2.50 / 2.50 / 2.50 |"),
+            std::string::npos)
+      << table;
+  EXPECT_EQ(table.find("| 1 | human |"), std::string::npos) << table;
+}
+
+TEST(ReproductionTablesTest, TrackingTableSaysWhatIsMissing) {
+  auto [untracked, tracked] = HandMadeTrackingPair();
+  TrackingRunSummary& t = *tracked.tracking;
+  t.world_frame = false;
+  t.pose_note = "no groundtruth.txt";
+  t.evaluation = TrackingEvaluation();
+  t.evaluation.note = "labels.json: 4 label(s) without an \"object\" id";
+  t.evaluation.per_class["human"] = ClassShare{9, 9, 1.0};
+  std::string table = FormatTrackingTable(untracked, tracked);
+  EXPECT_NE(table.find("tracked in the vehicle frame"), std::string::npos) << table;
+  EXPECT_NE(table.find("- tracks in the vehicle frame, without the truck's poses (no "
+                       "groundtruth.txt)\n"),
+            std::string::npos)
+      << table;
+  EXPECT_NE(table.find("- no MOTA, IDF1 or ranges, which need an object id on every label "
+                       "(labels.json: 4 label(s) without an \"object\" id)\n"),
+            std::string::npos)
+      << table;
+  EXPECT_EQ(table.find("MOTA 0"), std::string::npos) << table;
+  // The class shares need no ids.
+  EXPECT_NE(table.find("| human | 9 | 100.0 | 8 | 75.0 |"), std::string::npos) << table;
+
+  // No labels and nothing to classify: the timings still, and a note for each.
+  untracked.evaluated = false;
+  untracked.evaluation = DetectionEvaluation();
+  untracked.frames = 9;
+  t.evaluated = false;
+  t.crops = t.crops_without_tracking = 0;
+  t.crops_per_frame = t.crops_per_frame_without_tracking = 0;
+  table = FormatTrackingTable(untracked, tracked);
+  EXPECT_NE(table.find("| time, mean (ms) | 30.00 | 9.00 | 0.30 |"), std::string::npos) << table;
+  EXPECT_NE(table.find("| CNN crops | 0.00 | 0.00 | - |"), std::string::npos) << table;
+  for (const char* note :
+       {"- the recording has no labels.json: no MOTA, IDF1, class shares or ranges\n",
+        "- no CNN crops: no obstacle of the recording could be classified\n",
+        "- the untracked run processed 9 frame(s), the tracked one 10: the per-frame figures "
+        "are over different frames\n"}) {
+    EXPECT_NE(table.find(note), std::string::npos) << note << "\n" << table;
+  }
+  EXPECT_EQ(table.find("| class |"), std::string::npos) << table;
+
+  // A run without tracking cannot make the table: a caller's bug.
+  tracked.tracking.reset();
+  EXPECT_THROW(FormatTrackingTable(untracked, tracked), InternalError);
+}
+
 class ReproductionTest : public ::testing::Test {
  protected:
   void SetUp() override {
@@ -281,6 +435,109 @@ TEST_F(ReproductionTest, ReportNamesTheEngineThatComputedTheFeatures) {
             std::string::npos);
 }
 
+// The obstacles of a detection's frame files that the untracked pipeline classifies: a visible
+// ROI and a candidate class (IsClassifiable).
+size_t ClassifiableObstacles(const fs::path& frames) {
+  size_t count = 0;
+  for (const auto& entry : fs::directory_iterator(frames)) {
+    const auto frame = nlohmann::json::parse(ReadFile(entry.path()));
+    for (const auto& obstacle : frame["obstacles"]) {
+      if (obstacle["roi"]["visible"].get<bool>() && !obstacle["candidate_classes"].empty()) {
+        ++count;
+      }
+    }
+  }
+  return count;
+}
+
+TEST_F(ReproductionTest, TrackWritesTable4bFromBothDetections) {
+  SynthOptions synth;
+  synth.frames = 14;
+  synth.seed = 3;
+  synth.crops = false;
+  synth.motion = true;
+  synth.max_objects = 3;
+  WriteSyntheticWarehouse(dir_ / "motion", synth);
+  ReproductionOptions options = Options();
+  options.compare_layers.clear();
+  options.clutter_class.clear();
+  options.validation_recording = dir_ / "motion" / "recording";
+  options.track = true;
+  const ReproductionSummary summary = RunReproduction(options);
+
+  ASSERT_TRUE(summary.tracked_detection.has_value());
+  const DetectionSummary& untracked = summary.detection;
+  const DetectionSummary& tracked = *summary.tracked_detection;
+  EXPECT_FALSE(untracked.tracking.has_value());  // Table 4 stays untracked.
+  ASSERT_TRUE(tracked.tracking.has_value());
+  const TrackingRunSummary& t = *tracked.tracking;
+  EXPECT_EQ(tracked.frames, 14u);
+  EXPECT_EQ(untracked.frames, 14u);
+  EXPECT_TRUE(t.world_frame) << t.pose_note;
+  ASSERT_TRUE(t.evaluated);
+  ASSERT_TRUE(t.evaluation.has_object_ids) << t.evaluation.note;
+  ASSERT_TRUE(t.evaluation.clear_mot.has_value());
+  EXPECT_GT(t.evaluation.clear_mot->matches, 0u);
+  EXPECT_FALSE(t.evaluation.objects.empty());
+  // "Without tracking" is what the untracked run classified: the same obstacles.
+  EXPECT_EQ(tracked.obstacles, untracked.obstacles);
+  EXPECT_EQ(t.crops_without_tracking, ClassifiableObstacles(dir_ / "reports/work/detect/frames"));
+  EXPECT_GT(t.crops_without_tracking, 0u);
+  EXPECT_LE(t.crops, t.crops_without_tracking);
+
+  const fs::path reports = options.out_dir;
+  const std::string table = FormatTrackingTable(untracked, tracked);
+  EXPECT_NE(ReadFile(reports / "table4b_tracking.md").find("# " + table), std::string::npos);
+  EXPECT_NE(ReadFile(reports / "README.md").find("## " + table), std::string::npos);
+  EXPECT_NE(table.find("MOTA "), std::string::npos) << table;
+  EXPECT_NE(table.find("| " + std::to_string(t.evaluation.objects.front().object) + " | "),
+            std::string::npos)
+      << table;
+  EXPECT_NE(summary.BriefReport().find("Table 4b: "), std::string::npos) << summary.BriefReport();
+
+  const auto json = nlohmann::json::parse(ReadFile(reports / "reproduction.json"));
+  const nlohmann::json& figures = json["table4b_tracking"];
+  EXPECT_DOUBLE_EQ(figures["mean_ms"]["without_tracking"].get<double>(),
+                   untracked.mean_timings.total_ms);
+  EXPECT_DOUBLE_EQ(figures["mean_ms"]["with_tracking"].get<double>(),
+                   tracked.mean_timings.total_ms);
+  EXPECT_DOUBLE_EQ(figures["p95_ms"]["without_tracking"].get<double>(), untracked.p95_total_ms);
+  EXPECT_DOUBLE_EQ(figures["p95_ms"]["with_tracking"].get<double>(), tracked.p95_total_ms);
+  EXPECT_DOUBLE_EQ(figures["cnn_crops_per_frame"]["without_tracking"].get<double>(),
+                   t.crops_per_frame_without_tracking);
+  EXPECT_DOUBLE_EQ(figures["cnn_crops_per_frame"]["with_tracking"].get<double>(),
+                   t.crops_per_frame);
+  EXPECT_DOUBLE_EQ(figures["clear_mot"]["mota"].get<double>(), t.evaluation.clear_mot->mota);
+  EXPECT_DOUBLE_EQ(figures["identity"]["idf1"].get<double>(), t.evaluation.identity->idf1);
+  EXPECT_EQ(figures["objects"].size(), t.evaluation.objects.size());
+  for (const auto& [name, share] : t.evaluation.per_class) {
+    EXPECT_EQ(figures["per_class"][name]["tracked_matched_frames"].get<size_t>(),
+              share.matched_frames)
+        << name;
+    EXPECT_EQ(figures["per_class"][name]["untracked_classified"].get<size_t>(),
+              untracked.evaluation.per_class.at(name).classified)
+        << name;
+  }
+  EXPECT_TRUE(figures["notes"].empty()) << figures["notes"];
+  EXPECT_EQ(json["tracked_detection"]["frames"].get<size_t>(), 14u);
+
+  // The static recording has neither poses nor object ids: the table says so and still gives
+  // the timings, crops and class shares (the caches of the first run are reused).
+  options.validation_recording = dir_ / "synth" / "recording";
+  options.out_dir = dir_ / "reports-static";
+  options.work_dir = dir_ / "reports" / "work";
+  const ReproductionSummary plain = RunReproduction(options);
+  ASSERT_TRUE(plain.tracked_detection.has_value());
+  const std::string static_table = ReadFile(options.out_dir / "table4b_tracking.md");
+  EXPECT_NE(static_table.find("| time, mean (ms) |"), std::string::npos) << static_table;
+  EXPECT_NE(static_table.find("- tracks in the vehicle frame"), std::string::npos) << static_table;
+  EXPECT_NE(static_table.find("- no MOTA, IDF1 or ranges, which need an object id"),
+            std::string::npos)
+      << static_table;
+  EXPECT_NE(static_table.find("| class | frames a confirmed track matched |"), std::string::npos)
+      << static_table;
+}
+
 TEST_F(ReproductionTest, RefusesBadInput) {
   ReproductionOptions options = Options();
   options.dataset = dir_ / "no-such-dataset";
@@ -301,6 +558,19 @@ TEST_F(ReproductionTest, RefusesBadInput) {
   }
   options = Options();
   options.batch_size = 0;
+  EXPECT_THROW(RunReproduction(options), UsageError);
+  options = Options();
+  options.validation_recording.clear();
+  options.track = true;
+  try {
+    RunReproduction(options);
+    FAIL() << "expected UsageError";
+  } catch (const UsageError& error) {
+    EXPECT_NE(std::string(error.what()).find("validation recording with track"), std::string::npos)
+        << error.what();
+  }
+  options = Options();
+  options.detection.pipeline.tracking = TrackerOptions();
   EXPECT_THROW(RunReproduction(options), UsageError);
 }
 

@@ -310,6 +310,7 @@ class Reproduction {
     summary_.detection =
         RunDetection(recording, detect_dir, detection, classifier, progress_, cancel_);
     summary_.validated = summary_.detection.frames > 0;
+    if (options_.track) RunTrackedDetection(recording, detection);
     if (!summary_.detection.evaluated) return;
     if (summary_.detection.evaluation.matched == 0) {
       summary_.validation_note =
@@ -326,6 +327,22 @@ class Reproduction {
     evaluation.split = kValidationSplit;
     summary_.validation =
         EvaluateModelOnCache(summary_.main.model, summary_.validation_cache, evaluation);
+  }
+
+  // Table 4b's run. A classifier of its own, so that both runs start with a cold network and
+  // the timings compare like with like. The crops are Table 3's, written by the untracked run;
+  // writing them again would only cost disk time, which the pipeline's timings do not include.
+  void RunTrackedDetection(const Recording& recording, DetectionOptions detection) {
+    const auto classifier = BundleObstacleClassifier::Load(summary_.main.model,
+                                                           options_.model_search_path,
+                                                           ClassifierOptions(),
+                                                           threads_,
+                                                           options_.engine);
+    detection.pipeline.tracking = options_.tracker;
+    detection.write_crops = false;
+    LogInfo("reproduce: the validation recording again, with tracking");
+    summary_.tracked_detection = RunDetection(
+        recording, work_dir_ / "detect-tracked", detection, classifier, progress_, cancel_);
   }
 
   void Write(const std::string& name, const std::string& text) {
@@ -392,6 +409,16 @@ class Reproduction {
                   Fixed(e.precision, 3) + " (" + std::to_string(e.matched) + "/" +
                   std::to_string(e.detections) + "), " + std::to_string(e.unmatched_labels) +
                   " missed.\n\n";
+      }
+      if (summary_.tracked_detection) {
+        const std::string table4b =
+            FormatTrackingTable(summary_.detection, *summary_.tracked_detection) +
+            "\nMeasured on " + summary_.cpu +
+            ", the tracked run right after the untracked one "
+            "with the same model and options; its detections are in `" +
+            Utf8ForJson(summary_.tracked_detection->out_dir) + "`.\n";
+        Write("table4b_tracking.md", "# " + table4b);
+        readme += "## " + table4b + "\n";
       }
     }
     if (summary_.layer_runs.size() > 1) {
@@ -496,9 +523,19 @@ void ReproductionOptions::Check() const {
   if (teach_in_frames < 0) {
     throw UsageError(ExpectedFound("teach-in frames >= 0", std::to_string(teach_in_frames)));
   }
+  if (track && validation_recording.empty()) {
+    throw UsageError(ExpectedFound("a validation recording with track (Table 4b)", "none"));
+  }
+  if (detection.pipeline.tracking) {
+    throw UsageError(ExpectedFound(
+        "no tracking in the detection options (Table 4 is timed without; track adds the tracked "
+        "run)",
+        "detection.pipeline.tracking set"));
+  }
   training.Check();
   evaluation.Check();
   detection.Check();
+  if (track) tracker.Check();
 }
 
 std::string FormatAccuracyTable(const std::string& title,
@@ -676,6 +713,274 @@ std::string FormatClutterTable(const ReproductionRun& without, const Reproductio
   return out.str();
 }
 
+namespace {
+
+// with / without; unset when there is nothing to divide by.
+std::optional<double> RatioOf(double with, double without) {
+  if (!(without > 0)) return std::nullopt;
+  return with / without;
+}
+
+nlohmann::json ComparisonJson(double without, double with) {
+  const std::optional<double> ratio = RatioOf(with, without);
+  return {{"without_tracking", without},
+          {"with_tracking", with},
+          {"ratio", ratio ? nlohmann::json(*ratio) : nlohmann::json(nullptr)}};
+}
+
+const TrackingRunSummary& TrackingOf(const DetectionSummary& tracked) {
+  WOC_CHECK(tracked.tracking.has_value(), "Table 4b needs a detection run with tracking");
+  return *tracked.tracking;
+}
+
+// The classes that were labelled in either run, the paper's first.
+std::vector<std::string> LabelledClasses(const DetectionSummary& untracked,
+                                         const TrackingEvaluation& evaluation) {
+  std::vector<std::string> names;
+  // DetectionEvaluation::per_class also holds classes that were only candidates.
+  for (const auto& [name, counts] : untracked.evaluation.per_class) {
+    if (counts.labels > 0) names.push_back(name);
+  }
+  for (const auto& [name, share] : evaluation.per_class) {
+    if (std::find(names.begin(), names.end(), name) == names.end()) names.push_back(name);
+  }
+  return TableClasses(names);
+}
+
+// What Table 4b cannot show for this recording, and why.
+std::vector<std::string> TrackingNotes(const DetectionSummary& untracked,
+                                       const DetectionSummary& tracked) {
+  const TrackingRunSummary& t = TrackingOf(tracked);
+  std::vector<std::string> notes;
+  if (untracked.frames != tracked.frames) {
+    notes.push_back("the untracked run processed " + std::to_string(untracked.frames) +
+                    " frame(s), the tracked one " + std::to_string(tracked.frames) +
+                    ": the per-frame figures are over different frames");
+  }
+  if (!t.world_frame) {
+    notes.push_back("tracks in the vehicle frame, without the truck's poses (" +
+                    (t.pose_note.empty() ? std::string("no poses") : t.pose_note) + ")");
+  }
+  if (t.crops_without_tracking == 0) {
+    notes.push_back("no CNN crops: no obstacle of the recording could be classified");
+  }
+  if (!t.evaluated) {
+    notes.push_back("the recording has no labels.json: no MOTA, IDF1, class shares or ranges");
+  } else if (!t.evaluation.has_object_ids) {
+    notes.push_back("no MOTA, IDF1 or ranges, which need an object id on every label (" +
+                    t.evaluation.note + ")");
+  }
+  return notes;
+}
+
+// An object's range to the truck: "4.50 m (frame 7)", or "never".
+std::string RangeCell(const std::optional<double>& distance_m,
+                      const std::optional<int64_t>& frame) {
+  if (!frame) return "never";
+  const std::string at = "frame " + std::to_string(*frame);
+  if (!distance_m || !std::isfinite(*distance_m)) return "distance unknown (" + at + ")";
+  return Fixed(*distance_m, 2) + " m (" + at + ")";
+}
+
+// The first-detection and first-right-class distances of a class's objects.
+struct ClassRanges {
+  size_t objects = 0;
+  size_t detected = 0;
+  size_t correct = 0;
+  std::vector<double> detected_m;  // Finite distances only.
+  std::vector<double> correct_m;
+};
+
+std::map<std::string, ClassRanges> RangesByClass(const std::vector<ObjectRange>& objects) {
+  std::map<std::string, ClassRanges> by_class;
+  for (const ObjectRange& object : objects) {
+    ClassRanges& ranges = by_class[object.class_name];
+    ++ranges.objects;
+    if (object.first_detected_frame) ++ranges.detected;
+    if (object.first_correct_frame) ++ranges.correct;
+    const auto add = [](const std::optional<double>& d, std::vector<double>& to) {
+      if (d && std::isfinite(*d)) to.push_back(*d);
+    };
+    add(object.first_detected_distance_m, ranges.detected_m);
+    add(object.first_correct_distance_m, ranges.correct_m);
+  }
+  return by_class;
+}
+
+nlohmann::json MeanMinMaxJson(const std::vector<double>& values) {
+  if (values.empty()) return nullptr;
+  double sum = 0;
+  for (const double v : values) sum += v;
+  return {{"mean", sum / static_cast<double>(values.size())},
+          {"min", *std::min_element(values.begin(), values.end())},
+          {"max", *std::max_element(values.begin(), values.end())}};
+}
+
+// "4.10 / 3.20 / 4.90", or "-" without values.
+std::string MeanMinMaxCell(const std::vector<double>& values) {
+  const nlohmann::json stats = MeanMinMaxJson(values);
+  if (stats.is_null()) return "-";
+  return Fixed(stats["mean"].get<double>(), 2) + " / " + Fixed(stats["min"].get<double>(), 2) +
+         " / " + Fixed(stats["max"].get<double>(), 2);
+}
+
+// Per label class: the tracked right-class share beside the untracked per-frame accuracy.
+nlohmann::json ClassComparisonJson(const ClassShare* share, const ClassDetection* untracked) {
+  nlohmann::json json = {{"tracked_matched_frames", share ? share->matched_frames : 0},
+                         {"tracked_correct_frames", share ? share->correct_frames : 0},
+                         {"tracked_share", nullptr},
+                         {"untracked_classified", untracked ? untracked->classified : 0},
+                         {"untracked_correct", untracked ? untracked->correctly_classified : 0},
+                         {"untracked_accuracy", nullptr}};
+  if (share && share->matched_frames > 0) json["tracked_share"] = share->share;
+  if (untracked && untracked->classified > 0) {
+    json["untracked_accuracy"] = untracked->classification_accuracy;
+  }
+  return json;
+}
+
+template <typename Map>
+const typename Map::mapped_type* Find(const Map& map, const std::string& key) {
+  const auto it = map.find(key);
+  return it == map.end() ? nullptr : &it->second;
+}
+
+void FormatTrackingClasses(const DetectionSummary& untracked,
+                           const TrackingEvaluation& evaluation,
+                           std::ostringstream& out) {
+  out << "\n| class | frames a confirmed track matched | right class with tracking (%) | "
+         "matched detections classified without tracking | right class without tracking (%) "
+         "|\n|---|---:|---:|---:|---:|\n";
+  for (const std::string& name : LabelledClasses(untracked, evaluation)) {
+    const nlohmann::json row = ClassComparisonJson(Find(evaluation.per_class, name),
+                                                   Find(untracked.evaluation.per_class, name));
+    const auto percent = [](const nlohmann::json& share) {
+      return share.is_null() ? std::string("-") : Percent(share.get<double>());
+    };
+    out << "| " << name << " | " << row["tracked_matched_frames"].get<size_t>() << " | "
+        << percent(row["tracked_share"]) << " | " << row["untracked_classified"].get<size_t>()
+        << " | " << percent(row["untracked_accuracy"]) << " |\n";
+  }
+  out << "\nWith tracking: of the frames in which a confirmed track matched a label of the "
+         "class, those in which the track's fused class was the label's; without: of the "
+         "matched detections that got a class, those classified as the label.\n";
+}
+
+void FormatTrackingRanges(const std::vector<ObjectRange>& objects, std::ostringstream& out) {
+  if (objects.empty()) return;
+  out << "\nRange to the truck on the floor plane when each object was first labelled, first "
+         "detected by a confirmed track and first had the right class:\n\n";
+  if (objects.size() <= kMaxTrackingObjectRows) {
+    out << "| object | class | labelled frames | matched frames | first labelled | first "
+           "detected | first right class |\n|---:|---|---:|---:|---:|---:|---:|\n";
+    for (const ObjectRange& o : objects) {
+      out << "| " << o.object << " | " << o.class_name << " | " << o.labelled_frames << " | "
+          << o.matched_frames << " | "
+          << RangeCell(o.first_labelled_distance_m, o.first_labelled_frame) << " | "
+          << RangeCell(o.first_detected_distance_m, o.first_detected_frame) << " | "
+          << RangeCell(o.first_correct_distance_m, o.first_correct_frame) << " |\n";
+    }
+    return;
+  }
+  out << "| class | objects | detected | first detected, mean / min / max (m) | right class | "
+         "first right class, mean / min / max (m) |\n|---|---:|---:|---:|---:|---:|\n";
+  for (const auto& [name, r] : RangesByClass(objects)) {
+    out << "| " << name << " | " << r.objects << " | " << r.detected << " | "
+        << MeanMinMaxCell(r.detected_m) << " | " << r.correct << " | "
+        << MeanMinMaxCell(r.correct_m) << " |\n";
+  }
+}
+
+// Table 4b's figures for reproduction.json, as FormatTrackingTable shows them.
+nlohmann::json TrackingTableJson(const DetectionSummary& untracked,
+                                 const DetectionSummary& tracked) {
+  const TrackingRunSummary& t = TrackingOf(tracked);
+  nlohmann::json notes = nlohmann::json::array();
+  for (const std::string& note : TrackingNotes(untracked, tracked)) {
+    notes.push_back(Utf8ForJson(note));
+  }
+  nlohmann::json json = {
+      {"frames", {{"without_tracking", untracked.frames}, {"with_tracking", tracked.frames}}},
+      {"mean_ms", ComparisonJson(untracked.mean_timings.total_ms, tracked.mean_timings.total_ms)},
+      {"p95_ms", ComparisonJson(untracked.p95_total_ms, tracked.p95_total_ms)},
+      {"cnn_crops_per_frame",
+       ComparisonJson(t.crops_per_frame_without_tracking, t.crops_per_frame)},
+      {"tracker_ms", tracked.mean_timings.tracking_ms},
+      {"tracks", t.tracks},
+      {"confirmed_tracks", t.confirmed_tracks},
+      {"world_frame", t.world_frame},
+      {"evaluated", t.evaluated},
+      {"has_object_ids", t.evaluated && t.evaluation.has_object_ids},
+      {"clear_mot", nullptr},
+      {"identity", nullptr},
+      {"per_class", nlohmann::json::object()},
+      {"objects", nlohmann::json::array()},
+      {"objects_per_class", nlohmann::json::object()},
+      {"notes", notes}};
+  if (!t.evaluated) return json;
+  const nlohmann::json evaluation = t.evaluation.ToJson();
+  json["clear_mot"] = evaluation["clear_mot"];
+  json["identity"] = evaluation["identity"];
+  json["objects"] = evaluation["objects"];
+  for (const std::string& name : LabelledClasses(untracked, t.evaluation)) {
+    json["per_class"][name] = ClassComparisonJson(Find(t.evaluation.per_class, name),
+                                                  Find(untracked.evaluation.per_class, name));
+  }
+  for (const auto& [name, r] : RangesByClass(t.evaluation.objects)) {
+    json["objects_per_class"][name] = {{"objects", r.objects},
+                                       {"detected", r.detected},
+                                       {"first_detected_m", MeanMinMaxJson(r.detected_m)},
+                                       {"correct", r.correct},
+                                       {"first_correct_m", MeanMinMaxJson(r.correct_m)}};
+  }
+  return json;
+}
+
+}  // namespace
+
+std::string FormatTrackingTable(const DetectionSummary& untracked,
+                                const DetectionSummary& tracked) {
+  const TrackingRunSummary& t = TrackingOf(tracked);
+  std::ostringstream out;
+  out << "Table 4b: the same recording without and with tracking\n\n"
+      << "| per frame | without tracking | with tracking | with / without |\n"
+      << "|---|---:|---:|---:|\n";
+  const auto row = [&out](const std::string& what, double without, double with) {
+    const std::optional<double> ratio = RatioOf(with, without);
+    out << "| " << what << " | " << Fixed(without, 2) << " | " << Fixed(with, 2) << " | "
+        << (ratio ? Fixed(*ratio, 2) : std::string("-")) << " |\n";
+  };
+  row("time, mean (ms)", untracked.mean_timings.total_ms, tracked.mean_timings.total_ms);
+  row("time, 95th percentile (ms)", untracked.p95_total_ms, tracked.p95_total_ms);
+  row("CNN crops", t.crops_per_frame_without_tracking, t.crops_per_frame);
+  out << "| tracker (ms) | - | " << Fixed(tracked.mean_timings.tracking_ms, 3) << " | - |\n"
+      << "\n"
+      << untracked.frames << " frame(s) without and " << tracked.frames
+      << " with tracking, tracked in the " << (t.world_frame ? "world" : "vehicle")
+      << " frame: " << t.tracks << " track(s), " << t.confirmed_tracks << " confirmed; "
+      << t.crops_without_tracking << " CNN crop(s) without tracking (every classifiable obstacle), "
+      << t.crops << " with.\n";
+  const TrackingEvaluation& e = t.evaluation;
+  if (t.evaluated && e.clear_mot && e.identity) {
+    const ClearMot& m = *e.clear_mot;
+    out << "\nTracks against the labels: MOTA " << Fixed(m.mota, 3) << " (" << m.labels
+        << " label(s): " << m.misses << " missed, " << m.false_positives << " false positive(s), "
+        << m.id_switches << " id switch(es), " << m.fragmentations << " fragmentation(s)); IDF1 "
+        << Fixed(e.identity->idf1, 3) << " (IDP " << Fixed(e.identity->idp, 3) << ", IDR "
+        << Fixed(e.identity->idr, 3) << ").\n";
+  }
+  if (t.evaluated) {
+    FormatTrackingClasses(untracked, e, out);
+    FormatTrackingRanges(e.objects, out);
+  }
+  const std::vector<std::string> notes = TrackingNotes(untracked, tracked);
+  if (!notes.empty()) {
+    out << "\nNotes:\n";
+    for (const std::string& note : notes) out << "- " << Utf8ForJson(note) << "\n";
+  }
+  return out.str();
+}
+
 std::string ReproductionSummary::BriefReport() const {
   std::ostringstream out;
   const auto line = [&](const std::string& what,
@@ -700,6 +1005,18 @@ std::string ReproductionSummary::BriefReport() const {
   if (validated) {
     out << "Table 4: " << Fixed(detection.mean_timings.total_ms, 1) << " ms per frame (paper "
         << Fixed(PaperFigures::StageMilliseconds().back().second, 2) << ")\n";
+  }
+  if (validated && tracked_detection && tracked_detection->tracking) {
+    const TrackingRunSummary& t = *tracked_detection->tracking;
+    out << "Table 4b: " << Fixed(tracked_detection->mean_timings.total_ms, 1)
+        << " ms per frame with tracking (" << Fixed(detection.mean_timings.total_ms, 1)
+        << " without), CNN crops " << Fixed(t.crops_per_frame, 2) << " per frame ("
+        << Fixed(t.crops_per_frame_without_tracking, 2) << " without)";
+    if (t.evaluation.clear_mot && t.evaluation.identity) {
+      out << ", MOTA " << Fixed(t.evaluation.clear_mot->mota, 3) << ", IDF1 "
+          << Fixed(t.evaluation.identity->idf1, 3);
+    }
+    out << "\n";
   }
   for (const ReproductionRun& run : layer_runs) {
     if (layer_runs.size() > 1) {
@@ -749,6 +1066,10 @@ nlohmann::json ReproductionSummary::ToJson() const {
                           {"evaluation", EvaluationReportJson(*validation)}};
   }
   if (validated) json["detection"] = detection.ToJson();
+  if (validated && tracked_detection) {
+    json["tracked_detection"] = tracked_detection->ToJson();
+    json["table4b_tracking"] = TrackingTableJson(detection, *tracked_detection);
+  }
   return json;
 }
 

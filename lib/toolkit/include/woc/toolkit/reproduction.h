@@ -4,12 +4,15 @@
 //     Table 2 (test split)
 //   validation recording --RunDetection with the model--> labelled crops --features, eval-->
 //     Table 3 (warehouse validation split), and the detection's stage timings --> Table 4
+//   with track: the recording again --RunDetection with the model and tracking--> Table 4b
+//     (time and CNN crops per frame without and with tracking, MOTA, IDF1, class shares, ranges)
 //   options: the same chain for other layers (fc6, pool5, ...) in one comparison table, and a
 //   second training with a background/clutter class to show its effect.
 //
 // Files under out_dir:
 //   README.md                 every table, the provenance and how to rerun
-//   table2_test.md, table3_validation.md, table4_timing.md, layers.md, clutter.md
+//   table2_test.md, table3_validation.md, table4_timing.md, table4b_tracking.md, layers.md,
+//   clutter.md
 //   reproduction.json         ReproductionSummary::ToJson: every figure the tables show
 //   <run>/test/, validation/  the full evaluation reports (report.h) of each run
 // and under work_dir the feature caches, trained models and detections, which a rerun reuses
@@ -19,6 +22,7 @@
 // below, printed beside them and never used in a computation.
 #pragma once
 
+#include <cstddef>
 #include <filesystem>
 #include <map>
 #include <nlohmann/json.hpp>
@@ -27,6 +31,7 @@
 #include <vector>
 
 #include "woc/runtime/model_description.h"
+#include "woc/runtime/tracker.h"
 #include "woc/toolkit/detection_run.h"
 #include "woc/toolkit/evaluation.h"
 #include "woc/toolkit/progress.h"
@@ -76,11 +81,18 @@ struct ReproductionOptions {
   // with that augmentation (the mirror images for kFlip), so the training can use them.
   TrainingOptions training;
   EvaluationOptions evaluation;  // Its split is ignored: "test", then "validation".
-  DetectionOptions detection;    // Segmentation and matching on the validation recording.
+  // Segmentation and matching on the validation recording. Its pipeline.tracking must be unset:
+  // Table 4 is timed without tracking, and `track` adds the tracked run.
+  DetectionOptions detection;
+  // Run the validation recording a second time, with the same model and options and tracking
+  // with `tracker`, after Table 4's untracked run: Table 4b compares the two runs.
+  bool track = false;
+  TrackerOptions tracker;
   std::string data_note;         // Shown above the tables, e.g. that the data are synthetic.
 
   // Throws UsageError naming the option: no dataset, a missing dataset or recording, negative
-  // workers, threads or teach-in frames, a batch below 1, and the nested options' Check().
+  // workers, threads or teach-in frames, a batch below 1, track without a validation recording,
+  // detection.pipeline.tracking set, and the nested options' Check() (tracker's with track).
   void Check() const;
 };
 
@@ -122,6 +134,8 @@ struct ReproductionSummary {
   std::string validation_cache_sha256;
   std::string validation_engine;               // As ReproductionRun::engine, for Table 3.
   DetectionSummary detection;                  // Table 4's timings (and engine), recall.
+  // With track: the same detection with tracking (its `tracking` set), Table 4b.
+  std::optional<DetectionSummary> tracked_detection;
   std::vector<std::filesystem::path> written;  // Files written under out_dir.
   double seconds = 0;
 
@@ -142,6 +156,24 @@ std::string FormatAccuracyTable(const std::string& title,
                                 const std::map<std::string, double>& paper_percent);
 // Stage, woc's mean ms per frame, the paper's ms; and per-ROI feature time.
 std::string FormatTimingTable(const DetectionSummary& detection);
+// Table 4b from the untracked and the tracked detection of one recording (`tracked.tracking`
+// must be set: InternalError otherwise). Every figure comes from the two summaries:
+//   * per frame without and with tracking, and the ratio with / without: the mean and the 95th
+//     percentile of the total time, the CNN crops (without tracking: the classifiable obstacles
+//     of the tracked run's frames, which the untracked pipeline classifies all), and the
+//     tracker's own time;
+//   * against labels with object ids: MOTA with its labels, misses, false positives, id switches
+//     and fragmentations, and IDF1 with IDP and IDR;
+//   * per label class: the share of the frames a confirmed track matched in which it had the
+//     right class, beside the untracked per-frame accuracy of the matched detections;
+//   * per object (per class with its mean, min and max when there are more than
+//     kMaxTrackingObjectRows objects): the distances at which it was first labelled, first
+//     detected by a confirmed track and first had the right class.
+// A note below the tables says what is missing and why: no labels, no object ids, no poses
+// (tracks in the vehicle frame), no CNN crops, or runs of different frame counts.
+inline constexpr size_t kMaxTrackingObjectRows = 12;
+std::string FormatTrackingTable(const DetectionSummary& untracked,
+                                const DetectionSummary& tracked);
 // Per run (the main run first): layer or recipe, dimension, C, cross-validated accuracy on the
 // training split (mean ± sd over folds) and balanced accuracy, test-split accuracy per class with
 // its bootstrap interval, overall and balanced, and McNemar's b / c and p against the main run.
