@@ -1,6 +1,7 @@
 // Training and evaluation on the real crops of ../shared/realdata with Tiny Darknet leaky_18
 // features (spatial mean, 512-d): features -> cache -> train (standardised, C by 5-fold CV) ->
-// evaluate on test, the chain `woc features`, `woc train` and `woc eval` run. Skipped with a
+// evaluate on test, the chain `woc features`, `woc train` and `woc eval` run; and the recipe
+// comparison of `woc reproduce --compare-recipes` with folds by source photo. Skipped with a
 // message when the real data is absent.
 #include <gtest/gtest.h>
 
@@ -8,9 +9,12 @@
 
 #include "test_support.h"
 #include "woc/runtime/feature_extractor_factory.h"
+#include "woc/runtime/file_reading.h"
 #include "woc/toolkit/bundle_export.h"
 #include "woc/toolkit/evaluation.h"
+#include "woc/toolkit/feature_cache.h"
 #include "woc/toolkit/feature_extraction.h"
+#include "woc/toolkit/reproduction.h"
 
 namespace woc {
 namespace {
@@ -53,6 +57,52 @@ TEST(RealCropsTrainingTest, TinyDarknetFeaturesClassifyTheTestSplit) {
   EXPECT_GT(result.accuracy, 0.85);
   EXPECT_GT(result.balanced_accuracy, 0.75);
   for (const ClassMetrics& m : result.classes) EXPECT_GT(m.accuracy, 0.6) << m.class_name;
+}
+
+// Two recipes from one extraction, cross-validated by photo (crops.csv) and tested: the figures
+// of the comparison table are the runs' own, and each recipe keeps every photo in one fold.
+TEST(RealCropsTrainingTest, CompareRecipesRunsEndToEndWithFoldsByPhoto) {
+  const auto real = testing::RealDataDir();
+  if (!real) GTEST_SKIP() << testing::RealDataMissingMessage();
+  testing::TemporaryDirectory dir;
+  ReproductionOptions options;
+  options.dataset = *real / "crops";
+  options.groups_file = *real / "crops.csv";
+  options.out_dir = dir / "reports";
+  options.feature_model = "tiny-darknet";
+  options.layer = "leaky_18";
+  options.compare_layers = {"leaky18-meanmax"};
+  options.model_search_path = {*real / "models" / "tiny-darknet", testing::SourceDir() / "models"};
+  options.training.c_grid = {0.001, 0.1};
+  options.evaluation.bootstrap_resamples = 200;
+  const ReproductionSummary summary = RunReproduction(options);
+  ASSERT_EQ(summary.layer_runs.size(), 2u);
+  // One forward pass: a cache of both recipes, split into one per recipe.
+  EXPECT_TRUE(std::filesystem::exists(dir / "reports" / "work" / "features" /
+                                      "tiny-darknet-recipes.h5"));
+  const std::string table = ReadFile(dir / "reports" / "layers.md");
+  for (const ReproductionRun& run : summary.layer_runs) {
+    SCOPED_TRACE(run.layer);
+    EXPECT_EQ(run.test.result.rows, 328);
+    ASSERT_EQ(run.cross_validation.fold_accuracy.size(), 5u);
+    ASSERT_EQ(run.cross_validation.fold_balanced_accuracy.size(), 5u);
+    EXPECT_GT(run.cross_validation.balanced_accuracy, 0.75);
+    EXPECT_NE(table.find("| " + run.layer + " | " + std::to_string(run.dimension) + " | "),
+              std::string::npos)
+        << table;
+    EXPECT_NE(table.find(FormatFoldAccuracy(run.cross_validation.fold_balanced_accuracy)),
+              std::string::npos)
+        << table;
+  }
+  EXPECT_EQ(summary.layer_runs[1].dimension, 1024);
+  ASSERT_TRUE(summary.layer_runs[1].versus_main.has_value());
+  const PairedComparison paired =
+      CompareEvaluations(summary.layer_runs[0].test, summary.layer_runs[1].test);
+  EXPECT_EQ(summary.layer_runs[1].versus_main->only_first, paired.only_first);
+  EXPECT_EQ(summary.layer_runs[1].versus_main->only_second, paired.only_second);
+  // Folds by photo: 651 training crops from 427 photos.
+  const FeatureSet set = LoadFeatureCache(summary.layer_runs[1].cache);
+  EXPECT_EQ(CountGroups(SelectSplit(set, "train").rows).groups, 427u);
 }
 
 }  // namespace
