@@ -8,18 +8,13 @@
 namespace woc {
 namespace {
 
-testing::ProcessResult Woc(std::vector<std::string> args) {
-  args.insert(args.begin(), testing::WocBinary().string());
-  return testing::RunProcess(args);
-}
-
 TEST(DatasetCommandTest, ImportFolderThenCheck) {
   testing::TemporaryDirectory dir;
   testing::WriteTextFile(dir / "photos/a.png", "x");
   testing::WriteTextFile(dir / "photos/b.jpg", "x");
   testing::WriteTextFile(dir / "photos/notes.txt", "x");
   const auto manifest = dir / "pallet.jsonl";
-  auto result = Woc({"dataset", "import", "--from", "folder", (dir / "photos").string(), "--class",
+  auto result = testing::RunWoc({"dataset", "import", "--from", "folder", (dir / "photos").string(), "--class",
                      "pallet", "--license", "own photos", "--out", manifest.string()});
   ASSERT_EQ(result.exit_code, 0) << result.err;
   EXPECT_NE(result.out.find("wrote 2 records"), std::string::npos) << result.out;
@@ -28,7 +23,7 @@ TEST(DatasetCommandTest, ImportFolderThenCheck) {
   ASSERT_EQ(read.records.size(), 2u);
   EXPECT_EQ(read.records[0].license, "own photos");
 
-  result = Woc({"dataset", "check", manifest.string()});
+  result = testing::RunWoc({"dataset", "check", manifest.string()});
   ASSERT_EQ(result.exit_code, 0) << result.err;
   EXPECT_NE(result.out.find("2 records"), std::string::npos) << result.out;
   EXPECT_NE(result.out.find("pallet=2"), std::string::npos) << result.out;
@@ -43,7 +38,7 @@ TEST(DatasetCommandTest, BadManifestFailsNamingFileAndLine) {
                          "\n"
                          R"({"id": "../b", "class": "human", "source": "local", "path": "b.png"})"
                          "\n");
-  const auto result = Woc({"dataset", "check", manifest.string()});
+  const auto result = testing::RunWoc({"dataset", "check", manifest.string()});
   EXPECT_EQ(result.exit_code, 1);
   EXPECT_NE(result.err.find("bad.jsonl:2"), std::string::npos) << result.err;
 }
@@ -53,7 +48,7 @@ TEST(DatasetCommandTest, ShippedManifestsCheck) {
   for (const char* name : {"forklift", "pallet", "human"}) {
     args.push_back((testing::SourceDir() / "manifests" / (std::string(name) + ".jsonl")).string());
   }
-  const auto result = Woc(args);
+  const auto result = testing::RunWoc(args);
   ASSERT_EQ(result.exit_code, 0) << result.err;
   for (size_t i = 2; i < args.size(); ++i) {
     const Manifest manifest = ReadManifest(args[i]);
@@ -71,7 +66,7 @@ TEST(DatasetCommandTest, ImportRefusesToOverwriteItsInput) {
   const std::string urls = "https://a.example/x.jpg\n";
   testing::WriteTextFile(dir / "urls.txt", urls);
   for (const std::string& out : {(dir / "urls.txt").string(), (dir / "sub/../urls.txt").string()}) {
-    const auto result = Woc({"dataset", "import", "--from", "urls", (dir / "urls.txt").string(),
+    const auto result = testing::RunWoc({"dataset", "import", "--from", "urls", (dir / "urls.txt").string(),
                              "--class", "pallet", "--out", out});
     EXPECT_EQ(result.exit_code, 2) << result.out << result.err;
     EXPECT_NE(result.err.find("overwrite"), std::string::npos) << result.err;
@@ -79,7 +74,7 @@ TEST(DatasetCommandTest, ImportRefusesToOverwriteItsInput) {
     EXPECT_EQ(std::string(std::istreambuf_iterator<char>(in), {}), urls) << "the input changed";
   }
   testing::WriteTextFile(dir / "photos/a.png", "photo");
-  const auto result = Woc({"dataset", "import", "--from", "folder", (dir / "photos").string(),
+  const auto result = testing::RunWoc({"dataset", "import", "--from", "folder", (dir / "photos").string(),
                            "--class", "pallet", "--out", (dir / "photos/../photos/a.png").string()});
   EXPECT_EQ(result.exit_code, 2) << result.out << result.err;
   std::ifstream in(dir / "photos/a.png");
@@ -90,7 +85,7 @@ TEST(DatasetCommandTest, ImportedUrlsAreFromTheWebAndBinaryLinesAreQuoted) {
   testing::TemporaryDirectory dir;
   testing::WriteTextFile(dir / "urls.txt", "https://a.example/x.jpg\n\x89PNG\x01\x02\xff\x1b[2J" +
                                                std::string(3000, 'z') + "\n");
-  const auto result = Woc({"dataset", "import", "--from", "urls", (dir / "urls.txt").string(),
+  const auto result = testing::RunWoc({"dataset", "import", "--from", "urls", (dir / "urls.txt").string(),
                            "--class", "pallet", "--out", (dir / "m.jsonl").string()});
   ASSERT_EQ(result.exit_code, 0) << result.err;
   const Manifest manifest = ReadManifest(dir / "m.jsonl");
@@ -106,12 +101,12 @@ TEST(DatasetCommandTest, ImportedUrlsAreFromTheWebAndBinaryLinesAreQuoted) {
 TEST(DatasetCommandTest, ImportNotesPathsOutsideTheManifestsFolder) {
   testing::TemporaryDirectory dir;
   testing::WriteTextFile(dir / "photos/a.png", "x");
-  auto result = Woc({"dataset", "import", "--from", "folder", (dir / "photos").string(), "--class",
+  auto result = testing::RunWoc({"dataset", "import", "--from", "folder", (dir / "photos").string(), "--class",
                      "pallet", "--out", (dir / "manifests/m.jsonl").string()});
   ASSERT_EQ(result.exit_code, 0) << result.err;
   EXPECT_NE(result.out.find("1 records name files outside"), std::string::npos) << result.out;
   EXPECT_NE(result.out.find("--allow-outside-paths"), std::string::npos) << result.out;
-  result = Woc({"dataset", "import", "--from", "folder", (dir / "photos").string(), "--class",
+  result = testing::RunWoc({"dataset", "import", "--from", "folder", (dir / "photos").string(), "--class",
                 "pallet", "--out", (dir / "m.jsonl").string()});
   ASSERT_EQ(result.exit_code, 0) << result.err;
   EXPECT_EQ(result.out.find("outside"), std::string::npos) << result.out;
@@ -119,12 +114,12 @@ TEST(DatasetCommandTest, ImportNotesPathsOutsideTheManifestsFolder) {
 
 TEST(DatasetCommandTest, UsageErrors) {
   testing::TemporaryDirectory dir;
-  auto result = Woc({"dataset"});
+  auto result = testing::RunWoc({"dataset"});
   EXPECT_EQ(result.exit_code, 2) << result.err;
-  result = Woc({"dataset", "import", "--from", "flickr", "x", "--out", (dir / "m").string()});
+  result = testing::RunWoc({"dataset", "import", "--from", "flickr", "x", "--out", (dir / "m").string()});
   EXPECT_EQ(result.exit_code, 2) << result.err;
   testing::WriteTextFile(dir / "urls.txt", "https://a.example/x.jpg\n");
-  result = Woc({"dataset", "import", "--from", "urls", (dir / "urls.txt").string(), "--out",
+  result = testing::RunWoc({"dataset", "import", "--from", "urls", (dir / "urls.txt").string(), "--out",
                 (dir / "m.jsonl").string()});
   EXPECT_EQ(result.exit_code, 2) << result.err;
   EXPECT_NE(result.err.find("--class is required"), std::string::npos) << result.err;

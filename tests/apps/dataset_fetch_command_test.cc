@@ -26,11 +26,6 @@ using Json = nlohmann::json;
 using testing::HttpResponse;
 using testing::HttpTestServer;
 
-testing::ProcessResult Woc(std::vector<std::string> args) {
-  args.insert(args.begin(), testing::WocBinary().string());
-  return testing::RunProcess(args);
-}
-
 // Options that keep every fault short.
 std::vector<std::string> FastFlags() {
   return {"--connect-timeout",
@@ -100,7 +95,7 @@ TEST(DatasetFetchCommandTest, DeadLinksAreNamedReviewWorksAndRerunDownloadsNothi
   std::vector<std::string> args = {
       "dataset", "fetch", (dir / "manifests/test.jsonl").string(), "--out", dataset.string()};
   for (const std::string& flag : FastFlags()) args.push_back(flag);
-  auto result = Woc(args);
+  auto result = testing::RunWoc(args);
   ASSERT_EQ(result.exit_code, 3) << result.out << result.err;
   const std::map<std::string, std::string> expected = {
       {"dead-404", "http_404"}, {"dead-html", "html_page"}, {"dead-503", "http_status"}};
@@ -117,7 +112,7 @@ TEST(DatasetFetchCommandTest, DeadLinksAreNamedReviewWorksAndRerunDownloadsNothi
   EXPECT_NEAR(summary["per_source"]["bing"]["success_rate"].get<double>(), 0.75, 1e-9);
   EXPECT_TRUE(fs::exists(dir / "datasets/.cache/urls.jsonl"));
 
-  result = Woc({"dataset", "review", dataset.string(), "-q"});
+  result = testing::RunWoc({"dataset", "review", dataset.string(), "-q"});
   ASSERT_EQ(result.exit_code, 0) << result.err;
   EXPECT_NE(result.out.find("review of 9 images in 3 classes"), std::string::npos) << result.out;
   for (const char* page : {"index.html", "forklift.html", "pallet.html", "human.html"}) {
@@ -127,13 +122,13 @@ TEST(DatasetFetchCommandTest, DeadLinksAreNamedReviewWorksAndRerunDownloadsNothi
 
   const std::string index = ReadAll(dataset / "index.jsonl");
   server.ResetCounts();
-  result = Woc(args);
+  result = testing::RunWoc(args);
   EXPECT_EQ(result.exit_code, 3) << result.err;
   for (const std::string& path : good_paths) EXPECT_EQ(server.Requests(path), 0) << path;
   EXPECT_NE(result.out.find("0 downloaded"), std::string::npos) << result.out;
   EXPECT_EQ(ReadAll(dataset / "index.jsonl"), index);
 
-  result = Woc({"features",
+  result = testing::RunWoc({"features",
                 dataset.string(),
                 "--model",
                 "hog",
@@ -216,7 +211,7 @@ TEST(DatasetFetchCommandTest, KilledFetchResumesWithoutDownloadingFinishedFilesA
   for (const std::string& path : paths) before[path] = server.Requests(path);
 
   args.erase(args.begin());
-  const auto result = Woc(args);
+  const auto result = testing::RunWoc(args);
   ASSERT_EQ(result.exit_code, 0) << result.out << result.err;
   for (const std::string& path : paths) {
     if (finished.count(server.Url(path)) != 0) {
@@ -246,7 +241,7 @@ TEST(DatasetFetchCommandTest, FetchIntoAFolderOfPhotosDeletesNone) {
     originals[path] = testing::PatternPng(120 + i, 64, 64);
     testing::WriteTextFile(path, originals[path]);
   }
-  auto result = Woc({"dataset",
+  auto result = testing::RunWoc({"dataset",
                      "import",
                      "--from",
                      "folder",
@@ -272,7 +267,7 @@ TEST(DatasetFetchCommandTest, FetchIntoAFolderOfPhotosDeletesNone) {
     }
     return true;
   };
-  result = Woc(fetch);
+  result = testing::RunWoc(fetch);
   EXPECT_EQ(result.exit_code, 2) << result.out << result.err;
   EXPECT_NE(result.err.find("no woc dataset"), std::string::npos) << result.err;
   EXPECT_NE(result.err.find("--force"), std::string::npos) << result.err;
@@ -280,11 +275,11 @@ TEST(DatasetFetchCommandTest, FetchIntoAFolderOfPhotosDeletesNone) {
 
   std::vector<std::string> forced = fetch;
   forced.push_back("--force");
-  result = Woc(forced);
+  result = testing::RunWoc(forced);
   EXPECT_EQ(result.exit_code, 0) << result.out << result.err;
   EXPECT_TRUE(originals_intact());
   EXPECT_EQ(Json::parse(ReadAll(dir / "P/summary.json"))["images"], 4);
-  result = Woc(fetch);  // Now a woc dataset: no --force needed, and still nothing deleted.
+  result = testing::RunWoc(fetch);  // Now a woc dataset: no --force needed, and still nothing deleted.
   EXPECT_EQ(result.exit_code, 0) << result.out << result.err;
   EXPECT_TRUE(originals_intact());
 }
@@ -301,7 +296,7 @@ TEST(DatasetFetchCommandTest, LocalPathsOutsideTheManifestsFolderAreRefused) {
   WriteManifest(dir / "m/m.jsonl", {record});
   std::vector<std::string> args = {
       "dataset", "fetch", (dir / "m/m.jsonl").string(), "--out", (dir / "set").string(), "-q"};
-  auto result = Woc(args);
+  auto result = testing::RunWoc(args);
   EXPECT_EQ(result.exit_code, 1) << result.out << result.err;
   EXPECT_NE(result.err.find("m.jsonl:1"), std::string::npos) << result.err;
   EXPECT_NE(result.err.find("grab"), std::string::npos) << result.err;
@@ -309,7 +304,7 @@ TEST(DatasetFetchCommandTest, LocalPathsOutsideTheManifestsFolderAreRefused) {
   EXPECT_FALSE(fs::exists(dir / "set"));
 
   args.push_back("--allow-outside-paths");
-  result = Woc(args);
+  result = testing::RunWoc(args);
   EXPECT_EQ(result.exit_code, 3) << result.out << result.err;
   const std::string summary = ReadAll(dir / "set/summary.json");
   EXPECT_NE(summary.find("not_an_image"), std::string::npos) << summary;
@@ -322,10 +317,10 @@ TEST(DatasetFetchCommandTest, LocalPathsOutsideTheManifestsFolderAreRefused) {
 TEST(DatasetFetchCommandTest, UsageErrors) {
   testing::TemporaryDirectory dir;
   testing::WriteTextFile(dir / "m.jsonl", "");
-  auto result = Woc({"dataset", "fetch", (dir / "m.jsonl").string()});
+  auto result = testing::RunWoc({"dataset", "fetch", (dir / "m.jsonl").string()});
   EXPECT_EQ(result.exit_code, 2) << result.err;
   EXPECT_NE(result.err.find("--out"), std::string::npos) << result.err;
-  result = Woc({"dataset",
+  result = testing::RunWoc({"dataset",
                 "fetch",
                 (dir / "m.jsonl").string(),
                 "--out",
@@ -334,7 +329,7 @@ TEST(DatasetFetchCommandTest, UsageErrors) {
                 "0.5"});
   EXPECT_EQ(result.exit_code, 2) << result.err;
   EXPECT_NE(result.err.find("fraction"), std::string::npos) << result.err;
-  result = Woc({"dataset",
+  result = testing::RunWoc({"dataset",
                 "fetch",
                 (dir / "m.jsonl").string(),
                 "--out",
@@ -342,9 +337,9 @@ TEST(DatasetFetchCommandTest, UsageErrors) {
                 "--rejects",
                 (dir / "none.txt").string()});
   EXPECT_EQ(result.exit_code, 2) << result.err;
-  result = Woc({"dataset", "review", (dir / "nothing").string()});
+  result = testing::RunWoc({"dataset", "review", (dir / "nothing").string()});
   EXPECT_EQ(result.exit_code, 2) << result.err;
-  result = Woc({"dataset", "review", dir.path().string()});
+  result = testing::RunWoc({"dataset", "review", dir.path().string()});
   EXPECT_EQ(result.exit_code, 1) << result.err;
   EXPECT_NE(result.err.find("index.jsonl"), std::string::npos) << result.err;
 }

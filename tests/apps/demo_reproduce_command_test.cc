@@ -13,11 +13,6 @@ namespace {
 namespace fs = std::filesystem;
 using Json = nlohmann::json;
 
-testing::ProcessResult Woc(std::vector<std::string> args) {
-  args.insert(args.begin(), testing::WocBinary().string());
-  return testing::RunProcess(args);
-}
-
 size_t CountFiles(const fs::path& folder) {
   size_t count = 0;
   for (const auto& entry : fs::recursive_directory_iterator(folder)) {
@@ -29,7 +24,7 @@ size_t CountFiles(const fs::path& folder) {
 TEST(DemoReproduceCommandTest, DemoTablesMatchTheStepsRunByHand) {
   testing::TemporaryDirectory dir;
   const fs::path demo = dir / "demo";
-  auto result = Woc({"demo",
+  auto result = testing::RunWoc({"demo",
                      "--out",
                      demo.string(),
                      "--model",
@@ -59,7 +54,7 @@ TEST(DemoReproduceCommandTest, DemoTablesMatchTheStepsRunByHand) {
   // The same validation split by hand: detect with the model, features of the labelled crops,
   // eval; the confusion matrix must be the demo's Table 3.
   const fs::path detect = dir / "detect";
-  result = Woc({"detect",
+  result = testing::RunWoc({"detect",
                 (demo / "synth" / "validation" / "recording").string(),
                 "--model",
                 model,
@@ -79,7 +74,7 @@ TEST(DemoReproduceCommandTest, DemoTablesMatchTheStepsRunByHand) {
   }
   EXPECT_GT(classified, 0u);
   ASSERT_TRUE(fs::exists(detect / "crops" / "index.jsonl"));
-  result = Woc({"features",
+  result = testing::RunWoc({"features",
                 (detect / "crops").string(),
                 "--model",
                 "hog",
@@ -87,7 +82,7 @@ TEST(DemoReproduceCommandTest, DemoTablesMatchTheStepsRunByHand) {
                 (dir / "validation.h5").string(),
                 "-q"});
   ASSERT_EQ(result.exit_code, 0) << result.err;
-  result = Woc({"eval",
+  result = testing::RunWoc({"eval",
                 model,
                 (dir / "validation.h5").string(),
                 "--split",
@@ -106,7 +101,7 @@ TEST(DemoReproduceCommandTest, DemoTablesMatchTheStepsRunByHand) {
 TEST(DemoReproduceCommandTest, ReproduceRunsFromAConfigFileAndRefusesBadOnes) {
   testing::TemporaryDirectory dir;
   // A small dataset from the demo's synthetic warehouse.
-  auto result = Woc({"demo",
+  auto result = testing::RunWoc({"demo",
                      "--out",
                      (dir / "demo").string(),
                      "--model",
@@ -128,7 +123,7 @@ TEST(DemoReproduceCommandTest, ReproduceRunsFromAConfigFileAndRefusesBadOnes) {
                        {"c-grid", {0.01, 1.0}},
                        {"bootstrap", 20}};
   testing::WriteTextFile(dir / "reproduce.json", config.dump(2));
-  result = Woc({"reproduce", "--config", (dir / "reproduce.json").string(), "-q"});
+  result = testing::RunWoc({"reproduce", "--config", (dir / "reproduce.json").string(), "-q"});
   ASSERT_EQ(result.exit_code, 0) << result.err << result.out;
   EXPECT_TRUE(fs::exists(reports / "table2_test.md"));
   EXPECT_FALSE(fs::exists(reports / "table3_validation.md"));  // No recording given.
@@ -139,12 +134,12 @@ TEST(DemoReproduceCommandTest, ReproduceRunsFromAConfigFileAndRefusesBadOnes) {
 
   // A mistake in the file is an input error, named by the file and key.
   testing::WriteTextFile(dir / "bad.json", R"({"datset": "x"})");
-  result = Woc({"reproduce", "--config", (dir / "bad.json").string()});
+  result = testing::RunWoc({"reproduce", "--config", (dir / "bad.json").string()});
   EXPECT_EQ(result.exit_code, 1) << result.err;
   EXPECT_NE(result.err.find("datset"), std::string::npos) << result.err;
   EXPECT_NE(result.err.find("bad.json"), std::string::npos) << result.err;
 
-  result = Woc({"reproduce", "--dataset", (dir / "none").string()});
+  result = testing::RunWoc({"reproduce", "--dataset", (dir / "none").string()});
   EXPECT_EQ(result.exit_code, 2) << result.err;
 }
 

@@ -21,11 +21,6 @@ namespace {
 
 namespace fs = std::filesystem;
 
-testing::ProcessResult Woc(std::vector<std::string> args) {
-  args.insert(args.begin(), testing::WocBinary().string());
-  return testing::RunProcess(args);
-}
-
 SceneBox Box(double x, double y, double length, double width, double height) {
   SceneBox box;
   box.center_xy_m = Eigen::Vector2d(x, y);
@@ -121,7 +116,7 @@ TEST(DetectCommandTest, CalibrateThenDetectOnASyntheticRecording) {
   const Calibration truth = MakeTruckCalibration(1.2, 15);
   WriteSyntheticRecording(recording, truth);
 
-  auto result = Woc({"calibrate", recording.string(), "--frames", "2", "-q"});
+  auto result = testing::RunWoc({"calibrate", recording.string(), "--frames", "2", "-q"});
   ASSERT_EQ(result.exit_code, 0) << result.err;
   EXPECT_NE(result.out.find("inliers (share"), std::string::npos) << result.out;
   const Calibration taught = LoadCalibration(recording / "calibration.json");
@@ -135,7 +130,7 @@ TEST(DetectCommandTest, CalibrateThenDetectOnASyntheticRecording) {
   EXPECT_NEAR(teach_in["pitch_down_deg"].get<double>(), 15.0, 0.3);
 
   const fs::path out = dir / "out";
-  result = Woc({"detect", recording.string(), "--out", out.string(), "-q"});
+  result = testing::RunWoc({"detect", recording.string(), "--out", out.string(), "-q"});
   ASSERT_EQ(result.exit_code, 0) << result.err << result.out;
   EXPECT_NE(result.out.find("recall"), std::string::npos) << result.out;
   const auto summary = nlohmann::json::parse(ReadFile(out / "summary.json"));
@@ -195,7 +190,7 @@ TEST(DetectCommandTest, SummaryNamesTheEngineThatClassified) {
                                      "1",
                                      "-q"};
     args.insert(args.end(), extra.begin(), extra.end());
-    return Woc(args);
+    return testing::RunWoc(args);
   };
 
   for (const std::string engine : {"opencv", "onednn"}) {
@@ -229,7 +224,7 @@ TEST(DetectCommandTest, SummaryNamesTheEngineThatClassified) {
   for (auto& layer : onnx["layers"]) layer["blob"] = alternative["blobs"][layer["name"]];
   testing::WriteTextFile(models / "tiny-onnx.json", onnx.dump(2));
   WriteRandomBundle("tiny-onnx", models, dir / "onnx-bundle");
-  auto result = Woc({"detect",
+  auto result = testing::RunWoc({"detect",
                      recording.string(),
                      "--model",
                      (dir / "onnx-bundle").string(),
@@ -257,7 +252,7 @@ TEST(DetectCommandTest, SummaryNamesTheEngineThatClassified) {
       << result.err;
   EXPECT_FALSE(fs::exists(dir / "gpu"));
   // An engine without a bundle would do nothing: refused.
-  result = Woc(
+  result = testing::RunWoc(
       {"detect", recording.string(), "--out", (dir / "no-model").string(), "--engine", "opencv"});
   EXPECT_EQ(result.exit_code, 2) << result.err;
   EXPECT_NE(result.err.find("--engine needs --model"), std::string::npos) << result.err;
@@ -270,7 +265,7 @@ TEST(DetectCommandTest, MovedSensorIsReportedAndBadInputFails) {
   WriteSyntheticRecording(recording, MakeTruckCalibration(1.2, 23));
   Calibration stale = MakeTruckCalibration(1.2, 15);
   SaveCalibration(stale, recording / "calibration.json");
-  auto result = Woc({"detect",
+  auto result = testing::RunWoc({"detect",
                      recording.string(),
                      "--out",
                      (dir / "out").string(),
@@ -285,7 +280,7 @@ TEST(DetectCommandTest, MovedSensorIsReportedAndBadInputFails) {
 
   // A frame of the wrong bit depth: the batch finishes with exit status 3 and says why.
   cv::imwrite((recording / "depth" / "3.png").string(), cv::Mat(480, 640, CV_8UC1, cv::Scalar(1)));
-  result = Woc({"detect", recording.string(), "--out", (dir / "out2").string(), "-q"});
+  result = testing::RunWoc({"detect", recording.string(), "--out", (dir / "out2").string(), "-q"});
   EXPECT_EQ(result.exit_code, 3) << result.err;
   const auto partial = nlohmann::json::parse(ReadFile(dir / "out2" / "summary.json"));
   EXPECT_EQ(partial["failed_frames"], 1);
@@ -293,14 +288,14 @@ TEST(DetectCommandTest, MovedSensorIsReportedAndBadInputFails) {
 
   // Calibration errors name the file and key; teach-in on frames with objects fails cleanly.
   testing::WriteTextFile(recording / "calibration.json", R"({"depth": {"fx": 1}})");
-  result = Woc({"calibrate", recording.string()});
+  result = testing::RunWoc({"calibrate", recording.string()});
   EXPECT_EQ(result.exit_code, 1);
   EXPECT_NE(result.err.find("calibration.json"), std::string::npos) << result.err;
   EXPECT_NE(result.err.find("depth.fy"), std::string::npos) << result.err;
 
-  result = Woc({"detect", recording.string()});
+  result = testing::RunWoc({"detect", recording.string()});
   EXPECT_EQ(result.exit_code, 2) << result.err;  // --out is required.
-  result = Woc({"calibrate", recording.string(), "--frames", "0"});
+  result = testing::RunWoc({"calibrate", recording.string(), "--frames", "0"});
   EXPECT_EQ(result.exit_code, 2);
   EXPECT_NE(result.err.find("--frames: expected a frame count >= 1, found 0"), std::string::npos)
       << result.err;
@@ -311,7 +306,7 @@ TEST(DetectCommandTest, MovedSensorIsReportedAndBadInputFails) {
 // capped, so a regression fails the allocation instead of the machine).
 TEST(DetectCommandTest, DecompressionBombFramesAreRefusedBeforeDecoding) {
   testing::TemporaryDirectory dir;
-  auto result = Woc({"synth", "--out", (dir / "synth").string(), "--frames", "2", "-q"});
+  auto result = testing::RunWoc({"synth", "--out", (dir / "synth").string(), "--frames", "2", "-q"});
   ASSERT_EQ(result.exit_code, 0) << result.err;
   const fs::path recording = dir / "synth" / "recording";
   const Recording frames = Recording::Open(recording);
@@ -341,7 +336,7 @@ TEST(DetectCommandTest, DecompressionBombFramesAreRefusedBeforeDecoding) {
   EXPECT_EQ(summary["failures"][message], 2) << summary["failures"].dump();
 
   result =
-      Woc({"detect", recording.string(), "--out", (dir / "out2").string(), "--max-pixels", "0"});
+      testing::RunWoc({"detect", recording.string(), "--out", (dir / "out2").string(), "--max-pixels", "0"});
   EXPECT_EQ(result.exit_code, 2) << result.err;
   EXPECT_NE(result.err.find("--max-pixels"), std::string::npos) << result.err;
 }
@@ -349,13 +344,13 @@ TEST(DetectCommandTest, DecompressionBombFramesAreRefusedBeforeDecoding) {
 TEST(DetectCommandTest, SynthCalibrateDetectFindsTheLabelledObjects) {
   testing::TemporaryDirectory dir;
   auto result =
-      Woc({"synth", "--out", (dir / "synth").string(), "--frames", "6", "--seed", "3", "-q"});
+      testing::RunWoc({"synth", "--out", (dir / "synth").string(), "--frames", "6", "--seed", "3", "-q"});
   ASSERT_EQ(result.exit_code, 0) << result.err;
   EXPECT_NE(result.out.find("labelled"), std::string::npos) << result.out;
   const fs::path recording = dir / "synth" / "recording";
-  result = Woc({"calibrate", recording.string(), "--frames", "2", "-q"});
+  result = testing::RunWoc({"calibrate", recording.string(), "--frames", "2", "-q"});
   ASSERT_EQ(result.exit_code, 0) << result.err;
-  result = Woc({"detect", recording.string(), "--out", (dir / "detect").string(), "-q"});
+  result = testing::RunWoc({"detect", recording.string(), "--out", (dir / "detect").string(), "-q"});
   ASSERT_EQ(result.exit_code, 0) << result.err;
   const auto summary = nlohmann::json::parse(ReadFile(dir / "detect" / "summary.json"));
   EXPECT_EQ(summary["plane_warnings"], 0);
@@ -375,7 +370,7 @@ TEST(DetectCommandTest, CalibrateRefusesTooFewInliersAndOutOfRangeOptions) {
   WriteSyntheticRecording(recording, MakeTruckCalibration(1.2, 15));
   const std::string before = ReadFile(recording / "calibration.json");
 
-  auto result = Woc({"calibrate", recording.string(), "--pixel-stride", "100000", "-q"});
+  auto result = testing::RunWoc({"calibrate", recording.string(), "--pixel-stride", "100000", "-q"});
   EXPECT_EQ(result.exit_code, 1) << result.err;
   EXPECT_NE(result.err.find("woc calibrate: error: " + recording.string() +
                             ": too few points to trust a floor plane, calibration.json is "
@@ -386,24 +381,24 @@ TEST(DetectCommandTest, CalibrateRefusesTooFewInliersAndOutOfRangeOptions) {
   EXPECT_EQ(ReadFile(recording / "calibration.json"), before);
   EXPECT_FALSE(fs::exists(recording / "teach_in.json"));
 
-  result = Woc({"calibrate", recording.string(), "--iterations", "2000000000"});
+  result = testing::RunWoc({"calibrate", recording.string(), "--iterations", "2000000000"});
   EXPECT_EQ(result.exit_code, 2);
   EXPECT_EQ(result.err,
             "woc calibrate: error: --iterations: expected an iteration count from 1 to 100000, "
             "found 2000000000 (see 'woc calibrate --help')\n");
-  result = Woc({"calibrate", recording.string(), "--min-inliers", "2"});
+  result = testing::RunWoc({"calibrate", recording.string(), "--min-inliers", "2"});
   EXPECT_EQ(result.exit_code, 2);
   EXPECT_EQ(result.err,
             "woc calibrate: error: --min-inliers: expected an inlier count >= 3 (a plane needs 3 "
             "points), found 2 (see 'woc calibrate --help')\n");
-  result = Woc({"calibrate", recording.string(), "--seed", "99999999999999999999"});
+  result = testing::RunWoc({"calibrate", recording.string(), "--seed", "99999999999999999999"});
   EXPECT_EQ(result.exit_code, 2);
   EXPECT_EQ(result.err,
             "woc calibrate: error: --seed: expected a decimal integer from 0 to "
             "18446744073709551615, found 99999999999999999999 (see 'woc calibrate --help')\n");
   EXPECT_EQ(ReadFile(recording / "calibration.json"), before);
 
-  result = Woc({"calibrate", "--help"});
+  result = testing::RunWoc({"calibrate", "--help"});
   EXPECT_NE(result.out.find("plane hypotheses (1 to 100000)"), std::string::npos) << result.out;
   EXPECT_NE(result.out.find("--min-inliers INT:>=3=1000"), std::string::npos) << result.out;
 }

@@ -20,11 +20,6 @@ namespace {
 namespace fs = std::filesystem;
 using testing::TemporaryDirectory;
 
-testing::ProcessResult Woc(std::vector<std::string> args) {
-  args.insert(args.begin(), testing::WocBinary().string());
-  return testing::RunProcess(args);
-}
-
 // ROOT/SPLIT/CLASS/*.png: `per_class` images of each class, one in four in test.
 std::map<std::string, std::map<std::string, size_t>> MakeDataset(const fs::path& root,
                                                                  int per_class) {
@@ -49,14 +44,14 @@ TEST(FeaturesCommandTest, BuildsDescribesAndKeepsAnUpToDateCache) {
   TemporaryDirectory dir;
   const auto counts = MakeDataset(dir / "data", 100);
   const std::string cache = (dir / "cache.h5").string();
-  auto result = Woc({"features", (dir / "data").string(), "--out", cache, "--model", "hog"});
+  auto result = testing::RunWoc({"features", (dir / "data").string(), "--out", cache, "--model", "hog"});
   ASSERT_EQ(result.exit_code, 0) << result.err;
   EXPECT_NE(result.out.find("300 computed"), std::string::npos) << result.out;
   const auto summary = nlohmann::json::parse(ReadFile(cache + ".summary.json"));
   EXPECT_EQ(summary["rows_computed"], 300);
   EXPECT_EQ(summary["features"]["model_name"], "hog");
 
-  result = Woc({"features", "info", cache, "--json"});
+  result = testing::RunWoc({"features", "info", cache, "--json"});
   ASSERT_EQ(result.exit_code, 0) << result.err;
   const auto info = nlohmann::json::parse(result.out);
   EXPECT_EQ(info["rows"], 300);
@@ -67,7 +62,7 @@ TEST(FeaturesCommandTest, BuildsDescribesAndKeepsAnUpToDateCache) {
       EXPECT_EQ(info["counts"][name][split].get<size_t>(), count) << name << " " << split;
     }
   }
-  result = Woc({"features", "info", cache});
+  result = testing::RunWoc({"features", "info", cache});
   ASSERT_EQ(result.exit_code, 0) << result.err;
   for (const char* text : {"hog", "forklift", "pallet", "human", "train", "test", "300"}) {
     EXPECT_NE(result.out.find(text), std::string::npos) << text << "\n" << result.out;
@@ -75,7 +70,7 @@ TEST(FeaturesCommandTest, BuildsDescribesAndKeepsAnUpToDateCache) {
 
   // A rerun computes nothing and leaves the file as it was.
   const std::string before = ReadFile(cache);
-  result = Woc({"features", (dir / "data").string(), "--out", cache, "--workers", "1"});
+  result = testing::RunWoc({"features", (dir / "data").string(), "--out", cache, "--workers", "1"});
   ASSERT_EQ(result.exit_code, 0) << result.err;
   const auto again = nlohmann::json::parse(ReadFile(cache + ".summary.json"));
   EXPECT_EQ(again["rows_computed"], 0);
@@ -101,7 +96,7 @@ TEST(FeaturesCommandTest, GroupsFileGroupsTheRowsAndTrainFoldsByThem) {
   csv += "data/train/pallet/gone.png,pallet,pallet-photo-99,\"0,0,1,1\"\n";
   testing::WriteTextFile(dir / "photos.csv", csv);
   const std::string cache = (dir / "cache.h5").string();
-  auto result = Woc({"features",
+  auto result = testing::RunWoc({"features",
                      (dir / "data").string(),
                      "--out",
                      cache,
@@ -119,16 +114,16 @@ TEST(FeaturesCommandTest, GroupsFileGroupsTheRowsAndTrainFoldsByThem) {
             std::string::npos)
       << result.out;
 
-  result = Woc({"features", "info", cache});
+  result = testing::RunWoc({"features", "info", cache});
   ASSERT_EQ(result.exit_code, 0) << result.err;
   EXPECT_NE(result.out.find("groups       42 groups over 120 rows"), std::string::npos)
       << result.out;
-  result = Woc({"features", "info", cache, "--json"});
+  result = testing::RunWoc({"features", "info", cache, "--json"});
   ASSERT_EQ(result.exit_code, 0) << result.err;
   EXPECT_EQ(nlohmann::json::parse(result.out)["rows_with_group"], 120);
 
   const std::string model = (dir / "model").string();
-  result = Woc({"train", cache, "--out", model, "--c-grid", "0.1", "--folds", "3", "-q"});
+  result = testing::RunWoc({"train", cache, "--out", model, "--c-grid", "0.1", "--folds", "3", "-q"});
   ASSERT_EQ(result.exit_code, 0) << result.err;
   // 14 photos per class hold training crops.
   EXPECT_NE(result.out.find("3-fold cross-validation by group (42 groups; seed 1"),
@@ -141,7 +136,7 @@ TEST(FeaturesCommandTest, GroupsFileGroupsTheRowsAndTrainFoldsByThem) {
 
   // A groups file without a photo column is refused, naming the file.
   testing::WriteTextFile(dir / "bad.csv", "path,class\ndata/train/pallet/1.png,pallet\n");
-  result = Woc({"features",
+  result = testing::RunWoc({"features",
                 (dir / "data").string(),
                 "--out",
                 cache,
@@ -161,18 +156,18 @@ TEST(FeaturesCommandTest, AugmentFlipGivesMirrorRowsThatTrainAugmentTrainsOn) {
   MakeDataset(dir / "data", 40);
   const std::string data = (dir / "data").string();
   const std::string cache = (dir / "cache.h5").string();
-  auto result = Woc({"features", data, "--out", cache, "--model", "hog", "--augment", "flip"});
+  auto result = testing::RunWoc({"features", data, "--out", cache, "--model", "hog", "--augment", "flip"});
   ASSERT_EQ(result.exit_code, 0) << result.err;
   EXPECT_NE(result.out.find("240 computed"), std::string::npos) << result.out;
   EXPECT_NE(result.out.find("augment  flip: 120 of the images are mirror images"),
             std::string::npos)
       << result.out;
-  result = Woc({"features", "info", cache, "--json"});
+  result = testing::RunWoc({"features", "info", cache, "--json"});
   ASSERT_EQ(result.exit_code, 0) << result.err;
   EXPECT_EQ(nlohmann::json::parse(result.out)["rows_augmented"], 120);
 
   const std::string model = (dir / "model").string();
-  result = Woc({"train", cache, "--out", model, "--c-grid", "0.1", "--folds", "3", "--augment",
+  result = testing::RunWoc({"train", cache, "--out", model, "--c-grid", "0.1", "--folds", "3", "--augment",
                 "flip", "-q"});
   ASSERT_EQ(result.exit_code, 0) << result.err;
   EXPECT_NE(result.out.find("on 90 rows"), std::string::npos) << result.out;
@@ -184,7 +179,7 @@ TEST(FeaturesCommandTest, AugmentFlipGivesMirrorRowsThatTrainAugmentTrainsOn) {
   EXPECT_EQ(summary["training"]["options"]["augment"], "flip");
 
   // Without --augment the mirror rows are left out, and the summary says so.
-  result = Woc({"train", cache, "--out", (dir / "plain").string(), "--c-grid", "0.1", "--folds",
+  result = testing::RunWoc({"train", cache, "--out", (dir / "plain").string(), "--c-grid", "0.1", "--folds",
                 "3", "-q"});
   ASSERT_EQ(result.exit_code, 0) << result.err;
   EXPECT_NE(result.out.find("90 derived rows of split 'train' not trained on (train with "
@@ -193,7 +188,7 @@ TEST(FeaturesCommandTest, AugmentFlipGivesMirrorRowsThatTrainAugmentTrainsOn) {
       << result.out;
 
   // Evaluation scores the test split's own 30 images only.
-  result = Woc({"eval", model, cache, "--out", (dir / "report").string(), "--bootstrap", "0"});
+  result = testing::RunWoc({"eval", model, cache, "--out", (dir / "report").string(), "--bootstrap", "0"});
   ASSERT_EQ(result.exit_code, 0) << result.err;
   EXPECT_NE(result.err.find("skipped 30 derived rows (--augment) of split 'test'"),
             std::string::npos)
@@ -203,12 +198,12 @@ TEST(FeaturesCommandTest, AugmentFlipGivesMirrorRowsThatTrainAugmentTrainsOn) {
 
   // A run without --augment drops the mirror rows again; an unknown augmentation is a usage
   // error naming the valid ones.
-  result = Woc({"features", data, "--out", cache, "--model", "hog"});
+  result = testing::RunWoc({"features", data, "--out", cache, "--model", "hog"});
   ASSERT_EQ(result.exit_code, 0) << result.err;
   EXPECT_NE(result.out.find("0 computed, 0 resumed, 120 reused, 120 dropped (120 derived rows"),
             std::string::npos)
       << result.out;
-  result = Woc({"features", data, "--out", cache, "--model", "hog", "--augment", "mirror"});
+  result = testing::RunWoc({"features", data, "--out", cache, "--model", "hog", "--augment", "mirror"});
   EXPECT_EQ(result.exit_code, 2) << result.out;
   EXPECT_NE(result.err.find("none"), std::string::npos) << result.err;
   EXPECT_NE(result.err.find("flip"), std::string::npos) << result.err;
@@ -218,16 +213,16 @@ TEST(FeaturesCommandTest, ShardsMergedEqualOneRun) {
   TemporaryDirectory dir;
   MakeDataset(dir / "data", 20);
   const std::string data = (dir / "data").string();
-  ASSERT_EQ(Woc({"features", data, "--out", (dir / "all.h5").string()}).exit_code, 0);
+  ASSERT_EQ(testing::RunWoc({"features", data, "--out", (dir / "all.h5").string()}).exit_code, 0);
   std::vector<std::string> merge = {"features", "merge", (dir / "merged.h5").string()};
   for (int k = 0; k < 3; ++k) {
     const std::string shard = (dir / ("part" + std::to_string(k) + ".h5")).string();
     const auto result =
-        Woc({"features", data, "--out", shard, "--shard", std::to_string(k) + "/3", "-q"});
+        testing::RunWoc({"features", data, "--out", shard, "--shard", std::to_string(k) + "/3", "-q"});
     ASSERT_EQ(result.exit_code, 0) << result.err;
     merge.push_back(shard);
   }
-  const auto result = Woc(merge);
+  const auto result = testing::RunWoc(merge);
   ASSERT_EQ(result.exit_code, 0) << result.err;
   EXPECT_NE(result.out.find("60 rows"), std::string::npos) << result.out;
   EXPECT_TRUE(
@@ -239,7 +234,7 @@ TEST(FeaturesCommandTest, FailedImagesExitWithThreeAndTheCacheIsWritten) {
   MakeDataset(dir / "data", 4);
   testing::WriteTextFile(dir / "data/train/pallet/broken.png", "<html>404</html>");
   const std::string cache = (dir / "cache.h5").string();
-  const auto result = Woc({"features",
+  const auto result = testing::RunWoc({"features",
                            (dir / "data").string(),
                            "--out",
                            cache,
@@ -284,7 +279,7 @@ TEST(FeaturesCommandTest, DecompressionBombsAreRefusedBeforeDecoding) {
   EXPECT_EQ(LoadFeatureCache(cache).size(), 12u);
 
   const auto refused =
-      Woc({"features", (dir / "data").string(), "--out", cache, "--max-pixels", "0"});
+      testing::RunWoc({"features", (dir / "data").string(), "--out", cache, "--max-pixels", "0"});
   EXPECT_EQ(refused.exit_code, 2) << refused.err;
   EXPECT_NE(refused.err.find("--max-pixels"), std::string::npos) << refused.err;
 }
@@ -295,7 +290,7 @@ TEST(FeaturesCommandTest, RealCropsGiveOneRowPerImage) {
   TemporaryDirectory dir;
   const fs::path crops = *real / "crops";
   const std::string cache = (dir / "crops.h5").string();
-  const auto result = Woc({"features", crops.string(), "--out", cache, "--model", "hog", "-q"});
+  const auto result = testing::RunWoc({"features", crops.string(), "--out", cache, "--model", "hog", "-q"});
   ASSERT_EQ(result.exit_code, 0) << result.err;
   std::map<std::string, std::map<std::string, size_t>> expected;
   size_t files = 0;
@@ -324,7 +319,7 @@ testing::ProcessResult Features(const fs::path& data,
   std::vector<std::string> args = {"features", data.string(), "--out", cache.string()};
   args.insert(args.end(), model_args.begin(), model_args.end());
   if (!engine.empty()) args.insert(args.end(), {"--engine", engine});
-  return Woc(args);
+  return testing::RunWoc(args);
 }
 
 TEST(FeaturesCommandTest, TheEngineChosenIsRecordedInTheCacheAndTheSummary) {
@@ -344,10 +339,10 @@ TEST(FeaturesCommandTest, TheEngineChosenIsRecordedInTheCacheAndTheSummary) {
     EXPECT_EQ(summary["cache_engine"], engine);
     EXPECT_EQ(ReadFeatureCacheInfo(cache).engine, engine);
 
-    result = Woc({"features", "info", cache.string()});
+    result = testing::RunWoc({"features", "info", cache.string()});
     ASSERT_EQ(result.exit_code, 0) << result.err;
     EXPECT_NE(result.out.find("  engine       " + engine + "\n"), std::string::npos) << result.out;
-    result = Woc({"features", "info", cache.string(), "--json"});
+    result = testing::RunWoc({"features", "info", cache.string(), "--json"});
     ASSERT_EQ(result.exit_code, 0) << result.err;
     EXPECT_EQ(nlohmann::json::parse(result.out)["engine"], engine);
   }
@@ -372,7 +367,7 @@ TEST(FeaturesCommandTest, TheEngineChosenIsRecordedInTheCacheAndTheSummary) {
 
   // Rows both engines computed agree to rounding, not to the bit: merge refuses them, and says
   // why.
-  const auto merged = Woc({"features",
+  const auto merged = testing::RunWoc({"features",
                            "merge",
                            (dir / "merged.h5").string(),
                            (dir / "onednn.h5").string(),
@@ -403,7 +398,7 @@ TEST(FeaturesCommandTest, Int8IsCalibratedOnTrainingImagesAndTravelsToTheBundle)
   ASSERT_TRUE(info.int8.has_value());
   EXPECT_EQ(info.int8->samples, 18);
   EXPECT_NE(info.identity.preprocessing.find(" int8=" + Int8Digest(*info.int8)), std::string::npos);
-  result = Woc({"features", "info", cache.string()});
+  result = testing::RunWoc({"features", "info", cache.string()});
   // The tiny network has one step that may run on int8 (fc7: conv1 reads the input).
   EXPECT_EQ(info.int8->step_errors.size(), 1u);
   EXPECT_NE(result.out.find("  precision    " + DescribePrecision(info.int8)), std::string::npos)
@@ -417,9 +412,9 @@ TEST(FeaturesCommandTest, Int8IsCalibratedOnTrainingImagesAndTravelsToTheBundle)
   EXPECT_FALSE(ReadFeatureCacheInfo(dir / "fp32.h5").int8.has_value());
 
   const std::string trained = (dir / "model").string();
-  result = Woc({"train", cache.string(), "--out", trained, "--folds", "2", "-q"});
+  result = testing::RunWoc({"train", cache.string(), "--out", trained, "--folds", "2", "-q"});
   ASSERT_EQ(result.exit_code, 0) << result.err;
-  result = Woc({"export", "--check", trained});
+  result = testing::RunWoc({"export", "--check", trained});
   ASSERT_EQ(result.exit_code, 0) << result.err;
   EXPECT_NE(result.out.find("engine onednn-int8, " + DescribePrecision(info.int8)),
             std::string::npos) << result.out;
@@ -469,30 +464,30 @@ TEST(FeaturesCommandTest, SeveralLayersGiveOneCacheThatTrainAndEvalTakeApart) {
               1e-6)
         << layer;
   }
-  result = Woc({"features", "info", cache.string()});
+  result = testing::RunWoc({"features", "info", cache.string()});
   ASSERT_EQ(result.exit_code, 0) << result.err;
   EXPECT_NE(result.out.find("  recipe       relu7: columns 0-4, "), std::string::npos) << result.out;
   EXPECT_NE(result.out.find("  recipe       relu1: columns 5-8, "), std::string::npos) << result.out;
 
   const std::string trained = (dir / "model").string();
-  result = Woc({"train", cache.string(), "--out", trained, "--folds", "2", "-q"});
+  result = testing::RunWoc({"train", cache.string(), "--out", trained, "--folds", "2", "-q"});
   EXPECT_EQ(result.exit_code, 2) << result.err;
   EXPECT_NE(result.err.find("a cache of 2 recipes: relu7, relu1"), std::string::npos) << result.err;
-  result = Woc({"train", cache.string(), "--recipe", "relu1", "--out", trained, "--folds", "2",
+  result = testing::RunWoc({"train", cache.string(), "--recipe", "relu1", "--out", trained, "--folds", "2",
                 "-q"});
   ASSERT_EQ(result.exit_code, 0) << result.err;
-  result = Woc({"eval", trained, cache.string(), "--out", (dir / "report").string()});
+  result = testing::RunWoc({"eval", trained, cache.string(), "--out", (dir / "report").string()});
   ASSERT_EQ(result.exit_code, 0) << result.err;
   const auto evaluation = nlohmann::json::parse(ReadFile(dir / "report" / "evaluation.json"));
   EXPECT_EQ(evaluation["result"]["rows"], 6);
   EXPECT_NE(evaluation["provenance"]["feature"].get<std::string>().find("relu1"),
             std::string::npos);
-  result = Woc({"train", cache.string(), "--select-recipe", "--out", (dir / "chosen").string(),
+  result = testing::RunWoc({"train", cache.string(), "--select-recipe", "--out", (dir / "chosen").string(),
                 "--folds", "2"});
   ASSERT_EQ(result.exit_code, 0) << result.err;
   EXPECT_NE(result.out.find(" relu7 (5-d, "), std::string::npos) << result.out;
   EXPECT_NE(result.out.find(" relu1 (4-d, "), std::string::npos) << result.out;
-  result = Woc({"train", cache.string(), "--recipe", "nope", "--out", trained, "-q"});
+  result = testing::RunWoc({"train", cache.string(), "--recipe", "nope", "--out", trained, "-q"});
   EXPECT_EQ(result.exit_code, 2) << result.err;
   EXPECT_NE(result.err.find("one of the cache's recipes (relu7, relu1)"), std::string::npos)
       << result.err;
@@ -533,15 +528,15 @@ TEST(FeaturesCommandTest, EnginesAreCheckedAndOldCachesShowAnUnknownEngine) {
   EXPECT_FALSE(fs::exists(dir / "c.h5"));
 
   // HOG runs no network; a cache written without the attribute (an older woc) is unknown.
-  result = Woc({"features", (dir / "data").string(), "--out", (dir / "hog.h5").string()});
+  result = testing::RunWoc({"features", (dir / "data").string(), "--out", (dir / "hog.h5").string()});
   ASSERT_EQ(result.exit_code, 0) << result.err;
   EXPECT_NE(result.out.find("  engine   none (no network)\n"), std::string::npos) << result.out;
   WriteFeatureCache(dir / "old.h5", LoadFeatureCache(dir / "hog.h5"));
-  result = Woc({"features", "info", (dir / "old.h5").string()});
+  result = testing::RunWoc({"features", "info", (dir / "old.h5").string()});
   ASSERT_EQ(result.exit_code, 0) << result.err;
   EXPECT_NE(result.out.find("  engine       unknown (not recorded)\n"), std::string::npos)
       << result.out;
-  result = Woc({"features", "info", (dir / "old.h5").string(), "--json"});
+  result = testing::RunWoc({"features", "info", (dir / "old.h5").string(), "--json"});
   ASSERT_EQ(result.exit_code, 0) << result.err;
   EXPECT_TRUE(nlohmann::json::parse(result.out)["engine"].is_null()) << result.out;
 }
@@ -550,28 +545,28 @@ TEST(FeaturesCommandTest, ReportsUsageAndInputErrors) {
   TemporaryDirectory dir;
   MakeDataset(dir / "data", 2);
   const std::string data = (dir / "data").string();
-  auto result = Woc({"features", data});
+  auto result = testing::RunWoc({"features", data});
   EXPECT_EQ(result.exit_code, 2);
   EXPECT_NE(result.err.find("--out"), std::string::npos) << result.err;
-  result = Woc({"features", data, "--out", (dir / "c.h5").string(), "--shard", "2/2"});
+  result = testing::RunWoc({"features", data, "--out", (dir / "c.h5").string(), "--shard", "2/2"});
   EXPECT_EQ(result.exit_code, 2);
   EXPECT_NE(result.err.find("--shard: expected a shard K/N with 0 <= K < N, e.g. 0/4, found 2/2"),
             std::string::npos)
       << result.err;
-  result = Woc({"features", (dir / "missing").string(), "--out", (dir / "c.h5").string()});
+  result = testing::RunWoc({"features", (dir / "missing").string(), "--out", (dir / "c.h5").string()});
   EXPECT_EQ(result.exit_code, 1);
   EXPECT_NE(result.err.find("missing"), std::string::npos) << result.err;
 
   testing::WriteTextFile(dir / "notes.h5", "not a cache");
-  result = Woc({"features", "info", (dir / "notes.h5").string()});
+  result = testing::RunWoc({"features", "info", (dir / "notes.h5").string()});
   EXPECT_EQ(result.exit_code, 1);
   EXPECT_NE(result.err.find("notes.h5"), std::string::npos) << result.err;
   EXPECT_NE(result.err.find("expected an HDF5 file"), std::string::npos) << result.err;
-  result = Woc({"features", data, "--out", (dir / "notes.h5").string()});
+  result = testing::RunWoc({"features", data, "--out", (dir / "notes.h5").string()});
   EXPECT_EQ(result.exit_code, 1);
   EXPECT_NE(result.err.find("not a readable feature cache"), std::string::npos) << result.err;
   EXPECT_EQ(ReadFile(dir / "notes.h5"), "not a cache");
-  result = Woc({"features", "merge", (dir / "m.h5").string()});
+  result = testing::RunWoc({"features", "merge", (dir / "m.h5").string()});
   EXPECT_EQ(result.exit_code, 2) << result.err;
 }
 

@@ -24,11 +24,6 @@ const std::string& Deep() {
   return text;
 }
 
-testing::ProcessResult Woc(std::vector<std::string> args) {
-  args.insert(args.begin(), testing::WocBinary().string());
-  return testing::RunProcess(args);
-}
-
 // Replaces the JSON string "@" in `json`'s text by `value`.
 std::string WithValue(const nlohmann::json& json, const std::string& value) {
   std::string text = json.dump();
@@ -51,7 +46,7 @@ class HostileInputTest : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
     source_ = new testing::TemporaryDirectory();
-    const auto result = Woc(
+    const auto result = testing::RunWoc(
         {"synth", "--out", (*source_ / "synth").string(), "--frames", "3", "--seed", "5", "-q"});
     ASSERT_EQ(result.exit_code, 0) << result.err;
   }
@@ -82,7 +77,7 @@ TEST_F(HostileInputTest, DeeplyNestedCalibrationIsRefusedByDetectAndCalibrate) {
   for (const std::string command : {"detect", "calibrate"}) {
     std::vector<std::string> args = {command, recording.string(), "-q"};
     if (command == "detect") args.insert(args.end(), {"--out", (dir_ / "out").string()});
-    ExpectRefused(Woc(args), 1, {"calibration.json", "nested deeper than 64 levels"});
+    ExpectRefused(testing::RunWoc(args), 1, {"calibration.json", "nested deeper than 64 levels"});
   }
 }
 
@@ -91,7 +86,7 @@ TEST_F(HostileInputTest, DeeplyNestedLabelsAndSizeTableAreRefused) {
   const fs::path out = dir_ / "out";
   WriteFileAtomically(recording / "labels.json",
                       WithValue(nlohmann::json{{"frames", {{{"rgb", "@"}}}}}, Deep()));
-  ExpectRefused(Woc({"detect", recording.string(), "--out", out.string(), "-q"}),
+  ExpectRefused(testing::RunWoc({"detect", recording.string(), "--out", out.string(), "-q"}),
                 1,
                 {"labels.json", "nested deeper than 64 levels"});
 
@@ -99,7 +94,7 @@ TEST_F(HostileInputTest, DeeplyNestedLabelsAndSizeTableAreRefused) {
   const fs::path table = dir_ / "sizes.json";
   WriteFileAtomically(table, WithValue(nlohmann::json{{"human", "@"}}, Deep()));
   ExpectRefused(
-      Woc({"detect", recording.string(), "--out", out.string(), "--size-table", table.string()}),
+      testing::RunWoc({"detect", recording.string(), "--out", out.string(), "--size-table", table.string()}),
       1,
       {"sizes.json", "nested deeper than 64 levels"});
 }
@@ -109,11 +104,11 @@ TEST_F(HostileInputTest, DeeplyNestedBundleManifestAndConfigAreRefused) {
   fs::create_directories(bundle);
   WriteFileAtomically(bundle / "manifest.json", Deep());
   WriteFileAtomically(bundle / "weights.bin", "WOCLINW");
-  ExpectRefused(Woc({"export", "--check", bundle.string()}),
+  ExpectRefused(testing::RunWoc({"export", "--check", bundle.string()}),
                 1,
                 {"manifest.json", "nested deeper than 64 levels"});
   const fs::path recording = Recording();
-  ExpectRefused(Woc({"detect",
+  ExpectRefused(testing::RunWoc({"detect",
                      recording.string(),
                      "--out",
                      (dir_ / "out").string(),
@@ -125,7 +120,7 @@ TEST_F(HostileInputTest, DeeplyNestedBundleManifestAndConfigAreRefused) {
 
   const fs::path config = dir_ / "config.json";
   WriteFileAtomically(config, WithValue(nlohmann::json{{"frames", "@"}}, Deep()));
-  ExpectRefused(Woc({"synth", "--config", config.string(), "--out", (dir_ / "s").string()}),
+  ExpectRefused(testing::RunWoc({"synth", "--config", config.string(), "--out", (dir_ / "s").string()}),
                 1,
                 {"config.json", "nested deeper than 64 levels"});
 }
@@ -137,7 +132,7 @@ TEST_F(HostileInputTest, DeeplyNestedManifestRecordIsRefusedNamingTheLine) {
   nlohmann::json valid = record;
   valid.erase("boxes");
   WriteFileAtomically(manifest, valid.dump() + "\n" + WithValue(record, Deep()) + "\n");
-  ExpectRefused(Woc({"dataset", "check", manifest.string()}),
+  ExpectRefused(testing::RunWoc({"dataset", "check", manifest.string()}),
                 1,
                 {"m.jsonl:2", "nested deeper than 64 levels"});
 }
@@ -160,7 +155,7 @@ TEST_F(HostileInputTest, ImplausibleIntrinsicsAreRefusedNamingTheKey) {
     for (const std::string command : {"detect", "calibrate"}) {
       std::vector<std::string> args = {command, recording.string(), "-q"};
       if (command == "detect") args.insert(args.end(), {"--out", (dir_ / "out").string()});
-      ExpectRefused(Woc(args), 1, {"calibration.json", c.record});
+      ExpectRefused(testing::RunWoc(args), 1, {"calibration.json", c.record});
     }
     fs::remove_all(recording);
   }
@@ -179,7 +174,7 @@ TEST_F(HostileInputTest, LabelClassesCannotLeaveTheOutputFolder) {
     }
     WriteFileAtomically(recording / "labels.json", labels.dump());
     const fs::path out = dir_ / "out" / "inner";
-    ExpectRefused(Woc({"detect", recording.string(), "--out", out.string(), "-q"}),
+    ExpectRefused(testing::RunWoc({"detect", recording.string(), "--out", out.string(), "-q"}),
                   1,
                   {"labels.json", "].objects[0].class", "expected a class name of"});
     EXPECT_FALSE(fs::exists(escaped)) << name;

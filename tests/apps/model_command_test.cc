@@ -15,16 +15,11 @@ namespace {
 
 using Json = nlohmann::json;
 
-testing::ProcessResult Woc(std::vector<std::string> args) {
-  args.insert(args.begin(), testing::WocBinary().string());
-  return testing::RunProcess(args);
-}
-
 TEST(ModelCommandTest, CheckTinyCaffeModelPrintsShapesAndWritesJson) {
   testing::TemporaryDirectory dir;
   testing::WriteTinyModel(dir.path(), testing::TinyNetwork::Random(1));
   const auto json_path = dir / "check.json";
-  const auto result = Woc({"model", "check", "tiny", "--model-dir", dir.path().string(),
+  const auto result = testing::RunWoc({"model", "check", "tiny", "--model-dir", dir.path().string(),
                            "--summary", json_path.string(), "--threads", "1"});
   ASSERT_EQ(result.exit_code, 0) << result.err;
   EXPECT_NE(result.out.find("layer conv1_mean: blob relu1 output 1x4x6x6, spatial_mean -> 4"),
@@ -37,7 +32,7 @@ TEST(ModelCommandTest, CheckTinyCaffeModelPrintsShapesAndWritesJson) {
   EXPECT_EQ(summary["layers"].size(), 6u);
   EXPECT_EQ(summary["threads"], 1);
 
-  const auto json = Woc({"model", "check", "tiny", "--model-dir", dir.path().string(), "--json"});
+  const auto json = testing::RunWoc({"model", "check", "tiny", "--model-dir", dir.path().string(), "--json"});
   ASSERT_EQ(json.exit_code, 0) << json.err;
   EXPECT_EQ(Json::parse(json.out)["layers"][0]["blob_shape"], Json({1, 5}));
 }
@@ -50,7 +45,7 @@ TEST(ModelCommandTest, CheckSaysWhichEngineRanTheNetwork) {
   const auto with = [&check](std::vector<std::string> extra) {
     std::vector<std::string> args = check;
     args.insert(args.end(), extra.begin(), extra.end());
-    return Woc(args);
+    return testing::RunWoc(args);
   };
   for (const std::string engine : {"opencv", "onednn"}) {
     SCOPED_TRACE(engine);
@@ -103,7 +98,7 @@ TEST(ModelCommandTest, FailingCheckExitsWithOneNamingTheFile) {
   testing::TemporaryDirectory dir;
   const auto files = testing::WriteTinyModel(dir.path(), testing::TinyNetwork::Random(2));
   testing::WriteBinaryFile(files.caffemodel, testing::TinyNetwork::Random(3).CaffeModel());
-  const auto result = Woc({"model", "check", "tiny", "--model-dir", dir.path().string()});
+  const auto result = testing::RunWoc({"model", "check", "tiny", "--model-dir", dir.path().string()});
   EXPECT_EQ(result.exit_code, 1);
   EXPECT_NE(result.err.find(files.caffemodel.string()), std::string::npos) << result.err;
   EXPECT_NE(result.err.find("SHA-256"), std::string::npos) << result.err;
@@ -112,19 +107,19 @@ TEST(ModelCommandTest, FailingCheckExitsWithOneNamingTheFile) {
 
 TEST(ModelCommandTest, UnknownModelAndMissingSubcommand) {
   testing::TemporaryDirectory dir;
-  auto result = Woc({"model", "check", "nonesuch", "--model-dir", dir.path().string()});
+  auto result = testing::RunWoc({"model", "check", "nonesuch", "--model-dir", dir.path().string()});
   EXPECT_EQ(result.exit_code, 1);
   EXPECT_NE(result.err.find("nonesuch.json"), std::string::npos) << result.err;
-  result = Woc({"model"});
+  result = testing::RunWoc({"model"});
   EXPECT_EQ(result.exit_code, 2) << result.err;
-  result = Woc({"model", "check"});
+  result = testing::RunWoc({"model", "check"});
   EXPECT_EQ(result.exit_code, 2) << result.err;
 }
 
 TEST(ModelCommandTest, CheckRealTinyDarknet) {
   const auto real = testing::RealDataDir();
   if (!real) GTEST_SKIP() << testing::RealDataMissingMessage();
-  const auto result = Woc({"model", "check", "tiny-darknet", "--model-dir",
+  const auto result = testing::RunWoc({"model", "check", "tiny-darknet", "--model-dir",
                            (*real / "models" / "tiny-darknet").string(), "--model-dir",
                            (testing::SourceDir() / "models").string()});
   ASSERT_EQ(result.exit_code, 0) << result.err;
@@ -149,19 +144,19 @@ TEST(ModelCommandTest, FetchDownloadsThenFindsFilesPresent) {
   }
   testing::WriteTextFile(dir / "descriptions" / "tiny.json", description.dump(2));
   const auto out = dir / "downloaded";
-  auto result = Woc({"model", "fetch", "tiny", "--model-dir", (dir / "descriptions").string(),
+  auto result = testing::RunWoc({"model", "fetch", "tiny", "--model-dir", (dir / "descriptions").string(),
                      "--out", out.string(), "-q"});
   ASSERT_EQ(result.exit_code, 0) << result.err;
   EXPECT_NE(result.out.find("0 present, 2 downloaded, 0 failed"), std::string::npos) << result.out;
   EXPECT_EQ(Sha256OfFile(out / "tiny.caffemodel"), Sha256OfFile(files.caffemodel));
 
-  result = Woc({"model", "fetch", "tiny", "--model-dir", (dir / "descriptions").string(), "--out",
+  result = testing::RunWoc({"model", "fetch", "tiny", "--model-dir", (dir / "descriptions").string(), "--out",
                 out.string(), "-q"});
   ASSERT_EQ(result.exit_code, 0) << result.err;
   EXPECT_NE(result.out.find("2 present, 0 downloaded"), std::string::npos) << result.out;
 
   // The fetched files now load.
-  result = Woc({"model", "check", "tiny", "--model-dir", (dir / "descriptions").string(),
+  result = testing::RunWoc({"model", "check", "tiny", "--model-dir", (dir / "descriptions").string(),
                 "--model-dir", out.string()});
   EXPECT_EQ(result.exit_code, 0) << result.err;
 
@@ -170,7 +165,7 @@ TEST(ModelCommandTest, FetchDownloadsThenFindsFilesPresent) {
   description["files"][1]["url"] = "file://" + files.caffemodel.string();
   testing::WriteTextFile(dir / "descriptions" / "tiny.json", description.dump(2));
   std::filesystem::remove(out / "tiny.caffemodel");
-  result = Woc({"model", "fetch", "tiny", "--model-dir", (dir / "descriptions").string(), "--out",
+  result = testing::RunWoc({"model", "fetch", "tiny", "--model-dir", (dir / "descriptions").string(), "--out",
                 out.string(), "-q"});
   EXPECT_EQ(result.exit_code, 3) << result.err;
   EXPECT_NE(result.out.find("failed tiny.caffemodel"), std::string::npos) << result.out;

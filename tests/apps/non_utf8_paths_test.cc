@@ -20,11 +20,6 @@ using Json = nlohmann::json;
 
 constexpr char kBadByte[] = "\xFF";
 
-testing::ProcessResult Woc(std::vector<std::string> args) {
-  args.insert(args.begin(), testing::WocBinary().string());
-  return testing::RunProcess(args);
-}
-
 // The bytes a Utf8ForJson text stands for, by the rule in json_input.h.
 std::string Decode(const std::string& text) {
   std::string bytes;
@@ -67,7 +62,7 @@ void ExpectNoLibraryError(const testing::ProcessResult& result) {
 
 // A synthetic recording with labels, in `out`/recording.
 void Synth(const fs::path& out) {
-  const auto result = Woc({"synth", "--out", out.string(), "--frames", "4", "-q"});
+  const auto result = testing::RunWoc({"synth", "--out", out.string(), "--frames", "4", "-q"});
   ASSERT_EQ(result.exit_code, 0) << result.err;
 }
 
@@ -87,7 +82,7 @@ TEST(NonUtf8PathsTest, CalibrateWritesCalibrationAndTeachInSummary) {
   const fs::path recording = dir / (std::string("rec") + kBadByte);
   fs::rename(dir / "synth" / "recording", recording);
   const std::string before = ReadFile(recording / "calibration.json");
-  const auto result = Woc({"calibrate", recording.string(), "--frames", "2", "-q"});
+  const auto result = testing::RunWoc({"calibrate", recording.string(), "--frames", "2", "-q"});
   ASSERT_EQ(result.exit_code, 0) << result.err;
   ExpectNoLibraryError(result);
   EXPECT_NE(ReadFile(recording / "calibration.json"), before);
@@ -101,7 +96,7 @@ TEST(NonUtf8PathsTest, DetectWritesSummaryFramesAndCropIndex) {
   const fs::path recording = dir / (std::string("rec") + kBadByte);
   fs::rename(dir / "synth" / "recording", recording);
   const fs::path out = dir / (std::string("out") + kBadByte);
-  const auto result = Woc({"detect", recording.string(), "--out", out.string(), "-q"});
+  const auto result = testing::RunWoc({"detect", recording.string(), "--out", out.string(), "-q"});
   ASSERT_EQ(result.exit_code, 0) << result.err;
   ExpectNoLibraryError(result);
   const Json summary = ReadJson(out / "summary.json");
@@ -136,7 +131,7 @@ TEST(NonUtf8PathsTest, DetectNamesFramesOfANonUtf8RgbFile) {
     WriteFileAtomically(recording / list, text);
   }
   const fs::path out = dir / "out";
-  const auto result = Woc({"detect", recording.string(), "--out", out.string(), "-q"});
+  const auto result = testing::RunWoc({"detect", recording.string(), "--out", out.string(), "-q"});
   ASSERT_EQ(result.exit_code, 0) << result.err;
   const Json frame = ReadJson(out / "frames" / "0\\xFF.json");
   EXPECT_EQ(frame["rgb"], "rgb/0\\xFF.png");
@@ -169,7 +164,7 @@ TEST(NonUtf8PathsTest, FeaturesWritesCacheAndSummaryWithFailures) {
   const fs::path broken = MakeImageDataset(dataset);
   const fs::path cache = dir / (std::string("o") + kBadByte + ".h5");
   auto result =
-      Woc({"features", dataset.string(), "--out", cache.string(), "--model", "hog", "-q"});
+      testing::RunWoc({"features", dataset.string(), "--out", cache.string(), "--model", "hog", "-q"});
   // One image fails to decode: "finished with some items failed", not a failure of the run.
   ASSERT_EQ(result.exit_code, 3) << result.err;
   ExpectNoLibraryError(result);
@@ -182,7 +177,7 @@ TEST(NonUtf8PathsTest, FeaturesWritesCacheAndSummaryWithFailures) {
   EXPECT_EQ(Decode(failure["path"]), fs::relative(broken, dataset).string());
   EXPECT_EQ(Decode(failure["id"]), fs::relative(broken, dataset).string());
 
-  result = Woc({"features", "info", cache.string(), "--json"});
+  result = testing::RunWoc({"features", "info", cache.string(), "--json"});
   ASSERT_EQ(result.exit_code, 0) << result.err;
   Json info;
   ASSERT_NO_THROW(info = Json::parse(result.out)) << result.out;
@@ -194,7 +189,7 @@ TEST(NonUtf8PathsTest, TrainAndEvalWriteModelAndReport) {
   const fs::path cache = dir / (std::string("c") + kBadByte + ".h5");
   WriteFeatureCache(cache, testing::GeneratedFeatures());
   const fs::path model = dir / (std::string("m") + kBadByte);
-  auto result = Woc(
+  auto result = testing::RunWoc(
       {"train", cache.string(), "--out", model.string(), "--c-grid", "0.01", "--folds", "0", "-q"});
   ASSERT_EQ(result.exit_code, 0) << result.err;
   ExpectNoLibraryError(result);
@@ -205,7 +200,7 @@ TEST(NonUtf8PathsTest, TrainAndEvalWriteModelAndReport) {
   EXPECT_EQ(Decode(manifest["training"]["data"]["path"]), cache.string());
 
   const fs::path report = dir / (std::string("r") + kBadByte);
-  result = Woc({"eval", model.string(), cache.string(), "--out", report.string(), "-q"});
+  result = testing::RunWoc({"eval", model.string(), cache.string(), "--out", report.string(), "-q"});
   ASSERT_EQ(result.exit_code, 0) << result.err;
   ExpectNoLibraryError(result);
   const Json evaluation = ReadJson(report / "evaluation.json");
@@ -227,7 +222,7 @@ TEST(NonUtf8PathsTest, TrainRefusesAClassNameThatIsNotUtf8) {
   const fs::path cache = dir / "c.h5";
   WriteFeatureCache(cache, testing::GeneratedFeatures(options));
   const fs::path model = dir / "m";
-  const auto result = Woc(
+  const auto result = testing::RunWoc(
       {"train", cache.string(), "--out", model.string(), "--folds", "0", "--c-grid", "0.01", "-q"});
   EXPECT_EQ(result.exit_code, 1) << result.err;
   ExpectNoLibraryError(result);
@@ -244,11 +239,11 @@ TEST(NonUtf8PathsTest, DatasetFetchWritesSummaryAndIndex) {
   // The import's manifest sits beside the photos, so their paths are inside its folder.
   const fs::path photos = root / "synth" / "crops" / "human";
   const fs::path manifest = root / "synth" / "crops" / "m.jsonl";
-  auto result = Woc({"dataset", "import", "--from", "folder", photos.string(), "--class", "human",
+  auto result = testing::RunWoc({"dataset", "import", "--from", "folder", photos.string(), "--class", "human",
                      "--out", manifest.string(), "-q"});
   ASSERT_EQ(result.exit_code, 0) << result.err;
   const fs::path out = root / (std::string("set") + kBadByte);
-  result = Woc({"dataset", "fetch", manifest.string(), "--out", out.string(), "--train-fraction",
+  result = testing::RunWoc({"dataset", "fetch", manifest.string(), "--out", out.string(), "--train-fraction",
                 "0.5", "--test-fraction", "0.5", "-q"});
   ExpectNoLibraryError(result);
   ASSERT_TRUE(result.exit_code == 0 || result.exit_code == 3) << result.err;

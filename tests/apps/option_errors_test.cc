@@ -25,11 +25,6 @@ namespace {
 
 namespace fs = std::filesystem;
 
-testing::ProcessResult Woc(std::vector<std::string> args) {
-  args.insert(args.begin(), testing::WocBinary().string());
-  return testing::RunProcess(args);
-}
-
 std::string Joined(const std::vector<std::string>& words) {
   std::string text;
   for (const std::string& word : words) text += (text.empty() ? "" : " ") + word;
@@ -86,7 +81,7 @@ TEST(OptionErrorsTest, EveryNumericAndChoiceOptionRefusesABadValueNamingItsFlag)
     // CLI11 checks values before it acts on --help, so an accepted value prints the help
     // instead of running the command.
     args.insert(args.end(), {c.flag, c.value, "--help"});
-    const auto result = Woc(args);
+    const auto result = testing::RunWoc(args);
     const std::string where = Joined(args);
     EXPECT_EQ(result.exit_code, 2) << where << "\n" << result.err;
     const std::string prefix = "woc " + Joined(c.command) + ": error: " + c.flag + ": expected ";
@@ -105,7 +100,7 @@ TEST(OptionErrorsTest, EveryNumericAndChoiceOptionRefusesABadValueNamingItsFlag)
 TEST(OptionErrorsTest, BadValuesExitWithTwoAndSayWhatWasExpected) {
   testing::TemporaryDirectory dir;
   const std::string out = (dir / "out").string();
-  auto result = Woc({"synth", "--out", (dir / "synth").string(), "--frames", "3", "-q"});
+  auto result = testing::RunWoc({"synth", "--out", (dir / "synth").string(), "--frames", "3", "-q"});
   ASSERT_EQ(result.exit_code, 0) << result.err;
   const std::string recording = (dir / "synth" / "recording").string();
   testing::WriteTextFile(dir / "m.jsonl", "");
@@ -154,7 +149,7 @@ TEST(OptionErrorsTest, BadValuesExitWithTwoAndSayWhatWasExpected) {
   for (const Case& c : cases) {
     std::vector<std::string> args = c.command;
     args.insert(args.end(), c.args.begin(), c.args.end());
-    result = Woc(args);
+    result = testing::RunWoc(args);
     EXPECT_EQ(result.exit_code, 2) << Joined(args) << "\n" << result.err;
     const std::string command = "woc " + Joined(c.command);
     EXPECT_EQ(result.err, command + ": error: " + c.message + " (see '" + command + " --help')\n");
@@ -166,7 +161,7 @@ TEST(OptionErrorsTest, ConfigFileValuesAreInputErrorsNamingTheFileAndKey) {
   testing::TemporaryDirectory dir;
   const fs::path config = dir / "synth.json";
   testing::WriteTextFile(config, R"({"frames": 0})");
-  const auto result = Woc({"synth", "--out", (dir / "out").string(), "--config", config.string()});
+  const auto result = testing::RunWoc({"synth", "--out", (dir / "out").string(), "--config", config.string()});
   EXPECT_EQ(result.exit_code, 1) << result.err;
   EXPECT_EQ(result.err,
             "woc synth: error: --config " + config.string() +

@@ -14,33 +14,28 @@ namespace {
 namespace fs = std::filesystem;
 using Json = nlohmann::json;
 
-testing::ProcessResult Woc(std::vector<std::string> args) {
-  args.insert(args.begin(), testing::WocBinary().string());
-  return testing::RunProcess(args);
-}
-
 Json ReadJson(const fs::path& path) { return Json::parse(ReadFile(path)); }
 
 // A model bundle trained on HOG features of the static warehouse's crops (woc synth, seed 11).
 fs::path TrainModel(const fs::path& dir) {
   auto result =
-      Woc({"synth", "--out", (dir / "train").string(), "--frames", "40", "--seed", "11", "-q"});
+      testing::RunWoc({"synth", "--out", (dir / "train").string(), "--frames", "40", "--seed", "11", "-q"});
   EXPECT_EQ(result.exit_code, 0) << result.err;
   const fs::path dataset = dir / "dataset";
   fs::create_directories(dataset);
   fs::copy(dir / "train" / "crops", dataset / "train", fs::copy_options::recursive);
   const std::string cache = (dir / "cache.h5").string();
-  result = Woc({"features", dataset.string(), "--model", "hog", "--out", cache, "-q"});
+  result = testing::RunWoc({"features", dataset.string(), "--model", "hog", "--out", cache, "-q"});
   EXPECT_EQ(result.exit_code, 0) << result.err;
   const fs::path model = dir / "model";
-  result = Woc({"train", cache, "--out", model.string(), "--probability", "--folds", "3", "-q"});
+  result = testing::RunWoc({"train", cache, "--out", model.string(), "--probability", "--folds", "3", "-q"});
   EXPECT_EQ(result.exit_code, 0) << result.err;
   return model;
 }
 
 // A drive of `frames` frames at 10 Hz (woc synth --motion), its ground plane taught in.
 fs::path MakeDrive(const fs::path& dir, int frames, int seed) {
-  auto result = Woc({"synth",
+  auto result = testing::RunWoc({"synth",
                      "--motion",
                      "--out",
                      dir.string(),
@@ -55,7 +50,7 @@ fs::path MakeDrive(const fs::path& dir, int frames, int seed) {
   EXPECT_EQ(result.exit_code, 0) << result.err;
   EXPECT_NE(result.out.find("drive at"), std::string::npos) << result.out;
   const fs::path recording = dir / "recording";
-  result = Woc({"calibrate", recording.string(), "--frames", "2", "-q"});
+  result = testing::RunWoc({"calibrate", recording.string(), "--frames", "2", "-q"});
   EXPECT_EQ(result.exit_code, 0) << result.err;
   return recording;
 }
@@ -73,12 +68,12 @@ TEST(TrackCommandTest, TrackingClassifiesFewerCropsAndKeepsTheClasses) {
                                     "--no-crops",
                                     "--no-annotated"};
   plain.insert(plain.end(), common.begin(), common.end());
-  auto result = Woc(plain);
+  auto result = testing::RunWoc(plain);
   ASSERT_EQ(result.exit_code, 0) << result.err << result.out;
   std::vector<std::string> tracked = {
       "detect", recording.string(), "--out", (dir / "tracked").string(), "--track"};
   tracked.insert(tracked.end(), common.begin(), common.end());
-  result = Woc(tracked);
+  result = testing::RunWoc(tracked);
   ASSERT_EQ(result.exit_code, 0) << result.err << result.out;
   EXPECT_NE(result.out.find("tracking in the world frame"), std::string::npos) << result.out;
   EXPECT_NE(result.out.find("MOTA"), std::string::npos) << result.out;
@@ -157,7 +152,7 @@ TEST(TrackCommandTest, BadInputGivesAMessageOrTracksWithoutTheMissingPart) {
     std::vector<std::string> args = {
         "detect", recording.string(), "--out", (dir / out).string(), "--track", "--no-crops"};
     args.insert(args.end(), extra.begin(), extra.end());
-    return Woc(args);
+    return testing::RunWoc(args);
   };
 
   // Poses for fewer frames than the recording has: tracking in the vehicle frame, and why.
@@ -197,12 +192,12 @@ TEST(TrackCommandTest, BadInputGivesAMessageOrTracksWithoutTheMissingPart) {
   EXPECT_TRUE(summary["tracking"]["world_frame"].get<bool>());
 
   // Tracking options without --track are a usage error.
-  result = Woc({"detect", recording.string(), "--out", (dir / "x").string(), "--max-misses", "3"});
+  result = testing::RunWoc({"detect", recording.string(), "--out", (dir / "x").string(), "--max-misses", "3"});
   EXPECT_EQ(result.exit_code, 2) << result.out;
   EXPECT_NE(result.err.find("--max-misses needs --track"), std::string::npos) << result.err;
 
   // A recording of one frame: one set of tentative tracks, nothing to fail on.
-  result = Woc({"synth",
+  result = testing::RunWoc({"synth",
                 "--motion",
                 "--out",
                 (dir / "one").string(),
@@ -213,7 +208,7 @@ TEST(TrackCommandTest, BadInputGivesAMessageOrTracksWithoutTheMissingPart) {
                 "--no-crops",
                 "-q"});
   ASSERT_EQ(result.exit_code, 0) << result.err;
-  result = Woc({"detect",
+  result = testing::RunWoc({"detect",
                 (dir / "one" / "recording").string(),
                 "--out",
                 (dir / "one_out").string(),

@@ -13,11 +13,6 @@
 namespace woc {
 namespace {
 
-testing::ProcessResult Woc(std::vector<std::string> args) {
-  args.insert(args.begin(), testing::WocBinary().string());
-  return testing::RunProcess(args);
-}
-
 TEST(TrainEvalExportTest, TrainEvalExportClassify) {
   testing::TemporaryDirectory dir;
   const FeatureSet set = testing::GeneratedFeatures();
@@ -27,7 +22,7 @@ TEST(TrainEvalExportTest, TrainEvalExportClassify) {
   WriteFeatureCache(cache, set, write_options);
   const std::string model = (dir / "models" / "trained" / "blobs").string();
 
-  auto result = Woc({"train", cache, "--out", model, "--c-grid", "0.001,0.01,0.1", "--folds", "3",
+  auto result = testing::RunWoc({"train", cache, "--out", model, "--c-grid", "0.001,0.01,0.1", "--folds", "3",
                      "--probability", "--threads", "2", "-q"});
   ASSERT_EQ(result.exit_code, 0) << result.err;
   EXPECT_NE(result.out.find("3-fold cross-validation"), std::string::npos) << result.out;
@@ -39,7 +34,7 @@ TEST(TrainEvalExportTest, TrainEvalExportClassify) {
   EXPECT_TRUE(summary["training"]["options"]["probability"].get<bool>());
 
   const std::string report = (dir / "report").string();
-  result = Woc({"eval", model, cache, "--out", report, "--bootstrap", "200"});
+  result = testing::RunWoc({"eval", model, cache, "--out", report, "--bootstrap", "200"});
   ASSERT_EQ(result.exit_code, 0) << result.err;
   EXPECT_NE(result.out.find("confusion matrix"), std::string::npos) << result.out;
   const nlohmann::json evaluation = nlohmann::json::parse(ReadFile(dir / "report" / "evaluation.json"));
@@ -52,11 +47,11 @@ TEST(TrainEvalExportTest, TrainEvalExportClassify) {
   }
 
   const std::string bundle = (dir / "bundle").string();
-  result = Woc({"export", model, "--out", bundle});
+  result = testing::RunWoc({"export", model, "--out", bundle});
   ASSERT_EQ(result.exit_code, 0) << result.err;
   EXPECT_NE(result.out.find("verified"), std::string::npos) << result.out;
   EXPECT_NE(result.out.find(", engine onednn, fp32\n"), std::string::npos) << result.out;
-  result = Woc({"export", "--check", bundle, "--json"});
+  result = testing::RunWoc({"export", "--check", bundle, "--json"});
   ASSERT_EQ(result.exit_code, 0) << result.err;
   EXPECT_EQ(nlohmann::json::parse(result.out)["classes"].size(), 3u);
   EXPECT_EQ(nlohmann::json::parse(result.out)["feature"]["engine"], "onednn");
@@ -91,7 +86,7 @@ TEST(TrainEvalExportTest, SelectRecipeTrainsOnTheCacheThatCrossValidatesBest) {
   std::vector<std::string> args = {"train", (dir / "weak.h5").string(),
                                    (dir / "strong.h5").string(), "--select-recipe"};
   args.insert(args.end(), common.begin(), common.end());
-  auto result = Woc(args);
+  auto result = testing::RunWoc(args);
   ASSERT_EQ(result.exit_code, 0) << result.err;
   EXPECT_NE(result.out.find("  * strong (50-d"), std::string::npos) << result.out;
   EXPECT_NE(result.out.find("    weak (50-d"), std::string::npos) << result.out;
@@ -108,12 +103,12 @@ TEST(TrainEvalExportTest, SelectRecipeTrainsOnTheCacheThatCrossValidatesBest) {
   // Several caches need --select-recipe; selecting needs several caches of the same images.
   args = {"train", (dir / "weak.h5").string(), (dir / "strong.h5").string()};
   args.insert(args.end(), common.begin(), common.end());
-  result = Woc(args);
+  result = testing::RunWoc(args);
   EXPECT_EQ(result.exit_code, 2) << result.err;
   EXPECT_NE(result.err.find("--select-recipe"), std::string::npos) << result.err;
   args = {"train", (dir / "weak.h5").string(), "--select-recipe"};
   args.insert(args.end(), common.begin(), common.end());
-  result = Woc(args);
+  result = testing::RunWoc(args);
   EXPECT_EQ(result.exit_code, 2) << result.err;
   EXPECT_NE(result.err.find("at least two feature caches"), std::string::npos) << result.err;
   testing::GeneratedFeaturesOptions fewer;
@@ -121,7 +116,7 @@ TEST(TrainEvalExportTest, SelectRecipeTrainsOnTheCacheThatCrossValidatesBest) {
   WriteFeatureCache(dir / "fewer.h5", testing::GeneratedFeatures(fewer));
   args = {"train", (dir / "strong.h5").string(), (dir / "fewer.h5").string(), "--select-recipe"};
   args.insert(args.end(), common.begin(), common.end());
-  result = Woc(args);
+  result = testing::RunWoc(args);
   EXPECT_EQ(result.exit_code, 1) << result.err;
   EXPECT_NE(result.err.find("fewer.h5"), std::string::npos) << result.err;
   EXPECT_NE(result.err.find("the same 180 'train' images"), std::string::npos) << result.err;
@@ -134,29 +129,29 @@ TEST(TrainEvalExportTest, AlteredBundleAndBadOptionsExitWithTheirCodes) {
   WriteFeatureCache(cache, set);
   const std::string model = (dir / "model").string();
 
-  auto result = Woc({"train", cache, "--out", model, "--folds", "1"});
+  auto result = testing::RunWoc({"train", cache, "--out", model, "--folds", "1"});
   EXPECT_EQ(result.exit_code, 2) << result.err;
   EXPECT_NE(result.err.find("folds"), std::string::npos) << result.err;
-  result = Woc({"train", cache, "--out", model, "--trainer", "liblinear"});
+  result = testing::RunWoc({"train", cache, "--out", model, "--trainer", "liblinear"});
   EXPECT_EQ(result.exit_code, 2) << result.err;
   EXPECT_NE(result.err.find("libsvm"), std::string::npos) << result.err;
-  result = Woc({"train", cache, "--out", model, "--split", "validation", "-q"});
+  result = testing::RunWoc({"train", cache, "--out", model, "--split", "validation", "-q"});
   EXPECT_EQ(result.exit_code, 1) << result.err;
   EXPECT_NE(result.err.find("'train' x 180"), std::string::npos) << result.err;
 
-  result = Woc({"train", cache, "--out", model, "--c-grid", "0.01", "--folds", "0",
+  result = testing::RunWoc({"train", cache, "--out", model, "--c-grid", "0.01", "--folds", "0",
                 "--trainer", "opencv", "--scheme", "one_vs_rest", "-q"});
   ASSERT_EQ(result.exit_code, 0) << result.err;
   std::string weights = ReadFile(dir / "model" / "weights.bin");
   weights[weights.size() - 3] ^= 0x10;
   testing::WriteTextFile(dir / "model" / "weights.bin", weights);
-  result = Woc({"export", "--check", model});
+  result = testing::RunWoc({"export", "--check", model});
   EXPECT_EQ(result.exit_code, 1);
   EXPECT_NE(result.err.find((dir / "model" / "weights.bin").string()), std::string::npos) << result.err;
   EXPECT_NE(result.err.find("SHA-256"), std::string::npos) << result.err;
-  result = Woc({"eval", model, cache, "--out", (dir / "report").string()});
+  result = testing::RunWoc({"eval", model, cache, "--out", (dir / "report").string()});
   EXPECT_EQ(result.exit_code, 1);
-  result = Woc({"export", "--check", model, "--out", (dir / "x").string()});
+  result = testing::RunWoc({"export", "--check", model, "--out", (dir / "x").string()});
   EXPECT_EQ(result.exit_code, 2);
 }
 
@@ -166,15 +161,15 @@ TEST(TrainEvalExportTest, BundlesWithoutAFeatureEngineStillVerify) {
   const std::string cache = (dir / "features.h5").string();
   WriteFeatureCache(cache, testing::GeneratedFeatures());  // Records no engine.
   const std::string model = (dir / "model").string();
-  auto result = Woc({"train", cache, "--out", model, "--c-grid", "0.01", "--folds", "0", "-q"});
+  auto result = testing::RunWoc({"train", cache, "--out", model, "--c-grid", "0.01", "--folds", "0", "-q"});
   ASSERT_EQ(result.exit_code, 0) << result.err;
   const std::filesystem::path manifest = dir / "model" / "manifest.json";
   EXPECT_FALSE(nlohmann::json::parse(ReadFile(manifest))["feature"].contains("engine"));
-  result = Woc({"export", "--check", model});
+  result = testing::RunWoc({"export", "--check", model});
   ASSERT_EQ(result.exit_code, 0) << result.err;
   EXPECT_NE(result.out.find(", engine unknown (not recorded), fp32\n"), std::string::npos) << result.out;
 
-  result = Woc({"export", "--check", model, "--json"});
+  result = testing::RunWoc({"export", "--check", model, "--json"});
   ASSERT_EQ(result.exit_code, 0) << result.err;
   EXPECT_TRUE(nlohmann::json::parse(result.out)["feature"]["engine"].is_null()) << result.out;
 }
@@ -191,7 +186,7 @@ TEST(TrainEvalExportTest, ACorruptFeatureValueIsRefusedWithAClearMessage) {
   const std::filesystem::path cache = dir / "features.h5";
   WriteFeatureCache(cache, set, plain);
   const std::string model = (dir / "model").string();
-  auto result = Woc({"train", cache.string(), "--out", model, "--c-grid", "0.01", "--folds", "0",
+  auto result = testing::RunWoc({"train", cache.string(), "--out", model, "--c-grid", "0.01", "--folds", "0",
                      "-q"});
   ASSERT_EQ(result.exit_code, 0) << result.err;
 
@@ -203,7 +198,7 @@ TEST(TrainEvalExportTest, ACorruptFeatureValueIsRefusedWithAClearMessage) {
   for (const std::vector<std::string>& args :
        {std::vector<std::string>{"train", cache.string(), "--out", (dir / "m2").string()},
         std::vector<std::string>{"eval", model, cache.string(), "--out", (dir / "r").string()}}) {
-    result = Woc(args);
+    result = testing::RunWoc(args);
     EXPECT_EQ(result.exit_code, 1) << args[0] << ": " << result.err;
     EXPECT_NE(result.err.find(cache.string() + ": /features: feature values fail their checksum: "
                               "the cache is corrupt; delete it and rerun woc features"),

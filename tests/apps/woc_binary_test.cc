@@ -11,13 +11,8 @@
 namespace woc {
 namespace {
 
-testing::ProcessResult Woc(std::vector<std::string> args) {
-  args.insert(args.begin(), testing::WocBinary().string());
-  return testing::RunProcess(args);
-}
-
 TEST(WocBinaryTest, InfoSucceedsAndNamesLibraries) {
-  const auto result = Woc({"info"});
+  const auto result = testing::RunWoc({"info"});
   ASSERT_EQ(result.exit_code, 0) << result.err;
   for (const char* word : {"opencv", "hdf5", "libsvm", "libcurl", "eigen", "parallel_framework",
                            "dnn_backends", "hardware_threads"}) {
@@ -28,12 +23,12 @@ TEST(WocBinaryTest, InfoSucceedsAndNamesLibraries) {
 TEST(WocBinaryTest, InfoListsBothInferenceEnginesWithTheirLibraries) {
   const std::string opencv = "OpenCV " + cv::getVersionString();
   const std::string onednn = "oneDNN " + OneDnnVersion();
-  const auto text = Woc({"info"});
+  const auto text = testing::RunWoc({"info"});
   ASSERT_EQ(text.exit_code, 0) << text.err;
   EXPECT_NE(text.out.find("engines:\n  onednn: " + onednn + "\n  opencv: " + opencv + "\n"),
             std::string::npos)
       << text.out;
-  const auto json = Woc({"info", "--json"});
+  const auto json = testing::RunWoc({"info", "--json"});
   ASSERT_EQ(json.exit_code, 0) << json.err;
   const auto info = nlohmann::json::parse(json.out);
   EXPECT_EQ(info["engines"], nlohmann::json({{"opencv", opencv}, {"onednn", onednn}}));
@@ -60,7 +55,7 @@ TEST(WocBinaryTest, RunsWithAShortOpenMpSpinUnlessTheUserChoseOne) {
 }
 
 TEST(WocBinaryTest, InfoJsonReportsTheBuild) {
-  const auto result = Woc({"info", "--json"});
+  const auto result = testing::RunWoc({"info", "--json"});
   ASSERT_EQ(result.exit_code, 0) << result.err;
   const auto info = nlohmann::json::parse(result.out);
   EXPECT_EQ(info["woc"]["version"], GetBuildInfo().version);
@@ -68,20 +63,20 @@ TEST(WocBinaryTest, InfoJsonReportsTheBuild) {
 }
 
 TEST(WocBinaryTest, UsageErrorsExitWithTwo) {
-  auto result = Woc({"badcommand"});
+  auto result = testing::RunWoc({"badcommand"});
   EXPECT_EQ(result.exit_code, 2);
   EXPECT_EQ(std::count(result.err.begin(), result.err.end(), '\n'), 1) << result.err;
-  result = Woc({"info", "--threads", "-3"});
+  result = testing::RunWoc({"info", "--threads", "-3"});
   EXPECT_EQ(result.exit_code, 2);
   EXPECT_EQ(std::count(result.err.begin(), result.err.end(), '\n'), 1) << result.err;
   EXPECT_TRUE(result.out.empty());
 }
 
 TEST(WocBinaryTest, HelpAndVersionExitWithZero) {
-  auto result = Woc({"--help"});
+  auto result = testing::RunWoc({"--help"});
   EXPECT_EQ(result.exit_code, 0);
   EXPECT_NE(result.out.find("info"), std::string::npos);
-  result = Woc({"--version"});
+  result = testing::RunWoc({"--version"});
   EXPECT_EQ(result.exit_code, 0);
   EXPECT_NE(result.out.find(GetBuildInfo().version), std::string::npos);
 }

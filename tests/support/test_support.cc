@@ -83,6 +83,11 @@ ProcessResult RunProcess(const std::vector<std::string>& args) {
   return RunProcessWithMemoryLimit(args, 0);
 }
 
+ProcessResult RunWoc(std::vector<std::string> args) {
+  args.insert(args.begin(), WocBinary().string());
+  return RunProcess(args);
+}
+
 ProcessResult RunProcessWithMemoryLimit(const std::vector<std::string>& args,
                                         int64_t max_address_space_bytes) {
   TemporaryDirectory capture;

@@ -46,6 +46,9 @@ struct ProcessResult {
 // Runs `args` (args[0] is the program) with stdout and stderr captured, waiting for it to end.
 ProcessResult RunProcess(const std::vector<std::string>& args);
 
+// Runs the woc executable under test with `args` (without the program name), as RunProcess.
+ProcessResult RunWoc(std::vector<std::string> args);
+
 // RunProcess with the child's address space limited (RLIMIT_AS), so that a runaway allocation
 // fails inside the child instead of taking the machine's memory. Under AddressSanitizer, which
 // reserves terabytes of address space, no limit is set; peak_rss_kb still tells.
