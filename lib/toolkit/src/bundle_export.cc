@@ -208,12 +208,22 @@ struct TrainedCache {
   TrainedClassifier trained;
 };
 
-// One recipe of a cache (recipe_set.h: "" for a cache of one recipe), read for training.
-TrainedCache ReadForTraining(const std::filesystem::path& cache, const std::string& recipe) {
+// A whole cache read for training: its rows, provenance and digest.
+TrainedCache ReadCache(const std::filesystem::path& cache) {
   TrainedCache result;
-  result.set = SelectRecipe(LoadFeatureCache(cache, &result.info), recipe, cache.string());
-  RequireUtf8Names(result.set, cache);
+  result.set = LoadFeatureCache(cache, &result.info);
   result.sha256 = Sha256OfFile(cache);
+  return result;
+}
+
+// One recipe of a cache read by ReadCache (recipe_set.h: "" for a cache of one recipe).
+TrainedCache RecipeOf(const TrainedCache& whole, const std::filesystem::path& cache,
+                      const std::string& recipe) {
+  TrainedCache result;
+  result.info = whole.info;
+  result.sha256 = whole.sha256;
+  result.set = SelectRecipe(whole.set, recipe, cache.string());
+  RequireUtf8Names(result.set, cache);
   return result;
 }
 
@@ -259,7 +269,7 @@ TrainModelSummary TrainModelFromCache(const std::filesystem::path& cache,
                                       const CancellationToken* cancel,
                                       const std::string& recipe) {
   options.Check();
-  TrainedCache input = ReadForTraining(cache, recipe);
+  TrainedCache input = RecipeOf(ReadCache(cache), cache, recipe);
   input.trained = TrainLinearSvm(input.set, options, cache.string(), progress, cancel);
   return WriteTrainedModel(input, cache, out, {});
 }
@@ -299,9 +309,11 @@ TrainModelSummary TrainModelSelectingFeatures(const std::vector<std::filesystem:
   TrainModelSummary summary;
   std::optional<TrainedCache> best;
   std::vector<std::string> first_ids;
+  std::optional<TrainedCache> whole;  // The cache the current choice is in, read once.
   for (size_t i = 0; i < choices.size(); ++i) {
     const std::filesystem::path& cache = choices[i].first;
-    TrainedCache candidate = ReadForTraining(cache, choices[i].second);
+    if (i == 0 || cache != choices[i - 1].first) whole = ReadCache(cache);
+    TrainedCache candidate = RecipeOf(*whole, cache, choices[i].second);
     const std::vector<std::string> ids = SplitIds(candidate.set, options.split);
     if (i == 0) first_ids = ids;
     if (ids != first_ids) {
