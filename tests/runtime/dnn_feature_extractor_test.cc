@@ -388,27 +388,6 @@ TEST_F(DnnFeatureExtractorTest, InputSizeTheNetworkCannotTakeNamesTheFile) {
   EXPECT_NE(message.find(files_.prototxt.string()), std::string::npos) << message;
 }
 
-// Recipes on the tiny network: relu1 is 4 x 6 x 6, relu7 has 5 values.
-Json WithRecipes(Json json) {
-  json["recipes"] = {
-      {"conv1+fc7",
-       {{"parts",
-         {{{"layer", "conv1_max"}, {"pooling", "pyramid:1,2"}, {"l2", true}},
-          {{"layer", "fc7"}, {"pooling", "none"}}}},
-        {"dimension", 25}}},
-      {"conv1-meanmax",
-       {{"parts", {{{"layer", "conv1"}, {"pooling", "mean+max"}}}}, {"dimension", 8}}},
-      {"fc7-flip",
-       {{"parts", {{{"layer", "fc7"}, {"pooling", "none"}}}},
-        {"flip_average", true},
-        {"dimension", 5}}},
-      {"fc7-flip-l2",
-       {{"parts", {{{"layer", "fc7"}, {"pooling", "none"}, {"l2", true}}}},
-        {"flip_average", true},
-        {"dimension", 5}}}};
-  return json;
-}
-
 std::vector<float> Normalized(std::vector<float> values) {
   double squares = 0;
   for (const float value : values) squares += double{value} * value;
@@ -449,7 +428,7 @@ cv::Mat SymmetricCrop(uint32_t seed) {
 }
 
 TEST_F(DnnFeatureExtractorTest, RecipeFeaturesArePooledAndConcatenatedBlobs) {
-  WriteDescription(WithRecipes(testing::TinyModelDescription(files_, net_)));
+  WriteDescription(testing::WithTinyRecipes(testing::TinyModelDescription(files_, net_)));
   for (const InferenceEngine engine : {InferenceEngine::kOpenCv, InferenceEngine::kOneDnn}) {
     SCOPED_TRACE(std::string(ToString(engine)));
     DnnFeatureExtractor extractor = Make({"conv1+fc7", "conv1-meanmax"}, 8, engine);
@@ -473,7 +452,7 @@ TEST_F(DnnFeatureExtractorTest, RecipeFeaturesArePooledAndConcatenatedBlobs) {
 
 // Several layers and recipes cost one forward pass per batch: the blobs they share are read once.
 TEST_F(DnnFeatureExtractorTest, SeveralRecipesComeFromOneForwardPass) {
-  WriteDescription(WithRecipes(testing::TinyModelDescription(files_, net_)));
+  WriteDescription(testing::WithTinyRecipes(testing::TinyModelDescription(files_, net_)));
   const std::vector<std::string> names = {"conv1+fc7", "fc7", "conv1-meanmax", "conv1_mean"};
   DnnFeatureExtractor together = Make(names, 8);
   EXPECT_EQ(together.blob_names(), (std::vector<std::string>{"relu1", "relu7"}));
@@ -492,7 +471,7 @@ TEST_F(DnnFeatureExtractorTest, SeveralRecipesComeFromOneForwardPass) {
 }
 
 TEST_F(DnnFeatureExtractorTest, FlipAverageOfASymmetricCropIsThePlainFeature) {
-  WriteDescription(WithRecipes(testing::TinyModelDescription(files_, net_)));
+  WriteDescription(testing::WithTinyRecipes(testing::TinyModelDescription(files_, net_)));
   for (const InferenceEngine engine : {InferenceEngine::kOpenCv, InferenceEngine::kOneDnn}) {
     SCOPED_TRACE(std::string(ToString(engine)));
     DnnFeatureExtractor flipped = Make({"fc7-flip", "fc7", "fc7-flip-l2"}, 3, engine);
@@ -522,7 +501,7 @@ TEST_F(DnnFeatureExtractorTest, FlipAverageOfASymmetricCropIsThePlainFeature) {
 }
 
 TEST_F(DnnFeatureExtractorTest, RecipeIdentityHoldsTheRecipe) {
-  WriteDescription(WithRecipes(testing::TinyModelDescription(files_, net_)));
+  WriteDescription(testing::WithTinyRecipes(testing::TinyModelDescription(files_, net_)));
   const std::string input =
       "input=6x6 resize=stretch interpolation=linear channel_order=bgr mean=10,20,30 "
       "scale=0.00999999978";
@@ -555,7 +534,7 @@ TEST_F(DnnFeatureExtractorTest, OldAndNewPoolingNamesGiveOneIdentity) {
 }
 
 TEST_F(DnnFeatureExtractorTest, RecipeDimensionNotAsDescribedNamesTheRecipe) {
-  Json json = WithRecipes(testing::TinyModelDescription(files_, net_));
+  Json json = testing::WithTinyRecipes(testing::TinyModelDescription(files_, net_));
   json["recipes"]["conv1+fc7"]["dimension"] = 26;
   WriteDescription(json);
   EXPECT_THROW(Make({"conv1+fc7"}), InputError);
@@ -573,7 +552,7 @@ TEST_F(DnnFeatureExtractorTest, RecipeDimensionNotAsDescribedNamesTheRecipe) {
 }
 
 TEST_F(DnnFeatureExtractorTest, PyramidLevelLargerThanTheBlobNamesTheRecipe) {
-  Json json = WithRecipes(testing::TinyModelDescription(files_, net_));
+  Json json = testing::WithTinyRecipes(testing::TinyModelDescription(files_, net_));
   json["recipes"]["conv1+fc7"]["parts"][0]["pooling"] = "pyramid:1,7";
   WriteDescription(json);
   const std::string message = testing::ErrorMessage([&] { Make({"conv1+fc7"}); });
@@ -587,7 +566,7 @@ TEST_F(DnnFeatureExtractorTest, PyramidLevelLargerThanTheBlobNamesTheRecipe) {
 
 // int8 measures its error on the recipes' features, mirrors included.
 TEST_F(DnnFeatureExtractorTest, Int8CalibratesOnRecipes) {
-  WriteDescription(WithRecipes(testing::TinyModelDescription(files_, net_)));
+  WriteDescription(testing::WithTinyRecipes(testing::TinyModelDescription(files_, net_)));
   DnnExtractorOptions options;
   options.layers = {"conv1+fc7", "fc7-flip-l2"};
   options.engine = InferenceEngine::kOneDnn;

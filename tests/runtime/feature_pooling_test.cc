@@ -139,5 +139,17 @@ TEST(FeaturePoolingTest, ConcatenationKeepsPartOrder) {
   EXPECT_THROW(ConcatenateParts({first, cv::Mat(3, 1, CV_32F)}), InternalError);
 }
 
+// A pyramid of 64 levels over 32768 channels would be 2.9e9 values: refused, not wrapped round.
+TEST(FeaturePoolingTest, ADimensionBeyondAnIntIsRefused) {
+  std::vector<int> levels;
+  for (int level = 1; level <= 64; ++level) levels.push_back(level);
+  const FeaturePooling pyramid(FeaturePooling::kPyramid, levels);
+  const std::string message =
+      testing::ErrorMessage([&] { PooledDimension(pyramid, {1, 32768, 64, 64}); });
+  EXPECT_NE(message.find("2930769920"), std::string::npos) << message;
+  EXPECT_NE(message.find("at most 2147483647 values"), std::string::npos) << message;
+  EXPECT_EQ(PooledDimension(pyramid, {1, 2, 64, 64}), 2 * 89440);  // Sum of L^2 for L <= 64.
+}
+
 }  // namespace
 }  // namespace woc

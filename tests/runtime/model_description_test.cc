@@ -78,26 +78,10 @@ TEST_F(ModelDescriptionTest, UnknownLayerIsAUsageErrorListingLayers) {
   EXPECT_NE(message.find("fc7_pre_relu"), std::string::npos) << message;
 }
 
-// Two recipes on the tiny network's blobs, for the tests below.
-Json WithRecipes(Json json) {
-  json["recipes"] = {
-      {"conv1+fc7",
-       {{"parts",
-         {{{"layer", "conv1_max"}, {"pooling", "pyramid:1,2"}, {"l2", true}},
-          {{"layer", "fc7"}, {"pooling", "none"}}}},
-        {"dimension", 25},
-        {"note", "a test"}}},
-      {"fc7-flip",
-       {{"parts", {{{"layer", "fc7"}, {"pooling", "none"}, {"l2", false}}}},
-        {"flip_average", true},
-        {"dimension", 5}}}};
-  return json;
-}
-
 TEST_F(ModelDescriptionTest, ParsesRecipes) {
-  WriteDescription(WithRecipes(Description()));
+  WriteDescription(testing::WithTinyRecipes(Description()));
   const ModelDescription description = LoadModelDescription(files_.description);
-  ASSERT_EQ(description.recipes.size(), 2u);
+  ASSERT_EQ(description.recipes.size(), 4u);
   const FeatureRecipe& joined = description.recipes[0];
   EXPECT_EQ(joined.name, "conv1+fc7");
   ASSERT_EQ(joined.parts.size(), 2u);
@@ -111,7 +95,11 @@ TEST_F(ModelDescriptionTest, ParsesRecipes) {
   EXPECT_EQ(joined.dimension, 25);
   EXPECT_EQ(joined.note, "a test");
   EXPECT_FALSE(joined.is_layer);
-  EXPECT_TRUE(description.recipes[1].flip_average);
+  EXPECT_FALSE(description.recipes[1].flip_average);
+  const FeatureRecipe& flip = description.recipes[2];
+  EXPECT_EQ(flip.name, "fc7-flip");
+  EXPECT_TRUE(flip.flip_average);
+  EXPECT_FALSE(flip.parts[0].l2);  // Written out as false.
 
   // Recipe() gives a recipe by name, and a layer as a one-part recipe of its own pooling.
   EXPECT_EQ(description.Recipe("fc7-flip").dimension, 5);
@@ -126,17 +114,18 @@ TEST_F(ModelDescriptionTest, ParsesRecipes) {
   EXPECT_EQ(description.Recipe("").name, "fc7");
   EXPECT_EQ(description.FeatureNames(),
             (std::vector<std::string>{"fc7", "fc7_pre_relu", "conv1", "conv1_mean", "conv1_max",
-                                      "prob", "conv1+fc7", "fc7-flip"}));
+                                      "prob", "conv1+fc7", "conv1-meanmax", "fc7-flip",
+                                      "fc7-flip-l2"}));
 
   const std::string message = testing::ErrorMessage([&] { description.Recipe("fc9"); });
   EXPECT_THROW(description.Recipe("fc9"), UsageError);
   EXPECT_NE(message.find("no layer or recipe \"fc9\""), std::string::npos) << message;
   EXPECT_NE(message.find("fc7_pre_relu"), std::string::npos) << message;
-  EXPECT_NE(message.find("recipes: conv1+fc7, fc7-flip"), std::string::npos) << message;
+  EXPECT_NE(message.find("recipes: conv1+fc7, conv1-meanmax, fc7-flip, fc7-flip-l2"), std::string::npos) << message;
 }
 
 TEST_F(ModelDescriptionTest, DefaultLayerMayNameARecipe) {
-  Json json = WithRecipes(Description());
+  Json json = testing::WithTinyRecipes(Description());
   json["default_layer"] = "fc7-flip";
   WriteDescription(json);
   const ModelDescription description = LoadModelDescription(files_.description);
@@ -168,6 +157,21 @@ TEST_F(ModelDescriptionTest, BadRecipesNameTheRecipe) {
       {"pyramid level 0",
        [](Json& j) { j["recipes"]["conv1+fc7"]["parts"][0]["pooling"] = "pyramid:0,2"; },
        {"recipes.conv1+fc7.parts[0].pooling", "\"pyramid:0,2\""}},
+      {"huge pyramid level",
+       [](Json& j) {
+         j["recipes"]["conv1+fc7"]["parts"][0]["pooling"] = "pyramid:1,99999999999999999999";
+       },
+       {"recipes.conv1+fc7.parts[0].pooling", "from 1 to 64"}},
+      {"huge dimension",
+       [](Json& j) { j["recipes"]["fc7-flip"]["dimension"] = int64_t{1} << 40; },
+       {"recipes.fc7-flip.dimension"}},
+      {"deep nesting",
+       [](Json& j) {
+         Json nested = Json::array();
+         for (int i = 0; i < 1000; ++i) nested = Json::array({nested});
+         j["recipes"]["fc7-flip"]["note"] = nested;
+       },
+       {"nested deeper than"}},
       {"missing dimension",
        [](Json& j) { j["recipes"]["fc7-flip"].erase("dimension"); },
        {"recipes.fc7-flip", "dimension"}},
@@ -193,7 +197,7 @@ TEST_F(ModelDescriptionTest, BadRecipesNameTheRecipe) {
        {"default_layer", "or of a recipe", "\"fc7-flop\""}},
   };
   for (const Case& test_case : cases) {
-    Json json = WithRecipes(Description());
+    Json json = testing::WithTinyRecipes(Description());
     test_case.edit(json);
     WriteDescription(json);
     EXPECT_THROW(LoadModelDescription(files_.description), InputError) << test_case.what;

@@ -480,4 +480,25 @@ std::string RandomCaffeNetWeights() {
   return net.str();
 }
 
+nlohmann::json WithTinyRecipes(nlohmann::json json) {
+  json["recipes"] = {
+      {"conv1+fc7",
+       {{"parts",
+         {{{"layer", "conv1_max"}, {"pooling", "pyramid:1,2"}, {"l2", true}},
+          {{"layer", "fc7"}, {"pooling", "none"}}}},
+        {"dimension", 25},
+        {"note", "a test"}}},
+      {"conv1-meanmax",
+       {{"parts", {{{"layer", "conv1"}, {"pooling", "mean+max"}}}}, {"dimension", 8}}},
+      {"fc7-flip",
+       {{"parts", {{{"layer", "fc7"}, {"pooling", "none"}, {"l2", false}}}},
+        {"flip_average", true},
+        {"dimension", 5}}},
+      {"fc7-flip-l2",
+       {{"parts", {{{"layer", "fc7"}, {"pooling", "none"}, {"l2", true}}}},
+        {"flip_average", true},
+        {"dimension", 5}}}};
+  return json;
+}
+
 }  // namespace woc::testing

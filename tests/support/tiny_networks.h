@@ -110,6 +110,14 @@ inline constexpr float kTinyScale = 0.01f;
 nlohmann::json TinyModelDescription(const TinyModelFiles& files, const TinyNetwork& net,
                                     const std::string& name = "tiny");
 
+// `json` (a TinyModelDescription) with four recipes on the tiny network's blobs (relu1 is
+// 4 x 6 x 6, relu7 has 5 values), in name order:
+//   conv1+fc7      conv1_max as pyramid:1,2 with l2, then fc7 as none (25), note "a test";
+//   conv1-meanmax  conv1 as mean+max (8);
+//   fc7-flip       fc7 as none, "l2": false written out, flip_average (5);
+//   fc7-flip-l2    fc7 as none with l2, flip_average (5).
+nlohmann::json WithTinyRecipes(nlohmann::json json);
+
 // Writes <name>.prototxt, <name>.caffemodel, <name>.onnx and <name>.json into `dir`.
 TinyModelFiles WriteTinyModel(const std::filesystem::path& dir, const TinyNetwork& net,
                               const std::string& name = "tiny");

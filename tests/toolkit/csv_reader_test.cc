@@ -14,6 +14,7 @@ namespace woc {
 namespace {
 
 using Fields = std::vector<std::string>;
+using namespace std::string_literals;
 
 TEST(CsvReaderTest, ReadsQuotedFieldsWithCommasQuotesAndLineBreaks) {
   const CsvTable table = ParseCsv(
@@ -90,6 +91,56 @@ TEST(CsvReaderTest, RefusesMalformedTextNamingTheFileAndLine) {
   }
   testing::TemporaryDirectory dir;
   EXPECT_THROW(ReadCsvFile(dir / "missing.csv"), IoError);
+  EXPECT_NE(testing::ErrorMessage([&] { ReadCsvFile(dir / "missing.csv"); })
+                .find((dir / "missing.csv").string()),
+            std::string::npos);
+}
+
+// Hostile files: bytes are data (NUL, invalid UTF-8), long fields and many rows parse as any
+// other, and a file over the limit is refused by its size before it is read.
+TEST(CsvReaderTest, TakesHostileBytesAsDataAndRefusesHugeFilesByTheirSize) {
+  const CsvTable odd = ParseCsv("p\0q,\xFF\xC3(\n\0,\"\xE9\0\"\n"s, "odd.csv");
+  EXPECT_EQ(odd.header, (Fields{"p\0q"s, "\xFF\xC3("}));
+  ASSERT_EQ(odd.rows.size(), 1u);
+  EXPECT_EQ(odd.rows[0].fields, (Fields{"\0"s, "\xE9\0"s}));
+  // A NUL right after a closing quote is refused like any other stray byte.
+  EXPECT_NE(testing::ErrorMessage([] { ParseCsv("h\n\"a\"\0\n"s, "n.csv"); })
+                .find("n.csv:2: field 1: expected a comma or the end of the record after a "
+                      "closing quote, found byte 0x00"),
+            std::string::npos);
+
+  const std::string long_field(4 << 20, 'x');
+  const CsvTable wide = ParseCsv("path,group\n" + long_field + ",\"" + long_field + "\"\n", "w.csv");
+  ASSERT_EQ(wide.rows.size(), 1u);
+  EXPECT_EQ(wide.rows[0].fields[0].size(), long_field.size());
+  EXPECT_EQ(wide.rows[0].fields[1].size(), long_field.size());
+  // An unclosed quote at the start of a long file is named by the line it opens on.
+  EXPECT_NE(testing::ErrorMessage([&] { ParseCsv("h\n\"" + long_field, "u.csv"); })
+                .find("u.csv:2: field 1: expected a closing quote"),
+            std::string::npos);
+
+  std::string many = "path,group\n";
+  constexpr int kRows = 200000;
+  for (int i = 0; i < kRows; ++i) many += "a,b\n";
+  const CsvTable tall = ParseCsv(many, "t.csv");
+  EXPECT_EQ(tall.rows.size(), static_cast<size_t>(kRows));
+  EXPECT_EQ(tall.rows.back().line, kRows + 1);
+  EXPECT_NE(testing::ErrorMessage([&] { ParseCsv(many + "a\n", "t.csv"); })
+                .find("t.csv:" + std::to_string(kRows + 2) + ": expected 2 fields"),
+            std::string::npos);
+
+  testing::TemporaryDirectory dir;
+  const std::filesystem::path big = dir / "big.csv";
+  testing::WriteTextFile(big, many);
+  EXPECT_EQ(ReadCsvFile(big).rows.size(), static_cast<size_t>(kRows));
+  const std::string message = testing::ErrorMessage([&] { ReadCsvFile(big, 1000); });
+  EXPECT_EQ(message.rfind(big.string() + ": ", 0), 0u) << message;
+  EXPECT_NE(message.find("a file of at most 1000 bytes, found " +
+                         std::to_string(many.size()) + " bytes"),
+            std::string::npos)
+      << message;
+  EXPECT_THROW(ReadCsvFile(big, 1000), InputError);
+  EXPECT_GE(kMaxCsvFileBytes, int64_t{1} << 20);  // Room for ../shared/realdata/crops.csv.
 }
 
 TEST(CsvReaderTest, WhatFormatCsvRecordWritesReadsBackTheSame) {

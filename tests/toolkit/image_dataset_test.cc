@@ -210,6 +210,34 @@ TEST(ImageDatasetTest, GroupsFileGivesFolderImagesTheirPhoto) {
   EXPECT_EQ(both.groups_file.images_unlisted, 4u);
 }
 
+// Path cells are only matched against the dataset's images: one that leaves the CSV's folder,
+// is absolute, or holds a NUL or invalid UTF-8 matches nothing and is counted, never opened.
+TEST(ImageDatasetTest, GroupsFilePathsOutsideTheDatasetOnlyFailToMatch) {
+  TemporaryDirectory dir;
+  MakeCropFolders(dir / "set/crops");
+  WriteTextFile(dir / "outside.png", "not an image");
+  WriteTextFile(dir / "set/groups.csv",
+                "path,group\n"
+                "../outside.png,g1\n"
+                "crops/../../outside.png,g1\n"
+                "/etc/passwd,g3\n"
+                "crops/train/human/c" + std::string(1, '\0') + ".png,g4\n"
+                "crops/train/human/\xFF.png,g5\n"
+                "crops/train/human/c.png,g6\n");
+  ImageDatasetOptions options;
+  options.groups_file = dir / "set/groups.csv";
+  const ImageDataset dataset = ReadImageDataset(dir / "set/crops", options);
+  const DatasetGroupsFile& file = dataset.groups_file;
+  EXPECT_EQ(file.rows, 6u);
+  EXPECT_EQ(file.paths_not_in_dataset, 4u);  // The two outside.png rows are one path.
+  EXPECT_EQ(file.images_listed, 1u);
+  ASSERT_EQ(dataset.images.size(), 5u);
+  for (const DatasetImage& image : dataset.images) {
+    EXPECT_EQ(image.group, image.id == "train/human/c.png" ? "g6" : "") << image.id;
+    EXPECT_EQ(image.path.parent_path().parent_path().parent_path(), dir / "set/crops");
+  }
+}
+
 TEST(ImageDatasetTest, FlipAugmentationAddsAMirrorTwinInTheOriginalsGroup) {
   TemporaryDirectory dir;
   MakeCropFolders(dir / "crops");

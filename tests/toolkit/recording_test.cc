@@ -323,21 +323,60 @@ TEST(RecordingTest, PosesThatDoNotFitTheFramesAreLeftOutWithANote) {
 TEST(RecordingTest, BadTrajectoryLinesNameFileAndLine) {
   testing::TemporaryDirectory dir;
   WriteRecording(dir.path(), 2);
-  auto open = [&] { Recording::Open(dir.path()); };
-  testing::WriteTextFile(dir / "groundtruth.txt", "# t x y z qx qy qz qw\n1000 0 0 1 0 0 0\n");
-  ExpectInputError(open, "groundtruth.txt", 2, "\"timestamp tx ty tz qx qy qz qw\", found 7");
-  testing::WriteTextFile(dir / "groundtruth.txt", "1000 0 0 1 0 0 0 1\n1000.1 0 0 1 0 0 0 2\n");
-  ExpectInputError(open, "groundtruth.txt", 2, "expected a unit quaternion qx qy qz qw");
-  testing::WriteTextFile(dir / "groundtruth.txt", "1000 0 nan 1 0 0 0 1\n");
-  ExpectInputError(open, "groundtruth.txt", 1, "expected a translation in metres, found 'nan'");
-  testing::WriteTextFile(dir / "groundtruth.txt", "1000.1 0 0 1 0 0 0 1\n1000 0 0 1 0 0 0 1\n");
-  ExpectInputError(open, "groundtruth.txt", 2, "increasing order");
+  struct Case {
+    std::string content;
+    int64_t line;
+    std::string text;
+  };
+  const std::vector<Case> cases = {
+      {"# t x y z qx qy qz qw\n1000 0 0 1 0 0 0\n", 2, "\"timestamp tx ty tz qx qy qz qw\", found 7"},
+      {"1000 0 0 1 0 0 0 1\n1000.1 0 0 1 0 0 0 2\n", 2, "expected a unit quaternion qx qy qz qw"},
+      {"1000 0 nan 1 0 0 0 1\n", 1, "expected a translation in metres, found 'nan'"},
+      {"1000 0 0 1 0 0 0 inf\n", 1, "expected a quaternion component, found 'inf'"},
+      {"1000 0 0 -inf 0 0 0 1\n", 1, "expected a translation in metres, found '-inf'"},
+      {"1e400 0 0 1 0 0 0 1\n", 1, "expected a timestamp in seconds, found '1e400'"},
+      {"1000.1 0 0 1 0 0 0 1\n1000 0 0 1 0 0 0 1\n", 2, "increasing order"},
+      // A comment only where a line starts: one after the values is a ninth field.
+      {"1000 0 0 1 0 0 0 1 # note\n", 1, "found 10 fields"},
+      // A very long line is one line with too many fields, not a crash or a hang.
+      {"# c\n1000" + std::string(1 << 20, ' ') + "0 0 1 0 0 0 1 2\n", 2, "found 9 fields"},
+      {"1000 0 0 " + std::string(1 << 20, '1') + " 0 0 0 1\n", 1, "a translation in metres"},
+  };
+  for (const Case& bad : cases) {
+    testing::WriteTextFile(dir / "groundtruth.txt", bad.content);
+    ExpectInputError([&] { Recording::Open(dir.path()); }, "groundtruth.txt", bad.line, bad.text);
+  }
   // A quaternion within 1 % of unit length is normalised.
   const std::vector<RecordingPose> poses =
       ParseTrajectory("1 1 2 3 0 0 0.7071 0.7071\n", "groundtruth.txt");
   ASSERT_EQ(poses.size(), 1u);
   EXPECT_NEAR(poses[0].world_from_camera.rotation(1, 0), 1.0, 1e-9);
   EXPECT_NO_THROW(poses[0].world_from_camera.Check("test", "pose"));
+}
+
+TEST(RecordingTest, TrajectoriesAreReadWithinASizeLimit) {
+  testing::TemporaryDirectory dir;
+  WriteRecording(dir.path(), 2);
+  // A sparse file: its size alone must refuse it, before a byte is read.
+  testing::WriteTextFile(dir / "groundtruth.txt", "1000 0 0 1 0 0 0 1\n");
+  fs::resize_file(dir / "groundtruth.txt", kMaxRecordingTextBytes + 1);
+  ExpectInputError([&] { Recording::Open(dir.path()); },
+                   "groundtruth.txt",
+                   0,
+                   "a file of at most " + std::to_string(kMaxRecordingTextBytes) + " bytes");
+  // Long trajectories within the limit are read whole, with each line's number kept.
+  std::string text = "# t x y z qx qy qz qw\n";
+  const int64_t count = 1'000'000;
+  for (int64_t i = 0; i < count; ++i) text += std::to_string(i) + " 0 0 1 0 0 0 1\n";
+  const std::vector<RecordingPose> poses = ParseTrajectory(text, "groundtruth.txt");
+  ASSERT_EQ(poses.size(), static_cast<size_t>(count));
+  EXPECT_EQ(poses.back().line, count + 1);
+  EXPECT_EQ(poses.back().timestamp_s, static_cast<double>(count - 1));
+  // Huge but finite timestamps are kept as they are.
+  const std::vector<RecordingPose> late =
+      ParseTrajectory("1e300 0 0 1 0 0 0 1\n1.7e308 0 0 1 0 0 0 1\n", "groundtruth.txt");
+  ASSERT_EQ(late.size(), 2u);
+  EXPECT_EQ(late[1].timestamp_s, 1.7e308);
 }
 
 TEST(RecordingTest, LabelsCarryObjectIds) {
@@ -365,6 +404,10 @@ TEST(RecordingTest, LabelsCarryObjectIds) {
   EXPECT_FALSE(recording.labels_have_object_ids());
   EXPECT_EQ(recording.labels_without_object_id(), 1u);
   EXPECT_FALSE(recording.labels(0)[0].object.has_value());
+  // The largest id fits.
+  testing::WriteTextFile(dir / "labels.json", R"({"frames": [{"rgb": "rgb/0.png", "objects": [
+      {"class": "human", "box_rgb": [1, 2, 3, 4], "object": 9223372036854775807}]}]})");
+  EXPECT_EQ(Recording::Open(dir.path()).labels(0)[0].object, INT64_MAX);
 
   const std::vector<std::pair<std::string, std::string>> bad = {
       {R"({"frames": [{"rgb": "rgb/0.png", "objects": [
@@ -373,6 +416,19 @@ TEST(RecordingTest, LabelsCarryObjectIds) {
       {R"({"frames": [{"rgb": "rgb/0.png", "objects": [
           {"class": "human", "box_rgb": [1, 2, 3, 4], "object": 1.5}]}]})",
        "frames[0].objects[0].object"},
+      {R"({"frames": [{"rgb": "rgb/0.png", "objects": [
+          {"class": "human", "box_rgb": [1, 2, 3, 4], "object": 9223372036854775808}]}]})",
+       "frames[0].objects[0].object: expected an object id that fits 64 bits"},
+      // Beyond uint64 the JSON parser gives a double: not an integer.
+      {R"({"frames": [{"rgb": "rgb/0.png", "objects": [
+          {"class": "human", "box_rgb": [1, 2, 3, 4], "object": 18446744073709551616}]}]})",
+       "frames[0].objects[0].object: expected an object id (an integer >= 0)"},
+      {R"({"frames": [{"rgb": "rgb/0.png", "objects": [
+          {"class": "human", "box_rgb": [1, 2, 3, 4], "object": -9223372036854775808}]}]})",
+       "frames[0].objects[0].object: expected an object id (an integer >= 0)"},
+      {R"({"frames": [{"rgb": "rgb/0.png", "objects": [
+          {"class": "human", "box_rgb": [1, 2, 3, 4], "object": "7"}]}]})",
+       "frames[0].objects[0].object: expected an object id (an integer >= 0)"},
       {R"({"frames": [{"rgb": "rgb/0.png", "objects": [
           {"class": "human", "box_rgb": [1, 2, 3, 4], "object": 3},
           {"class": "pallet", "box_rgb": [5, 2, 3, 4], "object": 3}]}]})",

@@ -45,6 +45,17 @@ TrackHypothesis Hyp(int64_t track, const std::string& class_name = "human") {
   return {track, class_name};
 }
 
+// Expects the identity counts of `frames`, and an IDF1 that is worked out by hand in the test.
+IdentityScores ExpectIdentity(
+    const std::vector<TrackingFrame>& frames, size_t idtp, size_t idfn, size_t idfp, double idf1) {
+  const IdentityScores identity = ComputeIdentityScores(frames);
+  EXPECT_EQ(identity.idtp, idtp);
+  EXPECT_EQ(identity.idfn, idfn);
+  EXPECT_EQ(identity.idfp, idfp);
+  EXPECT_DOUBLE_EQ(identity.idf1, idf1);
+  return identity;
+}
+
 TEST(TrackingMetricsTest, PerfectTracksScoreOne) {
   std::vector<TrackingFrame> frames;
   for (int i = 0; i < 5; ++i) {
@@ -79,11 +90,7 @@ TEST(TrackingMetricsTest, OneIdSwitchIsCountedOnce) {
   EXPECT_EQ(mot.fragmentations, 0u);
   EXPECT_DOUBLE_EQ(mot.mota, 1.0 - 1.0 / 6);
   // By hand: object 1 pairs with track 1 (or 2) for 3 frames; the other 3 are IDFN and IDFP.
-  const IdentityScores identity = ComputeIdentityScores(frames);
-  EXPECT_EQ(identity.idtp, 3u);
-  EXPECT_EQ(identity.idfn, 3u);
-  EXPECT_EQ(identity.idfp, 3u);
-  EXPECT_DOUBLE_EQ(identity.idf1, 0.5);
+  ExpectIdentity(frames, 3u, 3u, 3u, 0.5);
 }
 
 TEST(TrackingMetricsTest, AMissFragmentsButAHiddenFrameDoesNot) {
@@ -103,11 +110,7 @@ TEST(TrackingMetricsTest, AMissFragmentsButAHiddenFrameDoesNot) {
   EXPECT_EQ(mot.fragmentations, 1u);
   EXPECT_EQ(mot.id_switches, 0u);
   EXPECT_DOUBLE_EQ(mot.mota, 1.0 - 1.0 / 5);
-  const IdentityScores identity = ComputeIdentityScores(frames);
-  EXPECT_EQ(identity.idtp, 4u);
-  EXPECT_EQ(identity.idfn, 1u);
-  EXPECT_EQ(identity.idfp, 0u);
-  EXPECT_DOUBLE_EQ(identity.idf1, 8.0 / 9);
+  ExpectIdentity(frames, 4u, 1u, 0u, 8.0 / 9);
 }
 
 TEST(TrackingMetricsTest, AFalseTrackCountsAsFalsePositives) {
@@ -121,10 +124,7 @@ TEST(TrackingMetricsTest, AFalseTrackCountsAsFalsePositives) {
   EXPECT_EQ(mot.false_positives, 2u);
   EXPECT_EQ(mot.misses, 0u);
   EXPECT_DOUBLE_EQ(mot.mota, 0.5);
-  const IdentityScores identity = ComputeIdentityScores(frames);
-  EXPECT_EQ(identity.idtp, 4u);
-  EXPECT_EQ(identity.idfp, 2u);
-  EXPECT_DOUBLE_EQ(identity.idf1, 8.0 / 10);
+  const IdentityScores identity = ExpectIdentity(frames, 4u, 0u, 2u, 8.0 / 10);
   EXPECT_DOUBLE_EQ(identity.idp, 4.0 / 6);
   EXPECT_DOUBLE_EQ(identity.idr, 1.0);
 }
@@ -137,11 +137,8 @@ TEST(TrackingMetricsTest, IdentityPairsMaximiseMatchedFramesNotPairs) {
   for (int i = 5; i < 7; ++i) {
     frames.push_back(Frame(i, {Label(1), Label(2)}, {Hyp(100), Hyp(200)}, {{1, 200}, {2, 100}}));
   }
-  const IdentityScores identity = ComputeIdentityScores(frames);
-  EXPECT_EQ(identity.idtp, 5u);
-  EXPECT_EQ(identity.idfn, 4u);  // 9 labels.
-  EXPECT_EQ(identity.idfp, 4u);  // 9 hypotheses.
-  EXPECT_DOUBLE_EQ(identity.idf1, 10.0 / 18);
+  // 9 labels, 9 hypotheses.
+  ExpectIdentity(frames, 5u, 4u, 4u, 10.0 / 18);
   EXPECT_EQ(ComputeClearMot(frames).id_switches, 1u);  // A: X -> Y; B's first match is none.
 }
 

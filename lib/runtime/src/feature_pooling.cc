@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
+#include <limits>
 #include <string>
 
 #include "woc/runtime/error.h"
@@ -73,26 +75,42 @@ void PoolPyramid(const float* sample, const Planes& planes, const std::vector<in
   }
 }
 
-}  // namespace
-
-int PooledDimension(const FeaturePooling& pooling, const std::vector<int>& blob_shape) {
-  const Planes planes = PlanesOf(blob_shape, pooling);
+// The length of one pooled sample of `planes` (which PlanesOf has checked against `pooling`).
+// Counted in 64 bits: a blob's channels times the pyramid's cells can exceed an int.
+int64_t CountValues(const Planes& planes, const FeaturePooling& pooling) {
+  const int64_t channels = planes.channels;
   switch (pooling.kind) {
     case FeaturePooling::kNone:
-      return planes.channels * planes.height * planes.width;
+      return channels * planes.height * planes.width;
     case FeaturePooling::kMean:
     case FeaturePooling::kMax:
-      return planes.channels;
+      return channels;
     case FeaturePooling::kMeanMax:
-      return 2 * planes.channels;
+      return 2 * channels;
     case FeaturePooling::kPyramid: {
-      int cells = 0;
-      for (const int level : pooling.pyramid_levels) cells += level * level;
-      return planes.channels * cells;
+      int64_t cells = 0;
+      for (const int level : pooling.pyramid_levels) cells += int64_t{level} * level;
+      return channels * cells;
     }
   }
   WOC_CHECK(false, "every pooling kind has a dimension");
   return 0;
+}
+
+int DimensionOf(const Planes& planes, const FeaturePooling& pooling) {
+  const int64_t values = CountValues(planes, pooling);
+  if (values > std::numeric_limits<int>::max()) {
+    throw InputError(ExpectedFound("a pooled feature of at most " +
+                                       std::to_string(std::numeric_limits<int>::max()) + " values",
+                                   std::to_string(values) + " (" + ToString(pooling) + ")"));
+  }
+  return static_cast<int>(values);
+}
+
+}  // namespace
+
+int PooledDimension(const FeaturePooling& pooling, const std::vector<int>& blob_shape) {
+  return DimensionOf(PlanesOf(blob_shape, pooling), pooling);
 }
 
 cv::Mat PoolBlob(const cv::Mat& blob, const FeaturePooling& pooling) {
@@ -100,8 +118,9 @@ cv::Mat PoolBlob(const cv::Mat& blob, const FeaturePooling& pooling) {
             "network outputs are continuous CV_32F blobs");
   const std::vector<int> shape(blob.size.p, blob.size.p + blob.dims);
   const int samples = shape[0];
-  const int dimension = PooledDimension(pooling, shape);
+  // Checked once per call: the loop below runs per sample.
   const Planes planes = PlanesOf(shape, pooling);
+  const int dimension = DimensionOf(planes, pooling);
   const size_t plane_size = static_cast<size_t>(planes.height) * planes.width;
   const int per_sample = static_cast<int>(planes.channels * plane_size);
   const cv::Mat flat(samples, per_sample, CV_32F, const_cast<float*>(blob.ptr<float>()));

@@ -184,12 +184,11 @@ LayerDescription ParseLayer(const Json& value, const std::string& key, const std
   return layer;
 }
 
+// kFeatureNameRule: the file name rule with '+' allowed too.
 bool IsFeatureName(std::string_view name) {
-  if (name.empty() || name.size() > kMaxNameLength || name.front() == '.') return false;
-  return std::all_of(name.begin(), name.end(), [](char c) {
-    return (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') ||
-           c == '.' || c == '_' || c == '-' || c == '+';
-  });
+  std::string as_file_name(name);
+  std::replace(as_file_name.begin(), as_file_name.end(), '+', '_');
+  return IsSafeName(as_file_name);
 }
 
 std::string LayerNames(const std::vector<LayerDescription>& layers) {

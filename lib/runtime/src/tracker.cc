@@ -123,13 +123,12 @@ struct FilteredTrack {
   double classified_height_m = 0;
 };
 
-// What the last Update knows about each of its detections.
+// What the last Update knows about each of its detections (its size is its track's width_m and
+// height_m).
 struct FrameDetection {
   int64_t track_id = 0;
   bool classifiable = false;
   double distance_m = 0;
-  double width_m = 0;
-  double height_m = 0;
 };
 
 }  // namespace
@@ -277,8 +276,8 @@ struct Tracker::State {
                const FloorPose& pose,
                const Eigen::Vector2d& truck_velocity);
   size_t IndexOf(int64_t id) const;
-  bool WantsClassification(const FrameDetection& detection) const;
-  std::vector<double> Probabilities(const Obstacle& classified, size_t detection) const;
+  bool WantsClassification(const FilteredTrack& filtered) const;
+  std::vector<double> Probabilities(const std::vector<ClassScore>& scores, size_t detection) const;
 };
 
 void Tracker::State::CheckFrame(const std::vector<Obstacle>& detections,
@@ -519,8 +518,6 @@ void Tracker::State::Publish(const std::vector<Obstacle>& detections,
     entry.track_id = track.id;
     entry.classifiable = IsClassifiable(detection);
     entry.distance_m = detection.cluster.distance_m;
-    entry.width_m = track.width_m;
-    entry.height_m = track.height_m;
   }
 }
 
@@ -550,8 +547,7 @@ void Tracker::Update(const std::vector<Obstacle>& detections,
   s.last_pose = pose;
 }
 
-bool Tracker::State::WantsClassification(const FrameDetection& detection) const {
-  const FilteredTrack& filtered = tracks[IndexOf(detection.track_id)];
+bool Tracker::State::WantsClassification(const FilteredTrack& filtered) const {
   const Track& track = filtered.track;
   if (track.classifications == 0) return true;
   const int64_t frame = frames - 1;
@@ -564,8 +560,8 @@ bool Tracker::State::WantsClassification(const FrameDetection& detection) const 
   if (!filtered.evidence.empty() && track.certainty < options.reclassify_below_certainty) {
     return true;
   }
-  return SizeChanged(detection.width_m,
-                     detection.height_m,
+  return SizeChanged(track.width_m,
+                     track.height_m,
                      filtered.classified_width_m,
                      filtered.classified_height_m,
                      options.reclassify_size_ratio);
@@ -582,8 +578,10 @@ std::vector<size_t> Tracker::SelectForClassification() const {
   std::vector<Candidate> candidates;
   for (size_t d = 0; d < s.frame_detections.size(); ++d) {
     const FrameDetection& detection = s.frame_detections[d];
-    if (!detection.classifiable || !s.WantsClassification(detection)) continue;
-    const Track& track = s.tracks[s.IndexOf(detection.track_id)].track;
+    if (!detection.classifiable) continue;
+    const FilteredTrack& filtered = s.tracks[s.IndexOf(detection.track_id)];
+    if (!s.WantsClassification(filtered)) continue;
+    const Track& track = filtered.track;
     candidates.push_back(
         {d, track.classifications == 0, track.time_to_collision_s, detection.distance_m});
   }
@@ -604,25 +602,32 @@ std::vector<size_t> Tracker::SelectForClassification() const {
   return chosen;
 }
 
-std::vector<double> Tracker::State::Probabilities(const Obstacle& classified,
+std::vector<double> Tracker::State::Probabilities(const std::vector<ClassScore>& scores,
                                                   size_t detection) const {
   std::vector<double> probabilities;
-  for (size_t i = 0; i < classified.scores.size(); ++i) {
-    const ClassScore& score = classified.scores[i];
-    const std::string where = "detection " + std::to_string(detection) + ", scores[" +
-                              std::to_string(i) + "] (" + score.class_name + ")";
+  probabilities.reserve(scores.size());
+  for (size_t i = 0; i < scores.size(); ++i) {
+    const ClassScore& score = scores[i];
+    // Built only on failure: this runs for every classification of every frame.
+    auto fail = [&](const std::string& message) {
+      throw InputError(message,
+                       {"",
+                        0,
+                        "detection " + std::to_string(detection) + ", scores[" + std::to_string(i) +
+                            "] (" + score.class_name + ")"});
+    };
     if (!std::isfinite(score.score)) {
-      throw InputError(ExpectedFound("a finite score", NumberText(score.score)), {"", 0, where});
+      fail(ExpectedFound("a finite score", NumberText(score.score)));
     }
     if (options.score_kind == ScoreKind::kProbability && (score.score < 0 || score.score > 1)) {
-      throw InputError(ExpectedFound("a probability in [0, 1] (score_kind probability; use "
-                                     "decision_value for vote shares or decision values)",
-                                     NumberText(score.score)),
-                       {"", 0, where});
+      fail(
+          ExpectedFound("a probability in [0, 1] (score_kind probability; use "
+                        "decision_value for vote shares or decision values)",
+                        NumberText(score.score)));
     }
     for (size_t j = 0; j < i; ++j) {
-      if (classified.scores[j].class_name == score.class_name) {
-        throw InputError(ExpectedFound("each class scored once", "it again"), {"", 0, where});
+      if (scores[j].class_name == score.class_name) {
+        fail(ExpectedFound("each class scored once", "it again"));
       }
     }
     probabilities.push_back(score.score);
@@ -645,18 +650,20 @@ void Tracker::AddClassification(size_t detection, const Obstacle& classified) {
                      {"", 0, "frame " + std::to_string(s.frames - 1)});
   }
   // A class without scores (a classifier that reports only its decision) is certain of it.
-  Obstacle scored = classified;
-  if (scored.scores.empty() && !scored.class_name.empty() && scored.class_name != "unknown") {
-    scored.scores = {{scored.class_name, 1.0}};
-  }
-  const std::vector<double> probabilities = s.Probabilities(scored, detection);
+  const bool decision_only = classified.scores.empty() && !classified.class_name.empty() &&
+                             classified.class_name != "unknown";
+  const std::vector<ClassScore> decided =
+      decision_only ? std::vector<ClassScore>{{classified.class_name, 1.0}}
+                    : std::vector<ClassScore>{};
+  const std::vector<ClassScore>& scores = decision_only ? decided : classified.scores;
+  const std::vector<double> probabilities = s.Probabilities(scores, detection);
   FilteredTrack& filtered = s.tracks[s.IndexOf(s.frame_detections[detection].track_id)];
   filtered.track.classifications += 1;
   filtered.track.last_classified_frame = s.frames - 1;
-  filtered.classified_width_m = s.frame_detections[detection].width_m;
-  filtered.classified_height_m = s.frame_detections[detection].height_m;
+  filtered.classified_width_m = filtered.track.width_m;
+  filtered.classified_height_m = filtered.track.height_m;
 
-  Fuse(scored.scores, probabilities, s.options, filtered.evidence);
+  Fuse(scores, probabilities, s.options, filtered.evidence);
   SetClass(filtered.track, filtered.evidence, s.options.min_certainty);
 }
 

@@ -2,6 +2,7 @@
 
 #include <cstdio>
 #include <unordered_map>
+#include <utility>
 
 #include "woc/runtime/error.h"
 #include "woc/runtime/file_reading.h"
@@ -164,13 +165,13 @@ CsvTable ParseCsv(std::string_view text, const std::string& source) {
                         std::to_string(record.fields.size())),
           {source, record.line});
     }
-    table.rows.push_back(record);
+    table.rows.push_back(std::move(record));  // Next() clears the fields it refills.
   }
   return table;
 }
 
-CsvTable ReadCsvFile(const std::filesystem::path& path) {
-  return ParseCsv(ReadFile(path), path.string());
+CsvTable ReadCsvFile(const std::filesystem::path& path, int64_t max_bytes) {
+  return ParseCsv(ReadFile(path, max_bytes), path.string());
 }
 
 std::string FormatCsvRecord(const std::vector<std::string>& fields) {

@@ -300,6 +300,9 @@ std::unordered_map<std::string, GroupEntry> ReadGroupsFile(const fs::path& file,
       throw InputError(ExpectedFound("an image path in column \"path\"", "an empty field"),
                        {source, row.line});
     }
+    // A path cell is only compared with the paths of the dataset's images, never opened or
+    // written, so one that leaves the CSV's folder ("../x.png", "/etc/passwd") or holds odd
+    // bytes can at worst match nothing; it is counted in paths_not_in_dataset, not refused.
     const std::string key = (folder / path).lexically_normal().generic_string();
     const auto [it, inserted] = by_path.emplace(key, GroupEntry{group, row.line});
     if (!inserted && it->second.group != group) {

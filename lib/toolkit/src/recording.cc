@@ -4,7 +4,6 @@
 #include <algorithm>
 #include <charconv>
 #include <cmath>
-#include <fstream>
 #include <iomanip>
 #include <limits>
 #include <opencv2/imgcodecs.hpp>
@@ -12,6 +11,7 @@
 #include <sstream>
 
 #include "woc/runtime/error.h"
+#include "woc/runtime/file_reading.h"
 #include "woc/runtime/json_input.h"
 #include "woc/runtime/names.h"
 #include "woc/toolkit/atomic_file.h"
@@ -65,13 +65,13 @@ void ParseListText(std::string_view content, Parse&& parse) {
   }
 }
 
+// A list, labels or trajectory file, refused from its size before it is read.
 std::string ReadInputFile(const fs::path& path, const char* what) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw IoError(std::string("cannot open ") + what, {path.string()});
-  std::ostringstream content;
-  content << in.rdbuf();
-  if (in.bad()) throw IoError(std::string("cannot read ") + what, {path.string()});
-  return content.str();
+  try {
+    return ReadFile(path, kMaxRecordingTextBytes);
+  } catch (const IoError& error) {
+    throw IoError(std::string(what) + ": " + error.reason(), {path.string()});
+  }
 }
 
 void CheckIncreasing(

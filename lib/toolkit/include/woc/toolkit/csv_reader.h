@@ -39,8 +39,14 @@ struct CsvTable {
 // is never closed (naming the line where it opens). Never throws anything else on any input.
 CsvTable ParseCsv(std::string_view text, const std::string& source);
 
-// Reads and parses the file at `path`: IoError when it cannot be read, else as ParseCsv.
-CsvTable ReadCsvFile(const std::filesystem::path& path);
+// Largest CSV file ReadCsvFile reads unless told otherwise. ../shared/realdata/crops.csv holds
+// about 380 bytes per crop, so this is some 170,000 crops; a parsed row costs about 100 bytes
+// more than its text, so even a file of one-byte rows stays within a few GB.
+inline constexpr int64_t kMaxCsvFileBytes = int64_t{64} << 20;  // 64 MiB
+
+// Reads and parses the file at `path`: IoError when it cannot be read, InputError naming it when
+// it is larger than `max_bytes` (checked before anything is read, ReadFile), else as ParseCsv.
+CsvTable ReadCsvFile(const std::filesystem::path& path, int64_t max_bytes = kMaxCsvFileBytes);
 
 // One record as ParseCsv reads it back, with its line break: a field is quoted (quotes doubled)
 // when it holds a comma, a quote or a line break, starts with a byte order mark, or is the only

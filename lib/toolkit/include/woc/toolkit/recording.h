@@ -55,6 +55,11 @@ namespace woc {
 // the tracker refuses more (tracker.h), since its world frame must be floor-aligned.
 inline constexpr double kMaxPoseTiltDeg = 15;
 
+// The largest rgb.txt, depth.txt, associations.txt, labels.json or groundtruth.txt Open reads
+// (InputError naming the file, from its size and before reading): an hour of 100 Hz poses is
+// about 30 MB, and a file much larger is not a recording's.
+inline constexpr int64_t kMaxRecordingTextBytes = int64_t{256} << 20;
+
 struct RecordingOptions {
   double max_time_difference_s = 0.02;  // Largest RGB-depth time difference when pairing.
   // Frames whose header announces more pixels are refused before decoding (`--max-pixels`).
