@@ -15,8 +15,8 @@
 #include <unistd.h>
 #include <vector>
 
-#include "woc/runtime/onednn_network.h"
-#include "woc/runtime/threading.h"
+#include "woc/runtime/base/threading.h"
+#include "woc/runtime/features/onednn_network.h"
 
 namespace woc::bench {
 namespace {

@@ -23,7 +23,7 @@
 
 #include "benchmark_support.h"
 
-#include "woc/toolkit/svm_training.h"
+#include "woc/toolkit/training/svm_training.h"
 
 namespace woc {
 namespace {

@@ -19,9 +19,9 @@
 
 #include "benchmark_support.h"
 
-#include "woc/toolkit/hamming_index.h"
-#include "woc/toolkit/image_check.h"
-#include "woc/toolkit/perceptual_hash.h"
+#include "woc/toolkit/dataset/hamming_index.h"
+#include "woc/toolkit/dataset/perceptual_hash.h"
+#include "woc/toolkit/support/image_check.h"
 
 namespace woc {
 namespace {

@@ -17,8 +17,8 @@
 
 #include "benchmark_support.h"
 
-#include "woc/toolkit/atomic_file.h"
-#include "woc/toolkit/feature_cache.h"
+#include "woc/toolkit/features/feature_cache.h"
+#include "woc/toolkit/support/atomic_file.h"
 
 namespace woc {
 namespace {

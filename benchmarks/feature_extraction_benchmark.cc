@@ -40,13 +40,13 @@
 #include "benchmark_support.h"
 #include "engine_comparison.h"
 
-#include "woc/runtime/dnn_feature_extractor.h"
-#include "woc/runtime/error.h"
-#include "woc/runtime/file_reading.h"
-#include "woc/runtime/hog_feature_extractor.h"
-#include "woc/runtime/model_description.h"
-#include "woc/runtime/sha256.h"
-#include "woc/runtime/threading.h"
+#include "woc/runtime/base/error.h"
+#include "woc/runtime/base/file_reading.h"
+#include "woc/runtime/base/sha256.h"
+#include "woc/runtime/base/threading.h"
+#include "woc/runtime/features/dnn_feature_extractor.h"
+#include "woc/runtime/features/hog_feature_extractor.h"
+#include "woc/runtime/features/model_description.h"
 
 namespace woc {
 namespace {

@@ -10,7 +10,7 @@
 
 #include "benchmark_support.h"
 
-#include "woc/runtime/depth_segmentation.h"
+#include "woc/runtime/perception/depth_segmentation.h"
 #include "woc/synthetic/synthetic_scene.h"
 
 namespace woc {

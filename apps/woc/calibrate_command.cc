@@ -2,8 +2,8 @@
 #include "command.h"
 #include "option_checks.h"
 
-#include "woc/toolkit/atomic_file.h"
-#include "woc/toolkit/teach_in.h"
+#include "woc/toolkit/detection/teach_in.h"
+#include "woc/toolkit/support/atomic_file.h"
 
 namespace woc::cli {
 namespace {

@@ -13,11 +13,11 @@
 #include "command.h"
 #include "json_config.h"
 #include "option_checks.h"
-#include "woc/runtime/build_info.h"
-#include "woc/runtime/error.h"
-#include "woc/runtime/log.h"
-#include "woc/runtime/threading.h"
-#include "woc/toolkit/progress.h"
+#include "woc/runtime/base/build_info.h"
+#include "woc/runtime/base/error.h"
+#include "woc/runtime/base/log.h"
+#include "woc/runtime/base/threading.h"
+#include "woc/toolkit/support/progress.h"
 
 namespace woc::cli {
 namespace {

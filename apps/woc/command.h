@@ -12,7 +12,7 @@
 #include <string_view>
 #include <vector>
 
-#include "woc/toolkit/progress.h"
+#include "woc/toolkit/support/progress.h"
 
 namespace woc::cli {
 

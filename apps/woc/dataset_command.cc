@@ -6,11 +6,11 @@
 
 #include "command.h"
 #include "option_checks.h"
-#include "woc/runtime/error.h"
-#include "woc/toolkit/dataset_build.h"
-#include "woc/toolkit/dataset_review.h"
-#include "woc/toolkit/importers.h"
-#include "woc/toolkit/manifest.h"
+#include "woc/runtime/base/error.h"
+#include "woc/toolkit/dataset/dataset_build.h"
+#include "woc/toolkit/dataset/dataset_review.h"
+#include "woc/toolkit/dataset/importers.h"
+#include "woc/toolkit/dataset/manifest.h"
 
 namespace woc::cli {
 namespace {

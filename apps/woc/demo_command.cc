@@ -3,9 +3,9 @@
 #include "option_checks.h"
 #include "shared_options.h"
 
-#include "woc/runtime/feature_extractor_factory.h"
-#include "woc/toolkit/demo.h"
-#include "woc/toolkit/synthetic_warehouse.h"
+#include "woc/runtime/features/feature_extractor_factory.h"
+#include "woc/toolkit/detection/synthetic_warehouse.h"
+#include "woc/toolkit/experiments/demo.h"
 
 namespace woc::cli {
 namespace {

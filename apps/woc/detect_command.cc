@@ -4,10 +4,10 @@
 #include "option_checks.h"
 #include "shared_options.h"
 
-#include "woc/runtime/bundle_obstacle_classifier.h"
-#include "woc/runtime/error.h"
-#include "woc/runtime/feature_extractor_factory.h"
-#include "woc/toolkit/detection_run.h"
+#include "woc/runtime/base/error.h"
+#include "woc/runtime/classification/bundle_obstacle_classifier.h"
+#include "woc/runtime/features/feature_extractor_factory.h"
+#include "woc/toolkit/detection/detection_run.h"
 
 namespace woc::cli {
 namespace {

@@ -2,8 +2,8 @@
 // paper's Acc column, precision / recall / F1, bootstrap intervals, as Markdown, CSV, JSON, PNG.
 #include "command.h"
 #include "option_checks.h"
-#include "woc/toolkit/evaluation.h"
-#include "woc/toolkit/report.h"
+#include "woc/toolkit/training/evaluation.h"
+#include "woc/toolkit/training/report.h"
 
 namespace woc::cli {
 namespace {

@@ -1,8 +1,8 @@
 // woc export: a verified copy of a trained model as the bundle a truck loads; `--check BUNDLE`
 // verifies one (every SHA-256 and dimension) without writing anything.
 #include "command.h"
-#include "woc/runtime/error.h"
-#include "woc/toolkit/bundle_export.h"
+#include "woc/runtime/base/error.h"
+#include "woc/toolkit/training/bundle_export.h"
 
 namespace woc::cli {
 namespace {

@@ -8,14 +8,14 @@
 #include "option_checks.h"
 #include "shared_options.h"
 
-#include "woc/runtime/error.h"
-#include "woc/runtime/feature_extractor_factory.h"
-#include "woc/runtime/threading.h"
-#include "woc/toolkit/atomic_file.h"
-#include "woc/toolkit/feature_cache.h"
-#include "woc/toolkit/feature_extraction.h"
-#include "woc/toolkit/int8_dataset_calibration.h"
-#include "woc/toolkit/recipe_set.h"
+#include "woc/runtime/base/error.h"
+#include "woc/runtime/base/threading.h"
+#include "woc/runtime/features/feature_extractor_factory.h"
+#include "woc/toolkit/features/feature_cache.h"
+#include "woc/toolkit/features/feature_extraction.h"
+#include "woc/toolkit/features/int8_dataset_calibration.h"
+#include "woc/toolkit/features/recipe_set.h"
+#include "woc/toolkit/support/atomic_file.h"
 
 namespace woc::cli {
 namespace {

@@ -2,7 +2,7 @@
 #include <CLI/Version.hpp>
 
 #include "command.h"
-#include "woc/toolkit/system_info.h"
+#include "woc/toolkit/support/system_info.h"
 
 namespace woc::cli {
 namespace {

@@ -5,8 +5,8 @@
 
 #include "option_checks.h"
 
-#include "woc/runtime/error.h"
-#include "woc/runtime/json_input.h"
+#include "woc/runtime/base/error.h"
+#include "woc/runtime/base/json_input.h"
 
 namespace woc::cli {
 namespace {

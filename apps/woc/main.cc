@@ -6,7 +6,7 @@
 
 #include "cli.h"
 
-#include "woc/toolkit/progress.h"
+#include "woc/toolkit/support/progress.h"
 
 namespace {
 

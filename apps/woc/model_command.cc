@@ -3,10 +3,10 @@
 #include "command.h"
 #include "option_checks.h"
 #include "shared_options.h"
-#include "woc/runtime/feature_extractor_factory.h"
-#include "woc/toolkit/atomic_file.h"
-#include "woc/toolkit/model_check.h"
-#include "woc/toolkit/model_fetch.h"
+#include "woc/runtime/features/feature_extractor_factory.h"
+#include "woc/toolkit/features/model_check.h"
+#include "woc/toolkit/features/model_fetch.h"
+#include "woc/toolkit/support/atomic_file.h"
 
 namespace woc::cli {
 namespace {

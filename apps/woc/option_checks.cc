@@ -6,8 +6,8 @@
 #include <nlohmann/json.hpp>
 #include <optional>
 
-#include "woc/runtime/error.h"
-#include "woc/runtime/json_input.h"
+#include "woc/runtime/base/error.h"
+#include "woc/runtime/base/json_input.h"
 
 namespace woc::cli {
 namespace {

@@ -5,8 +5,8 @@
 #include "option_checks.h"
 #include "shared_options.h"
 
-#include "woc/runtime/feature_extractor_factory.h"
-#include "woc/toolkit/reproduction.h"
+#include "woc/runtime/features/feature_extractor_factory.h"
+#include "woc/toolkit/experiments/reproduction.h"
 
 namespace woc::cli {
 namespace {

@@ -4,8 +4,8 @@
 #include <CLI/CLI.hpp>
 #include <optional>
 
-#include "woc/runtime/model_description.h"
-#include "woc/toolkit/image_dataset.h"
+#include "woc/runtime/features/model_description.h"
+#include "woc/toolkit/dataset/image_dataset.h"
 
 namespace woc::cli {
 

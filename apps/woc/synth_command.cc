@@ -2,7 +2,7 @@
 #include "command.h"
 #include "option_checks.h"
 
-#include "woc/toolkit/synthetic_warehouse.h"
+#include "woc/toolkit/detection/synthetic_warehouse.h"
 
 namespace woc::cli {
 namespace {

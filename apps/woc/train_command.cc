@@ -6,8 +6,8 @@
 #include "command.h"
 #include "option_checks.h"
 #include "shared_options.h"
-#include "woc/runtime/error.h"
-#include "woc/toolkit/bundle_export.h"
+#include "woc/runtime/base/error.h"
+#include "woc/toolkit/training/bundle_export.h"
 
 namespace woc::cli {
 namespace {

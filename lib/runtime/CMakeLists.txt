@@ -5,7 +5,7 @@ set(WOC_BUILD_INFO_CC "${CMAKE_CURRENT_BINARY_DIR}/generated/build_info.cc")
 add_custom_target(woc_build_info
   COMMAND "${CMAKE_COMMAND}"
           -DSOURCE_DIR=${PROJECT_SOURCE_DIR}
-          -DINPUT=${CMAKE_CURRENT_SOURCE_DIR}/src/build_info.cc.in
+          -DINPUT=${CMAKE_CURRENT_SOURCE_DIR}/src/base/build_info.cc.in
           -DOUTPUT=${WOC_BUILD_INFO_CC}
           -DWOC_VERSION=${PROJECT_VERSION}
           -DWOC_BUILD_TYPE=${CMAKE_BUILD_TYPE}
@@ -16,37 +16,44 @@ add_custom_target(woc_build_info
   VERBATIM)
 
 add_library(woc_runtime SHARED
-  src/bundle_obstacle_classifier.cc
-  src/camera.cc
-  src/depth_segmentation.cc
-  src/error.cc
-  src/ground_plane.cc
-  src/pipeline.cc
-  src/roi.cc
-  src/feature_extractor.cc
-  src/file_reading.cc
-  src/dnn_feature_extractor.cc
-  src/feature_extractor_factory.cc
-  src/feature_pooling.cc
-  src/hog_feature_extractor.cc
+  # base/: errors, logging, safe input, names, hashing, threads, build facts
+  src/base/error.cc
+  src/base/file_reading.cc
+  src/base/json_input.cc
+  src/base/log.cc
+  src/base/names.cc
+  src/base/sha256.cc
+  src/base/threading.cc
+  # geometry/: the camera, the floor plane, boxes into the image
+  src/geometry/camera.cc
+  src/geometry/ground_plane.cc
+  src/geometry/roi.cc
+  # perception/: obstacles from depth, plausible sizes, the per-frame pipeline, tracks
+  src/perception/depth_segmentation.cc
+  src/perception/pipeline.cc
+  src/perception/size_filter.cc
+  src/perception/tracker.cc
+  # features/: model descriptions, CNN / HOG feature extractors and their engines
+  src/features/dnn_feature_extractor.cc
+  src/features/feature_extractor.cc
+  src/features/feature_extractor_factory.cc
+  src/features/feature_pooling.cc
+  src/features/hog_feature_extractor.cc
+  src/features/int8_calibration.cc
+  src/features/model_description.cc
+  src/features/onednn_network.cc
+  # classification/: linear SVMs, the classifier, model bundles, the bundle-driven step
+  src/classification/bundle_obstacle_classifier.cc
+  src/classification/classifier.cc
+  src/classification/linear_classifier.cc
+  src/classification/model_bundle.cc
+  # internal/: support shared with the toolkit; never installed
   src/internal/assignment.cc
   src/internal/json_object_reader.cc
   src/internal/parallel.cc
   src/internal/stopwatch.cc
-  src/json_input.cc
-  src/model_description.cc
-  src/classifier.cc
-  src/linear_classifier.cc
-  src/log.cc
-  src/model_bundle.cc
-  src/names.cc
-  src/int8_calibration.cc
-  src/onednn_network.cc
-  src/sha256.cc
-  src/size_filter.cc
+  # what describes the whole runtime
   src/system_info.cc
-  src/threading.cc
-  src/tracker.cc
   "${WOC_BUILD_INFO_CC}"
 )
 add_library(woc::runtime ALIAS woc_runtime)

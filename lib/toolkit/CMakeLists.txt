@@ -2,50 +2,58 @@
 # Static: it is linked into the woc command and the tests, never shipped to a vehicle.
 
 add_library(woc_toolkit STATIC
-  src/atomic_file.cc
-  src/bundle_export.cc
-  src/csv_reader.cc
-  src/demo.cc
-  src/dataset_build.cc
-  src/dataset_dedupe.cc
-  src/dataset_folder.cc
-  src/dataset_images.cc
-  src/dataset_sources.cc
-  src/dataset_split.cc
-  src/dataset_summary.cc
-  src/dataset_review.cc
-  src/failure_reason.cc
-  src/fetch.cc
-  src/http_download.cc
-  src/image_check.cc
-  src/hamming_index.cc
-  src/perceptual_hash.cc
-  src/tar_reader.cc
-  src/evaluation.cc
-  src/feature_set.cc
-  src/importers.cc
-  src/manifest.cc
-  src/model_check.cc
-  src/model_fetch.cc
-  src/feature_cache.cc
-  src/feature_extraction.cc
-  src/int8_dataset_calibration.cc
-  src/feature_journal.cc
-  src/image_dataset.cc
-  src/progress.cc
-  src/report.cc
-  src/recipe_set.cc
-  src/reproduction.cc
-  src/svm_training.cc
-  src/detection_run.cc
-  src/recording.cc
-  src/synthetic_warehouse.cc
-  src/teach_in.cc
-  src/tracking_metrics.cc
-  src/system_info.cc
+  # support/: atomic writes, progress, downloads, archives, CSV, image checks
+  src/support/atomic_file.cc
+  src/support/csv_reader.cc
+  src/support/failure_reason.cc
+  src/support/http_download.cc
+  src/support/image_check.cc
+  src/support/progress.cc
+  src/support/system_info.cc
+  src/support/tar_reader.cc
+  # dataset/: manifests, importers, fetch, dedupe, split, review, dataset indexes
+  src/dataset/dataset_build.cc
+  src/dataset/dataset_dedupe.cc
+  src/dataset/dataset_folder.cc
+  src/dataset/dataset_images.cc
+  src/dataset/dataset_review.cc
+  src/dataset/dataset_sources.cc
+  src/dataset/dataset_split.cc
+  src/dataset/dataset_summary.cc
+  src/dataset/fetch.cc
+  src/dataset/hamming_index.cc
+  src/dataset/image_dataset.cc
+  src/dataset/importers.cc
+  src/dataset/manifest.cc
+  src/dataset/perceptual_hash.cc
+  # features/: feature extraction, caches, recipes, int8 calibration, model files
+  src/features/feature_cache.cc
+  src/features/feature_extraction.cc
+  src/features/feature_journal.cc
+  src/features/feature_set.cc
+  src/features/int8_dataset_calibration.cc
+  src/features/model_check.cc
+  src/features/model_fetch.cc
+  src/features/recipe_set.cc
+  # training/: SVM training, evaluation, reports, bundle export
+  src/training/bundle_export.cc
+  src/training/evaluation.cc
+  src/training/report.cc
+  src/training/svm_training.cc
+  # detection/: recordings, teach-in, detection runs, tracking metrics, synthetic drives
+  src/detection/detection_run.cc
+  src/detection/recording.cc
+  src/detection/synthetic_warehouse.cc
+  src/detection/teach_in.cc
+  src/detection/tracking_metrics.cc
+  # experiments/: the paper's tables and the demo
+  src/experiments/demo.cc
+  src/experiments/reproduction.cc
 )
 add_library(woc::toolkit ALIAS woc_toolkit)
 target_include_directories(woc_toolkit PUBLIC "${CMAKE_CURRENT_SOURCE_DIR}/include")
+# A room's private headers (e.g. "dataset/dataset_build_internal.h") are named from src/.
+target_include_directories(woc_toolkit PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}/src")
 target_link_libraries(woc_toolkit
   PUBLIC woc::runtime woc::synthetic opencv_ml
   PRIVATE hdf5::hdf5_cpp hdf5::hdf5 LIBSVM::LIBSVM CURL::libcurl pugixml::pugixml)

@@ -11,7 +11,7 @@
 
 #include "option_checks.h"
 #include "test_support.h"
-#include "woc/runtime/error.h"
+#include "woc/runtime/base/error.h"
 
 namespace woc::cli {
 namespace {

@@ -3,7 +3,7 @@
 #include <gtest/gtest.h>
 
 #include "test_support.h"
-#include "woc/toolkit/manifest.h"
+#include "woc/toolkit/dataset/manifest.h"
 
 namespace woc {
 namespace {

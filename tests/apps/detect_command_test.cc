@@ -9,12 +9,12 @@
 #include "test_support.h"
 #include "tiny_networks.h"
 
-#include "woc/runtime/camera.h"
-#include "woc/runtime/feature_extractor_factory.h"
-#include "woc/toolkit/atomic_file.h"
-#include "woc/toolkit/bundle_export.h"
-#include "woc/toolkit/recording.h"
+#include "woc/runtime/features/feature_extractor_factory.h"
+#include "woc/runtime/geometry/camera.h"
 #include "woc/synthetic/synthetic_scene.h"
+#include "woc/toolkit/detection/recording.h"
+#include "woc/toolkit/support/atomic_file.h"
+#include "woc/toolkit/training/bundle_export.h"
 
 namespace woc {
 namespace {

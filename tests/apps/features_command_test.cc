@@ -11,8 +11,8 @@
 #include "test_support.h"
 #include "tiny_networks.h"
 
-#include "woc/toolkit/atomic_file.h"
-#include "woc/toolkit/feature_cache.h"
+#include "woc/toolkit/features/feature_cache.h"
+#include "woc/toolkit/support/atomic_file.h"
 
 namespace woc {
 namespace {

@@ -10,7 +10,7 @@
 
 #include "test_support.h"
 
-#include "woc/toolkit/atomic_file.h"
+#include "woc/toolkit/support/atomic_file.h"
 
 namespace woc {
 namespace {

@@ -7,8 +7,8 @@
 #include "http_test_server.h"
 #include "test_support.h"
 #include "tiny_networks.h"
-#include "woc/runtime/file_reading.h"
-#include "woc/runtime/sha256.h"
+#include "woc/runtime/base/file_reading.h"
+#include "woc/runtime/base/sha256.h"
 
 namespace woc {
 namespace {

@@ -6,11 +6,11 @@
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 
-#include "../toolkit/generated_features.h"
+#include "generated_features.h"
 #include "test_support.h"
 
-#include "woc/toolkit/atomic_file.h"
-#include "woc/toolkit/feature_cache.h"
+#include "woc/toolkit/features/feature_cache.h"
+#include "woc/toolkit/support/atomic_file.h"
 
 namespace woc {
 namespace {

@@ -18,7 +18,7 @@
 #include "command.h"
 #include "test_support.h"
 
-#include "woc/runtime/file_reading.h"
+#include "woc/runtime/base/file_reading.h"
 
 namespace woc::cli {
 namespace {

@@ -6,7 +6,7 @@
 
 #include "test_support.h"
 
-#include "woc/runtime/file_reading.h"
+#include "woc/runtime/base/file_reading.h"
 
 namespace woc {
 namespace {

@@ -5,8 +5,8 @@
 #include <opencv2/core.hpp>
 
 #include "test_support.h"
-#include "woc/runtime/build_info.h"
-#include "woc/runtime/onednn_network.h"
+#include "woc/runtime/base/build_info.h"
+#include "woc/runtime/features/onednn_network.h"
 
 namespace woc {
 namespace {

@@ -11,21 +11,21 @@
 #include <utility>
 #include <vector>
 
-#include "woc/runtime/camera.h"
-#include "woc/runtime/error.h"
-#include "woc/runtime/json_input.h"
-#include "woc/runtime/model_bundle.h"
-#include "woc/runtime/model_description.h"
-#include "woc/runtime/sha256.h"
-#include "woc/runtime/size_filter.h"
-#include "woc/toolkit/csv_reader.h"
-#include "woc/toolkit/dataset_build.h"
-#include "woc/toolkit/fetch.h"
-#include "woc/toolkit/image_check.h"
-#include "woc/toolkit/image_dataset.h"
-#include "woc/toolkit/importers.h"
-#include "woc/toolkit/manifest.h"
-#include "woc/toolkit/recording.h"
+#include "woc/runtime/base/error.h"
+#include "woc/runtime/base/json_input.h"
+#include "woc/runtime/base/sha256.h"
+#include "woc/runtime/classification/model_bundle.h"
+#include "woc/runtime/features/model_description.h"
+#include "woc/runtime/geometry/camera.h"
+#include "woc/runtime/perception/size_filter.h"
+#include "woc/toolkit/dataset/dataset_build.h"
+#include "woc/toolkit/dataset/fetch.h"
+#include "woc/toolkit/dataset/image_dataset.h"
+#include "woc/toolkit/dataset/importers.h"
+#include "woc/toolkit/dataset/manifest.h"
+#include "woc/toolkit/detection/recording.h"
+#include "woc/toolkit/support/csv_reader.h"
+#include "woc/toolkit/support/image_check.h"
 
 namespace woc::fuzz {
 namespace {

@@ -15,11 +15,11 @@
 #include <string>
 #include <vector>
 
-#include "woc/runtime/camera.h"
-#include "woc/runtime/model_bundle.h"
-#include "woc/runtime/size_filter.h"
-#include "woc/toolkit/manifest.h"
-#include "woc/toolkit/recording.h"
+#include "woc/runtime/classification/model_bundle.h"
+#include "woc/runtime/geometry/camera.h"
+#include "woc/runtime/perception/size_filter.h"
+#include "woc/toolkit/dataset/manifest.h"
+#include "woc/toolkit/detection/recording.h"
 
 namespace woc::fuzz {
 

@@ -13,7 +13,7 @@ function(run)
 endfunction()
 
 run("${CMAKE_COMMAND}" --install "${BUILD_DIR}" --prefix "${prefix}" --component runtime)
-if(NOT EXISTS "${prefix}/include/woc/runtime/error.h")
+if(NOT EXISTS "${prefix}/include/woc/runtime/base/error.h")
   message(FATAL_ERROR "the runtime headers were not installed")
 endif()
 file(GLOB toolkit_files "${prefix}/include/woc/toolkit/*")

@@ -6,7 +6,7 @@
 #include <opencv2/core.hpp>
 #include <vector>
 
-#include "woc/runtime/model_description.h"
+#include "woc/runtime/features/model_description.h"
 
 namespace woc::testing {
 

@@ -6,7 +6,7 @@
 #include <string>
 #include <utility>
 
-#include "woc/runtime/error.h"
+#include "woc/runtime/base/error.h"
 
 namespace woc::testing {
 

@@ -9,7 +9,7 @@
 #include <sstream>
 #include <stdexcept>
 
-#include "woc/runtime/sha256.h"
+#include "woc/runtime/base/sha256.h"
 
 namespace woc::testing {
 namespace {

@@ -10,11 +10,11 @@
 #include <cstdlib>
 #include <string>
 
-#include "woc/runtime/build_info.h"
-#include "woc/runtime/json_input.h"
-#include "woc/runtime/model_description.h"
-#include "woc/runtime/onednn_network.h"
-#include "woc/runtime/threading.h"
+#include "woc/runtime/base/build_info.h"
+#include "woc/runtime/base/json_input.h"
+#include "woc/runtime/base/threading.h"
+#include "woc/runtime/features/model_description.h"
+#include "woc/runtime/features/onednn_network.h"
 
 namespace woc {
 namespace {

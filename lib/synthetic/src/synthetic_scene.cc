@@ -5,7 +5,7 @@
 #include <limits>
 #include <random>
 
-#include "woc/runtime/error.h"
+#include "woc/runtime/base/error.h"
 
 namespace woc {
 namespace {

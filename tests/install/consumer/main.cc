@@ -1,8 +1,8 @@
-// Links only woc::runtime, as a truck's software would, and uses its public API.
+// Links only woc::runtime, as a truck's software would, and uses its public API through the
+// umbrella header.
 #include <iostream>
 
-#include "woc/runtime/build_info.h"
-#include "woc/runtime/error.h"
+#include "woc/runtime.h"
 
 int main() {
   try {

@@ -4,7 +4,7 @@
 #include <cmath>
 #include <limits>
 
-#include "woc/runtime/error.h"
+#include "woc/runtime/base/error.h"
 
 namespace woc::internal {
 namespace {

@@ -3,7 +3,7 @@
 #include <algorithm>
 #include <cmath>
 
-#include "woc/runtime/json_input.h"
+#include "woc/runtime/base/json_input.h"
 
 namespace woc::internal {
 

@@ -8,7 +8,7 @@
 #include <thread>
 #include <vector>
 
-#include "woc/runtime/threading.h"
+#include "woc/runtime/base/threading.h"
 
 namespace woc::internal {
 namespace {

@@ -13,7 +13,7 @@
 #include <utility>
 #include <vector>
 
-#include "woc/runtime/error.h"
+#include "woc/runtime/base/error.h"
 
 namespace woc::internal {
 

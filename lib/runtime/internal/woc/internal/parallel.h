@@ -11,7 +11,7 @@ namespace woc::internal {
 // Runs body(i) for each i in [0, count) on up to `threads` threads and returns when all have
 // stopped.
 //
-// Threads: `threads` goes through ResolveThreadCount (woc/runtime/threading.h): 0 means all
+// Threads: `threads` goes through ResolveThreadCount (woc/runtime/base/threading.h): 0 means all
 // hardware threads, a negative count throws InputError. The loop uses min(threads, count)
 // threads, at least one, and the calling thread is one of them: threads == 1 runs everything on
 // the caller, and count == 0 starts nothing. If the system refuses to start a thread, the work

@@ -9,7 +9,7 @@
 #include <string>
 #include <vector>
 
-#include "woc/runtime/camera.h"
+#include "woc/runtime/geometry/camera.h"
 
 namespace woc {
 

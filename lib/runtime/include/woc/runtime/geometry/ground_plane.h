@@ -1,0 +1,90 @@
+// The floor: RANSAC plane fit for the teach-in, and the per-frame check that the camera has not
+// moved since.
+#pragma once
+
+#include <Eigen/Core>
+#include <cstddef>
+#include <cstdint>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "woc/runtime/geometry/camera.h"
+
+namespace woc {
+
+struct PlaneFitOptions {
+  // Each hypothesis scans every point, so more take minutes and gain nothing: even at a 10 %
+  // inlier share, 10,000 hypotheses miss the floor less than once in 10,000 fits.
+  static constexpr int kMaxIterations = 100000;
+
+  double inlier_threshold_m = 0.02;  // Largest point-to-plane distance of an inlier.
+  int iterations = 300;              // RANSAC hypotheses (three random points each), at most
+                                     // kMaxIterations.
+  double min_inlier_share = 0.3;     // Fail when the best plane explains fewer points than this.
+  uint64_t seed = 1;                 // Seed of the random sampling: same seed, same plane.
+
+  // Throws InputError naming the option when a value is out of range.
+  void Check() const;
+};
+
+struct PlaneFit {
+  GroundPlane plane;        // Unit normal oriented towards the origin (the camera) side.
+  size_t points = 0;        // Points offered.
+  size_t inliers = 0;       // Points within the inlier threshold of the refined plane.
+  double inlier_share = 0;  // inliers / points.
+  double rms_m = 0;         // Root mean square distance of the inliers to the plane.
+};
+
+// RANSAC over `points` (camera frame, metres), then a least-squares refit on the inliers (the
+// plane through their centroid along the smallest principal direction) and a second inlier pass.
+// The normal is oriented so the origin has a positive distance (offset_m >= 0).
+// Throws InputError when fewer than 3 points are given, the points are degenerate (collinear), or
+// the best plane's inlier share is below options.min_inlier_share (the message gives the share).
+PlaneFit FitPlane(const std::vector<Eigen::Vector3f>& points, const PlaneFitOptions& options);
+
+// Whether the taught-in floor still matches what the camera sees.
+enum class PlaneStatus {
+  kValid,         // Enough of the expected floor region lies on the plane.
+  kMoved,         // Too few points of the floor region lie on the plane: the sensor has moved.
+  kNoFloorInView  // Too few valid depth readings in the floor region to judge.
+};
+
+// "valid", "moved", "no_floor_in_view".
+std::string_view ToString(PlaneStatus status);
+// Parses ToString's values; throws InputError listing the valid values.
+PlaneStatus PlaneStatusFromString(std::string_view text);
+
+struct PlaneCheckOptions {
+  double min_range_m = 0.5;      // Floor region: nearest forward distance (vehicle x).
+  double max_range_m = 3.0;      // Floor region: farthest forward distance.
+  double half_width_m = 1.0;     // Floor region: lateral extent either side (|vehicle y|).
+  double near_plane_m = 0.05;    // A reading within this distance of the plane is floor.
+  double min_floor_share = 0.4;  // Share of floor-region readings on the plane below which the
+                                 // sensor is taken to have moved (obstacles lower it too).
+  int min_points = 200;          // Fewer valid readings in the region: kNoFloorInView.
+
+  // Throws InputError naming the option when a value is out of range.
+  void Check() const;
+};
+
+// The outcome of one frame's check.
+struct PlaneCheck {
+  PlaneStatus status = PlaneStatus::kNoFloorInView;
+  size_t region_points = 0;  // Valid readings whose pixel should see the floor region.
+  size_t floor_points = 0;   // Of those, readings within near_plane_m of the plane.
+  double floor_share = 0;    // floor_points / region_points (0 when there are none).
+};
+
+// Turns the counts of a frame into a PlaneCheck (status by the options' thresholds).
+PlaneCheck JudgePlaneCheck(size_t region_points,
+                           size_t floor_points,
+                           const PlaneCheckOptions& options);
+
+// Whether the ray from the camera centre along `ray_vehicle` (vehicle frame direction; the camera
+// centre at `camera_vehicle`) meets the floor (z = 0) inside the options' floor region.
+bool RayHitsFloorRegion(const Eigen::Vector3d& camera_vehicle,
+                        const Eigen::Vector3d& ray_vehicle,
+                        const PlaneCheckOptions& options);
+
+}  // namespace woc

@@ -1,0 +1,107 @@
+#include "woc/runtime/geometry/roi.h"
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <limits>
+#include <sstream>
+
+#include "woc/runtime/base/error.h"
+
+namespace woc {
+
+void RoiOptions::Check() const {
+  if (!(near_plane_m > 0) || !std::isfinite(near_plane_m)) {
+    throw InputError(ExpectedFound("a depth > 0 m", NumberText(near_plane_m)),
+                     {"", 0, "near_plane_m"});
+  }
+  if (border_margin_px < 0) {
+    throw InputError(ExpectedFound("a margin >= 0 pixels", std::to_string(border_margin_px)),
+                     {"", 0, "border_margin_px"});
+  }
+}
+
+Roi ProjectBoxToRgb(const Box3d& box_vehicle,
+                    const Calibration& calibration,
+                    const RoiOptions& options) {
+  const RigidTransform rgb_from_vehicle =
+      calibration.rgb_from_depth * calibration.vehicle_from_camera.Inverse();
+  std::array<Eigen::Vector3d, 8> corners;
+  bool any_behind = false;
+  bool any_in_front = false;
+  for (int i = 0; i < 8; ++i) {
+    corners[i] = rgb_from_vehicle * box_vehicle.Corner(i);
+    if (corners[i].z() < options.near_plane_m) {
+      any_behind = true;
+    } else {
+      any_in_front = true;
+    }
+  }
+  Roi roi;
+  roi.behind_camera = any_behind;
+  if (!any_in_front) return roi;
+
+  // The corners in front, plus where each edge crosses the near plane.
+  std::vector<Eigen::Vector3d> points;
+  points.reserve(20);
+  for (int i = 0; i < 8; ++i) {
+    if (corners[i].z() >= options.near_plane_m) points.push_back(corners[i]);
+  }
+  if (any_behind) {
+    for (int i = 0; i < 8; ++i) {
+      for (int bit = 1; bit < 8; bit <<= 1) {
+        const int j = i | bit;
+        if (j == i) continue;
+        const Eigen::Vector3d& a = corners[i];
+        const Eigen::Vector3d& b = corners[j];
+        const bool a_front = a.z() >= options.near_plane_m;
+        const bool b_front = b.z() >= options.near_plane_m;
+        if (a_front == b_front) continue;
+        const double t = (options.near_plane_m - a.z()) / (b.z() - a.z());
+        points.push_back(a + t * (b - a));
+      }
+    }
+  }
+
+  double min_u = std::numeric_limits<double>::infinity();
+  double min_v = min_u;
+  double max_u = -min_u;
+  double max_v = -min_u;
+  for (const Eigen::Vector3d& point : points) {
+    const std::optional<Eigen::Vector2d> pixel = calibration.rgb.Project(point);
+    if (!pixel) continue;
+    min_u = std::min(min_u, pixel->x());
+    max_u = std::max(max_u, pixel->x());
+    min_v = std::min(min_v, pixel->y());
+    max_v = std::max(max_v, pixel->y());
+  }
+  if (!(min_u <= max_u) || !(min_v <= max_v)) return roi;
+  roi.unclipped = cv::Rect2d(min_u, min_v, max_u - min_u, max_v - min_v);
+
+  // Pixel i covers [i - 0.5, i + 0.5): the window runs from the pixel of the smallest
+  // coordinate to the pixel of the largest one. Clamp in double before converting to int.
+  const int width = calibration.rgb.width;
+  const int height = calibration.rgb.height;
+  const double x0 = std::floor(std::clamp(min_u + 0.5, -1.0, static_cast<double>(width)));
+  const double x1 = std::floor(std::clamp(max_u + 0.5, -1.0, static_cast<double>(width)));
+  const double y0 = std::floor(std::clamp(min_v + 0.5, -1.0, static_cast<double>(height)));
+  const double y1 = std::floor(std::clamp(max_v + 0.5, -1.0, static_cast<double>(height)));
+  const cv::Rect whole(0, 0, width, height);
+  const cv::Rect window(static_cast<int>(x0),
+                        static_cast<int>(y0),
+                        static_cast<int>(x1 - x0) + 1,
+                        static_cast<int>(y1 - y0) + 1);
+  roi.rect = window & whole;
+  roi.visible = roi.rect.area() > 0;
+  if (!roi.visible) {
+    roi.rect = cv::Rect();
+    return roi;
+  }
+  const int margin = options.border_margin_px;
+  roi.at_border = roi.rect != window || roi.rect.x < margin || roi.rect.y < margin ||
+                  roi.rect.x + roi.rect.width > width - margin ||
+                  roi.rect.y + roi.rect.height > height - margin;
+  return roi;
+}
+
+}  // namespace woc

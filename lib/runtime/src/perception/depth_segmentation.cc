@@ -1,0 +1,349 @@
+#include "woc/runtime/perception/depth_segmentation.h"
+
+#include <algorithm>
+#include <bit>
+#include <cmath>
+#include <limits>
+#include <nanoflann.hpp>
+#include <sstream>
+
+#include "woc/runtime/base/error.h"
+
+namespace woc {
+namespace {
+
+// Cells either side of the vehicle origin; bounds the grid's memory (40 k cells by default).
+constexpr int kMaxCellsPerHalfSide = 1000;
+
+std::string DescribeMatType(const cv::Mat& mat) {
+  if (mat.empty()) return "an empty image";
+  const int depth = mat.depth();
+  const char* name = depth == CV_8U    ? "8-bit unsigned"
+                     : depth == CV_8S  ? "8-bit signed"
+                     : depth == CV_16U ? "16-bit unsigned"
+                     : depth == CV_16S ? "16-bit signed"
+                     : depth == CV_32S ? "32-bit integer"
+                     : depth == CV_32F ? "32-bit float"
+                                       : "64-bit float";
+  return std::string(name) + " with " + std::to_string(mat.channels()) + " channel(s)";
+}
+
+// One floor-plane column of the voxel grid.
+struct Cell {
+  uint32_t count = 0;  // Readings in the cell; 0 = untouched this frame.
+  float min_x = 0, max_x = 0, min_y = 0, max_y = 0, min_z = 0, max_z = 0;
+  float min_distance2 = 0;  // Smallest squared floor-plane distance of a reading.
+};
+
+// nanoflann's view of the occupied cells' centres.
+struct CellCentres {
+  std::vector<float> xy;  // x0, y0, x1, y1, ...
+
+  size_t kdtree_get_point_count() const { return xy.size() / 2; }
+  float kdtree_get_pt(size_t index, size_t dim) const { return xy[2 * index + dim]; }
+  template <class BoundingBox>
+  bool kdtree_get_bbox(BoundingBox&) const {
+    return false;
+  }
+};
+
+using CellTree = nanoflann::KDTreeSingleIndexAdaptor<
+    nanoflann::L2_Simple_Adaptor<float, CellCentres, float, uint32_t>,
+    CellCentres,
+    2,
+    uint32_t>;
+
+}  // namespace
+
+void SegmentationOptions::Check() const {
+  RequireOption(std::isfinite(ground_threshold_m) && ground_threshold_m >= 0,
+                "ground_threshold_m",
+                "a height >= 0 m",
+                ground_threshold_m);
+  RequireOption(std::isfinite(max_range_m) && max_range_m > 0,
+                "max_range_m",
+                "a distance > 0 m",
+                max_range_m);
+  RequireOption(std::isfinite(max_height_m) && max_height_m > ground_threshold_m,
+                "max_height_m",
+                "a height above ground_threshold_m",
+                max_height_m);
+  RequireOption(std::isfinite(voxel_size_m) && voxel_size_m > 0,
+                "voxel_size_m",
+                "a size > 0 m",
+                voxel_size_m);
+  RequireOption(max_range_m / voxel_size_m <= kMaxCellsPerHalfSide,
+                "voxel_size_m",
+                "at most " + std::to_string(kMaxCellsPerHalfSide) +
+                    " voxels across max_range_m (a larger voxel or a shorter range)",
+                voxel_size_m);
+  RequireOption(std::isfinite(cluster_radius_m) && cluster_radius_m > 0,
+                "cluster_radius_m",
+                "a radius > 0 m",
+                cluster_radius_m);
+  RequireOption(min_cluster_points >= 1, "min_cluster_points", "at least 1", min_cluster_points);
+  RequireOption(pixel_stride >= 1, "pixel_stride", "at least 1", pixel_stride);
+  RequireOption(min_cell_readings >= 1, "min_cell_readings", "at least 1", min_cell_readings);
+}
+
+void CheckDepthFrame(const cv::Mat& depth, int width, int height, const std::string& what) {
+  if (depth.empty() || depth.type() != CV_16UC1) {
+    throw InputError(
+        ExpectedFound("a 16-bit single-channel depth image (CV_16UC1)", DescribeMatType(depth)),
+        {"", 0, what});
+  }
+  if (depth.cols != width || depth.rows != height) {
+    throw InputError(ExpectedFound(std::to_string(width) + "x" + std::to_string(height) +
+                                       " pixels (the calibration's depth size)",
+                                   std::to_string(depth.cols) + "x" + std::to_string(depth.rows)),
+                     {"", 0, what});
+  }
+}
+
+struct DepthSegmenter::State {
+  Calibration calibration;
+  SegmentationOptions options;
+  PlaneCheckOptions plane_check;
+  int width = 0;
+  int height = 0;
+  float depth_per_unit_m = 0;
+  Eigen::Vector3f camera_vehicle;     // The camera centre in the vehicle frame.
+  std::vector<float> directions;      // Per pixel the vehicle-frame ray per metre of depth (xyz).
+  std::vector<uint8_t> floor_region;  // Per pixel: 1 when its ray should meet the floor region.
+
+  int cells_per_side = 0;
+  int z_bins = 0;
+  int words_per_cell = 0;
+  std::vector<Cell> cells;
+  std::vector<uint64_t> bins;     // Occupied height bins, words_per_cell per cell.
+  std::vector<uint32_t> touched;  // Cells occupied in this frame.
+
+  // Calls visit(x, y, z) for each kept reading; counts the plane check on the way.
+  template <class Visit>
+  void ForEachPoint(
+      const cv::Mat& depth, size_t& valid, size_t& region, size_t& floor, Visit&& visit) const {
+    const int stride = options.pixel_stride;
+    const float ground = static_cast<float>(options.ground_threshold_m);
+    const float top = static_cast<float>(options.max_height_m);
+    const float range2 = static_cast<float>(options.max_range_m * options.max_range_m);
+    const float near_plane = static_cast<float>(plane_check.near_plane_m);
+    const float tx = camera_vehicle.x(), ty = camera_vehicle.y(), tz = camera_vehicle.z();
+    for (int v = 0; v < height; v += stride) {
+      const uint16_t* row = depth.ptr<uint16_t>(v);
+      for (int u = 0; u < width; u += stride) {
+        const uint16_t raw = row[u];
+        if (raw == 0) continue;
+        ++valid;
+        const size_t index = static_cast<size_t>(v) * width + u;
+        const float d = raw * depth_per_unit_m;
+        const float* direction = &directions[3 * index];
+        const float x = tx + d * direction[0];
+        const float y = ty + d * direction[1];
+        const float z = tz + d * direction[2];
+        if (floor_region[index]) {
+          ++region;
+          if (std::abs(z) <= near_plane) ++floor;
+        }
+        // Written so that a NaN (from a degenerate ray) fails the test and is dropped.
+        if (!(z > ground && z <= top)) continue;
+        if (!(x * x + y * y <= range2)) continue;
+        visit(x, y, z);
+      }
+    }
+  }
+};
+
+DepthSegmenter::DepthSegmenter(const Calibration& calibration,
+                               SegmentationOptions options,
+                               PlaneCheckOptions plane_check)
+    : state_(std::make_unique<State>()) {
+  calibration.Check("calibration");
+  options.Check();
+  plane_check.Check();
+  State& s = *state_;
+  s.calibration = calibration;
+  s.options = options;
+  s.plane_check = plane_check;
+  s.width = calibration.depth.width;
+  s.height = calibration.depth.height;
+  s.depth_per_unit_m = static_cast<float>(1.0 / calibration.depth_scale_per_m);
+  const RigidTransform& vehicle_from_camera = calibration.vehicle_from_camera;
+  s.camera_vehicle = vehicle_from_camera.translation.cast<float>();
+
+  const cv::Mat rays = calibration.depth.UndistortedRays();
+  const size_t pixels = static_cast<size_t>(s.width) * s.height;
+  s.directions.resize(3 * pixels);
+  s.floor_region.assign(pixels, 0);
+  for (int v = 0; v < s.height; ++v) {
+    for (int u = 0; u < s.width; ++u) {
+      const cv::Vec2f ray = rays.at<cv::Vec2f>(v, u);
+      const Eigen::Vector3d direction =
+          vehicle_from_camera.rotation * Eigen::Vector3d(ray[0], ray[1], 1.0);
+      const size_t index = static_cast<size_t>(v) * s.width + u;
+      for (int k = 0; k < 3; ++k) s.directions[3 * index + k] = static_cast<float>(direction[k]);
+      s.floor_region[index] =
+          RayHitsFloorRegion(vehicle_from_camera.translation, direction, plane_check) ? 1 : 0;
+    }
+  }
+
+  s.cells_per_side = 2 * static_cast<int>(std::ceil(options.max_range_m / options.voxel_size_m));
+  s.z_bins = static_cast<int>(std::ceil(options.max_height_m / options.voxel_size_m)) + 1;
+  s.words_per_cell = (s.z_bins + 63) / 64;
+  s.cells.assign(static_cast<size_t>(s.cells_per_side) * s.cells_per_side, Cell{});
+  s.bins.assign(s.cells.size() * s.words_per_cell, 0);
+}
+
+DepthSegmenter::~DepthSegmenter() = default;
+DepthSegmenter::DepthSegmenter(DepthSegmenter&&) noexcept = default;
+DepthSegmenter& DepthSegmenter::operator=(DepthSegmenter&&) noexcept = default;
+
+const SegmentationOptions& DepthSegmenter::options() const { return state_->options; }
+
+std::vector<Eigen::Vector3f> DepthSegmenter::ObstaclePoints(const cv::Mat& depth) const {
+  const State& s = *state_;
+  CheckDepthFrame(depth, s.width, s.height, "depth frame");
+  std::vector<Eigen::Vector3f> points;
+  size_t valid = 0, region = 0, floor = 0;
+  s.ForEachPoint(depth, valid, region, floor, [&](float x, float y, float z) {
+    points.emplace_back(x, y, z);
+  });
+  return points;
+}
+
+SegmentationResult DepthSegmenter::Segment(const cv::Mat& depth) {
+  State& s = *state_;
+  CheckDepthFrame(depth, s.width, s.height, "depth frame");
+  SegmentationResult result;
+  SegmentationStats& stats = result.stats;
+
+  const float voxel = static_cast<float>(s.options.voxel_size_m);
+  const float inverse_voxel = 1.0f / voxel;
+  const float half_extent = static_cast<float>(s.cells_per_side / 2) * voxel;
+  const int n = s.cells_per_side;
+  const int words = s.words_per_cell;
+  size_t region = 0, floor = 0;
+  s.ForEachPoint(depth, stats.valid_readings, region, floor, [&](float x, float y, float z) {
+    ++stats.kept_points;
+    const int ix = std::min(static_cast<int>((x + half_extent) * inverse_voxel), n - 1);
+    const int iy = std::min(static_cast<int>((y + half_extent) * inverse_voxel), n - 1);
+    const uint32_t index = static_cast<uint32_t>(iy) * n + ix;
+    Cell& cell = s.cells[index];
+    const float distance2 = x * x + y * y;
+    if (cell.count == 0) {
+      s.touched.push_back(index);
+      cell = Cell{0, x, x, y, y, z, z, distance2};
+    } else {
+      cell.min_x = std::min(cell.min_x, x);
+      cell.max_x = std::max(cell.max_x, x);
+      cell.min_y = std::min(cell.min_y, y);
+      cell.max_y = std::max(cell.max_y, y);
+      cell.min_z = std::min(cell.min_z, z);
+      cell.max_z = std::max(cell.max_z, z);
+      cell.min_distance2 = std::min(cell.min_distance2, distance2);
+    }
+    ++cell.count;
+    const int bin = std::min(static_cast<int>(z * inverse_voxel), s.z_bins - 1);
+    s.bins[static_cast<size_t>(index) * words + bin / 64] |= uint64_t{1} << (bin % 64);
+  });
+  result.plane_check = JudgePlaneCheck(region, floor, s.plane_check);
+
+  // Reset the noise cells now; the others after clustering.
+  stats.cells = s.touched.size();
+  const uint32_t min_readings = static_cast<uint32_t>(s.options.min_cell_readings);
+  size_t kept_cells = 0;
+  for (const uint32_t index : s.touched) {
+    if (s.cells[index].count >= min_readings) {
+      s.touched[kept_cells++] = index;
+      continue;
+    }
+    s.cells[index].count = 0;
+    std::fill_n(&s.bins[static_cast<size_t>(index) * words], words, 0);
+  }
+  stats.noise_cells = stats.cells - kept_cells;
+  s.touched.resize(kept_cells);
+
+  // Cluster the occupied cells by a breadth-first radius search over their centres.
+  const size_t cell_count = s.touched.size();
+  CellCentres centres;
+  centres.xy.resize(2 * cell_count);
+  for (size_t i = 0; i < cell_count; ++i) {
+    const uint32_t index = s.touched[i];
+    centres.xy[2 * i] = (static_cast<float>(index % n) + 0.5f) * voxel - half_extent;
+    centres.xy[2 * i + 1] = (static_cast<float>(index / n) + 0.5f) * voxel - half_extent;
+  }
+  std::vector<int> labels(cell_count, -1);
+  int cluster_count = 0;
+  if (cell_count > 0) {
+    CellTree tree(2, centres, nanoflann::KDTreeSingleIndexAdaptorParams(16));
+    const float radius2 =
+        static_cast<float>(s.options.cluster_radius_m * s.options.cluster_radius_m);
+    const nanoflann::SearchParams search(32, 0, false);
+    std::vector<std::pair<uint32_t, float>> neighbours;
+    std::vector<uint32_t> queue;
+    for (size_t seed = 0; seed < cell_count; ++seed) {
+      if (labels[seed] >= 0) continue;
+      const int label = cluster_count++;
+      labels[seed] = label;
+      queue.assign(1, static_cast<uint32_t>(seed));
+      while (!queue.empty()) {
+        const uint32_t current = queue.back();
+        queue.pop_back();
+        tree.radiusSearch(&centres.xy[2 * current], radius2, neighbours, search);
+        for (const auto& [neighbour, distance2] : neighbours) {
+          if (labels[neighbour] < 0) {
+            labels[neighbour] = label;
+            queue.push_back(neighbour);
+          }
+        }
+      }
+    }
+  }
+
+  std::vector<Cluster> clusters(static_cast<size_t>(cluster_count));
+  std::vector<double> nearest2(clusters.size(), std::numeric_limits<double>::infinity());
+  for (size_t i = 0; i < cell_count; ++i) {
+    const uint32_t index = s.touched[i];
+    const Cell& cell = s.cells[index];
+    Cluster& cluster = clusters[static_cast<size_t>(labels[i])];
+    const Eigen::Vector3d low(cell.min_x, cell.min_y, cell.min_z);
+    const Eigen::Vector3d high(cell.max_x, cell.max_y, cell.max_z);
+    if (cluster.raw_point_count == 0) {
+      cluster.box.min = low;
+      cluster.box.max = high;
+    } else {
+      cluster.box.min = cluster.box.min.cwiseMin(low);
+      cluster.box.max = cluster.box.max.cwiseMax(high);
+    }
+    cluster.raw_point_count += cell.count;
+    uint64_t* cell_bins = &s.bins[static_cast<size_t>(index) * words];
+    for (int w = 0; w < words; ++w) {
+      cluster.point_count += static_cast<size_t>(std::popcount(cell_bins[w]));
+      cell_bins[w] = 0;
+    }
+    nearest2[static_cast<size_t>(labels[i])] =
+        std::min(nearest2[static_cast<size_t>(labels[i])], static_cast<double>(cell.min_distance2));
+    s.cells[index].count = 0;
+  }
+  s.touched.clear();
+
+  for (size_t c = 0; c < clusters.size(); ++c) {
+    Cluster& cluster = clusters[c];
+    stats.voxels += cluster.point_count;
+    if (cluster.point_count < static_cast<size_t>(s.options.min_cluster_points)) {
+      ++stats.small_clusters;
+      continue;
+    }
+    cluster.distance_m = std::sqrt(nearest2[c]);
+    const Eigen::Vector3d size = cluster.box.Size();
+    cluster.width_m = std::max(size.x(), size.y());
+    cluster.height_m = cluster.box.max.z();
+    result.clusters.push_back(cluster);
+  }
+  std::sort(result.clusters.begin(), result.clusters.end(), [](const Cluster& a, const Cluster& b) {
+    return a.distance_m < b.distance_m;
+  });
+  stats.clusters = result.clusters.size();
+  return result;
+}
+
+}  // namespace woc

@@ -1,0 +1,55 @@
+// Contact sheets for reviewing a built dataset by eye (`woc dataset review`): one HTML page per
+// class with a thumbnail per image, its id, split, source and crop box, and a link to the full
+// image. Where the source image is still at hand (the download cache, the local file or tar
+// member, verified by its SHA-256) the thumbnail shows the whole source with the crop drawn in.
+// Each page says how to reject an image: the exact line to add to the rejects file, which the
+// next `woc dataset fetch --rejects FILE` applies. Pages are plain HTML with a few lines of
+// JavaScript (ticking images collects their lines) and load nothing from the network.
+//
+//   OUT/index.html         the classes with their counts per split
+//   OUT/CLASS.html         the contact sheet of a class
+//   OUT/thumbs/CLASS/ID.jpg
+#pragma once
+
+#include <filesystem>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "woc/toolkit/support/progress.h"
+
+namespace woc {
+
+struct ReviewOptions {
+  std::filesystem::path out_dir;    // Where the pages go; "" = DATASET/review.
+  std::filesystem::path cache_dir;  // Download cache; "" = the one in DATASET/summary.json.
+  std::string rejects_file;         // Named on the pages; "" = the build's, else "rejects.txt".
+  int thumbnail_px = 200;           // Longer side of a thumbnail, pixels.
+
+  // Throws UsageError for a thumbnail size outside 16..2048.
+  void Check() const;
+};
+
+struct ReviewSummary {
+  std::filesystem::path out_dir;
+  std::filesystem::path index_page;
+  std::vector<std::filesystem::path> class_pages;
+  size_t images = 0;
+  size_t crops_on_source = 0;       // Crops drawn on their source image.
+  size_t crops_without_source = 0;  // Crops whose source is gone (the crop alone is shown).
+  double seconds = 0;
+
+  std::string BriefReport() const;
+  nlohmann::json ToJson() const;
+};
+
+// Writes the contact sheets of the dataset at `dataset` (its index.jsonl). Throws IoError when
+// the index cannot be read or the pages cannot be written, InputError naming the index and line
+// for a malformed record, CancelledError when `cancel` fires. `progress` gets a "thumbnails"
+// task.
+ReviewSummary WriteDatasetReview(const std::filesystem::path& dataset,
+                                 const ReviewOptions& options,
+                                 ProgressReporter* progress = nullptr,
+                                 const CancellationToken* cancel = nullptr);
+
+}  // namespace woc

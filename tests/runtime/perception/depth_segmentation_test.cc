@@ -1,0 +1,286 @@
+// Segmentation on generated depth frames (floor and boxes ray-cast by the synthetic scene
+// renderer) and on one real Kinect frame.
+#include "woc/runtime/perception/depth_segmentation.h"
+
+#include <cmath>
+#include <gtest/gtest.h>
+#include <iostream>
+#include <opencv2/imgcodecs.hpp>
+#include <random>
+
+#include "test_support.h"
+
+#include "woc/runtime/base/error.h"
+#include "woc/runtime/geometry/roi.h"
+#include "woc/synthetic/synthetic_scene.h"
+
+namespace woc {
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+
+SceneBox Box(double x, double y, double length, double width, double height, double yaw = 0) {
+  SceneBox box;
+  box.center_xy_m = Eigen::Vector2d(x, y);
+  box.size_m = Eigen::Vector3d(length, width, height);
+  box.yaw_rad = yaw;
+  return box;
+}
+
+DepthNoiseModel NoNoise() {
+  DepthNoiseModel noise;
+  noise.sigma_per_m2 = 0;
+  return noise;
+}
+
+// Area of the intersection of two boxes' floor-plane rectangles.
+double FootprintOverlap(const Box3d& a, const Box3d& b) {
+  const double dx = std::min(a.max.x(), b.max.x()) - std::max(a.min.x(), b.min.x());
+  const double dy = std::min(a.max.y(), b.max.y()) - std::max(a.min.y(), b.min.y());
+  return dx > 0 && dy > 0 ? dx * dy : 0;
+}
+
+Box3d Expanded(Box3d box, double margin) {
+  box.min -= Eigen::Vector3d::Constant(margin);
+  box.max += Eigen::Vector3d::Constant(margin);
+  return box;
+}
+
+TEST(DepthSegmentationTest, SeparatesObjectsPointSixApartAndJoinsPartsPointThreeApart) {
+  const Calibration calibration = MakeTruckCalibration(1.2, 15);
+  DepthSegmenter segmenter(calibration);
+  {
+    // Two people side by side at 3 m whose footprints are 0.6 m apart.
+    SyntheticScene scene;
+    scene.AddObject("human", Box(3.0, 0.55, 0.3, 0.5, 1.8));
+    scene.AddObject("human", Box(3.0, -0.55, 0.3, 0.5, 1.8));
+    const SegmentationResult result = segmenter.Segment(RenderScene(scene, calibration).depth);
+    ASSERT_EQ(result.clusters.size(), 2u);
+    EXPECT_LT(result.clusters[0].box.Center().y() * result.clusters[1].box.Center().y(), 0)
+        << "one cluster on either side";
+    const double gap = std::max(result.clusters[0].box.min.y(), result.clusters[1].box.min.y()) -
+                       std::min(result.clusters[0].box.max.y(), result.clusters[1].box.max.y());
+    EXPECT_NEAR(gap, 0.6, 0.03);
+  }
+  {
+    // Two parts of one object 0.3 m apart (e.g. the two stacks of a pallet) join.
+    SyntheticScene scene;
+    const int object = scene.AddObject("pallet", Box(3.0, 0.45, 0.8, 0.3, 0.7));
+    SceneBox part = Box(3.0, -0.15, 0.8, 0.3, 0.7);
+    part.object = object;
+    scene.boxes.push_back(part);
+    const SegmentationResult result = segmenter.Segment(RenderScene(scene, calibration).depth);
+    ASSERT_EQ(result.clusters.size(), 1u);
+    EXPECT_NEAR(result.clusters[0].width_m, 0.9, 0.05);
+  }
+}
+
+TEST(DepthSegmentationTest, EmptyFloorGivesNoClusterAndAValidPlane) {
+  const Calibration calibration = MakeTruckCalibration(1.2, 15);
+  DepthNoiseModel noise;
+  noise.sigma_per_m2 = 0.003;  // Twice a Kinect's: 7.5 cm at 5 m, still no floor cluster.
+  const RenderedFrame frame = RenderScene(SyntheticScene{}, calibration, noise);
+  DepthSegmenter segmenter(calibration);
+  const SegmentationResult result = segmenter.Segment(frame.depth);
+  EXPECT_TRUE(result.clusters.empty()) << result.clusters.size() << " clusters";
+  EXPECT_GT(result.stats.valid_readings, 100000u);
+  EXPECT_EQ(result.plane_check.status, PlaneStatus::kValid);
+  EXPECT_GT(result.plane_check.floor_share, 0.95);
+}
+
+TEST(DepthSegmentationTest, PlaneCheckWarnsWhenTheSensorHasMoved) {
+  // Calibrated at 15 degrees, but the camera now points 8 degrees lower.
+  const Calibration calibration = MakeTruckCalibration(1.2, 15);
+  const RenderedFrame frame =
+      RenderScene(SyntheticScene{}, MakeTruckCalibration(1.2, 23), NoNoise());
+  DepthSegmenter segmenter(calibration);
+  const SegmentationResult result = segmenter.Segment(frame.depth);
+  EXPECT_EQ(result.plane_check.status, PlaneStatus::kMoved)
+      << "floor share " << result.plane_check.floor_share;
+  // Looking at the sky: no floor readings at all.
+  SyntheticScene no_floor;
+  no_floor.floor = false;
+  const SegmentationResult empty =
+      segmenter.Segment(RenderScene(no_floor, calibration, NoNoise()).depth);
+  EXPECT_EQ(empty.plane_check.status, PlaneStatus::kNoFloorInView);
+}
+
+TEST(DepthSegmentationTest, CrowdedNoisySceneFindsEveryVisibleObjectAndNothingFromTheFloor) {
+  const CrowdedScene crowded = MakeCrowdedScene(3);
+  ASSERT_EQ(crowded.calibration.depth.fx, 335);
+  ASSERT_EQ(crowded.scene.objects.size(), 10u);
+  DepthNoiseModel noise;
+  noise.sigma_per_m2 = 0.0016;  // Kinect-like: 4 cm at 5 m (Khoshelham and Elberink 2012).
+  noise.seed = 5;
+  const RenderedFrame frame = RenderScene(crowded.scene, crowded.calibration, noise);
+  DepthSegmenter segmenter(crowded.calibration);
+  const SegmentationResult result = segmenter.Segment(frame.depth);
+  EXPECT_EQ(result.plane_check.status, PlaneStatus::kValid);
+
+  // An object counts as visible with at least 150 depth pixels above the floor threshold.
+  const size_t objects = crowded.scene.objects.size();
+  std::vector<int> visible_pixels(objects, 0);
+  for (int v = 0; v < frame.object.rows; ++v) {
+    for (int u = 0; u < frame.object.cols; ++u) {
+      const int id = frame.object.at<int32_t>(v, u);
+      if (id >= 0) ++visible_pixels[static_cast<size_t>(id)];
+    }
+  }
+  // Each cluster belongs to the object its footprint overlaps most.
+  std::vector<int> clusters_of(objects, 0);
+  std::vector<const Cluster*> cluster_of(objects, nullptr);
+  for (const Cluster& cluster : result.clusters) {
+    int best = -1;
+    double best_overlap = 0;
+    for (size_t o = 0; o < objects; ++o) {
+      const double overlap =
+          FootprintOverlap(Expanded(cluster.box, 0.01),
+                           Expanded(crowded.scene.ObjectBounds(static_cast<int>(o)), 0.15));
+      if (overlap > best_overlap) {
+        best_overlap = overlap;
+        best = static_cast<int>(o);
+      }
+    }
+    ASSERT_GE(best, 0) << "a cluster from the floor or nowhere at (" << cluster.box.Center().x()
+                       << ", " << cluster.box.Center().y() << ")";
+    ++clusters_of[static_cast<size_t>(best)];
+    cluster_of[static_cast<size_t>(best)] = &cluster;
+  }
+  size_t visible = 0, found = 0;
+  double center_error_sum = 0, height_error_sum = 0;
+  size_t height_samples = 0;
+  for (size_t o = 0; o < objects; ++o) {
+    if (visible_pixels[o] < 150) continue;
+    ++visible;
+    EXPECT_EQ(clusters_of[o], 1) << crowded.scene.objects[o].class_name << " " << o << " ("
+                                 << visible_pixels[o] << " pixels)";
+    if (clusters_of[o] != 1) continue;
+    ++found;
+    const Box3d truth = crowded.scene.ObjectBounds(static_cast<int>(o));
+    const Cluster& cluster = *cluster_of[o];
+    // The box of the seen surface lies inside the true box, up to noise.
+    const Box3d loose = Expanded(truth, 0.15);
+    EXPECT_TRUE((cluster.box.min.array() >= loose.min.array()).all() &&
+                (cluster.box.max.array() <= loose.max.array()).all())
+        << "object " << o;
+    center_error_sum += (cluster.box.Center() - truth.Center()).head<2>().norm();
+    // Heights are comparable where the top is in view (the image's top edge cuts tall ones).
+    if (ProjectBoxToRgb(truth, crowded.calibration).rect.y > 0) {
+      height_error_sum += std::abs(cluster.height_m - truth.max.z());
+      EXPECT_NEAR(cluster.height_m, truth.max.z(), 0.12) << "object " << o;
+      ++height_samples;
+    }
+  }
+  EXPECT_GE(visible, 9u) << "the scene should show (almost) all of its objects";
+  EXPECT_EQ(found, visible);
+  // The two people 0.6 m apart are two obstacles.
+  EXPECT_EQ(clusters_of[0], 1);
+  EXPECT_EQ(clusters_of[1], 1);
+  const double recall = static_cast<double>(found) / static_cast<double>(visible);
+  const double mean_center_error = found > 0 ? center_error_sum / found : 0;
+  const double mean_height_error = height_samples > 0 ? height_error_sum / height_samples : 0;
+  std::cout << "crowded scene: " << found << "/" << visible << " visible objects found (recall "
+            << recall << "), " << result.clusters.size() << " clusters; mean floor-plane "
+            << "centre error " << mean_center_error << " m (seen surface vs whole box), mean "
+            << "height error " << mean_height_error << " m over " << height_samples << "\n";
+  ::testing::Test::RecordProperty("recall", std::to_string(recall));
+  ::testing::Test::RecordProperty("mean_center_error_m", std::to_string(mean_center_error));
+  ::testing::Test::RecordProperty("mean_height_error_m", std::to_string(mean_height_error));
+  // Only the visible part is seen, so centres are off by up to half the depth of an object.
+  EXPECT_LT(mean_center_error, 0.5);
+  EXPECT_LT(mean_height_error, 0.08);
+}
+
+TEST(DepthSegmentationTest, RangeAndMinimumSizeDropObjects) {
+  const Calibration calibration = MakeTruckCalibration(1.2, 10);
+  SyntheticScene scene;
+  scene.AddObject("human", Box(3.0, 0.0, 0.3, 0.5, 1.7));
+  scene.AddObject("pallet", Box(6.0, -1.5, 1.0, 1.0, 1.0));  // Beyond r_m = 5 m.
+  scene.AddObject("box", Box(2.5, 1.0, 0.06, 0.06, 0.12));   // A few voxels only.
+  const cv::Mat depth = RenderScene(scene, calibration, NoNoise()).depth;
+  SegmentationOptions options;
+  options.min_cluster_points = 10;
+  DepthSegmenter segmenter(calibration, options);
+  SegmentationResult result = segmenter.Segment(depth);
+  ASSERT_EQ(result.clusters.size(), 1u);
+  EXPECT_NEAR(result.clusters[0].distance_m, 2.85, 0.03);
+  EXPECT_NEAR(result.clusters[0].height_m, 1.7, 0.03);
+  EXPECT_GE(result.stats.small_clusters, 1u);
+  options.max_range_m = 7;
+  options.min_cluster_points = 1;
+  DepthSegmenter wide(calibration, options);
+  const auto wide_result = wide.Segment(depth);
+  EXPECT_EQ(wide_result.clusters.size(), 3u);
+}
+
+TEST(DepthSegmentationTest, RefusesWrongDepthImagesAndOptions) {
+  const Calibration calibration = MakeTruckCalibration();
+  DepthSegmenter segmenter(calibration);
+  try {
+    segmenter.Segment(cv::Mat::zeros(480, 640, CV_8UC1));
+    ADD_FAILURE();
+  } catch (const InputError& error) {
+    EXPECT_NE(std::string(error.what()).find("16-bit"), std::string::npos) << error.what();
+    EXPECT_NE(std::string(error.what()).find("8-bit"), std::string::npos) << error.what();
+  }
+  try {
+    segmenter.Segment(cv::Mat::zeros(240, 320, CV_16UC1));
+    ADD_FAILURE();
+  } catch (const InputError& error) {
+    EXPECT_NE(std::string(error.what()).find("640x480"), std::string::npos) << error.what();
+    EXPECT_NE(std::string(error.what()).find("320x240"), std::string::npos) << error.what();
+  }
+  SegmentationOptions options;
+  options.cluster_radius_m = 0;
+  EXPECT_THROW(DepthSegmenter(calibration, options), InputError);
+  options = {};
+  options.voxel_size_m = 0.001;  // 5000 cells either side: too many.
+  EXPECT_THROW(DepthSegmenter(calibration, options), InputError);
+}
+
+// The real Kinect frame: an office desk, no floor necessarily in view and no labels. We give the
+// segmenter the pose of a hand-held camera 1.2 m above a floor, level, and check that it runs,
+// that the cluster count is plausible for a desk scene, and that every cluster's readings are
+// real ones: each cluster's box is spanned by valid depth pixels (no cluster from depth 0).
+TEST(DepthSegmentationTest, RealKinectFrameGivesPlausibleClusters) {
+  const auto realdata = testing::RealDataDir();
+  if (!realdata) GTEST_SKIP() << testing::RealDataMissingMessage();
+  const auto folder = *realdata / "rgbd" / "tum-office";
+  const cv::Mat depth = cv::imread((folder / "depth.png").string(), cv::IMREAD_UNCHANGED);
+  ASSERT_EQ(depth.type(), CV_16UC1);
+  Calibration calibration;
+  CameraIntrinsics camera{535.4, 539.2, 320.1, 247.6, 640, 480, {}};  // TUM freiburg3 (undistorted).
+  calibration.depth = camera;
+  calibration.rgb = camera;
+  calibration.depth_scale_per_m = 5000;
+  calibration.vehicle_from_camera.rotation << 0, 0, 1, -1, 0, 0, 0, -1, 0;
+  calibration.vehicle_from_camera.translation = Eigen::Vector3d(0, 0, 1.2);
+  DepthSegmenter segmenter(calibration);
+  const SegmentationResult result = segmenter.Segment(depth);
+  const size_t zero_pixels = static_cast<size_t>(cv::countNonZero(depth == 0));
+  EXPECT_EQ(result.stats.valid_readings, depth.total() - zero_pixels);
+  EXPECT_GT(zero_pixels, 0u) << "the frame has holes to test against";
+  EXPECT_GE(result.clusters.size(), 1u);
+  EXPECT_LE(result.clusters.size(), 30u);
+  // Every kept point comes from a valid reading: recount them from the valid pixels only.
+  size_t kept = 0;
+  for (const auto& point : segmenter.ObstaclePoints(depth)) {
+    EXPECT_TRUE(point.allFinite());
+    ++kept;
+  }
+  EXPECT_EQ(kept, result.stats.kept_points);
+  size_t clustered = 0;
+  for (const Cluster& cluster : result.clusters) {
+    clustered += cluster.raw_point_count;
+    EXPECT_GT(cluster.distance_m, 0.3) << "no cluster at the camera (depth 0 would be there)";
+    EXPECT_LE(cluster.distance_m, 5.0);
+    EXPECT_GE(cluster.point_count, 10u);
+  }
+  EXPECT_LE(clustered, result.stats.kept_points);
+  std::cout << "tum-office: " << result.stats.valid_readings << " valid readings, "
+            << result.stats.kept_points << " kept, " << result.stats.voxels << " voxels, "
+            << result.clusters.size() << " clusters\n";
+}
+
+}  // namespace
+}  // namespace woc
