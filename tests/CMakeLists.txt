@@ -3,7 +3,7 @@
 # for the packaged runtime. Helpers the tests share live in tests/support.
 # A runtime-only build (WOC_BUILD_TOOLKIT=OFF) runs the tests that need only woc::runtime.
 
-add_library(woc_test_support STATIC support/test_support.cc)
+add_library(woc_test_support STATIC support/test_support.cc support/child_process.cc)
 target_include_directories(woc_test_support PUBLIC "${CMAKE_CURRENT_SOURCE_DIR}/support")
 woc_set_warnings(woc_test_support)
 
@@ -30,6 +30,9 @@ woc_add_test(runtime/geometry/roi_test SOURCES runtime/geometry/roi_test.cc LIBS
 woc_add_test(runtime/classification/linear_classifier_test SOURCES runtime/classification/linear_classifier_test.cc LIBS woc::runtime)
 woc_add_test(runtime/classification/model_bundle_test SOURCES runtime/classification/model_bundle_test.cc LIBS woc::runtime)
 woc_add_test(runtime/classification/classifier_test SOURCES runtime/classification/classifier_test.cc LIBS woc::runtime)
+# The classifier the truck runs, so a vehicle-only build tests it too (bundles written by the runtime).
+woc_add_test(runtime/classification/bundle_obstacle_classifier_test
+             SOURCES runtime/classification/bundle_obstacle_classifier_test.cc LIBS woc_test_networks)
 woc_add_test(runtime/features/model_description_test SOURCES runtime/features/model_description_test.cc
              LIBS woc_test_networks)
 woc_add_test(runtime/features/dnn_feature_extractor_test SOURCES runtime/features/dnn_feature_extractor_test.cc
@@ -63,6 +66,11 @@ set_tests_properties(install/consumer_test PROPERTIES TIMEOUT 600)
 woc_add_test(runtime/perception/depth_segmentation_test SOURCES runtime/perception/depth_segmentation_test.cc
              LIBS woc::synthetic)
 woc_add_test(runtime/perception/pipeline_test SOURCES runtime/perception/pipeline_test.cc LIBS woc::synthetic)
+# The segmentation's phases one by one, through the runtime's private header (named from src/).
+woc_add_test(runtime/perception/depth_segmentation_phases_test
+             SOURCES runtime/perception/depth_segmentation_phases_test.cc LIBS woc::runtime)
+target_include_directories(runtime_perception_depth_segmentation_phases_test PRIVATE
+  "${PROJECT_SOURCE_DIR}/lib/runtime/src")
 
 # Everything below links woc::toolkit or runs the woc command.
 if(NOT WOC_BUILD_TOOLKIT)
@@ -74,10 +82,8 @@ add_library(woc_test_http STATIC support/http_test_server.cc)
 target_include_directories(woc_test_http PUBLIC "${CMAKE_CURRENT_SOURCE_DIR}/support")
 woc_set_warnings(woc_test_http)
 
-woc_add_test(runtime/classification/bundle_obstacle_classifier_test SOURCES runtime/classification/bundle_obstacle_classifier_test.cc
-             LIBS woc::toolkit woc_test_networks)
-
 woc_add_test(toolkit/support/atomic_file_test SOURCES toolkit/support/atomic_file_test.cc LIBS woc::toolkit)
+woc_add_test(toolkit/support/output_folder_test SOURCES toolkit/support/output_folder_test.cc LIBS woc::toolkit)
 woc_add_test(toolkit/dataset/manifest_test SOURCES toolkit/dataset/manifest_test.cc LIBS woc::toolkit)
 woc_add_test(toolkit/support/deep_json_test SOURCES toolkit/support/deep_json_test.cc LIBS woc::toolkit)
 woc_add_test(toolkit/dataset/importers_test SOURCES toolkit/dataset/importers_test.cc LIBS woc::toolkit)
@@ -89,6 +95,8 @@ woc_add_test(toolkit/parser_property_test
              SOURCES toolkit/parser_property_test.cc fuzz/parser_fuzz_entries.cc LIBS woc::toolkit)
 target_include_directories(toolkit_parser_property_test PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}/fuzz")
 woc_add_test(toolkit/support/progress_test SOURCES toolkit/support/progress_test.cc LIBS woc::toolkit)
+woc_add_test(toolkit/support/interrupt_handler_test SOURCES toolkit/support/interrupt_handler_test.cc
+             LIBS woc::toolkit)
 woc_add_test(toolkit/detection/recording_test SOURCES toolkit/detection/recording_test.cc LIBS woc::toolkit)
 woc_add_test(toolkit/detection/teach_in_test SOURCES toolkit/detection/teach_in_test.cc LIBS woc::toolkit)
 woc_add_test(toolkit/detection/detection_matching_test SOURCES toolkit/detection/detection_matching_test.cc
@@ -109,6 +117,8 @@ woc_add_test(toolkit/training/real_crops_training_test SOURCES toolkit/training/
 woc_add_test(toolkit/features/engine_equivalence_test SOURCES toolkit/features/engine_equivalence_test.cc
              LIBS woc::toolkit woc_test_networks)
 woc_add_test(toolkit/dataset/image_dataset_test SOURCES toolkit/dataset/image_dataset_test.cc LIBS woc::toolkit)
+woc_add_test(toolkit/dataset/dataset_index_stream_test SOURCES toolkit/dataset/dataset_index_stream_test.cc
+             LIBS woc::toolkit)
 woc_add_test(toolkit/support/csv_reader_test SOURCES toolkit/support/csv_reader_test.cc LIBS woc::toolkit)
 woc_add_test(toolkit/features/recipe_set_test SOURCES toolkit/features/recipe_set_test.cc
              LIBS woc::toolkit woc_test_networks)

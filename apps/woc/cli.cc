@@ -1,8 +1,10 @@
 #include "cli.h"
 
 #include <algorithm>
+#include <cerrno>
 #include <charconv>
 #include <cstdint>
+#include <cstring>
 #include <filesystem>
 #include <map>
 #include <opencv2/core.hpp>
@@ -15,6 +17,7 @@
 #include "option_checks.h"
 #include "woc/runtime/base/build_info.h"
 #include "woc/runtime/base/error.h"
+#include "woc/runtime/base/file_reading.h"
 #include "woc/runtime/base/log.h"
 #include "woc/runtime/base/threading.h"
 #include "woc/toolkit/support/progress.h"
@@ -45,15 +48,37 @@ struct FrontEnd {
 };
 
 // CLI11's own check of the file names neither the flag nor, for a missing file, the problem.
-void CheckConfigFile(const std::string& file) {
+// CLI11 then opens the file itself, which would block on a FIFO, so anything but a regular file
+// is refused here, and a file above the cap from its size, before a byte is read.
+std::string ConfigFileProblem(const std::string& file) {
   std::error_code error;
   const std::filesystem::file_status status = std::filesystem::status(file, error);
-  if (!std::filesystem::exists(status)) {
-    throw CLI::ValidationError("--config " + file, "no such file");
+  if (!std::filesystem::exists(status)) return "no such file";
+  if (std::filesystem::is_directory(status)) return "a folder, not a JSON file";
+  try {
+    RequireRegularInputFile(file);
+  } catch (const Error& failure) {
+    return failure.reason();
   }
-  if (std::filesystem::is_directory(status)) {
-    throw CLI::ValidationError("--config " + file, "a folder, not a JSON file");
+  const auto size = std::filesystem::file_size(file, error);
+  if (!error && size > static_cast<uintmax_t>(kMaxSettingsFileBytes)) {
+    return ExpectedFound("a file of at most " + std::to_string(kMaxSettingsFileBytes) + " bytes",
+                         std::to_string(size) + " bytes");
   }
+  return {};
+}
+
+void CheckConfigFile(const std::string& file) {
+  const std::string problem = ConfigFileProblem(file);
+  if (!problem.empty()) throw CLI::ValidationError("--config " + file, problem);
+}
+
+// The root's --config is hidden, so CLI11 would report a refusal under an empty name; an error
+// that is not a ValidationError passes CLI11's validation as it is, naming the flag.
+std::string CheckRootConfigFile(const std::string& file) {
+  const std::string problem = ConfigFileProblem(file);
+  if (!problem.empty()) throw CLI::ConversionError("--config " + file + ": " + problem);
+  return {};
 }
 
 void AddCommonOptions(FrontEnd& front, CLI::App& app) {
@@ -146,7 +171,7 @@ std::string CheckIntegerText(const CLI::Option& option, bool is_signed, std::str
     if (!value || !Fits(*value, range)) {
       return ExpectedFound("a decimal integer from " + std::to_string(range.min) + " to " +
                                std::to_string(range.max),
-                           text.empty() ? "nothing" : text);
+                           DescribeValue(text));
     }
   }
   text = (value->negative ? "-" : "") + std::to_string(value->magnitude);
@@ -166,6 +191,22 @@ void CheckIntegerOptions(CLI::App& app) {
   }
 }
 
+// CLI11 converts floating-point values with strtold, which also reads "0x10" (as 16), "inf" and
+// "nan": every such option accepts decimal text only. The check runs after the option's own,
+// whose message names the rule ("a rate in [1, 1000] Hz") and which refuse such text too.
+void CheckFloatOptions(CLI::App& app) {
+  for (CLI::Option* option : app.get_options()) {
+    const std::string type = option->get_type_name();
+    if (type.substr(0, type.find(':')) != "FLOAT") continue;
+    option->check(CLI::Validator(
+        [](std::string& text) -> std::string {
+          if (IsDecimalNumber(text)) return {};
+          return ExpectedFound("a decimal number", DescribeValue(text));
+        },
+        ""));
+  }
+}
+
 void AddCommand(FrontEnd& front, CLI::App& parent, const CommandSpec& spec,
                 std::vector<std::string> path) {
   path.push_back(spec.name);
@@ -175,6 +216,7 @@ void AddCommand(FrontEnd& front, CLI::App& parent, const CommandSpec& spec,
   Node node{app, spec.make ? spec.make() : nullptr, path};
   if (node.command) node.command->Configure(*app);
   CheckIntegerOptions(*app);
+  CheckFloatOptions(*app);
   if (!spec.children.empty()) app->require_subcommand(node.command ? 0 : 1, 1);
   front.nodes.push_back(std::move(node));
   for (const CommandSpec& child : spec.children) AddCommand(front, *app, child, path);
@@ -216,6 +258,35 @@ std::string OneLine(std::string text) {
   return text;
 }
 
+// A message as the terminal gets it: CLI11 and library messages quote values as given, so each
+// word that holds a control byte (an ESC would drive the terminal) or is very long (a 100 KB
+// value) becomes DescribeValue's short printable excerpt. Paths and words of normal length
+// stay as they are.
+std::string Printable(std::string_view text) {
+  constexpr size_t kLongestWord = 256;
+  std::string result;
+  size_t start = 0;
+  while (start <= text.size()) {
+    size_t end = text.find(' ', start);
+    if (end == std::string_view::npos) end = text.size();
+    const std::string_view word = text.substr(start, end - start);
+    // A library's message may have lines of its own; every other control byte is the input's.
+    const bool control = std::any_of(word.begin(), word.end(), [](char c) {
+      return (static_cast<unsigned char>(c) < 0x20 && c != '\n') || c == 0x7f;
+    });
+    if (!control && word.size() <= kLongestWord) {
+      result += word;
+    } else if (word.size() >= 2 && word.front() == '"' && word.back() == '"') {
+      result += DescribeValue(word.substr(1, word.size() - 2));  // Quoted once, not twice.
+    } else {
+      result += DescribeValue(word);
+    }
+    if (end < text.size()) result += ' ';
+    start = end + 1;
+  }
+  return result;
+}
+
 // The --config file being read: the command's, or the one given before the command.
 std::string ConfigFileName(FrontEnd& front) {
   if (!front.common.config_file.empty()) return front.common.config_file;
@@ -234,14 +305,15 @@ int ReportParseError(const std::vector<CommandSpec>& table, const std::vector<st
   // JsonConfig reports what is wrong in the file: an input error, like any file's.
   if (dynamic_cast<const CLI::ConfigError*>(&error) != nullptr ||
       dynamic_cast<const CLI::FileError*>(&error) != nullptr) {
-    err << CommandName(node) << ": error: --config " << ConfigFileName(front) << ": "
-        << OneLine(error.what()) << '\n';
+    err << CommandName(node) << ": error: --config " << Printable(ConfigFileName(front)) << ": "
+        << Printable(OneLine(error.what())) << '\n';
     return kExitFailure;
   }
-  std::string message = OneLine(error.what());
+  std::string message = Printable(OneLine(error.what()));
   const bool word_given = args.size() > 1 && !args[1].empty() && args[1][0] != '-';
   if (node == nullptr && word_given) {
-    message = "unknown command '" + args[1] + "' (commands: " + CommandList(table) + ")";
+    message = "unknown command '" + DescribeValue(args[1]) + "' (commands: " +
+              CommandList(table) + ")";
   }
   err << CommandName(node) << ": error: " << message << " (see '" << CommandName(node)
       << " --help')\n";
@@ -283,27 +355,74 @@ const CLI::Option* RefusedOption(const Error& error, const Node& node) {
   return OptionForField(node, context.record);
 }
 
+// True when `reason` quotes `value` as messages do: "5", '5', or "found 5" at its end.
+bool Quotes(const std::string& reason, const std::string& value) {
+  if (value.empty()) return false;
+  const std::string found = "found " + value;
+  return reason.find('"' + value + '"') != std::string::npos ||
+         reason.find('\'' + value + '\'') != std::string::npos ||
+         (reason.size() >= found.size() &&
+          reason.compare(reason.size() - found.size(), found.size(), found) == 0);
+}
+
+// For an error that names no file, line or field: the one option that the --config file set
+// and whose value the message quotes (a recipe the model lacks, a layer hog does not have), so
+// the file and key are named. Null when no option or more than one fits.
+const CLI::Option* ConfigOptionQuoted(FrontEnd& front, const Node& node, const Error& error) {
+  const ErrorContext& context = error.context();
+  if (!context.file.empty() || context.line != 0 || !context.record.empty()) return nullptr;
+  // An option given on the command line whose value the message quotes too makes it unclear.
+  const CLI::Option* quoted = nullptr;
+  for (const CLI::Option* option : node.app->get_options()) {
+    if (option->count() == 0) continue;
+    const auto& values = option->results();
+    const bool quotes = std::any_of(values.begin(), values.end(), [&](const std::string& value) {
+      return Quotes(error.reason(), value);
+    });
+    if (!quotes) continue;
+    if (quoted != nullptr || !front.config->KeyThatSet(*option)) return nullptr;
+    quoted = option;
+  }
+  return quoted;
+}
+
 // One rule for every value a Check() refuses: from the command line it is a usage error naming
 // the flag (exit 2), from --config an input error naming the file and key (exit 1), whichever
 // kind of error the library threw. Other errors keep their kind: UsageError 2, the rest 1.
 int ReportError(FrontEnd& front, const Node& node, const Error& error, std::ostream& err) {
   const std::string name = CommandName(&node);
   const CLI::Option* option = RefusedOption(error, node);
+  if (option == nullptr) option = ConfigOptionQuoted(front, node, error);
   const std::optional<std::string> key =
       option != nullptr ? front.config->KeyThatSet(*option) : std::nullopt;
   if (key) {
-    err << name << ": error: --config " << ConfigFileName(front) << ": key '" << *key
-        << "': " << error.reason() << '\n';
+    err << name << ": error: --config " << Printable(ConfigFileName(front)) << ": key '"
+        << DescribeValue(*key) << "': " << Printable(error.reason()) << '\n';
     return kExitFailure;
   }
   if (option != nullptr || dynamic_cast<const UsageError*>(&error) != nullptr) {
     const std::string text =
         option != nullptr ? option->get_name() + ": " + error.reason() : std::string(error.what());
-    err << name << ": error: " << text << " (see '" << name << " --help')\n";
+    err << name << ": error: " << Printable(text) << " (see '" << name << " --help')\n";
     return kExitUsage;
   }
-  err << name << ": error: " << error.what() << '\n';
+  err << name << ": error: " << Printable(error.what()) << '\n';
   if (front.common.verbose) err << "stack where the error was raised:\n" << error.Backtrace();
+  return kExitFailure;
+}
+
+// Any exception a command let out, as a message and an exit status.
+int ReportException(FrontEnd& front, const Node& node, const std::exception& error,
+                    std::ostream& err) {
+  if (const auto* woc_error = dynamic_cast<const Error*>(&error)) {
+    return ReportError(front, node, *woc_error, err);
+  }
+  const std::string name = CommandName(&node);
+  if (dynamic_cast<const cv::Exception*>(&error) != nullptr) {
+    err << name << ": error: OpenCV: " << Printable(OneLine(error.what())) << '\n';
+  } else {
+    err << name << ": error: " << Printable(error.what()) << '\n';
+  }
   return kExitFailure;
 }
 
@@ -336,18 +455,30 @@ int RunSelected(FrontEnd& front, Node& node, std::ostream& out, std::ostream& er
   } catch (const CancelledError& error) {
     err << name << ": " << error.what() << '\n';
     return InterruptedExitCode();
-  } catch (const Error& error) {
-    return ReportError(front, node, error, err);
-  } catch (const cv::Exception& error) {
-    err << name << ": error: OpenCV: " << OneLine(error.what()) << '\n';
-    return kExitFailure;
   } catch (const std::exception& error) {
-    err << name << ": error: " << error.what() << '\n';
-    return kExitFailure;
+    // A signal ends a blocking system call (EINTR), which surfaces as whatever error the step
+    // makes of it: the stop was asked for, and the status says so.
+    if (InterruptToken().IsCancelled()) {
+      err << name << ": interrupted (" << Printable(OneLine(error.what())) << ")\n";
+      return InterruptedExitCode();
+    }
+    return ReportException(front, node, error, err);
   } catch (...) {
     err << name << ": error: unknown exception\n";
     return kExitFailure;
   }
+}
+
+// A command's stdout may go to a full disk or a closed pipe: what it printed is then lost, and
+// a success status would hide that. The stream is flushed and checked once, at the end.
+int CheckOutputWritten(const std::string& name, int code, std::ostream& out, std::ostream& err) {
+  errno = 0;
+  out.flush();
+  if (out) return code;
+  const int saved = errno;
+  err << name << ": error: cannot write to standard output"
+      << (saved != 0 ? std::string(": ") + std::strerror(saved) : std::string()) << '\n';
+  return code == kExitSuccess || code == kExitPartialFailure ? kExitFailure : code;
 }
 
 }  // namespace
@@ -388,7 +519,7 @@ int RunWoc(const std::vector<CommandSpec>& table, const std::vector<std::string>
     front.root.allow_config_extras(CLI::config_extras_mode::error);
     front.root.set_config("--config", "", "Read options from a JSON file")
         ->group("")  // Hidden: users pass --config after the command.
-        ->check(CLI::ExistingFile);
+        ->check(CLI::Validator(CheckRootConfigFile, ""));
     for (const CommandSpec& spec : table) AddCommand(front, front.root, spec, {});
 
     std::vector<std::string> reversed(args.rbegin(), args.rend());
@@ -406,7 +537,8 @@ int RunWoc(const std::vector<CommandSpec>& table, const std::vector<std::string>
       err << "woc: error: no command given (commands: " << CommandList(table) << ")\n";
       return kExitUsage;
     }
-    return RunSelected(front, *node, out, err, err_is_terminal);
+    const int code = RunSelected(front, *node, out, err, err_is_terminal);
+    return CheckOutputWritten(CommandName(node), code, out, err);
   } catch (const std::exception& error) {
     err << "woc: error: " << error.what() << '\n';
     return kExitFailure;

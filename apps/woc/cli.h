@@ -12,6 +12,7 @@
 namespace woc::cli {
 
 // Runs `woc` with `args` (args[0] is the program name). Never throws; returns the exit status.
+// `out` is flushed and checked at the end: a failed write (a full disk) turns success into 1.
 int RunWoc(const std::vector<std::string>& args, std::ostream& out, std::ostream& err,
            bool err_is_terminal);
 

@@ -6,6 +6,7 @@
 
 #include "command.h"
 #include "option_checks.h"
+#include "shared_options.h"
 #include "woc/runtime/base/error.h"
 #include "woc/toolkit/dataset/dataset_build.h"
 #include "woc/toolkit/dataset/dataset_review.h"
@@ -62,7 +63,10 @@ class DatasetImportCommand : public Command {
     app.add_option("--boxes", imagenet_.boxes_dir, "Folder of ImageNet bounding-box XML files");
     app.add_flag("--boxes-only", imagenet_.boxes_only, "Keep only ImageNet images with a box");
     app.add_option("--license", license_, "Licence text for the records (default per format)");
-    app.add_option("--out", out_, "Manifest to write (JSON Lines)")->required();
+    app.add_option("--out", out_, "Manifest to write (JSON Lines)")
+        ->required()
+        ->check(NotEmpty("a manifest file to write"))
+        ->check(OutputFile());
   }
 
   int Run(Console& console) override {
@@ -153,13 +157,14 @@ class DatasetFetchCommand : public Command {
         ->check(CLI::ExistingFile);
     app.add_option("--out", options_.out_dir, "Dataset folder to build or update")
         ->required()
+        ->check(OutputFolderPath())
         ->type_name("DIR");
     app.add_option("--cache", options_.cache_dir,
                    "Download cache (default: OUT/../.cache, shared by the datasets beside OUT)")
         ->type_name("DIR");
     app.add_option("--rejects", options_.rejects_file,
                    "Rejects file: one id per line (and a reason) of images rejected on review")
-        ->check(CLI::ExistingFile)
+        ->check(RegularInputFile())
         ->type_name("FILE");
     FetchOptions& fetch = options_.fetch;
     app.add_flag("--offline", fetch.offline, "Build from the download cache only");
@@ -177,21 +182,10 @@ class DatasetFetchCommand : public Command {
     app.add_option("--per-host", fetch.max_per_host, "Downloads at once from one host")
         ->check(Between(1, 64, "a transfer count"))
         ->capture_default_str();
-    app.add_option("--connect-timeout", fetch.connect_timeout_seconds,
-                   "Seconds to wait for a host to accept a connection")
-        ->check(Above(0, "a time in seconds"))
-        ->capture_default_str();
-    app.add_option("--stall-timeout", fetch.stall_timeout_seconds,
-                   "Abort a download that receives less than 1 byte/s for this many seconds")
-        ->check(AtLeast(1, "a time in whole seconds"))
-        ->capture_default_str();
+    AddDownloadOptions(app, fetch);
     app.add_option("--timeout", fetch.transfer_timeout_seconds,
                    "Abort a download that takes longer than this many seconds")
         ->check(Above(0, "a time in seconds"))
-        ->capture_default_str();
-    app.add_option("--attempts", fetch.attempts,
-                   "Tries per URL for 429, 5xx and dropped connections")
-        ->check(AtLeast(1, "an attempt count"))
         ->capture_default_str();
     app.add_option("--backoff", fetch.backoff_seconds, "Seconds before the first retry (doubles)")
         ->check(AtLeast(0, "a time in seconds"))
@@ -276,7 +270,9 @@ class DatasetReviewCommand : public Command {
         ->required()
         ->check(CLI::ExistingDirectory);
     app.add_option("--out", options_.out_dir, "Folder of the pages (default: DATASET/review)")
+        ->check(OutputFolderPath())
         ->type_name("DIR");
+    AddForceOption(app, options_.force);
     app.add_option("--cache", options_.cache_dir,
                    "Download cache with the source images (default: the build's)")
         ->type_name("DIR");

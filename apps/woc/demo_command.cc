@@ -14,7 +14,9 @@ class DemoCommand : public Command {
  public:
   void Configure(CLI::App& app) override {
     app.add_option("--out", options_.out_dir, "Folder for everything the demo makes")
+        ->check(OutputFolderPath())
         ->capture_default_str();
+    AddForceOption(app, options_.force);
     app.add_option("--model",
                    options_.feature_model,
                    "Feature model (default: caffenet or tiny-darknet when their files are "

@@ -18,8 +18,8 @@ class DetectCommand : public Command {
     app.add_option("recording", recording_, "Recording folder (TUM layout with calibration.json)")
         ->required()
         ->check(CLI::ExistingDirectory);
-    app.add_option("--out", out_, "Output folder (frames/, annotated/, crops/, summary.json)")
-        ->required();
+    AddOutFolderOption(app, out_, "Output folder (frames/, annotated/, crops/, summary.json)");
+    AddForceOption(app, options_.force);
     app.add_option(
            "--max-frames", options_.max_frames, "Process at most this many frames (0 = all)")
         ->check(AtLeast(0, "a frame count % (0 = all)"))
@@ -74,7 +74,7 @@ class DetectCommand : public Command {
     app.add_option("--size-table",
                    size_table_,
                    "Size table JSON (default: the bundle's with --model, else the paper's Table 1)")
-        ->check(CLI::ExistingFile);
+        ->check(RegularInputFile());
     app.add_option("--model",
                    model_,
                    "Model bundle (woc export) that classifies each obstacle; without it only "
@@ -134,6 +134,9 @@ class DetectCommand : public Command {
       }
     }
     if (track_) options_.pipeline.tracking = tracker_;
+    options_.Check();
+    // The folder first: a refusal comes before the bundle's network is loaded.
+    OutputFolder out(out_, DetectionFolderOptions(recording_, options_, {{model_}, {size_table_}}));
     std::shared_ptr<BundleObstacleClassifier> classifier;
     if (!model_.empty()) {
       classifier = BundleObstacleClassifier::Load(model_,
@@ -148,7 +151,7 @@ class DetectCommand : public Command {
     const Recording recording = Recording::Open(recording_, recording_options_);
     auto progress = console.MakeProgress();
     const DetectionSummary summary =
-        RunDetection(recording, out_, options_, classifier, progress.get(), &InterruptToken());
+        RunDetection(recording, out, options_, classifier, progress.get(), &InterruptToken());
     console.out() << summary.BriefReport();
     return ExitStatusOf(summary);
   }

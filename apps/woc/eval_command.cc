@@ -2,6 +2,8 @@
 // paper's Acc column, precision / recall / F1, bootstrap intervals, as Markdown, CSV, JSON, PNG.
 #include "command.h"
 #include "option_checks.h"
+#include "shared_options.h"
+#include "woc/toolkit/support/output_folder.h"
 #include "woc/toolkit/training/evaluation.h"
 #include "woc/toolkit/training/report.h"
 
@@ -17,7 +19,8 @@ class EvalCommand : public Command {
     app.add_option("cache", cache_, "Feature cache (HDF5) of the same features")
         ->required()
         ->check(CLI::ExistingFile);
-    app.add_option("--out", out_, "Report folder to write")->required();
+    AddOutFolderOption(app, out_, "Report folder to write");
+    AddForceOption(app, force_);
     app.add_option("--split", options_.split, "Split to evaluate")
         ->check(NotEmpty("a split name (e.g. test)"))
         ->capture_default_str();
@@ -33,8 +36,19 @@ class EvalCommand : public Command {
 
   int Run(Console& console) override {
     options_.Check();
+    OutputFolderOptions where;
+    where.command = "eval";
+    where.force = force_;
+    where.inputs = {{model_}, {cache_}};
+    where.expected_files = {
+        EvaluationReportFiles::kMarkdown,       EvaluationReportFiles::kJson,
+        EvaluationReportFiles::kConfusionCsv,   EvaluationReportFiles::kMetricsCsv,
+        EvaluationReportFiles::kPredictionsCsv, EvaluationReportFiles::kHeatmapPng};
+    OutputFolder out(out_, where);
     const ModelEvaluation evaluation = EvaluateModelOnCache(model_, cache_, options_);
-    const auto files = WriteEvaluationReport(evaluation, out_);
+    for (const std::string& name : where.expected_files) out.Claim(name);
+    const auto files = WriteEvaluationReport(evaluation, out.path());
+    out.Finish();
     console.out() << evaluation.result.BriefReport() << "report written to " << out_ << " (";
     for (size_t i = 0; i < files.size(); ++i) {
       console.out() << (i ? ", " : "") << files[i].filename().string();
@@ -47,6 +61,7 @@ class EvalCommand : public Command {
   std::string model_;
   std::string cache_;
   std::string out_;
+  bool force_ = false;
   EvaluationOptions options_;
 };
 

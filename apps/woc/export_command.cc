@@ -1,6 +1,8 @@
 // woc export: a verified copy of a trained model as the bundle a truck loads; `--check BUNDLE`
 // verifies one (every SHA-256 and dimension) without writing anything.
 #include "command.h"
+#include "option_checks.h"
+#include "shared_options.h"
 #include "woc/runtime/base/error.h"
 #include "woc/toolkit/training/bundle_export.h"
 
@@ -11,10 +13,12 @@ class ExportCommand : public Command {
  public:
   void Configure(CLI::App& app) override {
     app.add_option("model", model_, "Trained model folder (woc train --out)");
-    app.add_option("--out", out_, "Bundle folder to write");
+    AddOutFolderOption(app, out_, "Bundle folder to write", /*required=*/false);
+    AddForceOption(app, options_.force);
     app.add_option("--size-table", options_.size_table,
                    "Size table JSON to put in the bundle (default: the model's, Table 1)")
-        ->type_name("FILE.json");
+        ->type_name("FILE.json")
+        ->check(RegularInputFile());
     app.add_option("--check", check_, "Only verify this bundle and describe it")
         ->type_name("BUNDLE");
     app.add_flag("--json", json_, "Print the description as JSON");
@@ -23,8 +27,9 @@ class ExportCommand : public Command {
   int Run(Console& console) override {
     BundleDescription description;
     if (!check_.empty()) {
-      if (!model_.empty() || !out_.empty() || !options_.size_table.empty()) {
-        throw UsageError("--check verifies a bundle; it takes no MODEL, --out or --size-table");
+      if (!model_.empty() || !out_.empty() || !options_.size_table.empty() || options_.force) {
+        throw UsageError(
+            "--check verifies a bundle; it takes no MODEL, --out, --size-table or --force");
       }
       description = CheckModelBundle(check_);
     } else {

@@ -52,7 +52,8 @@ class FeaturesCommand : public Command {
   void Configure(CLI::App& app) override {
     app.add_option(
         "dataset", dataset_, "Dataset folder: index.jsonl, ROOT/CLASS/* or ROOT/SPLIT/CLASS/*");
-    app.add_option("--out", output_, "Feature cache to create or bring up to date (HDF5)");
+    app.add_option("--out", output_, "Feature cache to create or bring up to date (HDF5)")
+        ->check(OutputFile());
     app.add_option(
            "--model", extractor_.model, "Model description name in the model search path, or hog")
         ->check(NotEmpty("a model name"))
@@ -102,7 +103,8 @@ class FeaturesCommand : public Command {
                    "CSV giving each image its source photo, so cross-validation keeps a photo's "
                    "crops in one fold: a \"path\" column (relative to the CSV's folder) and a "
                    "\"group\" or \"photo\" column")
-        ->type_name("FILE.csv");
+        ->type_name("FILE.csv")
+        ->check(RegularInputFile());
     AddAugmentOption(app, options_.dataset_options.augmentation,
                      "Also compute each image's mirror image (flip: rows \"<id>#flip\" in the "
                      "image's group), extra training rows for woc train --augment flip; a cache "
@@ -128,7 +130,8 @@ class FeaturesCommand : public Command {
     app.add_option("--summary",
                    summary_path_,
                    "Write the full summary as JSON here (default: CACHE.h5.summary.json)")
-        ->type_name("FILE.json");
+        ->type_name("FILE.json")
+        ->check(OutputFile());
   }
 
   int Run(Console& console) override {
@@ -225,15 +228,29 @@ class FeaturesInfoCommand : public Command {
 class FeaturesMergeCommand : public Command {
  public:
   void Configure(CLI::App& app) override {
-    app.add_option("output", output_, "Merged cache to write")->required();
+    app.add_option("--out", output_, "Merged cache to write: a new file, or a cache of the same "
+                                     "features to replace (never one of the inputs)")
+        ->type_name("CACHE.h5")
+        ->check(OutputFile());
     app.add_option("inputs", inputs_, "Caches to merge, e.g. the shards of one dataset")
         ->required();
-    app.add_option("--deflate", options_.deflate_level, "Compression level (0 = none)")
+    app.add_flag("--force",
+                 options_.replace_other_output,
+                 "Replace an --out file that is not a cache of the same features");
+    app.add_option("--deflate", options_.write.deflate_level, "Compression level (0 = none)")
         ->check(Between(0, 9, "a deflate level"))
         ->capture_default_str();
   }
 
   int Run(Console& console) override {
+    // The output once came first among the caches, so a forgotten output name made the first
+    // shard the output; a merge now names its output with --out and nothing else.
+    if (output_.empty()) {
+      throw UsageError(ExpectedFound(
+          "the output as --out CACHE.h5 (woc features merge --out features.h5 part-*.h5; every "
+          "positional argument is an input)",
+          "no --out"));
+    }
     const FeatureCacheMergeSummary summary = MergeFeatureCaches(inputs_, output_, options_);
     console.out() << "merged " << summary.inputs.size() << " caches (" << summary.rows_read
                   << " rows, " << summary.rows_duplicate << " duplicates) into "
@@ -245,7 +262,7 @@ class FeaturesMergeCommand : public Command {
  private:
   std::string output_;
   std::vector<std::filesystem::path> inputs_;
-  FeatureCacheWriteOptions options_;
+  FeatureCacheMergeOptions options_;
 };
 
 }  // namespace

@@ -1,11 +1,12 @@
 #include "json_config.h"
 
-#include <iterator>
+#include <istream>
 #include <nlohmann/json.hpp>
 
 #include "option_checks.h"
 
 #include "woc/runtime/base/error.h"
+#include "woc/runtime/base/file_reading.h"
 #include "woc/runtime/base/json_input.h"
 
 namespace woc::cli {
@@ -29,6 +30,23 @@ std::vector<std::string> Inputs(const std::string& key, const nlohmann::json& va
     inputs.push_back(ScalarToString(key, value));
   }
   return inputs;
+}
+
+// The file's text, at most kMaxSettingsFileBytes: the front end checked the file's size before
+// CLI11 opened it, and the cap holds while reading too, should the size have lied.
+std::string ReadBounded(std::istream& input) {
+  std::string text;
+  char chunk[1 << 16];
+  while (input.read(chunk, sizeof(chunk)) || input.gcount() > 0) {
+    text.append(chunk, static_cast<size_t>(input.gcount()));
+    if (static_cast<int64_t>(text.size()) > kMaxSettingsFileBytes) {
+      throw CLI::ConfigError(
+          ExpectedFound("a file of at most " + std::to_string(kMaxSettingsFileBytes) + " bytes",
+                        "more than that"));
+    }
+  }
+  if (input.bad()) throw CLI::ConfigError("cannot read the file");
+  return text;
 }
 
 // The option a key names, found as CLI11 finds a command-line name: a long option, a
@@ -101,8 +119,7 @@ std::string JsonConfig::to_config(const CLI::App* app,
 std::vector<CLI::ConfigItem> JsonConfig::from_config(std::istream& input) const {
   nlohmann::json document;
   try {
-    const std::string text(std::istreambuf_iterator<char>(input), {});
-    document = ParseJson(text, {});
+    document = ParseJson(ReadBounded(input), {});
   } catch (const InputError& error) {
     throw CLI::ConfigError(error.reason());
   }

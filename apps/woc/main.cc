@@ -1,3 +1,4 @@
+#include <csignal>
 #include <cstdlib>
 #include <iostream>
 #include <string>
@@ -27,6 +28,9 @@ void RestartWithShortOpenMpSpin(char** argv) {
 int main(int argc, char** argv) {
   RestartWithShortOpenMpSpin(argv);
   woc::InstallInterruptHandler();
+  // Beyond `ulimit -f` a write would end the process with SIGXFSZ; ignored, it fails with EFBIG
+  // and ends as an I/O error naming the file, with the temporary removed.
+  std::signal(SIGXFSZ, SIG_IGN);
   const std::vector<std::string> args(argv, argv + argc);
   return woc::cli::RunWoc(args, std::cout, std::cerr, ::isatty(STDERR_FILENO) != 0);
 }

@@ -22,7 +22,8 @@ void AddModelDirOption(CLI::App& app, std::vector<std::string>& model_dirs) {
 void AddSummaryOptions(CLI::App& app, bool& json, std::string& summary_path) {
   app.add_flag("--json", json, "Print the full summary as JSON instead of the brief report");
   app.add_option("--summary", summary_path, "Also write the full summary as JSON here")
-      ->type_name("FILE.json");
+      ->type_name("FILE.json")
+      ->check(OutputFile());
 }
 
 template <typename Summary>
@@ -64,23 +65,14 @@ class ModelFetchCommand : public Command {
  public:
   void Configure(CLI::App& app) override {
     app.add_option("name", name_, "Model description name, e.g. caffenet")->required();
-    app.add_option("--out", out_, "Folder to download the files into")->capture_default_str();
+    app.add_option("--out", out_, "Folder to download the files into")
+        ->check(OutputFolderPath())
+        ->capture_default_str();
     AddModelDirOption(app, model_dirs_);
     app.add_option("--alternative", options_.alternative,
                    "Fetch the files of this alternative of the description (e.g. onnx) instead of "
                    "the primary ones");
-    app.add_option("--connect-timeout", options_.connect_timeout_seconds,
-                   "Give up on a host that does not answer within this time (s)")
-        ->check(Between(1, 3600, "a time in seconds"))
-        ->capture_default_str();
-    app.add_option("--stall-timeout", options_.stall_timeout_seconds,
-                   "Give up on a transfer that receives nothing for this long (s)")
-        ->check(Between(1, 3600, "a time in seconds"))
-        ->capture_default_str();
-    app.add_option("--attempts", options_.attempts,
-                   "Tries per file; each retry resumes the partial download")
-        ->check(Between(1, 100, "an attempt count"))
-        ->capture_default_str();
+    AddDownloadOptions(app, options_);
     AddSummaryOptions(app, json_, summary_path_);
   }
 

@@ -3,11 +3,14 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
+#include <filesystem>
 #include <nlohmann/json.hpp>
 #include <optional>
 
 #include "woc/runtime/base/error.h"
+#include "woc/runtime/base/file_reading.h"
 #include "woc/runtime/base/json_input.h"
+#include "woc/toolkit/support/atomic_file.h"
 
 namespace woc::cli {
 namespace {
@@ -15,7 +18,7 @@ namespace {
 // Integer options have been through the front end's decimal check already; what is left to
 // read is a finite number, which "nan", "inf" and "2x" are not.
 std::optional<double> ParseNumber(const std::string& text) {
-  if (text.empty()) return std::nullopt;
+  if (!IsDecimalNumber(text)) return std::nullopt;
   char* end = nullptr;
   const double value = std::strtod(text.c_str(), &end);
   if (end != text.c_str() + text.size() || !std::isfinite(value)) return std::nullopt;
@@ -52,6 +55,59 @@ std::string DescribeValue(std::string_view text) {
   for (const char c : text) printable = printable && c > ' ' && c < 127;
   if (printable) return std::string(text);
   return DescribeJson(nlohmann::json(std::string(text)));
+}
+
+bool IsDecimalNumber(std::string_view text) {
+  size_t at = 0;
+  const auto digits = [&] {
+    const size_t begin = at;
+    while (at < text.size() && text[at] >= '0' && text[at] <= '9') ++at;
+    return at - begin;
+  };
+  if (at < text.size() && (text[at] == '+' || text[at] == '-')) ++at;
+  size_t mantissa = digits();
+  if (at < text.size() && text[at] == '.') {
+    ++at;
+    mantissa += digits();
+  }
+  if (mantissa == 0) return false;
+  if (at < text.size() && (text[at] == 'e' || text[at] == 'E')) {
+    ++at;
+    if (at < text.size() && (text[at] == '+' || text[at] == '-')) ++at;
+    if (digits() == 0) return false;
+  }
+  return at == text.size();
+}
+
+CLI::Validator OutputFile() {
+  return CLI::Validator(
+      [](const std::string& text) -> std::string {
+        if (text.empty()) return ExpectedFound("a file path", "nothing");
+        try {
+          RequireWritableFileTarget(text, "the output file");
+        } catch (const Error& error) {
+          return error.what();
+        }
+        return {};
+      },
+      "");
+}
+
+CLI::Validator RegularInputFile() {
+  return CLI::Validator(
+      [](const std::string& text) -> std::string {
+        std::error_code error;
+        if (!std::filesystem::exists(text, error)) {
+          return ExpectedFound("an existing file", "no file at " + text);
+        }
+        try {
+          RequireRegularInputFile(text);
+        } catch (const Error& failure) {
+          return failure.what();
+        }
+        return {};
+      },
+      "");
 }
 
 CLI::Validator Expect(std::function<bool(const std::string&)> accept,

@@ -50,4 +50,17 @@ CLI::Validator FoldCount();
 // string; "nothing" when empty.
 std::string DescribeValue(std::string_view text);
 
+// True for a number written in decimal: an optional sign, digits with an optional '.', an
+// optional exponent ("2", "-0.5", "1e-3"). Not "0x10" (which strtod reads as hex), "inf",
+// "nan", " 2" or "2 ".
+bool IsDecimalNumber(std::string_view text);
+
+// A path woc may write a file to: missing or a regular file (RequireWritableFileTarget), so a
+// FIFO, a device, a symlink or a folder is refused before any work is spent.
+CLI::Validator OutputFile();
+
+// A path woc reads a file from: an existing regular file (or a link to one), so a FIFO or a
+// device cannot block or feed a read without end.
+CLI::Validator RegularInputFile();
+
 }  // namespace woc::cli

@@ -29,10 +29,13 @@ class ReproduceCommand : public Command {
                    "Recording with labels.json: Table 3 (validation) and Table 4 (timing)")
         ->check(CLI::ExistingDirectory);
     app.add_option("--out", options_.out_dir, "Folder for the tables and reports")
+        ->check(OutputFolderPath())
         ->capture_default_str();
     app.add_option("--work-dir",
                    options_.work_dir,
-                   "Feature caches, models, detections (default: OUT/work; reused by reruns)");
+                   "Feature caches, models, detections (default: OUT/work; reused by reruns)")
+        ->check(OutputFolderPath());
+    AddForceOption(app, options_.force);
     app.add_option("--model",
                    options_.feature_model,
                    "Feature model description name (models/NAME.json), or hog")
@@ -42,7 +45,7 @@ class ReproduceCommand : public Command {
     app.add_option("--groups", options_.groups_file,
                    "CSV of the dataset's images and source photos (columns path and group or "
                    "photo): cross-validation keeps a photo's crops in one fold")
-        ->check(CLI::ExistingFile);
+        ->check(RegularInputFile());
     AddEngineOption(app, options_.engine);
     AddAugmentOption(app, options_.training.augment,
                      "Features of the dataset's mirror images too (flip), trained on as extra "

@@ -1,6 +1,7 @@
 // woc synth: recordings of a procedural warehouse with exact labels and training crops.
 #include "command.h"
 #include "option_checks.h"
+#include "shared_options.h"
 
 #include "woc/toolkit/detection/synthetic_warehouse.h"
 
@@ -10,7 +11,8 @@ namespace {
 class SynthCommand : public Command {
  public:
   void Configure(CLI::App& app) override {
-    app.add_option("--out", out_, "Output folder (recording/, crops/, summary.json)")->required();
+    AddOutFolderOption(app, out_, "Output folder (recording/, crops/, summary.json)");
+    AddForceOption(app, options_.force);
     app.add_option("--frames", options_.frames, "Frames to render")
         ->check(Between(1, kMaxSynthFrames, "a frame count"))
         ->capture_default_str();

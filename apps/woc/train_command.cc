@@ -7,7 +7,7 @@
 #include "option_checks.h"
 #include "shared_options.h"
 #include "woc/runtime/base/error.h"
-#include "woc/toolkit/training/bundle_export.h"
+#include "woc/toolkit/training/train_model.h"
 
 namespace woc::cli {
 namespace {
@@ -44,8 +44,8 @@ class TrainCommand : public Command {
                    "The recipe to train on, of a cache that holds several (woc features with "
                    "several --layer)")
         ->excludes("--select-recipe");
-    app.add_option("--out", out_, "Trained model folder to write, e.g. models/trained/NAME")
-        ->required();
+    AddOutFolderOption(app, out_, "Trained model folder to write, e.g. models/trained/NAME");
+    AddForceOption(app, force_);
     AddEnumOption<SvmTrainer>(app, "--trainer", options_.trainer,
                               {SvmTrainer::kLibsvm, SvmTrainer::kOpencv}, ParseSvmTrainer,
                               "SVM solver");
@@ -101,9 +101,9 @@ class TrainCommand : public Command {
                                      std::to_string(caches_.size()) + " caches"));
     }
     const TrainModelSummary summary =
-        select_ ? TrainModelSelectingFeatures({caches_.begin(), caches_.end()}, out_, options_,
-                                              progress.get(), &InterruptToken())
-                : TrainModelFromCache(caches_.front(), out_, options_, progress.get(),
+        select_ ? TrainModelSelectingFeatures({caches_.begin(), caches_.end()}, {out_, force_},
+                                              options_, progress.get(), &InterruptToken())
+                : TrainModelFromCache(caches_.front(), {out_, force_}, options_, progress.get(),
                                       &InterruptToken(), recipe_);
     console.out() << summary.SelectionReport() << summary.training.BriefReport()
                   << "model written to " << out_
@@ -117,6 +117,7 @@ class TrainCommand : public Command {
   bool select_ = false;
   std::string recipe_;
   std::string out_;
+  bool force_ = false;
   TrainingOptions options_;
 };
 

@@ -75,6 +75,8 @@ target_link_libraries(woc_runtime
          Eigen3::Eigen nlohmann_json::nlohmann_json
   PRIVATE nanoflann::nanoflann "${WOC_DNNL_LIBRARY}" "${WOC_GOMP_LIBRARY}")
 target_include_directories(woc_runtime SYSTEM PRIVATE "${WOC_DNNL_INCLUDE_DIR}")
+# Private headers of a room (perception/depth_segmentation_phases.h) are named from src/.
+target_include_directories(woc_runtime PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}/src")
 woc_set_warnings(woc_runtime)
 
 install(TARGETS woc_runtime EXPORT wocTargets

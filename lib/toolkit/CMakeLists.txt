@@ -8,6 +8,7 @@ add_library(woc_toolkit STATIC
   src/support/failure_reason.cc
   src/support/http_download.cc
   src/support/image_check.cc
+  src/support/output_folder.cc
   src/support/progress.cc
   src/support/system_info.cc
   src/support/tar_reader.cc
@@ -31,15 +32,20 @@ add_library(woc_toolkit STATIC
   src/features/feature_extraction.cc
   src/features/feature_journal.cc
   src/features/feature_set.cc
+  src/features/hdf5_write_guard.cc
   src/features/int8_dataset_calibration.cc
   src/features/model_check.cc
   src/features/model_fetch.cc
   src/features/recipe_set.cc
   # training/: SVM training, evaluation, reports, bundle export
   src/training/bundle_export.cc
+  src/training/cross_validation_folds.cc
   src/training/evaluation.cc
+  src/training/platt_scaling.cc
   src/training/report.cc
+  src/training/svm_solvers.cc
   src/training/svm_training.cc
+  src/training/train_model.cc
   # detection/: recordings, teach-in, detection runs, tracking metrics, synthetic drives
   src/detection/detection_run.cc
   src/detection/recording.cc

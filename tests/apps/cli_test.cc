@@ -12,6 +12,7 @@
 #include "option_checks.h"
 #include "test_support.h"
 #include "woc/runtime/base/error.h"
+#include "woc/runtime/base/file_reading.h"
 
 namespace woc::cli {
 namespace {
@@ -52,6 +53,10 @@ class ProbeCommand : public Command {
     if (mode_ == "opencv") CV_Error(cv::Error::StsBadArg, "bad blob");
     if (mode_ == "std") throw std::out_of_range("vector index");
     if (mode_ == "cancel") throw CancelledError("interrupted; 3 rows are kept");
+    // As a library's check words a value it refuses, naming no field.
+    if (mode_ == "quote") {
+      throw UsageError("no recipe " + ExpectedFound("fc7", "'" + layer_ + "'"));
+    }
     return kExitSuccess;
   }
 
@@ -396,6 +401,148 @@ TEST(CliTest, NumbersInOptionErrorsAreCompact) {
   EXPECT_EQ(outcome.code, kExitUsage);
   EXPECT_LT(outcome.err.size(), 300u) << outcome.err;
   EXPECT_EQ(outcome.err.find('\x01'), std::string::npos) << outcome.err;
+}
+
+// CLI11 opens the --config file itself: what is not a regular file, or larger than a settings
+// file can be, is refused from its kind and size before it is opened, before or after the
+// command, naming the flag and the file.
+TEST(CliTest, ConfigFileIsCheckedForKindAndSizeBeforeItIsRead) {
+  testing::TemporaryDirectory dir;
+  const std::filesystem::path big = dir / "big.json";
+  testing::WriteTextFile(big, "{}");
+  std::filesystem::resize_file(big, kMaxSettingsFileBytes + 1);
+  const std::string size_problem = "expected a file of at most " +
+                                   std::to_string(kMaxSettingsFileBytes) + " bytes, found " +
+                                   std::to_string(kMaxSettingsFileBytes + 1) + " bytes";
+  struct Case {
+    std::string file;
+    std::string problem;
+  };
+  for (const Case& c : {Case{big.string(), size_problem},
+                        Case{"/dev/null", "is a character device; expected a regular file"}}) {
+    for (const bool before_command : {false, true}) {
+      const std::vector<std::string> args =
+          before_command ? std::vector<std::string>{"--config", c.file, "probe"}
+                         : std::vector<std::string>{"probe", "--config", c.file};
+      const Outcome outcome = RunCli(ProbeTable(), args);
+      EXPECT_EQ(outcome.code, kExitUsage) << outcome.err;
+      EXPECT_EQ(outcome.err, "woc probe: error: --config " + c.file + ": " + c.problem +
+                                 " (see 'woc probe --help')\n");
+      EXPECT_TRUE(outcome.out.empty()) << "the command ran: " << outcome.out;
+    }
+  }
+}
+
+// A value the command refuses only once it runs (a layer the model lacks) was set by the
+// --config file: an input error naming the file and the key, not a usage error naming nothing.
+TEST(CliTest, ValueRefusedWhileRunningNamesTheConfigFileAndKey) {
+  testing::TemporaryDirectory dir;
+  const auto config = dir / "probe.json";
+  testing::WriteTextFile(config, R"({"layer": "fc9", "mode": "quote"})");
+  Outcome outcome = RunCli(ProbeTable(), {"probe", "--config", config.string()});
+  EXPECT_EQ(outcome.code, kExitFailure) << outcome.err;
+  EXPECT_EQ(outcome.err, "woc probe: error: --config " + config.string() +
+                             ": key 'layer': no recipe expected fc7, found 'fc9'\n");
+  // A number in the file is matched as its text.
+  testing::WriteTextFile(config, R"({"layer": 5, "mode": "quote"})");
+  outcome = RunCli(ProbeTable(), {"probe", "--config", config.string()});
+  EXPECT_EQ(outcome.code, kExitFailure) << outcome.err;
+  EXPECT_NE(outcome.err.find("key 'layer': no recipe expected fc7, found '5'"), std::string::npos)
+      << outcome.err;
+  // The same value from the command line stays a usage error.
+  testing::WriteTextFile(config, R"({"mode": "quote"})");
+  outcome = RunCli(ProbeTable(), {"probe", "--config", config.string(), "--layer", "fc9"});
+  EXPECT_EQ(outcome.code, kExitUsage) << outcome.err;
+  EXPECT_EQ(outcome.err.find("--config"), std::string::npos) << outcome.err;
+}
+
+// Every value echoed in an error, from the command line or the file, is a short printable
+// excerpt: no raw control byte reaches the terminal, no 100 KB value is echoed in full.
+TEST(CliTest, EchoedValuesAreShortAndPrintable) {
+  testing::TemporaryDirectory dir;
+  const std::string escape = "a\x1b[2Jb";
+  const std::string huge(100000, '7');
+  const auto config = dir / "probe.json";
+  const std::vector<std::vector<std::string>> runs = {
+      {"probe", "--count", escape},
+      {"probe", "--count", huge},
+      {"probe", "--no-such-flag", escape},
+      {"probe", huge},
+      {escape},
+      {"probe", "--mode", "quote", "--layer", escape},
+      {"probe", "--mode", "quote", "--layer", huge},
+  };
+  for (const auto& args : runs) {
+    const Outcome outcome = RunCli(ProbeTable(), args);
+    EXPECT_NE(outcome.code, kExitSuccess);
+    EXPECT_LT(outcome.err.size(), 400u) << outcome.err.substr(0, 400);
+    EXPECT_EQ(outcome.err.find('\x1b'), std::string::npos) << outcome.err.substr(0, 400);
+  }
+  for (const std::string& value : {escape, huge}) {
+    testing::WriteTextFile(config, nlohmann::json({{"count", value}}).dump());
+    Outcome outcome = RunCli(ProbeTable(), {"probe", "--config", config.string()});
+    EXPECT_EQ(outcome.code, kExitFailure) << outcome.err.substr(0, 400);
+    EXPECT_LT(outcome.err.size(), 400u) << outcome.err.substr(0, 400);
+    EXPECT_EQ(outcome.err.find('\x1b'), std::string::npos) << outcome.err;
+    testing::WriteTextFile(config, nlohmann::json({{"layer", value}, {"mode", "quote"}}).dump());
+    outcome = RunCli(ProbeTable(), {"probe", "--config", config.string()});
+    EXPECT_EQ(outcome.code, kExitFailure) << outcome.err.substr(0, 400);
+    EXPECT_LT(outcome.err.size(), 400u) << outcome.err.substr(0, 400);
+    EXPECT_EQ(outcome.err.find('\x1b'), std::string::npos) << outcome.err;
+  }
+}
+
+// strtod reads "0x10" as 16 and accepts "inf": numbers are decimal only, on the command line
+// and in the file.
+TEST(CliTest, NumbersAreDecimalOnly) {
+  for (const char* text : {"2", "-0.5", "+1e-3", "10.", ".5", "1E5"}) {
+    EXPECT_TRUE(IsDecimalNumber(text)) << text;
+  }
+  for (const char* text :
+       {"0x10", "0X1p3", "inf", "nan", "", " 2", "2 ", "1e", ".", "--1", "1,5"}) {
+    EXPECT_FALSE(IsDecimalNumber(text)) << text;
+  }
+  Outcome outcome = RunCli(OptionTable(), {"checked", "--max-depth", "0x10"});
+  EXPECT_EQ(outcome.code, kExitUsage) << outcome.err;
+  EXPECT_EQ(outcome.err, "woc checked: error: --max-depth: expected a decimal number, found 0x10 "
+                         "(see 'woc checked --help')\n");
+  outcome = RunCli({"synth", "--out", "unused", "--fps", "0x10"});
+  EXPECT_EQ(outcome.code, kExitUsage) << outcome.err;
+  EXPECT_NE(outcome.err.find("--fps: expected a rate in [1, 1000] Hz, found 0x10"),
+            std::string::npos)
+      << outcome.err;
+  EXPECT_EQ(RunCli(OptionTable(), {"checked", "--max-depth", "1e1"}).code, kExitSuccess);
+  testing::TemporaryDirectory dir;
+  testing::WriteTextFile(dir / "c.json", R"({"max-depth": "0x10"})");
+  outcome = RunCli(OptionTable(), {"checked", "--config", (dir / "c.json").string()});
+  EXPECT_EQ(outcome.code, kExitFailure) << outcome.err;
+  EXPECT_NE(outcome.err.find("key 'max-depth': expected a decimal number, found 0x10"),
+            std::string::npos)
+      << outcome.err;
+}
+
+// A stream whose every write fails, as stdout on a full disk.
+class FailingBuffer : public std::streambuf {
+ protected:
+  int_type overflow(int_type) override { return traits_type::eof(); }
+  std::streamsize xsputn(const char*, std::streamsize) override { return 0; }
+};
+
+TEST(CliTest, AFailedWriteToStdoutIsAnError) {
+  FailingBuffer buffer;
+  std::ostream out(&buffer);
+  std::ostringstream err;
+  const int code = RunWoc(ProbeTable(), {"woc", "probe"}, out, err, false);
+  EXPECT_EQ(code, kExitFailure);
+  EXPECT_NE(err.str().find("woc probe: error: cannot write to standard output"), std::string::npos)
+      << err.str();
+  // A partial success becomes a failure; an error status the command had stays.
+  std::ostream again(&buffer);
+  std::ostringstream err_again;
+  EXPECT_EQ(RunWoc(ProbeTable(), {"woc", "probe", "--mode", "partial"}, again, err_again, false),
+            kExitFailure);
+  EXPECT_EQ(RunWoc(ProbeTable(), {"woc", "probe", "--mode", "usage"}, again, err_again, false),
+            kExitUsage);
 }
 
 TEST(CliTest, SynthErrorsNameTheFlags) {

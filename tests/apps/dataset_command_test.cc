@@ -1,8 +1,10 @@
 // woc dataset import / check through the real binary.
 #include <fstream>
 #include <gtest/gtest.h>
+#include <opencv2/imgcodecs.hpp>
 
 #include "test_support.h"
+#include "woc/runtime/base/file_reading.h"
 #include "woc/toolkit/dataset/manifest.h"
 
 namespace woc {
@@ -123,6 +125,80 @@ TEST(DatasetCommandTest, UsageErrors) {
                 (dir / "m.jsonl").string()});
   EXPECT_EQ(result.exit_code, 2) << result.err;
   EXPECT_NE(result.err.find("--class is required"), std::string::npos) << result.err;
+}
+
+// The output-folder rule (README, "What woc refuses") for dataset review.
+TEST(DatasetCommandTest, ReviewRerunKeepsTheUsersFilesAndRefusesForeignFolders) {
+  namespace fs = std::filesystem;
+  testing::TemporaryDirectory dir;
+  fs::create_directories(dir / "photos");
+  for (int i = 0; i < 6; ++i) {
+    ASSERT_TRUE(cv::imwrite((dir / ("photos/p" + std::to_string(i) + ".png")).string(),
+                            cv::Mat(48, 64, CV_8UC3, cv::Scalar(40 * i, 20, 200 - 30 * i))));
+  }
+  const std::string manifest = (dir / "m.jsonl").string();
+  ASSERT_EQ(testing::RunWoc({"dataset", "import", "--from", "folder", (dir / "photos").string(),
+                             "--class", "pallet", "--license", "own", "--out", manifest})
+                .exit_code,
+            0);
+  const fs::path set = dir / "set";
+  auto result = testing::RunWoc({"dataset", "fetch", manifest, "--out", set.string(),
+                                 "--min-width", "16", "--min-height", "16", "-q"});
+  ASSERT_EQ(result.exit_code, 0) << result.err;
+  result = testing::RunWoc({"dataset", "review", set.string(), "-q"});
+  ASSERT_EQ(result.exit_code, 0) << result.err;
+  testing::WriteTextFile(set / "review" / "mine.txt", "mine");
+  result = testing::RunWoc({"dataset", "review", set.string(), "-q"});
+  ASSERT_EQ(result.exit_code, 0) << result.err;
+  EXPECT_EQ(ReadFile(set / "review" / "mine.txt"), "mine");
+  EXPECT_TRUE(fs::exists(set / "review" / "pallet.html"));
+
+  testing::WriteTextFile(dir / "home" / "thesis.tex", "precious");
+  result = testing::RunWoc({"dataset", "review", set.string(), "--out", (dir / "home").string()});
+  EXPECT_EQ(result.exit_code, 2) << result.err;
+  EXPECT_NE(result.err.find("thesis.tex"), std::string::npos) << result.err;
+  EXPECT_NE(result.err.find("--force"), std::string::npos) << result.err;
+  result = testing::RunWoc(
+      {"dataset", "review", set.string(), "--out", (dir / "home").string(), "--force", "-q"});
+  ASSERT_EQ(result.exit_code, 0) << result.err;
+  EXPECT_EQ(ReadFile(dir / "home" / "thesis.tex"), "precious");
+  EXPECT_TRUE(fs::exists(dir / "home" / "index.html"));
+  // Never the dataset folder itself; an empty --out is a usage error.
+  result = testing::RunWoc({"dataset", "review", set.string(), "--out", set.string(), "--force"});
+  EXPECT_EQ(result.exit_code, 2) << result.err;
+  EXPECT_NE(result.err.find("input"), std::string::npos) << result.err;
+  for (const std::vector<std::string>& args :
+       {std::vector<std::string>{"dataset", "review", set.string(), "--out", ""},
+        std::vector<std::string>{"dataset", "fetch", manifest, "--out", ""}}) {
+    result = testing::RunWoc(args);
+    EXPECT_EQ(result.exit_code, 2) << result.err;
+    EXPECT_NE(result.err.find("--out: expected a folder"), std::string::npos) << result.err;
+  }
+}
+
+// The download options are declared once: dataset fetch and model fetch take the same values.
+TEST(DatasetCommandTest, DownloadOptionsFollowOneRule) {
+  testing::TemporaryDirectory dir;
+  testing::WriteTextFile(dir / "m.jsonl", "");
+  const std::vector<std::pair<std::string, std::string>> refused = {
+      {"--connect-timeout", "0"}, {"--connect-timeout", "3601"}, {"--stall-timeout", "0"},
+      {"--attempts", "0"},        {"--attempts", "101"}};
+  for (const auto& [flag, value] : refused) {
+    const auto dataset = testing::RunWoc({"dataset", "fetch", (dir / "m.jsonl").string(), "--out",
+                                          (dir / "set").string(), flag, value});
+    const auto model = testing::RunWoc({"model", "fetch", "nonesuch", "--model-dir",
+                                        dir.path().string(), "--out", (dir / "m").string(), flag,
+                                        value});
+    EXPECT_EQ(dataset.exit_code, 2) << flag << " " << value << ": " << dataset.err;
+    EXPECT_EQ(model.exit_code, 2) << flag << " " << value << ": " << model.err;
+    const std::string expected = flag + ": expected";
+    EXPECT_NE(dataset.err.find(expected), std::string::npos) << dataset.err;
+    // The same rule in the same words, after the command's name.
+    const auto rule = [&](const std::string& err) { return err.substr(err.find(expected)); };
+    EXPECT_EQ(rule(dataset.err).substr(0, rule(dataset.err).find(" (see")),
+              rule(model.err).substr(0, rule(model.err).find(" (see")));
+  }
+  EXPECT_FALSE(std::filesystem::exists(dir / "set"));
 }
 
 }  // namespace

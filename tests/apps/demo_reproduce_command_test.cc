@@ -143,5 +143,63 @@ TEST(DemoReproduceCommandTest, ReproduceRunsFromAConfigFileAndRefusesBadOnes) {
   EXPECT_EQ(result.exit_code, 2) << result.err;
 }
 
+// The output-folder rule (README, "What woc refuses") for demo and reproduce.
+TEST(DemoReproduceCommandTest, RerunsKeepTheUsersFilesAndRefusalsComeFirst) {
+  testing::TemporaryDirectory dir;
+  const fs::path demo = dir / "demo";
+  const std::vector<std::string> small = {"--model", "hog", "--train-frames", "20",
+                                          "--test-frames", "8", "--validation-frames", "4",
+                                          "--threads", "2", "-q"};
+  const auto run_demo = [&](const fs::path& out, std::vector<std::string> more) {
+    std::vector<std::string> args = {"demo", "--out", out.string()};
+    args.insert(args.end(), more.begin(), more.end());
+    return testing::RunWoc(args);
+  };
+  auto result = run_demo(demo, small);
+  ASSERT_EQ(result.exit_code, 0) << result.err << result.out;
+  testing::WriteTextFile(demo / "NOTES.md", "mine");
+  testing::WriteTextFile(demo / "reports" / "notes.md", "mine");
+  const size_t dataset_files = CountFiles(demo / "dataset");
+
+  // Too few training frames for a class (seed 1 renders no forklift in 4 frames): refused
+  // naming the flag, and the dataset of the earlier run is still all there.
+  result = run_demo(demo, {"--model", "hog", "--train-frames", "4", "--test-frames", "4",
+                           "--validation-frames", "4", "--seed", "1", "-q"});
+  EXPECT_EQ(result.exit_code, 2) << result.err;
+  EXPECT_NE(result.err.find("--train-frames"), std::string::npos) << result.err;
+  EXPECT_EQ(CountFiles(demo / "dataset"), dataset_files);
+
+  // A rerun into its own folder works and keeps the user's files.
+  result = run_demo(demo, small);
+  ASSERT_EQ(result.exit_code, 0) << result.err << result.out;
+  EXPECT_EQ(ReadFile(demo / "NOTES.md"), "mine");
+  EXPECT_EQ(ReadFile(demo / "reports" / "notes.md"), "mine");
+  EXPECT_EQ(CountFiles(demo / "dataset"), dataset_files);
+
+  // Someone else's folder: refused at once, naming a file and --force.
+  testing::WriteTextFile(dir / "home" / "thesis.tex", "precious");
+  result = run_demo(dir / "home", small);
+  EXPECT_EQ(result.exit_code, 2) << result.err;
+  EXPECT_NE(result.err.find("thesis.tex"), std::string::npos) << result.err;
+  EXPECT_FALSE(fs::exists(dir / "home" / "synth"));
+  result = testing::RunWoc({"reproduce", "--dataset", (demo / "dataset").string(), "--model",
+                            "hog", "--out", (dir / "home").string()});
+  EXPECT_EQ(result.exit_code, 2) << result.err;
+  EXPECT_NE(result.err.find("thesis.tex"), std::string::npos) << result.err;
+  // Reports never go into the dataset they read, and an empty --out is refused.
+  result = testing::RunWoc({"reproduce", "--dataset", (demo / "dataset").string(), "--model",
+                            "hog", "--out", (demo / "dataset").string(), "--force"});
+  EXPECT_EQ(result.exit_code, 2) << result.err;
+  for (const std::vector<std::string>& args :
+       {std::vector<std::string>{"demo", "--out", ""},
+        std::vector<std::string>{"reproduce", "--dataset", (demo / "dataset").string(), "--out",
+                                 ""}}) {
+    result = testing::RunWoc(args);
+    EXPECT_EQ(result.exit_code, 2) << result.err;
+    EXPECT_NE(result.err.find("--out: expected a folder"), std::string::npos) << result.err;
+  }
+  EXPECT_EQ(ReadFile(dir / "home" / "thesis.tex"), "precious");
+}
+
 }  // namespace
 }  // namespace woc

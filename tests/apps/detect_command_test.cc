@@ -405,3 +405,75 @@ TEST(DetectCommandTest, CalibrateRefusesTooFewInliersAndOutOfRangeOptions) {
 
 }  // namespace
 }  // namespace woc
+
+namespace woc {
+namespace {
+
+size_t FilesIn(const fs::path& folder) {
+  size_t count = 0;
+  for (const auto& entry : fs::recursive_directory_iterator(folder)) {
+    count += entry.is_regular_file();
+  }
+  return count;
+}
+
+// The output-folder rule (README, "What woc refuses") for detect and synth.
+TEST(DetectCommandTest, OutputFoldersKeepTheUsersFilesAndOnlyTheirOwnGoStale) {
+  testing::TemporaryDirectory dir;
+  const fs::path synth = dir / "synth";
+  auto result = testing::RunWoc({"synth", "--out", synth.string(), "--frames", "6", "-q"});
+  ASSERT_EQ(result.exit_code, 0) << result.err;
+  const fs::path recording = synth / "recording";
+  const fs::path out = dir / "detect";
+  result = testing::RunWoc({"detect", recording.string(), "--out", out.string(), "-q"});
+  ASSERT_EQ(result.exit_code, 0) << result.err;
+  EXPECT_EQ(FilesIn(out / "frames"), 6u);
+
+  // A rerun into its own folder: the user's README stays, the frames it no longer writes go.
+  testing::WriteTextFile(out / "README.md", "mine");
+  testing::WriteTextFile(out / "frames" / "notes.txt", "mine");
+  result = testing::RunWoc(
+      {"detect", recording.string(), "--out", out.string(), "--max-frames", "2", "-q"});
+  ASSERT_EQ(result.exit_code, 0) << result.err;
+  EXPECT_EQ(ReadFile(out / "README.md"), "mine");
+  EXPECT_EQ(ReadFile(out / "frames" / "notes.txt"), "mine");
+  EXPECT_EQ(FilesIn(out / "frames"), 3u);  // Two frames and the user's notes.
+
+  // A folder woc did not make: refused before any frame, naming its files and --force.
+  testing::WriteTextFile(dir / "home" / "thesis.tex", "precious");
+  result = testing::RunWoc({"detect", recording.string(), "--out", (dir / "home").string()});
+  EXPECT_EQ(result.exit_code, 2) << result.err;
+  EXPECT_NE(result.err.find("thesis.tex"), std::string::npos) << result.err;
+  EXPECT_NE(result.err.find("--force"), std::string::npos) << result.err;
+  EXPECT_FALSE(fs::exists(dir / "home" / "frames"));
+  result = testing::RunWoc(
+      {"detect", recording.string(), "--out", (dir / "home").string(), "--force", "-q"});
+  ASSERT_EQ(result.exit_code, 0) << result.err;
+  EXPECT_EQ(ReadFile(dir / "home" / "thesis.tex"), "precious");
+  // synth's folder is not detect's, and detect never writes into the recording it reads.
+  for (const fs::path& folder : {synth, recording, recording / "detect"}) {
+    result = testing::RunWoc({"detect", recording.string(), "--out", folder.string(), "--force"});
+    EXPECT_EQ(result.exit_code, 2) << folder << ": " << result.err;
+  }
+
+  // synth again into its own folder with fewer frames: its stale frames go, nothing else.
+  testing::WriteTextFile(synth / "notes.txt", "mine");
+  result = testing::RunWoc({"synth", "--out", synth.string(), "--frames", "3", "-q"});
+  ASSERT_EQ(result.exit_code, 0) << result.err;
+  EXPECT_EQ(FilesIn(recording / "rgb"), 3u);
+  EXPECT_EQ(ReadFile(synth / "notes.txt"), "mine");
+  result = testing::RunWoc({"synth", "--out", (dir / "home").string(), "--frames", "2"});
+  EXPECT_EQ(result.exit_code, 2) << result.err;
+
+  // An empty --out is a usage error naming the flag, never the current folder.
+  for (const std::vector<std::string>& args :
+       {std::vector<std::string>{"detect", recording.string(), "--out", ""},
+        std::vector<std::string>{"synth", "--out", "", "--frames", "2"}}) {
+    result = testing::RunWoc(args);
+    EXPECT_EQ(result.exit_code, 2) << args[0] << ": " << result.err;
+    EXPECT_NE(result.err.find("--out"), std::string::npos) << result.err;
+  }
+}
+
+}  // namespace
+}  // namespace woc

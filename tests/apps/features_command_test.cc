@@ -2,6 +2,13 @@
 // binary with HOG features on a few hundred generated PNG images, and with the tests' tiny CNN
 // on each inference engine.
 #include <gtest/gtest.h>
+#include <signal.h>
+#include <sys/resource.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <csignal>
+#include <cstdio>
 #include <iterator>
 #include <map>
 #include <nlohmann/json.hpp>
@@ -203,6 +210,15 @@ TEST(FeaturesCommandTest, AugmentFlipGivesMirrorRowsThatTrainAugmentTrainsOn) {
   EXPECT_NE(result.out.find("0 computed, 0 resumed, 120 reused, 120 dropped (120 derived rows"),
             std::string::npos)
       << result.out;
+  // Training on mirror rows the cache no longer has is refused, saying how to make them.
+  result = testing::RunWoc({"train", cache, "--out", (dir / "no-mirrors").string(), "--c-grid",
+                            "0.1", "--folds", "3", "--augment", "flip", "-q"});
+  EXPECT_EQ(result.exit_code, 1) << result.out;
+  EXPECT_NE(result.err.find(cache + ": --augment flip: the cache has no flip rows (mirror "
+                                    "images) to train on; make them with woc features DATASET "
+                                    "--out CACHE --augment flip"),
+            std::string::npos)
+      << result.err;
   result = testing::RunWoc({"features", data, "--out", cache, "--model", "hog", "--augment", "mirror"});
   EXPECT_EQ(result.exit_code, 2) << result.out;
   EXPECT_NE(result.err.find("none"), std::string::npos) << result.err;
@@ -214,7 +230,7 @@ TEST(FeaturesCommandTest, ShardsMergedEqualOneRun) {
   MakeDataset(dir / "data", 20);
   const std::string data = (dir / "data").string();
   ASSERT_EQ(testing::RunWoc({"features", data, "--out", (dir / "all.h5").string()}).exit_code, 0);
-  std::vector<std::string> merge = {"features", "merge", (dir / "merged.h5").string()};
+  std::vector<std::string> merge = {"features", "merge", "--out", (dir / "merged.h5").string()};
   for (int k = 0; k < 3; ++k) {
     const std::string shard = (dir / ("part" + std::to_string(k) + ".h5")).string();
     const auto result =
@@ -369,6 +385,7 @@ TEST(FeaturesCommandTest, TheEngineChosenIsRecordedInTheCacheAndTheSummary) {
   // why.
   const auto merged = testing::RunWoc({"features",
                            "merge",
+                           "--out",
                            (dir / "merged.h5").string(),
                            (dir / "onednn.h5").string(),
                            (dir / "opencv.h5").string()});
@@ -539,6 +556,176 @@ TEST(FeaturesCommandTest, EnginesAreCheckedAndOldCachesShowAnUnknownEngine) {
   result = testing::RunWoc({"features", "info", (dir / "old.h5").string(), "--json"});
   ASSERT_EQ(result.exit_code, 0) << result.err;
   EXPECT_TRUE(nlohmann::json::parse(result.out)["engine"].is_null()) << result.out;
+}
+
+// --- Merge outputs, a full disk, temporaries of killed runs ---------------------------------
+
+// Runs woc as on a disk that fills up at `max_file_bytes`: writes beyond it fail with EFBIG.
+// SIGXFSZ is ignored in the child before exec (an ignored signal stays ignored across exec), so
+// the test does not depend on woc ignoring it itself.
+testing::ProcessResult RunWocWithFileSizeLimit(const std::vector<std::string>& args,
+                                               rlim_t max_file_bytes) {
+  TemporaryDirectory capture;
+  const fs::path out_path = capture / "stdout";
+  const fs::path err_path = capture / "stderr";
+  std::vector<std::string> argv_strings = {testing::WocBinary().string()};
+  argv_strings.insert(argv_strings.end(), args.begin(), args.end());
+  std::vector<char*> argv;
+  for (std::string& arg : argv_strings) argv.push_back(arg.data());
+  argv.push_back(nullptr);
+  const pid_t pid = ::fork();
+  if (pid == 0) {
+    if (std::freopen(out_path.c_str(), "w", stdout) == nullptr ||
+        std::freopen(err_path.c_str(), "w", stderr) == nullptr) {
+      ::_exit(127);
+    }
+    std::signal(SIGXFSZ, SIG_IGN);
+    const rlimit limit{max_file_bytes, max_file_bytes};
+    if (::setrlimit(RLIMIT_FSIZE, &limit) != 0) ::_exit(126);
+    ::execv(argv[0], argv.data());
+    ::_exit(127);
+  }
+  testing::ProcessResult result;
+  int status = 0;
+  if (pid < 0 || ::waitpid(pid, &status, 0) != pid) return result;
+  result.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+  result.out = ReadFile(out_path);
+  result.err = ReadFile(err_path);
+  return result;
+}
+
+// Names in `dir` that start with ".<name>.tmp-": the temporaries of writes of `name`.
+std::vector<std::string> TemporariesOf(const fs::path& dir, const std::string& name) {
+  std::vector<std::string> found;
+  for (const auto& entry : fs::directory_iterator(dir)) {
+    const std::string file = entry.path().filename().string();
+    if (file.rfind("." + name + ".tmp-", 0) == 0) found.push_back(file);
+  }
+  return found;
+}
+
+void ExpectFullDiskError(const testing::ProcessResult& result, const fs::path& output) {
+  EXPECT_EQ(result.exit_code, 1) << result.err;  // Not 139 (SIGSEGV) nor 153 (SIGXFSZ).
+  EXPECT_NE(result.err.find(output.string() + ": cannot write the feature cache: File too large"),
+            std::string::npos)
+      << result.err;
+  EXPECT_EQ(result.err.find("HDF5-DIAG"), std::string::npos) << result.err;
+  EXPECT_TRUE(TemporariesOf(output.parent_path(), output.filename().string()).empty());
+}
+
+TEST(FeaturesCommandTest, AFullDiskEndsInAnErrorAndKeepsTheOldCache) {
+  TemporaryDirectory dir;
+  MakeDataset(dir / "data", 20);
+  const std::string data = (dir / "data").string();
+  const fs::path cache = dir / "cache.h5";
+  ASSERT_EQ(testing::RunWoc({"features", data, "--out", cache.string(), "-q"}).exit_code, 0);
+  const std::string before = ReadFile(cache);
+  const rlim_t limit = before.size() / 2;  // Room for the journal's header, not for a cache.
+  ASSERT_GT(limit, 100000u);
+
+  // An image gone: the cache is rewritten from the rows it has, nothing computed.
+  fs::remove(dir / "data/train/human/1.png");
+  auto result = RunWocWithFileSizeLimit({"features", data, "--out", cache.string()}, limit);
+  ExpectFullDiskError(result, cache);
+  EXPECT_TRUE(ReadFile(cache) == before) << "the old cache changed";
+
+  std::vector<std::string> merge = {"features", "merge", "--out", cache.string()};
+  for (int k = 0; k < 2; ++k) {
+    const std::string part = (dir / ("part" + std::to_string(k) + ".h5")).string();
+    ASSERT_EQ(testing::RunWoc({"features", data, "--out", part, "--shard",
+                               std::to_string(k) + "/2", "-q"})
+                  .exit_code,
+              0);
+    merge.push_back(part);
+  }
+  result = RunWocWithFileSizeLimit(merge, limit);
+  ExpectFullDiskError(result, cache);
+  EXPECT_TRUE(ReadFile(cache) == before) << "the old cache changed";
+  // Just below the output's size the last writes fail, as HDF5 closes the file: errors there
+  // were once lost, and a truncated cache replaced the old one.
+  std::vector<std::string> reference = merge;
+  reference[3] = (dir / "reference.h5").string();
+  ASSERT_EQ(testing::RunWoc(reference).exit_code, 0);
+  const auto size = static_cast<rlim_t>(fs::file_size(reference[3]));
+  result = RunWocWithFileSizeLimit(merge, size - 100);
+  ExpectFullDiskError(result, cache);
+  EXPECT_TRUE(ReadFile(cache) == before) << "the old cache changed";
+  // With room again, the same merge succeeds.
+  result = RunWocWithFileSizeLimit(merge, size);
+  EXPECT_EQ(result.exit_code, 0) << result.err;
+  EXPECT_TRUE(ReadFile(cache) == ReadFile(reference[3]));
+}
+
+TEST(FeaturesCommandTest, MergeNeedsOutAndNeverReplacesWhatIsNotItsOwn) {
+  TemporaryDirectory dir;
+  MakeDataset(dir / "data", 8);
+  const std::string data = (dir / "data").string();
+  std::vector<std::string> parts;
+  for (int k = 0; k < 3; ++k) {
+    parts.push_back((dir / ("part-" + std::to_string(k) + ".h5")).string());
+    ASSERT_EQ(testing::RunWoc({"features", data, "--out", parts.back(), "--shard",
+                               std::to_string(k) + "/3", "-q"})
+                  .exit_code,
+              0);
+  }
+  const std::string part0 = ReadFile(parts[0]);
+  // The old form, with the output forgotten, would have replaced part-0's rows.
+  auto result = testing::RunWoc({"features", "merge", parts[0], parts[1], parts[2]});
+  EXPECT_EQ(result.exit_code, 2) << result.err;
+  EXPECT_NE(result.err.find("expected the output as --out CACHE.h5 (woc features merge --out "
+                            "features.h5 part-*.h5"),
+            std::string::npos)
+      << result.err;
+  EXPECT_TRUE(ReadFile(parts[0]) == part0) << "part-0 changed";
+  result = testing::RunWoc({"features", "merge", "--out", parts[0], parts[0], parts[1]});
+  EXPECT_EQ(result.exit_code, 2) << result.err;
+  EXPECT_NE(result.err.find("is also an input"), std::string::npos) << result.err;
+  EXPECT_TRUE(ReadFile(parts[0]) == part0) << "part-0 changed";
+
+  testing::WriteTextFile(dir / "notes.txt", "notes\n");
+  const std::string notes = (dir / "notes.txt").string();
+  result = testing::RunWoc({"features", "merge", "--out", notes, parts[0], parts[1]});
+  EXPECT_EQ(result.exit_code, 1) << result.err;
+  EXPECT_NE(result.err.find(notes + ": refusing to replace a file that is not a readable "
+                                    "feature cache"),
+            std::string::npos)
+      << result.err;
+  EXPECT_EQ(ReadFile(dir / "notes.txt"), "notes\n");
+  result = testing::RunWoc({"features", "merge", "--out", notes, "--force", parts[0], parts[1]});
+  EXPECT_EQ(result.exit_code, 0) << result.err;
+  EXPECT_EQ(ReadFeatureCacheInfo(notes).rows,
+            ReadFeatureCacheInfo(parts[0]).rows + ReadFeatureCacheInfo(parts[1]).rows);
+}
+
+// A process id that no process has any more.
+pid_t DeadProcessId() {
+  const pid_t pid = ::fork();
+  if (pid == 0) ::_exit(0);
+  ::waitpid(pid, nullptr, 0);
+  return pid;
+}
+
+TEST(FeaturesCommandTest, TheNextRunRemovesTemporariesOfKilledRuns) {
+  TemporaryDirectory dir;
+  MakeDataset(dir / "data", 4);
+  const std::string data = (dir / "data").string();
+  const std::string part = (dir / "part.h5").string();
+  ASSERT_EQ(testing::RunWoc({"features", data, "--out", part, "-q"}).exit_code, 0);
+  const pid_t dead = DeadProcessId();
+  for (const std::string name : {"merged.h5", "cache.h5"}) {
+    testing::WriteTextFile(dir / ("." + name + ".tmp-" + std::to_string(dead) + "-0"), "partial");
+  }
+  // A live process's temporary (this test's) is left alone.
+  const fs::path live = dir / (".merged.h5.tmp-" + std::to_string(::getpid()) + "-7");
+  testing::WriteTextFile(live, "in use");
+  auto result =
+      testing::RunWoc({"features", "merge", "--out", (dir / "merged.h5").string(), part});
+  ASSERT_EQ(result.exit_code, 0) << result.err;
+  EXPECT_EQ(TemporariesOf(dir.path(), "merged.h5"),
+            std::vector<std::string>{live.filename().string()});
+  result = testing::RunWoc({"features", data, "--out", (dir / "cache.h5").string(), "-q"});
+  ASSERT_EQ(result.exit_code, 0) << result.err;
+  EXPECT_TRUE(TemporariesOf(dir.path(), "cache.h5").empty());
 }
 
 TEST(FeaturesCommandTest, ReportsUsageAndInputErrors) {

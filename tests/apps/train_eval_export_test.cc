@@ -212,3 +212,119 @@ TEST(TrainEvalExportTest, ACorruptFeatureValueIsRefusedWithAClearMessage) {
 
 }  // namespace
 }  // namespace woc
+
+namespace woc {
+namespace {
+
+namespace fs = std::filesystem;
+
+testing::ProcessResult RunWocIn(const fs::path& folder, const std::vector<std::string>& args) {
+  std::string command =
+      "cd '" + folder.string() + "' && exec '" + testing::WocBinary().string() + "'";
+  for (const std::string& arg : args) command += " '" + arg + "'";
+  return testing::RunProcess({"/bin/sh", "-c", command});
+}
+
+// The output-folder rule (README, "What woc refuses"), as a user meets it with train and export.
+TEST(TrainEvalExportTest, OutputFoldersKeepTheUsersFiles) {
+  testing::TemporaryDirectory dir;
+  const std::string cache = (dir / "features.h5").string();
+  WriteFeatureCache(cache, testing::GeneratedFeatures(), {});
+  const std::vector<std::string> fast = {"--c-grid", "0.1", "--folds", "0", "-q"};
+  const auto train = [&](const fs::path& out, std::vector<std::string> more = {}) {
+    std::vector<std::string> args = {"train", cache, "--out", out.string()};
+    args.insert(args.end(), fast.begin(), fast.end());
+    args.insert(args.end(), more.begin(), more.end());
+    return testing::RunWoc(args);
+  };
+
+  // A folder with a manifest.json that is not woc's: refused, naming the folder, a few of its
+  // files and the ways out; nothing deleted.
+  testing::WriteTextFile(dir / "home" / "manifest.json", "{}");
+  testing::WriteTextFile(dir / "home" / "notes.txt", "mine");
+  testing::WriteTextFile(dir / "home" / "sub" / "data.txt", "mine");
+  auto result = train(dir / "home");
+  EXPECT_EQ(result.exit_code, 2) << result.err;
+  for (const std::string part : {(dir / "home").string(), std::string("--out"),
+                                 std::string("notes.txt"), std::string("sub/data.txt"),
+                                 std::string("--force")}) {
+    EXPECT_NE(result.err.find(part), std::string::npos) << part << " in " << result.err;
+  }
+  EXPECT_EQ(ReadFile(dir / "home" / "notes.txt"), "mine");
+  EXPECT_EQ(ReadFile(dir / "home" / "sub" / "data.txt"), "mine");
+  // --force writes beside the user's files, but never over one of them.
+  EXPECT_EQ(train(dir / "home", {"--force"}).exit_code, 2);
+  EXPECT_EQ(ReadFile(dir / "home" / "manifest.json"), "{}");
+  fs::remove(dir / "home" / "manifest.json");
+  result = train(dir / "home", {"--force"});
+  ASSERT_EQ(result.exit_code, 0) << result.err;
+  EXPECT_EQ(ReadFile(dir / "home" / "notes.txt"), "mine");
+  EXPECT_EQ(ReadFile(dir / "home" / "sub" / "data.txt"), "mine");
+
+  // Its own folder: a rerun works and keeps a README the user put there.
+  const fs::path model = dir / "model";
+  ASSERT_EQ(train(model).exit_code, 0);
+  testing::WriteTextFile(model / "README.md", "about this model");
+  result = train(model);
+  ASSERT_EQ(result.exit_code, 0) << result.err;
+  EXPECT_EQ(ReadFile(model / "README.md"), "about this model");
+
+  // export: into its own bundle folder again, keeping the README; never onto or into the model.
+  const fs::path bundle = dir / "bundle";
+  ASSERT_EQ(testing::RunWoc({"export", model.string(), "--out", bundle.string()}).exit_code, 0);
+  testing::WriteTextFile(bundle / "README.md", "for the truck");
+  result = testing::RunWoc({"export", model.string(), "--out", bundle.string()});
+  ASSERT_EQ(result.exit_code, 0) << result.err;
+  EXPECT_EQ(ReadFile(bundle / "README.md"), "for the truck");
+  for (const fs::path& out : {model, model / "bundle", dir.path()}) {
+    result = testing::RunWoc({"export", model.string(), "--out", out.string(), "--force"});
+    EXPECT_EQ(result.exit_code, 2) << out;
+    EXPECT_NE(result.err.find("input"), std::string::npos) << result.err;
+  }
+  EXPECT_TRUE(fs::exists(model / "training_summary.json"));
+  // Training into the cache's own folder is refused the same way.
+  EXPECT_EQ(train(dir.path(), {"--force"}).exit_code, 2);
+  EXPECT_TRUE(fs::exists(cache));
+
+  // From inside the folder: "." is the folder, which must survive (it is the shell's).
+  fs::create_directories(dir / "here");
+  result = RunWocIn(dir / "here", {"export", "../model", "--out", "."});
+  ASSERT_EQ(result.exit_code, 0) << result.err;
+  EXPECT_NO_THROW(LoadModelBundle(dir / "here"));
+  testing::WriteTextFile(dir / "there" / "notes.txt", "mine");
+  result = RunWocIn(dir / "there", {"export", "../model", "--out", "."});
+  EXPECT_EQ(result.exit_code, 2) << result.err;
+  EXPECT_EQ(ReadFile(dir / "there" / "notes.txt"), "mine");
+
+  // An empty --out is a usage error naming the flag, not the current folder.
+  for (const std::vector<std::string>& args :
+       {std::vector<std::string>{"train", cache, "--out", ""},
+        std::vector<std::string>{"export", model.string(), "--out", ""},
+        std::vector<std::string>{"eval", model.string(), cache, "--out", ""}}) {
+    result = RunWocIn(dir / "here", args);
+    EXPECT_EQ(result.exit_code, 2) << args[0] << ": " << result.err;
+    EXPECT_NE(result.err.find("--out"), std::string::npos) << result.err;
+  }
+}
+
+TEST(TrainEvalExportTest, EvalRerunReplacesItsReportOnly) {
+  testing::TemporaryDirectory dir;
+  const std::string cache = (dir / "features.h5").string();
+  WriteFeatureCache(cache, testing::GeneratedFeatures(), {});
+  const std::string model = (dir / "model").string();
+  ASSERT_EQ(testing::RunWoc({"train", cache, "--out", model, "--c-grid", "0.1", "--folds", "0",
+                             "-q"}).exit_code, 0);
+  const std::string report = (dir / "report").string();
+  ASSERT_EQ(testing::RunWoc({"eval", model, cache, "--out", report}).exit_code, 0);
+  testing::WriteTextFile(dir / "report" / "notes.md", "mine");
+  const auto result = testing::RunWoc({"eval", model, cache, "--out", report});
+  ASSERT_EQ(result.exit_code, 0) << result.err;
+  EXPECT_EQ(ReadFile(dir / "report" / "notes.md"), "mine");
+  // Eval's folder is not a model folder: train refuses it.
+  EXPECT_EQ(testing::RunWoc({"train", cache, "--out", report, "-q"}).exit_code, 2);
+  // Nor may the report go into the model it reads.
+  EXPECT_EQ(testing::RunWoc({"eval", model, cache, "--out", model, "--force"}).exit_code, 2);
+}
+
+}  // namespace
+}  // namespace woc

@@ -1,9 +1,15 @@
 // The installed-style woc binary run as a child process: what a user's shell sees.
 #include <gtest/gtest.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <filesystem>
+#include <fstream>
 
 #include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
 
+#include "child_process.h"
 #include "test_support.h"
 #include "woc/runtime/base/build_info.h"
 #include "woc/runtime/features/onednn_network.h"
@@ -79,6 +85,89 @@ TEST(WocBinaryTest, HelpAndVersionExitWithZero) {
   result = testing::RunWoc({"--version"});
   EXPECT_EQ(result.exit_code, 0);
   EXPECT_NE(result.out.find(GetBuildInfo().version), std::string::npos);
+}
+
+// stdout on a full disk: what the command printed is lost, so it must not report success.
+TEST(WocBinaryTest, AFailedWriteToStdoutExitsWithOne) {
+  if (!std::filesystem::exists("/dev/full")) GTEST_SKIP() << "no /dev/full on this system";
+  testing::ChildOptions options;
+  options.stdout_path = "/dev/full";
+  options.deadline_seconds = 30;
+  for (const std::vector<std::string>& args :
+       {std::vector<std::string>{"info"}, std::vector<std::string>{"info", "--json"}}) {
+    const auto result = testing::RunWocChild(args, options);
+    EXPECT_EQ(result.exit_code, 1) << result.err;
+    EXPECT_NE(result.err.find("woc info: error: cannot write to standard output"),
+              std::string::npos)
+        << result.err;
+  }
+}
+
+// Past `ulimit -f` a write raises SIGXFSZ, which would end woc with status 153 and leave its
+// temporary; woc ignores the signal, so the write fails and ends as an I/O error.
+TEST(WocBinaryTest, TheFileSizeLimitEndsInAnIoErrorNotASignal) {
+  testing::TemporaryDirectory dir;
+  testing::ChildOptions options;
+  options.max_file_bytes = 20000;  // Below one synthetic frame's PNG.
+  options.deadline_seconds = 120;
+  const auto result = testing::RunWocChild(
+      {"synth", "--out", (dir / "s").string(), "--frames", "3", "-q"}, options);
+  EXPECT_EQ(result.exit_code, 1) << result.err;
+  EXPECT_NE(result.err.find("File too large"), std::string::npos) << result.err;
+  for (const auto& entry : std::filesystem::recursive_directory_iterator(dir.path())) {
+    EXPECT_EQ(entry.path().filename().string().find(".tmp-"), std::string::npos)
+        << "left behind: " << entry.path();
+  }
+}
+
+// Every option that names an output file refuses a FIFO, a symlink or a device before any
+// work, naming the path and what it is, and leaves it as it was.
+TEST(WocBinaryTest, OutputFilesThatAreNotRegularFilesAreRefusedBeforeAnyWork) {
+  testing::TemporaryDirectory dir;
+  const std::filesystem::path fifo = dir / "fifo";
+  ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0);
+  const std::filesystem::path target = dir / "target.txt";
+  testing::WriteTextFile(target, "the user's file\n");
+  const std::filesystem::path link = dir / "link.json";
+  std::filesystem::create_symlink(target, link);
+  const std::string data = (dir / "data").string();
+  const std::string cache = (dir / "c.h5").string();
+  struct Target {
+    std::filesystem::path path;
+    std::string kind;
+  };
+  std::vector<Target> targets = {{fifo, "a FIFO"}, {link, "a symbolic link"}};
+  if (std::filesystem::exists("/dev/full")) targets.push_back({"/dev/full", "a character device"});
+  for (const Target& bad : targets) {
+    const std::string path = bad.path.string();
+    const std::vector<std::vector<std::string>> runs = {
+        {"features", data, "--out", path, "--model", "hog"},
+        {"features", data, "--out", cache, "--model", "hog", "--summary", path},
+        {"features", "merge", "--out", path, cache, cache},
+        {"model", "check", "caffenet", "--summary", path},
+        {"dataset", "import", "--from", "folder", data, "--out", path},
+    };
+    for (const auto& args : runs) {
+      testing::ChildOptions options;
+      options.deadline_seconds = 30;
+      const auto result = testing::RunWocChild(args, options);
+      EXPECT_FALSE(result.timed_out) << args[0] << " " << path;
+      EXPECT_EQ(result.exit_code, 2) << args[0] << " " << args[1] << ": " << result.err;
+      EXPECT_NE(result.err.find(path), std::string::npos) << result.err;
+      EXPECT_NE(result.err.find("found " + bad.kind), std::string::npos) << result.err;
+    }
+  }
+  struct stat info {};
+  ASSERT_EQ(::lstat(fifo.c_str(), &info), 0);
+  EXPECT_TRUE(S_ISFIFO(info.st_mode));
+  EXPECT_TRUE(std::filesystem::is_symlink(link));
+  std::ifstream in(target);
+  std::string content((std::istreambuf_iterator<char>(in)), {});
+  EXPECT_EQ(content, "the user's file\n");
+  if (std::filesystem::exists("/dev/full")) {
+    EXPECT_TRUE(std::filesystem::is_character_file("/dev/full"));
+  }
+  EXPECT_FALSE(std::filesystem::exists(cache));
 }
 
 }  // namespace

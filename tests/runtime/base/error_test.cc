@@ -1,6 +1,11 @@
 #include "woc/runtime/base/error.h"
 
 #include <gtest/gtest.h>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "woc/runtime/base/threading.h"
 
 namespace woc {
 namespace {
@@ -52,10 +57,27 @@ TEST(ErrorTest, NumberTextIsCompactAndKeepsWholeNumbers) {
   EXPECT_EQ(NumberText(1e15), "1e+15");
 }
 
-TEST(ErrorTest, BacktraceListsFrames) {
-  const Error error("something");
-  const std::string trace = error.Backtrace();
-  EXPECT_NE(trace.find("#1 "), std::string::npos) << trace;
+// The trace of an error thrown inside the runtime starts in the runtime library (the thrower),
+// goes on through this test program (its caller), reaches the program's start, and numbers its
+// frames from 1 without a gap.
+TEST(ErrorTest, BacktraceListsTheFramesFromTheThrowerToTheStart) {
+  try {
+    ResolveThreadCount(-1);
+    FAIL() << "no error";
+  } catch (const InputError& error) {
+    const std::string trace = error.Backtrace();
+    std::istringstream lines(trace);
+    std::vector<std::string> frames;
+    for (std::string line; std::getline(lines, line);) {
+      const std::string number = "  #" + std::to_string(frames.size() + 1) + ' ';
+      ASSERT_EQ(line.rfind(number, 0), 0u) << "frame " << frames.size() + 1 << " of\n" << trace;
+      frames.push_back(line.substr(number.size()));
+    }
+    ASSERT_GE(frames.size(), 3u) << trace;
+    EXPECT_NE(frames[0].find("libwoc_runtime"), std::string::npos) << trace;
+    EXPECT_NE(frames[1].find("runtime_base_error_test"), std::string::npos) << trace;
+    EXPECT_NE(trace.find("__libc_start_main"), std::string::npos) << trace;
+  }
 }
 
 }  // namespace

@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <Eigen/Core>
 #include <opencv2/core.hpp>
 
 #include "woc/runtime/base/error.h"
@@ -24,10 +25,21 @@ TEST(ThreadingTest, NegativeCountIsAnInputError) {
   }
 }
 
-TEST(ThreadingTest, SetsOpenCvThreads) {
+TEST(ThreadingTest, SetsOpenCvAndEigenThreads) {
   EXPECT_EQ(SetLibraryThreadCount(1), 1);
   EXPECT_EQ(cv::getNumThreads(), 1);
-  SetLibraryThreadCount(0);
+  EXPECT_EQ(Eigen::nbThreads(), 1);
+  EXPECT_EQ(SetLibraryThreadCount(3), 3);
+  EXPECT_EQ(cv::getNumThreads(), 3);
+#ifdef EIGEN_HAS_OPENMP
+  EXPECT_EQ(Eigen::nbThreads(), 3);
+#else
+  // Eigen parallelises only on OpenMP, which this build does not give it: it stays at one
+  // thread whatever it is told, and reports so.
+  EXPECT_EQ(Eigen::nbThreads(), 1);
+#endif
+  EXPECT_EQ(SetLibraryThreadCount(0), HardwareThreadCount());
+  EXPECT_EQ(cv::getNumThreads(), HardwareThreadCount());
 }
 
 }  // namespace

@@ -2,7 +2,10 @@
 // check, and loading a real bundle folder with the HOG extractor.
 #include "woc/runtime/classification/bundle_obstacle_classifier.h"
 
+#include <chrono>
+#include <functional>
 #include <gtest/gtest.h>
+#include <thread>
 
 #include "test_support.h"
 #include "tiny_networks.h"
@@ -12,12 +15,20 @@
 #include "woc/runtime/features/dnn_feature_extractor.h"
 #include "woc/runtime/features/feature_extractor_factory.h"
 #include "woc/runtime/features/hog_feature_extractor.h"
-#include "woc/toolkit/training/bundle_export.h"
+#include "woc/runtime/classification/model_bundle.h"
 
 namespace woc {
 namespace {
 
 const FeatureIdentity kIdentity{"fake", std::string(64, 'c'), "mean", "none", 3};
+
+// Writes a bundle folder with the runtime's own encoder, so that this test needs no toolkit and
+// runs in a vehicle-only build.
+void WriteBundleFolder(const ModelBundle& bundle, const std::filesystem::path& folder) {
+  const SerializedModelBundle serialized = SerializeModelBundle(bundle);
+  testing::WriteTextFile(folder / ModelBundle::kWeightsFileName, serialized.weights);
+  testing::WriteTextFile(folder / ModelBundle::kManifestFileName, serialized.manifest);
+}
 
 // One-vs-rest with each class on its own axis: feature (1, 0, 0) is forklift, and so on.
 ModelBundle AxisBundle() {
@@ -33,14 +44,17 @@ ModelBundle AxisBundle() {
 }
 
 // The crop's mean B, G, R (over 255) is its feature: blue crops are forklifts, green pallets,
-// red humans. Counts the crops it saw.
+// red humans. Counts the crops it saw and takes at least `delay` for each batch.
 class ColourExtractor : public FeatureExtractor {
  public:
-  explicit ColourExtractor(FeatureIdentity identity, int* crops_seen)
-      : identity_(std::move(identity)), crops_seen_(crops_seen) {}
+  explicit ColourExtractor(FeatureIdentity identity,
+                           int* crops_seen,
+                           std::chrono::milliseconds delay = {})
+      : identity_(std::move(identity)), crops_seen_(crops_seen), delay_(delay) {}
   const FeatureIdentity& identity() const override { return identity_; }
   cv::Mat Extract(const std::vector<cv::Mat>& crops) override {
     *crops_seen_ += static_cast<int>(crops.size());
+    std::this_thread::sleep_for(delay_);
     cv::Mat features(static_cast<int>(crops.size()), 3, CV_32F);
     for (size_t i = 0; i < crops.size(); ++i) {
       const cv::Scalar mean = cv::mean(crops[i]);
@@ -54,6 +68,7 @@ class ColourExtractor : public FeatureExtractor {
  private:
   FeatureIdentity identity_;
   int* crops_seen_;
+  std::chrono::milliseconds delay_;
 };
 
 Obstacle MakeObstacle(cv::Rect rect, double width_m, double height_m, bool visible = true) {
@@ -72,8 +87,9 @@ TEST(BundleObstacleClassifierTest, ClassifiesVisibleObstaclesThatFitAClass) {
   rgb(cv::Rect(100, 0, 100, 100)).setTo(cv::Scalar(0, 255, 0));
   rgb(cv::Rect(200, 0, 100, 100)).setTo(cv::Scalar(0, 0, 255));
   int crops_seen = 0;
-  BundleObstacleClassifier classifier(Classifier(AxisBundle()),
-                                      std::make_unique<ColourExtractor>(kIdentity, &crops_seen));
+  const std::chrono::milliseconds delay(5);
+  BundleObstacleClassifier classifier(
+      Classifier(AxisBundle()), std::make_unique<ColourExtractor>(kIdentity, &crops_seen, delay));
   std::vector<Obstacle> obstacles = {
       MakeObstacle({10, 10, 50, 50}, 2.0, 2.0),         // Blue, forklift-sized.
       MakeObstacle({210, 10, 50, 50}, 0.4, 1.8),        // Red, human-sized.
@@ -84,8 +100,8 @@ TEST(BundleObstacleClassifierTest, ClassifiesVisibleObstaclesThatFitAClass) {
   ASSERT_TRUE(obstacles[4].candidate_classes.empty());
   const ClassificationTimings timings = classifier.Classify(rgb, obstacles);
   EXPECT_EQ(crops_seen, 3);  // One batch of the three eligible ROIs.
-  EXPECT_GE(timings.feature_ms, 0.0);
-  EXPECT_GE(timings.decision_ms, 0.0);
+  EXPECT_GE(timings.feature_ms, static_cast<double>(delay.count()))
+      << "the extraction's time is the feature time";
   EXPECT_EQ(obstacles[0].class_name, "forklift");
   EXPECT_EQ(obstacles[1].class_name, "human");
   EXPECT_EQ(obstacles[2].class_name, "human");
@@ -97,6 +113,15 @@ TEST(BundleObstacleClassifierTest, ClassifiesVisibleObstaclesThatFitAClass) {
   EXPECT_NEAR(obstacles[0].scores[0].score, 1.0, 1e-6);
   ASSERT_EQ(obstacles[2].scores.size(), 1u);
   EXPECT_NEAR(obstacles[2].scores[0].score, 0.0, 1e-6);  // No red in the green crop.
+
+  // Nothing classifiable: no extraction, no time, no answer.
+  std::vector<Obstacle> none = {obstacles[3], obstacles[4]};
+  const ClassificationTimings idle = classifier.Classify(rgb, none);
+  EXPECT_EQ(crops_seen, 3);
+  EXPECT_EQ(idle.feature_ms, 0.0);
+  EXPECT_EQ(idle.decision_ms, 0.0);
+  EXPECT_EQ(none[0].class_name, "");
+  EXPECT_EQ(none[1].class_name, "");
 }
 
 TEST(BundleObstacleClassifierTest, RefusesAnExtractorOfOtherFeatures) {
@@ -145,24 +170,31 @@ TEST(BundleObstacleClassifierTest, AnInt8BundleRunsItsCalibratedNetworkAndOnlyTh
   bundle.feature = int8->identity();
   bundle.feature_int8 = options.int8;
   bundle.size_table = SizeTable(std::vector<SizeRange>{});
-  WriteModelBundle(bundle, dir.path() / "bundle");
+  WriteBundleFolder(bundle, dir.path() / "bundle");
   const auto loaded = BundleObstacleClassifier::Load(dir.path() / "bundle", {dir.path() / "models"});
   EXPECT_EQ(loaded->engine(), "onednn-int8");
 
   const std::filesystem::path manifest = dir.path() / "bundle" / ModelBundle::kManifestFileName;
-  nlohmann::json edited = nlohmann::json::parse(ReadFile(manifest));
-  auto& ranges = edited["feature"]["int8_calibration"]["input_ranges"];
-  ASSERT_EQ(ranges.size(), 1u);
-  ranges.begin().value() = ranges.begin().value().get<double>() * 2;
-  testing::WriteTextFile(manifest, edited.dump(2));
-  try {
-    BundleObstacleClassifier::Load(dir.path() / "bundle", {dir.path() / "models"});
-    ADD_FAILURE() << "a bundle with edited int8 ranges was loaded";
-  } catch (const InputError& error) {
-    EXPECT_NE(std::string(error.what()).find("features made with this int8 calibration"),
-              std::string::npos) << error.what();
-    EXPECT_NE(std::string(error.what()).find("feature.int8_calibration"), std::string::npos)
-        << error.what();
+  const std::string written = ReadFile(manifest);
+  // Doubled, and moved by 2e-5 of itself: below the 4 significant digits the digest used to
+  // round to, which let such an edit through (issue 21).
+  for (const auto& edit : {std::function<double(double)>([](double x) { return x * 2; }),
+                           std::function<double(double)>([](double x) { return x * 1.00002; })}) {
+    nlohmann::json edited = nlohmann::json::parse(written);
+    auto& ranges = edited["feature"]["int8_calibration"]["input_ranges"];
+    ASSERT_EQ(ranges.size(), 1u);
+    ranges.begin().value() = edit(ranges.begin().value().get<double>());
+    testing::WriteTextFile(manifest, edited.dump(2));
+    try {
+      BundleObstacleClassifier::Load(dir.path() / "bundle", {dir.path() / "models"});
+      ADD_FAILURE() << "a bundle with edited int8 ranges was loaded: " << ranges.dump();
+    } catch (const InputError& error) {
+      EXPECT_NE(std::string(error.what()).find("features made with this int8 calibration"),
+                std::string::npos)
+          << error.what();
+      EXPECT_NE(std::string(error.what()).find("feature.int8_calibration"), std::string::npos)
+          << error.what();
+    }
   }
 }
 
@@ -183,7 +215,7 @@ TEST(BundleObstacleClassifierTest, LoadsABundleFolderAndItsHogExtractor) {
   bundle.feature = hog;
   bundle.size_table =
       SizeTable(std::vector<SizeRange>{});  // No size ranges: both classes may always win.
-  WriteModelBundle(bundle, dir.path() / "bundle");
+  WriteBundleFolder(bundle, dir.path() / "bundle");
 
   const auto classifier = BundleObstacleClassifier::Load(dir.path() / "bundle", {});
   EXPECT_EQ(classifier->classifier().feature_identity(), hog);

@@ -3,6 +3,8 @@
 
 #include <gtest/gtest.h>
 
+#include <latch>
+#include <sstream>
 #include <thread>
 
 #include "test_support.h"
@@ -145,21 +147,56 @@ TEST(ClassifierTest, LoadsABundleFolder) {
   EXPECT_EQ(classifier.feature_identity(), kIdentity);
 }
 
-TEST(ClassifierTest, ConcurrentCallsAgree) {
+// Every field of a classification, for comparing two of them exactly.
+std::string Describe(const Classification& c) {
+  std::ostringstream out;
+  out.precision(17);
+  out << c.class_index << ' ' << c.class_name << ' ' << c.score << " |";
+  for (const int candidate : c.candidates) out << ' ' << candidate;
+  out << " |";
+  for (const int vote : c.details.votes) out << ' ' << vote;
+  out << " |";
+  for (const double value : c.details.decision_values) out << ' ' << value;
+  out << " |";
+  for (const double probability : c.details.probabilities) out << ' ' << probability;
+  return out.str();
+}
+
+// Four threads classify the same rows at once, each in its own order and with sizes that change
+// the candidates from row to row, and must each give the serial answers field by field: state
+// shared between calls would mix one call's scratch into another's result.
+TEST(ClassifierTest, ConcurrentCallsGiveTheSerialAnswers) {
   const Classifier classifier(AxisBundle(true));
-  cv::Mat rows(300, 3, CV_32F);
+  cv::Mat rows(2000, 3, CV_32F);
   cv::randu(rows, 0, 1);
+  const ObjectSize sizes[] = {{2.0, 2.0}, {1.0, 0.5}, {0.4, 1.8}, {9.0, 9.0}};
+  const auto classify = [&](int r) {
+    return Describe(classifier.Classify(rows.row(r), sizes[r % 4]));
+  };
   std::vector<std::string> expected;
-  for (int r = 0; r < rows.rows; ++r) expected.push_back(classifier.Classify(rows.row(r)).class_name);
-  std::vector<std::vector<std::string>> results(4);
+  for (int r = 0; r < rows.rows; ++r) expected.push_back(classify(r));
+  ASSERT_NE(expected[0], expected[1]) << "rows whose answers differ, so a mix-up shows";
+  constexpr int kThreads = 4;
+  std::vector<std::vector<std::string>> results(kThreads, std::vector<std::string>(rows.rows));
+  std::latch start(kThreads);
   std::vector<std::thread> threads;
-  for (int t = 0; t < 4; ++t) {
+  const int steps[kThreads] = {1, 1999, 7, 13};  // Coprime to the row count: each a permutation.
+  for (int t = 0; t < kThreads; ++t) {
     threads.emplace_back([&, t] {
-      for (int r = 0; r < rows.rows; ++r) results[t].push_back(classifier.Classify(rows.row(r)).class_name);
+      start.arrive_and_wait();
+      for (int k = 0; k < rows.rows; ++k) {
+        const int r = (k * steps[t]) % rows.rows;
+        results[t][static_cast<size_t>(r)] = classify(r);
+      }
     });
   }
   for (std::thread& thread : threads) thread.join();
-  for (const auto& result : results) EXPECT_EQ(result, expected);
+  for (int t = 0; t < kThreads; ++t) {
+    for (int r = 0; r < rows.rows; ++r) {
+      ASSERT_EQ(results[t][static_cast<size_t>(r)], expected[static_cast<size_t>(r)])
+          << "thread " << t << ", row " << r;
+    }
+  }
 }
 
 }  // namespace

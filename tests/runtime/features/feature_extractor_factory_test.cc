@@ -15,6 +15,15 @@
 namespace woc {
 namespace {
 
+// The tiny model written into `dir`, on one thread.
+FeatureExtractorOptions TinyModelOptions(const testing::TemporaryDirectory& dir) {
+  FeatureExtractorOptions options;
+  options.model = "tiny";
+  options.model_search_path = {dir.path()};
+  options.threads = 1;
+  return options;
+}
+
 TEST(FeatureExtractorFactoryTest, DefaultIsHog) {
   const FeatureExtractorOptions options;
   EXPECT_EQ(options.model, "hog");
@@ -87,10 +96,7 @@ TEST(FeatureExtractorFactoryTest, DefaultSearchPathIsModelDirsThenModels) {
 TEST(FeatureExtractorFactoryTest, RecreatesTheExtractorOfAnIdentity) {
   testing::TemporaryDirectory dir;
   testing::WriteTinyModel(dir.path(), testing::TinyNetwork::Random(3));
-  FeatureExtractorOptions options;
-  options.model = "tiny";
-  options.model_search_path = {dir.path()};
-  options.threads = 1;
+  FeatureExtractorOptions options = TinyModelOptions(dir);
   for (const char* layer : {"fc7", "conv1_mean", "conv1_max"}) {
     options.layer = layer;
     const FeatureIdentity wanted = CreateFeatureExtractor(options)->identity();
@@ -125,10 +131,7 @@ TEST(FeatureExtractorFactoryTest, RecreatesTheFeaturesOfAnAlternative) {
   const testing::TinyModelFiles files =
       testing::WriteTinyModel(dir.path(), testing::TinyNetwork::Random(4));
   std::filesystem::remove(files.caffemodel);  // Only the ONNX copy is complete: its blob names.
-  FeatureExtractorOptions options;
-  options.model = "tiny";
-  options.model_search_path = {dir.path()};
-  options.threads = 1;
+  FeatureExtractorOptions options = TinyModelOptions(dir);
   for (const char* layer : {"fc7", "conv1_max"}) {
     options.layer = layer;
     const FeatureIdentity wanted = CreateFeatureExtractor(options)->identity();
@@ -158,10 +161,7 @@ void WriteModelWithRecipe(const testing::TemporaryDirectory& dir, bool l2_first)
 TEST(FeatureExtractorFactoryTest, RecipesAreMadeByNameAndRebuiltFromTheirIdentity) {
   testing::TemporaryDirectory dir;
   WriteModelWithRecipe(dir, true);
-  FeatureExtractorOptions options;
-  options.model = "tiny";
-  options.model_search_path = {dir.path()};
-  options.threads = 1;
+  FeatureExtractorOptions options = TinyModelOptions(dir);
   for (const char* recipe : {"conv1+fc7", "fc7-flip"}) {
     options.layer = recipe;
     const auto made = CreateFeatureExtractor(options);
@@ -184,10 +184,7 @@ TEST(FeatureExtractorFactoryTest, RecipesAreMadeByNameAndRebuiltFromTheirIdentit
 TEST(FeatureExtractorFactoryTest, AChangedRecipeIsRefusedNamingBoth) {
   testing::TemporaryDirectory dir;
   WriteModelWithRecipe(dir, true);
-  FeatureExtractorOptions options;
-  options.model = "tiny";
-  options.model_search_path = {dir.path()};
-  options.threads = 1;
+  FeatureExtractorOptions options = TinyModelOptions(dir);
   options.layer = "conv1+fc7";
   const FeatureIdentity made = CreateFeatureExtractor(options)->identity();
   WriteModelWithRecipe(dir, false);

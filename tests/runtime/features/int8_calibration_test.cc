@@ -4,6 +4,8 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
+#include <cstdlib>
 #include <nlohmann/json.hpp>
 #include <string>
 
@@ -50,6 +52,29 @@ TEST(Int8CalibrationTest, CanonicalTextListsStepsInNameOrderToFourDigits) {
   measured.step_errors = {{"conv_2+leaky_3", 0.06f}};
   measured.feature_error = 0.03f;
   EXPECT_EQ(Int8Digest(measured), Int8Digest(kept));
+}
+
+// Issue 21: the digest rounded each range to 4 significant digits, so a range edited by +0.004
+// kept it. Now any change shows, down to one float step, while calibrated (4-digit) ranges keep
+// the text they always had.
+TEST(Int8CalibrationTest, AnyChangeOfARangeChangesTheDigest) {
+  for (const float moved : {11.104f, 11.1004f, std::nextafter(11.1f, 12.0f),
+                            std::nextafter(11.1f, 11.0f)}) {
+    Int8Calibration edited = TwoSteps();
+    edited.input_ranges["conv_2+leaky_3"] = moved;
+    EXPECT_NE(Int8Digest(edited), Int8Digest(TwoSteps())) << moved;
+    const std::string text = CanonicalText(edited);
+    const std::string number = text.substr(text.find('=') + 1, text.find(' ') - text.find('=') - 1);
+    EXPECT_EQ(std::strtof(number.c_str(), nullptr), moved) << text << ": the exact value";
+  }
+  Int8Calibration moved = TwoSteps();
+  moved.input_ranges["conv_2+leaky_3"] = 11.104f;
+  EXPECT_EQ(CanonicalText(moved), "conv_2+leaky_3=11.104 conv_4+leaky_5=21.62");
+  // Ranges as calibration makes them (up to 4 digits) keep the "%.4g" text of older caches and
+  // bundles, large and small ones too.
+  Int8Calibration calibrated;
+  calibrated.input_ranges = {{"a", 12340.0f}, {"b", 0.0001234f}, {"c", 3.0f}};
+  EXPECT_EQ(CanonicalText(calibrated), "a=1.234e+04 b=0.0001234 c=3");
 }
 
 TEST(Int8CalibrationTest, JsonRoundTripKeepsTheDigest) {

@@ -26,6 +26,17 @@ class ModelDescriptionTest : public ::testing::Test {
   void WriteDescription(const Json& json) const {
     testing::WriteTextFile(files_.description, json.dump(2));
   }
+  // Writes `json` as the description, expects loading it to be refused naming the file, and
+  // returns the message.
+  std::string RefusalOf(const Json& json, const std::string& what) const {
+    WriteDescription(json);
+    EXPECT_THROW(LoadModelDescription(files_.description), InputError) << what;
+    const std::string message =
+        testing::ErrorMessage([&] { LoadModelDescription(files_.description); });
+    EXPECT_NE(message.find(files_.description.string()), std::string::npos)
+        << what << ": " << message;
+    return message;
+  }
 
   testing::TemporaryDirectory dir_;
   testing::TinyNetwork net_ = testing::TinyNetwork::Random(11);
@@ -199,12 +210,7 @@ TEST_F(ModelDescriptionTest, BadRecipesNameTheRecipe) {
   for (const Case& test_case : cases) {
     Json json = testing::WithTinyRecipes(Description());
     test_case.edit(json);
-    WriteDescription(json);
-    EXPECT_THROW(LoadModelDescription(files_.description), InputError) << test_case.what;
-    const std::string message =
-        testing::ErrorMessage([&] { LoadModelDescription(files_.description); });
-    EXPECT_NE(message.find(files_.description.string()), std::string::npos)
-        << test_case.what << ": " << message;
+    const std::string message = RefusalOf(json, test_case.what);
     for (const std::string& expected : test_case.expected) {
       EXPECT_NE(message.find(expected), std::string::npos) << test_case.what << ": " << message;
     }
@@ -327,12 +333,7 @@ TEST_F(ModelDescriptionTest, BadDescriptionsNameFileAndKey) {
   for (const Case& test_case : cases) {
     Json json = Description();
     test_case.edit(json);
-    WriteDescription(json);
-    EXPECT_THROW(LoadModelDescription(files_.description), InputError) << test_case.what;
-    const std::string message =
-        testing::ErrorMessage([&] { LoadModelDescription(files_.description); });
-    EXPECT_NE(message.find(files_.description.string()), std::string::npos)
-        << test_case.what << ": " << message;
+    const std::string message = RefusalOf(json, test_case.what);
     EXPECT_NE(message.find(test_case.key), std::string::npos) << test_case.what << ": " << message;
   }
 }

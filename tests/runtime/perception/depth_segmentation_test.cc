@@ -2,11 +2,17 @@
 // renderer) and on one real Kinect frame.
 #include "woc/runtime/perception/depth_segmentation.h"
 
+#include <algorithm>
 #include <cmath>
 #include <gtest/gtest.h>
 #include <iostream>
+#include <limits>
+#include <map>
+#include <numeric>
 #include <opencv2/imgcodecs.hpp>
 #include <random>
+#include <set>
+#include <tuple>
 
 #include "test_support.h"
 
@@ -44,6 +50,114 @@ Box3d Expanded(Box3d box, double margin) {
   box.min -= Eigen::Vector3d::Constant(margin);
   box.max += Eigen::Vector3d::Constant(margin);
   return box;
+}
+
+// The segmentation written the plain, slow way from the segmenter's kept readings: floor-plane
+// cells in a map, the noise cells dropped, every pair of cells whose centres are closer than the
+// radius joined, each cluster's extent, readings, voxels and nearest reading counted directly.
+std::vector<Cluster> ReferenceClusters(const std::vector<Eigen::Vector3f>& points,
+                                       const SegmentationOptions& options) {
+  const int n = 2 * static_cast<int>(std::ceil(options.max_range_m / options.voxel_size_m));
+  const int z_bins = static_cast<int>(std::ceil(options.max_height_m / options.voxel_size_m)) + 1;
+  const float voxel = static_cast<float>(options.voxel_size_m);
+  const float half = static_cast<float>(n / 2) * voxel;
+  const auto cell_of = [&](float coordinate) {
+    return std::min(static_cast<int>((coordinate + half) * (1.0f / voxel)), n - 1);
+  };
+  std::map<std::pair<int, int>, std::vector<Eigen::Vector3f>> readings_of_cell;
+  for (const Eigen::Vector3f& p : points)
+    readings_of_cell[{cell_of(p.x()), cell_of(p.y())}].push_back(p);
+  std::vector<std::pair<int, int>> cells;
+  for (const auto& [cell, readings] : readings_of_cell) {
+    if (readings.size() >= static_cast<size_t>(options.min_cell_readings)) cells.push_back(cell);
+  }
+  std::vector<size_t> group(cells.size());
+  std::iota(group.begin(), group.end(), 0);
+  const auto root = [&](size_t i) {
+    while (group[i] != i) i = group[i];
+    return i;
+  };
+  const float radius2 = static_cast<float>(options.cluster_radius_m * options.cluster_radius_m);
+  const auto centre = [&](int i) { return (static_cast<float>(i) + 0.5f) * voxel - half; };
+  for (size_t i = 0; i < cells.size(); ++i) {
+    for (size_t j = i + 1; j < cells.size(); ++j) {
+      const float dx = centre(cells[i].first) - centre(cells[j].first);
+      const float dy = centre(cells[i].second) - centre(cells[j].second);
+      if (dx * dx + dy * dy < radius2) group[root(i)] = root(j);
+    }
+  }
+  std::map<size_t, std::vector<size_t>> cells_of_group;
+  for (size_t i = 0; i < cells.size(); ++i) cells_of_group[root(i)].push_back(i);
+  std::vector<Cluster> clusters;
+  for (const auto& [group_root, members] : cells_of_group) {
+    Cluster cluster;
+    cluster.box.min = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity());
+    cluster.box.max = -cluster.box.min;
+    std::set<std::tuple<int, int, int>> voxels;
+    float nearest2 = std::numeric_limits<float>::infinity();
+    for (const size_t member : members) {
+      for (const Eigen::Vector3f& p : readings_of_cell[cells[member]]) {
+        cluster.box.min = cluster.box.min.cwiseMin(p.cast<double>());
+        cluster.box.max = cluster.box.max.cwiseMax(p.cast<double>());
+        const int bin = std::min(static_cast<int>(p.z() * (1.0f / voxel)), z_bins - 1);
+        voxels.emplace(cells[member].first, cells[member].second, bin);
+        nearest2 = std::min(nearest2, p.x() * p.x() + p.y() * p.y());
+        ++cluster.raw_point_count;
+      }
+    }
+    cluster.point_count = voxels.size();
+    if (cluster.point_count < static_cast<size_t>(options.min_cluster_points)) continue;
+    cluster.distance_m = std::sqrt(static_cast<double>(nearest2));
+    cluster.width_m = std::max(cluster.box.Size().x(), cluster.box.Size().y());
+    cluster.height_m = cluster.box.max.z();
+    clusters.push_back(cluster);
+  }
+  return clusters;
+}
+
+// Expects the segmenter's clusters to be the reference's, exactly (in any order of equal
+// distance).
+void ExpectSameClusters(std::vector<Cluster> found, std::vector<Cluster> expected) {
+  const auto order = [](const Cluster& a, const Cluster& b) {
+    return std::tie(a.distance_m, a.raw_point_count) < std::tie(b.distance_m, b.raw_point_count);
+  };
+  EXPECT_TRUE(std::is_sorted(found.begin(), found.end(), [](const Cluster& a, const Cluster& b) {
+    return a.distance_m < b.distance_m;
+  })) << "nearest first";
+  std::sort(found.begin(), found.end(), order);
+  std::sort(expected.begin(), expected.end(), order);
+  ASSERT_EQ(found.size(), expected.size());
+  for (size_t c = 0; c < found.size(); ++c) {
+    EXPECT_EQ(found[c].point_count, expected[c].point_count) << "cluster " << c;
+    EXPECT_EQ(found[c].raw_point_count, expected[c].raw_point_count) << "cluster " << c;
+    EXPECT_EQ(found[c].distance_m, expected[c].distance_m) << "cluster " << c;
+    EXPECT_EQ(found[c].width_m, expected[c].width_m) << "cluster " << c;
+    EXPECT_EQ(found[c].height_m, expected[c].height_m) << "cluster " << c;
+    EXPECT_EQ(found[c].box.min, expected[c].box.min) << "cluster " << c;
+    EXPECT_EQ(found[c].box.max, expected[c].box.max) << "cluster " << c;
+  }
+}
+
+TEST(DepthSegmentationTest, MatchesAPlainReferenceFrameAfterFrame) {
+  // One segmenter for all frames, so a buffer left dirty by one frame shows in the next.
+  const CrowdedScene first = MakeCrowdedScene(1);
+  SegmentationOptions options;
+  options.min_cluster_points = 6;
+  DepthSegmenter segmenter(first.calibration, options);
+  size_t clusters = 0;
+  for (uint64_t seed = 1; seed <= 4; ++seed) {
+    CrowdedScene crowded = MakeCrowdedScene(seed);
+    DepthNoiseModel noise;
+    noise.sigma_per_m2 = 0.0016;
+    noise.seed = seed;
+    const cv::Mat depth = RenderScene(crowded.scene, first.calibration, noise).depth;
+    const SegmentationResult result = segmenter.Segment(depth);
+    SCOPED_TRACE("scene " + std::to_string(seed));
+    ExpectSameClusters(result.clusters,
+                       ReferenceClusters(segmenter.ObstaclePoints(depth), options));
+    clusters += result.clusters.size();
+  }
+  EXPECT_GE(clusters, 4 * 9u) << "the scenes hold about ten objects each";
 }
 
 TEST(DepthSegmentationTest, SeparatesObjectsPointSixApartAndJoinsPartsPointThreeApart) {
@@ -239,17 +353,18 @@ TEST(DepthSegmentationTest, RefusesWrongDepthImagesAndOptions) {
 }
 
 // The real Kinect frame: an office desk, no floor necessarily in view and no labels. We give the
-// segmenter the pose of a hand-held camera 1.2 m above a floor, level, and check that it runs,
-// that the cluster count is plausible for a desk scene, and that every cluster's readings are
-// real ones: each cluster's box is spanned by valid depth pixels (no cluster from depth 0).
-TEST(DepthSegmentationTest, RealKinectFrameGivesPlausibleClusters) {
+// segmenter the pose of a hand-held camera 1.2 m above a floor, level, and check that its
+// clusters are exactly those the frame's readings hold (the plain reference above, on real sensor
+// noise: holes and ragged edges) and that every reading is a real one (no cluster from depth 0).
+TEST(DepthSegmentationTest, RealKinectFrameGivesTheClustersItsReadingsHold) {
   const auto realdata = testing::RealDataDir();
   if (!realdata) GTEST_SKIP() << testing::RealDataMissingMessage();
   const auto folder = *realdata / "rgbd" / "tum-office";
   const cv::Mat depth = cv::imread((folder / "depth.png").string(), cv::IMREAD_UNCHANGED);
   ASSERT_EQ(depth.type(), CV_16UC1);
   Calibration calibration;
-  CameraIntrinsics camera{535.4, 539.2, 320.1, 247.6, 640, 480, {}};  // TUM freiburg3 (undistorted).
+  CameraIntrinsics camera{
+      535.4, 539.2, 320.1, 247.6, 640, 480, {}};  // TUM freiburg3 (undistorted).
   calibration.depth = camera;
   calibration.rgb = camera;
   calibration.depth_scale_per_m = 5000;
@@ -260,8 +375,9 @@ TEST(DepthSegmentationTest, RealKinectFrameGivesPlausibleClusters) {
   const size_t zero_pixels = static_cast<size_t>(cv::countNonZero(depth == 0));
   EXPECT_EQ(result.stats.valid_readings, depth.total() - zero_pixels);
   EXPECT_GT(zero_pixels, 0u) << "the frame has holes to test against";
-  EXPECT_GE(result.clusters.size(), 1u);
-  EXPECT_LE(result.clusters.size(), 30u);
+  // The clusters are exactly those the frame's readings hold, counted the plain way.
+  ExpectSameClusters(result.clusters,
+                     ReferenceClusters(segmenter.ObstaclePoints(depth), segmenter.options()));
   // Every kept point comes from a valid reading: recount them from the valid pixels only.
   size_t kept = 0;
   for (const auto& point : segmenter.ObstaclePoints(depth)) {
@@ -277,9 +393,6 @@ TEST(DepthSegmentationTest, RealKinectFrameGivesPlausibleClusters) {
     EXPECT_GE(cluster.point_count, 10u);
   }
   EXPECT_LE(clustered, result.stats.kept_points);
-  std::cout << "tum-office: " << result.stats.valid_readings << " valid readings, "
-            << result.stats.kept_points << " kept, " << result.stats.voxels << " voxels, "
-            << result.clusters.size() << " clusters\n";
 }
 
 }  // namespace

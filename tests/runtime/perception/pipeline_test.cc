@@ -1,6 +1,8 @@
 #include "woc/runtime/perception/pipeline.h"
 
+#include <chrono>
 #include <gtest/gtest.h>
+#include <thread>
 
 #include "woc/runtime/base/error.h"
 #include "woc/synthetic/synthetic_scene.h"
@@ -41,6 +43,7 @@ class FirstCandidateClassifier : public ObstacleClassifier {
       obstacle.class_name = obstacle.candidate_classes.front();
       obstacle.scores = {{obstacle.class_name, 1.0}};
     }
+    std::this_thread::sleep_for(std::chrono::milliseconds(2));  // The call's time is counted.
     return {1.5, 0.25};  // Distinct values, so the test sees they reach FrameTimings.
   }
   int calls = 0;
@@ -87,7 +90,8 @@ TEST(PipelineTest, AClassifierPlugsInWithoutChangingTheSegmentation) {
   EXPECT_EQ(classifier->calls, 1);
   EXPECT_EQ(result.timings.feature_ms, 1.5);
   EXPECT_EQ(result.timings.decision_ms, 0.25);
-  EXPECT_GE(result.timings.classification_ms, 0.0);
+  EXPECT_GE(result.timings.classification_ms, 2.0) << "the classifier's call, timed";
+  EXPECT_EQ(before.timings.classification_ms, 0.0) << "0 without a classifier";
   ASSERT_EQ(result.obstacles.size(), before.obstacles.size());
   for (size_t i = 0; i < result.obstacles.size(); ++i) {
     EXPECT_EQ(result.obstacles[i].roi.rect, before.obstacles[i].roi.rect);
@@ -154,7 +158,7 @@ TEST(PipelineTest, TrackingClassifiesFarFewerObstaclesAndKeepsTheirClasses) {
       EXPECT_EQ(plain.obstacles[k].track_id, 0);
     }
     EXPECT_EQ(result.tracks[0].state, i < 2 ? TrackState::kTentative : TrackState::kConfirmed);
-    EXPECT_GE(result.timings.tracking_ms, 0.0);
+    EXPECT_EQ(plain.timings.tracking_ms, 0.0) << "0 without tracking";
   }
   EXPECT_EQ(crops_untracked, 16u);
   EXPECT_EQ(every_frame->given, 16u);

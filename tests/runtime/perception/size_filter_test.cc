@@ -1,5 +1,6 @@
 #include "woc/runtime/perception/size_filter.h"
 
+#include <algorithm>
 #include <gtest/gtest.h>
 
 #include "test_support.h"
@@ -34,15 +35,30 @@ TEST(SizeFilterTest, PaperTableBordersAreInclusive) {
   EXPECT_EQ(table.CandidateClasses(1.1, 1.0), Classes{"forklift"});
 }
 
-TEST(SizeFilterTest, JsonRoundTripKeepsOrderAndValues) {
+// A JSON object has no order, so the table comes back sorted by class name (size_filter.h) with
+// every bound of every class as it was.
+TEST(SizeFilterTest, JsonRoundTripKeepsEveryBoundInClassNameOrder) {
   const SizeTable table = SizeTable::PaperTable();
   const SizeTable copy = SizeTable::FromJson(table.ToJson(), "test");
-  ASSERT_EQ(copy.ranges().size(), 3u);
-  for (const SizeRange& range : table.ranges()) {
-    const SizeRange* other = copy.Find(range.class_name);
-    ASSERT_NE(other, nullptr) << range.class_name;
-    EXPECT_EQ(other->min_width_m, range.min_width_m);
-    EXPECT_EQ(other->max_height_m, range.max_height_m);
+  std::vector<SizeRange> expected = table.ranges();
+  std::sort(expected.begin(), expected.end(), [](const SizeRange& a, const SizeRange& b) {
+    return a.class_name < b.class_name;
+  });
+  ASSERT_EQ(copy.ranges().size(), expected.size());
+  for (size_t i = 0; i < expected.size(); ++i) {
+    const SizeRange& range = expected[i];
+    const SizeRange& other = copy.ranges()[i];
+    EXPECT_EQ(other.class_name, range.class_name) << "entry " << i;
+    EXPECT_EQ(other.min_width_m, range.min_width_m) << range.class_name;
+    EXPECT_EQ(other.max_width_m, range.max_width_m) << range.class_name;
+    EXPECT_EQ(other.min_height_m, range.min_height_m) << range.class_name;
+    EXPECT_EQ(other.max_height_m, range.max_height_m) << range.class_name;
+  }
+  // Read back again, nothing moves.
+  const SizeTable again = SizeTable::FromJson(copy.ToJson(), "test");
+  ASSERT_EQ(again.ranges().size(), copy.ranges().size());
+  for (size_t i = 0; i < copy.ranges().size(); ++i) {
+    EXPECT_EQ(again.ranges()[i].class_name, copy.ranges()[i].class_name);
   }
 }
 

@@ -341,11 +341,17 @@ TEST(RecordingTest, BadTrajectoryLinesNameFileAndLine) {
       // A very long line is one line with too many fields, not a crash or a hang.
       {"# c\n1000" + std::string(1 << 20, ' ') + "0 0 1 0 0 0 1 2\n", 2, "found 9 fields"},
       {"1000 0 0 " + std::string(1 << 20, '1') + " 0 0 0 1\n", 1, "a translation in metres"},
+      // Issue 21: a pose 1e308 m away was accepted (and made 14 tracks of 5).
+      {"1000 1e308 0 1 0 0 0 1\n", 1, "expected tx within +-10000 m, found 1e+308"},
+      {"1000 0 0 1 0 0 0 1\n1001 0 0 -10000.5 0 0 0 1\n", 2, "expected tz within +-10000 m"},
+      {"1000 0 0 1 0 0 0 0\n", 1, "expected a unit quaternion qx qy qz qw, found one of norm 0"},
   };
   for (const Case& bad : cases) {
     testing::WriteTextFile(dir / "groundtruth.txt", bad.content);
     ExpectInputError([&] { Recording::Open(dir.path()); }, "groundtruth.txt", bad.line, bad.text);
   }
+  // The bound itself is a place.
+  EXPECT_EQ(ParseTrajectory("1 10000 -10000 1 0 0 0 1\n", "groundtruth.txt").size(), 1u);
   // A quaternion within 1 % of unit length is normalised.
   const std::vector<RecordingPose> poses =
       ParseTrajectory("1 1 2 3 0 0 0.7071 0.7071\n", "groundtruth.txt");

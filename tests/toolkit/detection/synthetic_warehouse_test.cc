@@ -152,5 +152,33 @@ TEST(SyntheticWarehouseTest, RefusesBadOptions) {
   EXPECT_THROW(options.Check(), InputError);
 }
 
+// The output-folder rule (output_folder.h): a rerun cleans only its own stale files; a folder
+// of the user's is refused before a frame is rendered, and --force leaves its files alone.
+TEST(SyntheticWarehouseTest, KeepsToItsOwnFilesInTheOutputFolder) {
+  namespace fs = std::filesystem;
+  testing::TemporaryDirectory dir;
+  SynthOptions options;
+  options.frames = 3;
+  WriteSyntheticWarehouse(dir / "out", options);
+  testing::WriteTextFile(dir / "out" / "recording" / "notes.txt", "mine");
+  options.frames = 2;
+  WriteSyntheticWarehouse(dir / "out", options);
+  EXPECT_FALSE(fs::exists(dir / "out" / "recording" / "rgb" / "00002.png"));
+  EXPECT_TRUE(fs::exists(dir / "out" / "recording" / "rgb" / "00001.png"));
+  EXPECT_EQ(ReadFile(dir / "out" / "recording" / "notes.txt"), "mine");
+
+  testing::WriteTextFile(dir / "home" / "thesis.tex", "precious");
+  EXPECT_THROW(WriteSyntheticWarehouse(dir / "home", options), UsageError);
+  EXPECT_FALSE(fs::exists(dir / "home" / "recording"));
+  options.force = true;
+  WriteSyntheticWarehouse(dir / "home", options);
+  EXPECT_EQ(ReadFile(dir / "home" / "thesis.tex"), "precious");
+  // Even with force, a file of the user's where synth writes one is refused up front.
+  testing::WriteTextFile(dir / "other" / "summary.json", "the user's");
+  EXPECT_THROW(WriteSyntheticWarehouse(dir / "other", options), UsageError);
+  EXPECT_EQ(ReadFile(dir / "other" / "summary.json"), "the user's");
+  EXPECT_FALSE(fs::exists(dir / "other" / "recording"));
+}
+
 }  // namespace
 }  // namespace woc

@@ -298,6 +298,8 @@ TEST(FeatureCacheTest, RefusesOutOfRangeLabels) {
     const hid_t dataset = H5Dopen2(f, "rows/label", H5P_DEFAULT);
     const int32_t labels[6] = {0, 1, 2, 9, 0, 1};
     H5Dwrite(dataset, H5T_NATIVE_INT32, H5S_ALL, H5S_ALL, H5P_DEFAULT, labels);
+    // As another writer would leave it: no checksum, which would refuse the edit first.
+    H5Adelete(dataset, "values_sha256");
     H5Dclose(dataset);
   });
   const std::string message = testing::ErrorMessage([&] { LoadFeatureCache(path); });
@@ -370,6 +372,89 @@ TEST(FeatureCacheTest, MergeJoinsSortsAndChecksAgreement) {
   EXPECT_NE(message.find("split 'test' vs 'validation'"), std::string::npos) << message;
   EXPECT_FALSE(fs::exists(dir / "m.h5"));
   EXPECT_THROW(MergeFeatureCaches({}, dir / "m.h5"), UsageError);
+}
+
+// Over many blocks of rows, from inputs whose rows interleave: the merge reads each input a
+// block at a time, and gives the bytes one write of the whole set gives.
+TEST(FeatureCacheTest, MergeStreamsManyBlocksToTheSameBytesAsOneWrite) {
+  TemporaryDirectory dir;
+  const FeatureSet all = RandomSet(2600, 24, 15);
+  std::vector<fs::path> parts;
+  for (int k = 0; k < 3; ++k) {
+    FeatureSet part;
+    part.identity = all.identity;
+    part.class_names = all.class_names;
+    for (size_t i = static_cast<size_t>(k); i < all.rows.size(); i += 3) {
+      part.rows.push_back(all.rows[i]);
+      part.features.push_back(all.features.row(static_cast<int>(i)));
+    }
+    parts.push_back(dir / ("part" + std::to_string(k) + ".h5"));
+    WriteFeatureCache(parts.back(), part);
+  }
+  parts.push_back(parts.front());  // A whole input again: every row a duplicate.
+  FeatureCacheWriteOptions small_chunks;
+  small_chunks.chunk_bytes = 4096;  // 42 rows a chunk: blocks and chunks do not line up.
+  FeatureCacheMergeOptions options;
+  options.write = small_chunks;
+  const auto summary = MergeFeatureCaches(parts, dir / "merged.h5", options);
+  EXPECT_EQ(summary.rows_written, 2600u);
+  EXPECT_EQ(summary.rows_duplicate, 867u);
+  WriteFeatureCache(dir / "all.h5", all, small_chunks);
+  EXPECT_TRUE(SameFeatureSet(LoadFeatureCache(dir / "merged.h5"), all));
+  EXPECT_TRUE(ReadFile(dir / "merged.h5") == ReadFile(dir / "all.h5")) << "other bytes";
+}
+
+// The output of a merge: never an input, by any name; a cache of other features or a file that
+// is no cache only when asked; a cache of the same features is replaced.
+TEST(FeatureCacheTest, MergeRefusesOutputsThatAreInputsOrNotItsFeatures) {
+  TemporaryDirectory dir;
+  const FeatureSet set = RandomSet(8, 4, 16);
+  WriteFeatureCache(dir / "a.h5", SelectSplit(set, "train"));
+  WriteFeatureCache(dir / "b.h5", SelectSplit(set, "test"));
+  const std::vector<fs::path> inputs = {dir / "a.h5", dir / "b.h5"};
+  const std::string a_bytes = ReadFile(dir / "a.h5");
+  fs::create_hard_link(dir / "a.h5", dir / "a-link.h5");
+  for (const fs::path& output : {dir / "a.h5", dir / "." / "a.h5", dir / "a-link.h5"}) {
+    EXPECT_THROW(MergeFeatureCaches(inputs, output), UsageError) << output;
+    const std::string message = testing::ErrorMessage([&] { MergeFeatureCaches(inputs, output); });
+    EXPECT_NE(message.find("is also an input"), std::string::npos) << message;
+  }
+  EXPECT_TRUE(ReadFile(dir / "a.h5") == a_bytes) << "an input changed";
+
+  testing::WriteTextFile(dir / "notes.txt", "my notes\n");
+  FeatureSet other = SelectSplit(set, "train");
+  other.identity.layer = "fc6";
+  WriteFeatureCache(dir / "fc6.h5", other);
+  const std::string fc6_bytes = ReadFile(dir / "fc6.h5");
+  const std::vector<std::pair<fs::path, std::string>> foreign = {
+      {dir / "notes.txt", "not a readable feature cache"},
+      {dir / "fc6.h5", "a cache of other features (caffenet/fc6"}};
+  for (const auto& [output, why] : foreign) {
+    const std::string message = testing::ErrorMessage([&] { MergeFeatureCaches(inputs, output); });
+    EXPECT_NE(message.find(output.string()), std::string::npos) << message;
+    EXPECT_NE(message.find("refusing to replace a file that is " + why), std::string::npos)
+        << message;
+    EXPECT_NE(message.find("--force"), std::string::npos) << message;
+  }
+  EXPECT_EQ(ReadFile(dir / "notes.txt"), "my notes\n");
+  EXPECT_TRUE(ReadFile(dir / "fc6.h5") == fc6_bytes) << "the other cache changed";
+
+  MergeFeatureCaches(inputs, dir / "fresh.h5");
+  const FeatureSet merged = LoadFeatureCache(dir / "fresh.h5");
+  EXPECT_EQ(merged.size(), SelectSplit(set, "train").size() + SelectSplit(set, "test").size());
+  FeatureCacheMergeOptions force;
+  force.replace_other_output = true;
+  MergeFeatureCaches(inputs, dir / "notes.txt", force);
+  EXPECT_TRUE(SameFeatureSet(LoadFeatureCache(dir / "notes.txt"), merged));
+  MergeFeatureCaches(inputs, dir / "fc6.h5", force);
+  EXPECT_TRUE(SameFeatureSet(LoadFeatureCache(dir / "fc6.h5"), merged));
+  WriteFeatureCache(dir / "same.h5", SelectSplit(set, "train"));  // The same features.
+  MergeFeatureCaches(inputs, dir / "same.h5");
+  EXPECT_TRUE(SameFeatureSet(LoadFeatureCache(dir / "same.h5"), merged));
+
+  fs::create_symlink(dir / "elsewhere.h5", dir / "link.h5");
+  EXPECT_THROW(MergeFeatureCaches(inputs, dir / "link.h5", force), IoError);
+  EXPECT_FALSE(fs::exists(dir / "elsewhere.h5"));
 }
 
 // --- Groups -----------------------------------------------------------------------------------
@@ -537,38 +622,6 @@ TEST(FeatureExtractionTest, GroupsComeFromTheGroupsFileAndChangeWithoutRecomputi
             std::string::npos)
       << summary.BriefReport();
   EXPECT_TRUE(GroupsById(LoadFeatureCache(dir / "cache.h5")).empty());
-}
-
-TEST(FeatureExtractionTest, GroupsSurviveTheJournalAndShardMerges) {
-  TemporaryDirectory dir;
-  MakeDataset(dir / "data", 12);
-  WriteGroupsFile(dir / "groups.csv", dir / "data", 12, "");
-  auto grouped = [&](const fs::path& output) {
-    FeatureExtractionOptions options = Options(dir / "data", output);
-    options.dataset_options.groups_file = dir / "groups.csv";
-    return options;
-  };
-  ExtractFeatures(grouped(dir / "clean.h5"), FakeFactory());
-  const FeatureSet clean = LoadFeatureCache(dir / "clean.h5");
-  EXPECT_EQ(CountGroups(clean.rows).rows_with_group, 33u);
-
-  CancellationToken token;
-  CancelAfter progress(token, 3);
-  EXPECT_THROW(ExtractFeatures(grouped(dir / "cache.h5"), FakeFactory(), &progress, &token),
-               CancelledError);
-  const auto resumed = ExtractFeatures(grouped(dir / "cache.h5"), FakeFactory());
-  EXPECT_GT(resumed.rows_resumed, 0u);
-  EXPECT_TRUE(SameFeatureSet(LoadFeatureCache(dir / "cache.h5"), clean));
-
-  std::vector<fs::path> shards;
-  for (int k = 0; k < 3; ++k) {
-    FeatureExtractionOptions options = grouped(dir / ("part" + std::to_string(k) + ".h5"));
-    options.shard = std::to_string(k) + "/3";
-    ExtractFeatures(options, FakeFactory());
-    shards.push_back(options.output);
-  }
-  MergeFeatureCaches(shards, dir / "merged.h5");
-  EXPECT_TRUE(SameFeatureSet(LoadFeatureCache(dir / "merged.h5"), clean));
 }
 
 // --- Extraction -------------------------------------------------------------------------------
@@ -1139,6 +1192,104 @@ TEST(FeatureExtractionTest, CachesWithoutChecksumStillReadAndGainOneOnTheNextRun
   EXPECT_TRUE(SameFeatureSet(LoadFeatureCache(cache), before));
 }
 
+// --- Checksums over the rows -----------------------------------------------------------------
+
+// Where the values of a contiguous dataset (e.g. /rows/label) lie in the file.
+haddr_t DatasetOffset(const fs::path& path, const char* name) {
+  const hid_t file = H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
+  const hid_t dataset = H5Dopen2(file, name, H5P_DEFAULT);
+  const haddr_t offset = H5Dget_offset(dataset);
+  H5Dclose(dataset);
+  H5Fclose(file);
+  return offset;
+}
+
+// The refusal of every reader of a cache whose `dataset` was altered: the loader that training
+// and evaluation use, the one `features info` uses, and a merge.
+void ExpectRowChecksumFailure(const fs::path& path, const std::string& dataset) {
+  TemporaryDirectory out;
+  WriteFeatureCache(out / "other.h5", RandomSet(2, 4, 77));
+  const std::vector<std::function<void()>> readers = {
+      [&] { LoadFeatureCache(path); },
+      [&] { ReadFeatureCacheInfo(path); },
+      [&] { MergeFeatureCaches({out / "other.h5", path}, out / "merged.h5"); },
+  };
+  for (const auto& read : readers) {
+    const std::string message = testing::ErrorMessage(read);
+    EXPECT_NE(message.find(path.string()), std::string::npos) << message;
+    EXPECT_NE(message.find(dataset + " fails its checksum: the cache is corrupt"),
+              std::string::npos)
+        << message;
+  }
+  EXPECT_FALSE(fs::exists(out / "merged.h5"));
+}
+
+TEST(FeatureCacheTest, AFlippedByteInTheRowsFailsTheirChecksum) {
+  H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
+  TemporaryDirectory dir;
+  const FeatureSet set = RandomSet(6, 4, 12);
+  const fs::path labels = dir / "labels.h5";
+  WriteFeatureCache(labels, set);
+  const FeatureCacheInfo info = ReadFeatureCacheInfo(labels);
+  EXPECT_TRUE(info.rows_checksummed);
+  EXPECT_EQ(ToJson(info)["rows_checksum"], "sha256");
+  // Row 0's label 0 becomes 1: a valid class, so only the checksum can tell.
+  FlipBit(labels, static_cast<size_t>(DatasetOffset(labels, "rows/label")), 0);
+  ExpectRowChecksumFailure(labels, "/rows/label");
+
+  // An id's bytes live in HDF5's heap, outside the dataset: "img-1003" becomes "img-100X".
+  const fs::path ids = dir / "ids.h5";
+  WriteFeatureCache(ids, set);
+  const std::string bytes = ReadFile(ids);
+  size_t at = bytes.find("img-1003");
+  while (at != std::string::npos && at > 0 && bytes[at - 1] == '/') {
+    at = bytes.find("img-1003", at + 1);  // Skip the path "images/img-1003.png".
+  }
+  ASSERT_NE(at, std::string::npos);
+  std::string damaged = bytes;
+  damaged[at + 7] = 'X';
+  std::ofstream(ids, std::ios::binary | std::ios::trunc) << damaged;
+  ExpectRowChecksumFailure(ids, "/rows/id");
+}
+
+// Caches of a woc before the rows had checksums still read, as they were written.
+TEST(FeatureCacheTest, CachesWithoutRowChecksumsStillRead) {
+  TemporaryDirectory dir;
+  const FeatureSet set = GroupedSet(9, 13);
+  const fs::path path = dir / "old.h5";
+  WriteFeatureCache(path, set);
+  Edit(path, [](hid_t file) {
+    for (const char* name : {"class_names", "rows/id", "rows/path", "rows/split", "rows/sha256",
+                             "rows/group", "rows/label"}) {
+      const hid_t dataset = H5Dopen2(file, name, H5P_DEFAULT);
+      H5Adelete(dataset, "values_sha256");
+      H5Dclose(dataset);
+    }
+  });
+  const FeatureCacheInfo info = ReadFeatureCacheInfo(path);
+  EXPECT_FALSE(info.rows_checksummed);
+  EXPECT_TRUE(info.checksummed);
+  EXPECT_NE(FormatFeatureCacheInfo(info).find("rows: none (written by an older woc)"),
+            std::string::npos);
+  EXPECT_TRUE(SameFeatureSet(LoadFeatureCache(path), set));
+}
+
+// Attributes are shown, not obeyed: escape codes and endless values come out quoted and cut.
+TEST(FeatureCacheTest, InfoShowsTamperedStringsAsPrintableExcerpts) {
+  TemporaryDirectory dir;
+  FeatureSet set = RandomSet(3, 4, 14);
+  set.identity.model_name = "caffenet\x1b[2J\x1b[31mred";
+  set.identity.preprocessing = std::string(100000, 'p');
+  set.class_names[1] = "hu\x07man";
+  WriteFeatureCache(dir / "cache.h5", set);
+  const std::string text = FormatFeatureCacheInfo(ReadFeatureCacheInfo(dir / "cache.h5"));
+  EXPECT_EQ(text.find('\x1b'), std::string::npos) << text;
+  EXPECT_EQ(text.find('\x07'), std::string::npos) << text;
+  EXPECT_NE(text.find("  model        \"caffenet\\u001b[2J"), std::string::npos) << text;
+  EXPECT_LT(text.size(), 4000u);
+  EXPECT_NE(text.find("\nforklift "), std::string::npos) << text;  // Plain names stay as they are.
+}
+
 // --- The engine record ------------------------------------------------------------------------
 
 // The fake's features, as if a network run by `engine` had computed them.
@@ -1232,7 +1383,9 @@ TEST(FeatureCacheTest, MergeRecordsTheInputsEnginesCombined) {
       MergeFeatureCaches({dir / "opencv.h5", dir / "onednn.h5"}, dir / "merged.h5");
   EXPECT_EQ(summary.engine, "onednn+opencv");
   EXPECT_EQ(ReadFeatureCacheInfo(dir / "merged.h5").engine, "onednn+opencv");
-  summary = MergeFeatureCaches({dir / "opencv.h5"}, dir / "one.h5", options);  // Says onednn.
+  FeatureCacheMergeOptions merge_options;
+  merge_options.write = options;  // Says onednn.
+  summary = MergeFeatureCaches({dir / "opencv.h5"}, dir / "one.h5", merge_options);
   EXPECT_EQ(ReadFeatureCacheInfo(dir / "one.h5").engine, "opencv");
   summary = MergeFeatureCaches({dir / "opencv.h5", dir / "unrecorded.h5"}, dir / "unknown.h5");
   EXPECT_EQ(summary.engine, std::nullopt);
@@ -1447,30 +1600,39 @@ TEST(FeatureExtractionTest, AugmentAddsMirrorRowsAndARunWithoutDropsThem) {
   EXPECT_EQ(CountAugmented(LoadFeatureCache(dir / "cache.h5").rows), 0u);
 }
 
-TEST(FeatureExtractionTest, MirrorRowsSurviveTheJournalAndShardMerges) {
+// One resume-and-shard scenario for what rows carry besides their features: photo groups (from
+// the groups file) and mirror rows (--augment flip) survive the journal of a cancelled run and
+// the merge of shards, each ending equal to a clean run.
+TEST(FeatureExtractionTest, GroupsAndMirrorRowsSurviveTheJournalAndShardMerges) {
   TemporaryDirectory dir;
   MakeDataset(dir / "data", 12);
-  auto flipped = [&](const fs::path& output) {
+  WriteGroupsFile(dir / "groups.csv", dir / "data", 12, "");
+  auto grouped_and_flipped = [&](const fs::path& output) {
     FeatureExtractionOptions options = Options(dir / "data", output);
+    options.dataset_options.groups_file = dir / "groups.csv";
     options.dataset_options.augmentation = Augmentation::kFlip;
     return options;
   };
-  ExtractFeatures(flipped(dir / "clean.h5"), FakeFactory());
+  ExtractFeatures(grouped_and_flipped(dir / "clean.h5"), FakeFactory());
   const FeatureSet clean = LoadFeatureCache(dir / "clean.h5");
+  // 33 of the 36 images are in the groups file; each mirror row is in its original's group.
+  EXPECT_EQ(CountGroups(clean.rows).rows_with_group, 2 * 33u);
   EXPECT_EQ(CountAugmented(clean.rows), 36u);
 
   CancellationToken token;
   CancelAfter progress(token, 3);
-  EXPECT_THROW(ExtractFeatures(flipped(dir / "cache.h5"), FakeFactory(), &progress, &token),
-               CancelledError);
-  const auto resumed = ExtractFeatures(flipped(dir / "cache.h5"), FakeFactory());
+  EXPECT_THROW(
+      ExtractFeatures(grouped_and_flipped(dir / "cache.h5"), FakeFactory(), &progress, &token),
+      CancelledError);
+  const auto resumed = ExtractFeatures(grouped_and_flipped(dir / "cache.h5"), FakeFactory());
   EXPECT_GT(resumed.rows_resumed, 0u);
   EXPECT_TRUE(SameFeatureSet(LoadFeatureCache(dir / "cache.h5"), clean));
 
   // A mirror image is computed in its original's shard, so each shard trains on its own.
   std::vector<fs::path> shards;
   for (int k = 0; k < 3; ++k) {
-    FeatureExtractionOptions options = flipped(dir / ("part" + std::to_string(k) + ".h5"));
+    FeatureExtractionOptions options =
+        grouped_and_flipped(dir / ("part" + std::to_string(k) + ".h5"));
     options.shard = std::to_string(k) + "/3";
     ExtractFeatures(options, FakeFactory());
     std::set<std::string> ids;

@@ -9,6 +9,7 @@
 #include "test_support.h"
 #include "tiny_networks.h"
 #include "woc/runtime/base/error.h"
+#include "woc/runtime/features/model_description.h"
 
 namespace woc {
 namespace {
@@ -127,6 +128,44 @@ TEST(RecipeSetTest, ExtractorGivesEachRecipeAsItsOwnExtractorDoes) {
   EXPECT_NE(twice.find("asked for twice"), std::string::npos) << twice;
   options.model = "hog";
   EXPECT_THROW(CreateRecipeSetExtractor(options, {"", "hog"}), UsageError);
+}
+
+// What a recipe may cost a cache is checked when the description is read, before a network or
+// a crop is touched: the parts and the dimension, each with its cost in the message.
+TEST(RecipeSetTest, RecipesBeyondWhatACacheMayHoldAreRefusedWhenParsed) {
+  testing::TemporaryDirectory dir;
+  const testing::TinyNetwork net = testing::TinyNetwork::Random(6);
+  const testing::TinyModelFiles files = testing::WriteTinyModel(dir.path(), net);
+  const nlohmann::json base = testing::WithTinyRecipes(testing::TinyModelDescription(files, net));
+  EXPECT_NO_THROW(ParseModelDescription(base.dump(), "tiny.json"));
+
+  nlohmann::json many = base;
+  nlohmann::json parts = nlohmann::json::array();
+  for (int i = 0; i < 2600; ++i) parts.push_back({{"layer", "fc7"}, {"pooling", "none"}});
+  many["recipes"]["fc7-flip"]["parts"] = parts;
+  many["recipes"]["fc7-flip"]["dimension"] = 5 * 2600;
+  std::string message =
+      testing::ErrorMessage([&] { ParseModelDescription(many.dump(), "tiny.json"); });
+  EXPECT_NE(message.find("tiny.json"), std::string::npos) << message;
+  EXPECT_NE(message.find("recipes.fc7-flip.parts"), std::string::npos) << message;
+  EXPECT_NE(message.find("expected at most 64 parts"), std::string::npos) << message;
+  EXPECT_NE(message.find("found 2600 parts"), std::string::npos) << message;
+
+  nlohmann::json wide = base;
+  wide["recipes"]["fc7-flip"]["dimension"] = 3500000;
+  message = testing::ErrorMessage([&] { ParseModelDescription(wide.dump(), "tiny.json"); });
+  EXPECT_NE(message.find("dimension"), std::string::npos) << message;
+  EXPECT_NE(message.find("at most 1,048,576 floats"), std::string::npos) << message;
+  EXPECT_NE(message.find("found dimension 3,500,000 floats = 14.0 MB per crop"),
+            std::string::npos)
+      << message;
+  wide = base;
+  wide["recipes"]["fc7-flip"]["dimension"] = 1 << 20;  // At the bound: accepted when parsed.
+  EXPECT_NO_THROW(ParseModelDescription(wide.dump(), "tiny.json"));
+  nlohmann::json wide_layer = base;
+  wide_layer["layers"][0]["dimension"] = (1 << 20) + 1;  // A layer is a recipe of one part.
+  message = testing::ErrorMessage([&] { ParseModelDescription(wide_layer.dump(), "tiny.json"); });
+  EXPECT_NE(message.find("at most 1,048,576 floats"), std::string::npos) << message;
 }
 
 }  // namespace

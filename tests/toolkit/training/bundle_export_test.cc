@@ -1,6 +1,7 @@
 // Trained models and bundles on disk: train -> write -> export -> classify, atomic replacement,
 // size tables, and refusing altered bundles.
 #include "woc/toolkit/training/bundle_export.h"
+#include "woc/toolkit/training/train_model.h"
 
 #include <gtest/gtest.h>
 
@@ -102,8 +103,9 @@ TEST(BundleExportTest, ReplacesABundleButNeverAnotherFolder) {
   try {
     WriteModelBundle(bundle, dir / "home");
     FAIL() << "a folder that is not a bundle was replaced";
-  } catch (const IoError& error) {
-    EXPECT_NE(std::string(error.what()).find("not a model bundle"), std::string::npos);
+  } catch (const UsageError& error) {
+    EXPECT_NE(std::string(error.what()).find("thesis.tex"), std::string::npos) << error.what();
+    EXPECT_NE(std::string(error.what()).find("--force"), std::string::npos) << error.what();
   }
   EXPECT_EQ(ReadFile(dir / "home" / "thesis.tex"), "precious");
   std::filesystem::create_directories(dir / "empty");
@@ -171,6 +173,73 @@ TEST(BundleExportTest, RecordsTheEngineOfTheTrainingFeaturesThroughExport) {
   EXPECT_NE(unknown.BriefReport().find(", engine unknown (not recorded), fp32\n"), std::string::npos)
       << unknown.BriefReport();
   EXPECT_TRUE(unknown.ToJson()["feature"]["engine"].is_null());
+}
+
+}  // namespace
+}  // namespace woc
+
+namespace woc {
+namespace {
+
+// The output-folder rule (output_folder.h) for model folders: the user's files stay, whatever
+// the folder held before.
+TEST(BundleExportTest, KeepsTheUsersFilesInABundleFolder) {
+  testing::TemporaryDirectory dir;
+  const FeatureSet set = testing::GeneratedFeatures();
+  const ModelBundle bundle =
+      MakeTrainedModel(Train(set), set.identity, {"c.h5", std::string(64, '9')});
+  WriteModelBundle(bundle, dir / "model", {{kTrainingSummaryFileName, "{}"}});
+  ExportModelBundle(dir / "model", dir / "bundle", {});
+  testing::WriteTextFile(dir / "bundle" / "README.md", "the user's");
+  testing::WriteTextFile(dir / "bundle" / "sub" / "data.txt", "the user's");
+  ExportModelBundle(dir / "model", dir / "bundle", {});
+  EXPECT_EQ(ReadFile(dir / "bundle" / "README.md"), "the user's");
+  EXPECT_EQ(ReadFile(dir / "bundle" / "sub" / "data.txt"), "the user's");
+  EXPECT_NO_THROW(LoadModelBundle(dir / "bundle"));
+
+  // Onto the model folder itself, or inside it: refused, and nothing of it lost.
+  for (const std::filesystem::path& out : {dir / "model", dir / "model" / "bundle"}) {
+    EXPECT_THROW(ExportModelBundle(dir / "model", out, {}), UsageError) << out;
+  }
+  EXPECT_TRUE(std::filesystem::exists(dir / "model" / kTrainingSummaryFileName));
+  EXPECT_FALSE(std::filesystem::exists(dir / "model" / "bundle"));
+}
+
+TEST(BundleExportTest, ForeignFolderWithAManifestIsRefusedAndForceKeepsItsFiles) {
+  testing::TemporaryDirectory dir;
+  const FeatureSet set = testing::GeneratedFeatures();
+  const ModelBundle bundle =
+      MakeTrainedModel(Train(set), set.identity, {"c.h5", std::string(64, '9')});
+  testing::WriteTextFile(dir / "home" / "manifest.json", "{\"not\": \"a bundle\"}");
+  testing::WriteTextFile(dir / "home" / "notes.txt", "precious");
+  EXPECT_THROW(WriteModelBundle(bundle, dir / "home"), UsageError);
+  // Even with force, a manifest.json that is not woc's is not replaced.
+  EXPECT_THROW(WriteModelBundle(bundle, dir / "home", {}, /*force=*/true), UsageError);
+  EXPECT_EQ(ReadFile(dir / "home" / "manifest.json"), "{\"not\": \"a bundle\"}");
+  std::filesystem::remove(dir / "home" / "manifest.json");
+  WriteModelBundle(bundle, dir / "home", {}, /*force=*/true);
+  EXPECT_EQ(ReadFile(dir / "home" / "notes.txt"), "precious");
+  EXPECT_NO_THROW(LoadModelBundle(dir / "home"));
+}
+
+// Beside the user's files a bundle is replaced file by file, weights first: a reader in between
+// sees the old manifest with the new weights, which the loader must refuse.
+TEST(BundleExportTest, AManifestWithOtherWeightsIsRefused) {
+  testing::TemporaryDirectory dir;
+  const FeatureSet set = testing::GeneratedFeatures();
+  const TrainedClassifier trained = Train(set);
+  WriteModelBundle(MakeTrainedModel(trained, set.identity, {"a.h5", std::string(64, '1')}),
+                   dir / "a");
+  TrainingOptions other;
+  other.c_grid = {1.0};
+  other.folds = 0;
+  other.threads = 2;
+  WriteModelBundle(MakeTrainedModel(TrainLinearSvm(set, other, "b.h5"), set.identity,
+                                    {"b.h5", std::string(64, '2')}),
+                   dir / "b");
+  ASSERT_NE(ReadFile(dir / "a" / "weights.bin"), ReadFile(dir / "b" / "weights.bin"));
+  WriteFileAtomically(dir / "a" / "weights.bin", ReadFile(dir / "b" / "weights.bin"));
+  EXPECT_THROW(LoadModelBundle(dir / "a"), InputError);
 }
 
 }  // namespace

@@ -13,7 +13,7 @@
 #include "woc/toolkit/experiments/reproduction.h"
 #include "woc/toolkit/features/feature_cache.h"
 #include "woc/toolkit/features/feature_extraction.h"
-#include "woc/toolkit/training/bundle_export.h"
+#include "woc/toolkit/training/train_model.h"
 #include "woc/toolkit/training/evaluation.h"
 
 namespace woc {

@@ -752,6 +752,39 @@ TEST(SvmTrainingTest, OptionsCheckNamesTheProblem) {
   EXPECT_EQ(ParseCvMetric("balanced_accuracy"), CvMetric::kBalancedAccuracy);
 }
 
+// Every name both ways, and a wrong one refused with the valid names listed.
+TEST(SvmTrainingTest, EnumNamesConvertBothWaysAndListTheValidOnes) {
+  for (const auto weighting : {ClassWeighting::kNone, ClassWeighting::kBalanced}) {
+    EXPECT_EQ(ParseClassWeighting(ToString(weighting)), weighting);
+  }
+  for (const auto metric : {CvMetric::kAccuracy, CvMetric::kBalancedAccuracy}) {
+    EXPECT_EQ(ParseCvMetric(ToString(metric)), metric);
+  }
+  EXPECT_EQ(ToString(CvMetric::kBalancedAccuracy), "balanced_accuracy");
+  const auto message = [](auto parse) {
+    try {
+      parse();
+    } catch (const InputError& error) {
+      return std::string(error.what());
+    }
+    return std::string("(accepted)");
+  };
+  EXPECT_NE(message([] { ParseSvmTrainer("liblinear"); }).find("libsvm | opencv"),
+            std::string::npos);
+  EXPECT_NE(message([] { ParseClassWeighting("Balanced"); }).find("none | balanced"),
+            std::string::npos);
+  EXPECT_NE(message([] { ParseCvMetric("f1"); }).find("accuracy | balanced_accuracy"),
+            std::string::npos);
+  EXPECT_NE(message([] { ParseCvMetric("f1"); }).find("\"f1\""), std::string::npos);
+}
+
+TEST(CrossValidationFoldsTest, CountFoldGroupsCountsDistinctGroupsAndUngroupedRows) {
+  EXPECT_EQ(CountFoldGroups({"", "", ""}), 0) << "no group: dealt by row";
+  EXPECT_EQ(CountFoldGroups(std::vector<std::string>{}), 0);
+  EXPECT_EQ(CountFoldGroups({"a", "b", "a", ""}), 3) << "a, b and the row of its own";
+  EXPECT_EQ(CountFoldGroups({"a", "", "", "a"}), 3);
+}
+
 TEST(SvmTrainingTest, NoCrossValidationWithOneC) {
   const FeatureSet set = testing::GeneratedFeatures();
   TrainingOptions options;

@@ -87,8 +87,8 @@ Json ParseJson(std::string_view text, const ErrorContext& where) {
   }
 }
 
-Json ReadJsonFile(const std::filesystem::path& path) {
-  return ParseJson(ReadFile(path), {path.string()});
+Json ReadJsonFile(const std::filesystem::path& path, int64_t max_bytes) {
+  return ParseJson(ReadFile(path, max_bytes), {path.string()});
 }
 
 std::string DescribeJson(const Json& value, size_t max_chars) {

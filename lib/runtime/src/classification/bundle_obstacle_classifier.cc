@@ -5,6 +5,7 @@
 #include "woc/internal/stopwatch.h"
 #include "woc/runtime/base/error.h"
 #include "woc/runtime/features/feature_extractor_factory.h"
+#include "woc/runtime/perception/obstacle.h"
 
 namespace woc {
 namespace {
@@ -57,11 +58,9 @@ ClassificationTimings BundleObstacleClassifier::Classify(const cv::Mat& rgb,
   std::vector<size_t> chosen;
   std::vector<cv::Mat> crops;
   for (size_t i = 0; i < obstacles.size(); ++i) {
-    const Obstacle& obstacle = obstacles[i];
-    if (!obstacle.roi.visible || obstacle.roi.rect.empty() || obstacle.candidate_classes.empty())
-      continue;
+    if (!IsClassifiable(obstacles[i])) continue;
     chosen.push_back(i);
-    crops.push_back(rgb(obstacle.roi.rect & cv::Rect(0, 0, rgb.cols, rgb.rows)));
+    crops.push_back(rgb(obstacles[i].roi.rect & cv::Rect(0, 0, rgb.cols, rgb.rows)));
   }
   if (crops.empty()) return timings;
 

@@ -98,6 +98,12 @@ void CheckEqual(const internal::ObjectReader& reader,
   }
 }
 
+// The weights file is named by the manifest: a plain name inside the bundle folder, never a
+// path that leads out of it.
+bool IsFileNameInsideBundle(const std::string& name) {
+  return !name.empty() && name.find('/') == std::string::npos && name != "." && name != "..";
+}
+
 }  // namespace
 
 std::string EncodeLinearWeights(const LinearClassifier& classifier) {
@@ -295,8 +301,7 @@ ModelBundle ParseModelBundle(std::string_view manifest_text, std::string_view we
   // anything in it is believed.
   const internal::ObjectReader weights_entry = reader.Object("weights");
   const std::string weights_name = weights_entry.String("file", true);
-  if (weights_name.empty() || weights_name.find('/') != std::string::npos || weights_name == "." ||
-      weights_name == "..") {
+  if (!IsFileNameInsideBundle(weights_name)) {
     reader.Fail("weights.file",
                 ExpectedFound("a file name inside the bundle", "'" + weights_name + "'"));
   }
@@ -381,7 +386,8 @@ ModelBundle LoadModelBundle(const std::filesystem::path& folder) {
   if (!std::filesystem::is_directory(folder)) {
     throw IoError(ExpectedFound("a model bundle folder", "no folder"), {folder.string()});
   }
-  const std::string manifest = ReadFile(folder / ModelBundle::kManifestFileName);
+  const std::string manifest =
+      ReadFile(folder / ModelBundle::kManifestFileName, kMaxJsonFileBytes);
   // The weights file's name comes from the manifest; parse just enough to find it.
   std::string weights_name = ModelBundle::kWeightsFileName;
   try {
@@ -393,11 +399,9 @@ ModelBundle LoadModelBundle(const std::filesystem::path& folder) {
   } catch (const std::exception&) {
     // ParseModelBundle reports the parse error with its location.
   }
+  // A name that leaves the folder is not read; ParseModelBundle refuses it.
   std::string weights;
-  if (weights_name.find('/') == std::string::npos && !weights_name.empty() &&
-      weights_name != "." && weights_name != "..") {
-    weights = ReadFile(folder / weights_name);
-  }
+  if (IsFileNameInsideBundle(weights_name)) weights = ReadFile(folder / weights_name);
   return ParseModelBundle(manifest, weights, folder);
 }
 

@@ -1,7 +1,9 @@
 #include "woc/runtime/features/int8_calibration.h"
 
+#include <charconv>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <string_view>
 #include <nlohmann/json.hpp>
 
@@ -10,13 +12,27 @@
 #include "woc/runtime/base/sha256.h"
 
 namespace woc {
+namespace {
+
+// Text that names the range exactly, so that any change to a range changes the digest.
+// Calibrated ranges have 4 significant digits (OneDnnNetwork::Calibrate rounds them up) and keep
+// the "%.4g" text the digest always used, so caches and bundles made before still verify; any
+// other value gets the shortest text that reads back as the same float.
+std::string RangeText(float range) {
+  char text[32];
+  std::snprintf(text, sizeof(text), "%.4g", static_cast<double>(range));
+  if (std::strtof(text, nullptr) == range) return text;
+  const auto [end, error] = std::to_chars(text, text + sizeof(text), range);
+  WOC_CHECK(error == std::errc(), "a float's shortest text fits 32 characters");
+  return std::string(text, end);
+}
+
+}  // namespace
 
 std::string CanonicalText(const Int8Calibration& calibration) {
   std::string text;
   for (const auto& [step, range] : calibration.input_ranges) {
-    char number[32];
-    std::snprintf(number, sizeof(number), "%.4g", static_cast<double>(range));
-    text += (text.empty() ? "" : " ") + step + "=" + number;
+    text += (text.empty() ? "" : " ") + step + "=" + RangeText(range);
   }
   std::string fp32;
   for (const std::string& step : calibration.fp32_steps) fp32 += (fp32.empty() ? "" : ",") + step;

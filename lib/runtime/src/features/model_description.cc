@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -171,6 +172,34 @@ FeaturePooling ReadPooling(const ObjectReader& reader) {
   }
 }
 
+// What one crop may cost in a feature cache: a recipe of many unpooled blobs once wrote 13 MB per
+// crop (40 parts), or ran out of memory (2600 parts). 2^20 floats (4 MiB per crop) is over 100
+// times the largest shipped recipe and still fills a disk with a few thousand crops.
+constexpr int64_t kMaxFeatureDimension = int64_t{1} << 20;
+constexpr size_t kMaxRecipeParts = 64;  // The shipped recipes have at most 2.
+
+// 3500000 as "3,500,000".
+std::string WithThousands(int64_t value) {
+  std::string digits = std::to_string(value);
+  for (int i = static_cast<int>(digits.size()) - 3; i > 0; i -= 3) digits.insert(i, ",");
+  return digits;
+}
+
+// Reads "dimension" and refuses one whose cost per crop no cache should carry.
+int ReadFeatureDimension(const ObjectReader& reader) {
+  const int64_t dimension = reader.Integer("dimension", 1, 1 << 28);
+  if (dimension > kMaxFeatureDimension) {
+    char cost[64];
+    std::snprintf(cost, sizeof(cost), "%.1f MB", 4.0 * static_cast<double>(dimension) / 1e6);
+    reader.Fail(reader.Child("dimension"),
+                ExpectedFound("at most " + WithThousands(kMaxFeatureDimension) +
+                                  " floats (4.2 MB per crop in a feature cache)",
+                              "dimension " + WithThousands(dimension) + " floats = " + cost +
+                                  " per crop"));
+  }
+  return static_cast<int>(dimension);
+}
+
 LayerDescription ParseLayer(const Json& value, const std::string& key, const std::string& source) {
   ObjectReader reader(value, {source, 0, key}, {"name", "blob", "pooling", "dimension", "note"});
   LayerDescription layer;
@@ -179,7 +208,7 @@ LayerDescription ParseLayer(const Json& value, const std::string& key, const std
   layer.blob = reader.String("blob", true);
   if (layer.blob.empty()) reader.Fail(reader.Child("blob"), ExpectedFound("a blob name", "\"\""));
   layer.pooling = ReadPooling(reader);
-  layer.dimension = static_cast<int>(reader.Integer("dimension", 1, 1 << 28));
+  layer.dimension = ReadFeatureDimension(reader);
   layer.note = reader.String("note", false);
   return layer;
 }
@@ -235,12 +264,19 @@ FeatureRecipe ParseRecipe(const ObjectReader& recipes, const std::string& name,
   recipe.name = name;
   const Json& parts = reader.Array("parts");
   if (parts.empty()) reader.Fail(reader.Child("parts"), ExpectedFound("at least one part", "[]"));
+  // Checked before the parts are read: each part is one more blob copied per crop.
+  if (parts.size() > kMaxRecipeParts) {
+    reader.Fail(reader.Child("parts"),
+                ExpectedFound("at most " + std::to_string(kMaxRecipeParts) +
+                                  " parts (each one more blob per crop in the cache)",
+                              std::to_string(parts.size()) + " parts"));
+  }
   for (size_t i = 0; i < parts.size(); ++i) {
     recipe.parts.push_back(ParseRecipePart(parts[i], Indexed(reader.Child("parts"), i),
                                            recipes.source(), name, i, layers));
   }
   if (reader.Has("flip_average")) recipe.flip_average = reader.Boolean("flip_average");
-  recipe.dimension = static_cast<int>(reader.Integer("dimension", 1, 1 << 28));
+  recipe.dimension = ReadFeatureDimension(reader);
   recipe.note = reader.String("note", false);
   return recipe;
 }
@@ -588,7 +624,7 @@ ModelDescription ParseModelDescription(std::string_view json_text, const std::st
 }
 
 ModelDescription LoadModelDescription(const std::filesystem::path& path) {
-  return ParseModelDescription(ReadFile(path), path.string());
+  return ParseModelDescription(ReadFile(path, kMaxSettingsFileBytes), path.string());
 }
 
 std::filesystem::path FindModelDescription(const std::string& name,

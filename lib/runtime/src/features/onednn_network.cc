@@ -188,6 +188,17 @@ class StepBuilder {
     return step_of_.at(layer.inputs.at(index));
   }
 
+  // A step of `kind` for `layer`: its name, its first input and its output shape (which a fused
+  // step replaces with that of its last layer, FinishFused).
+  Step StepFor(Step::Kind kind, const GraphLayer& layer) const {
+    Step step;
+    step.kind = kind;
+    step.name = layer.layer->name;
+    step.inputs = {InputStep(layer)};
+    step.shape = layer.shape;
+    return step;
+  }
+
   const std::vector<int>& InputShape(const GraphLayer& layer, size_t index = 0) const {
     return layers_.at(layer.inputs.at(index)).shape;
   }
@@ -315,10 +326,7 @@ class StepBuilder {
                         " do not fit an input of " + std::to_string(in[1]) + " channels");
     }
     const int groups = in[1] / group_inputs;
-    Step step;
-    step.kind = Step::Kind::kConvolution;
-    step.name = layer.layer->name;
-    step.inputs = {InputStep(layer)};
+    Step step = StepFor(Step::Kind::kConvolution, layer);
     step.weights = BlobValues(weights);
     if (groups > 1) {
       step.weight_dims = {groups, out_channels / groups, group_inputs, weights.size[2], weights.size[3]};
@@ -358,10 +366,7 @@ class StepBuilder {
     if (weights.dims != 2 || weights.size[1] != per_sample || in.size() < 2 || in.size() > 4) {
       Refuse(layer, "weights do not fit an input of " + ShapeText(in));
     }
-    Step step;
-    step.kind = Step::Kind::kInnerProduct;
-    step.name = layer.layer->name;
-    step.inputs = {InputStep(layer)};
+    Step step = StepFor(Step::Kind::kInnerProduct, layer);
     step.weights = BlobValues(weights);
     step.weight_dims = Dims(in.begin(), in.end());
     step.weight_dims[0] = weights.size[0];
@@ -379,11 +384,7 @@ class StepBuilder {
     if (!pool || in.size() != 4 || layer.shape.size() != 4) Refuse(layer, "only 2-D pooling");
     const bool max = pool->type == 0;  // cv::dnn's MAX; 1 is AVE.
     if (!max && pool->type != 1) Refuse(layer, "only max and average pooling");
-    Step step;
-    step.kind = Step::Kind::kPooling;
-    step.name = layer.layer->name;
-    step.inputs = {InputStep(layer)};
-    step.shape = layer.shape;
+    Step step = StepFor(Step::Kind::kPooling, layer);
     const bool global = pool->globalPooling;
     if (global && !std::all_of(pool->isGlobalPooling.begin(), pool->isGlobalPooling.end(),
                                [](bool axis) { return axis; })) {
@@ -414,11 +415,7 @@ class StepBuilder {
     const auto lrn = layer.layer.dynamicCast<cv::dnn::LRNLayer>();
     if (!lrn || lrn->type != 0) Refuse(layer, "only LRN across channels");
     if (InputShape(layer).size() != 4) Refuse(layer, "only on N x C x H x W blobs");
-    Step step;
-    step.kind = Step::Kind::kLrn;
-    step.name = layer.layer->name;
-    step.inputs = {InputStep(layer)};
-    step.shape = layer.shape;
+    Step step = StepFor(Step::Kind::kLrn, layer);
     step.algorithm = dnnl::algorithm::lrn_across_channels;
     step.lrn_size = lrn->size;
     // oneDNN divides alpha by the window size, as Caffe does; OpenCV says whether it should.
@@ -431,11 +428,7 @@ class StepBuilder {
   void AddRelu(int id, GraphLayer& layer) {
     const auto relu = layer.layer.dynamicCast<cv::dnn::ReLULayer>();
     if (!relu) Refuse(layer, "not OpenCV's ReLU");
-    Step step;
-    step.kind = Step::Kind::kEltwise;
-    step.name = layer.layer->name;
-    step.inputs = {InputStep(layer)};
-    step.shape = layer.shape;
+    Step step = StepFor(Step::Kind::kEltwise, layer);
     step.algorithm = dnnl::algorithm::eltwise_relu;
     step.activation_slope = relu->negativeSlope;
     Push(id, std::move(step));
@@ -450,11 +443,7 @@ class StepBuilder {
         !std::all_of(in.begin() + 2, in.end(), [](int dim) { return dim == 1; })) {
       Refuse(layer, "only over channels, with nothing else left (N x C or N x C x 1 x 1)");
     }
-    Step step;
-    step.kind = Step::Kind::kSoftmax;
-    step.name = layer.layer->name;
-    step.inputs = {InputStep(layer)};
-    step.shape = layer.shape;
+    Step step = StepFor(Step::Kind::kSoftmax, layer);
     step.log_softmax = softmax->logSoftMax;
     Push(id, std::move(step));
   }
@@ -573,6 +562,11 @@ struct OneDnnNetwork::Impl {
   template <typename Primitive>
   memory AddWeighted(Plan& plan, int step_index, const memory& src,
                      const typename Primitive::desc& desc);
+  // Adds a primitive that reads `src` alone and writes the step's output (pooling, LRN,
+  // eltwise, softmax). Returns that output.
+  template <typename Primitive>
+  memory AddUnary(Plan& plan, int step_index, const memory& src,
+                  const typename Primitive::desc& desc);
   const Plan& PlanFor(int batch);
   // The data type a weighted step reads: FP32, or u8 / s8 when quantized.
   DataType SourceType(int step_index) const;
@@ -665,6 +659,16 @@ memory OneDnnNetwork::Impl::AddWeighted(Plan& plan, int step_index, const memory
   return dst;
 }
 
+template <typename Primitive>
+memory OneDnnNetwork::Impl::AddUnary(Plan& plan, int step_index, const memory& src,
+                                     const typename Primitive::desc& desc) {
+  const typename Primitive::primitive_desc pd(desc, engine);
+  const memory dst = StepOutput(plan, step_index, pd.dst_desc());
+  plan.primitives.push_back(Primitive(pd));
+  plan.arguments.push_back({{DNNL_ARG_SRC, src}, {DNNL_ARG_DST, dst}});
+  return dst;
+}
+
 DataType OneDnnNetwork::Impl::SourceType(int step_index) const {
   const Step& step = steps[static_cast<size_t>(step_index)];
   if (!step.quantized) return DataType::f32;
@@ -751,10 +755,7 @@ void OneDnnNetwork::Impl::PlanStep(Plan& plan, int index) {
       const dnnl::pooling_forward::desc desc(prop_kind::forward_inference, step.algorithm,
                                              src.get_desc(), pooled, step.strides, step.kernel,
                                              step.pad_l, step.pad_r);
-      const dnnl::pooling_forward::primitive_desc pd(desc, engine);
-      dst = StepOutput(plan, index, pd.dst_desc());
-      plan.primitives.push_back(dnnl::pooling_forward(pd));
-      plan.arguments.push_back({{DNNL_ARG_SRC, src}, {DNNL_ARG_DST, dst}});
+      dst = AddUnary<dnnl::pooling_forward>(plan, index, src, desc);
       break;
     }
     case Step::Kind::kLrn: {
@@ -762,20 +763,14 @@ void OneDnnNetwork::Impl::PlanStep(Plan& plan, int index) {
       const dnnl::lrn_forward::desc desc(prop_kind::forward_inference, step.algorithm,
                                          src.get_desc(), step.lrn_size, step.lrn_alpha,
                                          step.lrn_beta, step.lrn_k);
-      const dnnl::lrn_forward::primitive_desc pd(desc, engine);
-      dst = StepOutput(plan, index, pd.dst_desc());
-      plan.primitives.push_back(dnnl::lrn_forward(pd));
-      plan.arguments.push_back({{DNNL_ARG_SRC, src}, {DNNL_ARG_DST, dst}});
+      dst = AddUnary<dnnl::lrn_forward>(plan, index, src, desc);
       break;
     }
     case Step::Kind::kEltwise: {
       const memory src = input(0);
       const dnnl::eltwise_forward::desc desc(prop_kind::forward_inference, step.algorithm,
                                              src.get_desc(), step.activation_slope, 0.0f);
-      const dnnl::eltwise_forward::primitive_desc pd(desc, engine);
-      dst = StepOutput(plan, index, pd.dst_desc());
-      plan.primitives.push_back(dnnl::eltwise_forward(pd));
-      plan.arguments.push_back({{DNNL_ARG_SRC, src}, {DNNL_ARG_DST, dst}});
+      dst = AddUnary<dnnl::eltwise_forward>(plan, index, src, desc);
       break;
     }
     case Step::Kind::kSoftmax: {
@@ -784,16 +779,11 @@ void OneDnnNetwork::Impl::PlanStep(Plan& plan, int index) {
           Reorder(plan, input(0), memory::desc(dst_dims, DataType::f32, PlainTag(dst_dims.size())));
       if (step.log_softmax) {
         const dnnl::logsoftmax_forward::desc desc(prop_kind::forward_inference, src.get_desc(), 1);
-        const dnnl::logsoftmax_forward::primitive_desc pd(desc, engine);
-        dst = StepOutput(plan, index, pd.dst_desc());
-        plan.primitives.push_back(dnnl::logsoftmax_forward(pd));
+        dst = AddUnary<dnnl::logsoftmax_forward>(plan, index, src, desc);
       } else {
         const dnnl::softmax_forward::desc desc(prop_kind::forward_inference, src.get_desc(), 1);
-        const dnnl::softmax_forward::primitive_desc pd(desc, engine);
-        dst = StepOutput(plan, index, pd.dst_desc());
-        plan.primitives.push_back(dnnl::softmax_forward(pd));
+        dst = AddUnary<dnnl::softmax_forward>(plan, index, src, desc);
       }
-      plan.arguments.push_back({{DNNL_ARG_SRC, src}, {DNNL_ARG_DST, dst}});
       break;
     }
     case Step::Kind::kConcat: {

@@ -317,7 +317,7 @@ Calibration ParseCalibration(std::string_view json_text, const std::string& sour
 }
 
 Calibration LoadCalibration(const std::filesystem::path& path) {
-  return ParseCalibration(ReadFile(path), path.string());
+  return ParseCalibration(ReadFile(path, kMaxSettingsFileBytes), path.string());
 }
 
 RigidTransform VehicleFromCameraForPlane(const GroundPlane& plane) {

@@ -7,6 +7,8 @@
 #include <nanoflann.hpp>
 #include <sstream>
 
+#include "perception/depth_segmentation_phases.h"
+
 #include "woc/runtime/base/error.h"
 
 namespace woc {
@@ -28,13 +30,6 @@ std::string DescribeMatType(const cv::Mat& mat) {
   return std::string(name) + " with " + std::to_string(mat.channels()) + " channel(s)";
 }
 
-// One floor-plane column of the voxel grid.
-struct Cell {
-  uint32_t count = 0;  // Readings in the cell; 0 = untouched this frame.
-  float min_x = 0, max_x = 0, min_y = 0, max_y = 0, min_z = 0, max_z = 0;
-  float min_distance2 = 0;  // Smallest squared floor-plane distance of a reading.
-};
-
 // nanoflann's view of the occupied cells' centres.
 struct CellCentres {
   std::vector<float> xy;  // x0, y0, x1, y1, ...
@@ -54,6 +49,141 @@ using CellTree = nanoflann::KDTreeSingleIndexAdaptor<
     uint32_t>;
 
 }  // namespace
+
+namespace segmentation {
+
+CellGrid::CellGrid(const SegmentationOptions& options)
+    : cells_per_side(2 * static_cast<int>(std::ceil(options.max_range_m / options.voxel_size_m))),
+      z_bins(static_cast<int>(std::ceil(options.max_height_m / options.voxel_size_m)) + 1),
+      words_per_cell((z_bins + 63) / 64),
+      voxel(static_cast<float>(options.voxel_size_m)),
+      inverse_voxel(1.0f / voxel),
+      half_extent(static_cast<float>(cells_per_side / 2) * voxel),
+      cells(static_cast<size_t>(cells_per_side) * cells_per_side),
+      bins(cells.size() * words_per_cell, 0) {}
+
+float CellGrid::CentreX(uint32_t index) const {
+  return (static_cast<float>(index % cells_per_side) + 0.5f) * voxel - half_extent;
+}
+
+float CellGrid::CentreY(uint32_t index) const {
+  return (static_cast<float>(index / cells_per_side) + 0.5f) * voxel - half_extent;
+}
+
+size_t CellGrid::Voxels(uint32_t index) const {
+  const uint64_t* cell_bins = &bins[static_cast<size_t>(index) * words_per_cell];
+  size_t voxels = 0;
+  for (int w = 0; w < words_per_cell; ++w)
+    voxels += static_cast<size_t>(std::popcount(cell_bins[w]));
+  return voxels;
+}
+
+void CellGrid::Empty(uint32_t index) {
+  cells[index].count = 0;
+  std::fill_n(&bins[static_cast<size_t>(index) * words_per_cell], words_per_cell, 0);
+}
+
+size_t DropNoiseCells(CellGrid& grid, int min_cell_readings) {
+  const uint32_t min_readings = static_cast<uint32_t>(min_cell_readings);
+  size_t kept = 0;
+  for (const uint32_t index : grid.occupied) {
+    if (grid.cells[index].count >= min_readings) {
+      grid.occupied[kept++] = index;
+    } else {
+      grid.Empty(index);
+    }
+  }
+  const size_t dropped = grid.occupied.size() - kept;
+  grid.occupied.resize(kept);
+  return dropped;
+}
+
+// A breadth-first radius search over the cell centres, one seed per unlabelled cell.
+CellLabels LabelClusters(const CellGrid& grid, double cluster_radius_m) {
+  const size_t cell_count = grid.occupied.size();
+  CellLabels labels;
+  labels.of_cell.assign(cell_count, -1);
+  if (cell_count == 0) return labels;
+  CellCentres centres;
+  centres.xy.resize(2 * cell_count);
+  for (size_t i = 0; i < cell_count; ++i) {
+    centres.xy[2 * i] = grid.CentreX(grid.occupied[i]);
+    centres.xy[2 * i + 1] = grid.CentreY(grid.occupied[i]);
+  }
+  CellTree tree(2, centres, nanoflann::KDTreeSingleIndexAdaptorParams(16));
+  const float radius2 = static_cast<float>(cluster_radius_m * cluster_radius_m);
+  const nanoflann::SearchParams search(32, 0, false);
+  std::vector<std::pair<uint32_t, float>> neighbours;
+  std::vector<uint32_t> queue;
+  for (size_t seed = 0; seed < cell_count; ++seed) {
+    if (labels.of_cell[seed] >= 0) continue;
+    const int label = labels.cluster_count++;
+    labels.of_cell[seed] = label;
+    queue.assign(1, static_cast<uint32_t>(seed));
+    while (!queue.empty()) {
+      const uint32_t current = queue.back();
+      queue.pop_back();
+      tree.radiusSearch(&centres.xy[2 * current], radius2, neighbours, search);
+      for (const auto& [neighbour, distance2] : neighbours) {
+        if (labels.of_cell[neighbour] < 0) {
+          labels.of_cell[neighbour] = label;
+          queue.push_back(neighbour);
+        }
+      }
+    }
+  }
+  return labels;
+}
+
+std::vector<Cluster> GatherClusters(CellGrid& grid, const CellLabels& labels) {
+  std::vector<Cluster> clusters(static_cast<size_t>(labels.cluster_count));
+  std::vector<double> nearest2(clusters.size(), std::numeric_limits<double>::infinity());
+  for (size_t i = 0; i < grid.occupied.size(); ++i) {
+    const uint32_t index = grid.occupied[i];
+    const Cell& cell = grid.cells[index];
+    const size_t label = static_cast<size_t>(labels.of_cell[i]);
+    Cluster& cluster = clusters[label];
+    const Eigen::Vector3d low(cell.min_x, cell.min_y, cell.min_z);
+    const Eigen::Vector3d high(cell.max_x, cell.max_y, cell.max_z);
+    if (cluster.raw_point_count == 0) {
+      cluster.box.min = low;
+      cluster.box.max = high;
+    } else {
+      cluster.box.min = cluster.box.min.cwiseMin(low);
+      cluster.box.max = cluster.box.max.cwiseMax(high);
+    }
+    cluster.raw_point_count += cell.count;
+    cluster.point_count += grid.Voxels(index);
+    nearest2[label] = std::min(nearest2[label], static_cast<double>(cell.min_distance2));
+    grid.Empty(index);
+  }
+  grid.occupied.clear();
+  for (size_t c = 0; c < clusters.size(); ++c) clusters[c].distance_m = std::sqrt(nearest2[c]);
+  return clusters;
+}
+
+void ReportClusters(std::vector<Cluster> clusters,
+                    int min_cluster_points,
+                    SegmentationResult& result) {
+  SegmentationStats& stats = result.stats;
+  for (Cluster& cluster : clusters) {
+    stats.voxels += cluster.point_count;
+    if (cluster.point_count < static_cast<size_t>(min_cluster_points)) {
+      ++stats.small_clusters;
+      continue;
+    }
+    const Eigen::Vector3d size = cluster.box.Size();
+    cluster.width_m = std::max(size.x(), size.y());
+    cluster.height_m = cluster.box.max.z();
+    result.clusters.push_back(cluster);
+  }
+  std::sort(result.clusters.begin(), result.clusters.end(), [](const Cluster& a, const Cluster& b) {
+    return a.distance_m < b.distance_m;
+  });
+  stats.clusters = result.clusters.size();
+}
+
+}  // namespace segmentation
 
 void SegmentationOptions::Check() const {
   RequireOption(std::isfinite(ground_threshold_m) && ground_threshold_m >= 0,
@@ -111,12 +241,7 @@ struct DepthSegmenter::State {
   std::vector<float> directions;      // Per pixel the vehicle-frame ray per metre of depth (xyz).
   std::vector<uint8_t> floor_region;  // Per pixel: 1 when its ray should meet the floor region.
 
-  int cells_per_side = 0;
-  int z_bins = 0;
-  int words_per_cell = 0;
-  std::vector<Cell> cells;
-  std::vector<uint64_t> bins;     // Occupied height bins, words_per_cell per cell.
-  std::vector<uint32_t> touched;  // Cells occupied in this frame.
+  segmentation::CellGrid grid;  // Reused from frame to frame; empty between frames.
 
   // Calls visit(x, y, z) for each kept reading; counts the plane check on the way.
   template <class Visit>
@@ -186,11 +311,7 @@ DepthSegmenter::DepthSegmenter(const Calibration& calibration,
     }
   }
 
-  s.cells_per_side = 2 * static_cast<int>(std::ceil(options.max_range_m / options.voxel_size_m));
-  s.z_bins = static_cast<int>(std::ceil(options.max_height_m / options.voxel_size_m)) + 1;
-  s.words_per_cell = (s.z_bins + 63) / 64;
-  s.cells.assign(static_cast<size_t>(s.cells_per_side) * s.cells_per_side, Cell{});
-  s.bins.assign(s.cells.size() * s.words_per_cell, 0);
+  s.grid = segmentation::CellGrid(options);
 }
 
 DepthSegmenter::~DepthSegmenter() = default;
@@ -215,134 +336,18 @@ SegmentationResult DepthSegmenter::Segment(const cv::Mat& depth) {
   CheckDepthFrame(depth, s.width, s.height, "depth frame");
   SegmentationResult result;
   SegmentationStats& stats = result.stats;
-
-  const float voxel = static_cast<float>(s.options.voxel_size_m);
-  const float inverse_voxel = 1.0f / voxel;
-  const float half_extent = static_cast<float>(s.cells_per_side / 2) * voxel;
-  const int n = s.cells_per_side;
-  const int words = s.words_per_cell;
   size_t region = 0, floor = 0;
   s.ForEachPoint(depth, stats.valid_readings, region, floor, [&](float x, float y, float z) {
     ++stats.kept_points;
-    const int ix = std::min(static_cast<int>((x + half_extent) * inverse_voxel), n - 1);
-    const int iy = std::min(static_cast<int>((y + half_extent) * inverse_voxel), n - 1);
-    const uint32_t index = static_cast<uint32_t>(iy) * n + ix;
-    Cell& cell = s.cells[index];
-    const float distance2 = x * x + y * y;
-    if (cell.count == 0) {
-      s.touched.push_back(index);
-      cell = Cell{0, x, x, y, y, z, z, distance2};
-    } else {
-      cell.min_x = std::min(cell.min_x, x);
-      cell.max_x = std::max(cell.max_x, x);
-      cell.min_y = std::min(cell.min_y, y);
-      cell.max_y = std::max(cell.max_y, y);
-      cell.min_z = std::min(cell.min_z, z);
-      cell.max_z = std::max(cell.max_z, z);
-      cell.min_distance2 = std::min(cell.min_distance2, distance2);
-    }
-    ++cell.count;
-    const int bin = std::min(static_cast<int>(z * inverse_voxel), s.z_bins - 1);
-    s.bins[static_cast<size_t>(index) * words + bin / 64] |= uint64_t{1} << (bin % 64);
+    s.grid.Add(x, y, z);
   });
   result.plane_check = JudgePlaneCheck(region, floor, s.plane_check);
-
-  // Reset the noise cells now; the others after clustering.
-  stats.cells = s.touched.size();
-  const uint32_t min_readings = static_cast<uint32_t>(s.options.min_cell_readings);
-  size_t kept_cells = 0;
-  for (const uint32_t index : s.touched) {
-    if (s.cells[index].count >= min_readings) {
-      s.touched[kept_cells++] = index;
-      continue;
-    }
-    s.cells[index].count = 0;
-    std::fill_n(&s.bins[static_cast<size_t>(index) * words], words, 0);
-  }
-  stats.noise_cells = stats.cells - kept_cells;
-  s.touched.resize(kept_cells);
-
-  // Cluster the occupied cells by a breadth-first radius search over their centres.
-  const size_t cell_count = s.touched.size();
-  CellCentres centres;
-  centres.xy.resize(2 * cell_count);
-  for (size_t i = 0; i < cell_count; ++i) {
-    const uint32_t index = s.touched[i];
-    centres.xy[2 * i] = (static_cast<float>(index % n) + 0.5f) * voxel - half_extent;
-    centres.xy[2 * i + 1] = (static_cast<float>(index / n) + 0.5f) * voxel - half_extent;
-  }
-  std::vector<int> labels(cell_count, -1);
-  int cluster_count = 0;
-  if (cell_count > 0) {
-    CellTree tree(2, centres, nanoflann::KDTreeSingleIndexAdaptorParams(16));
-    const float radius2 =
-        static_cast<float>(s.options.cluster_radius_m * s.options.cluster_radius_m);
-    const nanoflann::SearchParams search(32, 0, false);
-    std::vector<std::pair<uint32_t, float>> neighbours;
-    std::vector<uint32_t> queue;
-    for (size_t seed = 0; seed < cell_count; ++seed) {
-      if (labels[seed] >= 0) continue;
-      const int label = cluster_count++;
-      labels[seed] = label;
-      queue.assign(1, static_cast<uint32_t>(seed));
-      while (!queue.empty()) {
-        const uint32_t current = queue.back();
-        queue.pop_back();
-        tree.radiusSearch(&centres.xy[2 * current], radius2, neighbours, search);
-        for (const auto& [neighbour, distance2] : neighbours) {
-          if (labels[neighbour] < 0) {
-            labels[neighbour] = label;
-            queue.push_back(neighbour);
-          }
-        }
-      }
-    }
-  }
-
-  std::vector<Cluster> clusters(static_cast<size_t>(cluster_count));
-  std::vector<double> nearest2(clusters.size(), std::numeric_limits<double>::infinity());
-  for (size_t i = 0; i < cell_count; ++i) {
-    const uint32_t index = s.touched[i];
-    const Cell& cell = s.cells[index];
-    Cluster& cluster = clusters[static_cast<size_t>(labels[i])];
-    const Eigen::Vector3d low(cell.min_x, cell.min_y, cell.min_z);
-    const Eigen::Vector3d high(cell.max_x, cell.max_y, cell.max_z);
-    if (cluster.raw_point_count == 0) {
-      cluster.box.min = low;
-      cluster.box.max = high;
-    } else {
-      cluster.box.min = cluster.box.min.cwiseMin(low);
-      cluster.box.max = cluster.box.max.cwiseMax(high);
-    }
-    cluster.raw_point_count += cell.count;
-    uint64_t* cell_bins = &s.bins[static_cast<size_t>(index) * words];
-    for (int w = 0; w < words; ++w) {
-      cluster.point_count += static_cast<size_t>(std::popcount(cell_bins[w]));
-      cell_bins[w] = 0;
-    }
-    nearest2[static_cast<size_t>(labels[i])] =
-        std::min(nearest2[static_cast<size_t>(labels[i])], static_cast<double>(cell.min_distance2));
-    s.cells[index].count = 0;
-  }
-  s.touched.clear();
-
-  for (size_t c = 0; c < clusters.size(); ++c) {
-    Cluster& cluster = clusters[c];
-    stats.voxels += cluster.point_count;
-    if (cluster.point_count < static_cast<size_t>(s.options.min_cluster_points)) {
-      ++stats.small_clusters;
-      continue;
-    }
-    cluster.distance_m = std::sqrt(nearest2[c]);
-    const Eigen::Vector3d size = cluster.box.Size();
-    cluster.width_m = std::max(size.x(), size.y());
-    cluster.height_m = cluster.box.max.z();
-    result.clusters.push_back(cluster);
-  }
-  std::sort(result.clusters.begin(), result.clusters.end(), [](const Cluster& a, const Cluster& b) {
-    return a.distance_m < b.distance_m;
-  });
-  stats.clusters = result.clusters.size();
+  stats.cells = s.grid.occupied.size();
+  stats.noise_cells = segmentation::DropNoiseCells(s.grid, s.options.min_cell_readings);
+  const segmentation::CellLabels labels =
+      segmentation::LabelClusters(s.grid, s.options.cluster_radius_m);
+  segmentation::ReportClusters(
+      segmentation::GatherClusters(s.grid, labels), s.options.min_cluster_points, result);
   return result;
 }
 

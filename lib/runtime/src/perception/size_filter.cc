@@ -109,7 +109,7 @@ SizeTable ParseSizeTable(std::string_view json_text, const std::string& source) 
 }
 
 SizeTable LoadSizeTable(const std::filesystem::path& path) {
-  return ParseSizeTable(ReadFile(path), path.string());
+  return ParseSizeTable(ReadFile(path, kMaxSizeTableBytes), path.string());
 }
 
 }  // namespace woc

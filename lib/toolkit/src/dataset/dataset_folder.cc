@@ -37,9 +37,9 @@ std::optional<std::set<std::string>> ReadEarlierIndex(const fs::path& index) {
   if (!fs::is_regular_file(index, error)) return std::nullopt;
   std::set<std::string> listed;
   try {
-    std::istringstream lines(ReadFile(index));
+    LineReader lines(index);  // Streamed: memory is one line.
     std::string line;
-    while (std::getline(lines, line)) {
+    while (lines.Next(line)) {
       if (line.empty()) continue;
       const nlohmann::json entry = ParseJson(line, {index.string()});
       if (!entry.is_object() || !entry.contains("id") || !entry["id"].is_string() ||

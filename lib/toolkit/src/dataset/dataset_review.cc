@@ -17,6 +17,7 @@
 #include "woc/toolkit/dataset/image_dataset.h"
 #include "woc/toolkit/support/atomic_file.h"
 #include "woc/toolkit/support/image_check.h"
+#include "woc/toolkit/support/output_folder.h"
 #include "woc/toolkit/support/tar_reader.h"
 
 namespace woc {
@@ -112,10 +113,10 @@ class SourceFinder {
     try {
       if (origin->contains("url")) {
         const fs::path blob = CacheBlobPath(cache_dir_, sha);
-        if (fs::is_regular_file(blob)) bytes = ReadFile(blob);
+        if (fs::is_regular_file(blob)) bytes = ReadFile(blob, kMaxImageFileBytes);
       } else if (origin->contains("path")) {
         const fs::path path = StringField(*origin, "path");
-        if (fs::is_regular_file(path)) bytes = ReadFile(path);
+        if (fs::is_regular_file(path)) bytes = ReadFile(path, kMaxImageFileBytes);
       } else if (origin->contains("archive")) {
         const std::string archive = StringField(*origin, "archive");
         auto it = archives_.find(archive);
@@ -191,7 +192,7 @@ cv::Mat MakeThumbnail(Entry& entry, SourceFinder& sources, int longest) {
   limits.min_height_px = 1;
   DecodedImage image;
   try {
-    image = DecodeImageChecked(ReadFile(entry.image_path), limits);
+    image = DecodeImageChecked(ReadFile(entry.image_path, kMaxImageFileBytes), limits);
   } catch (const IoError&) {
     image.failure = Failure{FailureReason::kMissingFile, entry.image_path.string()};
   }
@@ -310,9 +311,15 @@ class DatasetReview {
     ReadBuildSummary();
     out_dir_ = options_.out_dir.empty() ? root_ / "review"
                                         : fs::absolute(options_.out_dir).lexically_normal();
+    OutputFolderOptions where;
+    where.command = "dataset review";
+    where.force = options_.force;
+    where.inputs = {{root_, /*output_may_be_inside=*/true}};  // DATASET/review by default.
+    folder_ = std::make_unique<OutputFolder>(out_dir_, std::move(where));
     std::map<std::string, std::vector<Entry>> by_class = GroupByClass(text);
     summary_.out_dir = out_dir_;
     WritePages(by_class);
+    folder_->Finish();
     summary_.seconds = elapsed_.Seconds();
     return std::move(summary_);
   }
@@ -383,7 +390,7 @@ class DatasetReview {
     if (progress_ != nullptr) progress_->Finish();
     index_html += "</ul>\n</body></html>\n";
     summary_.index_page = out_dir_ / "index.html";
-    WriteFileAtomically(summary_.index_page, index_html);
+    WriteFileAtomically(folder_->Claim("index.html"), index_html);
   }
 
   // Writes the page of one class; returns its line of the index page.
@@ -427,7 +434,7 @@ class DatasetReview {
     page += kScript;
     page += "</body></html>\n";
     const fs::path page_path = out_dir_ / page_name;
-    WriteFileAtomically(page_path, page);
+    WriteFileAtomically(folder_->Claim(page_name), page);
     summary_.class_pages.push_back(page_path);
     return "<li><a href=\"" + UrlPath(page_name) + "\">" + Html(class_name) + "</a>: " +
            std::to_string(entries.size()) + " images (" + Html(counts) + ")</li>\n";
@@ -438,7 +445,7 @@ class DatasetReview {
     const cv::Mat thumb = MakeThumbnail(entry, sources, options_.thumbnail_px);
     std::vector<uchar> jpeg;
     cv::imencode(".jpg", thumb, jpeg, {cv::IMWRITE_JPEG_QUALITY, 85});
-    WriteFileAtomically(out_dir_ / entry.thumb_relative,
+    WriteFileAtomically(folder_->Claim(entry.thumb_relative.generic_string()),
                         std::string_view(reinterpret_cast<const char*>(jpeg.data()), jpeg.size()));
     const bool has_crop = RectField(entry.record, "crop").has_value();
     if (has_crop) ++(entry.on_source ? summary_.crops_on_source : summary_.crops_without_source);
@@ -476,6 +483,7 @@ class DatasetReview {
   std::string rejects_file_;
   std::string dataset_name_;
   fs::path out_dir_;  // The review folder.
+  std::unique_ptr<OutputFolder> folder_;  // Its files, as output_folder.h has them.
   ReviewSummary summary_;
 };
 

@@ -42,7 +42,7 @@ SourceBytes ReadLocalFile(const fs::path& path, int64_t max_bytes) {
     return result;
   }
   try {
-    result.bytes = ReadFile(path);
+    result.bytes = ReadFile(path, kMaxImageFileBytes);
   } catch (const Error& read_error) {
     result.failure = Failure{FailureReason::kIoError, read_error.what()};
   }
@@ -268,12 +268,7 @@ using internal::dataset::ResolveLocal;
 using internal::dataset::Trim;
 
 std::vector<RejectEntry> ReadRejects(const fs::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw IoError("cannot open rejects file", {path.string()});
-  std::ostringstream text;
-  text << in.rdbuf();
-  if (in.bad()) throw IoError("cannot read rejects file", {path.string()});
-  return ParseRejects(text.str(), path.string());
+  return ParseRejects(ReadFile(path, kMaxListFileBytes), path.string());
 }
 
 std::vector<RejectEntry> ParseRejects(std::string_view text, const std::string& source) {

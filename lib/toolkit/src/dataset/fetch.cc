@@ -20,6 +20,7 @@
 
 #include "woc/internal/stopwatch.h"
 #include "woc/runtime/base/error.h"
+#include "woc/runtime/base/file_reading.h"
 #include "woc/runtime/base/json_input.h"
 #include "woc/runtime/base/sha256.h"
 #include "woc/toolkit/support/image_check.h"
@@ -401,12 +402,8 @@ DownloadCache::DownloadCache(fs::path root) : root_(std::move(root)) {
   RemoveStalePartials(root_ / "tmp");
   const fs::path map_path = root_ / kUrlMapName;
   if (!fs::exists(map_path, error)) return;
-  std::ifstream in(map_path, std::ios::binary);
-  if (!in) throw IoError("cannot open the cache's URL map", {map_path.string()});
-  std::ostringstream text;
-  text << in.rdbuf();
-  if (in.bad()) throw IoError("cannot read the cache's URL map", {map_path.string()});
-  by_url_ = ParseUrlMap(text.str(), &skipped_lines_);
+  // The map grows by a line per download: its cap is the general one, not a list's.
+  by_url_ = ParseUrlMap(ReadFile(map_path), &skipped_lines_);
 }
 
 std::map<std::string, DownloadCache::Entry> DownloadCache::ParseUrlMap(std::string_view text,

@@ -21,7 +21,7 @@ namespace fs = std::filesystem;
 
 constexpr char kIndexName[] = "index.jsonl";
 // A record is a few hundred bytes; a longer line is not a record and would only cost memory.
-constexpr size_t kMaxIndexLineBytes = 1 << 20;
+constexpr int64_t kMaxIndexLineBytes = kMaxLineBytes;
 
 struct LayoutName {
   DatasetLayout layout;
@@ -191,7 +191,7 @@ DatasetIndexRecord ParseRecord(std::string_view line,
                                int64_t line_number,
                                const std::string& source) {
   const ErrorContext context(source, line_number);
-  if (line.size() > kMaxIndexLineBytes) {
+  if (static_cast<int64_t>(line.size()) > kMaxIndexLineBytes) {
     throw InputError(
         ExpectedFound("a record of at most " + std::to_string(kMaxIndexLineBytes) + " bytes",
                       std::to_string(line.size()) + " bytes"),
@@ -223,9 +223,8 @@ DatasetIndexRecord ParseRecord(std::string_view line,
 
 void ReadIndex(ImageDataset& dataset) {
   const fs::path index_path = dataset.root / kIndexName;
-  const std::string text = ReadFile(index_path);
   dataset.layout = DatasetLayout::kIndex;
-  for (DatasetIndexRecord& record : ParseDatasetIndex(text, index_path.string())) {
+  for (DatasetIndexRecord& record : ReadDatasetIndex(index_path)) {
     DatasetImage image;
     image.id = std::move(record.id);
     image.relative_path = fs::path(record.path).lexically_normal().generic_string();
@@ -428,39 +427,68 @@ void ImageDatasetOptions::Check() const {
   }
 }
 
+namespace {
+
+// The records of an index, line by line, with each id and path once: the same rules for a text
+// in memory and for a file streamed line by line.
+class IndexRecords {
+ public:
+  explicit IndexRecords(std::string source) : source_(std::move(source)) {}
+
+  // `line` without its '\n' and one '\r' before it.
+  void Add(std::string_view line, int64_t line_number) {
+    if (line.find_first_not_of(" \t") == std::string_view::npos) return;
+    DatasetIndexRecord record = ParseRecord(line, line_number, source_);
+    const auto [id_it, new_id] = id_lines_.emplace(record.id, line_number);
+    if (!new_id) {
+      throw InputError(
+          ExpectedFound("each id once",
+                        "'" + record.id + "' also on line " + std::to_string(id_it->second)),
+          {source_, line_number});
+    }
+    const std::string normal = fs::path(record.path).lexically_normal().generic_string();
+    const auto [path_it, new_path] = path_lines_.emplace(normal, line_number);
+    if (!new_path) {
+      throw InputError(
+          ExpectedFound("each path once",
+                        "'" + record.path + "' also on line " + std::to_string(path_it->second)),
+          {source_, line_number});
+    }
+    records_.push_back(std::move(record));
+  }
+
+  std::vector<DatasetIndexRecord> Take() { return std::move(records_); }
+
+ private:
+  std::string source_;
+  std::vector<DatasetIndexRecord> records_;
+  std::unordered_map<std::string, int64_t> id_lines_, path_lines_;
+};
+
+}  // namespace
+
 std::vector<DatasetIndexRecord> ParseDatasetIndex(std::string_view text,
                                                   const std::string& source) {
-  std::vector<DatasetIndexRecord> records;
-  std::unordered_map<std::string, int64_t> id_lines, path_lines;
+  IndexRecords records(source);
   int64_t line_number = 0;
   size_t start = 0;
   while (start < text.size()) {
     size_t end = text.find('\n', start);
     if (end == std::string_view::npos) end = text.size();
     std::string_view line = text.substr(start, end - start);
-    start = end + 1;
-    ++line_number;
     if (!line.empty() && line.back() == '\r') line.remove_suffix(1);
-    if (line.find_first_not_of(" \t") == std::string_view::npos) continue;
-    DatasetIndexRecord record = ParseRecord(line, line_number, source);
-    const auto [id_it, new_id] = id_lines.emplace(record.id, line_number);
-    if (!new_id) {
-      throw InputError(
-          ExpectedFound("each id once",
-                        "'" + record.id + "' also on line " + std::to_string(id_it->second)),
-          {source, line_number});
-    }
-    const std::string normal = fs::path(record.path).lexically_normal().generic_string();
-    const auto [path_it, new_path] = path_lines.emplace(normal, line_number);
-    if (!new_path) {
-      throw InputError(
-          ExpectedFound("each path once",
-                        "'" + record.path + "' also on line " + std::to_string(path_it->second)),
-          {source, line_number});
-    }
-    records.push_back(std::move(record));
+    records.Add(line, ++line_number);
+    start = end + 1;
   }
-  return records;
+  return records.Take();
+}
+
+std::vector<DatasetIndexRecord> ReadDatasetIndex(const fs::path& index_path) {
+  IndexRecords records(index_path.string());
+  LineReader lines(index_path, kMaxIndexLineBytes);
+  std::string line;
+  while (lines.Next(line)) records.Add(line, lines.line_number());
+  return records.Take();
 }
 
 ImageDataset ReadImageDataset(const fs::path& root, const ImageDatasetOptions& options) {

@@ -126,13 +126,29 @@ bool AttachImageNetBoxes(const ImageNetImportOptions& options, const std::string
   const std::filesystem::path voc = FindVocFile(options.boxes_dir, wnid, image_name);
   if (voc.empty()) return true;
   try {
-    const VocAnnotation annotation = ParseVocAnnotation(ReadFile(voc), voc.string());
+    const VocAnnotation annotation =
+        ParseVocAnnotation(ReadFile(voc, kMaxSettingsFileBytes), voc.string());
     for (const VocObject& object : annotation.objects) record->boxes.push_back(object.box);
   } catch (const Error& error) {
     skipped->push_back({voc.string(), error.reason()});
     return false;
   }
   return true;
+}
+
+// Completes an ImageNet record whose id and location the importer has set (class, source,
+// licence, attribution, boxes) and adds it to `result`; a record whose boxes file is broken, or
+// that has no boxes where only boxed images are wanted, is left out.
+void AddImageNetRecord(ManifestRecord record, const ImageNetImportOptions& options,
+                       const std::string& wnid, const std::string& image_name,
+                       ImportResult& result) {
+  record.class_name = options.class_name;
+  record.source = ImageSource::kImageNet;
+  record.license = options.license;
+  record.attribution = "ImageNet synset " + wnid + ", image " + image_name;
+  if (!AttachImageNetBoxes(options, wnid, image_name, &record, &result.skipped)) return;
+  if (options.boxes_only && record.boxes.empty()) return;
+  result.records.push_back(std::move(record));
 }
 
 bool WnidWanted(const ImageNetImportOptions& options, const std::string& wnid) {
@@ -319,13 +335,12 @@ std::vector<BingImage> ParseBingResponse(std::string_view json, const std::strin
 
 ImportResult ImportImageNetUrls(const std::filesystem::path& url_list,
                                 const ImageNetImportOptions& options) {
-  std::ifstream in(url_list);
-  if (!in) throw IoError("cannot open ImageNet URL list", {url_list.string()});
+  LineReader in(url_list);  // Streamed: memory is one line.
   ImportResult result;
   std::set<std::string> used_ids;
   std::string line;
   int line_number = 0;
-  while (std::getline(in, line)) {
+  while (in.Next(line)) {
     ++line_number;
     const std::string trimmed = Trim(line);
     if (trimmed.empty() || trimmed[0] == '#') continue;
@@ -354,14 +369,8 @@ ImportResult ImportImageNetUrls(const std::filesystem::path& url_list,
       result.skipped.push_back({Location(url_list, line_number), "image listed again: " + name});
       continue;
     }
-    record.class_name = options.class_name;
-    record.source = ImageSource::kImageNet;
     record.url = url;
-    record.license = options.license;
-    record.attribution = "ImageNet synset " + wnid + ", image " + name;
-    if (!AttachImageNetBoxes(options, wnid, name, &record, &result.skipped)) continue;
-    if (options.boxes_only && record.boxes.empty()) continue;
-    result.records.push_back(std::move(record));
+    AddImageNetRecord(std::move(record), options, wnid, name, result);
   }
   return result;
 }
@@ -405,19 +414,13 @@ ImportResult ImportImageNetLocal(const std::filesystem::path& folder_or_tar,
     if (!WnidWanted(options, wnid)) continue;
     ManifestRecord record;
     record.id = UniqueId("imagenet-" + name, &used_ids);
-    record.class_name = options.class_name;
-    record.source = ImageSource::kImageNet;
     if (is_tar) {
       record.archive = std::filesystem::absolute(folder_or_tar).string();
       record.member = member;
     } else {
       record.path = std::filesystem::absolute(folder_or_tar / member_path).string();
     }
-    record.license = options.license;
-    record.attribution = "ImageNet synset " + wnid + ", image " + name;
-    if (!AttachImageNetBoxes(options, wnid, name, &record, &result.skipped)) continue;
-    if (options.boxes_only && record.boxes.empty()) continue;
-    result.records.push_back(std::move(record));
+    AddImageNetRecord(std::move(record), options, wnid, name, result);
   }
   return result;
 }
@@ -444,7 +447,7 @@ ImportResult ImportInria(const std::filesystem::path& root, const InriaImportOpt
     for (const std::filesystem::path& file : files) {
       InriaAnnotation annotation;
       try {
-        annotation = ParseInriaAnnotation(ReadFile(file), file.string());
+        annotation = ParseInriaAnnotation(ReadFile(file, kMaxSettingsFileBytes), file.string());
       } catch (const InputError& error) {
         result.skipped.push_back({file.string(), error.what()});
         continue;
@@ -487,8 +490,8 @@ ImportResult ImportBingResponses(const std::vector<std::filesystem::path>& respo
   std::set<std::string> used_ids;
   std::set<std::string> seen_urls;
   for (const std::filesystem::path& response : responses) {
-    for (BingImage& image : ParseBingResponse(ReadFile(response), response.string(),
-                                              &result.skipped)) {
+    const std::string text = ReadFile(response, kMaxJsonFileBytes);
+    for (BingImage& image : ParseBingResponse(text, response.string(), &result.skipped)) {
       if (!seen_urls.insert(image.content_url).second) {
         result.skipped.push_back(
             {response.string(), "URL listed again: " + Quoted(image.content_url, 120)});
@@ -511,15 +514,14 @@ ImportResult ImportBingResponses(const std::vector<std::filesystem::path>& respo
 ImportResult ImportUrlList(const std::filesystem::path& url_list,
                            const PlainImportOptions& options) {
   if (options.class_name.empty()) throw UsageError("a class name is needed for a URL list");
-  std::ifstream in(url_list);
-  if (!in) throw IoError("cannot open URL list", {url_list.string()});
+  LineReader in(url_list);  // Streamed: memory is one line.
   ImportResult result;
   std::set<std::string> used_ids;
   std::set<std::string> seen_urls;
   std::string line;
   int line_number = 0;
   const std::string prefix = std::string(ToString(options.source)) + "-";
-  while (std::getline(in, line)) {
+  while (in.Next(line)) {
     ++line_number;
     const std::string url = Trim(line);
     if (url.empty() || url[0] == '#') continue;

@@ -4,8 +4,11 @@
 #include <map>
 #include <nlohmann/json.hpp>
 #include <set>
+#include <type_traits>
 
+#include "woc/internal/json_object_reader.h"
 #include "woc/runtime/base/error.h"
+#include "woc/runtime/base/file_reading.h"
 #include "woc/runtime/base/json_input.h"
 #include "woc/runtime/base/sha256.h"
 #include "woc/toolkit/support/atomic_file.h"
@@ -13,22 +16,58 @@
 namespace woc {
 namespace {
 
-const std::set<std::string>& KnownKeys() {
-  static const std::set<std::string> keys = {
-      "id",    "class",  "source",  "url",     "path",        "archive",  "member",
-      "boxes", "split",  "sha256",  "license", "attribution", "rejected", "reject_reason"};
-  return keys;
-}
+// One record's object, read through ObjectReader (typed values, no key but these) with errors
+// worded as the manifest's always were: "<file>:<line>: record '<id>': '<key>': <reason>".
+class RecordReader {
+ public:
+  RecordReader(const nlohmann::json& object, const ErrorContext& where)
+      : where(where), reader_(Open(object, where)) {}
 
-std::string GetString(const nlohmann::json& object, const char* key, const ErrorContext& where) {
-  if (!object.contains(key)) return "";
-  const nlohmann::json& value = object[key];
-  if (!value.is_string()) {
-    throw InputError("'" + std::string(key) + "': " + ExpectedFound("a string", value.type_name()),
-                     where);
+  // The string `key`, "" when absent.
+  std::string String(const char* key) const {
+    return Read([&] { return reader_.String(key, false); });
   }
-  return value.get<std::string>();
-}
+  // The boolean `key`, false when absent.
+  bool Boolean(const char* key) const {
+    return reader_.Has(key) && Read([&] { return reader_.Boolean(key); });
+  }
+  // The array `key`, nullptr when absent.
+  const nlohmann::json* Array(const char* key) const {
+    return reader_.Has(key) ? &Read([&]() -> const nlohmann::json& { return reader_.Array(key); })
+                            : nullptr;
+  }
+
+  ErrorContext where;  // The file and line, and once the id is known, the record.
+
+ private:
+  static internal::ObjectReader Open(const nlohmann::json& object, const ErrorContext& where) {
+    static const std::vector<std::string> kKeys = {
+        "id",    "class", "source", "url",     "path",        "archive",  "member",
+        "boxes", "split", "sha256", "license", "attribution", "rejected", "reject_reason"};
+    if (!object.is_object()) {
+      throw InputError(ExpectedFound("a JSON object", object.type_name()), where);
+    }
+    try {
+      return internal::ObjectReader(object, where, kKeys);
+    } catch (const InputError& error) {  // The one error a closed reader of an object gives.
+      std::string valid;
+      for (const std::string& key : kKeys) valid += (valid.empty() ? "" : ", ") + key;
+      throw InputError(
+          "unknown key '" + error.context().record + "' (valid keys: " + valid + ")", where);
+    }
+  }
+
+  template <class Get>
+  std::invoke_result_t<Get> Read(Get&& get) const {
+    try {
+      return get();
+    } catch (const InputError& error) {
+      throw InputError("'" + error.context().record + "': " + error.reason(), where);
+    }
+  }
+
+  internal::ObjectReader reader_;
+};
 
 PixelBox ParseBox(const nlohmann::json& value, size_t index, const ErrorContext& where) {
   const std::string name = "boxes[" + std::to_string(index) + "]";
@@ -97,21 +136,13 @@ ImageSource ParseImageSource(std::string_view text) {
 
 ManifestRecord ParseManifestRecord(std::string_view json_line, const std::string& source,
                                    int line) {
-  ErrorContext where(source, line);
-  nlohmann::json object = ParseJson(json_line, where);
-  if (!object.is_object()) {
-    throw InputError(ExpectedFound("a JSON object", object.type_name()), where);
-  }
-  for (const auto& [key, value] : object.items()) {
-    if (KnownKeys().count(key) == 0) {
-      (void)value;
-      throw InputError("unknown key '" + key + "'", where);
-    }
-  }
+  const nlohmann::json object = ParseJson(json_line, ErrorContext(source, line));
+  RecordReader fields(object, ErrorContext(source, line));
+  ErrorContext& where = fields.where;
 
   ManifestRecord record;
   record.line = line;
-  record.id = GetString(object, "id", where);
+  record.id = fields.String("id");
   if (!IsSafeName(record.id)) {
     throw InputError("'id': " + ExpectedFound("1-128 characters of A-Z a-z 0-9 . _ - not "
                                               "starting with '.'",
@@ -119,24 +150,24 @@ ManifestRecord ParseManifestRecord(std::string_view json_line, const std::string
                      where);
   }
   where.record = "record '" + record.id + "'";
-  record.class_name = GetString(object, "class", where);
+  record.class_name = fields.String("class");
   if (record.class_name.empty()) throw InputError("'class' is missing or empty", where);
   if (!IsSafeName(record.class_name)) {
     throw InputError("'class': " + ExpectedFound("a name of A-Z a-z 0-9 . _ -",
                                                  "'" + record.class_name + "'"),
                      where);
   }
-  const std::string source_name = GetString(object, "source", where);
+  const std::string source_name = fields.String("source");
   try {
     record.source = ParseImageSource(source_name);
   } catch (const InputError& error) {
     throw InputError("'source': " + error.reason(), where);
   }
 
-  record.url = GetString(object, "url", where);
-  record.path = GetString(object, "path", where);
-  record.archive = GetString(object, "archive", where);
-  record.member = GetString(object, "member", where);
+  record.url = fields.String("url");
+  record.path = fields.String("path");
+  record.archive = fields.String("archive");
+  record.member = fields.String("member");
   const int places = !record.url.empty() + !record.path.empty() + !record.archive.empty();
   if (places != 1) {
     throw InputError(ExpectedFound("exactly one of 'url', 'path' or 'archive'",
@@ -151,35 +182,27 @@ ManifestRecord ParseManifestRecord(std::string_view json_line, const std::string
     throw InputError("'member' without an 'archive'", where);
   }
 
-  if (object.contains("boxes")) {
-    const nlohmann::json& boxes = object["boxes"];
-    if (!boxes.is_array()) {
-      throw InputError("'boxes': " + ExpectedFound("a list of boxes", boxes.type_name()), where);
+  if (const nlohmann::json* boxes = fields.Array("boxes")) {
+    for (size_t i = 0; i < boxes->size(); ++i) {
+      record.boxes.push_back(ParseBox((*boxes)[i], i, where));
     }
-    for (size_t i = 0; i < boxes.size(); ++i) record.boxes.push_back(ParseBox(boxes[i], i, where));
   }
-  record.split = GetString(object, "split", where);
+  record.split = fields.String("split");
   if (!record.split.empty() && record.split != "train" && record.split != "test" &&
       record.split != "validation") {
     throw InputError("'split': " + ExpectedFound("train, test or validation",
                                                  "'" + record.split + "'"),
                      where);
   }
-  record.sha256 = GetString(object, "sha256", where);
+  record.sha256 = fields.String("sha256");
   if (!record.sha256.empty() && !IsSha256Hex(record.sha256)) {
     throw InputError("'sha256': " + ExpectedFound("64 hex digits", "'" + record.sha256 + "'"),
                      where);
   }
-  record.license = GetString(object, "license", where);
-  record.attribution = GetString(object, "attribution", where);
-  if (object.contains("rejected")) {
-    if (!object["rejected"].is_boolean()) {
-      throw InputError("'rejected': " + ExpectedFound("true or false", DescribeJson(object["rejected"])),
-                       where);
-    }
-    record.rejected = object["rejected"].get<bool>();
-  }
-  record.reject_reason = GetString(object, "reject_reason", where);
+  record.license = fields.String("license");
+  record.attribution = fields.String("attribution");
+  record.rejected = fields.Boolean("rejected");
+  record.reject_reason = fields.String("reject_reason");
   if (!record.rejected && !record.reject_reason.empty()) {
     throw InputError("'reject_reason' given but 'rejected' is not true", where);
   }
@@ -215,16 +238,14 @@ std::string FormatManifestRecord(const ManifestRecord& record) {
 }
 
 Manifest ReadManifest(const std::filesystem::path& path) {
-  std::ifstream in(path);
-  if (!in) throw IoError("cannot open manifest", {path.string()});
+  LineReader in(path);  // Streamed: memory is one line, whatever the file holds.
   Manifest manifest;
   manifest.path = path;
   std::map<std::string, int> first_line_of_id;
   std::string text;
   int line = 0;
-  while (std::getline(in, text)) {
-    ++line;
-    if (!text.empty() && text.back() == '\r') text.pop_back();
+  while (in.Next(text)) {
+    line = static_cast<int>(in.line_number());
     const auto start = text.find_first_not_of(" \t");
     if (start == std::string::npos || text[start] == '#') continue;
     ManifestRecord record = ParseManifestRecord(text, path.string(), line);
@@ -236,7 +257,6 @@ Manifest ReadManifest(const std::filesystem::path& path) {
     }
     manifest.records.push_back(std::move(record));
   }
-  if (in.bad()) throw IoError("cannot read manifest", {path.string(), line});
   return manifest;
 }
 

@@ -520,13 +520,13 @@ class TrackBook {
 class DetectionRun {
  public:
   DetectionRun(const Recording& recording,
-               const fs::path& out_dir,
+               OutputFolder& out,
                const DetectionOptions& options,
                std::shared_ptr<ObstacleClassifier> classifier,
                ProgressReporter* progress,
                const CancellationToken* cancel)
       : recording_(recording),
-        out_dir_(out_dir),
+        out_(out),
         options_(options),
         progress_(progress),
         cancel_(cancel),
@@ -540,7 +540,7 @@ class DetectionRun {
     has_classifier_ = classifier != nullptr;
     pipeline_.SetClassifier(std::move(classifier));
     summary_.recording = recording.folder().string();
-    summary_.out_dir = out_dir.string();
+    summary_.out_dir = out.given_path().string();
     summary_.evaluated = recording.has_labels();
     if (pipeline_.options().tracking) StartTracking();
   }
@@ -548,7 +548,6 @@ class DetectionRun {
   DetectionSummary Run() {
     size_t count = recording_.size();
     if (options_.max_frames > 0) count = std::min(count, static_cast<size_t>(options_.max_frames));
-    fs::create_directories(out_dir_ / "frames");
     if (progress_) progress_->Start("detect frames", count);
     for (size_t i = 0; i < count; ++i) {
       if (cancel_) {
@@ -563,12 +562,13 @@ class DetectionRun {
     summary_.p95_total_ms = Percentile95(frame_total_ms_);
     if (summary_.tracking) FinishTracking();
     if (summary_.evaluated && options_.write_crops) {
-      WriteFileAtomically(out_dir_ / "crops" / "index.jsonl", validation_index_);
-      summary_.validation_index = (out_dir_ / "crops" / "index.jsonl").string();
+      summary_.validation_index = out_.Claim("crops/index.jsonl").string();
+      WriteFileAtomically(summary_.validation_index, validation_index_);
     }
     if (summary_.evaluated) FinishEvaluation();
     summary_.seconds = elapsed_.Seconds();
-    WriteFileAtomically(out_dir_ / "summary.json", summary_.ToJson().dump(2) + "\n");
+    WriteFileAtomically(out_.Claim("summary.json"), summary_.ToJson().dump(2) + "\n");
+    out_.Finish();
     return std::move(summary_);
   }
 
@@ -615,9 +615,9 @@ class DetectionRun {
       AddTrackingToFrame(i, result, frame_json);
       if (summary_.evaluated) EvaluateTracks(i, labels, result);
     }
-    WriteFileAtomically(out_dir_ / "frames" / (stem + ".json"), frame_json.dump(2) + "\n");
+    WriteFileAtomically(out_.Claim("frames/" + stem + ".json"), frame_json.dump(2) + "\n");
     if (options_.write_annotated) {
-      WritePng(out_dir_ / "annotated" / (stem + ".png"),
+      WritePng(out_.Claim("annotated/" + stem + ".png"),
                Annotate(rgb,
                         result.obstacles,
                         label_windows,
@@ -718,7 +718,7 @@ class DetectionRun {
           " label(s) without an \"object\" id";
       tracking.evaluation = EvaluateTracking(tracking_frames_, note);
     }
-    const fs::path tracks_file = out_dir_ / "tracks.json";
+    const fs::path tracks_file = out_.Claim("tracks.json");
     WriteFileAtomically(tracks_file, track_book_.ToJson().dump(2) + "\n");
     tracking.tracks_file = tracks_file.string();
   }
@@ -826,7 +826,7 @@ class DetectionRun {
     // LoadRecording checks label classes; this also covers labels made in memory.
     RequireSafeName(folder, "a label class name", {"labels", 0, "frame " + std::to_string(i)});
     const fs::path crop = fs::path("crops") / folder / (name + ".png");
-    const std::string png = WritePng(out_dir_ / crop, rgb(obstacle.roi.rect));
+    const std::string png = WritePng(out_.Claim(crop.generic_string()), rgb(obstacle.roi.rect));
     if (label != nullptr) {
       const nlohmann::json record = {{"id", name},
                                      {"class", folder},
@@ -896,7 +896,7 @@ class DetectionRun {
   }
 
   const Recording& recording_;
-  const fs::path& out_dir_;
+  OutputFolder& out_;
   const DetectionOptions& options_;
   ProgressReporter* progress_;
   const CancellationToken* cancel_;
@@ -926,8 +926,30 @@ DetectionSummary RunDetection(const Recording& recording,
                               std::shared_ptr<ObstacleClassifier> classifier,
                               ProgressReporter* progress,
                               const CancellationToken* cancel) {
+  OutputFolder out(out_dir, DetectionFolderOptions(recording.folder(), options));
+  return RunDetection(recording, out, options, std::move(classifier), progress, cancel);
+}
+
+DetectionSummary RunDetection(const Recording& recording,
+                              OutputFolder& out,
+                              const DetectionOptions& options,
+                              std::shared_ptr<ObstacleClassifier> classifier,
+                              ProgressReporter* progress,
+                              const CancellationToken* cancel) {
   options.Check();
-  return DetectionRun(recording, out_dir, options, std::move(classifier), progress, cancel).Run();
+  return DetectionRun(recording, out, options, std::move(classifier), progress, cancel).Run();
+}
+
+OutputFolderOptions DetectionFolderOptions(const fs::path& recording,
+                                           const DetectionOptions& options,
+                                           std::vector<OutputFolderInput> inputs) {
+  OutputFolderOptions where;
+  where.command = "detect";
+  where.force = options.force;
+  where.expected_files = {"summary.json"};
+  where.inputs = std::move(inputs);
+  where.inputs.push_back({recording});
+  return where;
 }
 
 }  // namespace woc

@@ -22,6 +22,10 @@ namespace {
 
 namespace fs = std::filesystem;
 
+// A pose is a truck's in a warehouse: a translation beyond 10 km is a broken file, not a place
+// (1e308 would overflow the tracker's distances).
+constexpr double kMaxPoseTranslationM = 1e4;
+
 using ListEntry = RecordingListEntry;
 using AssociationEntry = RecordingAssociation;
 
@@ -100,15 +104,18 @@ std::string DescribeImage(const cv::Mat& image) {
 }
 
 // A frame's image, decoded only after its header is within the pixel limit and of the
-// calibration's size: a small file can announce gigabytes of pixels.
+// calibration's size: a small file can announce gigabytes of pixels. The decoded image must be
+// what `usable` accepts (`expected` says what that is) and, again, of the calibration's size.
 cv::Mat ReadFrameImage(const fs::path& path,
                        const CameraIntrinsics& camera,
                        const std::string& camera_name,
                        int64_t max_pixels,
-                       const ErrorContext& context) {
+                       const ErrorContext& context,
+                       const char* expected,
+                       bool (*usable)(const cv::Mat&)) {
   std::string bytes;
   try {
-    bytes = ReadFile(path);
+    bytes = ReadFile(path, kMaxImageFileBytes);
   } catch (const IoError& error) {
     throw IoError(error.reason(), context);
   }
@@ -131,6 +138,15 @@ cv::Mat ReadFrameImage(const fs::path& path,
   DecodedImage decoded = DecodeImageWithin(bytes, max_pixels, cv::IMREAD_UNCHANGED);
   if (!decoded.ok()) {
     throw InputError(ExpectedFound("an image file", decoded.failure->detail), context);
+  }
+  const cv::Mat& image = decoded.image;
+  if (!usable(image)) throw InputError(ExpectedFound(expected, DescribeImage(image)), context);
+  if (image.cols != camera.width || image.rows != camera.height) {
+    throw InputError(ExpectedFound(std::to_string(camera.width) + "x" +
+                                       std::to_string(camera.height) + " (calibration.json " +
+                                       camera_name + " size)",
+                                   DescribeImage(image)),
+                     context);
   }
   return std::move(decoded.image);
 }
@@ -267,6 +283,14 @@ std::vector<RecordingPose> ParseTrajectory(std::string_view text, const std::str
                               k < 3 ? "a translation in metres" : "a quaternion component",
                               file,
                               line);
+    }
+    for (int k = 0; k < 3; ++k) {
+      if (!(std::abs(values[k]) <= kMaxPoseTranslationM)) {
+        throw InputError(ExpectedFound(std::string("t") + "xyz"[k] + " within +-" +
+                                           NumberText(kMaxPoseTranslationM) + " m",
+                                       NumberText(values[k])),
+                         {file, line});
+      }
     }
     const Eigen::Quaterniond q(values[6], values[3], values[4], values[5]);
     if (!(std::abs(q.norm() - 1) <= 0.01)) {
@@ -519,51 +543,31 @@ const std::vector<LabelledObject>& Recording::labels(size_t i) const {
 cv::Mat Recording::ReadRgb(size_t i) const {
   WOC_CHECK(i < frames_.size(), "frame index out of range");
   const RecordingFrame& frame = frames_[i];
-  const fs::path path = folder_ / frame.rgb_path;
-  cv::Mat image = ReadFrameImage(path,
-                                 calibration_.rgb,
-                                 "rgb",
-                                 max_frame_pixels_,
-                                 {frame.rgb_list, frame.rgb_line, frame.rgb_path});
-  if (image.depth() != CV_8U ||
-      (image.channels() != 3 && image.channels() != 4 && image.channels() != 1)) {
-    throw InputError(ExpectedFound("an 8-bit colour image", DescribeImage(image)),
-                     {frame.rgb_list, frame.rgb_line, frame.rgb_path});
-  }
+  cv::Mat image = ReadFrameImage(
+      folder_ / frame.rgb_path,
+      calibration_.rgb,
+      "rgb",
+      max_frame_pixels_,
+      {frame.rgb_list, frame.rgb_line, frame.rgb_path},
+      "an 8-bit colour image",
+      [](const cv::Mat& m) {
+        return m.depth() == CV_8U && (m.channels() == 3 || m.channels() == 4 || m.channels() == 1);
+      });
   if (image.channels() == 4) cv::cvtColor(image, image, cv::COLOR_BGRA2BGR);
   if (image.channels() == 1) cv::cvtColor(image, image, cv::COLOR_GRAY2BGR);
-  const CameraIntrinsics& rgb = calibration_.rgb;
-  if (image.cols != rgb.width || image.rows != rgb.height) {
-    throw InputError(ExpectedFound(std::to_string(rgb.width) + "x" + std::to_string(rgb.height) +
-                                       " (calibration.json rgb size)",
-                                   DescribeImage(image)),
-                     {frame.rgb_list, frame.rgb_line, frame.rgb_path});
-  }
   return image;
 }
 
 cv::Mat Recording::ReadDepth(size_t i) const {
   WOC_CHECK(i < frames_.size(), "frame index out of range");
   const RecordingFrame& frame = frames_[i];
-  const fs::path path = folder_ / frame.depth_path;
-  cv::Mat image = ReadFrameImage(path,
-                                 calibration_.depth,
-                                 "depth",
-                                 max_frame_pixels_,
-                                 {frame.depth_list, frame.depth_line, frame.depth_path});
-  if (image.type() != CV_16UC1) {
-    throw InputError(ExpectedFound("a 16-bit single-channel depth image", DescribeImage(image)),
-                     {frame.depth_list, frame.depth_line, frame.depth_path});
-  }
-  const CameraIntrinsics& depth = calibration_.depth;
-  if (image.cols != depth.width || image.rows != depth.height) {
-    throw InputError(
-        ExpectedFound(std::to_string(depth.width) + "x" + std::to_string(depth.height) +
-                          " (calibration.json depth size)",
-                      DescribeImage(image)),
-        {frame.depth_list, frame.depth_line, frame.depth_path});
-  }
-  return image;
+  return ReadFrameImage(folder_ / frame.depth_path,
+                        calibration_.depth,
+                        "depth",
+                        max_frame_pixels_,
+                        {frame.depth_list, frame.depth_line, frame.depth_path},
+                        "a 16-bit single-channel depth image",
+                        [](const cv::Mat& m) { return m.type() == CV_16UC1; });
 }
 
 void SaveCalibration(const Calibration& calibration, const fs::path& path) {

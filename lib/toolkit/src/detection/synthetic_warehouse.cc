@@ -16,6 +16,7 @@
 #include "woc/synthetic/synthetic_scene.h"
 #include "woc/toolkit/detection/recording.h"
 #include "woc/toolkit/support/atomic_file.h"
+#include "woc/toolkit/support/output_folder.h"
 
 namespace woc {
 namespace {
@@ -488,7 +489,7 @@ void DropReadings(const SyntheticScene& scene,
 
 // The labels of one rendered frame, writing their crops. With `object_ids` each label's id is
 // its scene object's index + 1 (a drive's objects keep their index in every frame).
-std::vector<LabelledObject> LabelFrame(const fs::path& out_dir,
+std::vector<LabelledObject> LabelFrame(OutputFolder& out,
                                        const std::string& name,
                                        const SyntheticScene& scene,
                                        const RenderedFrame& frame,
@@ -525,8 +526,8 @@ std::vector<LabelledObject> LabelFrame(const fs::path& out_dir,
                                        roi.rect.width + 2 * margin_x,
                                        roi.rect.height + 2 * margin_y) &
                               cv::Rect(0, 0, frame.rgb.cols, frame.rgb.rows);
-      WritePng(out_dir / "crops" / label.class_name /
-                   (name + "_" + std::to_string(frame_labels.size()) + ".png"),
+      WritePng(out.Claim("crops/" + label.class_name + "/" + name + "_" +
+                         std::to_string(frame_labels.size()) + ".png"),
                frame.rgb(padded));
       ++summary.crops[label.class_name];
     }
@@ -639,10 +640,13 @@ SynthSummary WriteSyntheticWarehouse(const fs::path& out_dir,
                                      ProgressReporter* progress,
                                      const CancellationToken* cancel) {
   options.Check();
+  OutputFolderOptions where;
+  where.command = "synth";
+  where.force = options.force;
+  where.expected_files = {"summary.json", "recording/calibration.json", "recording/labels.json"};
+  OutputFolder out(out_dir, std::move(where));
   const internal::Stopwatch elapsed;
-  const fs::path recording = out_dir / "recording";
-  fs::create_directories(recording / "rgb");
-  fs::create_directories(recording / "depth");
+  const fs::path recording = out.path() / "recording";
   const Calibration calibration =
       MakeTruckCalibration(options.camera_height_m, options.pitch_down_deg);
   SynthSummary summary;
@@ -687,26 +691,31 @@ SynthSummary WriteSyntheticWarehouse(const fs::path& out_dir,
     const std::string name = FrameName(i);
     entry.rgb_path = "rgb/" + name + ".png";
     entry.depth_path = "depth/" + name + ".png";
-    WritePng(recording / entry.rgb_path, frame.rgb);
-    WritePng(recording / entry.depth_path, frame.depth);
+    WritePng(out.Claim("recording/" + entry.rgb_path), frame.rgb);
+    WritePng(out.Claim("recording/" + entry.depth_path), frame.depth);
     frames.push_back(entry);
     labels.push_back(
-        LabelFrame(out_dir, name, scene, frame, calibration, options, world.has_value(), summary));
+        LabelFrame(out, name, scene, frame, calibration, options, world.has_value(), summary));
     ++summary.frames;
     if (progress) progress->Advance();
   }
   if (progress) progress->Finish();
+  for (const char* list : {"rgb.txt", "depth.txt", "associations.txt"}) {
+    out.Claim(std::string("recording/") + list);
+  }
   WriteRecordingLists(recording, frames);
-  WriteFileAtomically(recording / "labels.json", LabelsToJson(frames, labels).dump(2) + "\n");
+  WriteFileAtomically(out.Claim("recording/labels.json"),
+                      LabelsToJson(frames, labels).dump(2) + "\n");
   if (world) {
-    WriteTrajectory(recording / "groundtruth.txt", poses);
+    WriteTrajectory(out.Claim("recording/groundtruth.txt"), poses);
     summary.gap_frames = CountGapFrames(labels);
   }
-  SaveCalibration(calibration, recording / "calibration.json");
+  SaveCalibration(calibration, out.Claim("recording/calibration.json"));
   summary.seconds = elapsed.Seconds();
   nlohmann::json json = summary.ToJson();
   json.erase("seconds");  // Keeps summary.json identical for identical seeds.
-  WriteFileAtomically(out_dir / "summary.json", json.dump(2) + "\n");
+  WriteFileAtomically(out.Claim("summary.json"), json.dump(2) + "\n");
+  out.Finish();
   return summary;
 }
 

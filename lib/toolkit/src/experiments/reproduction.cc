@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <iomanip>
+#include <memory>
 #include <set>
 #include <sstream>
 
@@ -23,7 +24,8 @@
 #include "woc/toolkit/features/int8_dataset_calibration.h"
 #include "woc/toolkit/features/recipe_set.h"
 #include "woc/toolkit/support/atomic_file.h"
-#include "woc/toolkit/training/bundle_export.h"
+#include "woc/toolkit/support/output_folder.h"
+#include "woc/toolkit/training/train_model.h"
 #include "woc/toolkit/training/report.h"
 
 namespace woc {
@@ -104,6 +106,7 @@ class Reproduction {
   }
 
   ReproductionSummary Run() {
+    OpenFolders();
     const internal::Stopwatch elapsed;
     summary_.options = options_;
     summary_.woc_version = GetBuildInfo().version;
@@ -113,8 +116,6 @@ class Reproduction {
       summary_.cpu = runtime["cpu"]["model"].get<std::string>() + ", " +
                      std::to_string(HardwareThreadCount()) + " hardware threads";
     }
-    fs::create_directories(options_.out_dir);
-    fs::create_directories(work_dir_);
 
     // The main layer first: its cache and model serve Tables 2-4.
     std::vector<std::string> layers = {options_.layer};
@@ -140,8 +141,9 @@ class Reproduction {
     if (!options_.validation_recording.empty()) Validate();
     WriteTables();
     summary_.seconds = elapsed.Seconds();
-    WriteFileAtomically(options_.out_dir / "reproduction.json", summary_.ToJson().dump(2) + "\n");
-    summary_.written.push_back(options_.out_dir / "reproduction.json");
+    Write("reproduction.json", summary_.ToJson().dump(2) + "\n");
+    work_->Finish();
+    out_->Finish();
     return summary_;
   }
 
@@ -346,98 +348,27 @@ class Reproduction {
   }
 
   void Write(const std::string& name, const std::string& text) {
-    WriteFileAtomically(options_.out_dir / name, text);
+    WriteFileAtomically(out_->Claim(name), text);
     summary_.written.push_back(options_.out_dir / name);
   }
 
-  void WriteReport(const ModelEvaluation& evaluation, const fs::path& folder) {
-    for (fs::path& path : WriteEvaluationReport(evaluation, folder)) {
-      summary_.written.push_back(std::move(path));
+  // The full report of an evaluation in out_dir/<relative>.
+  void WriteReport(const ModelEvaluation& evaluation, const std::string& relative) {
+    for (const char* name : kReportFiles) out_->Claim(relative + "/" + name);
+    WriteEvaluationReport(evaluation, out_->path() / relative);
+    for (const char* name : kReportFiles) {
+      summary_.written.push_back(options_.out_dir / relative / name);
     }
   }
 
+  // Each table's file and report; each returns its section of README.md.
   void WriteTables() {
-    std::string readme = "# woc reproduce\n\n";
-    if (!options_.data_note.empty()) readme += "**" + options_.data_note + "**\n\n";
-    readme +=
-        "Computed by woc " + summary_.woc_version + " (`" + summary_.woc_commit + "`) from `" +
-        Utf8ForJson(options_.dataset.string()) + "`" +
-        (options_.validation_recording.empty()
-             ? std::string()
-             : " and the recording `" + Utf8ForJson(options_.validation_recording.string()) + "`") +
-        ". Every woc figure below was computed in this run; the paper's are its published "
-        "figures, for comparison.\n\n";
-
-    const std::string table2 =
-        FormatAccuracyTable(
-            "Table 2: test split", summary_.main.test.result, PaperFigures::TestAccuracyPercent()) +
-        "\n" + ProvenanceMarkdown(summary_.main.test.provenance) + "- features computed by " +
-        EngineText(summary_.main.engine, summary_.main.engine_note) + "\n";
-    Write("table2_test.md", "# " + table2);
-    WriteReport(summary_.main.test, options_.out_dir / summary_.main.name / "test");
-    readme += "## " + table2 + "\n";
-
-    if (summary_.validation) {
-      const std::string table3 =
-          FormatAccuracyTable("Table 3: warehouse validation split",
-                              summary_.validation->result,
-                              PaperFigures::ValidationAccuracyPercent()) +
-          "\n" + ProvenanceMarkdown(summary_.validation->provenance) + "- features computed by " +
-          EngineText(summary_.validation_engine, summary_.main.engine_note) + "\n";
-      Write("table3_validation.md", "# " + table3);
-      WriteReport(*summary_.validation, options_.out_dir / summary_.main.name / "validation");
-      readme += "## " + table3 + "\n";
-    } else {
-      readme += "## Table 3: warehouse validation split\n\nNot computed: " +
-                (summary_.validation_note.empty() ? std::string("no validation recording given")
-                                                  : summary_.validation_note) +
-                ".\n\n";
-    }
-    if (summary_.validated) {
-      const std::string table4 =
-          FormatTimingTable(summary_.detection) + "\nMeasured on " + summary_.cpu + " over " +
-          std::to_string(summary_.detection.frames) + " frame(s) of `" +
-          Utf8ForJson(options_.validation_recording.string()) + "` with the model `" +
-          Utf8ForJson(summary_.main.model.string()) + "`, its features computed by " +
-          EngineText(summary_.detection.engine, summary_.detection.engine_note) + ".\n";
-      Write("table4_timing.md", "# " + table4);
-      readme += "## " + table4 + "\n";
-      const DetectionEvaluation& e = summary_.detection.evaluation;
-      if (summary_.detection.evaluated) {
-        readme += "Detection against the labels: recall " + Fixed(e.recall, 3) + " (" +
-                  std::to_string(e.matched) + "/" + std::to_string(e.labels) + "), precision " +
-                  Fixed(e.precision, 3) + " (" + std::to_string(e.matched) + "/" +
-                  std::to_string(e.detections) + "), " + std::to_string(e.unmatched_labels) +
-                  " missed.\n\n";
-      }
-      if (summary_.tracked_detection) {
-        const std::string table4b =
-            FormatTrackingTable(summary_.detection, *summary_.tracked_detection) +
-            "\nMeasured on " + summary_.cpu +
-            ", the tracked run right after the untracked one "
-            "with the same model and options; its detections are in `" +
-            Utf8ForJson(summary_.tracked_detection->out_dir) + "`.\n";
-        Write("table4b_tracking.md", "# " + table4b);
-        readme += "## " + table4b + "\n";
-      }
-    }
-    if (summary_.layer_runs.size() > 1) {
-      const std::string layers = FormatLayerTable(summary_.layer_runs);
-      Write("layers.md", "# " + layers);
-      readme += "## " + layers + "\n";
-      for (const ReproductionRun& run : summary_.layer_runs) {
-        if (run.name != summary_.main.name) {
-          WriteReport(run.test, options_.out_dir / run.name / "test");
-        }
-      }
-    }
-    if (summary_.clutter_run) {
-      const std::string clutter = FormatClutterTable(summary_.main, *summary_.clutter_run);
-      Write("clutter.md", "# " + clutter);
-      WriteReport(summary_.clutter_run->test,
-                  options_.out_dir / summary_.clutter_run->name / "test");
-      readme += "## " + clutter + "\n";
-    }
+    std::string readme = ReadmeIntroduction();
+    readme += WriteTestTable();
+    readme += WriteValidationTable();
+    readme += WriteTimingTables();
+    readme += WriteLayerTable();
+    readme += WriteClutterTable();
     readme += "## Rerun\n\nThe same command again reuses the feature caches in `" +
               Utf8ForJson(work_dir_.string()) +
               "` (only new or changed images are computed) and retrains the models "
@@ -445,10 +376,134 @@ class Reproduction {
     Write("README.md", readme);
   }
 
+  std::string ReadmeIntroduction() const {
+    std::string readme = "# woc reproduce\n\n";
+    if (!options_.data_note.empty()) readme += "**" + options_.data_note + "**\n\n";
+    return readme + "Computed by woc " + summary_.woc_version + " (`" + summary_.woc_commit +
+           "`) from `" + Utf8ForJson(options_.dataset.string()) + "`" +
+           (options_.validation_recording.empty()
+                ? std::string()
+                : " and the recording `" + Utf8ForJson(options_.validation_recording.string()) +
+                      "`") +
+           ". Every woc figure below was computed in this run; the paper's are its published "
+           "figures, for comparison.\n\n";
+  }
+
+  // Table 2: the main run on the test split.
+  std::string WriteTestTable() {
+    const std::string table2 =
+        FormatAccuracyTable(
+            "Table 2: test split", summary_.main.test.result, PaperFigures::TestAccuracyPercent()) +
+        "\n" + ProvenanceMarkdown(summary_.main.test.provenance) + "- features computed by " +
+        EngineText(summary_.main.engine, summary_.main.engine_note) + "\n";
+    Write("table2_test.md", "# " + table2);
+    WriteReport(summary_.main.test, summary_.main.name + "/test");
+    return "## " + table2 + "\n";
+  }
+
+  // Table 3: the main model on the crops of the validation recording.
+  std::string WriteValidationTable() {
+    if (!summary_.validation) {
+      return "## Table 3: warehouse validation split\n\nNot computed: " +
+             (summary_.validation_note.empty() ? std::string("no validation recording given")
+                                               : summary_.validation_note) +
+             ".\n\n";
+    }
+    const std::string table3 =
+        FormatAccuracyTable("Table 3: warehouse validation split",
+                            summary_.validation->result,
+                            PaperFigures::ValidationAccuracyPercent()) +
+        "\n" + ProvenanceMarkdown(summary_.validation->provenance) + "- features computed by " +
+        EngineText(summary_.validation_engine, summary_.main.engine_note) + "\n";
+    Write("table3_validation.md", "# " + table3);
+    WriteReport(*summary_.validation, summary_.main.name + "/validation");
+    return "## " + table3 + "\n";
+  }
+
+  // Table 4 (stage times) and, with tracking, Table 4b.
+  std::string WriteTimingTables() {
+    if (!summary_.validated) return "";
+    const std::string table4 =
+        FormatTimingTable(summary_.detection) + "\nMeasured on " + summary_.cpu + " over " +
+        std::to_string(summary_.detection.frames) + " frame(s) of `" +
+        Utf8ForJson(options_.validation_recording.string()) + "` with the model `" +
+        Utf8ForJson(summary_.main.model.string()) + "`, its features computed by " +
+        EngineText(summary_.detection.engine, summary_.detection.engine_note) + ".\n";
+    Write("table4_timing.md", "# " + table4);
+    std::string readme = "## " + table4 + "\n";
+    const DetectionEvaluation& e = summary_.detection.evaluation;
+    if (summary_.detection.evaluated) {
+      readme += "Detection against the labels: recall " + Fixed(e.recall, 3) + " (" +
+                std::to_string(e.matched) + "/" + std::to_string(e.labels) + "), precision " +
+                Fixed(e.precision, 3) + " (" + std::to_string(e.matched) + "/" +
+                std::to_string(e.detections) + "), " + std::to_string(e.unmatched_labels) +
+                " missed.\n\n";
+    }
+    if (!summary_.tracked_detection) return readme;
+    const std::string table4b =
+        FormatTrackingTable(summary_.detection, *summary_.tracked_detection) + "\nMeasured on " +
+        summary_.cpu +
+        ", the tracked run right after the untracked one "
+        "with the same model and options; its detections are in `" +
+        Utf8ForJson(summary_.tracked_detection->out_dir) + "`.\n";
+    Write("table4b_tracking.md", "# " + table4b);
+    return readme + "## " + table4b + "\n";
+  }
+
+  // The layers or recipes compared with the main run.
+  std::string WriteLayerTable() {
+    if (summary_.layer_runs.size() <= 1) return "";
+    const std::string layers = FormatLayerTable(summary_.layer_runs);
+    Write("layers.md", "# " + layers);
+    for (const ReproductionRun& run : summary_.layer_runs) {
+      if (run.name != summary_.main.name) WriteReport(run.test, run.name + "/test");
+    }
+    return "## " + layers + "\n";
+  }
+
+  // The main run without and with the clutter class.
+  std::string WriteClutterTable() {
+    if (!summary_.clutter_run) return "";
+    const std::string clutter = FormatClutterTable(summary_.main, *summary_.clutter_run);
+    Write("clutter.md", "# " + clutter);
+    WriteReport(summary_.clutter_run->test, summary_.clutter_run->name + "/test");
+    return "## " + clutter + "\n";
+  }
+
+  // The folders of the run (output_folder.h), opened before any work: out_dir ("reproduce")
+  // and work_dir ("reproduce work"), whose caches, models and detections their own writers keep.
+  void OpenFolders() {
+    OutputFolderOptions where;
+    where.command = "reproduce";
+    where.force = options_.force;
+    where.expected_files = {"README.md", "reproduction.json", "table2_test.md"};
+    where.inputs = {{options_.dataset}, {options_.validation_recording}, {options_.groups_file}};
+    OutputFolderOptions work = where;
+    work.command = "reproduce work";
+    work.flag = "--work-dir";
+    work.expected_files.clear();
+    out_ = std::make_unique<OutputFolder>(options_.out_dir, std::move(where));
+    work_ = std::make_unique<OutputFolder>(work_dir_, std::move(work));
+    const fs::path relative = work_->path().lexically_relative(out_->path());
+    if (!relative.empty() && *relative.begin() != ".." && relative != ".") {
+      out_->ClaimFolder(relative.generic_string());
+    }
+    for (const char* part : {"features", "models", "detect", "detect-tracked"}) {
+      work_->ClaimFolder(part);
+    }
+  }
+
+  static constexpr const char* kReportFiles[] = {
+      EvaluationReportFiles::kMarkdown,      EvaluationReportFiles::kJson,
+      EvaluationReportFiles::kConfusionCsv,  EvaluationReportFiles::kMetricsCsv,
+      EvaluationReportFiles::kPredictionsCsv, EvaluationReportFiles::kHeatmapPng};
+
   const ReproductionOptions& options_;
   ProgressReporter* progress_;
   const CancellationToken* cancel_;
   fs::path work_dir_;
+  std::unique_ptr<OutputFolder> out_;   // out_dir.
+  std::unique_ptr<OutputFolder> work_;  // work_dir.
   int threads_ = 1;
   int workers_ = 1;
   ReproductionSummary summary_;

@@ -2,20 +2,26 @@
 
 #include <H5Cpp.h>
 #include <algorithm>
+#include <array>
 #include <cctype>
+#include <cmath>
+#include <functional>
 #include <cstring>
 #include <iomanip>
 #include <mutex>
 #include <set>
 #include <sstream>
+#include <string_view>
 #include <unordered_map>
 
 #include "woc/runtime/base/build_info.h"
 #include "woc/runtime/base/error.h"
 #include "woc/runtime/base/json_input.h"
 #include "woc/runtime/base/log.h"
+#include "woc/runtime/base/sha256.h"
 #include "woc/toolkit/features/recipe_set.h"
 #include "woc/toolkit/support/atomic_file.h"
+#include "features/hdf5_write_guard.h"
 
 namespace woc {
 namespace {
@@ -96,6 +102,12 @@ class Handle {
   Handle& operator=(const Handle&) = delete;
   Handle& operator=(Handle&&) = delete;
   hid_t get() const { return id_; }
+  // Closes now, so that a failure to close is an error rather than lost in a destructor.
+  void Close(const char* what) {
+    const herr_t status = id_ >= 0 ? close_(id_) : 0;
+    id_ = -1;
+    if (status < 0) throw H5::Exception(what, LastHdf5Error());
+  }
 
  private:
   hid_t id_;
@@ -148,35 +160,39 @@ void WriteIntAttribute(hid_t file, const char* name, int value) {
   Check(H5Awrite(attribute.get(), H5T_NATIVE_INT32, &stored), "H5Awrite");
 }
 
-void WriteStrings(hid_t parent, const char* name, const std::vector<std::string>& values) {
-  const hsize_t count = values.size();
-  const Handle space(H5Screate_simple(1, &count, nullptr), H5Sclose, "H5Screate_simple");
-  const Handle type = StringType();
-  const Handle properties = UntimedCreateProperties(H5P_DATASET_CREATE);
-  const Handle dataset(
-      H5Dcreate2(parent, name, type.get(), space.get(), H5P_DEFAULT, properties.get(), H5P_DEFAULT),
-      H5Dclose,
-      "H5Dcreate2");
-  if (values.empty()) return;
-  std::vector<const char*> pointers;
-  pointers.reserve(values.size());
-  for (const std::string& value : values) pointers.push_back(value.c_str());
-  Check(H5Dwrite(dataset.get(), type.get(), H5S_ALL, H5S_ALL, H5P_DEFAULT, pointers.data()),
-        "H5Dwrite");
-}
+// A dataset's values as its checksum covers them: each string as its length (8 bytes, little
+// endian) and its bytes, each label as 4 little-endian bytes. Fletcher32 cannot cover strings,
+// whose bytes HDF5 keeps in a heap outside the dataset's storage, so every dataset but
+// /features carries this SHA-256 as an attribute instead.
+constexpr char kValuesDigestAttribute[] = "values_sha256";
 
-void WriteLabels(hid_t parent, const std::vector<int32_t>& labels) {
-  const hsize_t count = labels.size();
-  const Handle space(H5Screate_simple(1, &count, nullptr), H5Sclose, "H5Screate_simple");
-  const Handle properties = UntimedCreateProperties(H5P_DATASET_CREATE);
-  const Handle dataset(
-      H5Dcreate2(
-          parent, "label", H5T_STD_I32LE, space.get(), H5P_DEFAULT, properties.get(), H5P_DEFAULT),
-      H5Dclose,
-      "H5Dcreate2");
-  if (labels.empty()) return;
-  Check(H5Dwrite(dataset.get(), H5T_NATIVE_INT32, H5S_ALL, H5S_ALL, H5P_DEFAULT, labels.data()),
-        "H5Dwrite");
+class ValuesDigest {
+ public:
+  void Add(const std::string& value) {
+    uint8_t length[8];
+    for (int i = 0; i < 8; ++i) length[i] = static_cast<uint8_t>(uint64_t{value.size()} >> (8 * i));
+    sha_.Update(length, sizeof(length));
+    sha_.Update(value);
+  }
+  void Add(int32_t value) {
+    const auto bits = static_cast<uint32_t>(value);
+    const uint8_t bytes[4] = {static_cast<uint8_t>(bits),
+                              static_cast<uint8_t>(bits >> 8),
+                              static_cast<uint8_t>(bits >> 16),
+                              static_cast<uint8_t>(bits >> 24)};
+    sha_.Update(bytes, sizeof(bytes));
+  }
+  std::string Finish() { return sha_.HexDigest(); }
+
+ private:
+  Sha256 sha_;
+};
+
+template <typename Values>
+std::string DigestOf(const Values& values) {
+  ValuesDigest digest;
+  for (const auto& value : values) digest.Add(value);
+  return digest.Finish();
 }
 
 bool DeflateAvailable() {
@@ -186,97 +202,297 @@ bool DeflateAvailable() {
   return (config & H5Z_FILTER_CONFIG_ENCODE_ENABLED) != 0;
 }
 
-void WriteFeatures(hid_t parent,
-                   const cv::Mat& features,
-                   int dimension,
-                   const FeatureCacheWriteOptions& options) {
-  const hsize_t rows = static_cast<hsize_t>(features.rows);
-  const hsize_t dims[2] = {rows, static_cast<hsize_t>(dimension)};
-  const hsize_t max_dims[2] = {H5S_UNLIMITED, static_cast<hsize_t>(dimension)};
-  const Handle space(H5Screate_simple(2, dims, max_dims), H5Sclose, "H5Screate_simple");
-  const hsize_t row_bytes = static_cast<hsize_t>(dimension) * sizeof(float);
-  hsize_t chunk_rows = std::max<hsize_t>(1, static_cast<hsize_t>(options.chunk_bytes) / row_bytes);
-  chunk_rows = std::min(chunk_rows, std::max<hsize_t>(rows, 1));
-  const hsize_t chunk[2] = {chunk_rows, static_cast<hsize_t>(dimension)};
-  const Handle properties = UntimedCreateProperties(H5P_DATASET_CREATE);
-  Check(H5Pset_chunk(properties.get(), 2, chunk), "H5Pset_chunk");
-  if (options.deflate_level > 0 && DeflateAvailable()) {
-    // Shuffling the bytes of floats first lets deflate find the repeated exponent bytes.
-    Check(H5Pset_shuffle(properties.get()), "H5Pset_shuffle");
-    Check(H5Pset_deflate(properties.get(), static_cast<unsigned>(options.deflate_level)),
-          "H5Pset_deflate");
-  }
-  // Last in the pipeline, so it covers the bytes as stored: a flipped bit anywhere in a chunk
-  // fails the read instead of becoming a wrong feature value.
-  Check(H5Pset_fletcher32(properties.get()), "H5Pset_fletcher32");
-  const Handle dataset(H5Dcreate2(parent,
-                                  "features",
-                                  H5T_IEEE_F32LE,
-                                  space.get(),
-                                  H5P_DEFAULT,
-                                  properties.get(),
-                                  H5P_DEFAULT),
-                       H5Dclose,
-                       "H5Dcreate2");
-  if (rows == 0) return;
-  const cv::Mat contiguous = features.isContinuous() ? features : features.clone();
-  Check(
-      H5Dwrite(
-          dataset.get(), H5T_NATIVE_FLOAT, H5S_ALL, H5S_ALL, H5P_DEFAULT, contiguous.ptr<float>()),
-      "H5Dwrite");
+// What a cache's attributes and the shapes of its datasets depend on.
+struct CacheHeader {
+  FeatureIdentity identity;
+  std::vector<std::string> class_names;
+  std::optional<Int8Calibration> int8;
+  size_t rows = 0;
+  bool with_groups = false;         // Writes /rows/group.
+  bool with_augmentations = false;  // Writes /rows/augmentation, as format version 2.
+};
+
+CacheHeader HeaderOf(const FeatureSet& set) {
+  return {set.identity,
+          set.class_names,
+          set.int8,
+          set.rows.size(),
+          CountGroups(set.rows).rows_with_group > 0,
+          CountAugmented(set.rows) > 0};
 }
 
-void WriteCacheFile(const fs::path& path,
-                    const FeatureSet& set,
-                    const FeatureCacheWriteOptions& options) {
-  const Handle creation = UntimedCreateProperties(H5P_FILE_CREATE);
-  const Handle access = UnlockedAccessProperties();
-  const Handle file(
-      H5Fcreate(path.c_str(), H5F_ACC_TRUNC, creation.get(), access.get()), H5Fclose, "H5Fcreate");
-  const BuildInfo& build = GetBuildInfo();
-  WriteStringAttribute(file.get(), "format", kFeatureCacheFormat);
-  WriteIntAttribute(file.get(), "format_version",
-                    CountAugmented(set.rows) > 0 ? kFeatureCacheAugmentedFormatVersion
+// Thrown by CacheFileWriter once its write guard saw a failed write; the caller reports it.
+struct WriteGuardTripped {};
+
+// Writes a cache file block by block, so a caller needs only one block of rows in memory.
+class CacheFileWriter {
+ public:
+  CacheFileWriter(const fs::path& path,
+                  const internal::Hdf5WriteGuard& guard,
+                  const CacheHeader& header,
+                  const FeatureCacheWriteOptions& options)
+      : guard_(guard), header_(header) {
+    const Handle creation = UntimedCreateProperties(H5P_FILE_CREATE);
+    file_.emplace(H5Fcreate(path.c_str(), H5F_ACC_TRUNC, creation.get(), guard.access_properties()),
+                  H5Fclose,
+                  "H5Fcreate");
+    CheckGuard();
+    WriteHeader(options);
+    CreateFeatures(options);
+    class_names_.emplace(CreateStrings(file_->get(), "class_names", header.class_names.size()));
+    WriteStringsAt(class_names_->get(), 0, header.class_names);
+    const Handle group_properties = UntimedCreateProperties(H5P_GROUP_CREATE);
+    rows_group_.emplace(
+        H5Gcreate2(file_->get(), "rows", H5P_DEFAULT, group_properties.get(), H5P_DEFAULT),
+        H5Gclose,
+        "H5Gcreate2");
+    for (int column = 0; column < kColumns; ++column) {
+      if (column == kGroup && !header.with_groups) continue;
+      if (column == kAugmentation && !header.with_augmentations) continue;
+      strings_[column].emplace(
+          CreateStrings(rows_group_->get(), kColumnNames[column], header.rows));
+    }
+    const hsize_t count = header.rows;
+    const Handle space(H5Screate_simple(1, &count, nullptr), H5Sclose, "H5Screate_simple");
+    const Handle properties = UntimedCreateProperties(H5P_DATASET_CREATE);
+    labels_.emplace(H5Dcreate2(rows_group_->get(),
+                               "label",
+                               H5T_STD_I32LE,
+                               space.get(),
+                               H5P_DEFAULT,
+                               properties.get(),
+                               H5P_DEFAULT),
+                    H5Dclose,
+                    "H5Dcreate2");
+    CheckGuard();
+  }
+
+  // Rows per Append that fill whole chunks of /features (at least 1024 rows, or one chunk).
+  size_t block_rows() const {
+    return static_cast<size_t>(chunk_rows_) * std::max<size_t>(1, 1024 / chunk_rows_);
+  }
+
+  // Writes the next rows.size() rows; `features` holds their values, one row each.
+  void Append(const std::vector<const FeatureRow*>& rows, const cv::Mat& features) {
+    WOC_CHECK(
+        written_ + rows.size() <= header_.rows && features.rows == static_cast<int>(rows.size()),
+        "cache writer given more rows than announced");
+    if (rows.empty()) return;
+    for (int column = 0; column < kColumns; ++column) {
+      if (!strings_[column]) continue;
+      std::vector<std::string> values;
+      values.reserve(rows.size());
+      for (const FeatureRow* row : rows) values.push_back(ColumnText(*row, column));
+      for (const std::string& value : values) digests_[column].Add(value);
+      WriteStringsAt(strings_[column]->get(), written_, values);
+    }
+    std::vector<int32_t> labels;
+    for (const FeatureRow* row : rows) {
+      labels.push_back(row->label);
+      label_digest_.Add(row->label);
+    }
+    WriteBlock(labels_->get(), H5T_NATIVE_INT32, written_, labels.size(), 0, labels.data());
+    const cv::Mat contiguous = features.isContinuous() ? features : features.clone();
+    WriteBlock(features_->get(),
+               H5T_NATIVE_FLOAT,
+               written_,
+               rows.size(),
+               static_cast<hsize_t>(header_.identity.dimension),
+               contiguous.ptr<float>());
+    written_ += rows.size();
+  }
+
+  // Writes the checksums and closes the file; every announced row must have been appended.
+  void Finish() {
+    WOC_CHECK(written_ == header_.rows, "cache writer closed before every row was written");
+    for (int column = 0; column < kColumns; ++column) {
+      if (!strings_[column]) continue;
+      WriteStringAttribute(
+          strings_[column]->get(), kValuesDigestAttribute, digests_[column].Finish());
+      strings_[column]->Close("H5Dclose");
+    }
+    WriteStringAttribute(labels_->get(), kValuesDigestAttribute, label_digest_.Finish());
+    WriteStringAttribute(
+        class_names_->get(), kValuesDigestAttribute, DigestOf(header_.class_names));
+    labels_->Close("H5Dclose");
+    class_names_->Close("H5Dclose");
+    features_->Close("H5Dclose");
+    rows_group_->Close("H5Gclose");
+    file_->Close("H5Fclose");
+    CheckGuard();
+  }
+
+ private:
+  enum Column { kId, kPath, kSplit, kSha256, kGroup, kAugmentation, kColumns };
+  static constexpr const char* kColumnNames[kColumns] = {
+      "id", "path", "split", "sha256", "group", "augmentation"};
+
+  static const std::string& ColumnText(const FeatureRow& row, int column) {
+    switch (column) {
+      case kId: return row.id;
+      case kPath: return row.path;
+      case kSplit: return row.split;
+      case kSha256: return row.sha256;
+      case kGroup: return row.group;
+      default: return row.augmentation;
+    }
+  }
+
+  void CheckGuard() const {
+    if (guard_.failed()) throw WriteGuardTripped{};
+  }
+
+  void WriteHeader(const FeatureCacheWriteOptions& options) {
+    const hid_t file = file_->get();
+    const BuildInfo& build = GetBuildInfo();
+    WriteStringAttribute(file, "format", kFeatureCacheFormat);
+    WriteIntAttribute(file,
+                      "format_version",
+                      header_.with_augmentations ? kFeatureCacheAugmentedFormatVersion
                                                  : kFeatureCacheFormatVersion);
-  WriteStringAttribute(file.get(), "model_name", set.identity.model_name);
-  WriteStringAttribute(file.get(), "model_sha256", set.identity.model_sha256);
-  WriteStringAttribute(file.get(), "layer", set.identity.layer);
-  WriteStringAttribute(file.get(), "preprocessing", set.identity.preprocessing);
-  WriteIntAttribute(file.get(), "dimension", set.identity.dimension);
-  WriteStringAttribute(file.get(), "woc_version", build.version);
-  WriteStringAttribute(file.get(), "woc_commit", build.git_commit);
-  WriteStringAttribute(file.get(), "shard", options.shard);
-  if (options.engine) WriteStringAttribute(file.get(), "engine", *options.engine);
-  if (set.int8) {
-    WriteStringAttribute(file.get(), "int8_calibration", Int8CalibrationToJson(*set.int8).dump());
+    WriteStringAttribute(file, "model_name", header_.identity.model_name);
+    WriteStringAttribute(file, "model_sha256", header_.identity.model_sha256);
+    WriteStringAttribute(file, "layer", header_.identity.layer);
+    WriteStringAttribute(file, "preprocessing", header_.identity.preprocessing);
+    WriteIntAttribute(file, "dimension", header_.identity.dimension);
+    WriteStringAttribute(file, "woc_version", build.version);
+    WriteStringAttribute(file, "woc_commit", build.git_commit);
+    WriteStringAttribute(file, "shard", options.shard);
+    if (options.engine) WriteStringAttribute(file, "engine", *options.engine);
+    if (header_.int8) {
+      WriteStringAttribute(file, "int8_calibration", Int8CalibrationToJson(*header_.int8).dump());
+    }
   }
 
-  WriteFeatures(file.get(), set.features, set.identity.dimension, options);
-  WriteStrings(file.get(), "class_names", set.class_names);
-
-  const Handle group_properties = UntimedCreateProperties(H5P_GROUP_CREATE);
-  const Handle group(
-      H5Gcreate2(file.get(), "rows", H5P_DEFAULT, group_properties.get(), H5P_DEFAULT),
-      H5Gclose,
-      "H5Gcreate2");
-  std::vector<std::string> ids, paths, splits, digests, photo_groups, augmentations;
-  std::vector<int32_t> labels;
-  for (const FeatureRow& row : set.rows) {
-    ids.push_back(row.id);
-    paths.push_back(row.path);
-    splits.push_back(row.split);
-    digests.push_back(row.sha256);
-    photo_groups.push_back(row.group);
-    augmentations.push_back(row.augmentation);
-    labels.push_back(row.label);
+  void CreateFeatures(const FeatureCacheWriteOptions& options) {
+    const hsize_t rows = header_.rows;
+    const auto dimension = static_cast<hsize_t>(header_.identity.dimension);
+    const hsize_t dims[2] = {rows, dimension};
+    const hsize_t max_dims[2] = {H5S_UNLIMITED, dimension};
+    const Handle space(H5Screate_simple(2, dims, max_dims), H5Sclose, "H5Screate_simple");
+    const hsize_t row_bytes = dimension * sizeof(float);
+    chunk_rows_ = std::max<hsize_t>(1, static_cast<hsize_t>(options.chunk_bytes) / row_bytes);
+    chunk_rows_ = std::min(chunk_rows_, std::max<hsize_t>(rows, 1));
+    const hsize_t chunk[2] = {chunk_rows_, dimension};
+    const Handle properties = UntimedCreateProperties(H5P_DATASET_CREATE);
+    Check(H5Pset_chunk(properties.get(), 2, chunk), "H5Pset_chunk");
+    if (options.deflate_level > 0 && DeflateAvailable()) {
+      // Shuffling the bytes of floats first lets deflate find the repeated exponent bytes.
+      Check(H5Pset_shuffle(properties.get()), "H5Pset_shuffle");
+      Check(H5Pset_deflate(properties.get(), static_cast<unsigned>(options.deflate_level)),
+            "H5Pset_deflate");
+    }
+    // Last in the pipeline, so it covers the bytes as stored: a flipped bit anywhere in a chunk
+    // fails the read instead of becoming a wrong feature value.
+    Check(H5Pset_fletcher32(properties.get()), "H5Pset_fletcher32");
+    features_.emplace(H5Dcreate2(file_->get(),
+                                 "features",
+                                 H5T_IEEE_F32LE,
+                                 space.get(),
+                                 H5P_DEFAULT,
+                                 properties.get(),
+                                 H5P_DEFAULT),
+                      H5Dclose,
+                      "H5Dcreate2");
   }
-  WriteStrings(group.get(), "id", ids);
-  WriteStrings(group.get(), "path", paths);
-  WriteStrings(group.get(), "split", splits);
-  WriteStrings(group.get(), "sha256", digests);
-  if (CountGroups(set.rows).rows_with_group > 0) WriteStrings(group.get(), "group", photo_groups);
-  if (CountAugmented(set.rows) > 0) WriteStrings(group.get(), "augmentation", augmentations);
-  WriteLabels(group.get(), labels);
+
+  Handle CreateStrings(hid_t parent, const char* name, size_t count) {
+    const hsize_t size = count;
+    const Handle space(H5Screate_simple(1, &size, nullptr), H5Sclose, "H5Screate_simple");
+    const Handle properties = UntimedCreateProperties(H5P_DATASET_CREATE);
+    return Handle(H5Dcreate2(parent,
+                             name,
+                             string_type_.get(),
+                             space.get(),
+                             H5P_DEFAULT,
+                             properties.get(),
+                             H5P_DEFAULT),
+                  H5Dclose,
+                  "H5Dcreate2");
+  }
+
+  void WriteStringsAt(hid_t dataset, size_t start, const std::vector<std::string>& values) {
+    std::vector<const char*> pointers;
+    pointers.reserve(values.size());
+    for (const std::string& value : values) pointers.push_back(value.c_str());
+    WriteBlock(dataset, string_type_.get(), start, values.size(), 0, pointers.data());
+  }
+
+  // Writes rows [start, start + count) of a 1-D dataset (columns 0) or a 2-D one.
+  void WriteBlock(hid_t dataset,
+                  hid_t memory_type,
+                  size_t start,
+                  size_t count,
+                  hsize_t columns,
+                  const void* data) {
+    if (count == 0) return;
+    const int rank = columns == 0 ? 1 : 2;
+    const hsize_t offset[2] = {start, 0};
+    const hsize_t extent[2] = {count, columns};
+    const Handle memory(H5Screate_simple(rank, extent, nullptr), H5Sclose, "H5Screate_simple");
+    const Handle file_space(H5Dget_space(dataset), H5Sclose, "H5Dget_space");
+    Check(H5Sselect_hyperslab(file_space.get(), H5S_SELECT_SET, offset, nullptr, extent, nullptr),
+          "H5Sselect_hyperslab");
+    Check(H5Dwrite(dataset, memory_type, memory.get(), file_space.get(), H5P_DEFAULT, data),
+          "H5Dwrite");
+    CheckGuard();
+  }
+
+  const internal::Hdf5WriteGuard& guard_;
+  CacheHeader header_;
+  size_t written_ = 0;
+  hsize_t chunk_rows_ = 1;
+  const Handle string_type_ = StringType();
+  // Declared before what they hold, so they close after it.
+  std::optional<Handle> file_;
+  std::optional<Handle> rows_group_;
+  std::optional<Handle> features_;
+  std::optional<Handle> class_names_;
+  std::optional<Handle> labels_;
+  std::array<std::optional<Handle>, kColumns> strings_;
+  std::array<ValuesDigest, kColumns> digests_;
+  ValuesDigest label_digest_;
+};
+
+// Runs `write` on the temporary file of an atomic write of `path` (the caller holds the HDF5
+// lock). Every failure of the HDF5 write becomes an IoError naming `path`; the temporary goes
+// and an older file at `path` stays.
+void WriteCacheAtomically(
+    const fs::path& path,
+    const std::function<void(const fs::path& temporary, const internal::Hdf5WriteGuard&)>& write) {
+  WriteAtomically(path, [&](const fs::path& temporary) {
+    SilenceHdf5();
+    internal::Hdf5WriteGuard guard;
+    try {
+      write(temporary, guard);
+    } catch (const WriteGuardTripped&) {
+    } catch (const H5::Exception& e) {
+      if (!guard.failed()) {
+        throw IoError("cannot write the feature cache: HDF5: " + Hdf5Detail(e), {path.string()});
+      }
+    }
+    if (guard.failed()) {
+      throw IoError("cannot write the feature cache: " + guard.error() +
+                        " (disk full, or a file size limit?); nothing was replaced",
+                    {path.string()});
+    }
+  });
+}
+
+void WriteSetTo(const fs::path& temporary,
+                const internal::Hdf5WriteGuard& guard,
+                const FeatureSet& set,
+                const FeatureCacheWriteOptions& options) {
+  CacheFileWriter writer(temporary, guard, HeaderOf(set), options);
+  const size_t block = writer.block_rows();
+  for (size_t start = 0; start < set.rows.size(); start += block) {
+    const size_t end = std::min(set.rows.size(), start + block);
+    std::vector<const FeatureRow*> rows;
+    for (size_t i = start; i < end; ++i) rows.push_back(&set.rows[i]);
+    writer.Append(rows,
+                  set.features.rowRange(static_cast<int>(start), static_cast<int>(end)));
+  }
+  writer.Finish();
 }
 
 // Reading: every step names the object it reads, so a wrong file gets a precise message.
@@ -377,6 +593,7 @@ class CacheReader {
     }
     const H5::DataSpace space = dataset.getSpace();
     H5Dvlen_reclaim(type.getId(), space.getId(), H5P_DEFAULT, pointers.data());
+    VerifyDigest(dataset, name, DigestOf(values));
     return values;
   }
 
@@ -400,6 +617,7 @@ class CacheReader {
     }
     std::vector<int32_t> labels(dims[0]);
     if (!labels.empty()) dataset.read(labels.data(), H5::PredType::NATIVE_INT32);
+    VerifyDigest(dataset, name, DigestOf(labels));
     return labels;
   }
 
@@ -531,6 +749,7 @@ class CacheReader {
       }
       info.counts[info.class_names[static_cast<size_t>(row.label)]][row.split]++;
     }
+    info.rows_checksummed = digests_complete_;
     const GroupCount group_count = CountGroups(set.rows);
     info.rows_with_group = group_count.rows_with_group;
     info.groups = group_count.groups;
@@ -543,6 +762,24 @@ class CacheReader {
   ErrorContext Context(const std::string& record) const { return {source_, 0, record}; }
 
  private:
+  // Compares the values read with the checksum stored beside them. A dataset without one (a
+  // cache of a woc before checksums covered the rows) is read unverified, and the cache is
+  // marked so (FeatureCacheInfo::rows_checksummed).
+  void VerifyDigest(H5::DataSet& dataset, const std::string& name, const std::string& digest) {
+    if (!dataset.attrExists(kValuesDigestAttribute)) {
+      digests_complete_ = false;
+      return;
+    }
+    H5::Attribute attribute = dataset.openAttribute(kValuesDigestAttribute);
+    std::string stored;
+    if (attribute.getTypeClass() == H5T_STRING) attribute.read(attribute.getStrType(), stored);
+    if (stored != digest) {
+      throw InputError(name + " fails its checksum: the cache is corrupt; delete it and rerun woc "
+                       "features",
+                       Context(name));
+    }
+  }
+
   bool Exists(const std::string& name) {
     // H5Lexists fails on a missing intermediate group, so check each level.
     std::string prefix;
@@ -567,6 +804,7 @@ class CacheReader {
   fs::path path_;
   std::string source_;
   H5::H5File file_;
+  bool digests_complete_ = true;
 };
 
 template <typename Work>
@@ -599,9 +837,23 @@ std::string RowDifference(const FeatureRow& a,
 
 // The C API, not DataSet::read: the error stack must still be there to tell a checksum
 // failure from other damage.
-void ReadValues(H5::DataSet& dataset, cv::Mat& values, const CacheReader& reader) {
-  const herr_t status = H5Dread(
-      dataset.getId(), H5T_NATIVE_FLOAT, H5S_ALL, H5S_ALL, H5P_DEFAULT, values.ptr<float>());
+// Reads rows [first_row, first_row + values.rows) of /features into `values`.
+void ReadValues(H5::DataSet& dataset,
+                cv::Mat& values,
+                const CacheReader& reader,
+                size_t first_row = 0) {
+  const hsize_t offset[2] = {first_row, 0};
+  const hsize_t extent[2] = {static_cast<hsize_t>(values.rows), static_cast<hsize_t>(values.cols)};
+  const Handle memory(H5Screate_simple(2, extent, nullptr), H5Sclose, "H5Screate_simple");
+  const Handle file_space(H5Dget_space(dataset.getId()), H5Sclose, "H5Dget_space");
+  Check(H5Sselect_hyperslab(file_space.get(), H5S_SELECT_SET, offset, nullptr, extent, nullptr),
+        "H5Sselect_hyperslab");
+  const herr_t status = H5Dread(dataset.getId(),
+                                H5T_NATIVE_FLOAT,
+                                memory.get(),
+                                file_space.get(),
+                                H5P_DEFAULT,
+                                values.ptr<float>());
   if (status >= 0) return;
   if (Hdf5ErrorMentions("fletcher32")) {
     throw InputError(
@@ -648,14 +900,9 @@ void WriteFeatureCache(const fs::path& path,
         ExpectedFound("a positive feature dimension", std::to_string(set.identity.dimension)),
         {path.string()});
   }
-  WriteAtomically(path, [&](const fs::path& temporary) {
-    std::lock_guard<std::mutex> lock(Hdf5Mutex());
-    SilenceHdf5();
-    try {
-      WriteCacheFile(temporary, set, options);
-    } catch (const H5::Exception& e) {
-      throw IoError("cannot write the feature cache: HDF5: " + Hdf5Detail(e), {path.string()});
-    }
+  std::lock_guard<std::mutex> lock(Hdf5Mutex());
+  WriteCacheAtomically(path, [&](const fs::path& temporary, const internal::Hdf5WriteGuard& guard) {
+    WriteSetTo(temporary, guard, set, options);
   });
 }
 
@@ -671,6 +918,10 @@ FeatureSet LoadFeatureCache(const fs::path& path, FeatureCacheInfo* info_out) {
       LogWarning(path.string() + ": /features has no checksum (the cache was written before woc " +
                  "added one), so its values are read unverified; woc features on this cache " +
                  "rewrites it with one");
+    } else if (!info.rows_checksummed) {
+      LogWarning(path.string() + ": the rows (/rows/*, /class_names) have no checksum (the " +
+                 "cache was written before woc added one), so they are read unverified; woc " +
+                 "features on this cache rewrites it with one");
     }
     return result;
   });
@@ -689,55 +940,79 @@ FeatureCacheInfo ReadFeatureCacheInfo(const fs::path& path) {
   });
 }
 
-std::string FormatFeatureCacheInfo(const FeatureCacheInfo& info) {
-  std::ostringstream out;
-  out << "feature cache  " << info.path.string() << '\n'
-      << "  features     " << ToString(info.identity) << '\n'
-      << "  model        " << info.identity.model_name << '\n'
-      << "  model sha256 "
-      << (info.identity.model_sha256.empty() ? "-" : info.identity.model_sha256) << '\n'
-      << "  layer        " << info.identity.layer << '\n';
-  if (IsRecipeSet(info.identity)) {
+namespace {
+
+// A string read from a cache as `features info` prints it: unchanged when it is short, printable
+// UTF-8; else quoted with its control bytes escaped and cut (DescribeJson), so a tampered
+// attribute can neither send escape codes to the terminal nor fill it.
+std::string Shown(const std::string& text, size_t max_chars = 300) {
+  const bool plain =
+      text.size() <= max_chars && IsValidUtf8(text) &&
+      std::none_of(text.begin(), text.end(), [](char c) {
+        const auto byte = static_cast<unsigned char>(c);
+        return byte < 0x20 || byte == 0x7f;
+      });
+  return plain ? text : DescribeJson(nlohmann::json(Utf8ForJson(text)), max_chars);
+}
+
+void FormatAttributes(const FeatureCacheInfo& info, std::ostream& out) {
+  const FeatureIdentity& identity = info.identity;
+  out << "feature cache  " << Shown(info.path.string()) << '\n'
+      << "  features     " << Shown(ToString(identity)) << '\n'
+      << "  model        " << Shown(identity.model_name) << '\n'
+      << "  model sha256 " << (identity.model_sha256.empty() ? "-" : Shown(identity.model_sha256))
+      << '\n'
+      << "  layer        " << Shown(identity.layer) << '\n';
+  if (IsRecipeSet(identity)) {
     // Each recipe with its own identity, in column order, rather than the raw JSON list.
     int column = 0;
-    for (const FeatureIdentity& part : RecipeSetParts(info.identity, info.path.string())) {
-      out << "  recipe       " << part.layer << ": columns " << column << "-"
-          << column + part.dimension - 1 << ", " << part.preprocessing << '\n';
+    for (const FeatureIdentity& part : RecipeSetParts(identity, info.path.string())) {
+      out << "  recipe       " << Shown(part.layer) << ": columns " << column << "-"
+          << column + part.dimension - 1 << ", " << Shown(part.preprocessing) << '\n';
       column += part.dimension;
     }
   } else {
-    out << "  preprocessing " << info.identity.preprocessing << '\n';
+    out << "  preprocessing " << Shown(identity.preprocessing) << '\n';
   }
-  out << "  dimension    " << info.identity.dimension << '\n'
+  out << "  dimension    " << identity.dimension << '\n'
       << "  rows         " << info.rows << '\n'
       << "  groups       " << DescribeGroups(info) << '\n';
   if (info.rows_augmented > 0) {
     out << "  augmented    " << info.rows_augmented
         << " derived rows (mirror images; trained on with --augment, never evaluated)\n";
   }
-  out << "  shard        " << (info.shard.empty() ? "all images" : info.shard) << '\n'
-      << "  engine       " << DescribeFeatureEngine(info.engine) << '\n'
+  out << "  shard        " << (info.shard.empty() ? "all images" : Shown(info.shard)) << '\n'
+      << "  engine       " << Shown(DescribeFeatureEngine(info.engine)) << '\n'
       << "  precision    " << DescribePrecision(info.int8) << '\n'
-      << "  compression  " << info.compression << '\n'
+      << "  compression  " << Shown(info.compression) << '\n'
       << "  checksum     "
-      << (info.checksummed ? "fletcher32 per chunk" : "none (written by an older woc)") << '\n'
+      << (info.checksummed ? "fletcher32 per chunk" : "none (written by an older woc)")
+      << (info.rows_checksummed ? ", sha256 of every row dataset"
+                                : "; rows: none (written by an older woc)")
+      << '\n'
       << "  file size    " << info.file_size_bytes << " bytes\n"
-      << "  written by   woc " << info.woc_version << " (" << info.woc_commit << ")\n"
+      << "  written by   woc " << Shown(info.woc_version) << " (" << Shown(info.woc_commit)
+      << ")\n"
       << "  format       " << kFeatureCacheFormat << " v" << info.format_version << '\n';
+}
+
+// The table of row counts, one line per class, one column per split.
+void FormatCounts(const FeatureCacheInfo& info, std::ostream& out) {
   std::set<std::string> splits;
   for (const auto& [name, by_split] : info.counts) {
     for (const auto& [split, count] : by_split) splits.insert(split);
   }
   size_t width = 5;
-  for (const std::string& name : info.class_names) width = std::max(width, name.size());
-  out << '\n' << std::left << std::setw(static_cast<int>(width) + 2) << "class";
+  for (const std::string& name : info.class_names) width = std::max(width, Shown(name).size());
+  const int name_width = static_cast<int>(width) + 2;
+  out << '\n' << std::left << std::setw(name_width) << "class";
   for (const std::string& split : splits) {
-    out << std::right << std::setw(10) << (split.empty() ? "(none)" : split);
+    out << std::right << std::setw(10) << (split.empty() ? "(none)" : Shown(split));
   }
   out << std::right << std::setw(10) << "total" << '\n';
   std::map<std::string, size_t> split_totals;
   for (const std::string& name : info.class_names) {
-    out << std::left << std::setw(static_cast<int>(width) + 2) << name;
+    out << std::left << std::setw(name_width) << Shown(name);
     size_t total = 0;
     const auto it = info.counts.find(name);
     for (const std::string& split : splits) {
@@ -752,9 +1027,17 @@ std::string FormatFeatureCacheInfo(const FeatureCacheInfo& info) {
     }
     out << std::right << std::setw(10) << total << '\n';
   }
-  out << std::left << std::setw(static_cast<int>(width) + 2) << "total";
+  out << std::left << std::setw(name_width) << "total";
   for (const std::string& split : splits) out << std::right << std::setw(10) << split_totals[split];
   out << std::right << std::setw(10) << info.rows << '\n';
+}
+
+}  // namespace
+
+std::string FormatFeatureCacheInfo(const FeatureCacheInfo& info) {
+  std::ostringstream out;
+  FormatAttributes(info, out);
+  FormatCounts(info, out);
   return out.str();
 }
 
@@ -784,6 +1067,7 @@ nlohmann::json ToJson(const FeatureCacheInfo& info) {
       {"engine", info.engine ? nlohmann::json(Utf8ForJson(*info.engine)) : nlohmann::json()},
       {"compression", Utf8ForJson(info.compression)},
       {"checksum", info.checksummed ? "fletcher32" : "none"},
+      {"rows_checksum", info.rows_checksummed ? "sha256" : "none"},
       {"rows", info.rows},
       {"rows_with_group", info.rows_with_group},
       {"groups", info.groups},
@@ -838,100 +1122,252 @@ bool SameFeatureSet(const FeatureSet& a, const FeatureSet& b) {
   return true;
 }
 
-FeatureCacheMergeSummary MergeFeatureCaches(const std::vector<fs::path>& inputs,
-                                            const fs::path& output,
-                                            const FeatureCacheWriteOptions& options) {
-  options.Check();
-  if (inputs.empty()) throw UsageError(ExpectedFound("at least one cache to merge", "none"));
-  FeatureCacheMergeSummary summary;
-  summary.inputs = inputs;
-  summary.output = output;
-  std::vector<FeatureSet> sets;
-  std::vector<std::optional<std::string>> engines;
-  for (const fs::path& input : inputs) {
-    FeatureCacheInfo info;
-    sets.push_back(LoadFeatureCache(input, &info));
-    engines.push_back(info.engine);
-    summary.engine =
-        sets.size() == 1 ? info.engine : CombineFeatureEngines(summary.engine, info.engine);
-    const FeatureSet& set = sets.back();
-    summary.rows_read += set.size();
-    if (sets.size() == 1) continue;
-    const FeatureSet& first = sets.front();
-    if (!(set.identity == first.identity)) {
-      throw InputError(
-          ExpectedFound(
-              "the features of " + inputs.front().string() + " (" + ToString(first.identity) + ")",
-              ToString(set.identity) + " (another model, layer or preprocessing)"),
-          {input.string()});
-    }
-    if (set.class_names != first.class_names) {
-      auto join = [](const std::vector<std::string>& names) {
-        std::string text;
-        for (const std::string& name : names) text += (text.empty() ? "" : ", ") + name;
-        return "[" + text + "]";
-      };
-      throw InputError(
-          ExpectedFound("the classes of " + inputs.front().string() + " " + join(first.class_names),
-                        join(set.class_names)),
-          {input.string()});
+namespace {
+
+// Rows a merge reads from its inputs at a time, over all inputs together: with the block it
+// writes, this bounds the feature values a merge holds in memory.
+constexpr size_t kMergeBlockRows = 1024;
+
+// One input of a merge: its rows, and its feature values read a block at a time.
+class MergeInput {
+ public:
+  MergeInput(const fs::path& path, size_t block_rows)
+      : path_(path), reader_(path), block_rows_(std::max<size_t>(1, block_rows)) {
+    try {
+      features_ = reader_.ReadRows(info_, set_);
+    } catch (const H5::Exception& e) {
+      throw InputError("HDF5: " + Hdf5Detail(e), {path.string()});
     }
   }
-  struct Source {
-    size_t set;
-    int row;
-  };
-  std::unordered_map<std::string, Source> by_id;
-  std::vector<std::pair<std::string, Source>> order;
-  for (size_t s = 0; s < sets.size(); ++s) {
-    for (size_t r = 0; r < sets[s].rows.size(); ++r) {
-      const FeatureRow& row = sets[s].rows[r];
-      const Source source{s, static_cast<int>(r)};
-      const auto [it, inserted] = by_id.emplace(row.id, source);
+
+  const fs::path& path() const { return path_; }
+  const FeatureCacheInfo& info() const { return info_; }
+  const FeatureRow& row(size_t i) const { return set_.rows[i]; }
+
+  // The values of row `i`, valid until the next call.
+  const float* Values(size_t i) {
+    if (block_.empty() || i < block_start_ ||
+        i >= block_start_ + static_cast<size_t>(block_.rows)) {
+      Load(i);
+    }
+    return block_.ptr<float>(static_cast<int>(i - block_start_));
+  }
+
+ private:
+  void Load(size_t i) {
+    block_start_ = i / block_rows_ * block_rows_;
+    const size_t count = std::min(block_rows_, info_.rows - block_start_);
+    block_.create(static_cast<int>(count), info_.identity.dimension, CV_32F);
+    try {
+      ReadValues(features_, block_, reader_, block_start_);
+    } catch (const H5::Exception& e) {
+      throw InputError("HDF5: " + Hdf5Detail(e), reader_.Context("/features"));
+    }
+    for (size_t r = 0; r < count; ++r) {
+      const float* values = block_.ptr<float>(static_cast<int>(r));
+      for (int j = 0; j < block_.cols; ++j) {
+        if (std::isfinite(values[j])) continue;
+        throw InputError(
+            "feature " + std::to_string(j) + " is not finite (" + std::to_string(values[j]) + ")",
+            {path_.string(), 0, "row '" + set_.rows[block_start_ + r].id + "'"});
+      }
+    }
+  }
+
+  fs::path path_;
+  CacheReader reader_;
+  size_t block_rows_;
+  FeatureCacheInfo info_;
+  FeatureSet set_;  // The rows; no feature values.
+  H5::DataSet features_;
+  cv::Mat block_;  // Rows [block_start_, block_start_ + block_.rows) of /features.
+  size_t block_start_ = 0;
+};
+
+using MergeInputs = std::vector<std::unique_ptr<MergeInput>>;
+
+std::string JoinNames(const std::vector<std::string>& names) {
+  std::string text;
+  for (const std::string& name : names) text += (text.empty() ? "" : ", ") + name;
+  return "[" + text + "]";
+}
+
+void CheckSameFeatures(const MergeInput& first, const MergeInput& input) {
+  const FeatureCacheInfo& a = first.info();
+  const FeatureCacheInfo& b = input.info();
+  if (!(b.identity == a.identity)) {
+    throw InputError(
+        ExpectedFound(
+            "the features of " + first.path().string() + " (" + ToString(a.identity) + ")",
+            ToString(b.identity) + " (another model, layer or preprocessing)"),
+        {input.path().string()});
+  }
+  if (b.class_names != a.class_names) {
+    throw InputError(ExpectedFound("the classes of " + first.path().string() + " " +
+                                       JoinNames(a.class_names),
+                                   JoinNames(b.class_names)),
+                     {input.path().string()});
+  }
+}
+
+// The merge writes over a missing file or a cache of the features it merges; over anything
+// else only when asked (`replace_other`), and never over one of its inputs.
+void CheckMergeOutput(const MergeInputs& inputs, const fs::path& output, bool replace_other) {
+  RequireWritableFileTarget(output, "the merge output");
+  std::error_code error;
+  if (!fs::exists(fs::symlink_status(output, error))) return;
+  for (const auto& input : inputs) {
+    if (fs::equivalent(input->path(), output, error)) {
+      throw UsageError("the merge output " + output.string() + " is also an input (" +
+                       input->path().string() +
+                       "): a merge writes a new cache; name a file that is not an input");
+    }
+  }
+  const FeatureIdentity& identity = inputs.front()->info().identity;
+  std::string problem;
+  try {
+    CacheReader reader(output);
+    FeatureCacheInfo info;
+    FeatureSet rows;
+    reader.ReadRows(info, rows);
+    if (info.identity == identity) return;
+    problem = "a cache of other features (" + ToString(info.identity) + ")";
+  } catch (const InputError& e) {
+    problem = std::string("not a readable feature cache (") + e.what() + ")";
+  } catch (const H5::Exception& e) {
+    problem = "not a readable feature cache (HDF5: " + Hdf5Detail(e) + ")";
+  }
+  if (replace_other) return;
+  throw InputError("refusing to replace a file that is " + problem + " with a cache of " +
+                       ToString(identity) +
+                       ": choose another output, or replace it on purpose (merge --force)",
+                   {output.string()});
+}
+
+struct MergeSource {
+  size_t input;
+  size_t row;
+};
+
+// Rows also in an earlier input must agree in every field and in their feature bytes.
+void CheckDuplicate(MergeInputs& inputs, const MergeSource& first, const MergeSource& again) {
+  const FeatureRow& a = inputs[first.input]->row(first.row);
+  const FeatureRow& b = inputs[again.input]->row(again.row);
+  std::string difference = RowDifference(a, b, inputs[first.input]->info().class_names);
+  const size_t row_bytes = static_cast<size_t>(inputs[first.input]->info().identity.dimension) *
+                           sizeof(float);
+  if (difference.empty() && std::memcmp(inputs[first.input]->Values(first.row),
+                                        inputs[again.input]->Values(again.row),
+                                        row_bytes) != 0) {
+    difference = "different feature values";
+    const auto& engine_a = inputs[first.input]->info().engine;
+    const auto& engine_b = inputs[again.input]->info().engine;
+    // Engines agree to 1e-4, not to the bit, so a row two engines computed differs.
+    if (engine_a != engine_b) {
+      difference += " (the caches' engines are " + DescribeFeatureEngine(engine_a) + " and " +
+                    DescribeFeatureEngine(engine_b) +
+                    ", which agree to rounding, not to the bit: merge caches of one engine, "
+                    "or shards that do not overlap)";
+    }
+  }
+  if (!difference.empty()) {
+    throw InputError(
+        "row also in " + inputs[first.input]->path().string() + " with other content: " +
+            difference,
+        {inputs[again.input]->path().string(), 0, "row '" + b.id + "'"});
+  }
+}
+
+// The merged rows sorted by id, each taken from the first input that has it.
+std::vector<MergeSource> PlanMerge(MergeInputs& inputs, FeatureCacheMergeSummary& summary) {
+  std::unordered_map<std::string_view, MergeSource> by_id;
+  std::vector<std::pair<std::string_view, MergeSource>> order;
+  for (size_t s = 0; s < inputs.size(); ++s) {
+    summary.rows_read += inputs[s]->info().rows;
+    for (size_t r = 0; r < inputs[s]->info().rows; ++r) {
+      const std::string_view id = inputs[s]->row(r).id;
+      const auto [it, inserted] = by_id.emplace(id, MergeSource{s, r});
       if (inserted) {
-        order.emplace_back(row.id, source);
+        order.emplace_back(id, MergeSource{s, r});
         continue;
       }
-      const FeatureSet& other = sets[it->second.set];
-      const FeatureRow& other_row = other.rows[static_cast<size_t>(it->second.row)];
-      std::string difference = RowDifference(other_row, row, sets[s].class_names);
-      if (difference.empty() &&
-          !SameRowBytes(other.features, it->second.row, sets[s].features, source.row)) {
-        difference = "different feature values";
-        // Engines agree to 1e-4, not to the bit, so a row two engines computed differs.
-        if (engines[it->second.set] != engines[s]) {
-          difference += " (the caches' engines are " +
-                        DescribeFeatureEngine(engines[it->second.set]) + " and " +
-                        DescribeFeatureEngine(engines[s]) +
-                        ", which agree to rounding, not to the bit: merge caches of one engine, "
-                        "or shards that do not overlap)";
-        }
-      }
-      if (!difference.empty()) {
-        throw InputError(
-            "row also in " + inputs[it->second.set].string() + " with other content: " + difference,
-            {inputs[s].string(), 0, "row '" + row.id + "'"});
-      }
+      CheckDuplicate(inputs, it->second, {s, r});
       ++summary.rows_duplicate;
     }
   }
   std::sort(
       order.begin(), order.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
-  FeatureSet merged;
-  merged.identity = sets.front().identity;
-  merged.int8 = sets.front().int8;  // Equal identities name the same calibration.
-  merged.class_names = sets.front().class_names;
-  merged.features.create(static_cast<int>(order.size()), merged.identity.dimension, CV_32F);
-  for (size_t i = 0; i < order.size(); ++i) {
-    const Source& source = order[i].second;
-    const FeatureSet& set = sets[source.set];
-    merged.rows.push_back(set.rows[static_cast<size_t>(source.row)]);
-    set.features.row(source.row).copyTo(merged.features.row(static_cast<int>(i)));
+  std::vector<MergeSource> sources;
+  sources.reserve(order.size());
+  for (const auto& [id, source] : order) sources.push_back(source);
+  return sources;
+}
+
+void WriteMerged(const fs::path& temporary,
+                 const internal::Hdf5WriteGuard& guard,
+                 MergeInputs& inputs,
+                 const std::vector<MergeSource>& sources,
+                 const FeatureCacheWriteOptions& options) {
+  const FeatureCacheInfo& first = inputs.front()->info();
+  CacheHeader header{first.identity, first.class_names, first.int8, sources.size()};
+  for (const MergeSource& source : sources) {
+    const FeatureRow& row = inputs[source.input]->row(source.row);
+    header.with_groups = header.with_groups || !row.group.empty();
+    header.with_augmentations = header.with_augmentations || !row.augmentation.empty();
   }
-  FeatureCacheWriteOptions write_options = options;
+  CacheFileWriter writer(temporary, guard, header, options);
+  const size_t block = writer.block_rows();
+  const size_t row_bytes = static_cast<size_t>(first.identity.dimension) * sizeof(float);
+  cv::Mat values;
+  std::vector<const FeatureRow*> rows;
+  for (size_t start = 0; start < sources.size(); start += block) {
+    const size_t count = std::min(block, sources.size() - start);
+    values.create(static_cast<int>(count), first.identity.dimension, CV_32F);
+    rows.clear();
+    for (size_t k = 0; k < count; ++k) {
+      const MergeSource& source = sources[start + k];
+      rows.push_back(&inputs[source.input]->row(source.row));
+      std::memcpy(values.ptr<float>(static_cast<int>(k)),
+                  inputs[source.input]->Values(source.row),
+                  row_bytes);
+    }
+    writer.Append(rows, values);
+  }
+  writer.Finish();
+}
+
+}  // namespace
+
+void FeatureCacheMergeOptions::Check() const { write.Check(); }
+
+FeatureCacheMergeSummary MergeFeatureCaches(const std::vector<fs::path>& inputs,
+                                            const fs::path& output,
+                                            const FeatureCacheMergeOptions& options) {
+  options.Check();
+  if (inputs.empty()) throw UsageError(ExpectedFound("at least one cache to merge", "none"));
+  std::lock_guard<std::mutex> lock(Hdf5Mutex());
+  SilenceHdf5();
+  FeatureCacheMergeSummary summary;
+  summary.inputs = inputs;
+  summary.output = output;
+  MergeInputs sources;
+  for (const fs::path& input : inputs) {
+    sources.push_back(
+        std::make_unique<MergeInput>(input, std::max<size_t>(1, kMergeBlockRows / inputs.size())));
+    const FeatureCacheInfo& info = sources.back()->info();
+    summary.engine =
+        sources.size() == 1 ? info.engine : CombineFeatureEngines(summary.engine, info.engine);
+    CheckSameFeatures(*sources.front(), *sources.back());
+  }
+  CheckMergeOutput(sources, output, options.replace_other_output);
+  const std::vector<MergeSource> plan = PlanMerge(sources, summary);
+  FeatureCacheWriteOptions write_options = options.write;
   write_options.engine = summary.engine;
-  WriteFeatureCache(output, merged, write_options);
-  summary.rows_written = merged.size();
+  WriteCacheAtomically(output,
+                       [&](const fs::path& temporary, const internal::Hdf5WriteGuard& guard) {
+                         WriteMerged(temporary, guard, sources, plan, write_options);
+                       });
+  summary.rows_written = plan.size();
   return summary;
 }
 

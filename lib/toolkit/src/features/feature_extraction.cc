@@ -38,31 +38,6 @@ using internal::Stopwatch;
 // Key of a computed row: the same id with other content is another row.
 std::string RowKey(const std::string& id, const std::string& sha256) { return id + '\n' + sha256; }
 
-// A file named by WriteAtomically for this output whose writer is no longer alive: left by a
-// run killed while it wrote the cache.
-void RemoveStaleTemporaries(const fs::path& output) {
-  const fs::path folder = output.has_parent_path() ? output.parent_path() : fs::path(".");
-  const std::string prefix = "." + output.filename().string() + ".tmp-";
-  std::error_code error;
-  fs::directory_iterator it(folder, error);
-  if (error) return;
-  for (const fs::directory_entry& entry : it) {
-    const std::string name = entry.path().filename().string();
-    if (name.rfind(prefix, 0) != 0) continue;
-    const std::string rest = name.substr(prefix.size());
-    const size_t dash = rest.find('-');
-    if (dash == 0 || dash == std::string::npos) continue;
-    const std::string pid_text = rest.substr(0, dash);
-    if (pid_text.find_first_not_of("0123456789") != std::string::npos) continue;
-    const long pid = std::strtol(pid_text.c_str(), nullptr, 10);
-    if (pid <= 0 || (::kill(static_cast<pid_t>(pid), 0) != 0 && errno == ESRCH)) {
-      std::error_code remove_error;
-      fs::remove(entry.path(), remove_error);
-      if (!remove_error) LogInfo("removed " + entry.path().string() + " left by a killed run");
-    }
-  }
-}
-
 FailedImage ImageFailure(const DatasetImage& image, std::string reason, std::string message) {
   return {image.id, image.relative_path, std::move(reason), std::move(message)};
 }
@@ -106,7 +81,7 @@ BatchResult RunBatch(FeatureExtractor& extractor,
   for (const DatasetImage* image : images) {
     std::string bytes;
     try {
-      bytes = ReadFile(image->path);
+      bytes = ReadFile(image->path, kMaxImageFileBytes);
     } catch (const Error& error) {
       result.failures.push_back(ImageFailure(*image, "unreadable", error.reason()));
       continue;
@@ -565,7 +540,7 @@ class FeatureExtractionRun {
       FeatureCacheInfo info;
       existing_ = LoadFeatureCache(options_.output, &info);
       existing_shard_ = info.shard;
-      existing_checksummed_ = info.checksummed;
+      existing_checksummed_ = info.checksummed && info.rows_checksummed;
       existing_engine_ = info.engine;
     } catch (const InputError& error) {
       if (!options_.replace_mismatched) {
@@ -592,7 +567,10 @@ class FeatureExtractionRun {
 
   // Opens the journal; the rows a killed run finished count as computed and resumable.
   void ReplayJournal() {
-    RemoveStaleTemporaries(options_.output);
+    // WriteFeatureCache would too, but only at the end of a run that may take hours.
+    for (const fs::path& removed : RemoveStaleTemporaries(options_.output)) {
+      LogInfo("removed " + removed.string() + " left by a killed run");
+    }
     std::vector<internal::JournalRow> replayed;
     journal_.emplace(options_.output, identity_, summary_.engine, &replayed, &resumed_engine_,
                      &summary_.journal_discarded);

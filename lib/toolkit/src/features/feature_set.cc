@@ -73,6 +73,19 @@ size_t CountAugmented(const std::vector<FeatureRow>& rows) {
   return count;
 }
 
+void RequireDerivedRows(const FeatureSet& set, Augmentation augmentation,
+                        const std::string& source) {
+  if (augmentation == Augmentation::kNone) return;
+  const std::string name(ToString(augmentation));
+  for (const FeatureRow& row : set.rows) {
+    if (row.augmentation == name) return;
+  }
+  throw InputError("--augment " + name + ": the cache has no " + name +
+                       " rows (mirror images) to train on; make them with woc features DATASET "
+                       "--out CACHE --augment " + name + ", or train without --augment",
+                   {source});
+}
+
 std::string DescribeSplits(const FeatureSet& set) {
   std::map<std::string, int> counts;
   for (const FeatureRow& row : set.rows) ++counts[row.split];

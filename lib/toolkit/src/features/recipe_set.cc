@@ -1,5 +1,7 @@
 #include "woc/toolkit/features/recipe_set.h"
 
+#include <cstdio>
+
 #include <nlohmann/json.hpp>
 #include <string_view>
 
@@ -132,7 +134,22 @@ std::optional<FeatureSet> SelectRecipeByIdentity(const FeatureSet& set,
 
 RecipeSetExtractor::RecipeSetExtractor(std::unique_ptr<DnnFeatureExtractor> extractor)
     : extractor_(std::move(extractor)),
-      identity_(CombineRecipeIdentities(extractor_->layer_identities())) {}
+      identity_(CombineRecipeIdentities(extractor_->layer_identities())) {
+  // Each recipe is bounded where it is described; side by side they must fit one crop's budget
+  // too, checked before a crop is computed.
+  constexpr int64_t kMaxSetDimension = int64_t{1} << 20;
+  int64_t dimension = 0;
+  for (const FeatureIdentity& part : extractor_->layer_identities()) dimension += part.dimension;
+  if (dimension > kMaxSetDimension) {
+    char cost[96];
+    std::snprintf(cost, sizeof(cost), "%lld floats = %.1f MB per crop",
+                  static_cast<long long>(dimension), 4.0 * static_cast<double>(dimension) / 1e6);
+    throw UsageError(ExpectedFound("recipes (--layer) of at most " +
+                                       std::to_string(kMaxSetDimension) +
+                                       " floats together (4.2 MB per crop in a feature cache)",
+                                   cost));
+  }
+}
 
 cv::Mat RecipeSetExtractor::Extract(const std::vector<cv::Mat>& crops) {
   if (crops.empty()) return cv::Mat(0, identity_.dimension, CV_32F);

@@ -82,8 +82,8 @@ void RequireWritableFileTarget(const std::filesystem::path& target, std::string_
                      : S_ISBLK(info.st_mode)  ? "a block device"
                                               : "not a regular file";
   const std::string name = what.empty() ? std::string("the output file") : std::string(what);
-  throw IoError(name + " " + ExpectedFound("a regular file or a path that does not exist yet",
-                                           std::string(kind)) +
+  throw IoError(name + ": " +
+                    ExpectedFound("a regular file or a path that does not exist yet", kind) +
                     "; refusing to replace it",
                 {target.string()});
 }

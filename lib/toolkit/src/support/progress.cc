@@ -24,6 +24,9 @@ std::string FormatDuration(double seconds) {
   return out.str();
 }
 
+// Seconds a step has to stop after SIGTERM before the process ends anyway.
+constexpr unsigned kStopGraceSeconds = 10;
+
 // The front end's exit status tells Ctrl-C (130) from SIGTERM (143).
 volatile std::sig_atomic_t interrupt_signal = 0;
 
@@ -39,6 +42,29 @@ extern "C" void HandleInterrupt(int signal_number) {
       "\nwoc: stopping after the current step (press Ctrl-C again to quit at once)\n";
   // write() is async-signal-safe; stdio and iostreams are not.
   [[maybe_unused]] const auto written = ::write(STDERR_FILENO, kMessage, sizeof(kMessage) - 1);
+  // A service manager sends SIGTERM once and then waits: a step blocked in a system call that
+  // the signal did not end must not keep it waiting for ever.
+  if (signal_number == SIGTERM) ::alarm(kStopGraceSeconds);
+}
+
+// The grace period after SIGTERM has passed and the step has not ended: end the process with
+// the status SIGTERM gives. Written files are whole (atomic writes); temporaries of this
+// process are removed by the next run that writes the same file.
+extern "C" void HandleStopDeadline(int) {
+  static const char kMessage[] =
+      "woc: the current step did not stop within the grace period after SIGTERM; ending now\n";
+  [[maybe_unused]] const auto written = ::write(STDERR_FILENO, kMessage, sizeof(kMessage) - 1);
+  ::_exit(128 + SIGTERM);
+}
+
+// Without SA_RESTART a blocking system call in the main thread (a read, a wait) returns EINTR
+// when the signal arrives, so the step ends there instead of waiting on.
+void InstallHandler(int signal_number, void (*handler)(int)) {
+  struct sigaction action {};
+  action.sa_handler = handler;
+  sigemptyset(&action.sa_mask);
+  action.sa_flags = 0;
+  ::sigaction(signal_number, &action, nullptr);
 }
 
 }  // namespace
@@ -119,8 +145,9 @@ CancellationToken& InterruptToken() {
 int InterruptSignal() { return interrupt_signal; }
 
 void InstallInterruptHandler() {
-  std::signal(SIGINT, HandleInterrupt);
-  std::signal(SIGTERM, HandleInterrupt);
+  InstallHandler(SIGINT, HandleInterrupt);
+  InstallHandler(SIGTERM, HandleInterrupt);
+  InstallHandler(SIGALRM, HandleStopDeadline);
 }
 
 }  // namespace woc

@@ -7,6 +7,7 @@
 #include <nlohmann/json.hpp>
 
 #include "woc/runtime/base/error.h"
+#include "woc/runtime/base/file_reading.h"
 #include "woc/runtime/base/json_input.h"
 
 namespace woc {
@@ -218,6 +219,7 @@ class HeaderScan {
 }  // namespace
 
 TarIndex::TarIndex(const std::filesystem::path& archive) : archive_(archive) {
+  RequireRegularInputFile(archive);  // Opening a FIFO would block; a device has no end.
   const std::vector<TarMember> regular = HeaderScan(archive).Run();
   std::map<std::string, size_t> last;
   for (size_t i = 0; i < regular.size(); ++i) last[regular[i].name] = i;

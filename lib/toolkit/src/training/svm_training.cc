@@ -1,17 +1,17 @@
 #include "woc/toolkit/training/svm_training.h"
 
+// TrainLinearSvm's orchestration: the training rows, the folds, the cross-validation over the C
+// grid, the final model and the summary. The solvers are in svm_solvers.cc, the folds in
+// cross_validation_folds.cc and the Platt fit in platt_scaling.cc.
 #include <algorithm>
 #include <cmath>
 #include <iomanip>
-#include <libsvm/svm.h>
 #include <map>
-#include <mutex>
-#include <opencv2/ml.hpp>
-#include <random>
 #include <set>
 #include <sstream>
 #include <unordered_map>
 
+#include "woc/internal/json_object_reader.h"
 #include "woc/internal/parallel.h"
 #include "woc/internal/stopwatch.h"
 #include "woc/runtime/base/error.h"
@@ -23,247 +23,12 @@ namespace {
 
 using internal::Stopwatch;
 
-void SilentPrint(const char*) {}
-
-void SilenceLibsvm() {
-  static std::once_flag once;
-  std::call_once(once, [] { svm_set_print_string_function(&SilentPrint); });
-}
-
-// A portable shuffle: std::shuffle's algorithm differs between standard libraries, and the
-// folds must be the same everywhere for a given seed.
-void DeterministicShuffle(std::vector<int>& values, std::mt19937_64& rng) {
-  for (size_t i = values.size(); i > 1; --i) {
-    const size_t j = static_cast<size_t>(rng() % i);
-    std::swap(values[i - 1], values[j]);
-  }
-}
-
-// Per-class weights multiplying C: n / (K * n_class) for "balanced", 1 otherwise.
-std::vector<double> ClassWeights(const std::vector<int>& labels,
-                                 int num_classes,
-                                 ClassWeighting weighting) {
-  std::vector<double> weights(num_classes, 1.0);
-  if (weighting == ClassWeighting::kNone) return weights;
-  std::vector<double> counts(num_classes, 0.0);
-  for (const int label : labels) counts[label] += 1;
-  for (int c = 0; c < num_classes; ++c) {
-    weights[c] = counts[c] > 0 ? labels.size() / (num_classes * counts[c]) : 1.0;
-  }
-  return weights;
-}
-
-// One binary or multi-class decision function in the solver's own terms: decision > 0 means
-// class `positive` (a label of the training call).
-struct CollapsedFunction {
-  int positive = 0;
-  int negative = 0;
-  Eigen::VectorXd w;
-  double b = 0;
-};
-
-// ---- libsvm ----
-
-// Sparse libsvm rows of a dense CV_32F matrix (zeros are skipped, as libsvm allows).
-struct LibsvmRows {
-  std::vector<svm_node> nodes;
-  std::vector<svm_node*> rows;
-};
-
-LibsvmRows MakeLibsvmRows(const cv::Mat& x) {
-  LibsvmRows out;
-  size_t nonzero = 0;
-  for (int r = 0; r < x.rows; ++r) {
-    const float* row = x.ptr<float>(r);
-    for (int c = 0; c < x.cols; ++c) nonzero += row[c] != 0.0f;
-  }
-  out.nodes.reserve(nonzero + x.rows);
-  std::vector<size_t> starts;
-  for (int r = 0; r < x.rows; ++r) {
-    starts.push_back(out.nodes.size());
-    const float* row = x.ptr<float>(r);
-    for (int c = 0; c < x.cols; ++c) {
-      if (row[c] != 0.0f) out.nodes.push_back({c + 1, static_cast<double>(row[c])});
-    }
-    out.nodes.push_back({-1, 0.0});
-  }
-  for (const size_t start : starts) out.rows.push_back(out.nodes.data() + start);
-  return out;
-}
-
-struct LibsvmModelDeleter {
-  void operator()(svm_model* model) const { svm_free_and_destroy_model(&model); }
-};
-
-// Trains libsvm on rows `x` with integer labels; returns one function per pair of the model's
-// labels, in the model's order, decision > 0 meaning the first label of the pair.
-std::vector<CollapsedFunction> TrainLibsvm(const cv::Mat& x,
-                                           const std::vector<int>& labels,
-                                           const std::map<int, double>& weight_by_label,
-                                           double c,
-                                           const TrainingOptions& options,
-                                           int* support_vectors) {
-  SilenceLibsvm();
-  // Rows grouped by label in label order, so libsvm's label order is ascending and its
-  // tie-breaking matches LinearClassifier's; libsvm groups rows by class internally anyway.
-  std::vector<int> order(labels.size());
-  for (size_t i = 0; i < order.size(); ++i) order[i] = static_cast<int>(i);
-  std::stable_sort(order.begin(), order.end(), [&](int a, int b) { return labels[a] < labels[b]; });
-  cv::Mat sorted(x.rows, x.cols, CV_32F);
-  std::vector<double> y(labels.size());
-  for (size_t i = 0; i < order.size(); ++i) {
-    x.row(order[i]).copyTo(sorted.row(static_cast<int>(i)));
-    y[i] = labels[order[i]];
-  }
-  LibsvmRows rows = MakeLibsvmRows(sorted);
-  svm_problem problem{};
-  problem.l = static_cast<int>(y.size());
-  problem.y = y.data();
-  problem.x = rows.rows.data();
-
-  std::vector<int> weight_labels;
-  std::vector<double> weights;
-  for (const auto& [label, weight] : weight_by_label) {
-    weight_labels.push_back(label);
-    weights.push_back(weight);
-  }
-  svm_parameter parameter{};
-  parameter.svm_type = C_SVC;
-  parameter.kernel_type = LINEAR;
-  parameter.cache_size = options.cache_mb;
-  parameter.eps = options.tolerance;
-  parameter.C = c;
-  parameter.nr_weight = static_cast<int>(weights.size());
-  parameter.weight_label = weight_labels.data();
-  parameter.weight = weights.data();
-  parameter.shrinking = 1;
-  parameter.probability = 0;
-  if (const char* message = svm_check_parameter(&problem, &parameter)) {
-    throw InputError(std::string("libsvm refused the parameters: ") + message);
-  }
-  std::unique_ptr<svm_model, LibsvmModelDeleter> model(svm_train(&problem, &parameter));
-  WOC_CHECK(model != nullptr, "svm_train returned no model");
-  const int k = model->nr_class;
-  if (support_vectors != nullptr) *support_vectors = model->l;
-  std::vector<int> start(k, 0);
-  for (int i = 1; i < k; ++i) start[i] = start[i - 1] + model->nSV[i - 1];
-
-  // For the pair (i, j) the coefficients of class i's support vectors are in row j-1 of
-  // sv_coef and those of class j's in row i; decision = sum coef * <sv, x> - rho.
-  std::vector<CollapsedFunction> functions;
-  int pair = 0;
-  for (int i = 0; i < k; ++i) {
-    for (int j = i + 1; j < k; ++j, ++pair) {
-      CollapsedFunction f;
-      f.positive = model->label[i];
-      f.negative = model->label[j];
-      f.w = Eigen::VectorXd::Zero(x.cols);
-      const auto add = [&](int first, int count, int coef_row) {
-        for (int s = first; s < first + count; ++s) {
-          const double coef = model->sv_coef[coef_row][s];
-          for (const svm_node* node = model->SV[s]; node->index != -1; ++node) {
-            f.w(node->index - 1) += coef * node->value;
-          }
-        }
-      };
-      add(start[i], model->nSV[i], j - 1);
-      add(start[j], model->nSV[j], i);
-      f.b = -model->rho[pair];
-      functions.push_back(std::move(f));
-    }
-  }
-  return functions;
-}
-
-// ---- OpenCV ----
-
-std::vector<CollapsedFunction> TrainOpencv(const cv::Mat& x,
-                                           const std::vector<int>& labels,
-                                           const std::map<int, double>& weight_by_label,
-                                           double c,
-                                           const TrainingOptions& options,
-                                           int* support_vectors) {
-  cv::Ptr<cv::ml::SVM> svm = cv::ml::SVM::create();
-  svm->setType(cv::ml::SVM::C_SVC);
-  svm->setKernel(cv::ml::SVM::LINEAR);
-  svm->setC(c);
-  // OpenCV's default stops after 1000 iterations, long before convergence on real features;
-  // stop on the tolerance alone, like libsvm.
-  svm->setTermCriteria(cv::TermCriteria(
-      cv::TermCriteria::COUNT + cv::TermCriteria::EPS, 10000000, options.tolerance));
-  // OpenCV orders its classes by ascending label; class weights follow that order.
-  std::vector<int> sorted_labels;
-  for (const auto& [label, weight] : weight_by_label) sorted_labels.push_back(label);
-  bool weighted = false;
-  cv::Mat class_weights(1, static_cast<int>(weight_by_label.size()), CV_64F);
-  int column = 0;
-  for (const auto& [label, weight] : weight_by_label) {
-    class_weights.at<double>(0, column++) = weight;
-    weighted = weighted || weight != 1.0;
-  }
-  if (weighted) svm->setClassWeights(class_weights);
-  cv::Mat responses(static_cast<int>(labels.size()), 1, CV_32S);
-  for (size_t i = 0; i < labels.size(); ++i) responses.at<int>(static_cast<int>(i)) = labels[i];
-  svm->train(cv::ml::TrainData::create(x, cv::ml::ROW_SAMPLE, responses));
-  WOC_CHECK(svm->isTrained(), "OpenCV SVM did not train");
-  if (support_vectors != nullptr) {
-    const cv::Mat uncompressed = svm->getUncompressedSupportVectors();
-    *support_vectors = uncompressed.empty() ? svm->getSupportVectors().rows : uncompressed.rows;
-  }
-  const cv::Mat sv = svm->getSupportVectors();
-  const int k = static_cast<int>(sorted_labels.size());
-  std::vector<CollapsedFunction> functions;
-  int index = 0;
-  for (int i = 0; i < k; ++i) {
-    for (int j = i + 1; j < k; ++j, ++index) {
-      cv::Mat alpha, sv_index;
-      const double rho = svm->getDecisionFunction(index, alpha, sv_index);
-      CollapsedFunction f;
-      f.positive = sorted_labels[i];
-      f.negative = sorted_labels[j];
-      f.w = Eigen::VectorXd::Zero(x.cols);
-      for (int s = 0; s < static_cast<int>(alpha.total()); ++s) {
-        const double a = alpha.at<double>(s);
-        const float* v = sv.ptr<float>(sv_index.at<int>(s));
-        for (int col = 0; col < x.cols; ++col) f.w(col) += a * v[col];
-      }
-      f.b = -rho;
-      functions.push_back(std::move(f));
-    }
-  }
-  return functions;
-}
-
-std::vector<CollapsedFunction> TrainSolver(const cv::Mat& x,
-                                           const std::vector<int>& labels,
-                                           const std::map<int, double>& weight_by_label,
-                                           double c,
-                                           const TrainingOptions& options,
-                                           int* support_vectors) {
-  return options.trainer == SvmTrainer::kLibsvm
-             ? TrainLibsvm(x, labels, weight_by_label, c, options, support_vectors)
-             : TrainOpencv(x, labels, weight_by_label, c, options, support_vectors);
-}
-
-// Chooses the function for (positive, negative) among a solver's pairs, flipping its sign when
-// the solver has the pair the other way round.
-void StoreFunction(const std::vector<CollapsedFunction>& functions,
-                   int positive,
-                   int negative,
-                   LinearClassifier::WeightMatrix& weights,
-                   Eigen::VectorXd& bias,
-                   int row) {
-  for (const CollapsedFunction& f : functions) {
-    double sign = 0;
-    if (f.positive == positive && f.negative == negative) sign = 1;
-    if (f.positive == negative && f.negative == positive) sign = -1;
-    if (sign == 0) continue;
-    weights.row(row) = (sign * f.w).cast<float>().transpose();
-    bias(row) = sign * f.b;
-    return;
-  }
-  WOC_CHECK(false, "the solver returned no function for a pair");
-}
+constexpr internal::EnumNames<SvmTrainer, 2> kTrainerNames{
+    {{SvmTrainer::kLibsvm, "libsvm"}, {SvmTrainer::kOpencv, "opencv"}}};
+constexpr internal::EnumNames<ClassWeighting, 2> kWeightingNames{
+    {{ClassWeighting::kNone, "none"}, {ClassWeighting::kBalanced, "balanced"}}};
+constexpr internal::EnumNames<CvMetric, 2> kMetricNames{
+    {{CvMetric::kAccuracy, "accuracy"}, {CvMetric::kBalancedAccuracy, "balanced_accuracy"}}};
 
 std::string FormatC(double c) {
   std::ostringstream out;
@@ -304,39 +69,21 @@ cv::Mat SelectRows(const cv::Mat& features, const std::vector<int>& indices) {
   }
   return selected;
 }
-
 }  // namespace
 
-std::string_view ToString(SvmTrainer trainer) {
-  return trainer == SvmTrainer::kLibsvm ? "libsvm" : "opencv";
-}
+std::string_view ToString(SvmTrainer trainer) { return kTrainerNames.Name(trainer); }
 
-SvmTrainer ParseSvmTrainer(std::string_view text) {
-  if (text == "libsvm") return SvmTrainer::kLibsvm;
-  if (text == "opencv") return SvmTrainer::kOpencv;
-  throw InputError(ExpectedFound("a trainer (libsvm, opencv)", "'" + std::string(text) + "'"));
-}
+SvmTrainer ParseSvmTrainer(std::string_view text) { return kTrainerNames.Parse(text, "a trainer"); }
 
-std::string_view ToString(ClassWeighting weighting) {
-  return weighting == ClassWeighting::kNone ? "none" : "balanced";
-}
+std::string_view ToString(ClassWeighting weighting) { return kWeightingNames.Name(weighting); }
 
 ClassWeighting ParseClassWeighting(std::string_view text) {
-  if (text == "none") return ClassWeighting::kNone;
-  if (text == "balanced") return ClassWeighting::kBalanced;
-  throw InputError(ExpectedFound("class weights (none, balanced)", "'" + std::string(text) + "'"));
+  return kWeightingNames.Parse(text, "class weights");
 }
 
-std::string_view ToString(CvMetric metric) {
-  return metric == CvMetric::kAccuracy ? "accuracy" : "balanced_accuracy";
-}
+std::string_view ToString(CvMetric metric) { return kMetricNames.Name(metric); }
 
-CvMetric ParseCvMetric(std::string_view text) {
-  if (text == "accuracy") return CvMetric::kAccuracy;
-  if (text == "balanced_accuracy") return CvMetric::kBalancedAccuracy;
-  throw InputError(
-      ExpectedFound("a CV metric (accuracy, balanced_accuracy)", "'" + std::string(text) + "'"));
-}
+CvMetric ParseCvMetric(std::string_view text) { return kMetricNames.Parse(text, "a CV metric"); }
 
 void TrainingOptions::Check() const {
   if (c_grid.empty()) throw UsageError(ExpectedFound("at least one C value (c_grid)", "none"));
@@ -387,292 +134,6 @@ nlohmann::json TrainingOptions::ToJson() const {
           {"split", Utf8ForJson(split)},
           {"augment", ToString(augment)}};
 }
-
-std::vector<int> StratifiedFolds(const std::vector<int>& labels,
-                                 int num_classes,
-                                 int folds,
-                                 uint64_t seed) {
-  WOC_CHECK(folds >= 1, "folds must be positive");
-  std::vector<int> fold(labels.size(), 0);
-  std::mt19937_64 rng(seed);
-  int next = 0;
-  for (int c = 0; c < num_classes; ++c) {
-    std::vector<int> members;
-    for (size_t i = 0; i < labels.size(); ++i) {
-      if (labels[i] == c) members.push_back(static_cast<int>(i));
-    }
-    DeterministicShuffle(members, rng);
-    for (const int row : members) {
-      fold[row] = next;
-      next = (next + 1) % folds;
-    }
-  }
-  return fold;
-}
-
-namespace {
-
-// The rows of each group, groups in the order they first appear; a row of group "" is a group
-// of its own.
-std::vector<std::vector<int>> GroupMembers(const std::vector<std::string>& groups) {
-  std::vector<std::vector<int>> members;
-  std::unordered_map<std::string, size_t> index;
-  for (size_t i = 0; i < groups.size(); ++i) {
-    if (groups[i].empty()) {
-      members.push_back({static_cast<int>(i)});
-      continue;
-    }
-    const auto [it, inserted] = index.emplace(groups[i], members.size());
-    if (inserted) members.emplace_back();
-    members[it->second].push_back(static_cast<int>(i));
-  }
-  return members;
-}
-
-bool AnyGroup(const std::vector<std::string>& groups) {
-  return std::any_of(groups.begin(), groups.end(), [](const std::string& g) { return !g.empty(); });
-}
-
-// Deals whole groups to folds; see StratifiedGroupFolds in the header for the rule.
-class GroupDealer {
- public:
-  GroupDealer(const std::vector<int>& labels, int num_classes, int folds)
-      : labels_(labels),
-        k_(num_classes),
-        fold_counts_(static_cast<size_t>(folds), std::vector<int64_t>(num_classes, 0)),
-        fold_rows_(static_cast<size_t>(folds), 0),
-        weight_(num_classes, 0.0),
-        target_(num_classes, 0.0) {
-    std::vector<int64_t> totals(num_classes, 0);
-    for (const int label : labels) ++totals[label];
-    for (int c = 0; c < k_; ++c) {
-      target_[c] = static_cast<double>(totals[c]) / folds;
-      if (totals[c] > 0) weight_[c] = 1.0 / (target_[c] * target_[c]);
-    }
-  }
-
-  // The fold group `members` goes to; its rows are counted there.
-  int Deal(const std::vector<int>& members) {
-    std::vector<int64_t> counts(k_, 0);
-    for (const int row : members) ++counts[labels_[row]];
-    int best = 0;
-    double best_cost = 0;
-    for (size_t f = 0; f < fold_counts_.size(); ++f) {
-      const double cost = Cost(counts, fold_counts_[f]);
-      if (f == 0 || cost < best_cost ||
-          (cost == best_cost && fold_rows_[f] < fold_rows_[static_cast<size_t>(best)])) {
-        best = static_cast<int>(f);
-        best_cost = cost;
-      }
-    }
-    for (int c = 0; c < k_; ++c) fold_counts_[static_cast<size_t>(best)][c] += counts[c];
-    fold_rows_[static_cast<size_t>(best)] += static_cast<int64_t>(members.size());
-    return best;
-  }
-
- private:
-  // How much the weighted squared deviation from the targets grows when `counts` join a fold:
-  // (n + g - t)^2 - (n - t)^2 = g (2 (n - t) + g) per class.
-  double Cost(const std::vector<int64_t>& counts, const std::vector<int64_t>& fold) const {
-    double cost = 0;
-    for (int c = 0; c < k_; ++c) {
-      if (counts[c] == 0) continue;
-      const double g = static_cast<double>(counts[c]);
-      cost += weight_[c] * g * (2 * (static_cast<double>(fold[c]) - target_[c]) + g);
-    }
-    return cost;
-  }
-
-  const std::vector<int>& labels_;
-  const int k_;
-  std::vector<std::vector<int64_t>> fold_counts_;  // Per fold, rows per class.
-  std::vector<int64_t> fold_rows_;
-  std::vector<double> weight_;  // 1 / target^2 per class (0 for a class without rows).
-  std::vector<double> target_;  // Rows per class / folds.
-};
-
-}  // namespace
-
-std::vector<int> StratifiedGroupFolds(const std::vector<int>& labels,
-                                      const std::vector<std::string>& groups,
-                                      int num_classes,
-                                      int folds,
-                                      uint64_t seed) {
-  WOC_CHECK(folds >= 1, "folds must be positive");
-  WOC_CHECK(labels.size() == groups.size(), "labels and groups differ in length");
-  for (const int label : labels) {
-    WOC_CHECK(label >= 0 && label < num_classes, "label out of range");
-  }
-  // Dealt by row as before when nothing is grouped, so results without groups do not change.
-  if (!AnyGroup(groups)) return StratifiedFolds(labels, num_classes, folds, seed);
-  const std::vector<std::vector<int>> members = GroupMembers(groups);
-  std::vector<int> order(members.size());
-  for (size_t g = 0; g < order.size(); ++g) order[g] = static_cast<int>(g);
-  std::mt19937_64 rng(seed);
-  DeterministicShuffle(order, rng);
-  std::stable_sort(order.begin(), order.end(), [&](int a, int b) {
-    return members[static_cast<size_t>(a)].size() > members[static_cast<size_t>(b)].size();
-  });
-  GroupDealer dealer(labels, num_classes, folds);
-  std::vector<int> fold(labels.size(), 0);
-  for (const int g : order) {
-    const int f = dealer.Deal(members[static_cast<size_t>(g)]);
-    for (const int row : members[static_cast<size_t>(g)]) fold[static_cast<size_t>(row)] = f;
-  }
-  return fold;
-}
-
-std::vector<int64_t> GroupsPerClass(const std::vector<int>& labels,
-                                    const std::vector<std::string>& groups,
-                                    int num_classes) {
-  WOC_CHECK(labels.size() == groups.size(), "labels and groups differ in length");
-  std::vector<int64_t> count(num_classes, 0);
-  for (const std::vector<int>& members : GroupMembers(groups)) {
-    std::set<int> classes;
-    for (const int row : members) classes.insert(labels[static_cast<size_t>(row)]);
-    for (const int c : classes) {
-      WOC_CHECK(c >= 0 && c < num_classes, "label out of range");
-      ++count[c];
-    }
-  }
-  return count;
-}
-
-PlattSigmoid FitPlattSigmoid(const std::vector<double>& decision_values,
-                             const std::vector<char>& is_positive) {
-  WOC_CHECK(decision_values.size() == is_positive.size(),
-            "decision values and labels differ in length");
-  const size_t n = decision_values.size();
-  double prior1 = 0, prior0 = 0;
-  for (const char positive : is_positive) (positive ? prior1 : prior0) += 1;
-  // Smoothed targets (Platt 1999) keep the fit finite on separable data.
-  const double high = (prior1 + 1) / (prior1 + 2);
-  const double low = 1 / (prior0 + 2);
-  std::vector<double> target(n);
-  for (size_t i = 0; i < n; ++i) target[i] = is_positive[i] ? high : low;
-
-  const auto objective = [&](double a, double b) {
-    double f = 0;
-    for (size_t i = 0; i < n; ++i) {
-      const double z = decision_values[i] * a + b;
-      f += z >= 0 ? target[i] * z + std::log1p(std::exp(-z))
-                  : (target[i] - 1) * z + std::log1p(std::exp(z));
-    }
-    return f;
-  };
-  constexpr int kMaxIterations = 100;
-  constexpr double kMinStep = 1e-10;
-  constexpr double kSigma = 1e-12;  // Keeps the Hessian strictly positive definite.
-  constexpr double kEpsilon = 1e-5;
-  double a = 0;
-  double b = std::log((prior0 + 1) / (prior1 + 1));
-  double value = objective(a, b);
-  for (int iteration = 0; iteration < kMaxIterations; ++iteration) {
-    double h11 = kSigma, h22 = kSigma, h21 = 0, g1 = 0, g2 = 0;
-    for (size_t i = 0; i < n; ++i) {
-      const double z = decision_values[i] * a + b;
-      double p, q;  // p = P(positive) = 1 / (1 + exp(z)), q = 1 - p.
-      if (z >= 0) {
-        p = std::exp(-z) / (1 + std::exp(-z));
-        q = 1 / (1 + std::exp(-z));
-      } else {
-        p = 1 / (1 + std::exp(z));
-        q = std::exp(z) / (1 + std::exp(z));
-      }
-      const double d2 = p * q;
-      h11 += decision_values[i] * decision_values[i] * d2;
-      h22 += d2;
-      h21 += decision_values[i] * d2;
-      const double d1 = target[i] - p;
-      g1 += decision_values[i] * d1;
-      g2 += d1;
-    }
-    if (std::abs(g1) < kEpsilon && std::abs(g2) < kEpsilon) break;
-    const double det = h11 * h22 - h21 * h21;
-    const double da = -(h22 * g1 - h21 * g2) / det;
-    const double db = -(-h21 * g1 + h11 * g2) / det;
-    const double gd = g1 * da + g2 * db;
-    double step = 1;
-    while (step >= kMinStep) {
-      const double new_a = a + step * da;
-      const double new_b = b + step * db;
-      const double new_value = objective(new_a, new_b);
-      if (new_value < value + 0.0001 * step * gd) {
-        a = new_a;
-        b = new_b;
-        value = new_value;
-        break;
-      }
-      step /= 2;
-    }
-    if (step < kMinStep) break;  // The line search failed: keep the best point found.
-  }
-  return {a, b};
-}
-
-LinearClassifier TrainLinearSvmAtC(const cv::Mat& features,
-                                   const std::vector<int>& labels,
-                                   const std::vector<std::string>& class_names,
-                                   double c,
-                                   const TrainingOptions& options,
-                                   int* support_vectors) {
-  const int k = static_cast<int>(class_names.size());
-  WOC_CHECK(features.type() == CV_32F && features.rows == static_cast<int>(labels.size()),
-            "features and labels disagree");
-  WOC_CHECK(k >= 2, "training needs two classes");
-  std::vector<int> counts(k, 0);
-  for (const int label : labels) {
-    WOC_CHECK(label >= 0 && label < k, "label out of range");
-    ++counts[label];
-  }
-  for (int cls = 0; cls < k; ++cls) {
-    if (counts[cls] == 0) throw InputError("class '" + class_names[cls] + "' has no training rows");
-  }
-  FeatureNormalizer normalizer = FeatureNormalizer::Fit(options.normalization, features);
-  const cv::Mat x = normalizer.Apply(features);
-  const std::vector<double> class_weight = ClassWeights(labels, k, options.class_weights);
-  const auto problems = LinearClassifier::BinaryProblems(options.scheme, k);
-  LinearClassifier::WeightMatrix weights(static_cast<Eigen::Index>(problems.size()), x.cols);
-  Eigen::VectorXd bias(static_cast<Eigen::Index>(problems.size()));
-
-  if (options.scheme == ClassifierScheme::kOneVsOne) {
-    std::map<int, double> weight_by_label;
-    for (int cls = 0; cls < k; ++cls) weight_by_label[cls] = class_weight[cls];
-    const auto functions = TrainSolver(x, labels, weight_by_label, c, options, support_vectors);
-    for (size_t p = 0; p < problems.size(); ++p) {
-      StoreFunction(functions,
-                    problems[p].positive,
-                    problems[p].negative,
-                    weights,
-                    bias,
-                    static_cast<int>(p));
-    }
-  } else {
-    // One binary problem per class: label 1 for the class, 0 for the rest.
-    std::set<int> distinct_support_vectors;
-    int total_support_vectors = 0;
-    for (int cls = 0; cls < k; ++cls) {
-      std::vector<int> binary(labels.size());
-      for (size_t i = 0; i < labels.size(); ++i) binary[i] = labels[i] == cls ? 1 : 0;
-      std::map<int, double> weight_by_label{{1, 1.0}, {0, 1.0}};
-      if (options.class_weights == ClassWeighting::kBalanced) {
-        const double n = static_cast<double>(labels.size());
-        weight_by_label[1] = n / (2.0 * counts[cls]);
-        weight_by_label[0] = n / (2.0 * (n - counts[cls]));
-      }
-      int count = 0;
-      const auto functions = TrainSolver(x, binary, weight_by_label, c, options, &count);
-      total_support_vectors = std::max(total_support_vectors, count);
-      StoreFunction(functions, 1, 0, weights, bias, cls);
-    }
-    // The binaries share rows as support vectors; the largest count is a lower bound of the
-    // distinct ones and what matters for the kernel-evaluation cost comparison.
-    if (support_vectors != nullptr) *support_vectors = total_support_vectors;
-  }
-  return LinearClassifier(
-      class_names, options.scheme, std::move(normalizer), std::move(weights), std::move(bias));
-}
-
 namespace {
 
 // One TrainLinearSvm call: the training rows, the cross-validation slots and the summary.
@@ -871,10 +332,10 @@ class SvmTraining {
       CheckGivenFolds(*given_folds_);
       fold_of_ = given_folds_->fold;
       summary_.cv_groups = given_folds_->groups;
-    } else if (AnyGroup(groups_)) {
+    } else if (const int64_t groups = CountFoldGroups(groups_); groups > 0) {
       CheckGroupsPerClass();
       fold_of_ = StratifiedGroupFolds(labels_, groups_, k_, options_.folds, options_.seed);
-      summary_.cv_groups = static_cast<int64_t>(GroupMembers(groups_).size());
+      summary_.cv_groups = groups;
     } else {
       fold_of_ = StratifiedFolds(labels_, k_, options_.folds, options_.seed);
     }

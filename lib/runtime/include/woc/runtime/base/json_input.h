@@ -15,6 +15,7 @@
 #include <string_view>
 
 #include "woc/runtime/base/error.h"
+#include "woc/runtime/base/file_reading.h"
 
 namespace woc {
 
@@ -26,9 +27,12 @@ inline constexpr int kMaxJsonDepth = 64;
 // (including numbers beyond a double's range) or nests deeper than kMaxJsonDepth.
 nlohmann::json ParseJson(std::string_view text, const ErrorContext& where);
 
-// Reads and parses a whole JSON file. Throws IoError when it cannot be read (missing, a folder,
-// no permission) and InputError as ParseJson does; both name `path`.
-nlohmann::json ReadJsonFile(const std::filesystem::path& path);
+// Reads and parses a whole JSON file of at most `max_bytes` (ReadFile; pass the cap of the
+// file's kind, e.g. kMaxSettingsFileBytes). Throws IoError when it cannot be read (missing, a
+// folder, not a regular file, no permission) and InputError when it is larger or as ParseJson
+// does; both name `path`.
+nlohmann::json ReadJsonFile(const std::filesystem::path& path,
+                            int64_t max_bytes = kMaxReadFileBytes);
 
 // A one-line rendering of `value` for error messages: JSON syntax, at most `max_chars`
 // characters (longer renderings end in "..."), nested containers beyond two levels shown as

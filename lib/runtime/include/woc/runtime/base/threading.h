@@ -10,8 +10,9 @@ int HardwareThreadCount();
 // Throws InputError for negative values.
 int ResolveThreadCount(int requested);
 
-// Sets the thread count of OpenCV and Eigen for this process; 0 means all hardware threads.
-// Returns the effective count.
+// Sets the thread count of OpenCV's parallel loops for this process, and Eigen's where Eigen is
+// built with OpenMP (woc builds it without, so Eigen stays on one thread and
+// Eigen::nbThreads() is 1); 0 means all hardware threads. Returns the effective count.
 int SetLibraryThreadCount(int requested);
 
 }  // namespace woc

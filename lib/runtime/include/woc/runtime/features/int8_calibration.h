@@ -32,8 +32,10 @@ struct Int8Calibration {
 };
 
 // "conv_2+leaky_3=11.1 conv_4+leaky_5=21.62 ... fp32=conv_2+leaky_3": the steps in name order
-// with their ranges to 4 significant digits, then the steps kept FP32; equal text means the
-// same int8 network for the same weights.
+// with their exact ranges, then the steps kept FP32; equal text means the same int8 network for
+// the same weights, and ranges that differ in any bit give different text. A range of 4
+// significant digits (as calibration makes them) is written "%.4g" ("11.1"), any other by its
+// shortest text that reads back as the same float ("11.104").
 std::string CanonicalText(const Int8Calibration& calibration);
 
 // The first 16 hex digits of SHA-256(CanonicalText): what a feature identity names

@@ -25,6 +25,7 @@ struct ReviewOptions {
   std::filesystem::path cache_dir;  // Download cache; "" = the one in DATASET/summary.json.
   std::string rejects_file;         // Named on the pages; "" = the build's, else "rejects.txt".
   int thumbnail_px = 200;           // Longer side of a thumbnail, pixels.
+  bool force = false;               // Write beside files woc did not write in out_dir (kept).
 
   // Throws UsageError for a thumbnail size outside 16..2048.
   void Check() const;
@@ -45,7 +46,9 @@ struct ReviewSummary {
 
 // Writes the contact sheets of the dataset at `dataset` (its index.jsonl). Throws IoError when
 // the index cannot be read or the pages cannot be written, InputError naming the index and line
-// for a malformed record, CancelledError when `cancel` fires. `progress` gets a "thumbnails"
+// for a malformed record, CancelledError when `cancel` fires, UsageError before writing when
+// out_dir is the dataset folder or a folder woc may not write (output_folder.h: "dataset review"
+// is its command; a rerun replaces only its own pages and thumbnails). `progress` gets a "thumbnails"
 // task.
 ReviewSummary WriteDatasetReview(const std::filesystem::path& dataset,
                                  const ReviewOptions& options,

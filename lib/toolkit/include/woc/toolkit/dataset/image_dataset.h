@@ -145,4 +145,9 @@ struct DatasetIndexRecord {
 // lines). Never throws anything else on any input.
 std::vector<DatasetIndexRecord> ParseDatasetIndex(std::string_view text, const std::string& source);
 
+// Reads an index.jsonl as ParseDatasetIndex parses one, streamed line by line (memory is one
+// line of at most 1 MiB plus the records). Throws IoError for a file that cannot be read or is
+// not a regular file, InputError as ParseDatasetIndex does and for a longer line.
+std::vector<DatasetIndexRecord> ReadDatasetIndex(const std::filesystem::path& index_path);
+
 }  // namespace woc

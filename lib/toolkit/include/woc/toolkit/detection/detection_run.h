@@ -41,6 +41,7 @@
 #include "woc/runtime/perception/pipeline.h"
 #include "woc/toolkit/detection/recording.h"
 #include "woc/toolkit/detection/tracking_metrics.h"
+#include "woc/toolkit/support/output_folder.h"
 #include "woc/toolkit/support/progress.h"
 
 namespace woc {
@@ -55,6 +56,7 @@ struct DetectionOptions {
   bool write_crops = true;      // Write crops/<class>/<stem>_<k>.png.
   int max_frames = 0;           // Process at most this many frames; 0 = all.
   bool use_poses = true;        // With tracking: track in the world frame when there are poses.
+  bool force = false;  // Write beside files woc did not write in the output folder (kept).
 
   // Throws InputError naming the option when a value is out of range.
   void Check() const;
@@ -202,7 +204,24 @@ std::vector<DetectionMatch> MatchDetections(const std::vector<LabelledObject>& l
 // Runs the pipeline (with `classifier` when given) over the recording and writes the output
 // folder described above; summary.json last. A frame that fails is counted with its reason and
 // skipped. Throws for a bad recording or options, IoError when the output cannot be written, and
-// CancelledError (finished frames kept) when cancelled.
+// CancelledError (finished frames kept) when cancelled. The output folder follows
+// output_folder.h (command "detect"): a rerun replaces its own files and removes the ones it no
+// longer writes (frames past a smaller --max-frames, crops of obstacles no longer found); the
+// user's files stay. Throws UsageError before any frame when the folder may not be written.
+DetectionSummary RunDetection(const Recording& recording,
+                              OutputFolder& out,
+                              const DetectionOptions& options,
+                              std::shared_ptr<ObstacleClassifier> classifier = nullptr,
+                              ProgressReporter* progress = nullptr,
+                              const CancellationToken* cancel = nullptr);
+
+// How RunDetection opens its output folder: command "detect", summary.json expected, never the
+// recording folder or one of `inputs` (e.g. the model bundle), options.force.
+OutputFolderOptions DetectionFolderOptions(const std::filesystem::path& recording,
+                                           const DetectionOptions& options,
+                                           std::vector<OutputFolderInput> inputs = {});
+
+// The same, opening `out_dir` with DetectionFolderOptions(recording.folder(), options).
 DetectionSummary RunDetection(const Recording& recording,
                               const std::filesystem::path& out_dir,
                               const DetectionOptions& options,

@@ -183,8 +183,9 @@ std::vector<RecordingListEntry> ParseTimestampList(std::string_view text,
 // associations.txt: a line that is not four fields or RGB timestamps that do not increase.
 std::vector<RecordingAssociation> ParseAssociations(std::string_view text,
                                                     const std::string& source);
-// groundtruth.txt: a line that is not eight numbers, a value that is not finite, a quaternion
-// whose norm is not within 1 % of 1, or timestamps that do not increase.
+// groundtruth.txt: a line that is not eight numbers, a value that is not finite, a translation
+// beyond 10 km (1e4 m) on an axis, a quaternion whose norm is not within 1 % of 1, or timestamps
+// that do not increase.
 std::vector<RecordingPose> ParseTrajectory(std::string_view text, const std::string& source);
 // labels.json for `frames` (matched by RGB path): the labels of frame i at [i]. Throws for
 // malformed JSON, a frame that is not in `frames`, an object without a class or box, an empty

@@ -62,6 +62,7 @@ struct SynthOptions {
   double label_range_m = 5.0;    // Label objects whose footprint starts within this distance.
   int min_label_pixels = 150;    // ... and of which at least this many depth pixels are seen.
   bool crops = true;             // Write crops/<class>/.
+  bool force = false;            // Write beside files woc did not write in the folder (kept).
   double frame_rate_hz = 30;     // Frames per second of the timestamps (and of the drive).
   bool motion = false;           // One drive with moving objects and poses (see above).
   double min_speed_mps = 1.0;    // With motion: the truck's speed is drawn from
@@ -90,8 +91,10 @@ struct SynthSummary {
   nlohmann::json ToJson() const;
 };
 
-// Renders the recording and crops into `out_dir` (created; existing files are replaced). Throws
-// InputError for bad options, IoError when writing fails, CancelledError when cancelled.
+// Renders the recording and crops into `out_dir`, which follows output_folder.h (command
+// "synth": a rerun replaces its own files and removes those it no longer writes; the user's
+// stay). Throws InputError for bad options, UsageError before rendering when the folder may not
+// be written, IoError when writing fails, CancelledError when cancelled.
 SynthSummary WriteSyntheticWarehouse(const std::filesystem::path& out_dir,
                                      const SynthOptions& options,
                                      ProgressReporter* progress = nullptr,

@@ -25,6 +25,7 @@ namespace woc {
 
 struct DemoOptions {
   std::filesystem::path out_dir = "woc-demo";  // Everything goes here.
+  bool force = false;  // Write beside files woc did not write in out_dir (kept).
   std::string
       feature_model;  // "" = caffenet, then tiny-darknet if their files are there, else hog.
   std::vector<std::filesystem::path> model_search_path;  // Where model descriptions are.

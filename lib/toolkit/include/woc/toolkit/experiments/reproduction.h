@@ -57,6 +57,7 @@ struct ReproductionOptions {
   std::filesystem::path groups_file;
   std::filesystem::path out_dir = "reports";   // Tables and reports.
   std::filesystem::path work_dir;              // Caches, models, detections; "" = out_dir/work.
+  bool force = false;  // Write beside files woc did not write in out_dir or work_dir (kept).
   std::string feature_model = "caffenet";      // Model description name, or "hog".
   std::string layer;                           // Layer of the main run; "" = the description's.
   // More layers or feature recipes (model_description.h) to train and test beside the main run
@@ -183,7 +184,9 @@ std::string FormatFoldAccuracy(const std::vector<double>& fold_accuracy);
 // Per-class accuracy without and with the clutter class.
 std::string FormatClutterTable(const ReproductionRun& without, const ReproductionRun& with);
 
-// Runs the chain described at the top and writes out_dir. Throws UsageError for bad options,
+// Runs the chain described at the top and writes out_dir. Both folders follow output_folder.h
+// (commands "reproduce" and "reproduce work"; a rerun replaces its own files, the user's stay),
+// checked before any work. Throws UsageError for bad options or a folder it may not write,
 // the errors of the stages (InputError/IoError naming the file) and CancelledError; finished
 // caches and models stay in work_dir for the next run.
 ReproductionSummary RunReproduction(const ReproductionOptions& options,

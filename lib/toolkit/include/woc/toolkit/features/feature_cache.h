@@ -23,9 +23,15 @@
 //                    dimension, woc_version, woc_commit, shard ("K/N", or "" for all images),
 //                    engine (optional, below), int8_calibration (int8 features only: the
 //                    JSON of int8_calibration.h; the preprocessing names its digest)
-// The file holds no time stamps, so equal content gives equal bytes. Caches written before the
-// checksum was added (same format version) are still read, unverified, with a warning; any
-// HDF5 reader can read both.
+//   attribute values_sha256 of every dataset but /features (/rows/*, /class_names): the SHA-256
+//                    of its values (each string as its length in 8 little-endian bytes and its
+//                    bytes; each label as 4 little-endian bytes). Fletcher32 cannot cover
+//                    strings, whose bytes HDF5 keeps outside the dataset's chunks.
+// The file holds no time stamps, so equal content gives equal bytes. Caches written before
+// either checksum was added (same format version: older woc ignore the new attributes and read
+// newer caches as before) are still read, unverified, with a warning, and `woc features` rewrites
+// them with both; any HDF5 reader can read them all. Every read (LoadFeatureCache,
+// ReadFeatureCacheInfo, MergeFeatureCaches) checks every checksum present.
 //
 // The "engine" attribute is provenance, not identity: which inference engine computed the
 // rows (FeatureExtractor::engine()): "opencv", "onednn", or "" when no network did (HOG).
@@ -72,8 +78,10 @@ struct FeatureCacheWriteOptions {
 };
 
 // Writes `set` to `path` atomically (temporary file, fsync, rename): a failed or killed write
-// leaves an existing file unchanged. Rows are written in the order given. Throws InputError
-// when the set is inconsistent (CheckFeatureSet), IoError when the file cannot be written.
+// leaves an existing file unchanged and no temporary behind. Rows are written in the order
+// given. Throws InputError when the set is inconsistent (CheckFeatureSet), IoError naming `path`
+// when it is not a regular file or a missing path (RequireWritableFileTarget) or cannot be
+// written (a full disk, a file size limit: HDF5 never sees the failure, so it cannot crash).
 void WriteFeatureCache(const std::filesystem::path& path,
                        const FeatureSet& set,
                        const FeatureCacheWriteOptions& options = {});
@@ -85,8 +93,9 @@ struct FeatureCacheInfo;
 // when the file cannot be opened, InputError naming the file and the object when it is not an
 // HDF5 file, is not a woc feature cache, lacks a dataset or attribute (other than the optional
 // engine), or has a wrong shape or type, and InputError "feature values fail their checksum:
-// the cache is corrupt; ..." naming the file and /features when a stored chunk was altered.
-// Logs a warning for a cache without checksum.
+// the cache is corrupt; ..." naming the file and /features when a stored chunk was altered, or
+// "<dataset> fails its checksum: ..." naming the file and the dataset (e.g. /rows/label) when
+// its values changed. Logs a warning for a cache without checksums.
 FeatureSet LoadFeatureCache(const std::filesystem::path& path, FeatureCacheInfo* info = nullptr);
 
 struct FeatureCacheInfo {
@@ -103,6 +112,8 @@ struct FeatureCacheInfo {
   std::optional<Int8Calibration> int8;
   std::string compression;  // Compression on /features, e.g. "shuffle+deflate(4)" or "none".
   bool checksummed = false;  // /features has a Fletcher32 checksum per chunk (false: older woc).
+  // Every other dataset carries the SHA-256 of its values (false: written by an older woc).
+  bool rows_checksummed = false;
   size_t rows = 0;
   uint64_t file_size_bytes = 0;
   // Row counts by class name, then by split ("" for rows without a split).
@@ -139,16 +150,31 @@ struct FeatureCacheMergeSummary {
   size_t rows_written = 0;
 };
 
+struct FeatureCacheMergeOptions {
+  FeatureCacheWriteOptions write;  // Its engine is ignored: the output records the inputs'.
+  // Replace an `output` that is neither missing nor a cache of the inputs' features (a text
+  // file, a cache of another model) instead of refusing.
+  bool replace_other_output = false;
+
+  // Throws UsageError as FeatureCacheWriteOptions::Check does.
+  void Check() const;
+};
+
 // Joins caches (e.g. the shards of one dataset) into one cache at `output`, rows sorted by id,
-// written atomically (`output` may be one of the inputs). The output records the inputs'
-// engines combined (CombineFeatureEngines), whatever options.engine says. Throws InputError
-// naming the files when the inputs' identities or class lists differ, or when a row id appears
-// in two inputs with different content (path, label, split, SHA-256, group, augmentation or
-// features: a row two engines computed differs in its last bits, and the message then names the
-// engines); UsageError when `inputs` is empty.
+// written atomically. Streams: feature values are read and written a block of about 1024 rows
+// at a time, so memory holds every input's row descriptions but only a block of values. The
+// output records the inputs' engines combined (CombineFeatureEngines). Throws UsageError when
+// `inputs` is empty or `output` is one of them (the same file, by any path); IoError when
+// `output` is not a regular file or a missing path (RequireWritableFileTarget), or when it cannot
+// be written (a full disk: the temporary goes, an old `output` stays); InputError naming the
+// files when the inputs' identities or class lists differ, when a row id appears in two inputs
+// with different content (path, label, split, SHA-256, group, augmentation or features: a row
+// two engines computed differs in its last bits, and the message then names the engines), when
+// an input fails as LoadFeatureCache fails, or when `output` exists and is not a cache of the
+// inputs' features (unless options.replace_other_output).
 FeatureCacheMergeSummary MergeFeatureCaches(const std::vector<std::filesystem::path>& inputs,
                                             const std::filesystem::path& output,
-                                            const FeatureCacheWriteOptions& options = {});
+                                            const FeatureCacheMergeOptions& options = {});
 
 // True when two sets hold the same identity, class names, rows (groups and augmentations
 // included) and feature bytes.

@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "woc/runtime/features/feature_extractor.h"
+#include "woc/toolkit/dataset/image_dataset.h"
 
 namespace woc {
 
@@ -51,6 +52,13 @@ GroupCount CountGroups(const std::vector<FeatureRow>& rows);
 
 // How many rows are derived rows (augmentation not "").
 size_t CountAugmented(const std::vector<FeatureRow>& rows);
+
+// Throws InputError naming `source` when `augmentation` is not kNone and no row of `set` is one
+// of its derived rows: training asked for mirror rows (train --augment flip) that the cache was
+// made without, and would otherwise train without them as if asked for nothing.
+void RequireDerivedRows(const FeatureSet& set,
+                        Augmentation augmentation,
+                        const std::string& source);
 
 // The rows whose split equals `split`, in order, with their features copied.
 FeatureSet SelectSplit(const FeatureSet& set, const std::string& split);

@@ -75,7 +75,9 @@ class CancellationToken {
 };
 
 // The process-wide token that InstallInterruptHandler connects to SIGINT and SIGTERM. The first
-// signal asks work to stop at the next safe point; a second one ends the process at once.
+// signal asks work to stop at the next safe point (and ends a blocking system call of the main
+// thread with EINTR); a second one ends the process at once. After SIGTERM a step that has not
+// stopped within 10 s ends the process with status 143 (128 + SIGTERM).
 CancellationToken& InterruptToken();
 void InstallInterruptHandler();
 // The signal that cancelled InterruptToken() (SIGINT or SIGTERM), or 0 when none did.

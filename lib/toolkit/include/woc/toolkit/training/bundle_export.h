@@ -8,8 +8,7 @@
 // loads and verifies a trained model, optionally replaces its size table, writes the bundle and
 // verifies the copy.
 //
-// woc reproduce composes: TrainModelFromCache -> EvaluateModelOnCache (evaluation.h) ->
-// WriteEvaluationReport (report.h).
+// Training itself, which writes such a folder, is train_model.h.
 #pragma once
 
 #include <filesystem>
@@ -19,7 +18,7 @@
 #include <string>
 
 #include "woc/runtime/classification/model_bundle.h"
-#include "woc/toolkit/support/progress.h"
+#include "woc/toolkit/support/output_folder.h"
 #include "woc/toolkit/training/svm_training.h"
 
 namespace woc {
@@ -46,65 +45,31 @@ nlohmann::json TrainingRecord(const TrainingSummary& summary, const DataSource& 
 ModelBundle MakeTrainedModel(const TrainedClassifier& trained, const FeatureIdentity& feature,
                              const DataSource& data, SizeTable size_table = SizeTable::PaperTable());
 
-// Writes a bundle folder atomically: the files go into a temporary folder beside `folder`, are
-// synced, and the temporary folder is renamed into place (swapped with an existing bundle, which
-// is then removed), so readers see the old or the new bundle, never a mix. `extra_files` (name ->
-// content) are written alongside. Throws InputError when the bundle does not serialise, IoError
-// when `folder` exists but is not a bundle (no manifest.json: it is never replaced) or a file
-// cannot be written.
-void WriteModelBundle(const ModelBundle& bundle, const std::filesystem::path& folder,
+// What a model folder's OutputFolder (output_folder.h) needs: `command` ("train", "export") in
+// its record; manifest.json and weights.bin expected; a bundle written before records existed
+// (one that LoadModelBundle accepts) recognised as the command's own.
+OutputFolderOptions ModelFolderOptions(const std::string& command, bool force = false);
+
+// Writes a bundle into `folder`, with `extra_files` (name -> content) alongside. Where the folder
+// holds nothing but its command's files it is replaced whole in one rename
+// (OutputFolder::ReplaceWhole), so readers see the old bundle or the new one, never a mix; beside
+// the user's files (which are kept) the files are replaced one by one, the manifest last, and a
+// reader in between finds a manifest whose weights do not match, which LoadModelBundle refuses.
+// The earlier bundle's files that are not written again are removed. Throws InputError when the
+// bundle does not serialise, IoError when a file cannot be written.
+void WriteModelBundle(const ModelBundle& bundle, OutputFolder& folder,
                       const std::map<std::string, std::string>& extra_files = {});
 
-// One cache considered by TrainModelSelectingFeatures.
-struct FeatureCandidate {
-  std::filesystem::path cache;
-  FeatureIdentity identity;
-  CrossValidationPoint cross_validation;  // At the C this cache's cross-validation chose.
-};
-
-struct TrainModelSummary {
-  std::filesystem::path cache;
-  std::string cache_sha256;
-  std::filesystem::path model;
-  TrainingSummary training;
-  // The caches TrainModelSelectingFeatures compared, in the order given, and which one won;
-  // empty after TrainModelFromCache.
-  std::vector<FeatureCandidate> candidates;
-  size_t chosen_candidate = 0;
-
-  // The candidates' cross-validated figures, the chosen one marked; "" without candidates.
-  std::string SelectionReport() const;
-  nlohmann::json ToJson() const;
-};
-
-// LoadFeatureCache(cache) -> TrainLinearSvm -> WriteModelBundle(out) with the paper's size
-// table and training_summary.json. Fails as those do, and with InputError before training when
-// a class name or the feature identity is not valid UTF-8 (manifest.json must hold it exactly).
-// Paths in the JSON files are written as Utf8ForJson (woc/runtime/base/json_input.h) gives them.
-// `recipe` picks one recipe of a cache that holds several (recipe_set.h); "" for a cache of one.
-TrainModelSummary TrainModelFromCache(const std::filesystem::path& cache,
-                                      const std::filesystem::path& out,
-                                      const TrainingOptions& options,
-                                      ProgressReporter* progress = nullptr,
-                                      const CancellationToken* cancel = nullptr,
-                                      const std::string& recipe = "");
-
-// Chooses the features by cross-validation on the training split alone, then trains on them.
-// The candidates are every cache given (the same images with other features, e.g. one per
-// recipe) and every recipe of a cache that holds several (recipe_set.h). Each is cross-validated
-// with `options` (the same folds, since they depend only on the rows, groups and seed); the one
-// whose chosen C has the best balanced accuracy wins (ties: the earlier), and its model is
-// written to `out` as TrainModelFromCache does. The test split is never read. Throws UsageError
-// for fewer than two candidates or folds below 2, InputError when the candidates hold different
-// training images (ids), and as TrainModelFromCache for each.
-TrainModelSummary TrainModelSelectingFeatures(const std::vector<std::filesystem::path>& caches,
-                                              const std::filesystem::path& out,
-                                              const TrainingOptions& options,
-                                              ProgressReporter* progress = nullptr,
-                                              const CancellationToken* cancel = nullptr);
+// The same into the folder at `folder`, opened as `woc export` opens it (ModelFolderOptions):
+// throws UsageError, before writing anything, when the folder holds files woc did not write
+// there and `force` is false.
+void WriteModelBundle(const ModelBundle& bundle, const std::filesystem::path& folder,
+                      const std::map<std::string, std::string>& extra_files = {},
+                      bool force = false);
 
 struct ExportOptions {
   std::string size_table;  // JSON size table (SizeTable::ToJson form) to use; "" keeps the model's.
+  bool force = false;      // Write beside files woc did not write in the bundle folder (kept).
 
   // Throws UsageError when size_table names no readable file.
   void Check() const;
@@ -134,7 +99,9 @@ BundleDescription DescribeModelBundle(const ModelBundle& bundle, const std::file
 
 // Loads and verifies the model at `model`, writes it to `out` (WriteModelBundle) with the size
 // table of options.size_table if given, and loads the copy back to verify it. Returns the copy's
-// description. Fails as LoadModelBundle, LoadSizeTable and WriteModelBundle do.
+// description. Throws UsageError before reading the model when `out` is the model folder, lies
+// inside it or holds it, or is a folder woc may not write (output_folder.h); fails as
+// LoadModelBundle, LoadSizeTable and WriteModelBundle do.
 BundleDescription ExportModelBundle(const std::filesystem::path& model,
                                     const std::filesystem::path& out, const ExportOptions& options);
 

@@ -34,6 +34,9 @@
 
 #include "woc/runtime/classification/linear_classifier.h"
 #include "woc/toolkit/dataset/image_dataset.h"
+// The folds (StratifiedFolds, StratifiedGroupFolds) and the Platt fit, which TrainLinearSvm uses.
+#include "woc/toolkit/training/cross_validation_folds.h"
+#include "woc/toolkit/training/platt_scaling.h"
 #include "woc/toolkit/features/feature_set.h"
 #include "woc/toolkit/support/progress.h"
 
@@ -175,38 +178,5 @@ TrainedClassifier TrainLinearSvmWithFolds(const FeatureSet& set,
 LinearClassifier TrainLinearSvmAtC(const cv::Mat& features, const std::vector<int>& labels,
                                    const std::vector<std::string>& class_names, double c,
                                    const TrainingOptions& options, int* support_vectors = nullptr);
-
-// Platt's sigmoid fitted to decision values with libsvm's Newton method and smoothed targets.
-// WOC_CHECKs equal lengths.
-PlattSigmoid FitPlattSigmoid(const std::vector<double>& decision_values,
-                             const std::vector<char>& is_positive);
-
-// The fold (0 .. folds-1) of each row: each class's rows are shuffled with the seed and dealt
-// round-robin, continuing where the previous class stopped, so folds differ in size by at most
-// one row and in each class's count by at most one.
-std::vector<int> StratifiedFolds(const std::vector<int>& labels, int num_classes, int folds,
-                                 uint64_t seed);
-
-// The fold (0 .. folds-1) of each row with every row of a group in one fold; a row of group ""
-// is a group of its own, and when no row has a group the result is StratifiedFolds'. The groups
-// are shuffled with the seed, sorted by size (largest first, ties in shuffled order) and each is
-// given to the fold where it least raises the squared deviation of the folds' class counts from
-// their targets (a class's rows / folds), each class weighted by 1 / target^2 so a small class
-// counts as much as a large one; ties go to the fold with fewer rows, then the lower index. For
-// groups of one class each, a class's counts in two folds then differ by at most its largest
-// group; a fold stays empty only when there are fewer groups than folds, and a class with fewer
-// groups than folds is missing from some folds (TrainLinearSvm refuses that; GroupsPerClass
-// counts them). WOC_CHECKs equal lengths and labels in 0 .. num_classes-1.
-std::vector<int> StratifiedGroupFolds(const std::vector<int>& labels,
-                                      const std::vector<std::string>& groups,
-                                      int num_classes,
-                                      int folds,
-                                      uint64_t seed);
-
-// For each class, the number of distinct groups holding a row of it (a row of group "" counts
-// as a group of its own).
-std::vector<int64_t> GroupsPerClass(const std::vector<int>& labels,
-                                    const std::vector<std::string>& groups,
-                                    int num_classes);
 
 }  // namespace woc

@@ -1,0 +1,100 @@
+// The phases of DepthSegmenter::Segment after the readings are in the vehicle frame: bin them into
+// floor-plane cells (CellGrid::Add), drop the noise cells, label the cells by cluster, gather each
+// cluster's cells and report the clusters that are large enough. They are apart so that each can
+// be tested on its own; this header is private to the runtime (tests name it from src/).
+#pragma once
+
+#include <algorithm>
+#include <cstddef>
+#include <cstdint>
+#include <vector>
+
+#include "woc/runtime/perception/depth_segmentation.h"
+
+namespace woc::segmentation {
+
+// One floor-plane column of the voxel grid.
+struct Cell {
+  uint32_t count = 0;  // Readings in the cell; 0 = untouched this frame.
+  float min_x = 0, max_x = 0, min_y = 0, max_y = 0, min_z = 0, max_z = 0;
+  float min_distance2 = 0;  // Smallest squared floor-plane distance of a reading.
+};
+
+// The voxel grid as floor-plane cells centred on the vehicle origin, each with its occupied height
+// bins. It is reused from frame to frame: GatherClusters and DropNoiseCells empty every cell they
+// let go of, so the grid is empty again after each frame and only touched cells cost time.
+struct CellGrid {
+  CellGrid() = default;
+  // Sized for readings within max_range_m and up to max_height_m (SegmentationOptions::Check
+  // bounds the cell count).
+  explicit CellGrid(const SegmentationOptions& options);
+
+  // Adds one reading (metres, vehicle frame, above the floor and within range and height).
+  // Inline: it runs once per kept pixel.
+  void Add(float x, float y, float z) {
+    const int ix =
+        std::min(static_cast<int>((x + half_extent) * inverse_voxel), cells_per_side - 1);
+    const int iy =
+        std::min(static_cast<int>((y + half_extent) * inverse_voxel), cells_per_side - 1);
+    const uint32_t index = static_cast<uint32_t>(iy) * cells_per_side + ix;
+    Cell& cell = cells[index];
+    const float distance2 = x * x + y * y;
+    if (cell.count == 0) {
+      occupied.push_back(index);
+      cell = Cell{0, x, x, y, y, z, z, distance2};
+    } else {
+      cell.min_x = std::min(cell.min_x, x);
+      cell.max_x = std::max(cell.max_x, x);
+      cell.min_y = std::min(cell.min_y, y);
+      cell.max_y = std::max(cell.max_y, y);
+      cell.min_z = std::min(cell.min_z, z);
+      cell.max_z = std::max(cell.max_z, z);
+      cell.min_distance2 = std::min(cell.min_distance2, distance2);
+    }
+    ++cell.count;
+    const int bin = std::min(static_cast<int>(z * inverse_voxel), z_bins - 1);
+    bins[static_cast<size_t>(index) * words_per_cell + bin / 64] |= uint64_t{1} << (bin % 64);
+  }
+
+  // The floor-plane centre (x, y) of cell `index`, metres.
+  float CentreX(uint32_t index) const;
+  float CentreY(uint32_t index) const;
+  // Occupied height bins (voxels) of cell `index`.
+  size_t Voxels(uint32_t index) const;
+  // Empties cell `index` (readings and bins); it stays in `occupied` until the caller drops it.
+  void Empty(uint32_t index);
+
+  int cells_per_side = 0;
+  int z_bins = 0;
+  int words_per_cell = 0;
+  float voxel = 0;
+  float inverse_voxel = 0;
+  float half_extent = 0;           // Distance from the grid's edge to the vehicle origin.
+  std::vector<Cell> cells;         // Row-major, cells_per_side x cells_per_side.
+  std::vector<uint64_t> bins;      // Occupied height bins, words_per_cell per cell.
+  std::vector<uint32_t> occupied;  // Cells with readings, in the order of their first reading.
+};
+
+// Empties and forgets the occupied cells with fewer than min_cell_readings readings (sensor noise)
+// and returns how many there were; the others keep their order.
+size_t DropNoiseCells(CellGrid& grid, int min_cell_readings);
+
+// Cluster labels of the occupied cells: cells whose centres are closer than cluster_radius_m on
+// the floor plane share a label. Labels count from 0 in the order of each cluster's first cell.
+struct CellLabels {
+  std::vector<int> of_cell;  // Per entry of grid.occupied.
+  int cluster_count = 0;
+};
+CellLabels LabelClusters(const CellGrid& grid, double cluster_radius_m);
+
+// One cluster per label with its box, voxel and reading counts and distance_m (width_m and
+// height_m are left to ReportClusters). Empties the grid for the next frame.
+std::vector<Cluster> GatherClusters(CellGrid& grid, const CellLabels& labels);
+
+// Adds to `result` the clusters with at least min_cluster_points voxels, with their width and
+// height, nearest first, and fills the voxel and cluster counts of its stats.
+void ReportClusters(std::vector<Cluster> clusters,
+                    int min_cluster_points,
+                    SegmentationResult& result);
+
+}  // namespace woc::segmentation

@@ -1,0 +1,207 @@
+// The phases of DepthSegmenter::Segment one by one, on hand-placed readings (the whole
+// segmentation on rendered frames is in depth_segmentation_test.cc).
+#include "perception/depth_segmentation_phases.h"
+
+#include <algorithm>
+#include <cmath>
+#include <gtest/gtest.h>
+#include <numeric>
+#include <random>
+
+namespace woc::segmentation {
+namespace {
+
+SegmentationOptions SmallGrid() {
+  SegmentationOptions options;
+  options.max_range_m = 1.0;
+  options.max_height_m = 7.0;  // 71 height bins: two words per cell.
+  options.voxel_size_m = 0.1;
+  return options;
+}
+
+// The grid index of the cell holding floor-plane point (x, y), by its centre's position.
+uint32_t CellAt(const CellGrid& grid, float x, float y) {
+  for (uint32_t index = 0; index < grid.cells.size(); ++index) {
+    if (std::abs(grid.CentreX(index) - x) < grid.voxel / 2 &&
+        std::abs(grid.CentreY(index) - y) < grid.voxel / 2) {
+      return index;
+    }
+  }
+  ADD_FAILURE() << "no cell at (" << x << ", " << y << ")";
+  return 0;
+}
+
+bool IsEmpty(const CellGrid& grid) {
+  return grid.occupied.empty() &&
+         std::all_of(
+             grid.cells.begin(), grid.cells.end(), [](const Cell& c) { return c.count == 0; }) &&
+         std::all_of(grid.bins.begin(), grid.bins.end(), [](uint64_t word) { return word == 0; });
+}
+
+TEST(CellGridTest, AddPutsEachReadingInItsCellWithExtentDistanceAndHeightBins) {
+  CellGrid grid(SmallGrid());
+  ASSERT_EQ(grid.cells_per_side, 20);
+  ASSERT_EQ(grid.words_per_cell, 2);
+  grid.Add(0.42f, -0.33f, 0.5f);
+  grid.Add(0.48f, -0.31f, 6.55f);  // Same cell, a bin in the second word.
+  grid.Add(0.44f, -0.38f, 0.52f);  // Same cell and height bin as the first.
+  grid.Add(-0.05f, 0.05f, 1.0f);   // Another cell.
+  ASSERT_EQ(grid.occupied.size(), 2u);
+  const uint32_t first = CellAt(grid, 0.45f, -0.35f);
+  EXPECT_EQ(grid.occupied[0], first) << "cells in the order of their first reading";
+  EXPECT_EQ(grid.occupied[1], CellAt(grid, -0.05f, 0.05f));
+  const Cell& cell = grid.cells[first];
+  EXPECT_EQ(cell.count, 3u);
+  EXPECT_FLOAT_EQ(cell.min_x, 0.42f);
+  EXPECT_FLOAT_EQ(cell.max_x, 0.48f);
+  EXPECT_FLOAT_EQ(cell.min_y, -0.38f);
+  EXPECT_FLOAT_EQ(cell.max_y, -0.31f);
+  EXPECT_FLOAT_EQ(cell.min_z, 0.5f);
+  EXPECT_FLOAT_EQ(cell.max_z, 6.55f);
+  EXPECT_FLOAT_EQ(cell.min_distance2, 0.42f * 0.42f + 0.33f * 0.33f);
+  EXPECT_EQ(grid.Voxels(first), 2u) << "two distinct height bins";
+  EXPECT_EQ(grid.Voxels(grid.occupied[1]), 1u);
+}
+
+TEST(CellGridTest, ReadingsAtTheEdgeOfRangeAndHeightStayInTheGrid) {
+  CellGrid grid(SmallGrid());
+  grid.Add(1.0f, 1.0f, 7.0f);  // The far corner at the top: clamped into the last cell.
+  ASSERT_EQ(grid.occupied.size(), 1u);
+  EXPECT_EQ(grid.occupied[0], grid.cells.size() - 1);
+  EXPECT_EQ(grid.Voxels(grid.occupied[0]), 1u);
+  grid.Add(-1.0f, -1.0f, 0.06f);
+  EXPECT_EQ(grid.occupied[1], 0u);
+}
+
+TEST(DropNoiseCellsTest, EmptiesAndForgetsCellsWithTooFewReadingsKeepingTheOrderOfTheRest) {
+  CellGrid grid(SmallGrid());
+  const float xs[] = {-0.55f, -0.25f, 0.05f, 0.35f, 0.65f};
+  const int readings[] = {5, 1, 4, 6, 2};
+  for (int c = 0; c < 5; ++c) {
+    for (int r = 0; r < readings[c]; ++r) grid.Add(xs[c], 0.05f, 0.1f + 0.1f * r);
+  }
+  const std::vector<uint32_t> before = grid.occupied;
+  EXPECT_EQ(DropNoiseCells(grid, 4), 2u);
+  EXPECT_EQ(grid.occupied, (std::vector<uint32_t>{before[0], before[2], before[3]}));
+  for (const int dropped : {1, 4}) {
+    EXPECT_EQ(grid.cells[before[dropped]].count, 0u);
+    EXPECT_EQ(grid.Voxels(before[dropped]), 0u);
+  }
+  EXPECT_EQ(grid.cells[before[2]].count, 4u);
+  EXPECT_EQ(DropNoiseCells(grid, 1), 0u);
+}
+
+// Labels by brute force: union of every pair of cells closer than the radius, then numbered in
+// the order of each group's first cell.
+std::vector<int> BruteForceLabels(const CellGrid& grid, double radius_m) {
+  const size_t n = grid.occupied.size();
+  std::vector<size_t> parent(n);
+  std::iota(parent.begin(), parent.end(), 0);
+  const auto root = [&](size_t i) {
+    while (parent[i] != i) i = parent[i];
+    return i;
+  };
+  const float radius2 = static_cast<float>(radius_m * radius_m);
+  for (size_t i = 0; i < n; ++i) {
+    for (size_t j = i + 1; j < n; ++j) {
+      const float dx = grid.CentreX(grid.occupied[i]) - grid.CentreX(grid.occupied[j]);
+      const float dy = grid.CentreY(grid.occupied[i]) - grid.CentreY(grid.occupied[j]);
+      if (dx * dx + dy * dy < radius2) parent[root(i)] = root(j);
+    }
+  }
+  std::vector<int> label_of_root(n, -1), labels(n);
+  int next = 0;
+  for (size_t i = 0; i < n; ++i) {
+    int& label = label_of_root[root(i)];
+    if (label < 0) label = next++;
+    labels[i] = label;
+  }
+  return labels;
+}
+
+TEST(LabelClustersTest, JoinsChainsOfCellsCloserThanTheRadiusAndSeparatesTheRest) {
+  CellGrid grid(SmallGrid());
+  // A chain 0.2 m a step (its ends 0.4 m apart), then a cell 0.5 m beyond its end.
+  for (const float x : {-0.75f, -0.55f, -0.35f, 0.15f}) grid.Add(x, 0.05f, 1.0f);
+  const CellLabels joined = LabelClusters(grid, 0.25);
+  EXPECT_EQ(joined.cluster_count, 2);
+  EXPECT_EQ(joined.of_cell, (std::vector<int>{0, 0, 0, 1}));
+  const CellLabels apart = LabelClusters(grid, 0.15);
+  EXPECT_EQ(apart.cluster_count, 4);
+  EXPECT_EQ(apart.of_cell, (std::vector<int>{0, 1, 2, 3}));
+  const CellLabels all = LabelClusters(grid, 0.55);
+  EXPECT_EQ(all.cluster_count, 1);
+  EXPECT_TRUE(LabelClusters(CellGrid(SmallGrid()), 0.5).of_cell.empty());
+}
+
+TEST(LabelClustersTest, AgreesWithBruteForceOnRandomCells) {
+  SegmentationOptions options;  // The default 0.05 m grid over 5 m.
+  std::mt19937 random(7);
+  std::uniform_real_distribution<float> position(-4.9f, 4.9f);
+  for (int trial = 0; trial < 5; ++trial) {
+    CellGrid grid(options);
+    for (int i = 0; i < 400; ++i) grid.Add(position(random), position(random), 1.0f);
+    const CellLabels labels = LabelClusters(grid, options.cluster_radius_m);
+    const std::vector<int> expected = BruteForceLabels(grid, options.cluster_radius_m);
+    EXPECT_EQ(labels.of_cell, expected) << "trial " << trial;
+    EXPECT_EQ(labels.cluster_count, *std::max_element(expected.begin(), expected.end()) + 1);
+  }
+}
+
+TEST(GatherClustersTest, SumsEachClustersCellsAndEmptiesTheGrid) {
+  CellGrid grid(SmallGrid());
+  grid.Add(0.31f, 0.12f, 0.4f);   // Cell A, cluster 0.
+  grid.Add(0.35f, 0.18f, 1.45f);  // Cell A.
+  grid.Add(-0.52f, 0.6f, 0.2f);   // Cell B, cluster 1.
+  grid.Add(0.45f, 0.25f, 2.0f);   // Cell C, cluster 0.
+  CellLabels labels;
+  labels.of_cell = {0, 1, 0};
+  labels.cluster_count = 2;
+  const std::vector<Cluster> clusters = GatherClusters(grid, labels);
+  ASSERT_EQ(clusters.size(), 2u);
+  const Cluster& a = clusters[0];
+  EXPECT_EQ(a.raw_point_count, 3u);
+  EXPECT_EQ(a.point_count, 3u);
+  EXPECT_DOUBLE_EQ(a.box.min.x(), 0.31f);
+  EXPECT_DOUBLE_EQ(a.box.min.y(), 0.12f);
+  EXPECT_DOUBLE_EQ(a.box.min.z(), 0.4f);
+  EXPECT_DOUBLE_EQ(a.box.max.x(), 0.45f);
+  EXPECT_DOUBLE_EQ(a.box.max.y(), 0.25f);
+  EXPECT_DOUBLE_EQ(a.box.max.z(), 2.0f);
+  EXPECT_DOUBLE_EQ(a.distance_m, std::sqrt(static_cast<double>(0.31f * 0.31f + 0.12f * 0.12f)));
+  EXPECT_EQ(clusters[1].raw_point_count, 1u);
+  EXPECT_DOUBLE_EQ(clusters[1].distance_m,
+                   std::sqrt(static_cast<double>(0.52f * 0.52f + 0.6f * 0.6f)));
+  EXPECT_TRUE(IsEmpty(grid)) << "the next frame starts from an empty grid";
+}
+
+Cluster ClusterAt(double distance_m, size_t voxels, Eigen::Vector3d min, Eigen::Vector3d max) {
+  Cluster cluster;
+  cluster.distance_m = distance_m;
+  cluster.point_count = voxels;
+  cluster.box.min = min;
+  cluster.box.max = max;
+  return cluster;
+}
+
+TEST(ReportClustersTest, KeepsLargeEnoughClustersNearestFirstWithWidthAndHeight) {
+  std::vector<Cluster> clusters;
+  clusters.push_back(ClusterAt(3.0, 40, {2.9, -0.2, 0.06}, {3.4, 0.1, 1.7}));
+  clusters.push_back(ClusterAt(1.0, 9, {1.0, 0.0, 0.06}, {1.1, 0.1, 0.3}));  // Too small.
+  clusters.push_back(ClusterAt(2.0, 10, {2.0, 1.0, 0.1}, {2.2, 1.8, 0.9}));
+  SegmentationResult result;
+  ReportClusters(clusters, 10, result);
+  ASSERT_EQ(result.clusters.size(), 2u);
+  EXPECT_EQ(result.clusters[0].distance_m, 2.0);
+  EXPECT_NEAR(result.clusters[0].width_m, 0.8, 1e-12) << "the larger of the x and y extents";
+  EXPECT_EQ(result.clusters[0].height_m, 0.9);
+  EXPECT_EQ(result.clusters[1].distance_m, 3.0);
+  EXPECT_NEAR(result.clusters[1].width_m, 0.5, 1e-12);
+  EXPECT_EQ(result.clusters[1].height_m, 1.7);
+  EXPECT_EQ(result.stats.voxels, 59u) << "voxels of every cluster, the dropped one too";
+  EXPECT_EQ(result.stats.small_clusters, 1u);
+  EXPECT_EQ(result.stats.clusters, 2u);
+}
+
+}  // namespace
+}  // namespace woc::segmentation
