@@ -67,6 +67,17 @@ TEST(OutputFolderTest, RerunRemovesOnlyItsOwnStaleFiles) {
   EXPECT_FALSE(fs::exists(dir / "other" / "x"));
 }
 
+// A listed file whose folder has since become a link to somewhere else is not followed there.
+TEST(OutputFolderTest, StaleFilesBehindALinkedFolderStay) {
+  testing::TemporaryDirectory dir;
+  RunCommand(dir / "out", {"a.json", "frames/1.json"});
+  fs::remove_all(dir / "out" / "frames");
+  testing::WriteTextFile(dir / "elsewhere" / "1.json", "not woc's");
+  fs::create_directory_symlink(dir / "elsewhere", dir / "out" / "frames");
+  RunCommand(dir / "out", {"a.json"});
+  EXPECT_EQ(ReadFile(dir / "elsewhere" / "1.json"), "not woc's");
+}
+
 // A name that is not UTF-8 is listed byte for byte, so its rerun still knows it.
 TEST(OutputFolderTest, ListsNamesThatAreNotUtf8) {
   testing::TemporaryDirectory dir;

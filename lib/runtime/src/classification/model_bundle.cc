@@ -5,6 +5,7 @@
 #include <cstring>
 #include <fstream>
 #include <sstream>
+#include <utility>
 
 #include "woc/internal/json_object_reader.h"
 #include "woc/runtime/base/build_info.h"
@@ -276,12 +277,9 @@ SerializedModelBundle SerializeModelBundle(const ModelBundle& bundle) {
   return serialized;
 }
 
-ModelBundle ParseModelBundle(std::string_view manifest_text, std::string_view weights,
-                             const std::filesystem::path& folder) {
-  const std::string manifest_file = (folder / ModelBundle::kManifestFileName).string();
-  const nlohmann::json root = ParseJson(manifest_text, {manifest_file});
-  // Open to keys this woc does not know: a newer woc may add provenance to a bundle.
-  const internal::ObjectReader reader(root, {manifest_file});
+namespace {
+
+void CheckFormat(const internal::ObjectReader& reader) {
   if (const std::string format = reader.String("format", true); format != kFormatName) {
     reader.Fail("format", ExpectedFound(std::string("'") + kFormatName + "'", "'" + format + "'"));
   }
@@ -291,14 +289,23 @@ ModelBundle ParseModelBundle(std::string_view manifest_text, std::string_view we
                                                     " (this woc reads only that version)",
                                                 std::to_string(version)));
   }
+}
+
+std::vector<std::string> ReadClassNames(const internal::ObjectReader& reader) {
   std::vector<std::string> class_names;
   for (const nlohmann::json& name : reader.Array("classes")) {
     if (!name.is_string()) reader.Fail("classes", ExpectedFound("class names", DescribeJson(name)));
     class_names.push_back(name.get<std::string>());
   }
+  return class_names;
+}
 
-  // The weights file first: a file that is not the one the manifest names is refused before
-  // anything in it is believed.
+// Checks that `weights` are the file the manifest names (name, SHA-256, size) before anything
+// in them is believed; returns the weights file's path for messages and their SHA-256.
+std::pair<std::string, std::string> VerifyWeights(const internal::ObjectReader& reader,
+                                                  std::string_view weights,
+                                                  const std::filesystem::path& folder,
+                                                  const std::string& manifest_file) {
   const internal::ObjectReader weights_entry = reader.Object("weights");
   const std::string weights_name = weights_entry.String("file", true);
   if (!IsFileNameInsideBundle(weights_name)) {
@@ -320,19 +327,23 @@ ModelBundle ParseModelBundle(std::string_view manifest_text, std::string_view we
   const int64_t weights_bytes = weights_entry.Integer("bytes");
   CheckEqual(reader, "weights.bytes", std::to_string(weights_bytes), std::to_string(weights.size()),
              weights_file);
+  return {weights_file, actual_sha};
+}
 
-  ModelBundle bundle;
-  bundle.weights_sha256 = actual_sha;
-  bundle.classifier = DecodeLinearWeights(weights, class_names, weights_file);
-  const LinearClassifier& classifier = bundle.classifier;
-
+// The manifest's description of the classifier must match the weights it came with.
+void CheckClassifierMatches(const internal::ObjectReader& reader,
+                            const LinearClassifier& classifier, const std::string& weights_file) {
   CheckEqual(reader, "scheme", reader.String("scheme", true),
              std::string(ToString(classifier.scheme())), weights_file);
   CheckEqual(reader, "normalization", reader.String("normalization", true),
              std::string(ToString(classifier.normalizer().method())), weights_file);
   CheckEqual(reader, "probability", reader.Boolean("probability") ? "true" : "false",
              classifier.has_probabilities() ? "true" : "false", weights_file);
+}
 
+// The features the bundle was trained on ("feature"), with their int8 ranges where there are.
+void ReadFeature(const internal::ObjectReader& reader, const std::string& weights_file,
+                 ModelBundle& bundle) {
   const internal::ObjectReader feature = reader.Object("feature");
   bundle.feature.model_name = feature.String("model_name", true);
   bundle.feature.model_sha256 = feature.String("model_sha256", true);
@@ -340,7 +351,7 @@ ModelBundle ParseModelBundle(std::string_view manifest_text, std::string_view we
   bundle.feature.preprocessing = feature.String("preprocessing", true);
   const int64_t dimension = feature.Integer("dimension");
   CheckEqual(reader, "feature.dimension", std::to_string(dimension),
-             std::to_string(classifier.dimension()), weights_file);
+             std::to_string(bundle.classifier.dimension()), weights_file);
   bundle.feature.dimension = static_cast<int>(dimension);
   if (!bundle.feature.model_sha256.empty() && !IsSha256Hex(bundle.feature.model_sha256)) {
     reader.Fail("feature.model_sha256",
@@ -353,25 +364,50 @@ ModelBundle ParseModelBundle(std::string_view manifest_text, std::string_view we
     bundle.feature_int8 = Int8CalibrationFromJson(feature.Required("int8_calibration"), int8_where);
   }
   CheckInt8Identity(bundle.feature.preprocessing, bundle.feature_int8, int8_where);
+}
 
-  if (reader.Has("binary_classifiers")) {
-    const nlohmann::json& listed = reader.Required("binary_classifiers");
-    const auto problems = classifier.binary_problems();
-    if (!listed.is_array() || listed.size() != problems.size()) {
-      reader.Fail("binary_classifiers",
-                  ExpectedFound(std::to_string(problems.size()) + " pairs (the weights')",
-                                DescribeJson(listed)));
-    }
-    for (size_t i = 0; i < problems.size(); ++i) {
-      const nlohmann::json expected = {
-          class_names[problems[i].positive],
-          problems[i].negative < 0 ? std::string("rest") : class_names[problems[i].negative]};
-      if (listed[i] != expected) {
-        reader.Fail("binary_classifiers[" + std::to_string(i) + "]",
-                    ExpectedFound(DescribeJson(expected), DescribeJson(listed[i])));
-      }
+// "binary_classifiers", where present, must list the weights' pairs of classes in their order.
+void CheckBinaryClassifiers(const internal::ObjectReader& reader,
+                            const LinearClassifier& classifier,
+                            const std::vector<std::string>& class_names) {
+  if (!reader.Has("binary_classifiers")) return;
+  const nlohmann::json& listed = reader.Required("binary_classifiers");
+  const auto problems = classifier.binary_problems();
+  if (!listed.is_array() || listed.size() != problems.size()) {
+    reader.Fail("binary_classifiers",
+                ExpectedFound(std::to_string(problems.size()) + " pairs (the weights')",
+                              DescribeJson(listed)));
+  }
+  for (size_t i = 0; i < problems.size(); ++i) {
+    const nlohmann::json expected = {
+        class_names[problems[i].positive],
+        problems[i].negative < 0 ? std::string("rest") : class_names[problems[i].negative]};
+    if (listed[i] != expected) {
+      reader.Fail("binary_classifiers[" + std::to_string(i) + "]",
+                  ExpectedFound(DescribeJson(expected), DescribeJson(listed[i])));
     }
   }
+}
+
+}  // namespace
+
+ModelBundle ParseModelBundle(std::string_view manifest_text, std::string_view weights,
+                             const std::filesystem::path& folder) {
+  const std::string manifest_file = (folder / ModelBundle::kManifestFileName).string();
+  const nlohmann::json root = ParseJson(manifest_text, {manifest_file});
+  // Open to keys this woc does not know: a newer woc may add provenance to a bundle.
+  const internal::ObjectReader reader(root, {manifest_file});
+  CheckFormat(reader);
+  const std::vector<std::string> class_names = ReadClassNames(reader);
+  const auto [weights_file, weights_sha256] =
+      VerifyWeights(reader, weights, folder, manifest_file);
+
+  ModelBundle bundle;
+  bundle.weights_sha256 = weights_sha256;
+  bundle.classifier = DecodeLinearWeights(weights, class_names, weights_file);
+  CheckClassifierMatches(reader, bundle.classifier, weights_file);
+  ReadFeature(reader, weights_file, bundle);
+  CheckBinaryClassifiers(reader, bundle.classifier, class_names);
   bundle.size_table = SizeTable::FromJson(reader.Required("size_table"), manifest_file);
   if (reader.Has("training")) bundle.training = reader.Required("training");
   if (reader.Has("created_by")) {

@@ -89,6 +89,9 @@ void RemoveOwnFile(const fs::path& root, const std::string& relative) {
   const fs::path path = root / relative;
   const fs::file_status status = fs::symlink_status(path, error);
   if (error || !fs::exists(status) || fs::is_directory(status)) return;
+  // A listed name whose folder is now a link elsewhere must not reach outside the output folder.
+  const fs::path parent = fs::weakly_canonical(path.parent_path(), error);
+  if (error || !IsWithin(parent, fs::weakly_canonical(root, error)) || error) return;
   fs::remove(path, error);
   for (fs::path folder = path.parent_path(); IsWithin(folder, root) && folder != root;
        folder = folder.parent_path()) {
