@@ -26,6 +26,8 @@ woc_add_test(runtime/base/file_reading_test SOURCES runtime/base/file_reading_te
 woc_add_test(runtime/perception/size_filter_test SOURCES runtime/perception/size_filter_test.cc LIBS woc::runtime)
 woc_add_test(runtime/geometry/camera_test SOURCES runtime/geometry/camera_test.cc LIBS woc::runtime)
 woc_add_test(runtime/geometry/ground_plane_test SOURCES runtime/geometry/ground_plane_test.cc LIBS woc::runtime)
+woc_add_test(runtime/geometry/footprint_test SOURCES runtime/geometry/footprint_test.cc
+             LIBS woc::runtime)
 woc_add_test(runtime/geometry/roi_test SOURCES runtime/geometry/roi_test.cc LIBS woc::runtime)
 woc_add_test(runtime/classification/linear_classifier_test SOURCES runtime/classification/linear_classifier_test.cc LIBS woc::runtime)
 woc_add_test(runtime/classification/model_bundle_test SOURCES runtime/classification/model_bundle_test.cc LIBS woc::runtime)
@@ -162,6 +164,8 @@ woc_add_test(apps/train_eval_export_test SOURCES apps/train_eval_export_test.cc 
 woc_add_test(apps/detect_command_test SOURCES apps/detect_command_test.cc
              LIBS woc::toolkit woc_test_networks)
 woc_add_test(apps/track_command_test SOURCES apps/track_command_test.cc LIBS woc::toolkit)
+woc_add_test(apps/calibrate_command_test SOURCES apps/calibrate_command_test.cc
+             LIBS woc::toolkit)
 woc_add_test(apps/demo_reproduce_command_test SOURCES apps/demo_reproduce_command_test.cc
              LIBS woc::toolkit)
 woc_add_test(apps/non_utf8_paths_test SOURCES apps/non_utf8_paths_test.cc LIBS woc::toolkit)

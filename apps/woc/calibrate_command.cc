@@ -1,4 +1,4 @@
-// woc calibrate: the teach-in of the ground plane on frames of empty floor.
+// woc calibrate: the teach-in of the floor and the vehicle frame from a few ordinary frames.
 #include "command.h"
 #include "option_checks.h"
 
@@ -14,7 +14,8 @@ class CalibrateCommand : public Command {
     app.add_option("recording", recording_, "Recording folder (TUM layout with calibration.json)")
         ->required()
         ->check(CLI::ExistingDirectory);
-    app.add_option("--frames", options_.frames, "Frames of empty floor to use")
+    app.add_option(
+           "--frames", options_.frames, "Frames to use (the floor in view; no empty floor needed)")
         ->check(AtLeast(1, "a frame count"))
         ->capture_default_str();
     app.add_option("--first-frame", options_.first_frame, "Index of the first of those frames")
@@ -44,8 +45,35 @@ class CalibrateCommand : public Command {
         ->capture_default_str();
     app.add_option("--min-inlier-share",
                    options_.ransac.min_inlier_share,
-                   "RANSAC: fail when the plane explains a smaller share of the points")
+                   "Smallest share of the points a plane must explain to be the floor")
         ->check(Between(0, 1, "a share"))
+        ->capture_default_str();
+    app.add_option("--max-planes", options_.max_planes, "Planes to find and judge, at most")
+        ->check(Between(1, 100, "a plane count"))
+        ->capture_default_str();
+    app.add_option(
+           "--min-height", options_.min_height_m, "Lowest camera height above the floor (m)")
+        ->check(Above(0, "a height in metres"))
+        ->capture_default_str();
+    app.add_option(
+           "--max-height", options_.max_height_m, "Highest camera height above the floor (m)")
+        ->check(Above(0, "a height in metres"))
+        ->capture_default_str();
+    app.add_option("--min-pitch",
+                   options_.min_pitch_deg,
+                   "Lowest pitch of the optical axis, degrees (negative: looking down)")
+        ->check(Between(-90, 90, "an angle in degrees"))
+        ->capture_default_str();
+    app.add_option("--max-pitch", options_.max_pitch_deg, "Highest pitch of the optical axis (deg)")
+        ->check(Between(-90, 90, "an angle in degrees"))
+        ->capture_default_str();
+    app.add_option("--max-roll", options_.max_roll_deg, "Largest sideways lean of the floor (deg)")
+        ->check(Between(0, 180, "an angle in degrees"))
+        ->capture_default_str();
+    app.add_option("--max-step",
+                   options_.max_step_m,
+                   "A plane this far above a parallel lower one is a desk top, not the floor (m)")
+        ->check(Above(0, "a height in metres"))
         ->capture_default_str();
     app.add_option("--seed", options_.ransac.seed, "RANSAC: random seed")->capture_default_str();
   }

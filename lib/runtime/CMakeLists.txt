@@ -26,6 +26,7 @@ add_library(woc_runtime SHARED
   src/base/threading.cc
   # geometry/: the camera, the floor plane, boxes into the image
   src/geometry/camera.cc
+  src/geometry/footprint.cc
   src/geometry/ground_plane.cc
   src/geometry/roi.cc
   # perception/: obstacles from depth, plausible sizes, the per-frame pipeline, tracks

@@ -245,7 +245,7 @@ TEST(TrainEvalExportTest, OutputFoldersKeepTheUsersFiles) {
   testing::WriteTextFile(dir / "home" / "sub" / "data.txt", "mine");
   auto result = train(dir / "home");
   EXPECT_EQ(result.exit_code, 2) << result.err;
-  for (const std::string part : {(dir / "home").string(), std::string("--out"),
+  for (const std::string& part : {(dir / "home").string(), std::string("--out"),
                                  std::string("notes.txt"), std::string("sub/data.txt"),
                                  std::string("--force")}) {
     EXPECT_NE(result.err.find(part), std::string::npos) << part << " in " << result.err;

@@ -145,6 +145,29 @@ TEST(CameraTest, CalibrationJsonRoundTrips) {
       1e-15);
 }
 
+// What a user knows before the teach-in: intrinsics, no vehicle frame. It loads, is written
+// back without a vehicle frame, and fails Check() (what the depth stage and SaveCalibration call)
+// with a message that says to run the teach-in; a ground plane without a vehicle frame is refused.
+TEST(CameraTest, IntrinsicsOnlyCalibrationLoadsButHasNoVehicleFrame) {
+  nlohmann::json json = LevelCalibration().ToJson();
+  json.erase("vehicle_from_camera");
+  const Calibration loaded = ParseCalibration(json.dump(), "calibration.json");
+  EXPECT_FALSE(loaded.has_vehicle_frame);
+  EXPECT_EQ(loaded.depth.fx, 500);
+  EXPECT_FALSE(loaded.ToJson().contains("vehicle_from_camera"));
+  EXPECT_NO_THROW(loaded.CheckIntrinsics("calibration.json"));
+  EXPECT_EQ(testing::ErrorMessage([&] { loaded.Check("calibration.json"); }),
+            "calibration.json: vehicle_from_camera: expected a vehicle frame (run `woc calibrate` "
+            "on the recording to find the floor and write it), found intrinsics only");
+  EXPECT_TRUE(LevelCalibration().has_vehicle_frame);
+  EXPECT_TRUE(ParseCalibration(LevelCalibration().ToJson().dump(), "c").has_vehicle_frame);
+
+  json["ground_plane"] = {{"normal", {0, -1, 0}}, {"offset_m", 1.2}};
+  EXPECT_EQ(testing::ErrorMessage([&] { ParseCalibration(json.dump(), "calibration.json"); }),
+            "calibration.json: vehicle_from_camera: expected a vehicle_from_camera with the ground "
+            "plane it defines, found a ground plane without one");
+}
+
 TEST(CameraTest, BadCalibrationsNameTheFileAndKey) {
   testing::TemporaryDirectory dir;
   const auto path = dir / "calibration.json";

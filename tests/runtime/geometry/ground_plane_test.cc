@@ -4,6 +4,8 @@
 #include <gtest/gtest.h>
 #include <random>
 
+#include "error_message.h"
+
 #include "woc/runtime/base/error.h"
 
 namespace woc {
@@ -83,6 +85,36 @@ TEST(GroundPlaneTest, RefusesTooFewPointsAndTooSmallInlierShare) {
   } catch (const InputError& error) {
     EXPECT_EQ(error.context().record, "inlier_threshold_m");
   }
+}
+
+// A wall explaining most points, a floor explaining 6 %, and scattered readings: the wall comes
+// out first, then the floor with its share of all the points, and the scatter forms no plane.
+TEST(GroundPlaneTest, FindPlanesTakesOutTheLargestPlaneThenTheNext) {
+  const Eigen::Vector3d wall_normal(0, 0, -1), floor_normal = Eigen::Vector3d(0, -0.94, -0.34);
+  std::vector<Eigen::Vector3f> points = NoisyPlane(wall_normal, 3.0, 6000, 0, 0.005, 11);
+  const auto floor = NoisyPlane(floor_normal.normalized(), 1.4, 600, 3400, 0.005, 12);
+  points.insert(points.end(), floor.begin(), floor.end());
+  PlaneSearchOptions options;
+  options.ransac.iterations = 5000;  // Uniform samples hit the floor rarely; many are needed.
+  options.sample_window = 0;
+  const std::vector<PlaneFit> planes = FindPlanes(points, options);
+  ASSERT_EQ(planes.size(), 2u);
+  EXPECT_GT(planes[0].plane.normal.dot(wall_normal), std::cos(0.5 * 3.14159265 / 180));
+  EXPECT_NEAR(planes[0].plane.offset_m, 3.0, 0.01);
+  EXPECT_GT(planes[1].plane.normal.dot(floor_normal.normalized()), std::cos(1 * 3.14159265 / 180));
+  EXPECT_NEAR(planes[1].plane.offset_m, 1.4, 0.01);
+  EXPECT_GE(planes[1].inliers, 570u);  // Most of the 600, a few scattered ones besides.
+  EXPECT_LT(planes[1].inliers, 700u);
+  EXPECT_NEAR(planes[1].inlier_share, static_cast<double>(planes[1].inliers) / 10000, 1e-12);
+
+  options.max_planes = 1;
+  EXPECT_EQ(FindPlanes(points, options).size(), 1u);
+  options.min_plane_share = 0.7;  // Not even the wall.
+  EXPECT_TRUE(FindPlanes(points, options).empty());
+  options.min_plane_share = 0;
+  EXPECT_EQ(testing::ErrorMessage([&] { options.Check(); }),
+            "min_plane_share: expected a share in (0, 1], found 0");
+  EXPECT_THROW(FindPlanes({Eigen::Vector3f(0, 0, 1)}, PlaneSearchOptions()), InputError);
 }
 
 TEST(GroundPlaneTest, StatusStringsRoundTripAndJudgeUsesTheThresholds) {

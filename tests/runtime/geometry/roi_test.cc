@@ -1,5 +1,6 @@
 #include "woc/runtime/geometry/roi.h"
 
+#include <cmath>
 #include <gtest/gtest.h>
 
 namespace woc {
@@ -33,6 +34,34 @@ TEST(RoiTest, BoxInViewGivesTheBoundingWindowOfItsCorners) {
   EXPECT_NEAR(roi.unclipped.height, 250.0, 1e-9);
   // Pixels 270 .. 370 and 115 .. 365 (pixel i covers [i - 0.5, i + 0.5)).
   EXPECT_EQ(roi.rect, cv::Rect(270, 115, 101, 251));
+}
+
+TEST(RoiTest, FootprintBoxesProjectTheirOwnCorners) {
+  const Calibration calibration = LevelCalibration();
+  // Unturned, the footprint's box is the axis-aligned box above.
+  Footprint footprint;
+  footprint.center = Eigen::Vector2d(4.5, 0);
+  footprint.long_side_m = 1.0;
+  footprint.short_side_m = 0.8;
+  const Roi straight = ProjectFootprintToRgb(footprint, 0, 2, calibration);
+  EXPECT_EQ(straight.rect, cv::Rect(270, 115, 101, 251));
+  // Turned by 45 deg about the same centre, corner (a, b) along and across the long side is at
+  // x = 4.5 + (a - b) / sqrt 2, y = (a + b) / sqrt 2. The window's left edge (vehicle +y) is the
+  // corner with the largest y / x, (0.5, 0.4): y = 0.9 / sqrt 2, x = 4.5 + 0.1 / sqrt 2; its
+  // right edge the opposite corner (-0.5, -0.4): y = -0.9 / sqrt 2, x = 4.5 - 0.1 / sqrt 2.
+  footprint.yaw_rad = std::atan(1.0);
+  const Roi turned = ProjectFootprintToRgb(footprint, 0, 2, calibration);
+  ASSERT_TRUE(turned.visible);
+  const double side_y = 0.9 / std::sqrt(2.0), offset_x = 0.1 / std::sqrt(2.0);
+  EXPECT_NEAR(turned.unclipped.x, 319.5 - 500 * side_y / (4.5 + offset_x), 1e-9);
+  EXPECT_NEAR(
+      turned.unclipped.x + turned.unclipped.width, 319.5 + 500 * side_y / (4.5 - offset_x), 1e-9);
+  const Box3d axis_aligned{Eigen::Vector3d(4.5 - side_y, -side_y, 0),
+                           Eigen::Vector3d(4.5 + side_y, side_y, 2)};
+  const Roi loose = ProjectBoxToRgb(axis_aligned, calibration);
+  // The axis-aligned box around it reaches the same y nearer the camera, so it is wider.
+  EXPECT_LT(loose.unclipped.x, turned.unclipped.x - 5);
+  EXPECT_TRUE((turned.rect & loose.rect) == turned.rect);
 }
 
 TEST(RoiTest, BoxesAtTheBorderAreClippedAndFlagged) {

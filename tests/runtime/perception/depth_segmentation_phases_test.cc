@@ -173,14 +173,48 @@ TEST(GatherClustersTest, SumsEachClustersCellsAndEmptiesTheGrid) {
   EXPECT_DOUBLE_EQ(clusters[1].distance_m,
                    std::sqrt(static_cast<double>(0.52f * 0.52f + 0.6f * 0.6f)));
   EXPECT_TRUE(IsEmpty(grid)) << "the next frame starts from an empty grid";
+  // Cluster 0's footprint holds its readings, which lie nearly on a line 0.19 m long; a cell's
+  // outline adds a fraction of a cell.
+  const Footprint& f = a.footprint;
+  const Eigen::Vector2d along(std::cos(f.yaw_rad), std::sin(f.yaw_rad));
+  for (const Eigen::Vector2d& p : {Eigen::Vector2d(0.31f, 0.12f),
+                                  Eigen::Vector2d(0.35f, 0.18f),
+                                  Eigen::Vector2d(0.45f, 0.25f)}) {
+    const Eigen::Vector2d d = p - f.center;
+    EXPECT_LE(std::abs(d.dot(along)), f.long_side_m / 2 + 1e-6);
+    EXPECT_LE(std::abs(d.x() * -along.y() + d.y() * along.x()), f.short_side_m / 2 + 1e-6);
+  }
+  const double length = std::hypot(0.45 - 0.31, 0.25 - 0.12);
+  EXPECT_GE(f.long_side_m, length - 1e-6);
+  EXPECT_LE(f.long_side_m, length + 0.02);
+  EXPECT_LE(f.short_side_m, 0.03);
+  EXPECT_EQ(clusters[1].footprint.long_side_m, 0) << "one reading";
 }
 
+TEST(CellTest, OutlineIsTheOctagonAroundTheReadings) {
+  CellGrid grid(SmallGrid());
+  // Three readings of one cell on a line at 45 deg: the box's corners off the line are cut.
+  for (const float t : {0.0f, 0.01f, 0.02f}) grid.Add(0.31f + t, 0.11f + t, 1.0f);
+  std::vector<cv::Point2f> outline;
+  grid.cells[grid.occupied[0]].AppendOutline(outline);
+  ASSERT_EQ(outline.size(), 8u);
+  for (const cv::Point2f& p : outline) {
+    EXPECT_NEAR(p.x - p.y, 0.2f, 1e-6) << p.x << ", " << p.y << " on the readings' line";
+    EXPECT_GE(p.x, 0.31f - 1e-6);
+    EXPECT_LE(p.x, 0.33f + 1e-6);
+  }
+}
+
+// A cluster whose footprint (turned, longer than the box's sides) gives its width.
 Cluster ClusterAt(double distance_m, size_t voxels, Eigen::Vector3d min, Eigen::Vector3d max) {
   Cluster cluster;
   cluster.distance_m = distance_m;
   cluster.point_count = voxels;
   cluster.box.min = min;
   cluster.box.max = max;
+  const Eigen::Vector3d size = max - min;
+  cluster.footprint.long_side_m = std::hypot(size.x(), size.y());
+  cluster.footprint.short_side_m = 0.01;
   return cluster;
 }
 
@@ -193,10 +227,11 @@ TEST(ReportClustersTest, KeepsLargeEnoughClustersNearestFirstWithWidthAndHeight)
   ReportClusters(clusters, 10, result);
   ASSERT_EQ(result.clusters.size(), 2u);
   EXPECT_EQ(result.clusters[0].distance_m, 2.0);
-  EXPECT_NEAR(result.clusters[0].width_m, 0.8, 1e-12) << "the larger of the x and y extents";
+  EXPECT_NEAR(result.clusters[0].width_m, std::hypot(0.2, 0.8), 1e-12)
+      << "the footprint's long side, not the box's larger extent";
   EXPECT_EQ(result.clusters[0].height_m, 0.9);
   EXPECT_EQ(result.clusters[1].distance_m, 3.0);
-  EXPECT_NEAR(result.clusters[1].width_m, 0.5, 1e-12);
+  EXPECT_NEAR(result.clusters[1].width_m, std::hypot(0.5, 0.3), 1e-12);
   EXPECT_EQ(result.clusters[1].height_m, 1.7);
   EXPECT_EQ(result.stats.voxels, 59u) << "voxels of every cluster, the dropped one too";
   EXPECT_EQ(result.stats.small_clusters, 1u);

@@ -18,6 +18,7 @@
 
 #include "woc/runtime/base/error.h"
 #include "woc/runtime/geometry/roi.h"
+#include "woc/runtime/perception/size_filter.h"
 #include "woc/synthetic/synthetic_scene.h"
 
 namespace woc {
@@ -54,7 +55,8 @@ Box3d Expanded(Box3d box, double margin) {
 
 // The segmentation written the plain, slow way from the segmenter's kept readings: floor-plane
 // cells in a map, the noise cells dropped, every pair of cells whose centres are closer than the
-// radius joined, each cluster's extent, readings, voxels and nearest reading counted directly.
+// radius joined, each cluster's extent, readings, voxels and nearest reading counted directly,
+// its footprint fitted to all its readings.
 std::vector<Cluster> ReferenceClusters(const std::vector<Eigen::Vector3f>& points,
                                        const SegmentationOptions& options) {
   const int n = 2 * static_cast<int>(std::ceil(options.max_range_m / options.voxel_size_m));
@@ -95,8 +97,10 @@ std::vector<Cluster> ReferenceClusters(const std::vector<Eigen::Vector3f>& point
     cluster.box.max = -cluster.box.min;
     std::set<std::tuple<int, int, int>> voxels;
     float nearest2 = std::numeric_limits<float>::infinity();
+    std::vector<cv::Point2f> floor_points;
     for (const size_t member : members) {
       for (const Eigen::Vector3f& p : readings_of_cell[cells[member]]) {
+        floor_points.emplace_back(p.x(), p.y());
         cluster.box.min = cluster.box.min.cwiseMin(p.cast<double>());
         cluster.box.max = cluster.box.max.cwiseMax(p.cast<double>());
         const int bin = std::min(static_cast<int>(p.z() * (1.0f / voxel)), z_bins - 1);
@@ -108,15 +112,20 @@ std::vector<Cluster> ReferenceClusters(const std::vector<Eigen::Vector3f>& point
     cluster.point_count = voxels.size();
     if (cluster.point_count < static_cast<size_t>(options.min_cluster_points)) continue;
     cluster.distance_m = std::sqrt(static_cast<double>(nearest2));
-    cluster.width_m = std::max(cluster.box.Size().x(), cluster.box.Size().y());
+    cluster.footprint = MinimumAreaFootprint(floor_points);
+    cluster.width_m = cluster.footprint.long_side_m;
     cluster.height_m = cluster.box.max.z();
     clusters.push_back(cluster);
   }
   return clusters;
 }
 
-// Expects the segmenter's clusters to be the reference's, exactly (in any order of equal
-// distance).
+// How much larger a footprint fitted to cell outlines may be than one fitted to the readings
+// themselves (a cell is 5 cm).
+constexpr double kOutlineSlackM = 0.02;
+
+// Expects the segmenter's clusters to be the reference's, exactly but for the footprint (in any
+// order of equal distance).
 void ExpectSameClusters(std::vector<Cluster> found, std::vector<Cluster> expected) {
   const auto order = [](const Cluster& a, const Cluster& b) {
     return std::tie(a.distance_m, a.raw_point_count) < std::tie(b.distance_m, b.raw_point_count);
@@ -131,7 +140,17 @@ void ExpectSameClusters(std::vector<Cluster> found, std::vector<Cluster> expecte
     EXPECT_EQ(found[c].point_count, expected[c].point_count) << "cluster " << c;
     EXPECT_EQ(found[c].raw_point_count, expected[c].raw_point_count) << "cluster " << c;
     EXPECT_EQ(found[c].distance_m, expected[c].distance_m) << "cluster " << c;
-    EXPECT_EQ(found[c].width_m, expected[c].width_m) << "cluster " << c;
+    // The segmenter fits its footprint to outlines of cells, the reference to every reading:
+    // the outlines hold the readings and stick out by a fraction of a cell, so the area is at
+    // least the reference's and not much more. (Sides and yaw are not compared: an irregular
+    // cluster can have two rectangles of nearly the same area at different yaws.)
+    const Footprint& f = found[c].footprint;
+    const Footprint& e = expected[c].footprint;
+    EXPECT_EQ(found[c].width_m, f.long_side_m) << "cluster " << c;
+    const double area = f.long_side_m * f.short_side_m;
+    EXPECT_GE(area, e.long_side_m * e.short_side_m * (1 - 1e-4)) << "cluster " << c;
+    EXPECT_LE(area, (e.long_side_m + kOutlineSlackM) * (e.short_side_m + kOutlineSlackM))
+        << "cluster " << c;
     EXPECT_EQ(found[c].height_m, expected[c].height_m) << "cluster " << c;
     EXPECT_EQ(found[c].box.min, expected[c].box.min) << "cluster " << c;
     EXPECT_EQ(found[c].box.max, expected[c].box.max) << "cluster " << c;
@@ -186,6 +205,59 @@ TEST(DepthSegmentationTest, SeparatesObjectsPointSixApartAndJoinsPartsPointThree
     const SegmentationResult result = segmenter.Segment(RenderScene(scene, calibration).depth);
     ASSERT_EQ(result.clusters.size(), 1u);
     EXPECT_NEAR(result.clusters[0].width_m, 0.9, 0.05);
+  }
+}
+
+// A 1.2 x 0.8 m pallet with goods on it as wide as the pallet (so that its top shows the whole
+// footprint), turned by `yaw` about its centre at (x, y).
+SyntheticScene TurnedPallet(double x, double y, double yaw) {
+  SyntheticScene scene;
+  const int object = scene.AddObject("pallet", Box(x, y, 1.2, 0.8, 0.14, yaw));
+  SceneBox goods = Box(x, y, 1.2, 0.8, 0.45, yaw);
+  goods.base_z_m = 0.14;
+  goods.object = object;
+  scene.boxes.push_back(goods);
+  return scene;
+}
+
+TEST(DepthSegmentationTest, TurnedPalletsAreSizedByTheirFootprintAtAnyYaw) {
+  const Calibration calibration = MakeTruckCalibration(1.2, 15);
+  DepthSegmenter segmenter(calibration);
+  const SizeTable table = SizeTable::PaperTable();
+  // Without noise the footprint is the pallet's within a fraction of a cell. Kinect-like noise
+  // (sigma 1 cm at 2.5 m, along the rays) spreads the readings themselves beyond the edges, and
+  // the footprint holds them, as the axis-aligned box did.
+  struct Case {
+    double x_m, sigma_per_m2, tolerance_m;
+  };
+  for (const Case& c : {Case{2.5, 0, 0.06}, Case{4.0, 0, 0.06}, Case{2.5, 0.0016, 0.07}}) {
+    const double x = c.x_m;
+    for (int degrees = 0; degrees <= 90; degrees += 15) {
+      SCOPED_TRACE("pallet at " + std::to_string(x) + " m, noise " +
+                   std::to_string(c.sigma_per_m2) + ", yaw " + std::to_string(degrees));
+      const double yaw = degrees * kPi / 180;
+      DepthNoiseModel noise;
+      noise.sigma_per_m2 = c.sigma_per_m2;
+      noise.seed = static_cast<uint64_t>(degrees + 1);
+      const SegmentationResult result =
+          segmenter.Segment(RenderScene(TurnedPallet(x, 0.3, yaw), calibration, noise).depth);
+      ASSERT_EQ(result.clusters.size(), 1u);
+      const Cluster& cluster = result.clusters[0];
+      const Footprint& footprint = cluster.footprint;
+      // The axis-aligned box of the same readings spans up to 1.45 m.
+      std::cout << "    " << x << " m, noise " << c.sigma_per_m2 << ", yaw " << degrees
+                << " deg: " << footprint.long_side_m << " x " << footprint.short_side_m << " m\n";
+      EXPECT_NEAR(footprint.long_side_m, 1.2, c.tolerance_m);
+      EXPECT_NEAR(footprint.short_side_m, 0.8, c.tolerance_m);
+      EXPECT_EQ(cluster.width_m, footprint.long_side_m);
+      // The long side's direction is the pallet's yaw, up to a half turn.
+      EXPECT_NEAR(std::remainder(footprint.yaw_rad - yaw, kPi) * 180 / kPi, 0, 3);
+      EXPECT_NEAR((footprint.center - Eigen::Vector2d(x, 0.3)).norm(), 0, 0.05);
+      if (c.sigma_per_m2 > 0) continue;  // 1.2 m + noise may pass Table 1's 1.25 m.
+      const std::vector<std::string> classes =
+          table.CandidateClasses(cluster.width_m, cluster.height_m);
+      EXPECT_NE(std::find(classes.begin(), classes.end(), "pallet"), classes.end());
+    }
   }
 }
 

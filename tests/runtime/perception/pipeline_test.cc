@@ -1,7 +1,9 @@
 #include "woc/runtime/perception/pipeline.h"
 
 #include <chrono>
+#include <cmath>
 #include <gtest/gtest.h>
+#include <opencv2/imgproc.hpp>
 #include <thread>
 
 #include "woc/runtime/base/error.h"
@@ -76,6 +78,31 @@ TEST(PipelineTest, ReportsBoxesRoisAndCandidateClasses) {
   const nlohmann::json json = ObstacleToJson(person);
   EXPECT_EQ(json["candidate_classes"][0], "human");
   EXPECT_EQ(json["roi"]["width"], person.roi.rect.width);
+}
+
+TEST(PipelineTest, ATurnedPalletIsAPalletWithItsYaw) {
+  Frame frame;
+  const double yaw = std::atan(1.0);  // 45 deg: its axis-aligned box spans 1.41 m.
+  SceneBox box = Box(3.0, 0.2, 1.2, 0.8, 0.6);
+  box.yaw_rad = yaw;
+  frame.scene.AddObject("pallet", box);
+  DepthNoiseModel noise;  // Without noise: depth noise widens any box (see the segmentation test).
+  noise.sigma_per_m2 = 0;
+  frame.rendered = RenderScene(frame.scene, frame.calibration, noise);
+  Pipeline pipeline(frame.calibration);
+  const FrameResult result = pipeline.Process(frame.rendered.rgb, frame.rendered.depth);
+  ASSERT_EQ(result.obstacles.size(), 1u);
+  const Obstacle& pallet = result.obstacles[0];
+  EXPECT_EQ(pallet.candidate_classes, std::vector<std::string>{"pallet"});
+  const nlohmann::json json = ObstacleToJson(pallet);
+  EXPECT_NEAR(json["footprint"]["yaw_deg"].get<double>(), 45, 2);
+  EXPECT_NEAR(json["footprint"]["long_side_m"].get<double>(), 1.2, 0.05);
+  EXPECT_EQ(json["width_m"].get<double>(), json["footprint"]["long_side_m"].get<double>());
+  // The window holds most of the pallet's pixels: the box starts above the readings taken for
+  // floor (ground_threshold_m), so its lowest rows may fall outside.
+  const cv::Mat mask = frame.rendered.object == 0;
+  const cv::Rect pixels = cv::boundingRect(mask);
+  EXPECT_GE((pixels & pallet.roi.rect).area(), 0.9 * pixels.area());
 }
 
 TEST(PipelineTest, AClassifierPlugsInWithoutChangingTheSegmentation) {

@@ -1,5 +1,6 @@
 // MatchDetections (woc/toolkit/detection/detection_run.h): how `woc detect` pairs the detections of a
 // frame with its labelled objects, on hand-made boxes whose IoUs are known exactly.
+#include <cmath>
 #include <gtest/gtest.h>
 #include <string>
 #include <vector>
@@ -160,6 +161,25 @@ TEST_F(DetectionMatchingTest, VehicleBoxLabelsMatchThroughTheirProjection) {
   label.box_vehicle = Box3d{Eigen::Vector3d(-3, -0.5, 0), Eigen::Vector3d(-2, 0.5, 1)};
   EXPECT_TRUE(LabelWindow(label, calibration_).empty());
   EXPECT_TRUE(Match({label}, {Detection({0, 0, 640, 480})}).empty());
+}
+
+TEST(CompareWithLabelBoxTest, ATurnedObstacleIsComparedByItsAxisAlignedBox) {
+  // A 1.2 x 0.8 m pallet at 45 deg: its footprint gives width_m 1.2, its axis-aligned box
+  // (like its label's) spans (1.2 + 0.8) / sqrt(2) in x and y.
+  Cluster cluster;
+  cluster.footprint.center = Eigen::Vector2d(3, 0);
+  cluster.footprint.long_side_m = 1.2;
+  cluster.footprint.short_side_m = 0.8;
+  cluster.footprint.yaw_rad = std::atan(1.0);
+  cluster.width_m = 1.2;
+  cluster.height_m = 0.55;
+  const double half = 1.0 / std::sqrt(2.0);
+  cluster.box = Box3d{Eigen::Vector3d(3 - half, -half, 0), Eigen::Vector3d(3 + half, half, 0.55)};
+  const Box3d label{Eigen::Vector3d(3.1 - half, -half, 0), Eigen::Vector3d(3.1 + half, half, 0.6)};
+  const BoxErrors errors = CompareWithLabelBox(label, cluster);
+  EXPECT_NEAR(errors.center_m, 0.1, 1e-9);
+  EXPECT_NEAR(errors.width_m, 0, 1e-9) << "not 1.41 - 1.2";
+  EXPECT_NEAR(errors.height_m, 0.05, 1e-9);
 }
 
 TEST(RectIouTest, KnownOverlaps) {

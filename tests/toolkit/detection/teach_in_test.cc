@@ -4,6 +4,7 @@
 #include <functional>
 #include <gtest/gtest.h>
 #include <opencv2/imgcodecs.hpp>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -19,15 +20,12 @@ namespace {
 
 namespace fs = std::filesystem;
 
-// Two frames of floor with a pallet on it (its points are not on the floor, so a fit has fewer
-// inliers than points), seen by a camera posed as in `truth`; calibration.json holds `guess`'s
-// pose without a ground plane.
-fs::path WriteFloorRecording(const fs::path& folder, const Calibration& truth, Calibration guess) {
-  SyntheticScene scene;
-  SceneBox pallet;
-  pallet.center_xy_m = Eigen::Vector2d(2.5, 0);
-  pallet.size_m = Eigen::Vector3d(1.0, 1.2, 0.7);
-  scene.AddObject("pallet", pallet);
+// Two frames of `scene` seen by a camera posed as in `truth`, written as a recording whose
+// calibration.json is `calibration_json`.
+fs::path WriteRecording(const fs::path& folder,
+                        const SyntheticScene& scene,
+                        const Calibration& truth,
+                        const nlohmann::json& calibration_json) {
   std::vector<RecordingFrame> frames;
   fs::create_directories(folder / "rgb");
   fs::create_directories(folder / "depth");
@@ -45,9 +43,51 @@ fs::path WriteFloorRecording(const fs::path& folder, const Calibration& truth, C
     frames.push_back(entry);
   }
   WriteRecordingLists(folder, frames);
-  guess.ground_plane.reset();
-  SaveCalibration(guess, folder / "calibration.json");
+  WriteFileAtomically(folder / "calibration.json", calibration_json.dump(2) + "\n");
   return folder / "calibration.json";
+}
+
+// Two frames of floor with a pallet on it (its points are not on the floor, so a fit has fewer
+// inliers than points), seen by a camera posed as in `truth`; calibration.json holds `guess`'s
+// pose without a ground plane.
+fs::path WriteFloorRecording(const fs::path& folder, const Calibration& truth, Calibration guess) {
+  SyntheticScene scene;
+  SceneBox pallet;
+  pallet.center_xy_m = Eigen::Vector2d(2.5, 0);
+  pallet.size_m = Eigen::Vector3d(1.0, 1.2, 0.7);
+  scene.AddObject("pallet", pallet);
+  guess.ground_plane.reset();
+  return WriteRecording(folder, scene, truth, guess.ToJson());
+}
+
+// calibration.json as a user writes it before any teach-in: intrinsics, no vehicle frame.
+nlohmann::json IntrinsicsOnly(const Calibration& calibration) {
+  nlohmann::json json = calibration.ToJson();
+  json.erase("vehicle_from_camera");
+  json.erase("ground_plane");
+  return json;
+}
+
+// Scenery: a box with no object, as walls and furniture are.
+void AddScenery(SyntheticScene& scene, Eigen::Vector2d center, Eigen::Vector3d size) {
+  SceneBox box;
+  box.center_xy_m = center;
+  box.size_m = size;
+  scene.boxes.push_back(box);
+}
+
+// A furnished room seen from `truth`: a wall 3 m ahead filling the upper image, a side wall, a
+// desk (top 0.75 m up) hiding the near floor, a person; no frame of empty floor.
+SyntheticScene FurnishedRoom() {
+  SyntheticScene scene;
+  AddScenery(scene, Eigen::Vector2d(3.2, 0), Eigen::Vector3d(0.2, 12, 3));         // Wall ahead.
+  AddScenery(scene, Eigen::Vector2d(1.5, 1.6), Eigen::Vector3d(4, 0.2, 3));        // Wall, left.
+  AddScenery(scene, Eigen::Vector2d(1.7, -0.4), Eigen::Vector3d(0.9, 1.6, 0.75));  // Desk.
+  SceneBox person;
+  person.center_xy_m = Eigen::Vector2d(2.2, 0.7);
+  person.size_m = Eigen::Vector3d(0.3, 0.5, 1.75);
+  scene.AddObject("human", person);
+  return scene;
 }
 
 // The camera 1.2 m up and pitched down 15 degrees, and calibration.json guessing that pose.
@@ -243,11 +283,103 @@ TEST(TeachInTest, ReadingsOnNoPlaneAreRefused) {
   }
   const std::string message =
       testing::ErrorMessage([&] { TeachIn(dir / "recording", TeachInOptions()); });
-  EXPECT_NE(message.find("recording: teach-in failed: expected a plane explaining at least 0.3"),
+  EXPECT_NE(message.find("recording: teach-in found no floor, calibration.json is unchanged: "
+                         "expected a plane below the camera at a plausible height and pitch, "
+                         "found no plane explaining 0.03 of the points"),
             std::string::npos)
       << message;
-  EXPECT_NE(message.find("(is the floor in view and empty?)"), std::string::npos) << message;
   EXPECT_EQ(ReadFile(calibration), before);
+}
+
+// The hand-held case from intrinsics only: 1.5 m up, pitched down 20 degrees and rolled 5,
+// looking at a room where walls and a desk top are planes as large as the visible floor. The
+// floor must be found and the vehicle frame written; the wall and the desk top must be among the
+// planes rejected, each for its own reason.
+TEST(TeachInTest, FindsTheFloorOfAFurnishedRoomFromIntrinsicsOnly) {
+  testing::TemporaryDirectory dir;
+  Calibration truth = MakeTruckCalibration(1.5, 20);
+  constexpr double kDegree = 3.14159265358979323846 / 180;
+  truth.vehicle_from_camera.rotation =
+      truth.vehicle_from_camera.rotation *
+      Eigen::AngleAxisd(5 * kDegree, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+  truth.ground_plane = PlaneFromVehicleFrame(truth.vehicle_from_camera);
+  const fs::path calibration =
+      WriteRecording(dir / "recording", FurnishedRoom(), truth, IntrinsicsOnly(truth));
+  const TeachInSummary summary = TeachIn(dir / "recording", TeachInOptions());
+  const std::string report = summary.BriefReport();
+  EXPECT_FALSE(summary.had_vehicle_frame);
+  EXPECT_NEAR(summary.camera_height_m, 1.5, 0.03) << report;
+  EXPECT_NEAR(summary.pitch_down_deg, 20, 1.0) << report;
+  EXPECT_GT(summary.fit.plane.normal.dot(truth.ground_plane->normal), std::cos(1 * kDegree))
+      << report;
+  bool wall_rejected = false, desk_rejected = false;
+  for (const FloorCandidate& candidate : summary.candidates) {
+    wall_rejected |= candidate.rejection.find("facing the camera") != std::string::npos ||
+                     candidate.rejection.find("side wall") != std::string::npos;
+    if (candidate.rejection.find("desk top") != std::string::npos) {
+      desk_rejected = true;
+      EXPECT_NEAR(candidate.height_m, 1.5 - 0.75, 0.03) << report;
+    }
+  }
+  EXPECT_TRUE(wall_rejected) << report;
+  EXPECT_TRUE(desk_rejected) << report;
+  EXPECT_NE(report.find("runner-up: plane "), std::string::npos) << report;
+  const Calibration taught = LoadCalibration(calibration);
+  ASSERT_TRUE(taught.has_vehicle_frame);
+  EXPECT_LT((taught.vehicle_from_camera.rotation - truth.vehicle_from_camera.rotation)
+                .cwiseAbs()
+                .maxCoeff(),
+            0.02)
+      << report;
+  EXPECT_NEAR(taught.vehicle_from_camera.translation.z(), 1.5, 0.03);
+}
+
+// A camera looking level at a wall 1 m away sees no floor: refused, naming the wall and why.
+TEST(TeachInTest, OnlyAWallInViewIsRefused) {
+  testing::TemporaryDirectory dir;
+  const Calibration truth = MakeTruckCalibration(1.2, 0);
+  SyntheticScene scene;
+  AddScenery(scene, Eigen::Vector2d(1.1, 0), Eigen::Vector3d(0.2, 12, 4));
+  const fs::path calibration =
+      WriteRecording(dir / "recording", scene, truth, IntrinsicsOnly(truth));
+  const std::string before = ReadFile(calibration);
+  const std::string message =
+      testing::ErrorMessage([&] { TeachIn(dir / "recording", TeachInOptions()); });
+  EXPECT_NE(message.find("recording: teach-in found no floor, calibration.json is unchanged: "
+                         "expected a plane below the camera at a plausible height and pitch, "
+                         "found 1 plane(s), none a floor; the largest (share 1.000"),
+            std::string::npos)
+      << message;
+  EXPECT_NE(message.find("is not, as the camera would look 90.0 deg down onto it (min_pitch_deg "
+                         "-60): a wall or surface facing the camera"),
+            std::string::npos)
+      << message;
+  EXPECT_EQ(ReadFile(calibration), before);
+}
+
+// The real recording from its own calibration.json (intrinsics only), copied so the original is
+// not rewritten: the floor near what was fitted by hand on later frames (1.51 m, 17.7 degrees
+// down; the hand-held camera moves, so a few cm and degrees apart).
+TEST(TeachInTest, FindsTheFloorOfTheRealRecording) {
+  const std::optional<fs::path> real = testing::RealDataDir();
+  if (!real) GTEST_SKIP() << testing::RealDataMissingMessage();
+  const fs::path source = *real / "rgbd/bonn-crowd";
+  if (!fs::is_directory(source)) GTEST_SKIP() << source << " is absent; skipped";
+  testing::TemporaryDirectory dir;
+  const fs::path copy = dir / "bonn-crowd";
+  fs::create_directories(copy);
+  for (const char* name : {"calibration.json", "rgb.txt", "depth.txt"}) {
+    fs::copy_file(source / name, copy / name);
+  }
+  fs::copy(source / "rgb", copy / "rgb");
+  fs::copy(source / "depth", copy / "depth");
+  const TeachInSummary summary = TeachIn(copy, TeachInOptions());
+  const std::string report = summary.BriefReport();
+  EXPECT_FALSE(summary.had_vehicle_frame);
+  EXPECT_NEAR(summary.camera_height_m, 1.51, 0.10) << report;
+  EXPECT_NEAR(summary.pitch_down_deg, 17.7, 2.5) << report;
+  ASSERT_GE(summary.floor_candidate, 0);
+  EXPECT_TRUE(LoadCalibration(copy / "calibration.json").has_vehicle_frame) << report;
 }
 
 }  // namespace

@@ -14,6 +14,7 @@
 
 // geometry/: the camera, the floor plane, boxes projected into the image
 #include "woc/runtime/geometry/camera.h"
+#include "woc/runtime/geometry/footprint.h"
 #include "woc/runtime/geometry/ground_plane.h"
 #include "woc/runtime/geometry/roi.h"
 

@@ -244,6 +244,16 @@ RigidTransform RigidTransform::FromJson(const nlohmann::json& json,
 }
 
 void Calibration::Check(const std::string& source) const {
+  if (!has_vehicle_frame) {
+    throw InputError(ExpectedFound("a vehicle frame (run `woc calibrate` on the recording to "
+                                   "find the floor and write it)",
+                                   "intrinsics only"),
+                     {source, 0, "vehicle_from_camera"});
+  }
+  CheckIntrinsics(source);
+}
+
+void Calibration::CheckIntrinsics(const std::string& source) const {
   depth.Check(source, "depth");
   rgb.Check(source, "rgb");
   rgb_from_depth.Check(source, "rgb_from_depth");
@@ -251,6 +261,11 @@ void Calibration::Check(const std::string& source) const {
   if (!std::isfinite(depth_scale_per_m) || depth_scale_per_m <= 0) {
     throw InputError(ExpectedFound("depth units per metre > 0", std::to_string(depth_scale_per_m)),
                      {source, 0, "depth_scale_per_m"});
+  }
+  if (ground_plane && !has_vehicle_frame) {
+    throw InputError(ExpectedFound("a vehicle_from_camera with the ground plane it defines",
+                                   "a ground plane without one"),
+                     {source, 0, "vehicle_from_camera"});
   }
   if (ground_plane) {
     const GroundPlane& plane = *ground_plane;
@@ -277,8 +292,8 @@ nlohmann::json Calibration::ToJson() const {
   nlohmann::json json = {{"depth", IntrinsicsToJson(depth)},
                          {"rgb", IntrinsicsToJson(rgb)},
                          {"rgb_from_depth", rgb_from_depth.ToJson()},
-                         {"depth_scale_per_m", depth_scale_per_m},
-                         {"vehicle_from_camera", vehicle_from_camera.ToJson()}};
+                         {"depth_scale_per_m", depth_scale_per_m}};
+  if (has_vehicle_frame) json["vehicle_from_camera"] = vehicle_from_camera.ToJson();
   if (ground_plane) {
     const GroundPlane& plane = *ground_plane;
     json["ground_plane"] = {{"normal", {plane.normal.x(), plane.normal.y(), plane.normal.z()}},
@@ -297,8 +312,12 @@ Calibration Calibration::FromJson(const nlohmann::json& json, const std::string&
   calibration.rgb_from_depth =
       RigidTransform::FromJson(reader.Required("rgb_from_depth"), source, "rgb_from_depth");
   calibration.depth_scale_per_m = reader.Number("depth_scale_per_m");
-  calibration.vehicle_from_camera = RigidTransform::FromJson(
-      reader.Required("vehicle_from_camera"), source, "vehicle_from_camera");
+  // Intrinsics only is what a user knows before the teach-in, which writes the vehicle frame.
+  calibration.has_vehicle_frame = reader.Has("vehicle_from_camera");
+  if (calibration.has_vehicle_frame) {
+    calibration.vehicle_from_camera = RigidTransform::FromJson(
+        reader.Required("vehicle_from_camera"), source, "vehicle_from_camera");
+  }
   if (reader.Has("ground_plane") && !reader.Required("ground_plane").is_null()) {
     const internal::ObjectReader ground = reader.Object("ground_plane");
     GroundPlane plane;
@@ -308,7 +327,7 @@ Calibration Calibration::FromJson(const nlohmann::json& json, const std::string&
     if (ground.Has("frames")) plane.frames = IntMember(ground, "frames");
     calibration.ground_plane = plane;
   }
-  calibration.Check(source);
+  calibration.CheckIntrinsics(source);
   return calibration;
 }
 

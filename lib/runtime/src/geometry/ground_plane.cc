@@ -2,6 +2,7 @@
 
 #include <Eigen/Eigenvalues>
 #include <cmath>
+#include <algorithm>
 #include <random>
 #include <sstream>
 
@@ -51,7 +52,138 @@ bool RefineOnInliers(const std::vector<Eigen::Vector3f>& points,
   return true;
 }
 
+// One plane of FindPlanes, in float as RANSAC scores it; `left` marks the points not yet taken
+// by an earlier plane.
+struct Hypothesis {
+  Eigen::Vector3f normal = Eigen::Vector3f::Zero();
+  float offset = 0;
+  size_t inliers = 0;
+};
+
+size_t CountLeftInliers(const std::vector<Eigen::Vector3f>& points,
+                        const std::vector<uint8_t>& left,
+                        const Hypothesis& plane,
+                        float threshold) {
+  size_t count = 0;
+  for (size_t i = 0; i < points.size(); ++i) {
+    if (left[i] && std::abs(plane.normal.dot(points[i]) + plane.offset) <= threshold) ++count;
+  }
+  return count;
+}
+
+// The sample's first point drawn among those left; the other two near it (sample_window).
+Hypothesis BestLocalHypothesis(const std::vector<Eigen::Vector3f>& points,
+                               const std::vector<uint8_t>& left,
+                               const PlaneSearchOptions& options,
+                               std::mt19937_64& random) {
+  const float threshold = static_cast<float>(options.ransac.inlier_threshold_m);
+  const size_t n = points.size();
+  std::uniform_int_distribution<size_t> pick(0, n - 1);
+  const size_t window = options.sample_window > 0 ? static_cast<size_t>(options.sample_window) : n;
+  Hypothesis best;
+  for (int iteration = 0; iteration < options.ransac.iterations; ++iteration) {
+    size_t first = pick(random);
+    for (int tries = 0; tries < 16 && !left[first]; ++tries) first = pick(random);
+    if (!left[first]) continue;
+    const size_t low = first > window ? first - window : 0;
+    const size_t high = std::min(n - 1, first + window);
+    std::uniform_int_distribution<size_t> near(low, high);
+    const size_t second = near(random), third = near(random);
+    if (!left[second] || !left[third]) continue;
+    const Eigen::Vector3f& a = points[first];
+    Hypothesis candidate;
+    candidate.normal = (points[second] - a).cross(points[third] - a);
+    const float length = candidate.normal.norm();
+    if (!(length > 1e-9f)) continue;
+    candidate.normal /= length;
+    candidate.offset = -candidate.normal.dot(a);
+    candidate.inliers = CountLeftInliers(points, left, candidate, threshold);
+    if (candidate.inliers > best.inliers) best = candidate;
+  }
+  return best;
+}
+
+// Least-squares refit on the inliers among the points left (as RefineOnInliers).
+void RefineOnLeftInliers(const std::vector<Eigen::Vector3f>& points,
+                         const std::vector<uint8_t>& left,
+                         float threshold,
+                         Hypothesis& plane) {
+  std::vector<Eigen::Vector3f> inliers;
+  for (size_t i = 0; i < points.size(); ++i) {
+    if (left[i] && std::abs(plane.normal.dot(points[i]) + plane.offset) <= threshold) {
+      inliers.push_back(points[i]);
+    }
+  }
+  if (RefineOnInliers(inliers, threshold, plane.normal, plane.offset)) {
+    plane.inliers = CountLeftInliers(points, left, plane, threshold);
+  }
+}
+
+// The PlaneFit of a hypothesis (normal towards the camera), and its inliers taken out of `left`.
+PlaneFit TakePlane(const std::vector<Eigen::Vector3f>& points,
+                   std::vector<uint8_t>& left,
+                   const Hypothesis& plane,
+                   float threshold) {
+  PlaneFit fit;
+  fit.points = points.size();
+  double squared_sum = 0;
+  for (size_t i = 0; i < points.size(); ++i) {
+    const double distance = plane.normal.dot(points[i]) + plane.offset;
+    if (left[i] && std::abs(distance) <= threshold) {
+      ++fit.inliers;
+      squared_sum += distance * distance;
+      left[i] = 0;
+    }
+  }
+  fit.inlier_share = static_cast<double>(fit.inliers) / static_cast<double>(fit.points);
+  fit.rms_m = fit.inliers > 0 ? std::sqrt(squared_sum / static_cast<double>(fit.inliers)) : 0;
+  const double length = plane.normal.cast<double>().norm();
+  fit.plane.normal = plane.normal.cast<double>() / length;
+  fit.plane.offset_m = plane.offset / length;
+  if (fit.plane.offset_m < 0) {
+    fit.plane.normal = -fit.plane.normal;
+    fit.plane.offset_m = -fit.plane.offset_m;
+  }
+  fit.plane.inlier_share = fit.inlier_share;
+  return fit;
+}
+
 }  // namespace
+
+void PlaneSearchOptions::Check() const {
+  ransac.Check();
+  RequireOption(max_planes >= 1 && max_planes <= 100, "max_planes", "1 to 100", max_planes);
+  RequireOption(min_plane_share > 0 && min_plane_share <= 1,
+                "min_plane_share",
+                "a share in (0, 1]",
+                min_plane_share);
+  RequireOption(sample_window >= 0, "sample_window", "a count >= 0", sample_window);
+}
+
+std::vector<PlaneFit> FindPlanes(const std::vector<Eigen::Vector3f>& points,
+                                 const PlaneSearchOptions& options) {
+  options.Check();
+  if (points.size() < 3) {
+    throw InputError(ExpectedFound("at least 3 points for a plane search",
+                                   std::to_string(points.size()) + " points"));
+  }
+  const float threshold = static_cast<float>(options.ransac.inlier_threshold_m);
+  const double min_inliers = options.min_plane_share * static_cast<double>(points.size());
+  std::mt19937_64 random(options.ransac.seed);
+  std::vector<uint8_t> left(points.size(), 1);
+  std::vector<PlaneFit> planes;
+  while (planes.size() < static_cast<size_t>(options.max_planes)) {
+    Hypothesis best = BestLocalHypothesis(points, left, options, random);
+    if (best.inliers < 3 || static_cast<double>(best.inliers) < min_inliers) break;
+    for (int round = 0; round < 2; ++round) RefineOnLeftInliers(points, left, threshold, best);
+    if (static_cast<double>(best.inliers) < min_inliers) break;
+    planes.push_back(TakePlane(points, left, best, threshold));
+  }
+  std::stable_sort(planes.begin(), planes.end(), [](const PlaneFit& a, const PlaneFit& b) {
+    return a.inliers > b.inliers;
+  });
+  return planes;
+}
 
 void PlaneFitOptions::Check() const {
   RequireOption(std::isfinite(inlier_threshold_m) && inlier_threshold_m > 0,

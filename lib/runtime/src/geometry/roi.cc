@@ -21,16 +21,21 @@ void RoiOptions::Check() const {
   }
 }
 
-Roi ProjectBoxToRgb(const Box3d& box_vehicle,
-                    const Calibration& calibration,
-                    const RoiOptions& options) {
+namespace {
+
+// Corners of a box in the vehicle frame; corners whose indices differ in one bit share an edge.
+using BoxCorners = std::array<Eigen::Vector3d, 8>;
+
+Roi ProjectCorners(const BoxCorners& corners_vehicle,
+                   const Calibration& calibration,
+                   const RoiOptions& options) {
   const RigidTransform rgb_from_vehicle =
       calibration.rgb_from_depth * calibration.vehicle_from_camera.Inverse();
-  std::array<Eigen::Vector3d, 8> corners;
+  BoxCorners corners;
   bool any_behind = false;
   bool any_in_front = false;
   for (int i = 0; i < 8; ++i) {
-    corners[i] = rgb_from_vehicle * box_vehicle.Corner(i);
+    corners[i] = rgb_from_vehicle * corners_vehicle[i];
     if (corners[i].z() < options.near_plane_m) {
       any_behind = true;
     } else {
@@ -102,6 +107,29 @@ Roi ProjectBoxToRgb(const Box3d& box_vehicle,
                   roi.rect.x + roi.rect.width > width - margin ||
                   roi.rect.y + roi.rect.height > height - margin;
   return roi;
+}
+
+}  // namespace
+
+Roi ProjectBoxToRgb(const Box3d& box_vehicle,
+                    const Calibration& calibration,
+                    const RoiOptions& options) {
+  BoxCorners corners;
+  for (int i = 0; i < 8; ++i) corners[i] = box_vehicle.Corner(i);
+  return ProjectCorners(corners, calibration, options);
+}
+
+Roi ProjectFootprintToRgb(const Footprint& footprint,
+                          double min_z_m,
+                          double max_z_m,
+                          const Calibration& calibration,
+                          const RoiOptions& options) {
+  BoxCorners corners;
+  for (int i = 0; i < 8; ++i) {
+    const Eigen::Vector2d floor = footprint.Corner(i & 3);
+    corners[i] = Eigen::Vector3d(floor.x(), floor.y(), (i & 4) ? max_z_m : min_z_m);
+  }
+  return ProjectCorners(corners, calibration, options);
 }
 
 }  // namespace woc

@@ -83,6 +83,20 @@ void CellGrid::Empty(uint32_t index) {
   std::fill_n(&bins[static_cast<size_t>(index) * words_per_cell], words_per_cell, 0);
 }
 
+// Each corner of the box is cut by the diagonal through it. The readings bound every cut to its
+// own corner (a reading on the bottom edge has min_sum - min_y <= x <= max_difference + min_y),
+// so the eight points go round the octagon in order.
+void Cell::AppendOutline(std::vector<cv::Point2f>& out) const {
+  out.emplace_back(std::max(min_x, min_sum - min_y), min_y);
+  out.emplace_back(std::min(max_x, max_difference + min_y), min_y);
+  out.emplace_back(max_x, std::max(min_y, max_x - max_difference));
+  out.emplace_back(max_x, std::min(max_y, max_sum - max_x));
+  out.emplace_back(std::min(max_x, max_sum - max_y), max_y);
+  out.emplace_back(std::max(min_x, min_difference + max_y), max_y);
+  out.emplace_back(min_x, std::min(max_y, min_x - min_difference));
+  out.emplace_back(min_x, std::max(min_y, min_sum - min_x));
+}
+
 size_t DropNoiseCells(CellGrid& grid, int min_cell_readings) {
   const uint32_t min_readings = static_cast<uint32_t>(min_cell_readings);
   size_t kept = 0;
@@ -135,9 +149,58 @@ CellLabels LabelClusters(const CellGrid& grid, double cluster_radius_m) {
   return labels;
 }
 
+namespace {
+
+// Whether the four diagonal neighbours of cell `index` are occupied and in its cluster. One
+// reading in each of them already encloses the cell, so its own readings cannot be on the hull.
+bool IsInnerCell(const CellGrid& grid, uint32_t index) {
+  const int side = grid.cells_per_side;
+  const int ix = static_cast<int>(index) % side, iy = static_cast<int>(index) / side;
+  if (ix == 0 || iy == 0 || ix == side - 1 || iy == side - 1) return false;
+  const int label = grid.cells[index].label;
+  for (const int offset : {-side - 1, -side + 1, side - 1, side + 1}) {
+    const Cell& neighbour = grid.cells[static_cast<size_t>(static_cast<int>(index) + offset)];
+    if (neighbour.count == 0 || neighbour.label != label) return false;
+  }
+  return true;
+}
+
+// The outlines of the cells that can be on a cluster's hull, each cluster's in one slice: the
+// cells go in the order of their labels (a counting sort), so no cluster needs a buffer of its
+// own. Cluster c's points are first_point[c] .. first_point[c + 1] - 1.
+std::vector<cv::Point2f> ClusterOutlines(CellGrid& grid,
+                                         const CellLabels& labels,
+                                         std::vector<size_t>& first_point) {
+  const size_t cell_count = grid.occupied.size();
+  for (size_t i = 0; i < cell_count; ++i) grid.cells[grid.occupied[i]].label = labels.of_cell[i];
+  std::vector<uint8_t> outlined(cell_count);
+  first_point.assign(static_cast<size_t>(labels.cluster_count) + 1, 0);
+  for (size_t i = 0; i < cell_count; ++i) {
+    outlined[i] = IsInnerCell(grid, grid.occupied[i]) ? 0 : 1;
+    first_point[static_cast<size_t>(labels.of_cell[i]) + 1] += 8 * outlined[i];
+  }
+  for (size_t c = 1; c < first_point.size(); ++c) first_point[c] += first_point[c - 1];
+  std::vector<size_t> next(first_point.begin(), first_point.end() - 1);
+  std::vector<cv::Point2f> outline(first_point.back());
+  std::vector<cv::Point2f> cell_outline;
+  for (size_t i = 0; i < cell_count; ++i) {
+    if (!outlined[i]) continue;
+    cell_outline.clear();
+    grid.cells[grid.occupied[i]].AppendOutline(cell_outline);
+    size_t& at = next[static_cast<size_t>(labels.of_cell[i])];
+    std::copy(cell_outline.begin(), cell_outline.end(), outline.begin() + at);
+    at += 8;
+  }
+  return outline;
+}
+
+}  // namespace
+
 std::vector<Cluster> GatherClusters(CellGrid& grid, const CellLabels& labels) {
   std::vector<Cluster> clusters(static_cast<size_t>(labels.cluster_count));
   std::vector<double> nearest2(clusters.size(), std::numeric_limits<double>::infinity());
+  std::vector<size_t> first_point;
+  const std::vector<cv::Point2f> outline = ClusterOutlines(grid, labels, first_point);
   for (size_t i = 0; i < grid.occupied.size(); ++i) {
     const uint32_t index = grid.occupied[i];
     const Cell& cell = grid.cells[index];
@@ -158,7 +221,11 @@ std::vector<Cluster> GatherClusters(CellGrid& grid, const CellLabels& labels) {
     grid.Empty(index);
   }
   grid.occupied.clear();
-  for (size_t c = 0; c < clusters.size(); ++c) clusters[c].distance_m = std::sqrt(nearest2[c]);
+  for (size_t c = 0; c < clusters.size(); ++c) {
+    clusters[c].distance_m = std::sqrt(nearest2[c]);
+    clusters[c].footprint =
+        MinimumAreaFootprint(&outline[first_point[c]], first_point[c + 1] - first_point[c]);
+  }
   return clusters;
 }
 
@@ -172,8 +239,7 @@ void ReportClusters(std::vector<Cluster> clusters,
       ++stats.small_clusters;
       continue;
     }
-    const Eigen::Vector3d size = cluster.box.Size();
-    cluster.width_m = std::max(size.x(), size.y());
+    cluster.width_m = cluster.footprint.long_side_m;
     cluster.height_m = cluster.box.max.z();
     result.clusters.push_back(cluster);
   }

@@ -7,6 +7,8 @@
 #include <algorithm>
 #include <cstddef>
 #include <cstdint>
+#include <Eigen/Core>
+#include <opencv2/core.hpp>
 #include <vector>
 
 #include "woc/runtime/perception/depth_segmentation.h"
@@ -16,9 +18,21 @@ namespace woc::segmentation {
 // One floor-plane column of the voxel grid.
 struct Cell {
   uint32_t count = 0;  // Readings in the cell; 0 = untouched this frame.
-  float min_x = 0, max_x = 0, min_y = 0, max_y = 0, min_z = 0, max_z = 0;
+  // Extent in x, y and along the diagonals (x + y and x - y): an octagon around the readings,
+  // which is what a turned edge needs (a box's corners stick out by up to half a cell across an
+  // edge at 45 deg). Lows and highs are side by side so that Add updates each four in one go.
+  float min_x = 0, min_y = 0, min_sum = 0, min_difference = 0;
+  float max_x = 0, max_y = 0, max_sum = 0, max_difference = 0;
+  float min_z = 0, max_z = 0;
   float min_distance2 = 0;  // Smallest squared floor-plane distance of a reading.
+  int label = -1;           // Its cluster, set by GatherClusters.
+
+  // Appends the 8 vertices of the octagon above (repeats possible) to `out`.
+  void AppendOutline(std::vector<cv::Point2f>& out) const;
 };
+// Add reads the four lows and the four highs as one array each.
+static_assert(offsetof(Cell, min_difference) == offsetof(Cell, min_x) + 3 * sizeof(float));
+static_assert(offsetof(Cell, max_difference) == offsetof(Cell, max_x) + 3 * sizeof(float));
 
 // The voxel grid as floor-plane cells centred on the vehicle origin, each with its occupied height
 // bins. It is reused from frame to frame: GatherClusters and DropNoiseCells empty every cell they
@@ -39,14 +53,15 @@ struct CellGrid {
     const uint32_t index = static_cast<uint32_t>(iy) * cells_per_side + ix;
     Cell& cell = cells[index];
     const float distance2 = x * x + y * y;
+    const float sum = x + y, difference = x - y;
     if (cell.count == 0) {
       occupied.push_back(index);
-      cell = Cell{0, x, x, y, y, z, z, distance2};
+      cell = Cell{0, x, y, sum, difference, x, y, sum, difference, z, z, distance2};
     } else {
-      cell.min_x = std::min(cell.min_x, x);
-      cell.max_x = std::max(cell.max_x, x);
-      cell.min_y = std::min(cell.min_y, y);
-      cell.max_y = std::max(cell.max_y, y);
+      const Eigen::Array4f reading(x, y, sum, difference);
+      Eigen::Map<Eigen::Array4f> lows(&cell.min_x), highs(&cell.max_x);
+      lows = lows.min(reading);
+      highs = highs.max(reading);
       cell.min_z = std::min(cell.min_z, z);
       cell.max_z = std::max(cell.max_z, z);
       cell.min_distance2 = std::min(cell.min_distance2, distance2);
@@ -87,8 +102,9 @@ struct CellLabels {
 };
 CellLabels LabelClusters(const CellGrid& grid, double cluster_radius_m);
 
-// One cluster per label with its box, voxel and reading counts and distance_m (width_m and
-// height_m are left to ReportClusters). Empties the grid for the next frame.
+// One cluster per label with its box, footprint, voxel and reading counts and distance_m (width_m
+// and height_m are left to ReportClusters). The footprint is fitted to each cell's outline (at
+// most 8 points per cell rather than every reading). Empties the grid for the next frame.
 std::vector<Cluster> GatherClusters(CellGrid& grid, const CellLabels& labels);
 
 // Adds to `result` the clusters with at least min_cluster_points voxels, with their width and

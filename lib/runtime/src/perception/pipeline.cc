@@ -13,6 +13,8 @@ namespace {
 
 using internal::Stopwatch;
 
+constexpr double kPi = 3.14159265358979323846;
+
 // Prefixes the option's record with its stage so a message reads "segmentation.max_range_m".
 template <class Options>
 void CheckStage(const Options& options, const std::string& stage) {
@@ -115,6 +117,9 @@ FrameResult Pipeline::Process(const cv::Mat& rgb,
   for (const Cluster& cluster : segmentation.clusters) {
     Obstacle obstacle;
     obstacle.cluster = cluster;
+    // The window stays the projection of the axis-aligned box: the oriented footprint's
+    // (ProjectFootprintToRgb) is tighter but cost a match against labels drawn as axis-aligned
+    // windows; issue 20's tight ROIs decide it on the real recording.
     obstacle.roi = ProjectBoxToRgb(cluster.box, calibration_, options_.roi);
     obstacle.candidate_classes =
         options_.size_table.CandidateClasses(cluster.width_m, cluster.height_m);
@@ -176,6 +181,7 @@ void Pipeline::ClassifyTracked(const cv::Mat& rgb,
 
 nlohmann::json ObstacleToJson(const Obstacle& obstacle) {
   const Cluster& c = obstacle.cluster;
+  const Footprint& f = c.footprint;
   nlohmann::json scores = nlohmann::json::array();
   for (const ClassScore& score : obstacle.scores) {
     scores.push_back({{"class", score.class_name}, {"score", score.score}});
@@ -187,6 +193,11 @@ nlohmann::json ObstacleToJson(const Obstacle& obstacle) {
                          {"point_count", c.point_count},
                          {"raw_point_count", c.raw_point_count},
                          {"distance_m", c.distance_m},
+                         {"footprint",
+                          {{"center_m", {f.center.x(), f.center.y()}},
+                           {"long_side_m", f.long_side_m},
+                           {"short_side_m", f.short_side_m},
+                           {"yaw_deg", f.yaw_rad * 180 / kPi}}},
                          {"width_m", c.width_m},
                          {"height_m", c.height_m},
                          {"roi",

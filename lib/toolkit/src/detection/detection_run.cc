@@ -207,6 +207,18 @@ void DetectionOptions::Check() const {
   }
 }
 
+BoxErrors CompareWithLabelBox(const Box3d& label_box, const Cluster& obstacle) {
+  const Box3d& found = obstacle.box;
+  const auto larger_extent = [](const Box3d& box) {
+    return std::max(box.Size().x(), box.Size().y());
+  };
+  BoxErrors errors;
+  errors.center_m = (label_box.Center() - found.Center()).head<2>().norm();
+  errors.width_m = std::abs(larger_extent(label_box) - larger_extent(found));
+  errors.height_m = std::abs(label_box.max.z() - obstacle.height_m);
+  return errors;
+}
+
 double RectIou(const cv::Rect2d& a, const cv::Rect2d& b) {
   if (a.area() <= 0 || b.area() <= 0) return 0;
   const double intersection = (a & b).area();
@@ -781,14 +793,10 @@ class DetectionRun {
     ++evaluation.matched;
     iou_sum_ += match.iou;
     if (label.box_vehicle) {
-      const Box3d& truth = *label.box_vehicle;
-      const Box3d& found = obstacle.cluster.box;
-      const Eigen::Vector2d offset = (truth.Center() - found.Center()).head<2>();
-      const Eigen::Vector3d truth_size = truth.Size();
-      center_error_sum_ += offset.norm();
-      width_error_sum_ +=
-          std::abs(std::max(truth_size.x(), truth_size.y()) - obstacle.cluster.width_m);
-      height_error_sum_ += std::abs(truth.max.z() - obstacle.cluster.height_m);
+      const BoxErrors errors = CompareWithLabelBox(*label.box_vehicle, obstacle.cluster);
+      center_error_sum_ += errors.center_m;
+      width_error_sum_ += errors.width_m;
+      height_error_sum_ += errors.height_m;
       ++evaluation.matches_3d;
     }
   }

@@ -127,17 +127,24 @@ struct GroundPlane {
 
 // Everything woc needs to know about the sensor of one recording or vehicle.
 struct Calibration {
-  CameraIntrinsics depth;                   // Intrinsics of the depth image.
-  CameraIntrinsics rgb;                     // Intrinsics of the RGB image.
-  RigidTransform rgb_from_depth;            // Depth camera frame -> RGB camera frame.
-  double depth_scale_per_m = 1000;          // Depth units per metre (TUM 5000, most sensors 1000).
-  RigidTransform vehicle_from_camera;       // Depth camera frame -> vehicle frame (floor at z = 0).
+  CameraIntrinsics depth;              // Intrinsics of the depth image.
+  CameraIntrinsics rgb;                // Intrinsics of the RGB image.
+  RigidTransform rgb_from_depth;       // Depth camera frame -> RGB camera frame.
+  double depth_scale_per_m = 1000;     // Depth units per metre (TUM 5000, most sensors 1000).
+  RigidTransform vehicle_from_camera;  // Depth camera frame -> vehicle frame (floor at z = 0).
+  // False when calibration.json gave no vehicle_from_camera (intrinsics only, before the
+  // teach-in): vehicle_from_camera is then the identity and means nothing.
+  bool has_vehicle_frame = true;
   std::optional<GroundPlane> ground_plane;  // The taught-in floor, in the depth camera frame.
 
   // Throws InputError naming `source` and the key for invalid intrinsics or transforms, a depth
-  // scale <= 0, or a ground plane that disagrees with vehicle_from_camera (the plane must be
-  // z = 0 of the vehicle frame within 1 cm and 0.5 degrees).
+  // scale <= 0, a ground plane that disagrees with vehicle_from_camera (the plane must be
+  // z = 0 of the vehicle frame within 1 cm and 0.5 degrees), or no vehicle frame
+  // (has_vehicle_frame false: the message says to run `woc calibrate`).
   void Check(const std::string& source) const;
+  // The same checks, except that a calibration without a vehicle frame (and so without a
+  // ground plane) passes: what the teach-in starts from.
+  void CheckIntrinsics(const std::string& source) const;
 
   // The JSON form of calibration.json:
   // {"depth": {"fx":..,"fy":..,"cx":..,"cy":..,"width":..,"height":..,
@@ -145,9 +152,12 @@ struct Calibration {
   //  "rgb": {...}, "rgb_from_depth": {"rotation": .., "translation_m": ..},
   //  "depth_scale_per_m": 1000, "vehicle_from_camera": {...},
   //  "ground_plane": {"normal": [..], "offset_m": .., "inlier_share": .., "frames": ..}}
-  // "distortion" and "ground_plane" are optional.
+  // "distortion" and "ground_plane" are optional; so is "vehicle_from_camera" (without it,
+  // has_vehicle_frame is false and "ground_plane" must be absent too).
   nlohmann::json ToJson() const;
-  // Parses and checks ToJson()'s form; errors name `source` and the key.
+  // Parses ToJson()'s form and checks it with CheckIntrinsics; errors name `source` and the
+  // key. A calibration read without a vehicle frame fails Check(), so whatever needs the
+  // vehicle frame (the depth segmentation, SaveCalibration) refuses it.
   static Calibration FromJson(const nlohmann::json& json, const std::string& source);
 };
 

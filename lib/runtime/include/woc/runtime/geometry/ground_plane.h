@@ -43,6 +43,28 @@ struct PlaneFit {
 // the best plane's inlier share is below options.min_inlier_share (the message gives the share).
 PlaneFit FitPlane(const std::vector<Eigen::Vector3f>& points, const PlaneFitOptions& options);
 
+struct PlaneSearchOptions {
+  PlaneFitOptions ransac;  // Threshold, iterations per plane, seed (min_inlier_share unused).
+  int max_planes = 8;      // Planes taken out one after another, at most.
+  double min_plane_share = 0.02;  // Stop when the next plane explains fewer of all the points.
+  int sample_window = 5000;       // The 2nd and 3rd point of a sample lie within this many
+                                  // positions of the 1st (0: anywhere).
+
+  // Throws InputError naming the option when a value is out of range.
+  void Check() const;
+};
+
+// Sequential RANSAC: the plane with the most inliers, refined as in FitPlane, its inliers set
+// aside, and again on the rest, until max_planes are found or the next explains fewer than
+// min_plane_share of all points. Each PlaneFit counts its inliers among the points left when it
+// was found, and its share is of all the points. Samples are local (sample_window): with
+// points in image scan order, three points near each other in the image lie on one surface far
+// more often than three drawn anywhere, so a plane seen by 5 % of the points is still found.
+// Returns the planes by decreasing inliers (possibly none). Throws InputError when fewer than
+// 3 points are given.
+std::vector<PlaneFit> FindPlanes(const std::vector<Eigen::Vector3f>& points,
+                                 const PlaneSearchOptions& options);
+
 // Whether the taught-in floor still matches what the camera sees.
 enum class PlaneStatus {
   kValid,         // Enough of the expected floor region lies on the plane.

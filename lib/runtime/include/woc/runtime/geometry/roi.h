@@ -1,9 +1,11 @@
-// Regions of interest: where an obstacle's 3-D box appears in the RGB image.
+// Regions of interest: where an obstacle's 3-D box (axis-aligned, or standing on its footprint)
+// appears in the RGB image.
 #pragma once
 
 #include <opencv2/core.hpp>
 
 #include "woc/runtime/geometry/camera.h"
+#include "woc/runtime/geometry/footprint.h"
 
 namespace woc {
 
@@ -31,5 +33,14 @@ struct RoiOptions {
 Roi ProjectBoxToRgb(const Box3d& box_vehicle,
                     const Calibration& calibration,
                     const RoiOptions& options = {});
+
+// The same for a box standing on `footprint` (vehicle frame) from min_z_m to max_z_m: its eight
+// corners are the footprint's corners at both heights, so a turned obstacle's window is not
+// widened by the empty corners of its axis-aligned box.
+Roi ProjectFootprintToRgb(const Footprint& footprint,
+                          double min_z_m,
+                          double max_z_m,
+                          const Calibration& calibration,
+                          const RoiOptions& options = {});
 
 }  // namespace woc

@@ -1,6 +1,8 @@
 // Obstacles from a depth frame (the paper's Section 2.1): back-project the depth image, move the
 // points into the vehicle frame, drop the floor and everything out of range, subsample with a
-// voxel grid and group the rest into clusters by their distance on the floor plane.
+// voxel grid and group the rest into clusters by their distance on the floor plane. Each cluster's
+// size is read off its oriented footprint (the minimum-area rectangle of its cells on the floor),
+// so a turned pallet measures what it is.
 //
 // Clustering is done on floor-plane cells, not on single voxels: the voxel grid is stored as
 // columns of voxel_size_m x voxel_size_m cells, each with its occupied height bins, point count
@@ -19,6 +21,7 @@
 #include <vector>
 
 #include "woc/runtime/geometry/camera.h"
+#include "woc/runtime/geometry/footprint.h"
 #include "woc/runtime/geometry/ground_plane.h"
 
 namespace woc {
@@ -41,10 +44,14 @@ struct SegmentationOptions {
 // One obstacle found in the depth image.
 struct Cluster {
   Box3d box;                   // Extent of its depth points in the vehicle frame, metres.
+  // The minimum-area rectangle on the floor, at any yaw, holding the outlines of its cells'
+  // readings (octagons bounded by x, y, x + y and x - y): a fraction of a cell larger than the
+  // readings' own rectangle.
+  Footprint footprint;
   size_t point_count = 0;      // Occupied voxels (points after subsampling).
   size_t raw_point_count = 0;  // Depth readings that fell into those voxels.
   double distance_m = 0;       // Nearest floor-plane distance of a reading to the vehicle origin.
-  double width_m = 0;          // Larger horizontal extent of the box.
+  double width_m = 0;          // The footprint's long side (the size filter's width).
   double height_m = 0;         // Top of the box above the floor (box.max.z).
 };
 

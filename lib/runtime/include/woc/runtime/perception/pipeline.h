@@ -134,8 +134,9 @@ class Pipeline {
 void CheckRgbFrame(const cv::Mat& rgb, int width, int height, const std::string& what);
 
 // The JSON form of one obstacle: box_m {min, max}, point_count, raw_point_count, distance_m,
-// width_m, height_m, roi {x, y, width, height, visible, at_border, behind_camera},
-// candidate_classes, class, scores, and with tracking track_id.
+// footprint {center_m [x, y], long_side_m, short_side_m, yaw_deg (of the long side from vehicle
+// x, in (-90, 90])}, width_m, height_m, roi {x, y, width, height, visible, at_border,
+// behind_camera}, candidate_classes, class, scores, and with tracking track_id.
 nlohmann::json ObstacleToJson(const Obstacle& obstacle);
 
 }  // namespace woc

@@ -11,8 +11,9 @@
 
 namespace woc {
 
-// Plausible extent of one class, in metres, borders included. Width is the larger horizontal
-// extent of the obstacle's box, height its top above the floor.
+// Plausible extent of one class, in metres, borders included. Width is the long side of the
+// obstacle's footprint (Cluster::width_m: the minimum-area rectangle on the floor, so it does not
+// grow when the obstacle is turned), height its top above the floor.
 struct SizeRange {
   std::string class_name;
   double min_width_m = 0;

@@ -87,8 +87,7 @@ struct DetectionEvaluation {
   double precision = 0;  // matched / detections.
   double mean_iou = 0;   // Over matches.
   std::map<std::string, ClassDetection> per_class;
-  // For matched labels with a 3-D box: mean floor-plane distance between box centres and mean
-  // absolute errors of width (larger horizontal extent) and height, metres.
+  // For matched labels with a 3-D box: the means of CompareWithLabelBox, metres.
   size_t matches_3d = 0;
   double mean_center_error_m = 0;
   double mean_width_error_m = 0;
@@ -182,6 +181,18 @@ struct DetectionSummary {
   std::string BriefReport() const;
   nlohmann::json ToJson() const;
 };
+
+// How far an obstacle's box is from a label's 3-D box, metres: the floor-plane distance between
+// the centres of their axis-aligned boxes, and the absolute differences of their larger
+// horizontal extents and of their tops. A label's box is axis-aligned and has no yaw, so the
+// width compares it with the obstacle's axis-aligned box, not with its footprint: a turned
+// pallet's label spans 1.41 m at 45 deg, and so does the box of its readings.
+struct BoxErrors {
+  double center_m = 0;
+  double width_m = 0;
+  double height_m = 0;
+};
+BoxErrors CompareWithLabelBox(const Box3d& label_box, const Cluster& obstacle);
 
 // IoU of two rectangles (0 when either is empty).
 double RectIou(const cv::Rect2d& a, const cv::Rect2d& b);
