@@ -10,6 +10,7 @@
 
 #include "woc/internal/stopwatch.h"
 #include "woc/runtime/base/error.h"
+#include "woc/runtime/base/file_reading.h"
 #include "woc/runtime/base/json_input.h"
 #include "woc/runtime/base/sha256.h"
 #include "woc/toolkit/dataset/dataset_build.h"
@@ -307,7 +308,7 @@ class DatasetReview {
       : options_(options), progress_(progress), cancel_(cancel) {}
 
   ReviewSummary Run(const fs::path& dataset) {
-    const std::string text = ReadIndex(dataset);
+    ReadIndex(dataset);
     ReadBuildSummary();
     out_dir_ = options_.out_dir.empty() ? root_ / "review"
                                         : fs::absolute(options_.out_dir).lexically_normal();
@@ -316,7 +317,7 @@ class DatasetReview {
     where.force = options_.force;
     where.inputs = {{root_, /*output_may_be_inside=*/true}};  // DATASET/review by default.
     folder_ = std::make_unique<OutputFolder>(out_dir_, std::move(where));
-    std::map<std::string, std::vector<Entry>> by_class = GroupByClass(text);
+    std::map<std::string, std::vector<Entry>> by_class = GroupByClass();
     summary_.out_dir = out_dir_;
     WritePages(by_class);
     folder_->Finish();
@@ -325,16 +326,14 @@ class DatasetReview {
   }
 
  private:
-  // Returns the text of the dataset's index.jsonl.
-  std::string ReadIndex(const fs::path& dataset) {
+  // Checks the dataset's index.jsonl, a line at a time (it may be large).
+  void ReadIndex(const fs::path& dataset) {
     root_ = fs::absolute(dataset).lexically_normal();
     if (root_.has_parent_path() && root_.filename().empty()) {
       root_ = root_.parent_path();  // "a/b/".
     }
     index_path_ = root_ / "index.jsonl";
-    std::string text = ReadFile(index_path_);
-    ParseDatasetIndex(text, index_path_.string());  // Throws for a malformed index.
-    return text;
+    ReadDatasetIndex(index_path_);  // Throws for a malformed index.
   }
 
   // The build's summary says where the cache and the rejects file were.
@@ -356,11 +355,12 @@ class DatasetReview {
     if (rejects_file_.empty()) rejects_file_ = "rejects.txt";
   }
 
-  std::map<std::string, std::vector<Entry>> GroupByClass(const std::string& text) const {
+  // The index's records by class, read again a line at a time (ReadIndex checked them).
+  std::map<std::string, std::vector<Entry>> GroupByClass() const {
     std::map<std::string, std::vector<Entry>> by_class;
-    std::istringstream lines(text);
+    LineReader lines(index_path_);
     std::string line;
-    while (std::getline(lines, line)) {
+    while (lines.Next(line)) {
       if (line.find_first_not_of(" \t\r") == std::string::npos) continue;
       Entry entry;
       entry.record = ParseJson(line, {index_path_.string()});  // Already checked above.
