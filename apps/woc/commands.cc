@@ -30,7 +30,7 @@ const std::vector<CommandSpec>& CommandTable() {
        MakeReproduceCommand, {}},
       {"info", "Print versions of woc and its libraries, OpenCV's build and the CPU",
        MakeInfoCommand, {}},
-      {"calibrate", "Teach in the ground plane on frames of empty floor (writes calibration.json)",
+      {"calibrate", "Find the floor from intrinsics and a few frames (writes calibration.json)",
        MakeCalibrateCommand, {}},
       {"detect", "Find obstacles in a recording: JSON, annotated images, crops, recall vs labels",
        MakeDetectCommand, {}},

@@ -25,7 +25,7 @@ namespace woc {
 
 struct TeachInOptions {
   int frames = 10;           // Frames used, from first_frame on (fewer when the recording ends).
-  int first_frame = 0;       // Index of the first frame of empty floor.
+  int first_frame = 0;       // Index of the first frame the floor is taken from.
   int pixel_stride = 4;      // Use every n-th depth pixel in both directions.
   double max_depth_m = 6.0;  // Readings farther away are left out (their noise is large).
   int min_inliers = 1000;    // Fewer inliers: the plane is not trusted and nothing is written.
