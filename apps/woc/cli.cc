@@ -15,6 +15,7 @@
 #include "command.h"
 #include "json_config.h"
 #include "option_checks.h"
+
 #include "woc/runtime/base/build_info.h"
 #include "woc/runtime/base/error.h"
 #include "woc/runtime/base/file_reading.h"
@@ -312,8 +313,8 @@ int ReportParseError(const std::vector<CommandSpec>& table, const std::vector<st
   std::string message = Printable(OneLine(error.what()));
   const bool word_given = args.size() > 1 && !args[1].empty() && args[1][0] != '-';
   if (node == nullptr && word_given) {
-    message = "unknown command '" + DescribeValue(args[1]) + "' (commands: " +
-              CommandList(table) + ")";
+    message =
+        "unknown command '" + DescribeValue(args[1]) + "' (commands: " + CommandList(table) + ")";
   }
   err << CommandName(node) << ": error: " << message << " (see '" << CommandName(node)
       << " --help')\n";
@@ -412,7 +413,9 @@ int ReportError(FrontEnd& front, const Node& node, const Error& error, std::ostr
 }
 
 // Any exception a command let out, as a message and an exit status.
-int ReportException(FrontEnd& front, const Node& node, const std::exception& error,
+int ReportException(FrontEnd& front,
+                    const Node& node,
+                    const std::exception& error,
                     std::ostream& err) {
   if (const auto* woc_error = dynamic_cast<const Error*>(&error)) {
     return ReportError(front, node, *woc_error, err);

@@ -7,6 +7,7 @@
 #include "command.h"
 #include "option_checks.h"
 #include "shared_options.h"
+
 #include "woc/runtime/base/error.h"
 #include "woc/toolkit/dataset/dataset_build.h"
 #include "woc/toolkit/dataset/dataset_review.h"
@@ -162,7 +163,8 @@ class DatasetFetchCommand : public Command {
     app.add_option("--cache", options_.cache_dir,
                    "Download cache (default: OUT/../.cache, shared by the datasets beside OUT)")
         ->type_name("DIR");
-    app.add_option("--rejects", options_.rejects_file,
+    app.add_option("--rejects",
+                   options_.rejects_file,
                    "Rejects file: one id per line (and a reason) of images rejected on review")
         ->check(RegularInputFile())
         ->type_name("FILE");
@@ -183,7 +185,8 @@ class DatasetFetchCommand : public Command {
         ->check(Between(1, 64, "a transfer count"))
         ->capture_default_str();
     AddDownloadOptions(app, fetch);
-    app.add_option("--timeout", fetch.transfer_timeout_seconds,
+    app.add_option("--timeout",
+                   fetch.transfer_timeout_seconds,
                    "Abort a download that takes longer than this many seconds")
         ->check(Above(0, "a time in seconds"))
         ->capture_default_str();

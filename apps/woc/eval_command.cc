@@ -3,6 +3,7 @@
 #include "command.h"
 #include "option_checks.h"
 #include "shared_options.h"
+
 #include "woc/toolkit/support/output_folder.h"
 #include "woc/toolkit/training/evaluation.h"
 #include "woc/toolkit/training/report.h"
@@ -40,10 +41,12 @@ class EvalCommand : public Command {
     where.command = "eval";
     where.force = force_;
     where.inputs = {{model_}, {cache_}};
-    where.expected_files = {
-        EvaluationReportFiles::kMarkdown,       EvaluationReportFiles::kJson,
-        EvaluationReportFiles::kConfusionCsv,   EvaluationReportFiles::kMetricsCsv,
-        EvaluationReportFiles::kPredictionsCsv, EvaluationReportFiles::kHeatmapPng};
+    where.expected_files = {EvaluationReportFiles::kMarkdown,
+                            EvaluationReportFiles::kJson,
+                            EvaluationReportFiles::kConfusionCsv,
+                            EvaluationReportFiles::kMetricsCsv,
+                            EvaluationReportFiles::kPredictionsCsv,
+                            EvaluationReportFiles::kHeatmapPng};
     OutputFolder out(out_, where);
     const ModelEvaluation evaluation = EvaluateModelOnCache(model_, cache_, options_);
     for (const std::string& name : where.expected_files) out.Claim(name);

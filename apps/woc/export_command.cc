@@ -3,6 +3,7 @@
 #include "command.h"
 #include "option_checks.h"
 #include "shared_options.h"
+
 #include "woc/runtime/base/error.h"
 #include "woc/toolkit/training/bundle_export.h"
 
@@ -15,7 +16,8 @@ class ExportCommand : public Command {
     app.add_option("model", model_, "Trained model folder (woc train --out)");
     AddOutFolderOption(app, out_, "Bundle folder to write", /*required=*/false);
     AddForceOption(app, options_.force);
-    app.add_option("--size-table", options_.size_table,
+    app.add_option("--size-table",
+                   options_.size_table,
                    "Size table JSON to put in the bundle (default: the model's, Table 1)")
         ->type_name("FILE.json")
         ->check(RegularInputFile());

@@ -228,8 +228,10 @@ class FeaturesInfoCommand : public Command {
 class FeaturesMergeCommand : public Command {
  public:
   void Configure(CLI::App& app) override {
-    app.add_option("--out", output_, "Merged cache to write: a new file, or a cache of the same "
-                                     "features to replace (never one of the inputs)")
+    app.add_option("--out",
+                   output_,
+                   "Merged cache to write: a new file, or a cache of the same "
+                   "features to replace (never one of the inputs)")
         ->type_name("CACHE.h5")
         ->check(OutputFile());
     app.add_option("inputs", inputs_, "Caches to merge, e.g. the shards of one dataset")

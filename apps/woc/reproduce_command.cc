@@ -42,7 +42,8 @@ class ReproduceCommand : public Command {
         ->capture_default_str();
     app.add_option("--layer", options_.layer,
                    "Layer or feature recipe of the main run (default: the description's)");
-    app.add_option("--groups", options_.groups_file,
+    app.add_option("--groups",
+                   options_.groups_file,
                    "CSV of the dataset's images and source photos (columns path and group or "
                    "photo): cross-validation keeps a photo's crops in one fold")
         ->check(RegularInputFile());

@@ -33,18 +33,19 @@ CLI::Validator OutputFolderPath() {
   return NotEmpty("a folder (an empty path is not the current folder: write . for it)");
 }
 
-CLI::Option* AddOutFolderOption(CLI::App& app, std::string& out, const std::string& what,
+CLI::Option* AddOutFolderOption(CLI::App& app,
+                                std::string& out,
+                                const std::string& what,
                                 bool required) {
   CLI::Option* option =
-      app.add_option("--out", out, what)
-          ->check(OutputFolderPath())
-          ->type_name("FOLDER");
+      app.add_option("--out", out, what)->check(OutputFolderPath())->type_name("FOLDER");
   if (required) option->required();
   return option;
 }
 
 void AddForceOption(CLI::App& app, bool& force) {
-  app.add_flag("--force", force,
+  app.add_flag("--force",
+               force,
                "Write into an output folder that holds files woc did not write there (or "
                "another command's output); woc replaces or deletes none of them");
 }

@@ -25,7 +25,9 @@ CLI::Validator OutputFolderPath();
 
 // --out FOLDER, bound to `out`: required unless `required` is false; an empty path is refused
 // (exit 2, naming the flag) rather than read as the current folder.
-CLI::Option* AddOutFolderOption(CLI::App& app, std::string& out, const std::string& what,
+CLI::Option* AddOutFolderOption(CLI::App& app,
+                                std::string& out,
+                                const std::string& what,
                                 bool required = true);
 
 // --force: write into an output folder that holds files woc did not write there; they are kept
@@ -37,15 +39,18 @@ void AddForceOption(CLI::App& app, bool& force);
 // defaults --help shows): connect_timeout_seconds, stall_timeout_seconds, attempts.
 template <typename DownloadOptions>
 void AddDownloadOptions(CLI::App& app, DownloadOptions& options) {
-  app.add_option("--connect-timeout", options.connect_timeout_seconds,
+  app.add_option("--connect-timeout",
+                 options.connect_timeout_seconds,
                  "Give up on a host that does not accept a connection within this time (s)")
       ->check(Between(1, 3600, "a time in seconds"))
       ->capture_default_str();
-  app.add_option("--stall-timeout", options.stall_timeout_seconds,
+  app.add_option("--stall-timeout",
+                 options.stall_timeout_seconds,
                  "Give up on a transfer that receives less than 1 byte/s for this long (s)")
       ->check(Between(1, 3600, "a time in whole seconds"))
       ->capture_default_str();
-  app.add_option("--attempts", options.attempts,
+  app.add_option("--attempts",
+                 options.attempts,
                  "Tries per file for 429, 5xx and dropped connections; each retry resumes the "
                  "partial download where the server allows")
       ->check(Between(1, 100, "an attempt count"))

@@ -6,6 +6,7 @@
 #include "command.h"
 #include "option_checks.h"
 #include "shared_options.h"
+
 #include "woc/runtime/base/error.h"
 #include "woc/toolkit/training/train_model.h"
 
@@ -101,10 +102,17 @@ class TrainCommand : public Command {
                                      std::to_string(caches_.size()) + " caches"));
     }
     const TrainModelSummary summary =
-        select_ ? TrainModelSelectingFeatures({caches_.begin(), caches_.end()}, {out_, force_},
-                                              options_, progress.get(), &InterruptToken())
-                : TrainModelFromCache(caches_.front(), {out_, force_}, options_, progress.get(),
-                                      &InterruptToken(), recipe_);
+        select_ ? TrainModelSelectingFeatures({caches_.begin(), caches_.end()},
+                                              {out_, force_},
+                                              options_,
+                                              progress.get(),
+                                              &InterruptToken())
+                : TrainModelFromCache(caches_.front(),
+                                      {out_, force_},
+                                      options_,
+                                      progress.get(),
+                                      &InterruptToken(),
+                                      recipe_);
     console.out() << summary.SelectionReport() << summary.training.BriefReport()
                   << "model written to " << out_
                   << " (full summary in " << (std::filesystem::path(out_) / kTrainingSummaryFileName).string()

@@ -1,9 +1,8 @@
 // The woc front end run in-process: parsing, config precedence, error reports and exit codes.
 #include "cli.h"
 
-#include <gtest/gtest.h>
-
 #include <filesystem>
+#include <gtest/gtest.h>
 #include <map>
 #include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
@@ -11,6 +10,7 @@
 
 #include "option_checks.h"
 #include "test_support.h"
+
 #include "woc/runtime/base/error.h"
 #include "woc/runtime/base/file_reading.h"
 
@@ -426,8 +426,9 @@ TEST(CliTest, ConfigFileIsCheckedForKindAndSizeBeforeItIsRead) {
                          : std::vector<std::string>{"probe", "--config", c.file};
       const Outcome outcome = RunCli(ProbeTable(), args);
       EXPECT_EQ(outcome.code, kExitUsage) << outcome.err;
-      EXPECT_EQ(outcome.err, "woc probe: error: --config " + c.file + ": " + c.problem +
-                                 " (see 'woc probe --help')\n");
+      EXPECT_EQ(outcome.err,
+                "woc probe: error: --config " + c.file + ": " + c.problem +
+                    " (see 'woc probe --help')\n");
       EXPECT_TRUE(outcome.out.empty()) << "the command ran: " << outcome.out;
     }
   }
@@ -441,8 +442,9 @@ TEST(CliTest, ValueRefusedWhileRunningNamesTheConfigFileAndKey) {
   testing::WriteTextFile(config, R"({"layer": "fc9", "mode": "quote"})");
   Outcome outcome = RunCli(ProbeTable(), {"probe", "--config", config.string()});
   EXPECT_EQ(outcome.code, kExitFailure) << outcome.err;
-  EXPECT_EQ(outcome.err, "woc probe: error: --config " + config.string() +
-                             ": key 'layer': no recipe expected fc7, found 'fc9'\n");
+  EXPECT_EQ(outcome.err,
+            "woc probe: error: --config " + config.string() +
+                ": key 'layer': no recipe expected fc7, found 'fc9'\n");
   // A number in the file is matched as its text.
   testing::WriteTextFile(config, R"({"layer": 5, "mode": "quote"})");
   outcome = RunCli(ProbeTable(), {"probe", "--config", config.string()});
@@ -504,8 +506,9 @@ TEST(CliTest, NumbersAreDecimalOnly) {
   }
   Outcome outcome = RunCli(OptionTable(), {"checked", "--max-depth", "0x10"});
   EXPECT_EQ(outcome.code, kExitUsage) << outcome.err;
-  EXPECT_EQ(outcome.err, "woc checked: error: --max-depth: expected a decimal number, found 0x10 "
-                         "(see 'woc checked --help')\n");
+  EXPECT_EQ(outcome.err,
+            "woc checked: error: --max-depth: expected a decimal number, found 0x10 "
+            "(see 'woc checked --help')\n");
   outcome = RunCli({"synth", "--out", "unused", "--fps", "0x10"});
   EXPECT_EQ(outcome.code, kExitUsage) << outcome.err;
   EXPECT_NE(outcome.err.find("--fps: expected a rate in [1, 1000] Hz, found 0x10"),

@@ -4,6 +4,7 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "test_support.h"
+
 #include "woc/runtime/base/file_reading.h"
 #include "woc/toolkit/dataset/manifest.h"
 
@@ -137,13 +138,30 @@ TEST(DatasetCommandTest, ReviewRerunKeepsTheUsersFilesAndRefusesForeignFolders) 
                             cv::Mat(48, 64, CV_8UC3, cv::Scalar(40 * i, 20, 200 - 30 * i))));
   }
   const std::string manifest = (dir / "m.jsonl").string();
-  ASSERT_EQ(testing::RunWoc({"dataset", "import", "--from", "folder", (dir / "photos").string(),
-                             "--class", "pallet", "--license", "own", "--out", manifest})
+  ASSERT_EQ(testing::RunWoc({"dataset",
+                             "import",
+                             "--from",
+                             "folder",
+                             (dir / "photos").string(),
+                             "--class",
+                             "pallet",
+                             "--license",
+                             "own",
+                             "--out",
+                             manifest})
                 .exit_code,
             0);
   const fs::path set = dir / "set";
-  auto result = testing::RunWoc({"dataset", "fetch", manifest, "--out", set.string(),
-                                 "--min-width", "16", "--min-height", "16", "-q"});
+  auto result = testing::RunWoc({"dataset",
+                                 "fetch",
+                                 manifest,
+                                 "--out",
+                                 set.string(),
+                                 "--min-width",
+                                 "16",
+                                 "--min-height",
+                                 "16",
+                                 "-q"});
   ASSERT_EQ(result.exit_code, 0) << result.err;
   result = testing::RunWoc({"dataset", "review", set.string(), "-q"});
   ASSERT_EQ(result.exit_code, 0) << result.err;
@@ -180,14 +198,27 @@ TEST(DatasetCommandTest, ReviewRerunKeepsTheUsersFilesAndRefusesForeignFolders) 
 TEST(DatasetCommandTest, DownloadOptionsFollowOneRule) {
   testing::TemporaryDirectory dir;
   testing::WriteTextFile(dir / "m.jsonl", "");
-  const std::vector<std::pair<std::string, std::string>> refused = {
-      {"--connect-timeout", "0"}, {"--connect-timeout", "3601"}, {"--stall-timeout", "0"},
-      {"--attempts", "0"},        {"--attempts", "101"}};
+  const std::vector<std::pair<std::string, std::string>> refused = {{"--connect-timeout", "0"},
+                                                                    {"--connect-timeout", "3601"},
+                                                                    {"--stall-timeout", "0"},
+                                                                    {"--attempts", "0"},
+                                                                    {"--attempts", "101"}};
   for (const auto& [flag, value] : refused) {
-    const auto dataset = testing::RunWoc({"dataset", "fetch", (dir / "m.jsonl").string(), "--out",
-                                          (dir / "set").string(), flag, value});
-    const auto model = testing::RunWoc({"model", "fetch", "nonesuch", "--model-dir",
-                                        dir.path().string(), "--out", (dir / "m").string(), flag,
+    const auto dataset = testing::RunWoc({"dataset",
+                                          "fetch",
+                                          (dir / "m.jsonl").string(),
+                                          "--out",
+                                          (dir / "set").string(),
+                                          flag,
+                                          value});
+    const auto model = testing::RunWoc({"model",
+                                        "fetch",
+                                        "nonesuch",
+                                        "--model-dir",
+                                        dir.path().string(),
+                                        "--out",
+                                        (dir / "m").string(),
+                                        flag,
                                         value});
     EXPECT_EQ(dataset.exit_code, 2) << flag << " " << value << ": " << dataset.err;
     EXPECT_EQ(model.exit_code, 2) << flag << " " << value << ": " << model.err;

@@ -147,9 +147,17 @@ TEST(DemoReproduceCommandTest, ReproduceRunsFromAConfigFileAndRefusesBadOnes) {
 TEST(DemoReproduceCommandTest, RerunsKeepTheUsersFilesAndRefusalsComeFirst) {
   testing::TemporaryDirectory dir;
   const fs::path demo = dir / "demo";
-  const std::vector<std::string> small = {"--model", "hog", "--train-frames", "20",
-                                          "--test-frames", "8", "--validation-frames", "4",
-                                          "--threads", "2", "-q"};
+  const std::vector<std::string> small = {"--model",
+                                          "hog",
+                                          "--train-frames",
+                                          "20",
+                                          "--test-frames",
+                                          "8",
+                                          "--validation-frames",
+                                          "4",
+                                          "--threads",
+                                          "2",
+                                          "-q"};
   const auto run_demo = [&](const fs::path& out, std::vector<std::string> more) {
     std::vector<std::string> args = {"demo", "--out", out.string()};
     args.insert(args.end(), more.begin(), more.end());
@@ -163,8 +171,18 @@ TEST(DemoReproduceCommandTest, RerunsKeepTheUsersFilesAndRefusalsComeFirst) {
 
   // Too few training frames for a class (seed 1 renders no forklift in 4 frames): refused
   // naming the flag, and the dataset of the earlier run is still all there.
-  result = run_demo(demo, {"--model", "hog", "--train-frames", "4", "--test-frames", "4",
-                           "--validation-frames", "4", "--seed", "1", "-q"});
+  result = run_demo(demo,
+                    {"--model",
+                     "hog",
+                     "--train-frames",
+                     "4",
+                     "--test-frames",
+                     "4",
+                     "--validation-frames",
+                     "4",
+                     "--seed",
+                     "1",
+                     "-q"});
   EXPECT_EQ(result.exit_code, 2) << result.err;
   EXPECT_NE(result.err.find("--train-frames"), std::string::npos) << result.err;
   EXPECT_EQ(CountFiles(demo / "dataset"), dataset_files);
@@ -182,18 +200,29 @@ TEST(DemoReproduceCommandTest, RerunsKeepTheUsersFilesAndRefusalsComeFirst) {
   EXPECT_EQ(result.exit_code, 2) << result.err;
   EXPECT_NE(result.err.find("thesis.tex"), std::string::npos) << result.err;
   EXPECT_FALSE(fs::exists(dir / "home" / "synth"));
-  result = testing::RunWoc({"reproduce", "--dataset", (demo / "dataset").string(), "--model",
-                            "hog", "--out", (dir / "home").string()});
+  result = testing::RunWoc({"reproduce",
+                            "--dataset",
+                            (demo / "dataset").string(),
+                            "--model",
+                            "hog",
+                            "--out",
+                            (dir / "home").string()});
   EXPECT_EQ(result.exit_code, 2) << result.err;
   EXPECT_NE(result.err.find("thesis.tex"), std::string::npos) << result.err;
   // Reports never go into the dataset they read, and an empty --out is refused.
-  result = testing::RunWoc({"reproduce", "--dataset", (demo / "dataset").string(), "--model",
-                            "hog", "--out", (demo / "dataset").string(), "--force"});
+  result = testing::RunWoc({"reproduce",
+                            "--dataset",
+                            (demo / "dataset").string(),
+                            "--model",
+                            "hog",
+                            "--out",
+                            (demo / "dataset").string(),
+                            "--force"});
   EXPECT_EQ(result.exit_code, 2) << result.err;
   for (const std::vector<std::string>& args :
        {std::vector<std::string>{"demo", "--out", ""},
-        std::vector<std::string>{"reproduce", "--dataset", (demo / "dataset").string(), "--out",
-                                 ""}}) {
+        std::vector<std::string>{
+            "reproduce", "--dataset", (demo / "dataset").string(), "--out", ""}}) {
     result = testing::RunWoc(args);
     EXPECT_EQ(result.exit_code, 2) << result.err;
     EXPECT_NE(result.err.find("--out: expected a folder"), std::string::npos) << result.err;

@@ -1,18 +1,17 @@
 // `woc features`, `woc features info` and `woc features merge` run as a user runs them: the real
 // binary with HOG features on a few hundred generated PNG images, and with the tests' tiny CNN
 // on each inference engine.
-#include <gtest/gtest.h>
-#include <signal.h>
-#include <sys/resource.h>
-#include <sys/wait.h>
-#include <unistd.h>
-
 #include <csignal>
 #include <cstdio>
+#include <gtest/gtest.h>
 #include <iterator>
 #include <map>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
+#include <signal.h>
+#include <sys/resource.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
 #include "image_bombs.h"
 #include "test_support.h"
@@ -211,8 +210,17 @@ TEST(FeaturesCommandTest, AugmentFlipGivesMirrorRowsThatTrainAugmentTrainsOn) {
             std::string::npos)
       << result.out;
   // Training on mirror rows the cache no longer has is refused, saying how to make them.
-  result = testing::RunWoc({"train", cache, "--out", (dir / "no-mirrors").string(), "--c-grid",
-                            "0.1", "--folds", "3", "--augment", "flip", "-q"});
+  result = testing::RunWoc({"train",
+                            cache,
+                            "--out",
+                            (dir / "no-mirrors").string(),
+                            "--c-grid",
+                            "0.1",
+                            "--folds",
+                            "3",
+                            "--augment",
+                            "flip",
+                            "-q"});
   EXPECT_EQ(result.exit_code, 1) << result.out;
   EXPECT_NE(result.err.find(cache + ": --augment flip: the cache has no flip rows (mirror "
                                     "images) to train on; make them with woc features DATASET "
@@ -384,11 +392,11 @@ TEST(FeaturesCommandTest, TheEngineChosenIsRecordedInTheCacheAndTheSummary) {
   // Rows both engines computed agree to rounding, not to the bit: merge refuses them, and says
   // why.
   const auto merged = testing::RunWoc({"features",
-                           "merge",
-                           "--out",
-                           (dir / "merged.h5").string(),
-                           (dir / "onednn.h5").string(),
-                           (dir / "opencv.h5").string()});
+                                       "merge",
+                                       "--out",
+                                       (dir / "merged.h5").string(),
+                                       (dir / "onednn.h5").string(),
+                                       (dir / "opencv.h5").string()});
   EXPECT_EQ(merged.exit_code, 1) << merged.err;
   EXPECT_NE(merged.err.find("different feature values (the caches' engines are onednn and "
                             "onednn+opencv, which agree to rounding, not to the bit"),
@@ -632,8 +640,8 @@ TEST(FeaturesCommandTest, AFullDiskEndsInAnErrorAndKeepsTheOldCache) {
   std::vector<std::string> merge = {"features", "merge", "--out", cache.string()};
   for (int k = 0; k < 2; ++k) {
     const std::string part = (dir / ("part" + std::to_string(k) + ".h5")).string();
-    ASSERT_EQ(testing::RunWoc({"features", data, "--out", part, "--shard",
-                               std::to_string(k) + "/2", "-q"})
+    ASSERT_EQ(testing::RunWoc(
+                  {"features", data, "--out", part, "--shard", std::to_string(k) + "/2", "-q"})
                   .exit_code,
               0);
     merge.push_back(part);
@@ -663,10 +671,11 @@ TEST(FeaturesCommandTest, MergeNeedsOutAndNeverReplacesWhatIsNotItsOwn) {
   std::vector<std::string> parts;
   for (int k = 0; k < 3; ++k) {
     parts.push_back((dir / ("part-" + std::to_string(k) + ".h5")).string());
-    ASSERT_EQ(testing::RunWoc({"features", data, "--out", parts.back(), "--shard",
-                               std::to_string(k) + "/3", "-q"})
-                  .exit_code,
-              0);
+    ASSERT_EQ(
+        testing::RunWoc(
+            {"features", data, "--out", parts.back(), "--shard", std::to_string(k) + "/3", "-q"})
+            .exit_code,
+        0);
   }
   const std::string part0 = ReadFile(parts[0]);
   // The old form, with the output forgotten, would have replaced part-0's rows.
@@ -718,8 +727,7 @@ TEST(FeaturesCommandTest, TheNextRunRemovesTemporariesOfKilledRuns) {
   // A live process's temporary (this test's) is left alone.
   const fs::path live = dir / (".merged.h5.tmp-" + std::to_string(::getpid()) + "-7");
   testing::WriteTextFile(live, "in use");
-  auto result =
-      testing::RunWoc({"features", "merge", "--out", (dir / "merged.h5").string(), part});
+  auto result = testing::RunWoc({"features", "merge", "--out", (dir / "merged.h5").string(), part});
   ASSERT_EQ(result.exit_code, 0) << result.err;
   EXPECT_EQ(TemporariesOf(dir.path(), "merged.h5"),
             std::vector<std::string>{live.filename().string()});

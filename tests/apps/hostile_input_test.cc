@@ -4,11 +4,11 @@
 // and nothing may be written outside the output folder.
 #include <algorithm>
 #include <filesystem>
-#include <sys/stat.h>
-#include <unistd.h>
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 #include <string>
+#include <sys/stat.h>
+#include <unistd.h>
 #include <vector>
 
 #include "child_process.h"
@@ -220,17 +220,21 @@ TEST_F(HostileInputTest, FifosAsInputsAreRefusedWithoutBlocking) {
 
   const fs::path fifo = dir_ / "fifo";
   ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0);
-  ExpectRefusedInTime(RunWithin({"synth", "--out", (dir_ / "s").string(), "--config",
+  ExpectRefusedInTime(
+      RunWithin({"synth", "--out", (dir_ / "s").string(), "--config", fifo.string()}),
+      {1, 2},
+      {"--config " + fifo.string(), "is a FIFO"});
+  ExpectRefusedInTime(RunWithin({"--config", fifo.string(), "info"}), {1, 2}, {"is a FIFO"});
+  ExpectRefusedInTime(RunWithin({"features",
+                                 (dir_ / "data").string(),
+                                 "--out",
+                                 (dir_ / "c.h5").string(),
+                                 "--groups",
                                  fifo.string()}),
                       {1, 2},
-                      {"--config " + fifo.string(), "is a FIFO"});
-  ExpectRefusedInTime(RunWithin({"--config", fifo.string(), "info"}), {1, 2}, {"is a FIFO"});
-  ExpectRefusedInTime(RunWithin({"features", (dir_ / "data").string(), "--out",
-                                 (dir_ / "c.h5").string(), "--groups", fifo.string()}),
-                      {1, 2},
                       {"--groups", fifo.string(), "is a FIFO"});
-  ExpectRefusedInTime(RunWithin({"dataset", "check", fifo.string()}), {1, 2},
-                      {fifo.string(), "is a FIFO"});
+  ExpectRefusedInTime(
+      RunWithin({"dataset", "check", fifo.string()}), {1, 2}, {fifo.string(), "is a FIFO"});
   EXPECT_FALSE(fs::exists(dir_ / "out" / "summary.json"));
 }
 
@@ -240,11 +244,16 @@ TEST_F(HostileInputTest, DevicesAsInputsAreRefusedAtOnce) {
   constexpr int64_t kLimit = int64_t{3} << 30;
   const std::string woc = testing::WocBinary().string();
   for (const std::vector<std::string>& args :
-       {std::vector<std::string>{woc, "synth", "--out", (dir_ / "s").string(), "--config",
-                                 "/dev/zero"},
+       {std::vector<std::string>{
+            woc, "synth", "--out", (dir_ / "s").string(), "--config", "/dev/zero"},
         std::vector<std::string>{woc, "dataset", "check", "/dev/zero"},
-        std::vector<std::string>{woc, "detect", Recording().string(), "--out",
-                                 (dir_ / "out").string(), "--size-table", "/dev/zero"}}) {
+        std::vector<std::string>{woc,
+                                 "detect",
+                                 Recording().string(),
+                                 "--out",
+                                 (dir_ / "out").string(),
+                                 "--size-table",
+                                 "/dev/zero"}}) {
     const auto result = testing::RunProcessWithMemoryLimit(args, kLimit);
     EXPECT_TRUE(result.exit_code == 1 || result.exit_code == 2) << result.exit_code << result.err;
     EXPECT_NE(result.err.find("/dev/zero"), std::string::npos) << result.err;
@@ -287,14 +296,17 @@ TEST_F(HostileInputTest, OversizedFilesAreRefusedFromTheirSizeStatingTheCap) {
 
   const fs::path config = dir_ / "config.json";
   sparse(config, kMaxSettingsFileBytes + 1);
-  result = testing::RunProcess(
-      {testing::WocBinary().string(), "synth", "--out", (dir_ / "s").string(), "--config",
-       config.string()});
+  result = testing::RunProcess({testing::WocBinary().string(),
+                                "synth",
+                                "--out",
+                                (dir_ / "s").string(),
+                                "--config",
+                                config.string()});
   EXPECT_TRUE(result.exit_code == 1 || result.exit_code == 2) << result.err;
-  EXPECT_NE(result.err.find("expected a file of at most " +
-                            std::to_string(kMaxSettingsFileBytes) + " bytes, found " +
-                            std::to_string(kMaxSettingsFileBytes + 1) + " bytes"),
-            std::string::npos)
+  EXPECT_NE(
+      result.err.find("expected a file of at most " + std::to_string(kMaxSettingsFileBytes) +
+                      " bytes, found " + std::to_string(kMaxSettingsFileBytes + 1) + " bytes"),
+      std::string::npos)
       << result.err;
   EXPECT_FALSE(fs::exists(dir_ / "s"));
 }

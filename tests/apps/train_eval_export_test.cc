@@ -245,9 +245,11 @@ TEST(TrainEvalExportTest, OutputFoldersKeepTheUsersFiles) {
   testing::WriteTextFile(dir / "home" / "sub" / "data.txt", "mine");
   auto result = train(dir / "home");
   EXPECT_EQ(result.exit_code, 2) << result.err;
-  for (const std::string& part : {(dir / "home").string(), std::string("--out"),
-                                 std::string("notes.txt"), std::string("sub/data.txt"),
-                                 std::string("--force")}) {
+  for (const std::string& part : {(dir / "home").string(),
+                                  std::string("--out"),
+                                  std::string("notes.txt"),
+                                  std::string("sub/data.txt"),
+                                  std::string("--force")}) {
     EXPECT_NE(result.err.find(part), std::string::npos) << part << " in " << result.err;
   }
   EXPECT_EQ(ReadFile(dir / "home" / "notes.txt"), "mine");
@@ -312,8 +314,10 @@ TEST(TrainEvalExportTest, EvalRerunReplacesItsReportOnly) {
   const std::string cache = (dir / "features.h5").string();
   WriteFeatureCache(cache, testing::GeneratedFeatures(), {});
   const std::string model = (dir / "model").string();
-  ASSERT_EQ(testing::RunWoc({"train", cache, "--out", model, "--c-grid", "0.1", "--folds", "0",
-                             "-q"}).exit_code, 0);
+  ASSERT_EQ(
+      testing::RunWoc({"train", cache, "--out", model, "--c-grid", "0.1", "--folds", "0", "-q"})
+          .exit_code,
+      0);
   const std::string report = (dir / "report").string();
   ASSERT_EQ(testing::RunWoc({"eval", model, cache, "--out", report}).exit_code, 0);
   testing::WriteTextFile(dir / "report" / "notes.md", "mine");

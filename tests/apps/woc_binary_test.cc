@@ -1,16 +1,15 @@
 // The installed-style woc binary run as a child process: what a user's shell sees.
+#include <filesystem>
+#include <fstream>
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+#include <opencv2/core.hpp>
 #include <sys/stat.h>
 #include <unistd.h>
 
-#include <filesystem>
-#include <fstream>
-
-#include <nlohmann/json.hpp>
-#include <opencv2/core.hpp>
-
 #include "child_process.h"
 #include "test_support.h"
+
 #include "woc/runtime/base/build_info.h"
 #include "woc/runtime/features/onednn_network.h"
 

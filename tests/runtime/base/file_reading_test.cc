@@ -1,16 +1,14 @@
 #include "woc/runtime/base/file_reading.h"
 
-#include <gtest/gtest.h>
-#include <sys/stat.h>
-
 #include <chrono>
-#include <future>
-#include <random>
-#include <vector>
-
 #include <filesystem>
 #include <fstream>
+#include <future>
+#include <gtest/gtest.h>
+#include <random>
 #include <string>
+#include <sys/stat.h>
+#include <vector>
 
 #include "error_message.h"
 #include "test_support.h"
@@ -48,12 +46,10 @@ TEST(FileReadingTest, RefusesAFifoWithoutBlocking) {
   testing::TemporaryDirectory dir;
   const std::filesystem::path fifo = dir / "stream";
   ASSERT_EQ(mkfifo(fifo.c_str(), 0600), 0);
-  auto read = std::async(std::launch::async, [&] {
-    return testing::ErrorMessage([&] { ReadFile(fifo, 1000); });
-  });
-  auto lines = std::async(std::launch::async, [&] {
-    return testing::ErrorMessage([&] { LineReader reader(fifo); });
-  });
+  auto read = std::async(std::launch::async,
+                         [&] { return testing::ErrorMessage([&] { ReadFile(fifo, 1000); }); });
+  auto lines = std::async(std::launch::async,
+                          [&] { return testing::ErrorMessage([&] { LineReader reader(fifo); }); });
   const bool ended = read.wait_for(std::chrono::seconds(10)) == std::future_status::ready &&
                      lines.wait_for(std::chrono::seconds(10)) == std::future_status::ready;
   if (!ended) {

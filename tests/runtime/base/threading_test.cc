@@ -1,8 +1,7 @@
 #include "woc/runtime/base/threading.h"
 
-#include <gtest/gtest.h>
-
 #include <Eigen/Core>
+#include <gtest/gtest.h>
 #include <opencv2/core.hpp>
 
 #include "woc/runtime/base/error.h"

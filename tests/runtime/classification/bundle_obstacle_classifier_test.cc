@@ -12,10 +12,10 @@
 
 #include "woc/runtime/base/error.h"
 #include "woc/runtime/base/file_reading.h"
+#include "woc/runtime/classification/model_bundle.h"
 #include "woc/runtime/features/dnn_feature_extractor.h"
 #include "woc/runtime/features/feature_extractor_factory.h"
 #include "woc/runtime/features/hog_feature_extractor.h"
-#include "woc/runtime/classification/model_bundle.h"
 
 namespace woc {
 namespace {

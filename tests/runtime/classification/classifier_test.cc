@@ -2,12 +2,12 @@
 #include "woc/runtime/classification/classifier.h"
 
 #include <gtest/gtest.h>
-
 #include <latch>
 #include <sstream>
 #include <thread>
 
 #include "test_support.h"
+
 #include "woc/runtime/base/error.h"
 
 namespace woc {

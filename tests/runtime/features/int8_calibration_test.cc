@@ -2,10 +2,9 @@
 // JSON form (caches and bundles) and the identity check that keeps the two together.
 #include "woc/runtime/features/int8_calibration.h"
 
-#include <gtest/gtest.h>
-
 #include <cmath>
 #include <cstdlib>
+#include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 #include <string>
 
@@ -58,8 +57,8 @@ TEST(Int8CalibrationTest, CanonicalTextListsStepsInNameOrderToFourDigits) {
 // kept it. Now any change shows, down to one float step, while calibrated (4-digit) ranges keep
 // the text they always had.
 TEST(Int8CalibrationTest, AnyChangeOfARangeChangesTheDigest) {
-  for (const float moved : {11.104f, 11.1004f, std::nextafter(11.1f, 12.0f),
-                            std::nextafter(11.1f, 11.0f)}) {
+  for (const float moved :
+       {11.104f, 11.1004f, std::nextafter(11.1f, 12.0f), std::nextafter(11.1f, 11.0f)}) {
     Int8Calibration edited = TwoSteps();
     edited.input_ranges["conv_2+leaky_3"] = moved;
     EXPECT_NE(Int8Digest(edited), Int8Digest(TwoSteps())) << moved;

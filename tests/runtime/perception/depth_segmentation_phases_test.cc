@@ -178,8 +178,8 @@ TEST(GatherClustersTest, SumsEachClustersCellsAndEmptiesTheGrid) {
   const Footprint& f = a.footprint;
   const Eigen::Vector2d along(std::cos(f.yaw_rad), std::sin(f.yaw_rad));
   for (const Eigen::Vector2d& p : {Eigen::Vector2d(0.31f, 0.12f),
-                                  Eigen::Vector2d(0.35f, 0.18f),
-                                  Eigen::Vector2d(0.45f, 0.25f)}) {
+                                   Eigen::Vector2d(0.35f, 0.18f),
+                                   Eigen::Vector2d(0.45f, 0.25f)}) {
     const Eigen::Vector2d d = p - f.center;
     EXPECT_LE(std::abs(d.dot(along)), f.long_side_m / 2 + 1e-6);
     EXPECT_LE(std::abs(d.x() * -along.y() + d.y() * along.x()), f.short_side_m / 2 + 1e-6);

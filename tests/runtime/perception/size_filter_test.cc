@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include "test_support.h"
+
 #include "woc/runtime/base/error.h"
 
 namespace woc {

@@ -1,11 +1,10 @@
 // ReadDatasetIndex streams an index.jsonl line by line; ParseDatasetIndex parses a text in
 // memory. Property: on the fuzz seeds and mutations of them, both give the same records, or
 // both refuse with the same message.
-#include <gtest/gtest.h>
-
 #include <algorithm>
 #include <filesystem>
 #include <fstream>
+#include <gtest/gtest.h>
 #include <random>
 #include <sstream>
 #include <string>

@@ -329,7 +329,9 @@ TEST(RecordingTest, BadTrajectoryLinesNameFileAndLine) {
     std::string text;
   };
   const std::vector<Case> cases = {
-      {"# t x y z qx qy qz qw\n1000 0 0 1 0 0 0\n", 2, "\"timestamp tx ty tz qx qy qz qw\", found 7"},
+      {"# t x y z qx qy qz qw\n1000 0 0 1 0 0 0\n",
+       2,
+       "\"timestamp tx ty tz qx qy qz qw\", found 7"},
       {"1000 0 0 1 0 0 0 1\n1000.1 0 0 1 0 0 0 2\n", 2, "expected a unit quaternion qx qy qz qw"},
       {"1000 0 nan 1 0 0 0 1\n", 1, "expected a translation in metres, found 'nan'"},
       {"1000 0 0 1 0 0 0 inf\n", 1, "expected a quaternion component, found 'inf'"},

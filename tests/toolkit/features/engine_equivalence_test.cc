@@ -5,7 +5,6 @@
 // convolutions, LRN, Caffe's ceil-rounded pooling, inner products. Skipped with a message when
 // the real data is absent.
 #include <gtest/gtest.h>
-
 #include <iostream>
 #include <optional>
 
@@ -17,8 +16,8 @@
 #include "woc/runtime/features/feature_extractor_factory.h"
 #include "woc/toolkit/features/feature_cache.h"
 #include "woc/toolkit/features/feature_extraction.h"
-#include "woc/toolkit/training/train_model.h"
 #include "woc/toolkit/training/evaluation.h"
+#include "woc/toolkit/training/train_model.h"
 
 namespace woc {
 namespace {

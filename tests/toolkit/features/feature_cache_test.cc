@@ -1212,7 +1212,9 @@ void ExpectRowChecksumFailure(const fs::path& path, const std::string& dataset) 
   const std::vector<std::function<void()>> readers = {
       [&] { LoadFeatureCache(path); },
       [&] { ReadFeatureCacheInfo(path); },
-      [&] { MergeFeatureCaches({out / "other.h5", path}, out / "merged.h5"); },
+      [&] {
+        MergeFeatureCaches({out / "other.h5", path}, out / "merged.h5");
+      },
   };
   for (const auto& read : readers) {
     const std::string message = testing::ErrorMessage(read);
@@ -1259,8 +1261,13 @@ TEST(FeatureCacheTest, CachesWithoutRowChecksumsStillRead) {
   const fs::path path = dir / "old.h5";
   WriteFeatureCache(path, set);
   Edit(path, [](hid_t file) {
-    for (const char* name : {"class_names", "rows/id", "rows/path", "rows/split", "rows/sha256",
-                             "rows/group", "rows/label"}) {
+    for (const char* name : {"class_names",
+                             "rows/id",
+                             "rows/path",
+                             "rows/split",
+                             "rows/sha256",
+                             "rows/group",
+                             "rows/label"}) {
       const hid_t dataset = H5Dopen2(file, name, H5P_DEFAULT);
       H5Adelete(dataset, "values_sha256");
       H5Dclose(dataset);

@@ -8,6 +8,7 @@
 #include "error_message.h"
 #include "test_support.h"
 #include "tiny_networks.h"
+
 #include "woc/runtime/base/error.h"
 #include "woc/runtime/features/model_description.h"
 
@@ -156,8 +157,7 @@ TEST(RecipeSetTest, RecipesBeyondWhatACacheMayHoldAreRefusedWhenParsed) {
   message = testing::ErrorMessage([&] { ParseModelDescription(wide.dump(), "tiny.json"); });
   EXPECT_NE(message.find("dimension"), std::string::npos) << message;
   EXPECT_NE(message.find("at most 1,048,576 floats"), std::string::npos) << message;
-  EXPECT_NE(message.find("found dimension 3,500,000 floats = 14.0 MB per crop"),
-            std::string::npos)
+  EXPECT_NE(message.find("found dimension 3,500,000 floats = 14.0 MB per crop"), std::string::npos)
       << message;
   wide = base;
   wide["recipes"]["fc7-flip"]["dimension"] = 1 << 20;  // At the bound: accepted when parsed.

@@ -1,13 +1,13 @@
 #include "woc/toolkit/support/atomic_file.h"
 
 #include <gtest/gtest.h>
-
 #include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include "error_message.h"
 #include "test_support.h"
+
 #include "woc/runtime/base/error.h"
 
 namespace woc {
@@ -124,8 +124,9 @@ TEST(AtomicFileTest, RefusesToReplaceWhatIsNotARegularFile) {
 
   EXPECT_NE(testing::ErrorMessage([&] { WriteFileAtomically(folder, "x"); }).find("a folder"),
             std::string::npos);
-  EXPECT_NE(testing::ErrorMessage([&] { RequireWritableFileTarget("/dev/null"); })
-                .find("a character device"),
+  EXPECT_NE(testing::ErrorMessage([&] {
+              RequireWritableFileTarget("/dev/null");
+            }).find("a character device"),
             std::string::npos);
   EXPECT_NO_THROW(RequireWritableFileTarget(regular));
   EXPECT_NO_THROW(RequireWritableFileTarget(dir / "missing.txt"));

@@ -1,17 +1,16 @@
 // What the first SIGTERM does to a step that is blocked in a system call: the call ends with
 // EINTR (no SA_RESTART), and a step that goes on waiting regardless is ended after the grace
 // period with the status SIGTERM gives. Each case runs in a forked child, with a deadline.
-#include "woc/toolkit/support/progress.h"
-
-#include <gtest/gtest.h>
-#include <signal.h>
-#include <sys/wait.h>
-#include <unistd.h>
-
 #include <cerrno>
 #include <chrono>
+#include <gtest/gtest.h>
 #include <optional>
+#include <signal.h>
+#include <sys/wait.h>
 #include <thread>
+#include <unistd.h>
+
+#include "woc/toolkit/support/progress.h"
 
 namespace woc {
 namespace {

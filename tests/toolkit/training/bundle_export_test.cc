@@ -1,16 +1,17 @@
 // Trained models and bundles on disk: train -> write -> export -> classify, atomic replacement,
 // size tables, and refusing altered bundles.
 #include "woc/toolkit/training/bundle_export.h"
-#include "woc/toolkit/training/train_model.h"
 
 #include <gtest/gtest.h>
 
 #include "generated_features.h"
 #include "test_support.h"
+
 #include "woc/runtime/base/error.h"
 #include "woc/runtime/classification/classifier.h"
 #include "woc/toolkit/features/feature_cache.h"
 #include "woc/toolkit/support/atomic_file.h"
+#include "woc/toolkit/training/train_model.h"
 
 namespace woc {
 namespace {
@@ -234,9 +235,10 @@ TEST(BundleExportTest, AManifestWithOtherWeightsIsRefused) {
   other.c_grid = {1.0};
   other.folds = 0;
   other.threads = 2;
-  WriteModelBundle(MakeTrainedModel(TrainLinearSvm(set, other, "b.h5"), set.identity,
-                                    {"b.h5", std::string(64, '2')}),
-                   dir / "b");
+  WriteModelBundle(
+      MakeTrainedModel(
+          TrainLinearSvm(set, other, "b.h5"), set.identity, {"b.h5", std::string(64, '2')}),
+      dir / "b");
   ASSERT_NE(ReadFile(dir / "a" / "weights.bin"), ReadFile(dir / "b" / "weights.bin"));
   WriteFileAtomically(dir / "a" / "weights.bin", ReadFile(dir / "b" / "weights.bin"));
   EXPECT_THROW(LoadModelBundle(dir / "a"), InputError);

@@ -4,17 +4,17 @@
 // comparison of `woc reproduce --compare-recipes` with folds by source photo. Skipped with a
 // message when the real data is absent.
 #include <gtest/gtest.h>
-
 #include <iostream>
 
 #include "test_support.h"
+
 #include "woc/runtime/base/file_reading.h"
 #include "woc/runtime/features/feature_extractor_factory.h"
 #include "woc/toolkit/experiments/reproduction.h"
 #include "woc/toolkit/features/feature_cache.h"
 #include "woc/toolkit/features/feature_extraction.h"
-#include "woc/toolkit/training/train_model.h"
 #include "woc/toolkit/training/evaluation.h"
+#include "woc/toolkit/training/train_model.h"
 
 namespace woc {
 namespace {

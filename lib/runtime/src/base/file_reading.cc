@@ -1,12 +1,11 @@
 #include "woc/runtime/base/file_reading.h"
 
-#include <fcntl.h>
-#include <sys/stat.h>
-#include <unistd.h>
-
 #include <algorithm>
 #include <cerrno>
 #include <cstring>
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
 
 #include "woc/runtime/base/error.h"
 
@@ -20,8 +19,7 @@ std::string Bytes(int64_t count) { return std::to_string(count) + " bytes"; }
 InputError TooLarge(const std::filesystem::path& path,
                     int64_t max_bytes,
                     const std::string& found) {
-  return InputError(ExpectedFound("a file of at most " + Bytes(max_bytes), found),
-                    {path.string()});
+  return InputError(ExpectedFound("a file of at most " + Bytes(max_bytes), found), {path.string()});
 }
 
 const char* KindOf(mode_t mode) {
@@ -152,8 +150,7 @@ bool LineReader::Next(std::string& line) {
     const size_t end = buffer_.find('\n', searched);
     const size_t length = (end == std::string::npos ? buffer_.size() : end) - start_;
     if (static_cast<int64_t>(length) > max_line_bytes_) {
-      throw InputError(ExpectedFound("a line of at most " + Bytes(max_line_bytes_),
-                                     "a longer one"),
+      throw InputError(ExpectedFound("a line of at most " + Bytes(max_line_bytes_), "a longer one"),
                        {path_.string(), line_number_ + 1});
     }
     if (end != std::string::npos) {

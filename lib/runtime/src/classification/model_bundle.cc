@@ -332,7 +332,8 @@ std::pair<std::string, std::string> VerifyWeights(const internal::ObjectReader& 
 
 // The manifest's description of the classifier must match the weights it came with.
 void CheckClassifierMatches(const internal::ObjectReader& reader,
-                            const LinearClassifier& classifier, const std::string& weights_file) {
+                            const LinearClassifier& classifier,
+                            const std::string& weights_file) {
   CheckEqual(reader, "scheme", reader.String("scheme", true),
              std::string(ToString(classifier.scheme())), weights_file);
   CheckEqual(reader, "normalization", reader.String("normalization", true),
@@ -342,7 +343,8 @@ void CheckClassifierMatches(const internal::ObjectReader& reader,
 }
 
 // The features the bundle was trained on ("feature"), with their int8 ranges where there are.
-void ReadFeature(const internal::ObjectReader& reader, const std::string& weights_file,
+void ReadFeature(const internal::ObjectReader& reader,
+                 const std::string& weights_file,
                  ModelBundle& bundle) {
   const internal::ObjectReader feature = reader.Object("feature");
   bundle.feature.model_name = feature.String("model_name", true);
@@ -350,8 +352,11 @@ void ReadFeature(const internal::ObjectReader& reader, const std::string& weight
   bundle.feature.layer = feature.String("layer", true);
   bundle.feature.preprocessing = feature.String("preprocessing", true);
   const int64_t dimension = feature.Integer("dimension");
-  CheckEqual(reader, "feature.dimension", std::to_string(dimension),
-             std::to_string(bundle.classifier.dimension()), weights_file);
+  CheckEqual(reader,
+             "feature.dimension",
+             std::to_string(dimension),
+             std::to_string(bundle.classifier.dimension()),
+             weights_file);
   bundle.feature.dimension = static_cast<int>(dimension);
   if (!bundle.feature.model_sha256.empty() && !IsSha256Hex(bundle.feature.model_sha256)) {
     reader.Fail("feature.model_sha256",
@@ -391,7 +396,8 @@ void CheckBinaryClassifiers(const internal::ObjectReader& reader,
 
 }  // namespace
 
-ModelBundle ParseModelBundle(std::string_view manifest_text, std::string_view weights,
+ModelBundle ParseModelBundle(std::string_view manifest_text,
+                             std::string_view weights,
                              const std::filesystem::path& folder) {
   const std::string manifest_file = (folder / ModelBundle::kManifestFileName).string();
   const nlohmann::json root = ParseJson(manifest_text, {manifest_file});
@@ -399,8 +405,7 @@ ModelBundle ParseModelBundle(std::string_view manifest_text, std::string_view we
   const internal::ObjectReader reader(root, {manifest_file});
   CheckFormat(reader);
   const std::vector<std::string> class_names = ReadClassNames(reader);
-  const auto [weights_file, weights_sha256] =
-      VerifyWeights(reader, weights, folder, manifest_file);
+  const auto [weights_file, weights_sha256] = VerifyWeights(reader, weights, folder, manifest_file);
 
   ModelBundle bundle;
   bundle.weights_sha256 = weights_sha256;
@@ -422,8 +427,7 @@ ModelBundle LoadModelBundle(const std::filesystem::path& folder) {
   if (!std::filesystem::is_directory(folder)) {
     throw IoError(ExpectedFound("a model bundle folder", "no folder"), {folder.string()});
   }
-  const std::string manifest =
-      ReadFile(folder / ModelBundle::kManifestFileName, kMaxJsonFileBytes);
+  const std::string manifest = ReadFile(folder / ModelBundle::kManifestFileName, kMaxJsonFileBytes);
   // The weights file's name comes from the manifest; parse just enough to find it.
   std::string weights_name = ModelBundle::kWeightsFileName;
   try {

@@ -1,13 +1,12 @@
 #include "woc/runtime/features/model_description.h"
 
-#include <opencv2/core/version.hpp>
-
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <fstream>
 #include <nlohmann/json.hpp>
+#include <opencv2/core/version.hpp>
 #include <set>
 #include <sstream>
 
@@ -191,11 +190,11 @@ int ReadFeatureDimension(const ObjectReader& reader) {
   if (dimension > kMaxFeatureDimension) {
     char cost[64];
     std::snprintf(cost, sizeof(cost), "%.1f MB", 4.0 * static_cast<double>(dimension) / 1e6);
-    reader.Fail(reader.Child("dimension"),
-                ExpectedFound("at most " + WithThousands(kMaxFeatureDimension) +
-                                  " floats (4.2 MB per crop in a feature cache)",
-                              "dimension " + WithThousands(dimension) + " floats = " + cost +
-                                  " per crop"));
+    reader.Fail(
+        reader.Child("dimension"),
+        ExpectedFound("at most " + WithThousands(kMaxFeatureDimension) +
+                          " floats (4.2 MB per crop in a feature cache)",
+                      "dimension " + WithThousands(dimension) + " floats = " + cost + " per crop"));
   }
   return static_cast<int>(dimension);
 }

@@ -565,7 +565,9 @@ struct OneDnnNetwork::Impl {
   // Adds a primitive that reads `src` alone and writes the step's output (pooling, LRN,
   // eltwise, softmax). Returns that output.
   template <typename Primitive>
-  memory AddUnary(Plan& plan, int step_index, const memory& src,
+  memory AddUnary(Plan& plan,
+                  int step_index,
+                  const memory& src,
                   const typename Primitive::desc& desc);
   const Plan& PlanFor(int batch);
   // The data type a weighted step reads: FP32, or u8 / s8 when quantized.
@@ -660,7 +662,9 @@ memory OneDnnNetwork::Impl::AddWeighted(Plan& plan, int step_index, const memory
 }
 
 template <typename Primitive>
-memory OneDnnNetwork::Impl::AddUnary(Plan& plan, int step_index, const memory& src,
+memory OneDnnNetwork::Impl::AddUnary(Plan& plan,
+                                     int step_index,
+                                     const memory& src,
                                      const typename Primitive::desc& desc) {
   const typename Primitive::primitive_desc pd(desc, engine);
   const memory dst = StepOutput(plan, step_index, pd.dst_desc());

@@ -1,8 +1,8 @@
 #include "woc/runtime/geometry/ground_plane.h"
 
 #include <Eigen/Eigenvalues>
-#include <cmath>
 #include <algorithm>
+#include <cmath>
 #include <random>
 #include <sstream>
 

@@ -4,10 +4,10 @@
 // be tested on its own; this header is private to the runtime (tests name it from src/).
 #pragma once
 
+#include <Eigen/Core>
 #include <algorithm>
 #include <cstddef>
 #include <cstdint>
-#include <Eigen/Core>
 #include <opencv2/core.hpp>
 #include <vector>
 

@@ -139,8 +139,10 @@ bool AttachImageNetBoxes(const ImageNetImportOptions& options, const std::string
 // Completes an ImageNet record whose id and location the importer has set (class, source,
 // licence, attribution, boxes) and adds it to `result`; a record whose boxes file is broken, or
 // that has no boxes where only boxed images are wanted, is left out.
-void AddImageNetRecord(ManifestRecord record, const ImageNetImportOptions& options,
-                       const std::string& wnid, const std::string& image_name,
+void AddImageNetRecord(ManifestRecord record,
+                       const ImageNetImportOptions& options,
+                       const std::string& wnid,
+                       const std::string& image_name,
                        ImportResult& result) {
   record.class_name = options.class_name;
   record.source = ImageSource::kImageNet;

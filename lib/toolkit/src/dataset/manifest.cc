@@ -41,9 +41,20 @@ class RecordReader {
 
  private:
   static internal::ObjectReader Open(const nlohmann::json& object, const ErrorContext& where) {
-    static const std::vector<std::string> kKeys = {
-        "id",    "class", "source", "url",     "path",        "archive",  "member",
-        "boxes", "split", "sha256", "license", "attribution", "rejected", "reject_reason"};
+    static const std::vector<std::string> kKeys = {"id",
+                                                   "class",
+                                                   "source",
+                                                   "url",
+                                                   "path",
+                                                   "archive",
+                                                   "member",
+                                                   "boxes",
+                                                   "split",
+                                                   "sha256",
+                                                   "license",
+                                                   "attribution",
+                                                   "rejected",
+                                                   "reject_reason"};
     if (!object.is_object()) {
       throw InputError(ExpectedFound("a JSON object", object.type_name()), where);
     }
@@ -52,8 +63,8 @@ class RecordReader {
     } catch (const InputError& error) {  // The one error a closed reader of an object gives.
       std::string valid;
       for (const std::string& key : kKeys) valid += (valid.empty() ? "" : ", ") + key;
-      throw InputError(
-          "unknown key '" + error.context().record + "' (valid keys: " + valid + ")", where);
+      throw InputError("unknown key '" + error.context().record + "' (valid keys: " + valid + ")",
+                       where);
     }
   }
 

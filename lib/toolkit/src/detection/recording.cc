@@ -142,11 +142,11 @@ cv::Mat ReadFrameImage(const fs::path& path,
   const cv::Mat& image = decoded.image;
   if (!usable(image)) throw InputError(ExpectedFound(expected, DescribeImage(image)), context);
   if (image.cols != camera.width || image.rows != camera.height) {
-    throw InputError(ExpectedFound(std::to_string(camera.width) + "x" +
-                                       std::to_string(camera.height) + " (calibration.json " +
-                                       camera_name + " size)",
-                                   DescribeImage(image)),
-                     context);
+    throw InputError(
+        ExpectedFound(std::to_string(camera.width) + "x" + std::to_string(camera.height) +
+                          " (calibration.json " + camera_name + " size)",
+                      DescribeImage(image)),
+        context);
   }
   return std::move(decoded.image);
 }

@@ -28,7 +28,8 @@ size_t CopyCrops(const fs::path& synth_dir, OutputFolder& out, const std::string
     const std::string target = "dataset/" + split + "/" + class_dir.path().filename().string();
     for (const fs::directory_entry& file : fs::directory_iterator(class_dir.path())) {
       if (!file.is_regular_file()) continue;
-      fs::copy_file(file.path(), out.Claim(target + "/" + file.path().filename().string()),
+      fs::copy_file(file.path(),
+                    out.Claim(target + "/" + file.path().filename().string()),
                     fs::copy_options::overwrite_existing);
       ++copied;
     }

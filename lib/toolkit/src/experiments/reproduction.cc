@@ -25,8 +25,8 @@
 #include "woc/toolkit/features/recipe_set.h"
 #include "woc/toolkit/support/atomic_file.h"
 #include "woc/toolkit/support/output_folder.h"
-#include "woc/toolkit/training/train_model.h"
 #include "woc/toolkit/training/report.h"
+#include "woc/toolkit/training/train_model.h"
 
 namespace woc {
 namespace {
@@ -493,10 +493,12 @@ class Reproduction {
     }
   }
 
-  static constexpr const char* kReportFiles[] = {
-      EvaluationReportFiles::kMarkdown,      EvaluationReportFiles::kJson,
-      EvaluationReportFiles::kConfusionCsv,  EvaluationReportFiles::kMetricsCsv,
-      EvaluationReportFiles::kPredictionsCsv, EvaluationReportFiles::kHeatmapPng};
+  static constexpr const char* kReportFiles[] = {EvaluationReportFiles::kMarkdown,
+                                                 EvaluationReportFiles::kJson,
+                                                 EvaluationReportFiles::kConfusionCsv,
+                                                 EvaluationReportFiles::kMetricsCsv,
+                                                 EvaluationReportFiles::kPredictionsCsv,
+                                                 EvaluationReportFiles::kHeatmapPng};
 
   const ReproductionOptions& options_;
   ProgressReporter* progress_;

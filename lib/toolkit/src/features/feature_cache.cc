@@ -5,14 +5,16 @@
 #include <array>
 #include <cctype>
 #include <cmath>
-#include <functional>
 #include <cstring>
+#include <functional>
 #include <iomanip>
 #include <mutex>
 #include <set>
 #include <sstream>
 #include <string_view>
 #include <unordered_map>
+
+#include "features/hdf5_write_guard.h"
 
 #include "woc/runtime/base/build_info.h"
 #include "woc/runtime/base/error.h"
@@ -21,7 +23,6 @@
 #include "woc/runtime/base/sha256.h"
 #include "woc/toolkit/features/recipe_set.h"
 #include "woc/toolkit/support/atomic_file.h"
-#include "features/hdf5_write_guard.h"
 
 namespace woc {
 namespace {
@@ -329,12 +330,18 @@ class CacheFileWriter {
 
   static const std::string& ColumnText(const FeatureRow& row, int column) {
     switch (column) {
-      case kId: return row.id;
-      case kPath: return row.path;
-      case kSplit: return row.split;
-      case kSha256: return row.sha256;
-      case kGroup: return row.group;
-      default: return row.augmentation;
+      case kId:
+        return row.id;
+      case kPath:
+        return row.path;
+      case kSplit:
+        return row.split;
+      case kSha256:
+        return row.sha256;
+      case kGroup:
+        return row.group;
+      default:
+        return row.augmentation;
     }
   }
 
@@ -489,8 +496,7 @@ void WriteSetTo(const fs::path& temporary,
     const size_t end = std::min(set.rows.size(), start + block);
     std::vector<const FeatureRow*> rows;
     for (size_t i = start; i < end; ++i) rows.push_back(&set.rows[i]);
-    writer.Append(rows,
-                  set.features.rowRange(static_cast<int>(start), static_cast<int>(end)));
+    writer.Append(rows, set.features.rowRange(static_cast<int>(start), static_cast<int>(end)));
   }
   writer.Finish();
 }
@@ -774,8 +780,9 @@ class CacheReader {
     std::string stored;
     if (attribute.getTypeClass() == H5T_STRING) attribute.read(attribute.getStrType(), stored);
     if (stored != digest) {
-      throw InputError(name + " fails its checksum: the cache is corrupt; delete it and rerun woc "
-                       "features",
+      throw InputError(name +
+                           " fails its checksum: the cache is corrupt; delete it and rerun woc "
+                           "features",
                        Context(name));
     }
   }
@@ -946,12 +953,11 @@ namespace {
 // UTF-8; else quoted with its control bytes escaped and cut (DescribeJson), so a tampered
 // attribute can neither send escape codes to the terminal nor fill it.
 std::string Shown(const std::string& text, size_t max_chars = 300) {
-  const bool plain =
-      text.size() <= max_chars && IsValidUtf8(text) &&
-      std::none_of(text.begin(), text.end(), [](char c) {
-        const auto byte = static_cast<unsigned char>(c);
-        return byte < 0x20 || byte == 0x7f;
-      });
+  const bool plain = text.size() <= max_chars && IsValidUtf8(text) &&
+                     std::none_of(text.begin(), text.end(), [](char c) {
+                       const auto byte = static_cast<unsigned char>(c);
+                       return byte < 0x20 || byte == 0x7f;
+                     });
   return plain ? text : DescribeJson(nlohmann::json(Utf8ForJson(text)), max_chars);
 }
 
@@ -991,8 +997,7 @@ void FormatAttributes(const FeatureCacheInfo& info, std::ostream& out) {
                                 : "; rows: none (written by an older woc)")
       << '\n'
       << "  file size    " << info.file_size_bytes << " bytes\n"
-      << "  written by   woc " << Shown(info.woc_version) << " (" << Shown(info.woc_commit)
-      << ")\n"
+      << "  written by   woc " << Shown(info.woc_version) << " (" << Shown(info.woc_commit) << ")\n"
       << "  format       " << kFeatureCacheFormat << " v" << info.format_version << '\n';
 }
 
@@ -1203,10 +1208,10 @@ void CheckSameFeatures(const MergeInput& first, const MergeInput& input) {
         {input.path().string()});
   }
   if (b.class_names != a.class_names) {
-    throw InputError(ExpectedFound("the classes of " + first.path().string() + " " +
-                                       JoinNames(a.class_names),
-                                   JoinNames(b.class_names)),
-                     {input.path().string()});
+    throw InputError(
+        ExpectedFound("the classes of " + first.path().string() + " " + JoinNames(a.class_names),
+                      JoinNames(b.class_names)),
+        {input.path().string()});
   }
 }
 
@@ -1254,8 +1259,8 @@ void CheckDuplicate(MergeInputs& inputs, const MergeSource& first, const MergeSo
   const FeatureRow& a = inputs[first.input]->row(first.row);
   const FeatureRow& b = inputs[again.input]->row(again.row);
   std::string difference = RowDifference(a, b, inputs[first.input]->info().class_names);
-  const size_t row_bytes = static_cast<size_t>(inputs[first.input]->info().identity.dimension) *
-                           sizeof(float);
+  const size_t row_bytes =
+      static_cast<size_t>(inputs[first.input]->info().identity.dimension) * sizeof(float);
   if (difference.empty() && std::memcmp(inputs[first.input]->Values(first.row),
                                         inputs[again.input]->Values(again.row),
                                         row_bytes) != 0) {
@@ -1271,10 +1276,9 @@ void CheckDuplicate(MergeInputs& inputs, const MergeSource& first, const MergeSo
     }
   }
   if (!difference.empty()) {
-    throw InputError(
-        "row also in " + inputs[first.input]->path().string() + " with other content: " +
-            difference,
-        {inputs[again.input]->path().string(), 0, "row '" + b.id + "'"});
+    throw InputError("row also in " + inputs[first.input]->path().string() +
+                         " with other content: " + difference,
+                     {inputs[again.input]->path().string(), 0, "row '" + b.id + "'"});
   }
 }
 

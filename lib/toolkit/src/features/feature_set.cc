@@ -73,7 +73,8 @@ size_t CountAugmented(const std::vector<FeatureRow>& rows) {
   return count;
 }
 
-void RequireDerivedRows(const FeatureSet& set, Augmentation augmentation,
+void RequireDerivedRows(const FeatureSet& set,
+                        Augmentation augmentation,
                         const std::string& source) {
   if (augmentation == Augmentation::kNone) return;
   const std::string name(ToString(augmentation));
@@ -82,7 +83,8 @@ void RequireDerivedRows(const FeatureSet& set, Augmentation augmentation,
   }
   throw InputError("--augment " + name + ": the cache has no " + name +
                        " rows (mirror images) to train on; make them with woc features DATASET "
-                       "--out CACHE --augment " + name + ", or train without --augment",
+                       "--out CACHE --augment " +
+                       name + ", or train without --augment",
                    {source});
 }
 

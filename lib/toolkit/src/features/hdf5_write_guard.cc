@@ -1,15 +1,14 @@
 #include "features/hdf5_write_guard.h"
 
-#include <fcntl.h>
-#include <sys/stat.h>
-#include <unistd.h>
-
 #include <algorithm>
 #include <cerrno>
 #include <cstdlib>
 #include <cstring>
+#include <fcntl.h>
 #include <mutex>
 #include <new>
+#include <sys/stat.h>
+#include <unistd.h>
 
 #include "woc/runtime/base/error.h"
 
@@ -87,9 +86,9 @@ int Compare(const H5FD_t* a, const H5FD_t* b) {
 herr_t Query(const H5FD_t*, unsigned long* flags) {
   // As sec2: let HDF5 gather small metadata and raw data into larger writes.
   if (flags != nullptr) {
-    *flags = H5FD_FEAT_AGGREGATE_METADATA | H5FD_FEAT_ACCUMULATE_METADATA |
-             H5FD_FEAT_DATA_SIEVE | H5FD_FEAT_AGGREGATE_SMALLDATA |
-             H5FD_FEAT_POSIX_COMPAT_HANDLE | H5FD_FEAT_DEFAULT_VFD_COMPATIBLE;
+    *flags = H5FD_FEAT_AGGREGATE_METADATA | H5FD_FEAT_ACCUMULATE_METADATA | H5FD_FEAT_DATA_SIEVE |
+             H5FD_FEAT_AGGREGATE_SMALLDATA | H5FD_FEAT_POSIX_COMPAT_HANDLE |
+             H5FD_FEAT_DEFAULT_VFD_COMPATIBLE;
   }
   return 0;
 }
@@ -113,8 +112,8 @@ herr_t Read(H5FD_t* handle, H5FD_mem_t, hid_t, haddr_t address, size_t size, voi
   auto* bytes = static_cast<char*>(buffer);
   size_t done = 0;
   while (done < size) {
-    const ssize_t n = ::pread(file->fd, bytes + done, size - done,
-                              static_cast<off_t>(address + done));
+    const ssize_t n =
+        ::pread(file->fd, bytes + done, size - done, static_cast<off_t>(address + done));
     if (n < 0 && errno == EINTR) continue;
     if (n <= 0) break;  // Past the end of the file (or unreadable): zeros, as sec2 gives.
     done += static_cast<size_t>(n);
@@ -129,8 +128,8 @@ herr_t Write(H5FD_t* handle, H5FD_mem_t, hid_t, haddr_t address, size_t size, co
   const auto* bytes = static_cast<const char*>(buffer);
   size_t done = 0;
   while (!file->guard->failed() && done < size) {
-    const ssize_t n = ::pwrite(file->fd, bytes + done, size - done,
-                               static_cast<off_t>(address + done));
+    const ssize_t n =
+        ::pwrite(file->fd, bytes + done, size - done, static_cast<off_t>(address + done));
     if (n < 0 && errno == EINTR) continue;
     if (n <= 0) {
       file->guard->RecordError(n < 0 ? errno : ENOSPC);

@@ -10,9 +10,8 @@
 // reads them as plain files.
 #pragma once
 
-#include <hdf5.h>
-
 #include <filesystem>
+#include <hdf5.h>
 #include <string>
 #include <utility>
 #include <vector>

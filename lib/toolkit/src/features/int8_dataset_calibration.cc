@@ -59,9 +59,8 @@ Int8DatasetCalibration CalibrateInt8OnDataset(const Int8DatasetCalibrationOption
   std::vector<cv::Mat> crops;
   for (const DatasetImage* image : ChooseImages(dataset, options.split, options.max_images)) {
     try {
-      DecodedImage decoded = DecodeImageWithin(ReadFile(image->path, kMaxImageFileBytes),
-                                               options.max_pixels,
-                                               cv::IMREAD_COLOR);
+      DecodedImage decoded = DecodeImageWithin(
+          ReadFile(image->path, kMaxImageFileBytes), options.max_pixels, cv::IMREAD_COLOR);
       if (decoded.ok()) {
         crops.push_back(std::move(decoded.image));
         continue;

@@ -1,7 +1,6 @@
 #include "woc/toolkit/features/recipe_set.h"
 
 #include <cstdio>
-
 #include <nlohmann/json.hpp>
 #include <string_view>
 
@@ -142,8 +141,11 @@ RecipeSetExtractor::RecipeSetExtractor(std::unique_ptr<DnnFeatureExtractor> extr
   for (const FeatureIdentity& part : extractor_->layer_identities()) dimension += part.dimension;
   if (dimension > kMaxSetDimension) {
     char cost[96];
-    std::snprintf(cost, sizeof(cost), "%lld floats = %.1f MB per crop",
-                  static_cast<long long>(dimension), 4.0 * static_cast<double>(dimension) / 1e6);
+    std::snprintf(cost,
+                  sizeof(cost),
+                  "%lld floats = %.1f MB per crop",
+                  static_cast<long long>(dimension),
+                  4.0 * static_cast<double>(dimension) / 1e6);
     throw UsageError(ExpectedFound("recipes (--layer) of at most " +
                                        std::to_string(kMaxSetDimension) +
                                        " floats together (4.2 MB per crop in a feature cache)",

@@ -1,16 +1,15 @@
 #include "woc/toolkit/support/atomic_file.h"
 
-#include <fcntl.h>
-#include <signal.h>
-#include <sys/stat.h>
-#include <unistd.h>
-
 #include <atomic>
 #include <cerrno>
 #include <cstring>
+#include <fcntl.h>
 #include <fstream>
+#include <signal.h>
 #include <sstream>
 #include <string>
+#include <sys/stat.h>
+#include <unistd.h>
 
 #include "woc/runtime/base/error.h"
 
@@ -35,7 +34,8 @@ pid_t TemporaryOwner(const std::string& name, const std::string& target_name) {
   const std::string prefix = "." + target_name + ".tmp-";
   if (name.size() <= prefix.size() || name.compare(0, prefix.size(), prefix) != 0) return 0;
   std::string rest = name.substr(prefix.size());
-  if (rest.size() > 4 && rest.compare(rest.size() - 4, 4, ".old") == 0) rest.resize(rest.size() - 4);
+  if (rest.size() > 4 && rest.compare(rest.size() - 4, 4, ".old") == 0)
+    rest.resize(rest.size() - 4);
   const size_t dash = rest.find('-');
   if (dash == std::string::npos || dash == 0 || dash + 1 == rest.size() || dash > 9) return 0;
   for (size_t i = 0; i < rest.size(); ++i) {

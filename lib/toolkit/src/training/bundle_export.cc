@@ -90,7 +90,8 @@ OutputFolderOptions ModelFolderOptions(const std::string& command, bool force) {
   return options;
 }
 
-void WriteModelBundle(const ModelBundle& bundle, OutputFolder& folder,
+void WriteModelBundle(const ModelBundle& bundle,
+                      OutputFolder& folder,
                       const std::map<std::string, std::string>& extra_files) {
   const SerializedModelBundle serialized = SerializeModelBundle(bundle);
   std::vector<std::pair<std::string, std::string_view>> files;
@@ -118,8 +119,10 @@ void WriteModelBundle(const ModelBundle& bundle, OutputFolder& folder,
   folder.Finish();
 }
 
-void WriteModelBundle(const ModelBundle& bundle, const std::filesystem::path& folder,
-                      const std::map<std::string, std::string>& extra_files, bool force) {
+void WriteModelBundle(const ModelBundle& bundle,
+                      const std::filesystem::path& folder,
+                      const std::map<std::string, std::string>& extra_files,
+                      bool force) {
   // Serialised first, so a bundle that cannot be written leaves no folder behind.
   SerializeModelBundle(bundle);
   OutputFolder out(folder, ModelFolderOptions("export", force));

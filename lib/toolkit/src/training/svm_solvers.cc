@@ -1,8 +1,6 @@
 // The solvers behind TrainLinearSvmAtC: libsvm's C-SVC and OpenCV's cv::ml::SVM, each collapsed
 // to one weight vector and bias per binary classifier. (TrainLinearSvmAtC is declared in
 // svm_training.h, beside the options it takes.)
-#include "woc/toolkit/training/svm_training.h"
-
 #include <algorithm>
 #include <libsvm/svm.h>
 #include <map>
@@ -11,6 +9,7 @@
 #include <set>
 
 #include "woc/runtime/base/error.h"
+#include "woc/toolkit/training/svm_training.h"
 
 namespace woc {
 namespace {

@@ -48,8 +48,8 @@ struct ReviewSummary {
 // the index cannot be read or the pages cannot be written, InputError naming the index and line
 // for a malformed record, CancelledError when `cancel` fires, UsageError before writing when
 // out_dir is the dataset folder or a folder woc may not write (output_folder.h: "dataset review"
-// is its command; a rerun replaces only its own pages and thumbnails). `progress` gets a "thumbnails"
-// task.
+// is its command; a rerun replaces only its own pages and thumbnails). `progress` gets a
+// "thumbnails" task.
 ReviewSummary WriteDatasetReview(const std::filesystem::path& dataset,
                                  const ReviewOptions& options,
                                  ProgressReporter* progress = nullptr,

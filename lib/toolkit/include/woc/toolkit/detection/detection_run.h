@@ -56,7 +56,7 @@ struct DetectionOptions {
   bool write_crops = true;      // Write crops/<class>/<stem>_<k>.png.
   int max_frames = 0;           // Process at most this many frames; 0 = all.
   bool use_poses = true;        // With tracking: track in the world frame when there are poses.
-  bool force = false;  // Write beside files woc did not write in the output folder (kept).
+  bool force = false;           // Write beside files woc did not write in the output folder (kept).
 
   // Throws InputError naming the option when a value is out of range.
   void Check() const;

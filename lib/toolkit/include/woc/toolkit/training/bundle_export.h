@@ -57,13 +57,15 @@ OutputFolderOptions ModelFolderOptions(const std::string& command, bool force = 
 // reader in between finds a manifest whose weights do not match, which LoadModelBundle refuses.
 // The earlier bundle's files that are not written again are removed. Throws InputError when the
 // bundle does not serialise, IoError when a file cannot be written.
-void WriteModelBundle(const ModelBundle& bundle, OutputFolder& folder,
+void WriteModelBundle(const ModelBundle& bundle,
+                      OutputFolder& folder,
                       const std::map<std::string, std::string>& extra_files = {});
 
 // The same into the folder at `folder`, opened as `woc export` opens it (ModelFolderOptions):
 // throws UsageError, before writing anything, when the folder holds files woc did not write
 // there and `force` is false.
-void WriteModelBundle(const ModelBundle& bundle, const std::filesystem::path& folder,
+void WriteModelBundle(const ModelBundle& bundle,
+                      const std::filesystem::path& folder,
                       const std::map<std::string, std::string>& extra_files = {},
                       bool force = false);
 

@@ -12,7 +12,9 @@ namespace woc {
 // The fold (0 .. folds-1) of each row: each class's rows are shuffled with the seed and dealt
 // round-robin, continuing where the previous class stopped, so folds differ in size by at most
 // one row and in each class's count by at most one.
-std::vector<int> StratifiedFolds(const std::vector<int>& labels, int num_classes, int folds,
+std::vector<int> StratifiedFolds(const std::vector<int>& labels,
+                                 int num_classes,
+                                 int folds,
                                  uint64_t seed);
 
 // The fold (0 .. folds-1) of each row with every row of a group in one fold; a row of group ""

@@ -35,10 +35,10 @@
 #include "woc/runtime/classification/linear_classifier.h"
 #include "woc/toolkit/dataset/image_dataset.h"
 // The folds (StratifiedFolds, StratifiedGroupFolds) and the Platt fit, which TrainLinearSvm uses.
-#include "woc/toolkit/training/cross_validation_folds.h"
-#include "woc/toolkit/training/platt_scaling.h"
 #include "woc/toolkit/features/feature_set.h"
 #include "woc/toolkit/support/progress.h"
+#include "woc/toolkit/training/cross_validation_folds.h"
+#include "woc/toolkit/training/platt_scaling.h"
 
 namespace woc {
 
