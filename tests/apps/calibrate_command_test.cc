@@ -7,6 +7,7 @@
 #include <string>
 #include <vector>
 
+#include "rendered_recording.h"
 #include "test_support.h"
 
 #include "woc/runtime/base/file_reading.h"
@@ -30,27 +31,11 @@ void AddScenery(SyntheticScene& scene, Eigen::Vector2d center, Eigen::Vector3d s
 void WriteIntrinsicsOnlyRecording(const fs::path& folder,
                                   const SyntheticScene& scene,
                                   const Calibration& truth) {
-  fs::create_directories(folder / "rgb");
-  fs::create_directories(folder / "depth");
-  std::vector<RecordingFrame> frames;
-  for (int i = 0; i < 2; ++i) {
-    DepthNoiseModel noise;
-    noise.seed = static_cast<uint64_t>(i + 3);
-    const RenderedFrame frame = RenderScene(scene, truth, noise);
-    RecordingFrame entry;
-    entry.rgb_timestamp_s = 5 + 0.1 * i;
-    entry.depth_timestamp_s = entry.rgb_timestamp_s;
-    entry.rgb_path = "rgb/" + std::to_string(i) + ".png";
-    entry.depth_path = "depth/" + std::to_string(i) + ".png";
-    cv::imwrite((folder / entry.rgb_path).string(), frame.rgb);
-    cv::imwrite((folder / entry.depth_path).string(), frame.depth);
-    frames.push_back(entry);
-  }
-  WriteRecordingLists(folder, frames);
   nlohmann::json json = truth.ToJson();
   json.erase("vehicle_from_camera");
   json.erase("ground_plane");
-  testing::WriteTextFile(folder / "calibration.json", json.dump(2));
+  testing::WriteRenderedRecording(folder, scene, truth, json, /*first_seed=*/3,
+                                  /*first_timestamp_s=*/5);
 }
 
 // A wall ahead, a desk and a person hide most of the floor; the command prints the plane taken,

@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "error_message.h"
+#include "rendered_recording.h"
 #include "test_support.h"
 
 #include "woc/synthetic/synthetic_scene.h"
@@ -26,25 +27,8 @@ fs::path WriteRecording(const fs::path& folder,
                         const SyntheticScene& scene,
                         const Calibration& truth,
                         const nlohmann::json& calibration_json) {
-  std::vector<RecordingFrame> frames;
-  fs::create_directories(folder / "rgb");
-  fs::create_directories(folder / "depth");
-  for (int i = 0; i < 2; ++i) {
-    DepthNoiseModel noise;
-    noise.seed = static_cast<uint64_t>(i + 1);
-    const RenderedFrame frame = RenderScene(scene, truth, noise);
-    RecordingFrame entry;
-    entry.rgb_timestamp_s = 10 + 0.1 * i;
-    entry.depth_timestamp_s = entry.rgb_timestamp_s;
-    entry.rgb_path = "rgb/" + std::to_string(i) + ".png";
-    entry.depth_path = "depth/" + std::to_string(i) + ".png";
-    cv::imwrite((folder / entry.rgb_path).string(), frame.rgb);
-    cv::imwrite((folder / entry.depth_path).string(), frame.depth);
-    frames.push_back(entry);
-  }
-  WriteRecordingLists(folder, frames);
-  WriteFileAtomically(folder / "calibration.json", calibration_json.dump(2) + "\n");
-  return folder / "calibration.json";
+  return testing::WriteRenderedRecording(folder, scene, truth, calibration_json,
+                                         /*first_seed=*/1, /*first_timestamp_s=*/10);
 }
 
 // Two frames of floor with a pallet on it (its points are not on the floor, so a fit has fewer
