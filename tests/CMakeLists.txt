@@ -15,6 +15,7 @@ woc_set_warnings(woc_test_networks)
 
 woc_add_test(runtime/base/error_test SOURCES runtime/base/error_test.cc LIBS woc::runtime)
 woc_add_test(runtime/base/threading_test SOURCES runtime/base/threading_test.cc LIBS woc::runtime)
+woc_add_test(runtime/base/log_test SOURCES runtime/base/log_test.cc LIBS woc::runtime)
 woc_add_test(runtime/internal/parallel_test SOURCES runtime/internal/parallel_test.cc LIBS woc::runtime)
 woc_add_test(runtime/internal/json_object_reader_test SOURCES runtime/internal/json_object_reader_test.cc
              LIBS woc::runtime)

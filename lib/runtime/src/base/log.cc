@@ -2,21 +2,42 @@
 
 #include <atomic>
 #include <iostream>
+#include <memory>
 #include <mutex>
+#include <string>
 
 namespace woc {
 namespace {
 
 std::atomic<LogLevel> g_level{LogLevel::kInfo};
 
+// The sink is held by a shared pointer that Log copies under the lock and calls outside it: a
+// sink may then log itself, replace the sink, or take its time, without blocking or deadlocking
+// other threads' messages; one being replaced lives until its last call returns.
 std::mutex& SinkMutex() {
   static std::mutex mutex;
   return mutex;
 }
 
-LogSink& Sink() {
-  static LogSink sink;
+std::shared_ptr<const LogSink>& Sink() {
+  static std::shared_ptr<const LogSink> sink;
   return sink;
+}
+
+std::shared_ptr<const LogSink> CurrentSink() {
+  std::lock_guard<std::mutex> lock(SinkMutex());
+  return Sink();
+}
+
+// Whole lines on stderr even when threads log at once.
+void WriteToStderr(LogLevel level, std::string_view message) {
+  static std::mutex mutex;
+  std::string line = level >= LogLevel::kWarning
+                         ? "woc: " + std::string(ToString(level)) + ": " + std::string(message)
+                         : std::string(message);
+  line += '\n';
+  std::lock_guard<std::mutex> lock(mutex);
+  std::cerr << line;
 }
 
 }  // namespace
@@ -40,22 +61,21 @@ void SetLogLevel(LogLevel level) { g_level.store(level); }
 LogLevel GetLogLevel() { return g_level.load(); }
 
 void SetLogSink(LogSink sink) {
+  std::shared_ptr<const LogSink> replacement =
+      sink ? std::make_shared<const LogSink>(std::move(sink)) : nullptr;
   std::lock_guard<std::mutex> lock(SinkMutex());
-  Sink() = std::move(sink);
+  Sink().swap(replacement);
+  // `replacement` now holds the old sink; it is released after the lock, so a sink whose
+  // destructor logs cannot deadlock here.
 }
 
 void Log(LogLevel level, std::string_view message) {
   if (static_cast<int>(level) < static_cast<int>(g_level.load())) return;
-  std::lock_guard<std::mutex> lock(SinkMutex());
-  if (Sink()) {
-    Sink()(level, message);
+  if (const std::shared_ptr<const LogSink> sink = CurrentSink()) {
+    (*sink)(level, message);
     return;
   }
-  if (level >= LogLevel::kWarning) {
-    std::cerr << "woc: " << ToString(level) << ": " << message << '\n';
-  } else {
-    std::cerr << message << '\n';
-  }
+  WriteToStderr(level, message);
 }
 
 }  // namespace woc
