@@ -104,13 +104,7 @@ TEST(CalibrateCommandTest, FindsTheFloorOfTheRealRecording) {
   const fs::path source = *real / "rgbd/bonn-crowd";
   if (!fs::is_directory(source)) GTEST_SKIP() << source << " is absent; skipped";
   testing::TemporaryDirectory dir;
-  const fs::path copy = dir / "bonn-crowd";
-  fs::create_directories(copy);
-  for (const char* name : {"calibration.json", "rgb.txt", "depth.txt"}) {
-    fs::copy_file(source / name, copy / name);
-  }
-  fs::copy(source / "rgb", copy / "rgb");
-  fs::copy(source / "depth", copy / "depth");
+  const fs::path copy = testing::CopyRecording(source, dir / "bonn-crowd");
   const auto result = testing::RunWoc({"calibrate", copy.string(), "-q"});
   ASSERT_EQ(result.exit_code, 0) << result.err;
   const auto summary = nlohmann::json::parse(ReadFile(copy / "teach_in.json"));

@@ -1,5 +1,6 @@
-// A recording folder (rgb/, depth/, rgb.txt, depth.txt, associations.txt, calibration.json)
-// rendered from a synthetic scene, for tests of the commands and stages that read recordings.
+// Recording folders for tests of the commands and stages that read them: one rendered from a
+// synthetic scene (rgb/, depth/, rgb.txt, depth.txt, associations.txt, calibration.json), or a
+// writable copy of a real one.
 // Header-only: it needs woc::synthetic and woc::toolkit, which every test that includes it links.
 #pragma once
 
@@ -46,6 +47,20 @@ inline std::filesystem::path WriteRenderedRecording(const std::filesystem::path&
   WriteRecordingLists(folder, frames);
   WriteTextFile(folder / "calibration.json", calibration_json.dump(2) + "\n");
   return folder / "calibration.json";
+}
+
+// Copies a recording's lists, calibration.json and image folders into `folder` (created), so a
+// test can let a command rewrite calibration.json without touching a read-only original such as
+// ../shared/realdata/rgbd/bonn-crowd. Returns `folder`.
+inline std::filesystem::path CopyRecording(const std::filesystem::path& source,
+                                           const std::filesystem::path& folder) {
+  std::filesystem::create_directories(folder);
+  for (const char* name : {"calibration.json", "rgb.txt", "depth.txt"}) {
+    std::filesystem::copy_file(source / name, folder / name);
+  }
+  std::filesystem::copy(source / "rgb", folder / "rgb");
+  std::filesystem::copy(source / "depth", folder / "depth");
+  return folder;
 }
 
 }  // namespace woc::testing
