@@ -8,6 +8,7 @@ option(WOC_BUILD_TESTS "Build the tests" ON)
 option(WOC_BUILD_BENCHMARKS "Build the benchmarks (needs Google Benchmark)" ON)
 option(WOC_BUILD_FUZZERS "Build the libFuzzer targets (clang only)" OFF)
 option(WOC_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+option(WOC_TSAN "Build with ThreadSanitizer (sh scripts/test.sh --tsan)" OFF)
 
 set(CMAKE_CXX_STANDARD 20)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
@@ -26,6 +27,14 @@ if(WOC_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
   add_link_options(-fsanitize=address,undefined)
 endif()
+if(WOC_TSAN)
+  if(WOC_SANITIZE)
+    message(FATAL_ERROR "WOC_TSAN and WOC_SANITIZE exclude each other (ThreadSanitizer cannot run "
+                        "beside AddressSanitizer): use two build folders")
+  endif()
+  add_compile_options(-fsanitize=thread -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=thread)
+endif()
 
 # Runtime dependencies: all a vehicle needs.
 find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs dnn objdetect calib3d)
@@ -42,6 +51,9 @@ if(NOT WOC_DNNL_INCLUDE_DIR OR NOT WOC_DNNL_LIBRARY OR NOT WOC_GOMP_LIBRARY)
   message(FATAL_ERROR "oneDNN not found (oneapi/dnnl/dnnl.hpp, libdnnl, libgomp): "
                       "sh scripts/setup.sh --no-build installs libdnnl-dev")
 endif()
+include(WocOneDnnVersion)
+woc_check_onednn_version("${WOC_DNNL_INCLUDE_DIR}")
+message(STATUS "Found oneDNN ${WOC_DNNL_VERSION}: ${WOC_DNNL_LIBRARY}")
 
 if(WOC_BUILD_TOOLKIT)
   find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs dnn objdetect calib3d ml)

@@ -26,6 +26,7 @@
 // multiply-adds counted from the architecture), % of the measured peak, and throughput relative
 // to the OpenCV case of the same network, batch, workers and threads (> 1 = faster than
 // OpenCV). Nothing passes or fails on time.
+#include <algorithm>
 #include <benchmark/benchmark.h>
 #include <cstdio>
 #include <filesystem>
@@ -173,6 +174,8 @@ void RunCase(benchmark::State& state, const Case& c) {
     state.SkipWithError("no ../shared/realdata/models/tiny-darknet");
     return;
   }
+  // OpenCV's thread count is process-wide and no extractor sets it: the process's owner does.
+  if (c.engine == "opencv") SetLibraryThreadCount(c.threads);
   std::vector<std::unique_ptr<FeatureExtractor>> extractors;
   std::vector<std::vector<cv::Mat>> crops;
   try {
@@ -191,10 +194,23 @@ void RunCase(benchmark::State& state, const Case& c) {
       continue;
     }
     std::vector<std::thread> pool;
+    std::vector<std::string> errors(static_cast<size_t>(c.workers));
     for (int w = 0; w < c.workers; ++w) {
-      pool.emplace_back([&, w] { benchmark::DoNotOptimize(extractors[w]->Extract(crops[w])); });
+      pool.emplace_back([&, w] {
+        try {
+          benchmark::DoNotOptimize(extractors[w]->Extract(crops[w]));
+        } catch (const std::exception& error) {  // A worker's error ends the case, not the run.
+          errors[static_cast<size_t>(w)] = error.what();
+        }
+      });
     }
     for (std::thread& thread : pool) thread.join();
+    const auto failed = std::find_if(
+        errors.begin(), errors.end(), [](const std::string& error) { return !error.empty(); });
+    if (failed != errors.end()) {
+      state.SkipWithError(failed->c_str());
+      break;
+    }
   }
   const double crops_done =
       static_cast<double>(state.iterations()) * c.workers * CropsPerIteration(c.batch);

@@ -5,9 +5,10 @@
 //   build/benchmarks/pipeline_benchmark --benchmark_min_time=1
 //   (add --benchmark_filter=hog for one case, --benchmark_repetitions=3 for medians)
 //
-// Every case runs the real runtime path: woc::Pipeline::Process with a BundleObstacleClassifier
-// loaded from a model bundle folder (BundleObstacleClassifier::Load, with the case's engine set
-// explicitly), the extractor on all threads, one frame at a time as on the truck. The frames
+// Every case runs the real runtime path: woc::Pipeline::Process of the pipeline a truck makes,
+// MakeBundlePipeline over a BundleObstacleClassifier loaded from a model bundle folder (with the
+// case's engine set explicitly), the extractor on all threads, one frame at a time as on the
+// truck. The frames
 // are 8 frames of the synthetic warehouse (woc synth: racks, walls, 1-6 pallets, people and
 // forklifts per frame, Kinect-like noise and dropouts), rendered once into a temporary folder
 // before timing; each iteration processes all 8 frames, so Google Benchmark's Time column is per
@@ -25,7 +26,8 @@
 //   drive/<network>/untracked, drive/<network>/tracked   (caffenet, tiny-darknet when present)
 //                          a 30-frame drive (woc synth --motion at 10 Hz, poses included) with
 //                          the network on oneDNN, without and with tracking (default
-//                          TrackerOptions, decision values: the bundles have no sigmoids),
+//                          TrackerOptions; the bundles have no sigmoids, so MakeBundlePipeline
+//                          fuses their scores as decision values),
 //                          fresh tracks each iteration; counters: mean and 95th-percentile ms
 //                          per frame, CNN crops per frame, tracker ms per frame
 //   tracker/20-tracks      the Tracker alone: 20 boxes walking at 1.2 m/s for 100 frames
@@ -76,6 +78,7 @@
 #include "woc/runtime/base/sha256.h"
 #include "woc/runtime/base/threading.h"
 #include "woc/runtime/classification/bundle_obstacle_classifier.h"
+#include "woc/runtime/classification/bundle_pipeline.h"
 #include "woc/runtime/features/dnn_feature_extractor.h"
 #include "woc/runtime/features/feature_extractor_factory.h"
 #include "woc/runtime/features/hog_feature_extractor.h"
@@ -314,8 +317,11 @@ std::shared_ptr<BundleObstacleClassifier> LoadClassifier(const Case& c) {
   if (!c.engine.empty()) {
     engine = c.Int8() ? InferenceEngine::kOneDnn : ParseInferenceEngine(c.engine);
   }
-  std::shared_ptr<BundleObstacleClassifier> classifier = BundleObstacleClassifier::Load(
-      BundleFor(c), ModelSearchPath(c.model), {}, /*threads=*/0, engine);
+  BundleClassifierOptions options;
+  options.model_search_path = ModelSearchPath(c.model);
+  options.engine = engine;
+  std::shared_ptr<BundleObstacleClassifier> classifier =
+      BundleObstacleClassifier::Load(BundleFor(c), options);
   if (classifier->engine() != c.engine) {
     throw InputError("asked for engine " + (c.engine.empty() ? "(none)" : c.engine) +
                      ", the extractor runs " + classifier->engine());
@@ -329,8 +335,9 @@ Pipeline& PipelineFor(const Case& c) {
   std::unique_ptr<Pipeline>& pipeline = pipelines[c.Name()];
   if (pipeline != nullptr) return *pipeline;
   const Frames& frames = GetFrames();
-  auto built = std::make_unique<Pipeline>(frames.calibration);
-  if (c.model != "segmentation-only") built->SetClassifier(LoadClassifier(c));
+  auto built = c.model == "segmentation-only" ? std::make_unique<Pipeline>(frames.calibration)
+                                              : std::make_unique<Pipeline>(MakeBundlePipeline(
+                                                    LoadClassifier(c), frames.calibration, {}));
   for (int i = 0; i < kFrames; ++i) built->Process(frames.rgb[i], frames.depth[i]);
   pipeline = std::move(built);
   return *pipeline;
@@ -624,12 +631,9 @@ void RunDrive(benchmark::State& state, const Case& network, bool tracked) {
   try {
     drive = &GetDrive();
     PipelineOptions options;
-    if (tracked) {
-      options.tracking.emplace();
-      options.tracking->score_kind = ScoreKind::kDecisionValue;  // RandomBundle: no sigmoids.
-    }
-    pipeline = std::make_unique<Pipeline>(drive->frames.calibration, options);
-    pipeline->SetClassifier(LoadClassifier(network));
+    if (tracked) options.tracking.emplace();
+    pipeline = std::make_unique<Pipeline>(
+        MakeBundlePipeline(LoadClassifier(network), drive->frames.calibration, options));
     // Warm up on the whole drive: the first batches of a network pay for its set-up.
     for (int i = 0; i < kDriveFrames; ++i) {
       pipeline->Process(drive->frames.rgb[i],

@@ -2,15 +2,21 @@
 // a crowded, noisy scene of ten objects within 1.5-5 m, against a baseline measured in the same
 // run: the same points clustered the way PCL's EuclideanClusterExtraction does it, by a 3-D
 // radius search (r_c) over the voxel centroids. Run: build/benchmarks/segmentation_benchmark
+#include <Eigen/Geometry>
+#include <algorithm>
 #include <benchmark/benchmark.h>
 #include <chrono>
 #include <cstdio>
+#include <filesystem>
 #include <nanoflann.hpp>
+#include <opencv2/imgcodecs.hpp>
 #include <unordered_map>
 
 #include "benchmark_support.h"
 
+#include "woc/runtime/geometry/camera.h"
 #include "woc/runtime/perception/depth_segmentation.h"
+#include "woc/runtime/perception/floor_tracking.h"
 #include "woc/synthetic/synthetic_scene.h"
 
 namespace woc {
@@ -114,6 +120,94 @@ void BM_Segmentation(benchmark::State& state) {
   state.counters["points"] = static_cast<double>(points);
 }
 BENCHMARK(BM_Segmentation)->Unit(benchmark::kMillisecond)->MinTime(1.0);
+
+// The segmentation for rooms (SceneSegmentation: cells joined through the depth image) on the
+// same frame.
+void BM_SceneSegmentation(benchmark::State& state) {
+  const Fixture& fixture = GetFixture();
+  DepthSegmenter segmenter(fixture.crowded.calibration, SceneSegmentation());
+  size_t clusters = 0;
+  for (auto _ : state) {
+    const SegmentationResult result = segmenter.Segment(fixture.depth);
+    clusters = result.clusters.size();
+    benchmark::DoNotOptimize(clusters);
+  }
+  state.counters["clusters"] = static_cast<double>(clusters);
+}
+BENCHMARK(BM_SceneSegmentation)->Unit(benchmark::kMillisecond)->MinTime(1.0);
+
+// The real recording (../shared/realdata/rgbd/bonn-crowd, 84 depth frames of a furnished lab)
+// with the floor its teach-in finds (woc calibrate: normal [-0.029, -0.959, -0.282], 1.437 m),
+// each segmentation over every frame in turn. Skipped without ../shared.
+struct RealFrames {
+  Calibration calibration;
+  std::vector<cv::Mat> depth;
+  RealFrames() {
+    const std::filesystem::path folder = bench::SharedDir() / "realdata/rgbd/bonn-crowd";
+    if (!std::filesystem::is_directory(folder)) return;
+    calibration = LoadCalibration(folder / "calibration.json");
+    GroundPlane floor;
+    floor.normal = Eigen::Vector3d(-0.029, -0.959, -0.282).normalized();
+    floor.offset_m = 1.437;
+    calibration.vehicle_from_camera = VehicleFromCameraForPlane(floor);
+    calibration.has_vehicle_frame = true;
+    std::vector<std::filesystem::path> files;
+    for (const auto& entry : std::filesystem::directory_iterator(folder / "depth")) {
+      files.push_back(entry.path());
+    }
+    std::sort(files.begin(), files.end());
+    for (const auto& file : files) depth.push_back(cv::imread(file.string(), cv::IMREAD_UNCHANGED));
+  }
+};
+
+void BM_RealRecording(benchmark::State& state) {
+  static const RealFrames frames;
+  if (frames.depth.empty()) {
+    state.SkipWithError("../shared/realdata/rgbd/bonn-crowd is absent");
+    return;
+  }
+  const bool scene = state.range(0) == 1;
+  DepthSegmenter segmenter(frames.calibration, scene ? SceneSegmentation() : SegmentationOptions());
+  size_t frame = 0, clusters = 0;
+  for (auto _ : state) {
+    const SegmentationResult result =
+        segmenter.Segment(frames.depth[frame++ % frames.depth.size()]);
+    clusters += result.clusters.size();
+  }
+  state.SetLabel(scene ? "scene" : "paper");
+  state.counters["clusters"] =
+      benchmark::Counter(static_cast<double>(clusters), benchmark::Counter::kAvgIterations);
+}
+BENCHMARK(BM_RealRecording)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->MinTime(1.0);
+
+// A hand-held camera: every frame a new vehicle frame (here two, 2 degrees apart, taken in
+// turn), so each Segment first turns every pixel's ray (DepthSegmenter::SetVehicleFrame).
+void BM_SegmentationMovingFloor(benchmark::State& state) {
+  const Fixture& fixture = GetFixture();
+  const Calibration& calibration = fixture.crowded.calibration;
+  DepthSegmenter segmenter(calibration);
+  RigidTransform tilted = calibration.vehicle_from_camera;
+  tilted.rotation = Eigen::AngleAxisd(2 * 3.14159265358979323846 / 180, Eigen::Vector3d::UnitY()) *
+                    tilted.rotation;
+  size_t frame = 0;
+  for (auto _ : state) {
+    segmenter.SetVehicleFrame(frame++ % 2 == 0 ? tilted : calibration.vehicle_from_camera);
+    const SegmentationResult result = segmenter.Segment(fixture.depth);
+    benchmark::DoNotOptimize(result.clusters.size());
+  }
+}
+BENCHMARK(BM_SegmentationMovingFloor)->Unit(benchmark::kMillisecond)->MinTime(1.0);
+
+// The per-frame floor refit of a camera without poses (FloorTracker::Refit).
+void BM_FloorRefit(benchmark::State& state) {
+  const Fixture& fixture = GetFixture();
+  FloorTracker tracker(fixture.crowded.calibration);
+  for (auto _ : state) {
+    const FloorEstimate estimate = tracker.Refit(fixture.depth);
+    benchmark::DoNotOptimize(estimate.refit_inliers);
+  }
+}
+BENCHMARK(BM_FloorRefit)->Unit(benchmark::kMillisecond)->MinTime(1.0);
 
 // The baseline: the same back-projection and filtering, then 3-D clustering over voxels.
 void BM_BaselineRadius3d(benchmark::State& state) {

@@ -33,13 +33,15 @@ packages="
   libgtest-dev libgmock-dev libbenchmark-dev
   clang libclang-rt-14-dev
   darknet wordnet-base
+  chromium chromium-driver
 "
 # Why: compiler and build tools; OpenCV 4.6 (core, imgproc, imgcodecs, dnn, objdetect for HOG,
 # ml); oneDNN (the second feature engine); linear algebra (plane fit, linear classifier); JSON (manifests, model descriptions,
 # bundles, reports); kd-tree for clustering on the floor plane; feature caches, SVM training,
 # dataset fetching and ImageNet/VOC XML (toolkit only); the command line; tests and
 # benchmarks; libFuzzer targets (scripts/fuzz.sh); ImageNet's synset list and WordNet 3.0
-# nouns (tests: WNID look-ups).
+# nouns (tests: WNID look-ups); headless Chromium and its WebDriver (tests/browser: the review
+# page and report.html opened in a real browser).
 
 total=0
 missing=""

@@ -50,8 +50,16 @@ woc_add_test(runtime/features/feature_pooling_test SOURCES runtime/features/feat
 woc_add_test(runtime/features/tiny_darknet_test SOURCES runtime/features/tiny_darknet_test.cc LIBS woc_test_networks)
 woc_add_test(runtime/base/utf8_for_json_test SOURCES runtime/base/utf8_for_json_test.cc LIBS woc::runtime)
 woc_add_test(runtime/features/int8_calibration_test SOURCES runtime/features/int8_calibration_test.cc LIBS woc::runtime)
+woc_add_test(runtime/features/onednn_threads_test SOURCES runtime/features/onednn_threads_test.cc
+             LIBS woc::runtime)
 woc_add_test(runtime/internal/assignment_test SOURCES runtime/internal/assignment_test.cc LIBS woc::runtime)
 woc_add_test(runtime/perception/tracker_test SOURCES runtime/perception/tracker_test.cc LIBS woc::runtime)
+
+# The configure-time oneDNN version check on fake headers.
+add_test(NAME cmake/onednn_version_test
+         COMMAND "${CMAKE_COMMAND}" -DMODULE_DIR=${PROJECT_SOURCE_DIR}/cmake
+                 -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/onednn_version_test
+                 -P "${CMAKE_CURRENT_SOURCE_DIR}/cmake/onednn_version_test.cmake")
 
 # Installs the runtime into a scratch prefix and builds a small vehicle-side project against it.
 add_test(NAME install/consumer_test
@@ -69,6 +77,15 @@ set_tests_properties(install/consumer_test PROPERTIES TIMEOUT 600)
 woc_add_test(runtime/perception/depth_segmentation_test SOURCES runtime/perception/depth_segmentation_test.cc
              LIBS woc::synthetic)
 woc_add_test(runtime/perception/pipeline_test SOURCES runtime/perception/pipeline_test.cc LIBS woc::synthetic)
+woc_add_test(runtime/perception/floor_tracking_test SOURCES runtime/perception/floor_tracking_test.cc
+             LIBS woc::synthetic)
+# Two pipelines on two threads against a serial run (the thread contract; run under TSan too).
+woc_add_test(runtime/classification/pipeline_threads_test
+             SOURCES runtime/classification/pipeline_threads_test.cc
+             LIBS woc::synthetic woc_test_networks)
+# From a bundle to a pipeline in one call, on rendered frames (HOG bundles: no network files).
+woc_add_test(runtime/classification/bundle_pipeline_test
+             SOURCES runtime/classification/bundle_pipeline_test.cc LIBS woc::synthetic)
 # The segmentation's phases one by one, through the runtime's private header (named from src/).
 woc_add_test(runtime/perception/depth_segmentation_phases_test
              SOURCES runtime/perception/depth_segmentation_phases_test.cc LIBS woc::runtime)
@@ -111,6 +128,10 @@ woc_add_test(toolkit/detection/synthetic_warehouse_test SOURCES toolkit/detectio
 woc_add_test(toolkit/training/svm_training_test SOURCES toolkit/training/svm_training_test.cc
              LIBS woc::toolkit LIBSVM::LIBSVM opencv_ml)
 woc_add_test(toolkit/training/evaluation_test SOURCES toolkit/training/evaluation_test.cc LIBS woc::toolkit)
+woc_add_test(toolkit/training/html_report_test SOURCES toolkit/training/html_report_test.cc LIBS woc::toolkit)
+woc_add_test(toolkit/detection/detection_html_test SOURCES toolkit/detection/detection_html_test.cc
+             LIBS woc::toolkit)
+woc_add_test(toolkit/support/html_page_test SOURCES toolkit/support/html_page_test.cc LIBS woc::toolkit)
 woc_add_test(toolkit/experiments/reproduction_test SOURCES toolkit/experiments/reproduction_test.cc
              LIBS woc::toolkit woc_test_networks)
 woc_add_test(toolkit/experiments/demo_test SOURCES toolkit/experiments/demo_test.cc LIBS woc::toolkit woc_test_networks)
@@ -161,16 +182,36 @@ woc_add_test(apps/features_command_test SOURCES apps/features_command_test.cc
 woc_add_test(apps/woc_binary_test SOURCES apps/woc_binary_test.cc LIBS woc::runtime)
 woc_add_test(apps/model_command_test SOURCES apps/model_command_test.cc
              LIBS woc_test_networks woc_test_http)
+woc_add_test(apps/model_search_path_test SOURCES apps/model_search_path_test.cc)
 woc_add_test(apps/train_eval_export_test SOURCES apps/train_eval_export_test.cc LIBS woc::toolkit)
 woc_add_test(apps/detect_command_test SOURCES apps/detect_command_test.cc
              LIBS woc::toolkit woc_test_networks)
+woc_add_test(apps/detect_floor_test SOURCES apps/detect_floor_test.cc LIBS woc::toolkit woc::synthetic)
 woc_add_test(apps/track_command_test SOURCES apps/track_command_test.cc LIBS woc::toolkit)
 woc_add_test(apps/calibrate_command_test SOURCES apps/calibrate_command_test.cc
              LIBS woc::toolkit)
+woc_add_test(apps/real_recording_test SOURCES apps/real_recording_test.cc LIBS woc::toolkit)
 woc_add_test(apps/demo_reproduce_command_test SOURCES apps/demo_reproduce_command_test.cc
              LIBS woc::toolkit)
 woc_add_test(apps/non_utf8_paths_test SOURCES apps/non_utf8_paths_test.cc LIBS woc::toolkit)
 woc_add_test(apps/hostile_input_test SOURCES apps/hostile_input_test.cc LIBS woc::toolkit)
+
+# Real-browser tests: the pages woc writes, opened in headless Chromium through chromedriver by a
+# small WebDriver client (browser/webdriver.py, Python's standard library only). They exit 77,
+# reported as skipped, where chromium or chromedriver is not installed. Each keeps its run and
+# screenshots in build/tests/browser/<name>/ (and copies the screenshots to $WOC_SCREENS_DIR).
+find_program(WOC_PYTHON3 python3)
+if(WOC_PYTHON3)
+  foreach(page review_page report_page)
+    add_test(NAME browser/${page}_test
+             COMMAND "${WOC_PYTHON3}" "${CMAKE_CURRENT_SOURCE_DIR}/browser/${page}_test.py"
+                     --woc $<TARGET_FILE:woc> --out "${CMAKE_CURRENT_BINARY_DIR}/browser/${page}")
+    set_tests_properties(browser/${page}_test PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 600
+                         LABELS browser)
+  endforeach()
+else()
+  message(STATUS "python3 not found: the browser tests (tests/browser) are not registered")
+endif()
 
 if(WOC_BUILD_FUZZERS)
   add_subdirectory(fuzz)

@@ -43,13 +43,42 @@ class DetectCommand : public Command {
         ->check(AtLeast(1, "a pixel count"))
         ->capture_default_str();
     SegmentationOptions& s = options_.pipeline.segmentation;
+    app.add_option("--segmentation",
+                   segmentation_,
+                   "paper: clusters by distance on the floor (--cluster-radius) and the window of "
+                   "the 3-D box, as in the paper; scene: an obstacle is one surface in the depth "
+                   "image and its window its own pixels, for rooms where people walk next to "
+                   "desks, walls and each other (more fragments of furniture)")
+        ->check(OneOf({"paper", "scene"}))
+        ->capture_default_str();
     // Which of these go together (a height above --ground-threshold, a voxel size for the
     // range) SegmentationOptions::Check() decides, and the front end names the flag.
     app.add_option("--max-range", s.max_range_m, "r_m: drop points farther on the floor plane (m)")
         ->check(Above(0, "a distance in metres"))
         ->capture_default_str();
-    app.add_option("--cluster-radius", s.cluster_radius_m, "r_c: clustering radius (m)")
-        ->check(Above(0, "a radius in metres"))
+    cluster_radius_ =
+        app.add_option("--cluster-radius",
+                       s.cluster_radius_m,
+                       "r_c: clustering radius on the floor (m; with --segmentation scene "
+                       "default 0: cells joined only through the depth image)")
+            ->check(AtLeast(0, "a radius in metres"))
+            ->capture_default_str();
+    app.add_option("--max-depth-step",
+                   s.max_depth_step_m,
+                   "With --segmentation scene: largest depth step between neighbouring pixels of "
+                   "one surface at 1 m (m; grows with the square of the depth)")
+        ->check(Above(0, "a depth step in metres"))
+        ->capture_default_str();
+    app.add_option("--min-image-links",
+                   s.min_image_links,
+                   "With --segmentation scene: neighbouring pixel pairs that join two floor cells")
+        ->check(AtLeast(1, "a pixel pair count"))
+        ->capture_default_str();
+    app.add_option("--min-image-link-share",
+                   s.min_image_link_share,
+                   "With --segmentation scene: share of the pixels along a floor cell's edge that "
+                   "must be neighbouring pixel pairs to join two cells")
+        ->check(Interval(0, 1, "[]", "a share"))
         ->capture_default_str();
     app.add_option("--voxel-size", s.voxel_size_m, "Voxel grid edge (m)")
         ->check(Above(0, "a size in metres"))
@@ -82,9 +111,19 @@ class DetectCommand : public Command {
         ->check(CLI::ExistingDirectory);
     app.add_option("--model-dir",
                    model_dirs_,
-                   "Folder with feature model descriptions and files (repeatable; then models/)");
+                   "Folder with model descriptions and files, searched first (repeatable; then "
+                   "$WOC_MODEL_PATH, ./models, the descriptions woc ships)");
     AddEngineOption(app, engine_);
     AddTrackingOptions(app);
+  }
+
+  // Image links and windows from the obstacles' own pixels in place of the paper's clustering;
+  // a --cluster-radius given on the command line stays.
+  void UseSceneSegmentation() {
+    SegmentationOptions& s = options_.pipeline.segmentation;
+    s.link_image_neighbours = true;
+    if (cluster_radius_->count() == 0) s.cluster_radius_m = SceneSegmentation().cluster_radius_m;
+    options_.pipeline.roi.from_depth_pixels = true;
   }
 
   // --track and the tracker's options; the defaults are TrackerOptions'.
@@ -96,7 +135,27 @@ class DetectCommand : public Command {
                  "when unsure");
     app.add_flag("!--no-poses",
                  options_.use_poses,
-                 "With --track: ignore groundtruth.txt and track in the vehicle frame");
+                 "Ignore groundtruth.txt: refit the floor per frame instead of carrying it by "
+                 "the poses, and track in the vehicle frame");
+    FloorTrackingOptions& f = options_.pipeline.floor;
+    app.add_flag("!--no-floor-refit",
+                 f.refit,
+                 "Without poses: keep the taught floor instead of refitting it per frame");
+    app.add_option("--floor-band",
+                   f.band_m,
+                   "Without poses: refit on readings this close to the previous floor (m)")
+        ->check(Above(0, "a distance in metres"))
+        ->capture_default_str();
+    app.add_option("--max-floor-height-step",
+                   f.max_height_step_m,
+                   "Without poses: largest change of the camera's height per frame (m)")
+        ->check(AtLeast(0, "a height in metres"))
+        ->capture_default_str();
+    app.add_option("--max-floor-tilt-step",
+                   f.max_tilt_step_deg,
+                   "Without poses: largest turn of the floor per frame (degrees)")
+        ->check(Interval(0, 90, "[]", "an angle in degrees"))
+        ->capture_default_str();
     tracking_flags_ = {
         app.add_option("--reclassify-every",
                        tracker_.reclassify_every,
@@ -119,11 +178,23 @@ class DetectCommand : public Command {
                        "With --track: frames in a row a confirmed track may miss before it ends")
             ->check(AtLeast(0, "a frame count"))
             ->capture_default_str(),
-        app.get_option("--no-poses"),
     };
   }
 
   int Run(Console& console) override {
+    try {
+      return Detect(console);
+    } catch (const InputError& error) {
+      // The runtime says what the calibration lacks; which command makes it is the CLI's to say.
+      if (error.context().record != "vehicle_from_camera") throw;
+      throw InputError(
+          error.reason() + "; run `woc calibrate` on the recording to find the floor and write it",
+          error.context());
+    }
+  }
+
+ private:
+  int Detect(Console& console) {
     // Without a bundle nothing is classified, so an engine would silently do nothing.
     if (engine_ && model_.empty()) {
       throw UsageError("--engine needs --model: the engine runs the bundle's feature network");
@@ -134,20 +205,25 @@ class DetectCommand : public Command {
       }
     }
     if (track_) options_.pipeline.tracking = tracker_;
+    if (segmentation_ == "scene") UseSceneSegmentation();
     options_.Check();
     // The folder first: a refusal comes before the bundle's network is loaded.
     OutputFolder out(out_, DetectionFolderOptions(recording_, options_, {{model_}, {size_table_}}));
+    std::optional<SizeTable> size_table;
+    if (!size_table_.empty()) size_table = LoadSizeTable(size_table_);
     std::shared_ptr<BundleObstacleClassifier> classifier;
     if (!model_.empty()) {
-      classifier = BundleObstacleClassifier::Load(model_,
-                                                  DefaultModelSearchPath(model_dirs_),
-                                                  ClassifierOptions(),
-                                                  console.common().threads,
-                                                  engine_);
-      // The candidates the pipeline reports are then the ones the bundle's classifier allows.
-      options_.pipeline.size_table = classifier->classifier().bundle().size_table;
+      // The bundle's classifier, wired into the pipeline by RunDetection as a truck wires it;
+      // --size-table replaces the bundle's table in the classifier and the size filter alike.
+      BundleClassifierOptions bundle;
+      bundle.model_search_path = DefaultModelSearchPath(model_dirs_);
+      bundle.threads = console.common().threads;
+      bundle.engine = engine_;
+      bundle.size_table = size_table;
+      classifier = BundleObstacleClassifier::Load(model_, bundle);
+    } else if (size_table) {
+      options_.pipeline.size_table = *size_table;
     }
-    if (!size_table_.empty()) options_.pipeline.size_table = LoadSizeTable(size_table_);
     const Recording recording = Recording::Open(recording_, recording_options_);
     auto progress = console.MakeProgress();
     const DetectionSummary summary =
@@ -156,9 +232,10 @@ class DetectCommand : public Command {
     return ExitStatusOf(summary);
   }
 
- private:
   std::string recording_;
   std::string out_;
+  std::string segmentation_ = "paper";
+  CLI::Option* cluster_radius_ = nullptr;
   std::string size_table_;
   std::string model_;
   std::vector<std::filesystem::path> model_dirs_;

@@ -66,7 +66,8 @@ class ReproduceCommand : public Command {
                    "A dataset class left out of the main run and added in a second one");
     app.add_option("--model-dir",
                    model_dirs_,
-                   "Folder with model descriptions and files (repeatable; then ./models)");
+                   "Folder with model descriptions and files, searched first (repeatable; then "
+                   "$WOC_MODEL_PATH, ./models, the descriptions woc ships)");
     app.add_option("--teach-in-frames",
                    options_.teach_in_frames,
                    "Fit the ground plane on the recording's first N frames first (0 = use its "

@@ -31,6 +31,7 @@ add_library(woc_runtime SHARED
   src/geometry/roi.cc
   # perception/: obstacles from depth, plausible sizes, the per-frame pipeline, tracks
   src/perception/depth_segmentation.cc
+  src/perception/floor_tracking.cc
   src/perception/pipeline.cc
   src/perception/size_filter.cc
   src/perception/tracker.cc
@@ -45,6 +46,7 @@ add_library(woc_runtime SHARED
   src/features/onednn_network.cc
   # classification/: linear SVMs, the classifier, model bundles, the bundle-driven step
   src/classification/bundle_obstacle_classifier.cc
+  src/classification/bundle_pipeline.cc
   src/classification/classifier.cc
   src/classification/linear_classifier.cc
   src/classification/model_bundle.cc
@@ -79,9 +81,20 @@ target_include_directories(woc_runtime SYSTEM PRIVATE "${WOC_DNNL_INCLUDE_DIR}")
 # Private headers of a room (perception/depth_segmentation_phases.h) are named from src/.
 target_include_directories(woc_runtime PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}/src")
 woc_set_warnings(woc_runtime)
+# Where the model descriptions woc ships are found (model_description.h, ShippedModelFolder):
+# the source tree's models/ for the library in this build tree, share/woc/models beside an
+# installed one. On this one file only, so that changing them recompiles nothing else.
+file(RELATIVE_PATH WOC_MODELS_FROM_LIBRARY_DIR "${CMAKE_INSTALL_FULL_LIBDIR}"
+     "${CMAKE_INSTALL_FULL_DATADIR}/woc/models")
+set_source_files_properties(src/features/model_description.cc PROPERTIES COMPILE_DEFINITIONS
+  "WOC_BUILD_LIBRARY_DIR=\"${CMAKE_CURRENT_BINARY_DIR}\";WOC_SOURCE_MODELS_DIR=\"${PROJECT_SOURCE_DIR}/models\";WOC_MODELS_FROM_LIBRARY_DIR=\"${WOC_MODELS_FROM_LIBRARY_DIR}\"")
+target_link_libraries(woc_runtime PRIVATE ${CMAKE_DL_LIBS})
 
 install(TARGETS woc_runtime EXPORT wocTargets
   LIBRARY DESTINATION "${CMAKE_INSTALL_LIBDIR}" COMPONENT runtime
   ARCHIVE DESTINATION "${CMAKE_INSTALL_LIBDIR}" COMPONENT runtime
   RUNTIME DESTINATION "${CMAKE_INSTALL_BINDIR}" COMPONENT runtime)
 install(DIRECTORY include/woc DESTINATION "${CMAKE_INSTALL_INCLUDEDIR}" COMPONENT runtime)
+# The model descriptions (and the configs they ship), where ShippedModelFolder() looks.
+install(DIRECTORY "${PROJECT_SOURCE_DIR}/models/" DESTINATION "${CMAKE_INSTALL_DATADIR}/woc/models"
+        COMPONENT runtime FILES_MATCHING PATTERN "*.json" PATTERN "*.prototxt")

@@ -6,6 +6,7 @@ add_library(woc_toolkit STATIC
   src/support/atomic_file.cc
   src/support/csv_reader.cc
   src/support/failure_reason.cc
+  src/support/html_page.cc
   src/support/http_download.cc
   src/support/image_check.cc
   src/support/output_folder.cc
@@ -43,10 +44,12 @@ add_library(woc_toolkit STATIC
   src/training/evaluation.cc
   src/training/platt_scaling.cc
   src/training/report.cc
+  src/training/html_report.cc
   src/training/svm_solvers.cc
   src/training/svm_training.cc
   src/training/train_model.cc
   # detection/: recordings, teach-in, detection runs, tracking metrics, synthetic drives
+  src/detection/detection_html.cc
   src/detection/detection_run.cc
   src/detection/recording.cc
   src/detection/synthetic_warehouse.cc

@@ -55,7 +55,9 @@ TEST(CalibrateCommandTest, WritesTheVehicleFrameFromIntrinsicsOnly) {
   // Before the teach-in the calibration has no vehicle frame, and detect says what to do.
   auto result = testing::RunWoc({"detect", recording.string(), "--out", (dir / "out").string()});
   EXPECT_EQ(result.exit_code, 1) << result.err;
-  EXPECT_NE(result.err.find("vehicle_from_camera: expected a vehicle frame (run `woc calibrate`"),
+  EXPECT_NE(result.err.find("vehicle_from_camera: expected a vehicle frame"), std::string::npos)
+      << result.err;
+  EXPECT_NE(result.err.find("found intrinsics only; run `woc calibrate` on the recording"),
             std::string::npos)
       << result.err;
 

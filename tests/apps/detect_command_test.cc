@@ -166,6 +166,47 @@ TEST(DetectCommandTest, CalibrateThenDetectOnASyntheticRecording) {
   EXPECT_EQ(crop_image.cols, frame["obstacles"][0]["roi"]["width"].get<int>());
 }
 
+// The same recording with --segmentation scene: every object is found and matched, with
+// windows from its own pixels.
+TEST(DetectCommandTest, SceneSegmentationFindsEveryObjectOfASyntheticRecording) {
+  testing::TemporaryDirectory dir;
+  const fs::path recording = dir / "recording";
+  const Calibration truth = MakeTruckCalibration(1.2, 15);
+  WriteSyntheticRecording(recording, truth);
+  auto result = testing::RunWoc({"calibrate", recording.string(), "--frames", "2", "-q"});
+  ASSERT_EQ(result.exit_code, 0) << result.err;
+  const fs::path out = dir / "out";
+  result = testing::RunWoc({"detect",
+                            recording.string(),
+                            "--out",
+                            out.string(),
+                            "--segmentation",
+                            "scene",
+                            "--no-annotated",
+                            "--no-crops",
+                            "-q"});
+  ASSERT_EQ(result.exit_code, 0) << result.err << result.out;
+  const auto summary = nlohmann::json::parse(ReadFile(out / "summary.json"));
+  const auto& evaluation = summary["evaluation"];
+  EXPECT_EQ(evaluation["labels"], 6);
+  EXPECT_EQ(evaluation["matched"], 6);
+  for (const char* name : {"human", "pallet", "forklift"}) {
+    EXPECT_DOUBLE_EQ(evaluation["per_class"][name]["recall"].get<double>(), 1.0) << name;
+  }
+  // A bad combination is refused naming the option: no floor radius and no image links cannot
+  // happen from the command line, but a negative radius can.
+  result = testing::RunWoc({"detect",
+                            recording.string(),
+                            "--out",
+                            (dir / "bad").string(),
+                            "--segmentation",
+                            "scene",
+                            "--cluster-radius",
+                            "-1"});
+  EXPECT_EQ(result.exit_code, 2);
+  EXPECT_NE(result.err.find("--cluster-radius"), std::string::npos) << result.err;
+}
+
 TEST(DetectCommandTest, SummaryNamesTheEngineThatClassified) {
   testing::TemporaryDirectory dir;
   const fs::path recording = dir / "recording";

@@ -49,14 +49,18 @@ inline std::filesystem::path WriteRenderedRecording(const std::filesystem::path&
   return folder / "calibration.json";
 }
 
-// Copies a recording's lists, calibration.json and image folders into `folder` (created), so a
-// test can let a command rewrite calibration.json without touching a read-only original such as
+// Copies a recording's lists, calibration.json, labels.json (when there) and image folders into
+// `folder` (created), so a test can let a command rewrite calibration.json without touching a
+// read-only original such as
 // ../shared/realdata/rgbd/bonn-crowd. Returns `folder`.
 inline std::filesystem::path CopyRecording(const std::filesystem::path& source,
                                            const std::filesystem::path& folder) {
   std::filesystem::create_directories(folder);
   for (const char* name : {"calibration.json", "rgb.txt", "depth.txt"}) {
     std::filesystem::copy_file(source / name, folder / name);
+  }
+  if (std::filesystem::exists(source / "labels.json")) {
+    std::filesystem::copy_file(source / "labels.json", folder / "labels.json");
   }
   std::filesystem::copy(source / "rgb", folder / "rgb");
   std::filesystem::copy(source / "depth", folder / "depth");

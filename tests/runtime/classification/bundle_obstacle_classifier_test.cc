@@ -7,6 +7,7 @@
 #include <gtest/gtest.h>
 #include <thread>
 
+#include "error_message.h"
 #include "test_support.h"
 #include "tiny_networks.h"
 
@@ -171,7 +172,9 @@ TEST(BundleObstacleClassifierTest, AnInt8BundleRunsItsCalibratedNetworkAndOnlyTh
   bundle.feature_int8 = options.int8;
   bundle.size_table = SizeTable(std::vector<SizeRange>{});
   WriteBundleFolder(bundle, dir.path() / "bundle");
-  const auto loaded = BundleObstacleClassifier::Load(dir.path() / "bundle", {dir.path() / "models"});
+  BundleClassifierOptions load;
+  load.model_search_path = {dir.path() / "models"};
+  const auto loaded = BundleObstacleClassifier::Load(dir.path() / "bundle", load);
   EXPECT_EQ(loaded->engine(), "onednn-int8");
 
   const std::filesystem::path manifest = dir.path() / "bundle" / ModelBundle::kManifestFileName;
@@ -186,7 +189,7 @@ TEST(BundleObstacleClassifierTest, AnInt8BundleRunsItsCalibratedNetworkAndOnlyTh
     ranges.begin().value() = edit(ranges.begin().value().get<double>());
     testing::WriteTextFile(manifest, edited.dump(2));
     try {
-      BundleObstacleClassifier::Load(dir.path() / "bundle", {dir.path() / "models"});
+      BundleObstacleClassifier::Load(dir.path() / "bundle", load);
       ADD_FAILURE() << "a bundle with edited int8 ranges was loaded: " << ranges.dump();
     } catch (const InputError& error) {
       EXPECT_NE(std::string(error.what()).find("features made with this int8 calibration"),
@@ -217,15 +220,16 @@ TEST(BundleObstacleClassifierTest, LoadsABundleFolderAndItsHogExtractor) {
       SizeTable(std::vector<SizeRange>{});  // No size ranges: both classes may always win.
   WriteBundleFolder(bundle, dir.path() / "bundle");
 
-  const auto classifier = BundleObstacleClassifier::Load(dir.path() / "bundle", {});
+  BundleClassifierOptions load;
+  load.model_search_path = {};
+  const auto classifier = BundleObstacleClassifier::Load(dir.path() / "bundle", load);
   EXPECT_EQ(classifier->classifier().feature_identity(), hog);
   EXPECT_EQ(classifier->engine(), "");  // HOG runs no inference engine...
   EXPECT_EQ(classifier->engine_note(), "");
   // ...so asking for one changes nothing.
-  EXPECT_EQ(BundleObstacleClassifier::Load(
-                dir.path() / "bundle", {}, {}, 1, InferenceEngine::kOneDnn)
-                ->engine(),
-            "");
+  load.threads = 1;
+  load.engine = InferenceEngine::kOneDnn;
+  EXPECT_EQ(BundleObstacleClassifier::Load(dir.path() / "bundle", load)->engine(), "");
   cv::Mat rgb(128, 64, CV_8UC3);
   rng.fill(rgb, cv::RNG::UNIFORM, 0, 256);
   std::vector<Obstacle> obstacles = {MakeObstacle({0, 0, 64, 128}, 0.5, 1.8)};
@@ -244,7 +248,44 @@ TEST(BundleObstacleClassifierTest, LoadsABundleFolderAndItsHogExtractor) {
   EXPECT_DOUBLE_EQ(obstacles[0].scores[winner].score, 1.0);
   EXPECT_DOUBLE_EQ(obstacles[0].scores[1 - winner].score, 0.0);
 
-  EXPECT_THROW(BundleObstacleClassifier::Load(dir.path() / "missing", {}), Error);
+  EXPECT_THROW(BundleObstacleClassifier::Load(dir.path() / "missing", load), Error);
+}
+
+// Load's batch size is the extractor's: 5 crops in batches of 2 are 3 forward passes.
+TEST(BundleObstacleClassifierTest, TheBatchSizeIsAnOptionOfLoad) {
+  testing::TemporaryDirectory dir;
+  testing::WriteTinyModel(dir.path() / "models", testing::TinyNetwork::Random(4));
+  FeatureExtractorOptions features;
+  features.model = "tiny";
+  features.model_search_path = {dir.path() / "models"};
+  features.threads = 1;
+  ModelBundle bundle;
+  bundle.feature = CreateFeatureExtractor(features)->identity();
+  bundle.classifier = LinearClassifier({"forklift", "human"},
+                                       ClassifierScheme::kOneVsOne,
+                                       FeatureNormalizer(),
+                                       LinearClassifier::WeightMatrix::Ones(1, 5),
+                                       Eigen::VectorXd::Zero(1));
+  WriteBundleFolder(bundle, dir.path() / "bundle");
+  BundleClassifierOptions load;
+  load.model_search_path = features.model_search_path;
+  load.threads = 1;
+  load.batch_size = 2;
+  const auto classifier = BundleObstacleClassifier::Load(dir.path() / "bundle", load);
+  cv::Mat rgb(100, 300, CV_8UC3, cv::Scalar(30, 60, 90));
+  std::vector<Obstacle> obstacles(5, MakeObstacle({10, 10, 40, 60}, 0.4, 1.8));
+  classifier->Classify(rgb, obstacles);
+  const auto& extractor = dynamic_cast<const DnnFeatureExtractor&>(classifier->extractor());
+  EXPECT_EQ(extractor.forward_passes(), 3);
+  for (const Obstacle& obstacle : obstacles) EXPECT_EQ(obstacle.class_name, "human");
+
+  EXPECT_NE(testing::CheckRefusal(load, [](auto& o) { o.batch_size = 0; }).find("batch_size"),
+            std::string::npos);
+  EXPECT_NE(testing::CheckRefusal(load, [](auto& o) { o.threads = -1; }).find("threads"),
+            std::string::npos);
+  EXPECT_EQ(testing::CheckRefusal(load, [](auto&) {}), "(accepted)");
+  load.batch_size = 0;
+  EXPECT_THROW(BundleObstacleClassifier::Load(dir.path() / "bundle", load), UsageError);
 }
 
 // The bundle's CNN runs on the engine asked for, and the classifier says which one it is.

@@ -78,8 +78,8 @@ TEST(ClassifierTest, ClassesWithoutASizeRangeAreAlwaysCandidates) {
   ModelBundle bundle = AxisBundle();
   bundle.size_table = SizeTable({{"forklift", 1.0, 4.0, 1.0, 3.0}});
   const Classifier classifier(bundle);
-  EXPECT_EQ(classifier.CandidateClasses({0.3, 0.3}), (std::vector<int>{1, 2}));
-  EXPECT_EQ(classifier.CandidateClasses({2, 2}), (std::vector<int>{0, 1, 2}));
+  EXPECT_EQ(classifier.AllowedClassIndices({0.3, 0.3}), (std::vector<int>{1, 2}));
+  EXPECT_EQ(classifier.AllowedClassIndices({2, 2}), (std::vector<int>{0, 1, 2}));
 }
 
 TEST(ClassifierTest, MinProbabilityGivesUnknown) {

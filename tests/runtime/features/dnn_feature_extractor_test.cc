@@ -319,15 +319,20 @@ TEST_F(DnnFeatureExtractorTest, IdentityNamesModelLayerAndPreprocessing) {
   EXPECT_EQ(extractor.blob_shapes()[0], (std::vector<int>{1, 4, 6, 6}));
 }
 
-TEST_F(DnnFeatureExtractorTest, OpenCvThreadCountIsHonoured) {
+// The thread count is the extractor's own: no forward pass, on either engine, changes OpenCV's
+// process-wide count, which belongs to the process's owner (the command line's --threads).
+TEST_F(DnnFeatureExtractorTest, AForwardPassLeavesOpenCvsThreadCountAsItWas) {
   const int before = cv::getNumThreads();
-  DnnExtractorOptions options;
-  options.threads = 1;
-  options.engine = InferenceEngine::kOpenCv;
-  DnnFeatureExtractor extractor(Resolve(), options);
-  extractor.Extract(RandomCrops(2, 6, 6, 1));
-  EXPECT_EQ(cv::getNumThreads(), 1);
-  EXPECT_EQ(extractor.threads(), 1);
+  cv::setNumThreads(3);
+  for (const InferenceEngine engine : {InferenceEngine::kOpenCv, InferenceEngine::kOneDnn}) {
+    DnnExtractorOptions options;
+    options.threads = 1;
+    options.engine = engine;
+    DnnFeatureExtractor extractor(Resolve(), options);
+    extractor.Extract(RandomCrops(2, 6, 6, 1));
+    EXPECT_EQ(cv::getNumThreads(), 3) << extractor.engine();
+    EXPECT_EQ(extractor.threads(), 1) << extractor.engine();
+  }
   cv::setNumThreads(before);
 }
 

@@ -82,15 +82,6 @@ TEST(FeatureExtractorFactoryTest, MakesDescribedNetworksFromTheSearchPath) {
   EXPECT_NE(message.find(dir.path().string()), std::string::npos) << message;
 }
 
-TEST(FeatureExtractorFactoryTest, DefaultSearchPathIsModelDirsThenModels) {
-  const auto path = DefaultModelSearchPath({"/a", "b"});
-  ASSERT_EQ(path.size(), 3u);
-  EXPECT_EQ(path[0], "/a");
-  EXPECT_EQ(path[1], "b");
-  EXPECT_EQ(path[2], "models");
-  EXPECT_EQ(DefaultModelSearchPath({}), (std::vector<std::filesystem::path>{"models"}));
-}
-
 // A bundle stores the identity (blob "relu7"), not the name users ask for ("fc7"): the factory
 // finds the layer back, and refuses features the description cannot give.
 TEST(FeatureExtractorFactoryTest, RecreatesTheExtractorOfAnIdentity) {

@@ -2,9 +2,12 @@
 // path, file verification by size and digest, and the variant chosen.
 #include "woc/runtime/features/model_description.h"
 
+#include <cstdlib>
 #include <fstream>
 #include <functional>
 #include <gtest/gtest.h>
+#include <optional>
+#include <string>
 
 #include "error_message.h"
 #include "test_support.h"
@@ -536,6 +539,67 @@ TEST_F(ModelDescriptionTest, UnknownSha256IsCheckedBySha1AndReported) {
   const std::string message = testing::ErrorMessage([&] { ResolveModel(wrong, {dir_.path()}); });
   EXPECT_NE(message.find("files[1].sha1"), std::string::npos) << message;
   EXPECT_NE(message.find(files_.caffemodel.string()), std::string::npos) << message;
+}
+
+// Sets an environment variable for one test and puts the old value back.
+class ScopedEnvironment {
+ public:
+  ScopedEnvironment(const char* name, const char* value) : name_(name) {
+    if (const char* old = std::getenv(name)) old_ = old;
+    if (value != nullptr) {
+      ::setenv(name, value, 1);
+    } else {
+      ::unsetenv(name);
+    }
+  }
+  ~ScopedEnvironment() {
+    if (old_) {
+      ::setenv(name_, old_->c_str(), 1);
+    } else {
+      ::unsetenv(name_);
+    }
+  }
+
+ private:
+  const char* name_;
+  std::optional<std::string> old_;
+};
+
+TEST(ModelSearchPathTest, CallersFoldersThenTheVariableThenModelsThenTheShippedOnes) {
+  using Path = std::filesystem::path;
+  // This test runs the build tree's library, whose shipped descriptions are the source tree's.
+  EXPECT_TRUE(std::filesystem::equivalent(ShippedModelFolder(), testing::SourceDir() / "models"))
+      << ShippedModelFolder();
+  {
+    const ScopedEnvironment unset("WOC_MODEL_PATH", nullptr);
+    EXPECT_EQ(DefaultModelSearchPath({"/a", "b"}),
+              (std::vector<Path>{"/a", "b", "models", ShippedModelFolder()}));
+    EXPECT_EQ(DefaultModelSearchPath(), (std::vector<Path>{"models", ShippedModelFolder()}));
+  }
+  const ScopedEnvironment set("WOC_MODEL_PATH", "/x::rel/y:");
+  EXPECT_EQ(DefaultModelSearchPath({"/a"}),
+            (std::vector<Path>{"/a", "/x", "rel/y", "models", ShippedModelFolder()}));
+}
+
+// The shipped descriptions are found whatever the working directory, and a miss names every
+// folder searched, a relative one with the directory it was searched in.
+TEST(ModelSearchPathTest, FindsShippedDescriptionsAndNamesEveryFolderItSearched) {
+  const ScopedEnvironment unset("WOC_MODEL_PATH", nullptr);
+  const std::filesystem::path found =
+      FindModelDescription("tiny-darknet", DefaultModelSearchPath());
+  EXPECT_TRUE(
+      std::filesystem::equivalent(found, testing::SourceDir() / "models" / "tiny-darknet.json"))
+      << found;
+  testing::TemporaryDirectory dir;
+  const std::string message = testing::ErrorMessage(
+      [&] { FindModelDescription("nonesuch", DefaultModelSearchPath({dir.path()})); });
+  EXPECT_NE(message.find(dir.path().string()), std::string::npos) << message;
+  EXPECT_NE(message.find("models (" + (std::filesystem::current_path() / "models").string() + ")"),
+            std::string::npos)
+      << message;
+  EXPECT_NE(message.find(ShippedModelFolder().string()), std::string::npos) << message;
+  EXPECT_NE(message.find("tiny-darknet"), std::string::npos)
+      << "the descriptions there: " << message;
 }
 
 TEST(Sha1Test, KnownVectors) {

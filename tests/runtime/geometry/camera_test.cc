@@ -157,8 +157,8 @@ TEST(CameraTest, IntrinsicsOnlyCalibrationLoadsButHasNoVehicleFrame) {
   EXPECT_FALSE(loaded.ToJson().contains("vehicle_from_camera"));
   EXPECT_NO_THROW(loaded.CheckIntrinsics("calibration.json"));
   EXPECT_EQ(testing::ErrorMessage([&] { loaded.Check("calibration.json"); }),
-            "calibration.json: vehicle_from_camera: expected a vehicle frame (run `woc calibrate` "
-            "on the recording to find the floor and write it), found intrinsics only");
+            "calibration.json: vehicle_from_camera: expected a vehicle frame (the camera's pose "
+            "above the floor, which a teach-in of the floor finds), found intrinsics only");
   EXPECT_TRUE(LevelCalibration().has_vehicle_frame);
   EXPECT_TRUE(ParseCalibration(LevelCalibration().ToJson().dump(), "c").has_vehicle_frame);
 

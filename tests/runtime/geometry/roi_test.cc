@@ -99,5 +99,35 @@ TEST(RoiTest, BoxesPartlyBehindTheCameraAreFlaggedAndReachTheBorder) {
   EXPECT_FALSE(none.visible);
 }
 
+TEST(RoiTest, DepthWindowOfARegisteredRigIsItsOwnPixels) {
+  const Calibration calibration = LevelCalibration();
+  const DepthWindow window{cv::Rect(100, 50, 40, 200), 2.0, 3.5};
+  const Roi roi = ProjectDepthWindowToRgb(window, calibration);
+  EXPECT_TRUE(roi.visible);
+  EXPECT_FALSE(roi.at_border);
+  EXPECT_EQ(roi.rect, window.pixels);
+}
+
+TEST(RoiTest, DepthWindowCoversTheParallaxOfAnOffsetRgbCamera) {
+  Calibration calibration = LevelCalibration();
+  // RGB 5 cm to the right of the depth camera: a point at depth d moves 500 * 0.05 / d pixels
+  // left, 12.5 px at 2 m and 5 px at 5 m.
+  calibration.rgb_from_depth.translation = Eigen::Vector3d(-0.05, 0, 0);
+  const DepthWindow window{cv::Rect(300, 200, 20, 10), 2.0, 5.0};
+  const Roi roi = ProjectDepthWindowToRgb(window, calibration);
+  // Left edge: pixel 300 at 2 m -> 287.5; right edge: pixel 319 at 5 m -> 314.
+  EXPECT_NEAR(roi.unclipped.x, 287.5, 1e-4);
+  EXPECT_NEAR(roi.unclipped.x + roi.unclipped.width, 314.0, 1e-4);
+  EXPECT_NEAR(roi.unclipped.y, 200.0, 1e-4);
+  EXPECT_NEAR(roi.unclipped.height, 9.0, 1e-4);
+}
+
+TEST(RoiTest, EmptyOrInvalidDepthWindowsAreNotVisible) {
+  const Calibration calibration = LevelCalibration();
+  EXPECT_FALSE(ProjectDepthWindowToRgb(DepthWindow{}, calibration).visible);
+  EXPECT_FALSE(ProjectDepthWindowToRgb({cv::Rect(1, 1, 5, 5), 0.0, 1.0}, calibration).visible);
+  EXPECT_FALSE(ProjectDepthWindowToRgb({cv::Rect(1, 1, 5, 5), 2.0, 1.0}, calibration).visible);
+}
+
 }  // namespace
 }  // namespace woc

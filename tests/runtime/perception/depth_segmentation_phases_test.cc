@@ -42,10 +42,10 @@ TEST(CellGridTest, AddPutsEachReadingInItsCellWithExtentDistanceAndHeightBins) {
   CellGrid grid(SmallGrid());
   ASSERT_EQ(grid.cells_per_side, 20);
   ASSERT_EQ(grid.words_per_cell, 2);
-  grid.Add(0.42f, -0.33f, 0.5f);
-  grid.Add(0.48f, -0.31f, 6.55f);  // Same cell, a bin in the second word.
-  grid.Add(0.44f, -0.38f, 0.52f);  // Same cell and height bin as the first.
-  grid.Add(-0.05f, 0.05f, 1.0f);   // Another cell.
+  grid.Add(0.42f, -0.33f, 0.5f, 0, 0, 1.0f);
+  grid.Add(0.48f, -0.31f, 6.55f, 0, 0, 1.0f);  // Same cell, a bin in the second word.
+  grid.Add(0.44f, -0.38f, 0.52f, 0, 0, 1.0f);  // Same cell and height bin as the first.
+  grid.Add(-0.05f, 0.05f, 1.0f, 0, 0, 1.0f);   // Another cell.
   ASSERT_EQ(grid.occupied.size(), 2u);
   const uint32_t first = CellAt(grid, 0.45f, -0.35f);
   EXPECT_EQ(grid.occupied[0], first) << "cells in the order of their first reading";
@@ -65,11 +65,11 @@ TEST(CellGridTest, AddPutsEachReadingInItsCellWithExtentDistanceAndHeightBins) {
 
 TEST(CellGridTest, ReadingsAtTheEdgeOfRangeAndHeightStayInTheGrid) {
   CellGrid grid(SmallGrid());
-  grid.Add(1.0f, 1.0f, 7.0f);  // The far corner at the top: clamped into the last cell.
+  grid.Add(1.0f, 1.0f, 7.0f, 0, 0, 1.0f);  // The far corner at the top: clamped into the last cell.
   ASSERT_EQ(grid.occupied.size(), 1u);
   EXPECT_EQ(grid.occupied[0], grid.cells.size() - 1);
   EXPECT_EQ(grid.Voxels(grid.occupied[0]), 1u);
-  grid.Add(-1.0f, -1.0f, 0.06f);
+  grid.Add(-1.0f, -1.0f, 0.06f, 0, 0, 1.0f);
   EXPECT_EQ(grid.occupied[1], 0u);
 }
 
@@ -78,7 +78,7 @@ TEST(DropNoiseCellsTest, EmptiesAndForgetsCellsWithTooFewReadingsKeepingTheOrder
   const float xs[] = {-0.55f, -0.25f, 0.05f, 0.35f, 0.65f};
   const int readings[] = {5, 1, 4, 6, 2};
   for (int c = 0; c < 5; ++c) {
-    for (int r = 0; r < readings[c]; ++r) grid.Add(xs[c], 0.05f, 0.1f + 0.1f * r);
+    for (int r = 0; r < readings[c]; ++r) grid.Add(xs[c], 0.05f, 0.1f + 0.1f * r, 0, 0, 1.0f);
   }
   const std::vector<uint32_t> before = grid.occupied;
   EXPECT_EQ(DropNoiseCells(grid, 4), 2u);
@@ -122,7 +122,7 @@ std::vector<int> BruteForceLabels(const CellGrid& grid, double radius_m) {
 TEST(LabelClustersTest, JoinsChainsOfCellsCloserThanTheRadiusAndSeparatesTheRest) {
   CellGrid grid(SmallGrid());
   // A chain 0.2 m a step (its ends 0.4 m apart), then a cell 0.5 m beyond its end.
-  for (const float x : {-0.75f, -0.55f, -0.35f, 0.15f}) grid.Add(x, 0.05f, 1.0f);
+  for (const float x : {-0.75f, -0.55f, -0.35f, 0.15f}) grid.Add(x, 0.05f, 1.0f, 0, 0, 1.0f);
   const CellLabels joined = LabelClusters(grid, 0.25);
   EXPECT_EQ(joined.cluster_count, 2);
   EXPECT_EQ(joined.of_cell, (std::vector<int>{0, 0, 0, 1}));
@@ -140,7 +140,7 @@ TEST(LabelClustersTest, AgreesWithBruteForceOnRandomCells) {
   std::uniform_real_distribution<float> position(-4.9f, 4.9f);
   for (int trial = 0; trial < 5; ++trial) {
     CellGrid grid(options);
-    for (int i = 0; i < 400; ++i) grid.Add(position(random), position(random), 1.0f);
+    for (int i = 0; i < 400; ++i) grid.Add(position(random), position(random), 1.0f, 0, 0, 1.0f);
     const CellLabels labels = LabelClusters(grid, options.cluster_radius_m);
     const std::vector<int> expected = BruteForceLabels(grid, options.cluster_radius_m);
     EXPECT_EQ(labels.of_cell, expected) << "trial " << trial;
@@ -150,10 +150,10 @@ TEST(LabelClustersTest, AgreesWithBruteForceOnRandomCells) {
 
 TEST(GatherClustersTest, SumsEachClustersCellsAndEmptiesTheGrid) {
   CellGrid grid(SmallGrid());
-  grid.Add(0.31f, 0.12f, 0.4f);   // Cell A, cluster 0.
-  grid.Add(0.35f, 0.18f, 1.45f);  // Cell A.
-  grid.Add(-0.52f, 0.6f, 0.2f);   // Cell B, cluster 1.
-  grid.Add(0.45f, 0.25f, 2.0f);   // Cell C, cluster 0.
+  grid.Add(0.31f, 0.12f, 0.4f, 0, 0, 1.0f);   // Cell A, cluster 0.
+  grid.Add(0.35f, 0.18f, 1.45f, 0, 0, 1.0f);  // Cell A.
+  grid.Add(-0.52f, 0.6f, 0.2f, 0, 0, 1.0f);   // Cell B, cluster 1.
+  grid.Add(0.45f, 0.25f, 2.0f, 0, 0, 1.0f);   // Cell C, cluster 0.
   CellLabels labels;
   labels.of_cell = {0, 1, 0};
   labels.cluster_count = 2;
@@ -194,7 +194,7 @@ TEST(GatherClustersTest, SumsEachClustersCellsAndEmptiesTheGrid) {
 TEST(CellTest, OutlineIsTheOctagonAroundTheReadings) {
   CellGrid grid(SmallGrid());
   // Three readings of one cell on a line at 45 deg: the box's corners off the line are cut.
-  for (const float t : {0.0f, 0.01f, 0.02f}) grid.Add(0.31f + t, 0.11f + t, 1.0f);
+  for (const float t : {0.0f, 0.01f, 0.02f}) grid.Add(0.31f + t, 0.11f + t, 1.0f, 0, 0, 1.0f);
   std::vector<cv::Point2f> outline;
   grid.cells[grid.occupied[0]].AppendOutline(outline);
   ASSERT_EQ(outline.size(), 8u);
@@ -236,6 +236,77 @@ TEST(ReportClustersTest, KeepsLargeEnoughClustersNearestFirstWithWidthAndHeight)
   EXPECT_EQ(result.stats.voxels, 59u) << "voxels of every cluster, the dropped one too";
   EXPECT_EQ(result.stats.small_clusters, 1u);
   EXPECT_EQ(result.stats.clusters, 2u);
+}
+
+TEST(CellGridTest, AddKeepsEachCellsPixelWindowAndDepthRange) {
+  CellGrid grid(SmallGrid());
+  const uint32_t a = grid.Add(0.42f, -0.33f, 0.5f, 10, 20, 1.5f);
+  EXPECT_EQ(grid.Add(0.44f, -0.38f, 0.9f, 14, 5, 1.25f), a);
+  const Cell& cell = grid.cells[a];
+  EXPECT_EQ(cell.min_u, 10);
+  EXPECT_EQ(cell.max_u, 14);
+  EXPECT_EQ(cell.min_v, 5);
+  EXPECT_EQ(cell.max_v, 20);
+  EXPECT_FLOAT_EQ(cell.min_depth, 1.25f);
+  EXPECT_FLOAT_EQ(cell.max_depth, 1.5f);
+}
+
+TEST(ImageLinkerTest, LinksTouchingPixelsOfOtherCellsWithASmallDepthStep) {
+  ImageLinker linker(8, 1, 0.02);
+  linker.StartFrame();
+  std::vector<std::pair<uint32_t, uint32_t>> links;
+  // Row 0: cells 1, 1, 2 at 2 m, then cell 3 at 2.5 m (a jump of 0.5 m > 0.02 * 4 = 0.08 m).
+  linker.Add(0, 0, 2.0f, 1, links);
+  linker.Add(1, 0, 2.0f, 1, links);  // Same cell: no link.
+  linker.Add(2, 0, 2.05f, 2, links);
+  linker.Add(3, 0, 2.5f, 3, links);  // Too deep a step.
+  linker.Add(5, 0, 2.5f, 4, links);  // Not next to pixel 3.
+  // Row 1: below pixel 2 and right of nothing kept.
+  linker.Add(2, 1, 2.0f, 5, links);
+  const std::vector<std::pair<uint32_t, uint32_t>> expected = {{1, 2}, {2, 5}};
+  EXPECT_EQ(links, expected);
+  // A new frame forgets the last rows.
+  linker.StartFrame();
+  links.clear();
+  linker.Add(2, 1, 2.0f, 7, links);
+  EXPECT_TRUE(links.empty());
+}
+
+TEST(ImageLinkerTest, AStrideLinksPixelsAStrideApart) {
+  ImageLinker linker(9, 3, 0.02);
+  linker.StartFrame();
+  std::vector<std::pair<uint32_t, uint32_t>> links;
+  linker.Add(0, 0, 1.0f, 1, links);
+  linker.Add(3, 0, 1.0f, 2, links);
+  linker.Add(3, 3, 1.0f, 3, links);
+  const std::vector<std::pair<uint32_t, uint32_t>> expected = {{1, 2}, {2, 3}};
+  EXPECT_EQ(links, expected);
+}
+
+TEST(LabelClustersTest, ImageLinksJoinCellsOnlyWithEnoughLinksAndNeverThroughNoise) {
+  CellGrid grid(SmallGrid());
+  const uint32_t a = grid.Add(-0.75f, 0.05f, 1.0f, 0, 0, 1.0f);
+  const uint32_t b = grid.Add(-0.15f, 0.05f, 1.0f, 0, 0, 1.0f);
+  const uint32_t c = grid.Add(0.45f, 0.05f, 1.0f, 0, 0, 1.0f);
+  for (int i = 0; i < 3; ++i) grid.image_links.emplace_back(a, b);
+  grid.image_links.emplace_back(c, b);  // One link only: a brush, not a surface.
+  const CellLabels three_links = LabelClusters(grid, 0, LinkRule{3});
+  ASSERT_EQ(three_links.cluster_count, 2);
+  EXPECT_EQ(three_links.of_cell[0], three_links.of_cell[1]);
+  EXPECT_NE(three_links.of_cell[2], three_links.of_cell[1]);
+  EXPECT_EQ(LabelClusters(grid, 0, LinkRule{1}).cluster_count, 1);
+  // Enough links through a cell that DropNoiseCells took out join nothing.
+  const uint32_t noise = grid.Add(0.85f, 0.05f, 1.0f, 0, 0, 1.0f);
+  for (int i = 0; i < 3; ++i) {
+    grid.image_links.emplace_back(c, noise);
+    grid.image_links.emplace_back(noise, a);
+  }
+  EXPECT_EQ(LabelClusters(grid, 0, LinkRule{3}).cluster_count, 1)
+      << "through a kept cell they join";
+  EXPECT_EQ(DropNoiseCells(grid, 1), 0u);
+  grid.Empty(noise);
+  grid.occupied.pop_back();
+  EXPECT_EQ(LabelClusters(grid, 0, LinkRule{3}).cluster_count, 2);
 }
 
 }  // namespace

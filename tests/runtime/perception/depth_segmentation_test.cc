@@ -377,6 +377,80 @@ TEST(DepthSegmentationTest, CrowdedNoisySceneFindsEveryVisibleObjectAndNothingFr
   EXPECT_LT(mean_height_error, 0.08);
 }
 
+TEST(DepthSegmentationTest, SceneSegmentationPartsAPersonFromTheWallBehindIt) {
+  const Calibration calibration = MakeTruckCalibration(1.2, 15);
+  // A person 0.1 m in front of a wall: one cluster on the floor at r_c = 0.5 m, two surfaces
+  // in the depth image (the wall shows above the person's head, so it stays one).
+  SyntheticScene scene;
+  const int person = scene.AddObject("human", Box(3.5, 0.2, 0.3, 0.5, 1.5));
+  scene.AddObject("wall", Box(3.8, 0, 0.1, 3.0, 2.5));
+  const RenderedFrame frame = RenderScene(scene, calibration);
+  EXPECT_EQ(DepthSegmenter(calibration).Segment(frame.depth).clusters.size(), 1u);
+
+  DepthSegmenter segmenter(calibration, SceneSegmentation());
+  const SegmentationResult result = segmenter.Segment(frame.depth);
+  ASSERT_EQ(result.clusters.size(), 2u);
+  const Cluster& nearest = result.clusters[0];
+  EXPECT_NEAR(nearest.width_m, 0.5, 0.05);
+  EXPECT_NEAR(nearest.height_m, 1.5, 0.05);
+  // Its depth window is the window of the pixels that see the person.
+  cv::Rect seen;
+  for (int v = 0; v < frame.object.rows; ++v) {
+    for (int u = 0; u < frame.object.cols; ++u) {
+      if (frame.object.at<int32_t>(v, u) == person) seen |= cv::Rect(u, v, 1, 1);
+    }
+  }
+  const cv::Rect& window = nearest.depth_window.pixels;
+  EXPECT_NEAR(window.x, seen.x, 1);
+  EXPECT_NEAR(window.width, seen.width, 2);
+  EXPECT_NEAR(window.y, seen.y, 1);
+  // The lowest 5 cm are floor.
+  EXPECT_LT(window.y + window.height, seen.y + seen.height);
+  EXPECT_GT(window.y + window.height, seen.y + seen.height - 15);
+  EXPECT_GT(nearest.depth_window.near_m, 3.0);
+  EXPECT_LT(nearest.depth_window.far_m, 4.0);
+}
+
+TEST(DepthSegmentationTest, SceneSegmentationKeepsTheObjectsOfTheCrowdedSceneWhole) {
+  const CrowdedScene crowded = MakeCrowdedScene(3);
+  DepthNoiseModel noise;
+  noise.sigma_per_m2 = 0.0016;
+  noise.seed = 5;
+  const RenderedFrame frame = RenderScene(crowded.scene, crowded.calibration, noise);
+  const SegmentationResult paper = DepthSegmenter(crowded.calibration).Segment(frame.depth);
+  const SegmentationResult scene =
+      DepthSegmenter(crowded.calibration, SceneSegmentation()).Segment(frame.depth);
+  // Every paper cluster large enough to classify (>= 100 voxels) has a scene cluster with most
+  // of its voxels: one object, not a spray of pieces.
+  size_t checked = 0;
+  for (const Cluster& whole : paper.clusters) {
+    if (whole.point_count < 100) continue;
+    ++checked;
+    size_t largest = 0;
+    for (const Cluster& part : scene.clusters) {
+      const Eigen::Vector3d size = part.box.Size();
+      if (FootprintOverlap(part.box, Expanded(whole.box, 0.01)) > 0.5 * size.x() * size.y()) {
+        largest = std::max(largest, part.point_count);
+      }
+    }
+    EXPECT_GT(largest, whole.point_count * 6 / 10) << "the cluster at " << whole.distance_m << " m";
+  }
+  EXPECT_GE(checked, 8u);
+}
+
+TEST(DepthSegmentationTest, SceneSegmentationOptionsAreChecked) {
+  SegmentationOptions options = SceneSegmentation();
+  EXPECT_NO_THROW(options.Check());
+  options.link_image_neighbours = false;
+  EXPECT_THROW(options.Check(), InputError) << "radius 0 needs image links";
+  options = SceneSegmentation();
+  options.min_image_links = 0;
+  EXPECT_THROW(options.Check(), InputError);
+  options = SceneSegmentation();
+  options.max_depth_step_m = 0;
+  EXPECT_THROW(options.Check(), InputError);
+}
+
 TEST(DepthSegmentationTest, RangeAndMinimumSizeDropObjects) {
   const Calibration calibration = MakeTruckCalibration(1.2, 10);
   SyntheticScene scene;

@@ -780,10 +780,14 @@ TEST_F(DatasetBuildTest, ReviewPagesShowEveryImageAndHowToRejectIt) {
     EXPECT_TRUE(fs::exists(out / target)) << target;
     ++links;
   }
-  EXPECT_EQ(links, 2u * 2 + 1);  // Image and thumbnail per crop, and the link to the index.
+  // Image, thumbnail and source copy per crop, and the link to the index.
+  EXPECT_EQ(links, 2u * 3 + 1);
   const cv::Mat thumb = cv::imread((out / "thumbs/human/people~0.jpg").string());
   ASSERT_FALSE(thumb.empty());
-  EXPECT_EQ(std::max(thumb.cols, thumb.rows), 200) << "the source, shrunk, with the box drawn";
+  EXPECT_LE(std::max(thumb.cols, thumb.rows), 256) << "the crop itself, shrunk";
+  EXPECT_EQ(std::distance(fs::directory_iterator(out / "thumbs/sources"), {}), 1)
+      << "one copy of the photo both crops were cut from";
+  EXPECT_NE(human.find("class=\"box crop\""), std::string::npos);
 
   // Without the cache the crops are shown alone.
   fs::remove_all(dir_ / "data/.cache");

@@ -304,16 +304,17 @@ TEST(RecordingTest, PosesThatDoNotFitTheFramesAreLeftOutWithANote) {
                                        "(rgb/2.png, t = 1000.2 s; nearest: line 23"),
             std::string::npos)
       << recording.pose_note();
-  // Camera poses taken for the truck's (the calibration's extrinsics forgotten) lean 90 degrees;
-  // line 8 is the pose of frame 0 (two comment lines, then 1000 s is the sixth pose).
+  // Camera poses whose world is not floor-aligned for this calibration (its extrinsics differ
+  // from the trajectory's, so the truck would lean 90 degrees in the file's world) are kept: the
+  // truck's poses are given in the floor world, whose z is the floor's normal.
   SaveCalibration(SmallCalibration(), dir / "calibration.json");
   testing::WriteTextFile(dir / "groundtruth.txt", TruckTrajectory(calibration, 999.95, 1000.25));
   recording = Recording::Open(dir.path());
-  EXPECT_FALSE(recording.has_poses());
-  EXPECT_NE(recording.pose_note().find("groundtruth.txt:8: the truck's up axis"), std::string::npos)
-      << recording.pose_note();
-  EXPECT_NE(recording.pose_note().find("leans 90 degrees"), std::string::npos)
-      << recording.pose_note();
+  ASSERT_TRUE(recording.has_poses()) << recording.pose_note();
+  EXPECT_EQ(recording.pose_note(), "");
+  // The floor world is anchored at frame 0, where this calibration's floor is its z = 0.
+  EXPECT_NEAR(recording.world_from_vehicle(0)->rotation(2, 2), 1.0, 1e-9);
+  EXPECT_NEAR(recording.world_from_vehicle(0)->translation.z(), 0.0, 1e-6);
   // A file without poses.
   testing::WriteTextFile(dir / "groundtruth.txt", "# nothing\n");
   EXPECT_EQ(Recording::Open(dir.path()).pose_note(),

@@ -20,6 +20,7 @@
 
 // perception/: obstacles from depth, plausible sizes per class, the frame pipeline, tracks
 #include "woc/runtime/perception/depth_segmentation.h"
+#include "woc/runtime/perception/floor_tracking.h"
 #include "woc/runtime/perception/obstacle.h"
 #include "woc/runtime/perception/pipeline.h"
 #include "woc/runtime/perception/size_filter.h"
@@ -37,6 +38,7 @@
 
 // classification/: linear SVMs, the classifier, model bundles, the bundle-driven step
 #include "woc/runtime/classification/bundle_obstacle_classifier.h"
+#include "woc/runtime/classification/bundle_pipeline.h"
 #include "woc/runtime/classification/classifier.h"
 #include "woc/runtime/classification/linear_classifier.h"
 #include "woc/runtime/classification/model_bundle.h"

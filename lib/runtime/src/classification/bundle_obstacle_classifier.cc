@@ -1,9 +1,11 @@
 #include "woc/runtime/classification/bundle_obstacle_classifier.h"
 
+#include <string>
 #include <utility>
 
 #include "woc/internal/stopwatch.h"
 #include "woc/runtime/base/error.h"
+#include "woc/runtime/classification/model_bundle.h"
 #include "woc/runtime/features/feature_extractor_factory.h"
 #include "woc/runtime/perception/obstacle.h"
 
@@ -32,6 +34,19 @@ std::vector<ClassScore> ScoresOf(const Classification& result,
 
 }  // namespace
 
+void BundleClassifierOptions::Check() const {
+  if (threads < 0) {
+    throw UsageError(ExpectedFound("threads >= 0 (0 = all cores)", std::to_string(threads)),
+                     {"", 0, "bundle classifier options"});
+  }
+  if (batch_size < 1) {
+    throw UsageError(
+        ExpectedFound("batch_size >= 1 (crops per forward pass)", std::to_string(batch_size)),
+        {"", 0, "bundle classifier options"});
+  }
+  classifier.Check();
+}
+
 BundleObstacleClassifier::BundleObstacleClassifier(Classifier classifier,
                                                    std::unique_ptr<FeatureExtractor> extractor)
     : classifier_(std::move(classifier)), extractor_(std::move(extractor)) {
@@ -40,16 +55,28 @@ BundleObstacleClassifier::BundleObstacleClassifier(Classifier classifier,
 }
 
 std::shared_ptr<BundleObstacleClassifier> BundleObstacleClassifier::Load(
-    const std::filesystem::path& bundle_folder,
-    const std::vector<std::filesystem::path>& model_search_path,
-    ClassifierOptions options,
-    int threads,
-    std::optional<InferenceEngine> engine) {
-  Classifier classifier = Classifier::Load(bundle_folder, options);
-  std::unique_ptr<FeatureExtractor> extractor = CreateFeatureExtractorFor(
-      classifier.feature_identity(), model_search_path, 8, threads, engine,
-      classifier.bundle().feature_int8);
+    const std::filesystem::path& bundle_folder, const BundleClassifierOptions& options) {
+  options.Check();
+  ModelBundle bundle = LoadModelBundle(bundle_folder);
+  if (options.size_table) {
+    CheckSizeTableForBundle(
+        *options.size_table, bundle, "size table given for " + bundle_folder.string());
+    bundle.size_table = *options.size_table;
+  }
+  Classifier classifier(std::move(bundle), options.classifier);
+  std::unique_ptr<FeatureExtractor> extractor =
+      CreateFeatureExtractorFor(classifier.feature_identity(),
+                                options.model_search_path,
+                                options.batch_size,
+                                options.threads,
+                                options.engine,
+                                classifier.bundle().feature_int8);
   return std::make_shared<BundleObstacleClassifier>(std::move(classifier), std::move(extractor));
+}
+
+ScoreKind BundleObstacleClassifier::score_kind() const {
+  return classifier_.bundle().classifier.has_probabilities() ? ScoreKind::kProbability
+                                                             : ScoreKind::kDecisionValue;
 }
 
 ClassificationTimings BundleObstacleClassifier::Classify(const cv::Mat& rgb,

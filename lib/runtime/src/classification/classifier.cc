@@ -31,7 +31,7 @@ Classifier Classifier::Load(const std::filesystem::path& bundle_folder, Classifi
   return Classifier(LoadModelBundle(bundle_folder), options);
 }
 
-std::vector<int> Classifier::CandidateClasses(const ObjectSize& size) const {
+std::vector<int> Classifier::AllowedClassIndices(const ObjectSize& size) const {
   std::vector<int> candidates;
   for (int c = 0; c < bundle_.classifier.num_classes(); ++c) {
     const SizeRange* range = bundle_.size_table.Find(class_names()[c]);
@@ -44,7 +44,7 @@ Classification Classifier::Classify(const cv::Mat& feature,
                                     const std::optional<ObjectSize>& size) const {
   std::vector<int> candidates;
   if (size) {
-    candidates = CandidateClasses(*size);
+    candidates = AllowedClassIndices(*size);
   } else {
     for (int c = 0; c < bundle_.classifier.num_classes(); ++c) candidates.push_back(c);
   }

@@ -1,5 +1,6 @@
 #include "woc/runtime/classification/model_bundle.h"
 
+#include <algorithm>
 #include <bit>
 #include <cmath>
 #include <cstring>
@@ -421,6 +422,30 @@ ModelBundle ParseModelBundle(std::string_view manifest_text,
     bundle.created_by_commit = created_by.String("woc_commit", true);
   }
   return bundle;
+}
+
+void CheckSizeTableForBundle(const SizeTable& table,
+                             const ModelBundle& bundle,
+                             const std::string& table_source) {
+  const std::vector<std::string>& classes = bundle.classifier.class_names();
+  std::string class_list;
+  for (const std::string& name : classes) class_list += (class_list.empty() ? "" : ", ") + name;
+  for (const SizeRange& range : table.ranges()) {
+    if (std::find(classes.begin(), classes.end(), range.class_name) == classes.end()) {
+      throw InputError(
+          ExpectedFound("size ranges for the model bundle's classes (" + class_list + ") only",
+                        "a range for \"" + range.class_name + "\""),
+          {table_source});
+    }
+  }
+  for (const SizeRange& range : bundle.size_table.ranges()) {
+    if (table.Find(range.class_name) == nullptr) {
+      throw InputError(ExpectedFound("a size range for \"" + range.class_name +
+                                         "\", which the model bundle's own size table has",
+                                     "none"),
+                       {table_source});
+    }
+  }
 }
 
 ModelBundle LoadModelBundle(const std::filesystem::path& folder) {

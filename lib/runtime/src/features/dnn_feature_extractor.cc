@@ -640,9 +640,8 @@ std::string DnnFeatureExtractor::engine() const {
 
 std::vector<cv::Mat> DnnFeatureExtractor::Forward(const cv::Mat& blob) {
   if (onednn_ != nullptr) return onednn_->Forward(blob, options_.threads);
-  // Only on a change: re-creating OpenCV's thread pool on every pass costs time, and two workers
-  // that both want 1 thread must not re-create it under each other.
-  if (cv::getNumThreads() != threads_) cv::setNumThreads(threads_);
+  // OpenCV's thread count is the process's (its owner sets it, SetLibraryThreadCount): setting
+  // it here would change every other OpenCV user's, and re-create the pool under them.
   net_->net.setInput(blob);
   std::vector<cv::Mat> outputs;
   const std::vector<cv::String> names(opencv_layers_.begin(), opencv_layers_.end());

@@ -160,11 +160,4 @@ std::unique_ptr<FeatureExtractor> CreateFeatureExtractorFor(
                    ToString(identity) + ": " + mismatches);
 }
 
-std::vector<std::filesystem::path> DefaultModelSearchPath(
-    const std::vector<std::filesystem::path>& model_dirs) {
-  std::vector<std::filesystem::path> path = model_dirs;
-  path.emplace_back("models");
-  return path;
-}
-
 }  // namespace woc

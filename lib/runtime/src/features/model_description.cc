@@ -3,7 +3,9 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
+#include <dlfcn.h>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <opencv2/core/version.hpp>
@@ -350,11 +352,35 @@ std::optional<std::filesystem::path> FindFile(const std::string& file_name,
   return std::nullopt;
 }
 
+// A relative folder is shown with the working directory it was searched in: a batch job's
+// working directory is often not the one its author expects.
 std::string JoinPaths(const std::vector<std::filesystem::path>& dirs) {
   if (dirs.empty()) return "(no folders)";
   std::string text;
-  for (const auto& dir : dirs) text += (text.empty() ? "" : ", ") + dir.string();
+  for (const auto& dir : dirs) {
+    text += (text.empty() ? "" : ", ") + dir.string();
+    std::error_code error;
+    const std::filesystem::path absolute = std::filesystem::absolute(dir, error);
+    if (dir.is_relative() && !error) text += " (" + absolute.string() + ")";
+  }
   return text;
+}
+
+// The folder of the file this function was loaded from (the woc_runtime library, or the
+// executable when linked statically); empty when the loader cannot tell.
+std::filesystem::path LibraryFolder() {
+  Dl_info info{};
+  if (dladdr(reinterpret_cast<void*>(&LibraryFolder), &info) == 0 || info.dli_fname == nullptr) {
+    return {};
+  }
+  std::error_code error;
+  const std::filesystem::path file = std::filesystem::canonical(info.dli_fname, error);
+  return error ? std::filesystem::path() : file.parent_path();
+}
+
+bool SameFolder(const std::filesystem::path& a, const std::filesystem::path& b) {
+  std::error_code error;
+  return std::filesystem::equivalent(a, b, error) && !error;
 }
 
 // Reads, sizes and hashes one file of the chosen variant.
@@ -371,19 +397,21 @@ ResolvedFile VerifyFile(const ModelFile& spec, const std::filesystem::path& path
   if (spec.size_bytes > 0 && static_cast<int64_t>(size) != spec.size_bytes) {
     throw InputError(ExpectedFound(std::to_string(spec.size_bytes) + " bytes (" + where + ".size)",
                                    std::to_string(size) + " bytes") +
-                         ": the file is truncated or not the described one; delete it and run "
-                         "'woc model fetch " + description.name + "' or copy it again",
+                         ": the file is truncated or not the described one; replace it with the "
+                         "file " +
+                         description.source.filename().string() + " describes",
                      {path.string()});
   }
   resolved.content = ReadFile(path);
   resolved.sha256 = Sha256Hex(resolved.content);
   if (!spec.sha256.empty()) {
     if (resolved.sha256 != spec.sha256) {
-      throw InputError(ExpectedFound("SHA-256 " + spec.sha256 + " (" + where + ".sha256)",
-                                     resolved.sha256) +
-                           ": the file is corrupt, truncated or another version; delete it and run "
-                           "'woc model fetch " + description.name + "' or copy it again",
-                       {path.string()});
+      throw InputError(
+          ExpectedFound("SHA-256 " + spec.sha256 + " (" + where + ".sha256)", resolved.sha256) +
+              ": the file is corrupt, truncated or another version; replace it with "
+              "the file " +
+              description.source.filename().string() + " describes",
+          {path.string()});
     }
     resolved.verified_by = "sha256";
     return resolved;
@@ -626,6 +654,28 @@ ModelDescription LoadModelDescription(const std::filesystem::path& path) {
   return ParseModelDescription(ReadFile(path, kMaxSettingsFileBytes), path.string());
 }
 
+std::vector<std::filesystem::path> DefaultModelSearchPath(
+    const std::vector<std::filesystem::path>& model_dirs) {
+  std::vector<std::filesystem::path> path = model_dirs;
+  if (const char* variable = std::getenv("WOC_MODEL_PATH")) {
+    std::stringstream entries{std::string(variable)};
+    for (std::string entry; std::getline(entries, entry, ':');) {
+      if (!entry.empty()) path.emplace_back(entry);
+    }
+  }
+  path.emplace_back("models");
+  const std::filesystem::path shipped = ShippedModelFolder();
+  if (!shipped.empty()) path.push_back(shipped);
+  return path;
+}
+
+std::filesystem::path ShippedModelFolder() {
+  const std::filesystem::path library = LibraryFolder();
+  if (library.empty()) return {};
+  if (SameFolder(library, WOC_BUILD_LIBRARY_DIR)) return WOC_SOURCE_MODELS_DIR;
+  return (library / WOC_MODELS_FROM_LIBRARY_DIR).lexically_normal();
+}
+
 std::filesystem::path FindModelDescription(const std::string& name,
                                            const std::vector<std::filesystem::path>& search_dirs) {
   if (!IsSafeName(name)) {
@@ -710,8 +760,8 @@ ResolvedModel ResolveModel(const ModelDescription& description,
     return resolved;
   }
   throw IoError("no complete set of files for model " + description.name + problems +
-                    " (searched: " + JoinPaths(search_dirs) + "); run 'woc model fetch " +
-                    description.name + "' or copy the files into a folder given with --model-dir",
+                    " (searched: " + JoinPaths(search_dirs) +
+                    "); the files must be in one of the folders of the model search path",
                 {description.source.string()});
 }
 

@@ -9,6 +9,7 @@
 #include <oneapi/dnnl/dnnl.hpp>
 #include <opencv2/dnn.hpp>
 #include <opencv2/dnn/all_layers.hpp>
+#include <optional>
 #include <set>
 #include <unordered_map>
 
@@ -521,13 +522,27 @@ void QuantizeStep(Step& step, bool input_non_negative, float range) {
 struct Plan {
   int batch = 0;
   std::vector<dnnl::primitive> primitives;
-  std::vector<std::unordered_map<int, memory>> arguments;
+  std::vector<std::unordered_map<int, memory>> arguments;  // Scratchpad included, if any.
+  std::vector<std::string> labels;    // Per primitive, for errors: "fc6+relu6", "reorder for ...".
   memory input;                       // Plain N x C x H x W; its handle is set on each call.
   std::vector<memory> step_outputs;   // Per step.
   std::vector<dnnl::reorder> output_reorders;
+  // Per output: its source and scratchpad; Forward() adds the destination.
+  std::vector<std::unordered_map<int, memory>> output_arguments;
   std::vector<memory::desc> output_descs;  // Plain layouts of the outputs.
-  std::vector<std::shared_ptr<void>> buffers;  // Step outputs, shared with other plans.
+  // Step outputs and scratchpads, shared with other plans.
+  std::vector<std::shared_ptr<void>> buffers;
 };
+
+// Every primitive here takes its scratchpad from the network that runs it. oneDNN 2.x's own
+// (library) scratchpad is, for some kernels such as the int8 GEMM inner product, a buffer of
+// the thread that created the primitive: run on another thread (a worker, a camera's thread),
+// such a kernel finds none and fails with "could not execute a primitive".
+dnnl::primitive_attr UserScratchpad() {
+  dnnl::primitive_attr attributes;
+  attributes.set_scratchpad_mode(dnnl::scratchpad_mode::user);
+  return attributes;
+}
 
 // 64-byte aligned storage, as oneDNN's kernels like it.
 std::shared_ptr<void> AlignedBuffer(size_t bytes) {
@@ -555,8 +570,20 @@ struct OneDnnNetwork::Impl {
   // The largest output buffer of each step so far. Plans run one at a time, so a plan for a
   // smaller batch writes into the buffer of a larger one instead of holding its own.
   std::map<int, std::pair<size_t, std::shared_ptr<void>>> step_buffers;
+  // The largest scratchpad so far, shared the same way: a plan runs one primitive at a time.
+  std::pair<size_t, std::shared_ptr<void>> scratchpad;
 
   memory StepOutput(Plan& plan, int step_index, const memory::desc& desc);
+  // Memory for a primitive's scratchpad of `desc` (none when it needs none), kept by `plan`.
+  std::optional<memory> Scratchpad(Plan& plan, const memory::desc& desc);
+  // Appends a primitive to run with `arguments` and, if it needs one, its scratchpad.
+  void AddPrimitive(Plan& plan,
+                    dnnl::primitive primitive,
+                    const memory::desc& scratchpad,
+                    std::unordered_map<int, memory> arguments,
+                    std::string label);
+  // Reorders `source` into `target` now (planning and calibration), with its own scratchpad.
+  void ReorderNow(const memory& source, memory& target);
   // Adds a convolution or inner product with its fused activation: the source reordered to the
   // layout the primitive chose, the weights reordered once, the bias as it is. Returns its output.
   template <typename Primitive>
@@ -570,11 +597,19 @@ struct OneDnnNetwork::Impl {
                   const memory& src,
                   const typename Primitive::desc& desc);
   const Plan& PlanFor(int batch);
+  // Runs a plan whose input handle is set; returns the outputs in plain layouts. A oneDNN
+  // failure becomes an InternalError naming the step and the batch.
+  std::vector<cv::Mat> Run(const Plan& plan);
   // The data type a weighted step reads: FP32, or u8 / s8 when quantized.
   DataType SourceType(int step_index) const;
   memory WeightsFor(int step_index, const memory::desc& desc);
   // `scale` multiplies the values on the way (quantizing an int8 input).
-  memory Reorder(Plan& plan, const memory& source, const memory::desc& desc, float scale = 1);
+  // `label` names the step it feeds, for errors.
+  memory Reorder(Plan& plan,
+                 const memory& source,
+                 const memory::desc& desc,
+                 const std::string& label,
+                 float scale = 1);
   // The largest |value| of a step's output in the plan last run.
   float LargestMagnitude(const Plan& plan, int step_index, const cv::Mat& input_blob);
   void PlanStep(Plan& plan, int index);
@@ -627,8 +662,7 @@ memory OneDnnNetwork::Impl::WeightsFor(int step_index, const memory::desc& desc)
                     step.weights.data());
   }
   memory target(desc, engine);
-  dnnl::reorder(source, target).execute(stream, source, target);
-  stream.wait();
+  ReorderNow(source, target);
   reordered.push_back(target);
   return target;
 }
@@ -637,7 +671,7 @@ template <typename Primitive>
 memory OneDnnNetwork::Impl::AddWeighted(Plan& plan, int step_index, const memory& src,
                                         const typename Primitive::desc& desc) {
   const Step& step = steps[static_cast<size_t>(step_index)];
-  dnnl::primitive_attr attributes;
+  dnnl::primitive_attr attributes = UserScratchpad();
   attributes.set_post_ops(ActivationPostOps(step));
   if (step.quantized) {
     // Back to FP32 per output channel (dimension 1 of the destination), or on to the next
@@ -651,13 +685,19 @@ memory OneDnnNetwork::Impl::AddWeighted(Plan& plan, int step_index, const memory
   const typename Primitive::primitive_desc pd(desc, attributes, engine);
   // An input that is int8 already comes in this step's scale.
   const bool quantize = step.quantized && src.get_desc().data_type() == DataType::f32;
-  const memory reordered = Reorder(plan, src, pd.src_desc(), quantize ? step.input_scale : 1.0f);
+  const memory reordered = Reorder(
+      plan, src, pd.src_desc(), "reorder for " + step.name, quantize ? step.input_scale : 1.0f);
   const memory weights = WeightsFor(step_index, pd.weights_desc());
   const memory bias(BiasDesc(step), engine, const_cast<float*>(step.bias.data()));
   const memory dst = StepOutput(plan, step_index, pd.dst_desc());
-  plan.primitives.push_back(Primitive(pd));
-  plan.arguments.push_back({{DNNL_ARG_SRC, reordered}, {DNNL_ARG_WEIGHTS, weights},
-                            {DNNL_ARG_BIAS, bias}, {DNNL_ARG_DST, dst}});
+  AddPrimitive(plan,
+               Primitive(pd),
+               pd.scratchpad_desc(),
+               {{DNNL_ARG_SRC, reordered},
+                {DNNL_ARG_WEIGHTS, weights},
+                {DNNL_ARG_BIAS, bias},
+                {DNNL_ARG_DST, dst}},
+               step.name);
   return dst;
 }
 
@@ -666,10 +706,13 @@ memory OneDnnNetwork::Impl::AddUnary(Plan& plan,
                                      int step_index,
                                      const memory& src,
                                      const typename Primitive::desc& desc) {
-  const typename Primitive::primitive_desc pd(desc, engine);
+  const typename Primitive::primitive_desc pd(desc, UserScratchpad(), engine);
   const memory dst = StepOutput(plan, step_index, pd.dst_desc());
-  plan.primitives.push_back(Primitive(pd));
-  plan.arguments.push_back({{DNNL_ARG_SRC, src}, {DNNL_ARG_DST, dst}});
+  AddPrimitive(plan,
+               Primitive(pd),
+               pd.scratchpad_desc(),
+               {{DNNL_ARG_SRC, src}, {DNNL_ARG_DST, dst}},
+               steps[static_cast<size_t>(step_index)].name);
   return dst;
 }
 
@@ -690,8 +733,7 @@ float OneDnnNetwork::Impl::LargestMagnitude(const Plan& plan, int step_index,
   const memory::desc plain(dims, DataType::f32, PlainTag(dims.size()));
   cv::Mat values(1, static_cast<int>(plain.get_size() / sizeof(float)), CV_32F);
   memory target(plain, engine, values.ptr<float>());
-  dnnl::reorder(source, target).execute(stream, const_cast<memory&>(source), target);
-  stream.wait();
+  ReorderNow(source, target);
   return static_cast<float>(cv::norm(values, cv::NORM_INF));
 }
 
@@ -705,15 +747,58 @@ memory OneDnnNetwork::Impl::StepOutput(Plan& plan, int step_index, const memory:
   return memory(desc, engine, buffer.get());
 }
 
-memory OneDnnNetwork::Impl::Reorder(Plan& plan, const memory& source, const memory::desc& desc,
+std::optional<memory> OneDnnNetwork::Impl::Scratchpad(Plan& plan, const memory::desc& desc) {
+  if (desc.get_size() == 0) return std::nullopt;
+  auto& [capacity, buffer] = scratchpad;
+  if (buffer == nullptr || capacity < desc.get_size()) {
+    capacity = desc.get_size();
+    buffer = AlignedBuffer(capacity);
+  }
+  plan.buffers.push_back(buffer);
+  return memory(desc, engine, buffer.get());
+}
+
+void OneDnnNetwork::Impl::AddPrimitive(Plan& plan,
+                                       dnnl::primitive primitive,
+                                       const memory::desc& scratchpad,
+                                       std::unordered_map<int, memory> arguments,
+                                       std::string label) {
+  if (const std::optional<memory> pad = Scratchpad(plan, scratchpad)) {
+    arguments.insert({DNNL_ARG_SCRATCHPAD, *pad});
+  }
+  plan.primitives.push_back(std::move(primitive));
+  plan.arguments.push_back(std::move(arguments));
+  plan.labels.push_back(std::move(label));
+}
+
+void OneDnnNetwork::Impl::ReorderNow(const memory& source, memory& target) {
+  const dnnl::reorder::primitive_desc pd(
+      engine, source.get_desc(), engine, target.get_desc(), UserScratchpad());
+  std::unordered_map<int, memory> arguments = {{DNNL_ARG_FROM, source}, {DNNL_ARG_TO, target}};
+  std::shared_ptr<void> buffer;
+  if (pd.scratchpad_desc().get_size() > 0) {
+    buffer = AlignedBuffer(pd.scratchpad_desc().get_size());
+    arguments.insert({DNNL_ARG_SCRATCHPAD, memory(pd.scratchpad_desc(), engine, buffer.get())});
+  }
+  dnnl::reorder(pd).execute(stream, arguments);
+  stream.wait();
+}
+
+memory OneDnnNetwork::Impl::Reorder(Plan& plan,
+                                    const memory& source,
+                                    const memory::desc& desc,
+                                    const std::string& label,
                                     float scale) {
   if (source.get_desc() == desc && scale == 1) return source;
-  dnnl::primitive_attr attributes;
+  dnnl::primitive_attr attributes = UserScratchpad();
   if (scale != 1) attributes.set_output_scales(0, {scale});
   memory target(desc, engine);
-  plan.primitives.push_back(dnnl::reorder(
-      dnnl::reorder::primitive_desc(engine, source.get_desc(), engine, desc, attributes)));
-  plan.arguments.push_back({{DNNL_ARG_FROM, source}, {DNNL_ARG_TO, target}});
+  const dnnl::reorder::primitive_desc pd(engine, source.get_desc(), engine, desc, attributes);
+  AddPrimitive(plan,
+               dnnl::reorder(pd),
+               pd.scratchpad_desc(),
+               {{DNNL_ARG_FROM, source}, {DNNL_ARG_TO, target}},
+               label);
   return target;
 }
 
@@ -779,8 +864,10 @@ void OneDnnNetwork::Impl::PlanStep(Plan& plan, int index) {
     }
     case Step::Kind::kSoftmax: {
       // Plain layout first: a softmax over a blocked channel axis has no fast kernel.
-      const memory src =
-          Reorder(plan, input(0), memory::desc(dst_dims, DataType::f32, PlainTag(dst_dims.size())));
+      const memory src = Reorder(plan,
+                                 input(0),
+                                 memory::desc(dst_dims, DataType::f32, PlainTag(dst_dims.size())),
+                                 "reorder for " + step.name);
       if (step.log_softmax) {
         const dnnl::logsoftmax_forward::desc desc(prop_kind::forward_inference, src.get_desc(), 1);
         dst = AddUnary<dnnl::logsoftmax_forward>(plan, index, src, desc);
@@ -797,11 +884,10 @@ void OneDnnNetwork::Impl::PlanStep(Plan& plan, int index) {
         sources.push_back(input(i).get_desc());
         arguments.insert({DNNL_ARG_MULTIPLE_SRC + static_cast<int>(i), input(i)});
       }
-      const dnnl::concat::primitive_desc pd(any_dst, 1, sources, engine);
+      const dnnl::concat::primitive_desc pd(any_dst, 1, sources, engine, UserScratchpad());
       dst = StepOutput(plan, index, pd.dst_desc());
       arguments.insert({DNNL_ARG_DST, dst});
-      plan.primitives.push_back(dnnl::concat(pd));
-      plan.arguments.push_back(std::move(arguments));
+      AddPrimitive(plan, dnnl::concat(pd), pd.scratchpad_desc(), std::move(arguments), step.name);
       break;
     }
   }
@@ -819,8 +905,14 @@ const Plan& OneDnnNetwork::Impl::PlanFor(int batch) {
     const Dims dims = ToDims(steps[static_cast<size_t>(index)].shape, batch);
     const memory::desc plain(dims, DataType::f32, PlainTag(dims.size()));
     plan->output_descs.push_back(plain);
-    plan->output_reorders.emplace_back(
-        dnnl::reorder::primitive_desc(engine, source.get_desc(), engine, plain));
+    const dnnl::reorder::primitive_desc pd(
+        engine, source.get_desc(), engine, plain, UserScratchpad());
+    plan->output_reorders.emplace_back(pd);
+    std::unordered_map<int, memory> arguments = {{DNNL_ARG_FROM, source}};
+    if (const std::optional<memory> pad = Scratchpad(*plan, pd.scratchpad_desc())) {
+      arguments.insert({DNNL_ARG_SCRATCHPAD, *pad});
+    }
+    plan->output_arguments.push_back(std::move(arguments));
   }
   return *plans.emplace(batch, std::move(plan)).first->second;
 }
@@ -953,23 +1045,44 @@ std::vector<cv::Mat> OneDnnNetwork::Forward(const cv::Mat& blob, int threads) {
   }
   const Plan& plan = *planned;
   plan.input.set_data_handle(const_cast<float*>(blob.ptr<float>()));
-  for (size_t i = 0; i < plan.primitives.size(); ++i) {
-    plan.primitives[i].execute(impl_->stream, plan.arguments[i]);
-  }
-  impl_->last_plan = &plan;
   std::vector<cv::Mat> results;
-  for (size_t i = 0; i < impl_->output_steps.size(); ++i) {
-    const Dims dims = plan.output_descs[i].dims();
-    const std::vector<int> sizes(dims.begin(), dims.end());
-    cv::Mat result(static_cast<int>(sizes.size()), sizes.data(), CV_32F);
-    memory target(plan.output_descs[i], impl_->engine, result.ptr<float>());
-    const memory& source = plan.step_outputs[static_cast<size_t>(impl_->output_steps[i])];
-    plan.output_reorders[i].execute(impl_->stream, const_cast<memory&>(source), target);
-    results.push_back(result);
+  try {
+    results = impl_->Run(plan);
+  } catch (...) {
+    plan.input.set_data_handle(DNNL_MEMORY_NONE);
+    throw;
   }
-  impl_->stream.wait();
   plan.input.set_data_handle(DNNL_MEMORY_NONE);
+  impl_->last_plan = &plan;
   return results;
+}
+
+std::vector<cv::Mat> OneDnnNetwork::Impl::Run(const Plan& plan) {
+  size_t current = 0;  // The primitive running, for the message.
+  try {
+    for (; current < plan.primitives.size(); ++current) {
+      plan.primitives[current].execute(stream, plan.arguments[current]);
+    }
+    std::vector<cv::Mat> results;
+    for (size_t i = 0; i < output_steps.size(); ++i) {
+      const Dims dims = plan.output_descs[i].dims();
+      const std::vector<int> sizes(dims.begin(), dims.end());
+      cv::Mat result(static_cast<int>(sizes.size()), sizes.data(), CV_32F);
+      std::unordered_map<int, memory> arguments = plan.output_arguments[i];
+      arguments.insert({DNNL_ARG_TO, memory(plan.output_descs[i], engine, result.ptr<float>())});
+      plan.output_reorders[i].execute(stream, arguments);
+      results.push_back(result);
+    }
+    stream.wait();
+    return results;
+  } catch (const dnnl::error& error) {
+    const std::string where = current < plan.labels.size()
+                                  ? "step \"" + plan.labels[current] + "\""
+                                  : std::string("the reorder of the outputs");
+    throw InternalError("oneDNN failed to run " + where + " on a batch of " +
+                        std::to_string(plan.batch) + ": " + error.what() + " (status " +
+                        std::to_string(static_cast<int>(error.status)) + ")");
+  }
 }
 
 namespace {
@@ -990,7 +1103,13 @@ void OneDnnNetwork::Calibrate(const cv::Mat& blob, int threads, Int8Calibration*
   const Plan& plan = *impl_->last_plan;
   for (const Step& step : impl_->steps) {
     if (!step.quantizable) continue;
-    const float largest = impl_->LargestMagnitude(plan, step.inputs.at(0), blob);
+    float largest = 0;
+    try {
+      largest = impl_->LargestMagnitude(plan, step.inputs.at(0), blob);
+    } catch (const dnnl::error& error) {
+      throw InternalError("oneDNN failed to read the input of step \"" + step.name +
+                          "\" for int8 calibration: " + error.what());
+    }
     float& range = calibration->input_ranges[step.name];
     range = RoundUpRange(std::max(range, largest));
   }

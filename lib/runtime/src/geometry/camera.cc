@@ -245,8 +245,8 @@ RigidTransform RigidTransform::FromJson(const nlohmann::json& json,
 
 void Calibration::Check(const std::string& source) const {
   if (!has_vehicle_frame) {
-    throw InputError(ExpectedFound("a vehicle frame (run `woc calibrate` on the recording to "
-                                   "find the floor and write it)",
+    throw InputError(ExpectedFound("a vehicle frame (the camera's pose above the floor, which a "
+                                   "teach-in of the floor finds)",
                                    "intrinsics only"),
                      {source, 0, "vehicle_from_camera"});
   }

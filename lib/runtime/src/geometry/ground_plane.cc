@@ -270,6 +270,41 @@ PlaneFit FitPlane(const std::vector<Eigen::Vector3f>& points, const PlaneFitOpti
   return fit;
 }
 
+PlaneAttitude AttitudeOf(const GroundPlane& plane) {
+  constexpr double kDegPerRad = 180 / 3.14159265358979323846;
+  const Eigen::Vector3d& n = plane.normal;
+  PlaneAttitude attitude;
+  attitude.height_m = plane.offset_m;
+  // The optical axis (0, 0, 1) makes the angle asin(n . axis) with the plane.
+  attitude.pitch_deg = std::asin(std::clamp(n.z(), -1.0, 1.0)) * kDegPerRad;
+  // Up in the image is -y; a side wall's normal is along x, the ceiling's along +y.
+  attitude.roll_deg = std::atan2(n.x(), -n.y()) * kDegPerRad;
+  return attitude;
+}
+
+std::string_view ToString(FloorSource source) {
+  switch (source) {
+    case FloorSource::kTaught:
+      return "taught";
+    case FloorSource::kCarried:
+      return "carried_by_pose";
+    case FloorSource::kRefitted:
+      return "refitted";
+    case FloorSource::kLost:
+      return "lost";
+  }
+  return "unknown";
+}
+
+FloorSource FloorSourceFromString(std::string_view text) {
+  for (const FloorSource source :
+       {FloorSource::kTaught, FloorSource::kCarried, FloorSource::kRefitted, FloorSource::kLost}) {
+    if (text == ToString(source)) return source;
+  }
+  throw InputError(
+      ExpectedFound("one of taught, carried_by_pose, refitted, lost", std::string(text)));
+}
+
 std::string_view ToString(PlaneStatus status) {
   switch (status) {
     case PlaneStatus::kValid:
@@ -307,6 +342,10 @@ void PlaneCheckOptions::Check() const {
                 "near_plane_m",
                 "a distance > 0 m",
                 near_plane_m);
+  RequireOption(obstacle_height_m > near_plane_m && std::isfinite(obstacle_height_m),
+                "obstacle_height_m",
+                "a height above near_plane_m",
+                obstacle_height_m);
   RequireOption(min_floor_share >= 0 && min_floor_share <= 1,
                 "min_floor_share",
                 "a share in [0, 1]",

@@ -4,7 +4,9 @@
 #include <array>
 #include <cmath>
 #include <limits>
+#include <opencv2/calib3d.hpp>
 #include <sstream>
+#include <vector>
 
 #include "woc/runtime/base/error.h"
 
@@ -26,16 +28,13 @@ namespace {
 // Corners of a box in the vehicle frame; corners whose indices differ in one bit share an edge.
 using BoxCorners = std::array<Eigen::Vector3d, 8>;
 
-Roi ProjectCorners(const BoxCorners& corners_vehicle,
-                   const Calibration& calibration,
-                   const RoiOptions& options) {
-  const RigidTransform rgb_from_vehicle =
-      calibration.rgb_from_depth * calibration.vehicle_from_camera.Inverse();
-  BoxCorners corners;
+// The window of a box whose corners are given in the RGB camera frame.
+Roi ProjectRgbCorners(const BoxCorners& corners,
+                      const Calibration& calibration,
+                      const RoiOptions& options) {
   bool any_behind = false;
   bool any_in_front = false;
   for (int i = 0; i < 8; ++i) {
-    corners[i] = rgb_from_vehicle * corners_vehicle[i];
     if (corners[i].z() < options.near_plane_m) {
       any_behind = true;
     } else {
@@ -109,7 +108,50 @@ Roi ProjectCorners(const BoxCorners& corners_vehicle,
   return roi;
 }
 
+Roi ProjectCorners(const BoxCorners& corners_vehicle,
+                   const Calibration& calibration,
+                   const RoiOptions& options) {
+  const RigidTransform rgb_from_vehicle =
+      calibration.rgb_from_depth * calibration.vehicle_from_camera.Inverse();
+  BoxCorners corners;
+  for (int i = 0; i < 8; ++i) corners[i] = rgb_from_vehicle * corners_vehicle[i];
+  return ProjectRgbCorners(corners, calibration, options);
+}
+
 }  // namespace
+
+Roi ProjectDepthWindowToRgb(const DepthWindow& window,
+                            const Calibration& calibration,
+                            const RoiOptions& options) {
+  if (window.pixels.empty() || !(window.near_m > 0) || !(window.far_m >= window.near_m)) {
+    return Roi{};
+  }
+  // Pixel centres of the window's corners; corner i takes the right column when bit 0 is set,
+  // the bottom row when bit 1 is, as BoxCorners expects with bit 2 for the far depth.
+  std::vector<cv::Point2f> pixels;
+  for (int i = 0; i < 4; ++i) {
+    pixels.emplace_back(
+        static_cast<float>(window.pixels.x + ((i & 1) ? window.pixels.width - 1 : 0)),
+        static_cast<float>(window.pixels.y + ((i & 2) ? window.pixels.height - 1 : 0)));
+  }
+  std::vector<cv::Point2f> rays(4);
+  const CameraIntrinsics& depth = calibration.depth;
+  if (depth.distortion.IsZero()) {
+    for (int i = 0; i < 4; ++i) {
+      rays[i] = cv::Point2f(static_cast<float>((pixels[i].x - depth.cx) / depth.fx),
+                            static_cast<float>((pixels[i].y - depth.cy) / depth.fy));
+    }
+  } else {
+    cv::undistortPoints(pixels, rays, depth.CameraMatrix(), depth.DistortionCoefficients());
+  }
+  BoxCorners corners;
+  for (int i = 0; i < 8; ++i) {
+    const double d = (i & 4) ? window.far_m : window.near_m;
+    const cv::Point2f& ray = rays[i & 3];
+    corners[i] = calibration.rgb_from_depth * Eigen::Vector3d(ray.x * d, ray.y * d, d);
+  }
+  return ProjectRgbCorners(corners, calibration, options);
+}
 
 Roi ProjectBoxToRgb(const Box3d& box_vehicle,
                     const Calibration& calibration,

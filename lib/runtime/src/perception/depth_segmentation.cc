@@ -112,12 +112,40 @@ size_t DropNoiseCells(CellGrid& grid, int min_cell_readings) {
   return dropped;
 }
 
-// A breadth-first radius search over the cell centres, one seed per unlabelled cell.
-CellLabels LabelClusters(const CellGrid& grid, double cluster_radius_m) {
+ImageLinker::ImageLinker(int width, int stride, double max_depth_step_m)
+    : stride_(stride),
+      max_step_(static_cast<float>(max_depth_step_m)),
+      row_of_(static_cast<size_t>((width + stride - 1) / stride), -1),
+      depth_of_(row_of_.size(), 0),
+      cell_of_(row_of_.size(), 0) {}
+
+void ImageLinker::StartFrame() {
+  last_u_ = last_v_ = -1;
+  std::fill(row_of_.begin(), row_of_.end(), -1);
+}
+
+namespace {
+
+// Union-find over the positions in grid.occupied.
+struct CellSets {
+  explicit CellSets(size_t count) : parent(count) {
+    for (size_t i = 0; i < count; ++i) parent[i] = static_cast<uint32_t>(i);
+  }
+  uint32_t Root(uint32_t i) {
+    while (parent[i] != i) i = parent[i] = parent[parent[i]];
+    return i;
+  }
+  void Join(uint32_t a, uint32_t b) {
+    a = Root(a);
+    b = Root(b);
+    if (a != b) parent[std::max(a, b)] = std::min(a, b);
+  }
+  std::vector<uint32_t> parent;
+};
+
+// Joins the cells closer than `radius_m` on the floor (a radius search over the cell centres).
+void JoinNearCells(const CellGrid& grid, double radius_m, CellSets& sets) {
   const size_t cell_count = grid.occupied.size();
-  CellLabels labels;
-  labels.of_cell.assign(cell_count, -1);
-  if (cell_count == 0) return labels;
   CellCentres centres;
   centres.xy.resize(2 * cell_count);
   for (size_t i = 0; i < cell_count; ++i) {
@@ -125,26 +153,64 @@ CellLabels LabelClusters(const CellGrid& grid, double cluster_radius_m) {
     centres.xy[2 * i + 1] = grid.CentreY(grid.occupied[i]);
   }
   CellTree tree(2, centres, nanoflann::KDTreeSingleIndexAdaptorParams(16));
-  const float radius2 = static_cast<float>(cluster_radius_m * cluster_radius_m);
+  const float radius2 = static_cast<float>(radius_m * radius_m);
   const nanoflann::SearchParams search(32, 0, false);
   std::vector<std::pair<uint32_t, float>> neighbours;
-  std::vector<uint32_t> queue;
-  for (size_t seed = 0; seed < cell_count; ++seed) {
-    if (labels.of_cell[seed] >= 0) continue;
-    const int label = labels.cluster_count++;
-    labels.of_cell[seed] = label;
-    queue.assign(1, static_cast<uint32_t>(seed));
-    while (!queue.empty()) {
-      const uint32_t current = queue.back();
-      queue.pop_back();
-      tree.radiusSearch(&centres.xy[2 * current], radius2, neighbours, search);
-      for (const auto& [neighbour, distance2] : neighbours) {
-        if (labels.of_cell[neighbour] < 0) {
-          labels.of_cell[neighbour] = label;
-          queue.push_back(neighbour);
-        }
-      }
+  for (size_t i = 0; i < cell_count; ++i) {
+    tree.radiusSearch(&centres.xy[2 * i], radius2, neighbours, search);
+    for (const auto& [neighbour, distance2] : neighbours) {
+      if (neighbour > i) sets.Join(static_cast<uint32_t>(i), neighbour);
     }
+  }
+}
+
+// Joins two cells that survived DropNoiseCells when enough image links join them (LinkRule):
+// one surface seen across a cell boundary gives a link per pixel along it, a hand that brushes a
+// desk or the stray readings at a depth edge only a few.
+void JoinLinkedCells(const CellGrid& grid, const LinkRule& rule, CellSets& sets) {
+  if (grid.image_links.empty()) return;
+  std::vector<int32_t> position(grid.cells.size(), -1);
+  for (size_t i = 0; i < grid.occupied.size(); ++i) {
+    position[grid.occupied[i]] = static_cast<int32_t>(i);
+  }
+  // Count each pair's links: ordered pairs, sorted.
+  std::vector<std::pair<uint32_t, uint32_t>> links = grid.image_links;
+  for (auto& link : links) {
+    if (link.first > link.second) std::swap(link.first, link.second);
+  }
+  std::sort(links.begin(), links.end());
+  for (size_t i = 0; i < links.size();) {
+    size_t j = i;
+    while (j < links.size() && links[j] == links[i]) ++j;
+    const auto [a, b] = links[i];
+    if (position[a] >= 0 && position[b] >= 0 &&
+        static_cast<double>(j - i) >= rule.Needed(grid.cells[a], grid.cells[b])) {
+      sets.Join(static_cast<uint32_t>(position[a]), static_cast<uint32_t>(position[b]));
+    }
+    i = j;
+  }
+}
+
+}  // namespace
+
+double LinkRule::Needed(const Cell& a, const Cell& b) const {
+  const double depth = std::max(0.5 * (a.min_depth + b.min_depth), 0.1);
+  return std::max(min_links, share * edge_pixels_at_1m / depth);
+}
+
+CellLabels LabelClusters(const CellGrid& grid, double cluster_radius_m, const LinkRule& rule) {
+  const size_t cell_count = grid.occupied.size();
+  CellLabels labels;
+  labels.of_cell.assign(cell_count, -1);
+  if (cell_count == 0) return labels;
+  CellSets sets(cell_count);
+  if (cluster_radius_m > 0) JoinNearCells(grid, cluster_radius_m, sets);
+  JoinLinkedCells(grid, rule, sets);
+  // A root is its set's first cell (Join keeps the smaller position), so labelling in order of
+  // position numbers the clusters in the order of their first cells.
+  for (size_t i = 0; i < cell_count; ++i) {
+    const uint32_t root = sets.Root(static_cast<uint32_t>(i));
+    labels.of_cell[i] = root == i ? labels.cluster_count++ : labels.of_cell[root];
   }
   return labels;
 }
@@ -194,6 +260,19 @@ std::vector<cv::Point2f> ClusterOutlines(CellGrid& grid,
   return outline;
 }
 
+// Grows a cluster's depth window by one of its cells (`first`: the cluster's first cell).
+void ExtendDepthWindow(const Cell& cell, bool first, DepthWindow& window) {
+  const cv::Rect pixels(
+      cell.min_u, cell.min_v, cell.max_u - cell.min_u + 1, cell.max_v - cell.min_v + 1);
+  if (first) {
+    window = DepthWindow{pixels, cell.min_depth, cell.max_depth};
+    return;
+  }
+  window.pixels |= pixels;
+  window.near_m = std::min(window.near_m, static_cast<double>(cell.min_depth));
+  window.far_m = std::max(window.far_m, static_cast<double>(cell.max_depth));
+}
+
 }  // namespace
 
 std::vector<Cluster> GatherClusters(CellGrid& grid, const CellLabels& labels) {
@@ -215,12 +294,14 @@ std::vector<Cluster> GatherClusters(CellGrid& grid, const CellLabels& labels) {
       cluster.box.min = cluster.box.min.cwiseMin(low);
       cluster.box.max = cluster.box.max.cwiseMax(high);
     }
+    ExtendDepthWindow(cell, cluster.raw_point_count == 0, cluster.depth_window);
     cluster.raw_point_count += cell.count;
     cluster.point_count += grid.Voxels(index);
     nearest2[label] = std::min(nearest2[label], static_cast<double>(cell.min_distance2));
     grid.Empty(index);
   }
   grid.occupied.clear();
+  grid.image_links.clear();
   for (size_t c = 0; c < clusters.size(); ++c) {
     clusters[c].distance_m = std::sqrt(nearest2[c]);
     clusters[c].footprint =
@@ -273,13 +354,34 @@ void SegmentationOptions::Check() const {
                 "at most " + std::to_string(kMaxCellsPerHalfSide) +
                     " voxels across max_range_m (a larger voxel or a shorter range)",
                 voxel_size_m);
-  RequireOption(std::isfinite(cluster_radius_m) && cluster_radius_m > 0,
+  RequireOption(std::isfinite(cluster_radius_m) && cluster_radius_m >= 0,
                 "cluster_radius_m",
-                "a radius > 0 m",
+                "a radius >= 0 m",
                 cluster_radius_m);
+  RequireOption(cluster_radius_m > 0 || link_image_neighbours,
+                "cluster_radius_m",
+                "a radius > 0 m (0 joins cells only with link_image_neighbours)",
+                cluster_radius_m);
+  RequireOption(min_image_links >= 1, "min_image_links", "at least 1", min_image_links);
+  RequireOption(
+      std::isfinite(min_image_link_share) && min_image_link_share >= 0 && min_image_link_share <= 1,
+      "min_image_link_share",
+      "a share from 0 to 1",
+      min_image_link_share);
   RequireOption(min_cluster_points >= 1, "min_cluster_points", "at least 1", min_cluster_points);
   RequireOption(pixel_stride >= 1, "pixel_stride", "at least 1", pixel_stride);
+  RequireOption(std::isfinite(max_depth_step_m) && max_depth_step_m > 0,
+                "max_depth_step_m",
+                "a depth step > 0 m",
+                max_depth_step_m);
   RequireOption(min_cell_readings >= 1, "min_cell_readings", "at least 1", min_cell_readings);
+}
+
+SegmentationOptions SceneSegmentation() {
+  SegmentationOptions options;
+  options.cluster_radius_m = 0;
+  options.link_image_neighbours = true;
+  return options;
 }
 
 void CheckDepthFrame(const cv::Mat& depth, int width, int height, const std::string& what) {
@@ -303,13 +405,17 @@ struct DepthSegmenter::State {
   int width = 0;
   int height = 0;
   float depth_per_unit_m = 0;
-  Eigen::Vector3f camera_vehicle;     // The camera centre in the vehicle frame.
-  std::vector<float> directions;      // Per pixel the vehicle-frame ray per metre of depth (xyz).
-  std::vector<uint8_t> floor_region;  // Per pixel: 1 when its ray should meet the floor region.
+  cv::Mat camera_rays;                 // Per pixel (x/z, y/z) in the camera frame.
+  RigidTransform vehicle_from_camera;  // The frame the rays below are aimed for.
+  Eigen::Vector3f camera_vehicle;      // The camera centre in the vehicle frame.
+  std::vector<float> directions;       // Per pixel the vehicle-frame ray per metre of depth (xyz).
+  std::vector<uint8_t> floor_region;   // Per pixel: 1 when its ray should meet the floor region.
 
   segmentation::CellGrid grid;  // Reused from frame to frame; empty between frames.
+  segmentation::ImageLinker linker;  // Only with options.link_image_neighbours.
+  segmentation::LinkRule link_rule;
 
-  // Calls visit(x, y, z) for each kept reading; counts the plane check on the way.
+  // Calls visit(x, y, z, u, v, depth) for each kept reading; counts the plane check on the way.
   template <class Visit>
   void ForEachPoint(
       const cv::Mat& depth, size_t& valid, size_t& region, size_t& floor, Visit&& visit) const {
@@ -318,6 +424,7 @@ struct DepthSegmenter::State {
     const float top = static_cast<float>(options.max_height_m);
     const float range2 = static_cast<float>(options.max_range_m * options.max_range_m);
     const float near_plane = static_cast<float>(plane_check.near_plane_m);
+    const float obstacle = static_cast<float>(plane_check.obstacle_height_m);
     const float tx = camera_vehicle.x(), ty = camera_vehicle.y(), tz = camera_vehicle.z();
     for (int v = 0; v < height; v += stride) {
       const uint16_t* row = depth.ptr<uint16_t>(v);
@@ -331,14 +438,50 @@ struct DepthSegmenter::State {
         const float x = tx + d * direction[0];
         const float y = ty + d * direction[1];
         const float z = tz + d * direction[2];
-        if (floor_region[index]) {
+        if (floor_region[index] && z <= obstacle) {
           ++region;
           if (std::abs(z) <= near_plane) ++floor;
         }
         // Written so that a NaN (from a degenerate ray) fails the test and is dropped.
         if (!(z > ground && z <= top)) continue;
         if (!(x * x + y * y <= range2)) continue;
-        visit(x, y, z);
+        visit(x, y, z, u, v, d);
+      }
+    }
+  }
+
+  // Turns every pixel's ray into `transform`'s vehicle frame and marks the floor region. Runs
+  // once per frame for a moving floor, so it is float and asks RayHitsFloorRegion only about
+  // rays that go down and pass near the region (a bounding test without a division first).
+  void AimRays(const RigidTransform& transform) {
+    vehicle_from_camera = transform;
+    camera_vehicle = transform.translation.cast<float>();
+    const Eigen::Matrix3f rotation = transform.rotation.cast<float>();
+    const size_t pixels = static_cast<size_t>(width) * height;
+    directions.resize(3 * pixels);
+    floor_region.resize(pixels);
+    const float cx = camera_vehicle.x(), cy = camera_vehicle.y(), cz = camera_vehicle.z();
+    // Slack for the float test, so that RayHitsFloorRegion decides at the region's edges.
+    const float near = static_cast<float>(plane_check.min_range_m) - 0.01f;
+    const float far = static_cast<float>(plane_check.max_range_m) + 0.01f;
+    const float side = static_cast<float>(plane_check.half_width_m) + 0.01f;
+    for (int v = 0; v < height; ++v) {
+      const cv::Vec2f* ray = camera_rays.ptr<cv::Vec2f>(v);
+      float* direction = &directions[3 * static_cast<size_t>(v) * width];
+      uint8_t* region = &floor_region[static_cast<size_t>(v) * width];
+      for (int u = 0; u < width; ++u, direction += 3) {
+        const Eigen::Vector3f d = rotation * Eigen::Vector3f(ray[u][0], ray[u][1], 1.0f);
+        direction[0] = d.x();
+        direction[1] = d.y();
+        direction[2] = d.z();
+        // The hit is c + (cz / -dz) d; scaled by -dz > 0 the bounds need no division.
+        const float down = -d.z();
+        const float along = cx * down + cz * d.x(), across = cy * down + cz * d.y();
+        const bool maybe = down > 0 && cz > 0 && along >= near * down && along <= far * down &&
+                           std::abs(across) <= side * down;
+        const bool hits =
+            maybe && RayHitsFloorRegion(transform.translation, d.cast<double>(), plane_check);
+        region[u] = hits ? 1 : 0;
       }
     }
   }
@@ -358,26 +501,15 @@ DepthSegmenter::DepthSegmenter(const Calibration& calibration,
   s.width = calibration.depth.width;
   s.height = calibration.depth.height;
   s.depth_per_unit_m = static_cast<float>(1.0 / calibration.depth_scale_per_m);
-  const RigidTransform& vehicle_from_camera = calibration.vehicle_from_camera;
-  s.camera_vehicle = vehicle_from_camera.translation.cast<float>();
-
-  const cv::Mat rays = calibration.depth.UndistortedRays();
-  const size_t pixels = static_cast<size_t>(s.width) * s.height;
-  s.directions.resize(3 * pixels);
-  s.floor_region.assign(pixels, 0);
-  for (int v = 0; v < s.height; ++v) {
-    for (int u = 0; u < s.width; ++u) {
-      const cv::Vec2f ray = rays.at<cv::Vec2f>(v, u);
-      const Eigen::Vector3d direction =
-          vehicle_from_camera.rotation * Eigen::Vector3d(ray[0], ray[1], 1.0);
-      const size_t index = static_cast<size_t>(v) * s.width + u;
-      for (int k = 0; k < 3; ++k) s.directions[3 * index + k] = static_cast<float>(direction[k]);
-      s.floor_region[index] =
-          RayHitsFloorRegion(vehicle_from_camera.translation, direction, plane_check) ? 1 : 0;
-    }
-  }
-
+  s.camera_rays = calibration.depth.UndistortedRays();
+  s.AimRays(calibration.vehicle_from_camera);
   s.grid = segmentation::CellGrid(options);
+  s.linker = segmentation::ImageLinker(s.width, options.pixel_stride, options.max_depth_step_m);
+  // A cell's edge at 1 m spans voxel * f pixels, of which every stride-th is read.
+  const double focal = std::min(calibration.depth.fx, calibration.depth.fy);
+  s.link_rule = {static_cast<double>(options.min_image_links),
+                 options.min_image_link_share,
+                 options.voxel_size_m * focal / options.pixel_stride};
 }
 
 DepthSegmenter::~DepthSegmenter() = default;
@@ -386,12 +518,28 @@ DepthSegmenter& DepthSegmenter::operator=(DepthSegmenter&&) noexcept = default;
 
 const SegmentationOptions& DepthSegmenter::options() const { return state_->options; }
 
+const RigidTransform& DepthSegmenter::vehicle_from_camera() const {
+  return state_->vehicle_from_camera;
+}
+
+void DepthSegmenter::SetVehicleFrame(const RigidTransform& vehicle_from_camera) {
+  vehicle_from_camera.Check("vehicle frame", "vehicle_from_camera");
+  // Below 10 um and 1e-5 rad (0.05 mm at 5 m) a change moves no reading: keep the rays.
+  constexpr double kSame = 1e-5;
+  const RigidTransform& aimed = state_->vehicle_from_camera;
+  if ((aimed.rotation - vehicle_from_camera.rotation).cwiseAbs().maxCoeff() <= kSame &&
+      (aimed.translation - vehicle_from_camera.translation).cwiseAbs().maxCoeff() <= kSame) {
+    return;
+  }
+  state_->AimRays(vehicle_from_camera);
+}
+
 std::vector<Eigen::Vector3f> DepthSegmenter::ObstaclePoints(const cv::Mat& depth) const {
   const State& s = *state_;
   CheckDepthFrame(depth, s.width, s.height, "depth frame");
   std::vector<Eigen::Vector3f> points;
   size_t valid = 0, region = 0, floor = 0;
-  s.ForEachPoint(depth, valid, region, floor, [&](float x, float y, float z) {
+  s.ForEachPoint(depth, valid, region, floor, [&](float x, float y, float z, int, int, float) {
     points.emplace_back(x, y, z);
   });
   return points;
@@ -403,17 +551,36 @@ SegmentationResult DepthSegmenter::Segment(const cv::Mat& depth) {
   SegmentationResult result;
   SegmentationStats& stats = result.stats;
   size_t region = 0, floor = 0;
-  s.ForEachPoint(depth, stats.valid_readings, region, floor, [&](float x, float y, float z) {
-    ++stats.kept_points;
-    s.grid.Add(x, y, z);
-  });
+  const bool link = s.options.link_image_neighbours;
+  s.linker.StartFrame();
+  s.ForEachPoint(depth,
+                 stats.valid_readings,
+                 region,
+                 floor,
+                 [&](float x, float y, float z, int u, int v, float d) {
+                   ++stats.kept_points;
+                   const uint32_t cell =
+                       s.grid.Add(x, y, z, static_cast<uint16_t>(u), static_cast<uint16_t>(v), d);
+                   if (link) s.linker.Add(u, v, d, cell, s.grid.image_links);
+                 });
   result.plane_check = JudgePlaneCheck(region, floor, s.plane_check);
   stats.cells = s.grid.occupied.size();
   stats.noise_cells = segmentation::DropNoiseCells(s.grid, s.options.min_cell_readings);
   const segmentation::CellLabels labels =
-      segmentation::LabelClusters(s.grid, s.options.cluster_radius_m);
+      segmentation::LabelClusters(s.grid, s.options.cluster_radius_m, s.link_rule);
   segmentation::ReportClusters(
       segmentation::GatherClusters(s.grid, labels), s.options.min_cluster_points, result);
+  // Every stride-th pixel was read: the skipped ones right of and below the last read one may
+  // belong to the obstacle too.
+  const cv::Rect image(0, 0, s.width, s.height);
+  for (Cluster& cluster : result.clusters) {
+    cv::Rect& pixels = cluster.depth_window.pixels;
+    pixels = cv::Rect(pixels.x,
+                      pixels.y,
+                      pixels.width + s.options.pixel_stride - 1,
+                      pixels.height + s.options.pixel_stride - 1) &
+             image;
+  }
   return result;
 }
 

@@ -32,6 +32,7 @@ void CheckStage(const Options& options, const std::string& stage) {
 void PipelineOptions::Check() const {
   CheckStage(segmentation, "segmentation");
   CheckStage(plane_check, "plane_check");
+  CheckStage(floor, "floor");
   CheckStage(roi, "roi");
   if (tracking) CheckStage(*tracking, "tracking");
   RequireOption(std::isfinite(frame_interval_s) && frame_interval_s > 0,
@@ -64,7 +65,8 @@ void CheckRgbFrame(const cv::Mat& rgb, int width, int height, const std::string&
 Pipeline::Pipeline(Calibration calibration, PipelineOptions options)
     : calibration_(std::move(calibration)),
       options_((options.Check(), std::move(options))),
-      segmenter_(calibration_, options_.segmentation, options_.plane_check) {
+      segmenter_(calibration_, options_.segmentation, options_.plane_check),
+      floor_(calibration_, options_.floor, options_.plane_check) {
   if (options_.tracking) tracker_.emplace(*options_.tracking);
 }
 
@@ -83,6 +85,7 @@ const PipelineOptions& Pipeline::options() const { return options_; }
 void Pipeline::ResetTracking() {
   if (options_.tracking) tracker_.emplace(*options_.tracking);
   last_time_s_.reset();
+  floor_.Reset();
 }
 
 FrameResult Pipeline::Process(const cv::Mat& rgb, const cv::Mat& depth) {
@@ -94,33 +97,64 @@ FrameResult Pipeline::Process(const cv::Mat& rgb,
                               const cv::Mat& depth,
                               double time_s,
                               const RigidTransform* world_from_vehicle) {
+  return ProcessFrame(rgb, depth, time_s, world_from_vehicle, nullptr);
+}
+
+FrameResult Pipeline::ProcessWithCameraPose(const cv::Mat& rgb,
+                                            const cv::Mat& depth,
+                                            double time_s,
+                                            const RigidTransform& world_from_camera) {
+  return ProcessFrame(rgb, depth, time_s, nullptr, &world_from_camera);
+}
+
+FrameResult Pipeline::ProcessFrame(const cv::Mat& rgb,
+                                   const cv::Mat& depth,
+                                   double time_s,
+                                   const RigidTransform* world_from_vehicle,
+                                   const RigidTransform* world_from_camera) {
   CheckRgbFrame(rgb, calibration_.rgb.width, calibration_.rgb.height, "rgb frame");
   CheckDepthFrame(depth, calibration_.depth.width, calibration_.depth.height, "depth frame");
   FrameResult result;
   const Stopwatch frame_time;
 
+  const FloorEstimate floor =
+      world_from_camera ? floor_.Carry(*world_from_camera, depth) : floor_.Refit(depth);
+  segmenter_.SetVehicleFrame(floor.vehicle_from_camera);
   SegmentationResult segmentation = segmenter_.Segment(depth);
   result.plane_check = segmentation.plane_check;
+  result.plane_check.floor = floor.source;
+  result.plane_check.plane = floor.plane;
+  result.plane_check.vehicle_from_camera = floor.vehicle_from_camera;
   result.segmentation = segmentation.stats;
   result.timings.segmentation_ms = frame_time.Milliseconds();
-  if (result.plane_check.status != PlaneStatus::kValid) {
+  // Too few floor readings to judge is no sign of a wrong floor (a wall close ahead).
+  if (result.plane_check.status == PlaneStatus::kMoved) {
+    result.plane_check.floor = FloorSource::kLost;
     std::ostringstream message;
-    message << "ground plane check: " << ToString(result.plane_check.status) << " ("
+    message << "ground plane check: floor lost, " << ToString(floor.source) << " plane ("
             << result.plane_check.floor_points << " of " << result.plane_check.region_points
-            << " floor-region readings on the plane): has the sensor moved? Re-run the teach-in "
+            << " floor-region readings on it): has the sensor moved? Re-run the teach-in "
                "(woc calibrate) if so";
     LogWarning(message.str());
   }
+  if (world_from_camera) {
+    result.world_from_vehicle = floor_.FloorWorldFromVehicle(*world_from_camera);
+  } else if (world_from_vehicle) {
+    result.world_from_vehicle = *world_from_vehicle;
+  }
 
   const Stopwatch roi_time;
+  // The boxes are in this frame's vehicle frame, which the floor may have moved.
+  Calibration frame_calibration = calibration_;
+  frame_calibration.vehicle_from_camera = floor.vehicle_from_camera;
   result.obstacles.reserve(segmentation.clusters.size());
   for (const Cluster& cluster : segmentation.clusters) {
     Obstacle obstacle;
     obstacle.cluster = cluster;
-    // The window stays the projection of the axis-aligned box: the oriented footprint's
-    // (ProjectFootprintToRgb) is tighter but cost a match against labels drawn as axis-aligned
-    // windows; issue 20's tight ROIs decide it on the real recording.
-    obstacle.roi = ProjectBoxToRgb(cluster.box, calibration_, options_.roi);
+    obstacle.roi =
+        options_.roi.from_depth_pixels
+            ? ProjectDepthWindowToRgb(cluster.depth_window, frame_calibration, options_.roi)
+            : ProjectBoxToRgb(cluster.box, frame_calibration, options_.roi);
     obstacle.candidate_classes =
         options_.size_table.CandidateClasses(cluster.width_m, cluster.height_m);
     result.obstacles.push_back(std::move(obstacle));
@@ -128,7 +162,8 @@ FrameResult Pipeline::Process(const cv::Mat& rgb,
   result.timings.roi_ms = roi_time.Milliseconds();
 
   if (tracker_) {
-    ClassifyTracked(rgb, time_s, world_from_vehicle, result);
+    ClassifyTracked(
+        rgb, time_s, result.world_from_vehicle ? &*result.world_from_vehicle : nullptr, result);
   } else if (classifier_) {
     const Stopwatch classify_time;
     const ClassificationTimings timings = classifier_->Classify(rgb, result.obstacles);

@@ -1,6 +1,7 @@
 #include "woc/toolkit/dataset/dataset_review.h"
 
 #include <algorithm>
+#include <iomanip>
 #include <map>
 #include <memory>
 #include <opencv2/imgcodecs.hpp>
@@ -17,6 +18,7 @@
 #include "woc/toolkit/dataset/fetch.h"
 #include "woc/toolkit/dataset/image_dataset.h"
 #include "woc/toolkit/support/atomic_file.h"
+#include "woc/toolkit/support/html_page.h"
 #include "woc/toolkit/support/image_check.h"
 #include "woc/toolkit/support/output_folder.h"
 #include "woc/toolkit/support/tar_reader.h"
@@ -25,49 +27,6 @@ namespace woc {
 namespace {
 
 namespace fs = std::filesystem;
-
-std::string Html(std::string_view text) {
-  std::string out;
-  for (const char c : text) {
-    switch (c) {
-      case '&':
-        out += "&amp;";
-        break;
-      case '<':
-        out += "&lt;";
-        break;
-      case '>':
-        out += "&gt;";
-        break;
-      case '"':
-        out += "&quot;";
-        break;
-      case '\'':
-        out += "&#39;";
-        break;
-      default:
-        out += c;
-    }
-  }
-  return out;
-}
-
-// A relative path as a URL: every byte outside the unreserved set and '/' is percent-encoded.
-std::string UrlPath(const fs::path& path) {
-  static const char kHex[] = "0123456789ABCDEF";
-  std::string out;
-  for (const char c : path.generic_string()) {
-    const auto byte = static_cast<unsigned char>(c);
-    if (std::isalnum(byte) || c == '-' || c == '.' || c == '_' || c == '~' || c == '/') {
-      out += c;
-    } else {
-      out += '%';
-      out += kHex[byte >> 4];
-      out += kHex[byte & 15];
-    }
-  }
-  return out;
-}
 
 std::string StringField(const nlohmann::json& record, const char* key) {
   const auto it = record.find(key);
@@ -99,6 +58,9 @@ struct Entry {
   fs::path image_path;      // Absolute.
   fs::path thumb_relative;  // Relative to the review folder.
   bool on_source = false;
+  fs::path source_relative;   // The small copy of its source photo; "" when not at hand.
+  cv::Size source_size;       // The source photo's size, pixels.
+  cv::Size source_copy_size;  // Its small copy's.
 };
 
 class SourceFinder {
@@ -144,108 +106,129 @@ class SourceFinder {
   std::map<std::string, std::unique_ptr<TarIndex>> archives_;
 };
 
-cv::Mat Shrink(const cv::Mat& image, int longest, double* scale) {
-  *scale = std::min(1.0, static_cast<double>(longest) / std::max(image.cols, image.rows));
-  if (*scale >= 1.0) return image.clone();
-  cv::Mat small;
-  cv::resize(image,
-             small,
-             cv::Size(std::max(1, static_cast<int>(image.cols * *scale)),
-                      std::max(1, static_cast<int>(image.rows * *scale))),
-             0,
-             0,
-             cv::INTER_AREA);
-  return small;
-}
-
-cv::Rect Scaled(const cv::Rect& rect, double scale) {
-  return cv::Rect(static_cast<int>(rect.x * scale),
-                  static_cast<int>(rect.y * scale),
-                  std::max(1, static_cast<int>(rect.width * scale)),
-                  std::max(1, static_cast<int>(rect.height * scale)));
-}
-
-// The thumbnail: the source with the crop drawn when it can be had, else the dataset image.
-cv::Mat MakeThumbnail(Entry& entry, SourceFinder& sources, int longest) {
-  const std::optional<cv::Rect> crop = RectField(entry.record, "crop");
-  if (crop) {
-    if (const std::optional<std::string> bytes = sources.Find(entry.record)) {
-      ImageLimits limits;
-      limits.min_width_px = 1;
-      limits.min_height_px = 1;
-      const DecodedImage source = DecodeImageChecked(*bytes, limits, false);
-      if (source.ok()) {
-        double scale = 1;
-        cv::Mat thumb = Shrink(source.image, longest, &scale);
-        if (const std::optional<cv::Rect> box = RectField(entry.record, "box");
-            box && *box != *crop) {
-          cv::rectangle(thumb, Scaled(*box, scale), cv::Scalar(0, 200, 0), 1);
-        }
-        cv::rectangle(thumb, Scaled(*crop, scale), cv::Scalar(0, 0, 255), 2);
-        entry.on_source = true;
-        return thumb;
-      }
-    }
-  }
-  // Decoded only after its header is checked: the file may have been replaced by a bomb.
-  ImageLimits limits;
-  limits.min_width_px = 1;
-  limits.min_height_px = 1;
-  DecodedImage image;
-  try {
-    image = DecodeImageChecked(ReadFile(entry.image_path, kMaxImageFileBytes), limits);
-  } catch (const IoError&) {
-    image.failure = Failure{FailureReason::kMissingFile, entry.image_path.string()};
-  }
-  if (!image.ok()) {
-    // A missing or refused image shows as a grey square; the page still lists it.
-    return cv::Mat(longest, longest, CV_8UC3, cv::Scalar(128, 128, 128));
-  }
-  double scale = 1;
-  return Shrink(image.image, longest, &scale);
+// The crop's place in its source as CSS percentages of the source's size, so one small copy
+// of a photo serves every crop cut from it.
+std::string BoxStyle(const cv::Rect& rect, const cv::Size& source) {
+  const auto percent = [](double part, double whole) {
+    std::ostringstream out;
+    out << std::fixed << std::setprecision(2) << 100.0 * part / whole << "%";
+    return out.str();
+  };
+  return "left:" + percent(rect.x, source.width) + ";top:" + percent(rect.y, source.height) +
+         ";width:" + percent(rect.width, source.width) +
+         ";height:" + percent(rect.height, source.height);
 }
 
 constexpr char kStyle[] =
     "body{font-family:sans-serif;margin:1em;background:#fafafa}"
     ".how{background:#fff8dc;border:1px solid #e0d090;padding:.5em 1em;max-width:60em}"
-    ".grid{display:flex;flex-wrap:wrap;gap:8px}"
-    "figure{margin:0;background:#fff;border:1px solid #ccc;padding:4px;font-size:11px;"
-    "overflow-wrap:anywhere}"
-    "figure img{display:block;margin-bottom:2px}"
+    ".grid{display:flex;flex-wrap:wrap;gap:10px}"
+    "figure{margin:0;background:#fff;border:2px solid #ccc;padding:4px;font-size:12px;"
+    "overflow-wrap:anywhere;position:relative}"
+    "figure:focus{outline:3px solid #1a73e8;border-color:#1a73e8}"
+    "figure.rejected{border-color:#c00;background:#fee}"
+    ".pic{position:relative}"
+    ".pic>a>img{display:block}"
+    // Beside the crop, and never in the way of a click: the reject box stays reachable.
+    ".source{display:none;position:absolute;left:100%;top:0;margin-left:8px;z-index:5;"
+    "pointer-events:none;background:#fff;"
+    "border:1px solid #888;box-shadow:0 2px 8px #0006}"
+    ".source img{display:block}"
+    "figure:hover .source,figure.pinned .source{display:block}"
+    "figure.flip .source{left:auto;right:100%;margin:0 8px 0 0}"
+    ".box{position:absolute;box-sizing:border-box;pointer-events:none}"
+    ".box.crop{border:2px solid #e00}.box.margin{border:1px solid #0a0}"
+    ".bar{display:flex;flex-wrap:wrap;gap:4px;justify-content:space-between;align-items:center;"
+    "margin-top:3px;min-width:140px}"
+    "details{margin-top:2px}summary{cursor:pointer;color:#555}"
     "code{background:#eee;user-select:all}"
     "textarea{width:100%;max-width:60em;height:6em;font-family:monospace}";
 
-constexpr char kScript[] =
-    "<script>\n"
-    "const boxes = document.querySelectorAll('input[type=checkbox][data-line]');\n"
-    "boxes.forEach(b => b.addEventListener('change', () => {\n"
-    "  document.getElementById('lines').value = Array.from(boxes).filter(c => c.checked)\n"
-    "      .map(c => c.dataset.line).join('\\n');\n"
-    "}));\n"
-    "</script>\n";
+// Ticks are kept in localStorage under the page's key, so a reload keeps them; the list is
+// what a person copies into the rejects file.
+constexpr char kScript[] = R"JS(
+const store = 'woc-review:' + document.getElementById('sheet').dataset.store;
+const items = Array.from(document.querySelectorAll('figure.item'));
+const lines = document.getElementById('lines');
+let current = -1;
+function kept() {
+  try { return new Set(JSON.parse(localStorage.getItem(store) || '[]')); } catch (e) { return new Set(); }
+}
+function collect() {
+  const ticked = items.filter(f => f.querySelector('input.reject').checked);
+  items.forEach(f => f.classList.toggle('rejected', f.querySelector('input.reject').checked));
+  lines.value = ticked.map(f => f.dataset.line).join('\n');
+  document.getElementById('count').textContent = ticked.length;
+  localStorage.setItem(store, JSON.stringify(ticked.map(f => f.dataset.line)));
+}
+function focusAt(i) {
+  if (items.length === 0) return;
+  current = Math.max(0, Math.min(items.length - 1, i));
+  items[current].focus();
+}
+const saved = kept();
+items.forEach((f, i) => {
+  const box = f.querySelector('input.reject');
+  box.checked = saved.has(f.dataset.line);
+  box.addEventListener('change', collect);
+  const where = f.querySelector('button.where');
+  if (where) where.addEventListener('click', () => f.classList.toggle('pinned'));
+  f.addEventListener('focusin', () => { current = i; });
+  // Near the right edge the source opens to the left of the crop, inside the window.
+  f.addEventListener('mouseenter', () => {
+    const source = f.querySelector('.source');
+    const width = source ? source.querySelector('img').width : 0;
+    f.classList.toggle('flip', f.getBoundingClientRect().right + width + 16 > window.innerWidth);
+  });
+});
+document.getElementById('forget').addEventListener('click', () => {
+  items.forEach(f => { f.querySelector('input.reject').checked = false; });
+  collect();
+});
+collect();
+document.addEventListener('keydown', e => {
+  if (e.target.tagName === 'TEXTAREA' || e.ctrlKey || e.metaKey || e.altKey) return;
+  if (e.key === 'j' || e.key === 'ArrowRight') focusAt(current + 1);
+  else if (e.key === 'k' || e.key === 'ArrowLeft') focusAt(current - 1);
+  else if ((e.key === 'x' || e.key === 'Delete') && current >= 0) {
+    const box = items[current].querySelector('input.reject');
+    box.checked = !box.checked;
+    collect();
+  } else if (e.key === 's' && current >= 0) items[current].classList.toggle('pinned');
+  else return;
+  e.preventDefault();
+});
+)JS";
 
 std::string HowToReject(const std::string& rejects_file, bool with_lines) {
-  return "<div class=\"how\"><p><b>To reject an image</b>, add its line (shown under it) to the "
-         "rejects file <code>" +
-         Html(rejects_file) +
-         "</code>, one id per line, optionally followed by a reason, then build again with "
-         "<code>woc dataset fetch MANIFEST... --out DATASET --rejects " +
-         Html(rejects_file) +
-         "</code>. An id <code>ID</code> rejects every image of a record, <code>ID~N</code> only "
-         "its crop N. Lines starting with <code>#</code> are comments. Tick images to collect "
-         "their lines below, then copy them into the file.</p><p>Red: the crop cut from the "
-         "source image; green: the manifest's box before the margin.</p></div>\n" +
-         std::string(with_lines ? "<textarea id=\"lines\" readonly "
-                                  "placeholder=\"lines of the ticked images\"></textarea>\n"
-                                : "");
+  std::string how =
+      "<div class=\"how\"><p><b>To reject an image</b>, add its line to the rejects file <code>" +
+      HtmlEscape(rejects_file) +
+      "</code>, one id per line, optionally followed by a reason, then build again with "
+      "<code>woc dataset fetch MANIFEST... --out DATASET --rejects " +
+      HtmlEscape(rejects_file) +
+      "</code>. An id <code>ID</code> rejects every image of a record, <code>ID~N</code> only "
+      "its crop N. Lines starting with <code>#</code> are comments.</p>";
+  if (!with_lines) return how + "</div>\n";
+  return how +
+         "<p>Tick images (or press <b>x</b>) to collect their lines below; the ticks are kept in "
+         "this browser across reloads. Keys: <b>j</b>/<b>&rarr;</b> next, <b>k</b>/<b>&larr;</b> "
+         "previous, <b>x</b> reject, <b>s</b> source. Hover over an image (or press <b>s</b>) to "
+         "see it in its source photo: red, the crop cut; green, the manifest's box before the "
+         "margin.</p></div>\n<p><span id=\"count\">0</span> ticked <button type=\"button\" "
+         "id=\"forget\">untick all</button></p>\n<textarea id=\"lines\" readonly "
+         "placeholder=\"lines of the ticked images\"></textarea>\n";
 }
-
 }  // namespace
 
 void ReviewOptions::Check() const {
   if (thumbnail_px < 16 || thumbnail_px > 2048) {
     throw UsageError(
         ExpectedFound("a thumbnail size of 16..2048 pixels", std::to_string(thumbnail_px)));
+  }
+  if (source_px < 16 || source_px > 4096) {
+    throw UsageError(
+        ExpectedFound("a source copy size of 16..4096 pixels", std::to_string(source_px)));
   }
 }
 
@@ -379,18 +362,15 @@ class DatasetReview {
     for (const auto& [name, entries] : by_class) total += entries.size();
     if (progress_ != nullptr) progress_->Start("thumbnails", total);
     SourceFinder sources(cache_dir_);
-    std::string index_html =
-        "<!doctype html>\n<html><head><meta charset=\"utf-8\"><title>woc dataset review</title>"
-        "<style>" +
-        std::string(kStyle) + "</style></head><body>\n<h1>Dataset " + Html(dataset_name_) +
-        "</h1>\n" + HowToReject(rejects_file_, false) + "<ul>\n";
+    std::string body = "<h1>Dataset " + HtmlEscape(dataset_name_) + "</h1>\n" +
+                       HowToReject(rejects_file_, false) + "<ul>\n";
     for (auto& [class_name, entries] : by_class) {
-      index_html += WriteClassPage(class_name, entries, sources);
+      body += WriteClassPage(class_name, entries, sources);
     }
     if (progress_ != nullptr) progress_->Finish();
-    index_html += "</ul>\n</body></html>\n";
+    body += "</ul>\n";
     summary_.index_page = out_dir_ / "index.html";
-    WriteFileAtomically(folder_->Claim("index.html"), index_html);
+    WriteFileAtomically(folder_->Claim("index.html"), HtmlPage("woc dataset review", kStyle, body));
   }
 
   // Writes the page of one class; returns its line of the index page.
@@ -408,51 +388,97 @@ class DatasetReview {
       counts += (counts.empty() ? "" : ", ") + (split.empty() ? "no split" : split) + " " +
                 std::to_string(count);
     }
-    std::string page =
-        "<!doctype html>\n<html><head><meta charset=\"utf-8\"><title>" + Html(class_name) +
-        ": woc dataset review</title><style>" + kStyle +
-        "</style></head><body>\n<p><a href=\"index.html\">all classes</a></p>\n<h1>" +
-        Html(class_name) + "</h1>\n<p>" + std::to_string(entries.size()) + " images (" +
-        Html(counts) + ") of dataset " + Html(dataset_name_) + "</p>\n" +
-        HowToReject(rejects_file_, true);
+    // The storage key names the dataset and the class, so two sheets never share ticks.
+    std::string body =
+        "<main id=\"sheet\" data-store=\"" + HtmlEscape(dataset_name_ + "/" + class_name) +
+        "\">\n<p><a href=\"index.html\">all classes</a></p>\n<h1>" + HtmlEscape(class_name) +
+        "</h1>\n<p>" + std::to_string(entries.size()) + " images (" + HtmlEscape(counts) +
+        ") of dataset " + HtmlEscape(dataset_name_) + "</p>\n" + HowToReject(rejects_file_, true);
     std::string current_split = "\x01";
     for (Entry& entry : entries) {
       if (cancel_ != nullptr) cancel_->ThrowIfCancelled("the pages were not written");
       if (entry.split != current_split) {
-        if (current_split != "\x01") page += "</div>\n";
+        if (current_split != "\x01") body += "</div>\n";
         current_split = entry.split;
-        page += "<h2>" + Html(current_split.empty() ? "no split" : current_split) + " (" +
+        body += "<h2>" + HtmlEscape(current_split.empty() ? "no split" : current_split) + " (" +
                 std::to_string(per_split[current_split]) + ")</h2>\n<div class=\"grid\">\n";
       }
       entry.thumb_relative = fs::path("thumbs") / page_name.substr(0, page_name.size() - 5) /
                              (ThumbName(entry.id) + ".jpg");
-      page += Figure(entry, WriteThumbnail(entry, sources));
+      body += Figure(entry, WriteThumbnails(entry, sources));
       ++summary_.images;
       if (progress_ != nullptr) progress_->Advance();
     }
-    if (current_split != "\x01") page += "</div>\n";
-    page += kScript;
-    page += "</body></html>\n";
+    if (current_split != "\x01") body += "</div>\n";
+    body += "</main>\n";
     const fs::path page_path = out_dir_ / page_name;
-    WriteFileAtomically(folder_->Claim(page_name), page);
+    WriteFileAtomically(folder_->Claim(page_name),
+                        HtmlPage(class_name + ": woc dataset review", kStyle, body, kScript));
     summary_.class_pages.push_back(page_path);
-    return "<li><a href=\"" + UrlPath(page_name) + "\">" + Html(class_name) + "</a>: " +
-           std::to_string(entries.size()) + " images (" + Html(counts) + ")</li>\n";
+    return "<li><a href=\"" + UrlPath(page_name) + "\">" + HtmlEscape(class_name) +
+           "</a>: " + std::to_string(entries.size()) + " images (" + HtmlEscape(counts) +
+           ")</li>\n";
   }
 
-  // Writes the entry's thumbnail at its thumb_relative path and returns it.
-  cv::Mat WriteThumbnail(Entry& entry, SourceFinder& sources) {
-    const cv::Mat thumb = MakeThumbnail(entry, sources, options_.thumbnail_px);
-    std::vector<uchar> jpeg;
-    cv::imencode(".jpg", thumb, jpeg, {cv::IMWRITE_JPEG_QUALITY, 85});
+  // Writes the entry's thumbnail (the image itself, shrunk) and, the first time its source
+  // photo is met, the source's small copy; returns the thumbnail.
+  cv::Mat WriteThumbnails(Entry& entry, SourceFinder& sources) {
+    const cv::Mat thumb = ShrinkToFit(DecodeEntryImage(entry), options_.thumbnail_px);
     WriteFileAtomically(folder_->Claim(entry.thumb_relative.generic_string()),
-                        std::string_view(reinterpret_cast<const char*>(jpeg.data()), jpeg.size()));
-    const bool has_crop = RectField(entry.record, "crop").has_value();
-    if (has_crop) ++(entry.on_source ? summary_.crops_on_source : summary_.crops_without_source);
+                        EncodeJpeg(thumb, 85, out_dir_ / entry.thumb_relative));
+    if (RectField(entry.record, "crop").has_value()) {
+      WriteSourceCopy(entry, sources);
+      ++(entry.on_source ? summary_.crops_on_source : summary_.crops_without_source);
+    }
     return thumb;
   }
 
-  // The entry's thumbnail linking to the full image, with its reject line and details.
+  // Decoded only after its header is checked: the file may have been replaced by a bomb. A
+  // missing or refused image shows as a grey square; the page still lists it.
+  cv::Mat DecodeEntryImage(const Entry& entry) const {
+    ImageLimits limits;
+    limits.min_width_px = 1;
+    limits.min_height_px = 1;
+    DecodedImage image;
+    try {
+      image = DecodeImageChecked(ReadFile(entry.image_path, kMaxImageFileBytes), limits);
+    } catch (const IoError&) {
+      image.failure = Failure{FailureReason::kMissingFile, entry.image_path.string()};
+    }
+    if (!image.ok()) {
+      return cv::Mat(
+          options_.thumbnail_px, options_.thumbnail_px, CV_8UC3, cv::Scalar(128, 128, 128));
+    }
+    return image.image;
+  }
+
+  // The source photo's small copy, one per photo (named by its SHA-256), when it is at hand.
+  void WriteSourceCopy(Entry& entry, SourceFinder& sources) {
+    const std::string sha = StringField(entry.record, "source_sha256");
+    const fs::path relative = fs::path("thumbs") / "sources" / (sha + ".jpg");
+    if (const auto known = source_sizes_.find(sha); known != source_sizes_.end()) {
+      entry.on_source = true;
+      entry.source_relative = relative;
+      entry.source_size = known->second.first;
+      entry.source_copy_size = known->second.second;
+      return;
+    }
+    const std::optional<std::string> bytes = sources.Find(entry.record);
+    if (!bytes) return;
+    ImageLimits limits;
+    limits.min_width_px = 1;
+    limits.min_height_px = 1;
+    const DecodedImage source = DecodeImageChecked(*bytes, limits, false);
+    if (!source.ok()) return;
+    const cv::Mat copy = ShrinkToFit(source.image, options_.source_px);
+    WriteFileAtomically(folder_->Claim(relative.generic_string()),
+                        EncodeJpeg(copy, 80, out_dir_ / relative));
+    source_sizes_[sha] = {source.image.size(), copy.size()};
+    WriteSourceCopy(entry, sources);  // Now known.
+  }
+
+  // The entry's thumbnail linking to the full image, its reject box and, under a disclosure,
+  // its id and details.
   std::string Figure(const Entry& entry, const cv::Mat& thumb) const {
     const std::string full = UrlPath(entry.image_path.lexically_relative(out_dir_));
     const std::string reject_line = entry.id + "  # reason";
@@ -460,17 +486,37 @@ class DatasetReview {
     const std::string width = entry.record.contains("width") ? entry.record["width"].dump() : "?";
     const std::string height =
         entry.record.contains("height") ? entry.record["height"].dump() : "?";
-    return "<figure style=\"width:" + std::to_string(options_.thumbnail_px) + "px\"><a href=\"" +
-           full + "\"><img src=\"" + UrlPath(entry.thumb_relative) + "\" width=\"" +
-           std::to_string(thumb.cols) + "\" height=\"" + std::to_string(thumb.rows) +
-           "\" alt=\"" + Html(entry.id) + "\" loading=\"lazy\"></a><figcaption><label>" +
-           "<input type=\"checkbox\" data-line=\"" + Html(reject_line) + "\"> reject</label> <b>" +
-           Html(entry.id) + "</b><br>" + Html(StringField(entry.record, "source")) +
-           " &middot; " + Html(entry.split.empty() ? "no split" : entry.split) + " &middot; " +
-           width + "x" + height + "<br>" +
+    std::string figure = "<figure class=\"item\" tabindex=\"0\" data-line=\"" +
+                         HtmlEscape(reject_line) + "\"><div class=\"pic\"><a href=\"" + full +
+                         "\"><img src=\"" + UrlPath(entry.thumb_relative) + "\" width=\"" +
+                         std::to_string(thumb.cols) + "\" height=\"" + std::to_string(thumb.rows) +
+                         "\" alt=\"" + HtmlEscape(entry.id) + "\" loading=\"lazy\"></a>" +
+                         SourcePopup(entry) +
+                         "</div>\n<div class=\"bar\"><label><input type=\"checkbox\" "
+                         "class=\"reject\"> reject</label>";
+    if (entry.on_source) figure += "<button type=\"button\" class=\"where\">in source</button>";
+    return figure + "</div>\n<details><summary>" + HtmlEscape(entry.id) + "</summary>" +
+           HtmlEscape(StringField(entry.record, "source")) + " &middot; " +
+           HtmlEscape(entry.split.empty() ? "no split" : entry.split) + " &middot; " + width + "x" +
+           height + "<br>" +
            (crop ? "crop " + RectText(*crop) + (entry.on_source ? "" : " (source not at hand)")
                  : std::string("whole image")) +
-           "<br><code>" + Html(reject_line) + "</code></figcaption></figure>\n";
+           "<br><code>" + HtmlEscape(reject_line) + "</code></details></figure>\n";
+  }
+
+  // The source's small copy with the crop (red) and the manifest's box (green) drawn over it.
+  std::string SourcePopup(const Entry& entry) const {
+    if (!entry.on_source) return "";
+    const cv::Rect crop = *RectField(entry.record, "crop");
+    std::string popup = "<div class=\"source\"><img src=\"" + UrlPath(entry.source_relative) +
+                        "\" width=\"" + std::to_string(entry.source_copy_size.width) +
+                        "\" height=\"" + std::to_string(entry.source_copy_size.height) +
+                        "\" alt=\"source of " + HtmlEscape(entry.id) + "\" loading=\"lazy\">";
+    if (const std::optional<cv::Rect> box = RectField(entry.record, "box"); box && *box != crop) {
+      popup += "<i class=\"box margin\" style=\"" + BoxStyle(*box, entry.source_size) + "\"></i>";
+    }
+    return popup + "<i class=\"box crop\" style=\"" + BoxStyle(crop, entry.source_size) +
+           "\"></i></div>";
   }
 
   const ReviewOptions& options_;
@@ -482,8 +528,10 @@ class DatasetReview {
   fs::path cache_dir_;   // The download cache.
   std::string rejects_file_;
   std::string dataset_name_;
-  fs::path out_dir_;  // The review folder.
+  fs::path out_dir_;                      // The review folder.
   std::unique_ptr<OutputFolder> folder_;  // Its files, as output_folder.h has them.
+  // Source photos already copied, by SHA-256: their size and their copy's.
+  std::map<std::string, std::pair<cv::Size, cv::Size>> source_sizes_;
   ReviewSummary summary_;
 };
 

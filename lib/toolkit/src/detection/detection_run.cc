@@ -15,6 +15,8 @@
 #include "woc/runtime/base/names.h"
 #include "woc/runtime/base/sha256.h"
 #include "woc/runtime/classification/bundle_obstacle_classifier.h"
+#include "woc/runtime/classification/bundle_pipeline.h"
+#include "woc/toolkit/detection/detection_html.h"
 #include "woc/toolkit/support/atomic_file.h"
 
 namespace woc {
@@ -187,7 +189,16 @@ std::string TrackingReport(const TrackingRunSummary& t) {
 }
 
 nlohmann::json PlaneCheckToJson(const PlaneCheck& check) {
+  const GroundPlane& plane = check.plane;
+  const PlaneAttitude attitude = AttitudeOf(plane);
   return {{"status", std::string(ToString(check.status))},
+          {"floor", std::string(ToString(check.floor))},
+          {"plane",
+           {{"normal", {plane.normal.x(), plane.normal.y(), plane.normal.z()}},
+            {"offset_m", plane.offset_m},
+            {"height_m", attitude.height_m},
+            {"pitch_deg", attitude.pitch_deg},
+            {"roll_deg", attitude.roll_deg}}},
           {"region_points", check.region_points},
           {"floor_points", check.floor_points},
           {"floor_share", check.floor_share}};
@@ -270,6 +281,9 @@ std::string DetectionSummary::BriefReport() const {
       << obstacles_with_candidates << " fitting a class), " << crops << " crop(s); "
       << failed_frames << " frame(s) failed; plane warnings in " << plane_warning_frames.size()
       << " frame(s)\n";
+  out << "floor:";
+  for (const auto& [source, count] : floor_frames) out << " " << source << " " << count;
+  out << " (frames)\n";
   const FrameTimings& t = mean_timings;
   out << "time per frame: segmentation " << t.segmentation_ms << " ms, ROIs " << t.roi_ms
       << " ms, features " << t.feature_ms << " ms, SVMs " << t.decision_ms << " ms";
@@ -328,6 +342,7 @@ nlohmann::json DetectionSummary::ToJson() const {
                          {"crops", crops},
                          {"plane_warnings", plane_warning_frames.size()},
                          {"plane_warning_frames", plane_warning_frames},
+                         {"floor_frames", floor_frames},
                          {"mean_timings_ms",
                           {{"segmentation", mean_timings.segmentation_ms},
                            {"roi", mean_timings.roi_ms},
@@ -439,18 +454,13 @@ double Percentile95(std::vector<double> values) {
   return values[std::max<size_t>(rank, 1) - 1];
 }
 
-// The pipeline options of a run: with tracking and a model bundle, the score kind the bundle's
-// scores are.
-PipelineOptions PipelineOptionsFor(const DetectionOptions& options,
-                                   const ObstacleClassifier* classifier) {
-  PipelineOptions pipeline = options.pipeline;
-  const auto* bundle = dynamic_cast<const BundleObstacleClassifier*>(classifier);
-  if (pipeline.tracking && bundle != nullptr) {
-    pipeline.tracking->score_kind = bundle->classifier().bundle().classifier.has_probabilities()
-                                        ? ScoreKind::kProbability
-                                        : ScoreKind::kDecisionValue;
-  }
-  return pipeline;
+// The run's pipeline: with a bundle's classifier wired as a truck wires it (size table, score
+// kind from the bundle), else segmentation only.
+Pipeline PipelineFor(const Calibration& calibration,
+                     const DetectionOptions& options,
+                     std::shared_ptr<BundleObstacleClassifier> classifier) {
+  if (classifier == nullptr) return Pipeline(calibration, options.pipeline);
+  return MakeBundlePipeline(std::move(classifier), calibration, options.pipeline);
 }
 
 // Each track's life over the run, for tracks.json.
@@ -534,7 +544,7 @@ class DetectionRun {
   DetectionRun(const Recording& recording,
                OutputFolder& out,
                const DetectionOptions& options,
-               std::shared_ptr<ObstacleClassifier> classifier,
+               std::shared_ptr<BundleObstacleClassifier> classifier,
                ProgressReporter* progress,
                const CancellationToken* cancel)
       : recording_(recording),
@@ -543,14 +553,13 @@ class DetectionRun {
         progress_(progress),
         cancel_(cancel),
         calibration_(recording.calibration()),
-        pipeline_(calibration_, PipelineOptionsFor(options, classifier.get())) {
-    if (const auto* bundle = dynamic_cast<const BundleObstacleClassifier*>(classifier.get())) {
-      summary_.features = ToString(bundle->classifier().feature_identity());
-      summary_.engine = bundle->engine();
-      summary_.engine_note = bundle->engine_note();
+        pipeline_(PipelineFor(calibration_, options, classifier)) {
+    if (classifier != nullptr) {
+      summary_.features = ToString(classifier->classifier().feature_identity());
+      summary_.engine = classifier->engine();
+      summary_.engine_note = classifier->engine_note();
     }
     has_classifier_ = classifier != nullptr;
-    pipeline_.SetClassifier(std::move(classifier));
     summary_.recording = recording.folder().string();
     summary_.out_dir = out.given_path().string();
     summary_.evaluated = recording.has_labels();
@@ -580,6 +589,10 @@ class DetectionRun {
     if (summary_.evaluated) FinishEvaluation();
     summary_.seconds = elapsed_.Seconds();
     WriteFileAtomically(out_.Claim("summary.json"), summary_.ToJson().dump(2) + "\n");
+    const DetectionHtmlSummary page = WriteDetectionHtml(
+        summary_, out_.path(), annotated_, [this](const std::string& r) { return out_.Claim(r); });
+    LogInfo("detect: report.html: " + std::to_string(page.thumbnails) + " thumbnails, " +
+            std::to_string(page.bytes) + " bytes in " + std::to_string(page.seconds) + " s");
     out_.Finish();
     return std::move(summary_);
   }
@@ -592,7 +605,9 @@ class DetectionRun {
       rgb = recording_.ReadRgb(i);
       depth = recording_.ReadDepth(i);
       if (summary_.tracking) track_book_.Expect(static_cast<int64_t>(i), TimeOf(i));
-      result = pipeline_.Process(rgb, depth, TimeOf(i), PoseOf(i));
+      result = UsesPoses() ? pipeline_.ProcessWithCameraPose(
+                                 rgb, depth, TimeOf(i), *recording_.world_from_camera(i))
+                           : pipeline_.Process(rgb, depth, TimeOf(i), nullptr);
     } catch (const Error& error) {
       // The summary counts reasons; the log says which file and list line to look at.
       LogWarning("frame " + std::to_string(i) + " skipped: " + error.what());
@@ -604,9 +619,8 @@ class DetectionRun {
     AddTimings(result.timings);
     frame_total_ms_.push_back(result.timings.total_ms);
     if (summary_.tracking) track_book_.Add(static_cast<int64_t>(i), TimeOf(i), result);
-    if (result.plane_check.status != PlaneStatus::kValid) {
-      summary_.plane_warning_frames.push_back(i);
-    }
+    ++summary_.floor_frames[std::string(ToString(result.plane_check.floor))];
+    if (result.plane_check.floor == FloorSource::kLost) summary_.plane_warning_frames.push_back(i);
     summary_.obstacles += result.obstacles.size();
 
     // Labels and matches of this frame.
@@ -629,7 +643,8 @@ class DetectionRun {
     }
     WriteFileAtomically(out_.Claim("frames/" + stem + ".json"), frame_json.dump(2) + "\n");
     if (options_.write_annotated) {
-      WritePng(out_.Claim("annotated/" + stem + ".png"),
+      annotated_.push_back("annotated/" + stem + ".png");
+      WritePng(out_.Claim(annotated_.back()),
                Annotate(rgb,
                         result.obstacles,
                         label_windows,
@@ -640,14 +655,12 @@ class DetectionRun {
   }
 
   double TimeOf(size_t i) const { return recording_.frames()[i].rgb_timestamp_s; }
-  const RigidTransform* PoseOf(size_t i) const {
-    return summary_.tracking && summary_.tracking->world_frame ? recording_.world_from_vehicle(i)
-                                                               : nullptr;
-  }
+  // The camera poses carry the floor into each frame and place the truck for tracking.
+  bool UsesPoses() const { return options_.use_poses && recording_.has_poses(); }
 
   void StartTracking() {
     TrackingRunSummary& tracking = summary_.tracking.emplace();
-    tracking.world_frame = options_.use_poses && recording_.has_poses();
+    tracking.world_frame = UsesPoses();
     tracking.pose_note = recording_.pose_note();
     if (recording_.has_poses() && !options_.use_poses) tracking.pose_note = "poses not used";
     if (!tracking.world_frame && tracking.pose_note.empty()) {
@@ -673,7 +686,7 @@ class DetectionRun {
     for (const Track& track : result.ended_tracks) ended.push_back(TrackToJson(track));
     frame_json["time_s"] = TimeOf(i);
     frame_json["world_from_vehicle"] =
-        PoseOf(i) != nullptr ? PoseOf(i)->ToJson() : nlohmann::json(nullptr);
+        result.world_from_vehicle ? result.world_from_vehicle->ToJson() : nlohmann::json(nullptr);
     frame_json["classified_obstacles"] = result.classified_obstacles;
     frame_json["classifiable_obstacles"] = classifiable;
     frame_json["tracks"] = std::move(tracks);
@@ -905,6 +918,7 @@ class DetectionRun {
 
   const Recording& recording_;
   OutputFolder& out_;
+  std::vector<std::string> annotated_;  // The annotated frames written, for report.html.
   const DetectionOptions& options_;
   ProgressReporter* progress_;
   const CancellationToken* cancel_;
@@ -931,7 +945,7 @@ class DetectionRun {
 DetectionSummary RunDetection(const Recording& recording,
                               const fs::path& out_dir,
                               const DetectionOptions& options,
-                              std::shared_ptr<ObstacleClassifier> classifier,
+                              std::shared_ptr<BundleObstacleClassifier> classifier,
                               ProgressReporter* progress,
                               const CancellationToken* cancel) {
   OutputFolder out(out_dir, DetectionFolderOptions(recording.folder(), options));
@@ -941,7 +955,7 @@ DetectionSummary RunDetection(const Recording& recording,
 DetectionSummary RunDetection(const Recording& recording,
                               OutputFolder& out,
                               const DetectionOptions& options,
-                              std::shared_ptr<ObstacleClassifier> classifier,
+                              std::shared_ptr<BundleObstacleClassifier> classifier,
                               ProgressReporter* progress,
                               const CancellationToken* cancel) {
   options.Check();

@@ -14,6 +14,7 @@
 #include "woc/runtime/base/file_reading.h"
 #include "woc/runtime/base/json_input.h"
 #include "woc/runtime/base/names.h"
+#include "woc/runtime/perception/floor_tracking.h"
 #include "woc/toolkit/support/atomic_file.h"
 #include "woc/toolkit/support/image_check.h"
 
@@ -196,11 +197,6 @@ std::optional<int64_t> ParseObjectId(const nlohmann::json& object,
                      {file, 0, record + ".object"});
   }
   return value.get<int64_t>();
-}
-
-double TiltDegrees(const RigidTransform& world_from_vehicle) {
-  const double cosine = std::clamp(world_from_vehicle.rotation(2, 2), -1.0, 1.0);
-  return std::acos(cosine) * 180 / 3.14159265358979323846;
 }
 
 std::string FormatTimestamp(double seconds) {
@@ -484,8 +480,7 @@ void Recording::MatchPoses(const std::vector<RecordingPose>& poses,
     return;
   }
   if (frames_.empty()) return;
-  const RigidTransform camera_from_vehicle = calibration_.vehicle_from_camera.Inverse();
-  std::vector<RigidTransform> world_from_camera, world_from_vehicle;
+  std::vector<RigidTransform> world_from_camera;
   for (size_t i = 0; i < frames_.size(); ++i) {
     const double t = frames_[i].rgb_timestamp_s;
     const auto after =
@@ -507,22 +502,18 @@ void Recording::MatchPoses(const std::vector<RecordingPose>& poses,
       pose_note_ = note.str();
       return;
     }
-    const RigidTransform vehicle = best->world_from_camera * camera_from_vehicle;
-    const double tilt = TiltDegrees(vehicle);
-    if (tilt > kMaxPoseTiltDeg) {
-      pose_note_ = file + ":" + std::to_string(best->line) +
-                   ": the truck's up axis (this camera "
-                   "pose with calibration.json's extrinsics) leans " +
-                   NumberText(tilt) + " degrees from the world's z axis, more than " +
-                   NumberText(kMaxPoseTiltDeg) +
-                   ": tracking needs a world whose x-y plane is the floor";
-      return;
-    }
     world_from_camera.push_back(best->world_from_camera);
-    world_from_vehicle.push_back(vehicle);
   }
   world_from_camera_ = std::move(world_from_camera);
-  world_from_vehicle_ = std::move(world_from_vehicle);
+  if (!calibration_.has_vehicle_frame) return;  // Before the teach-in: no truck to place.
+  const RigidTransform camera_from_vehicle = calibration_.vehicle_from_camera.Inverse();
+  const GroundPlane floor =
+      calibration_.ground_plane.value_or(PlaneFromVehicleFrame(calibration_.vehicle_from_camera));
+  const RigidTransform floor_world_from_world =
+      FloorWorldFromWorld(PlaneToWorld(floor, world_from_camera_.front()));
+  for (const RigidTransform& pose : world_from_camera_) {
+    world_from_vehicle_.push_back(floor_world_from_world * pose * camera_from_vehicle);
+  }
 }
 
 const RigidTransform* Recording::world_from_vehicle(size_t i) const {

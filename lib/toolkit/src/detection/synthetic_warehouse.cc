@@ -487,6 +487,35 @@ void DropReadings(const SyntheticScene& scene,
   }
 }
 
+// Per scene object the window and depth range of the depth pixels that see it, and in `seen`
+// their count: a label's RGB box is what an annotator draws, the object's visible extent, not
+// its 3-D box's projection (which reaches past the object by the box's depth).
+std::vector<DepthWindow> VisibleWindows(const SyntheticScene& scene,
+                                        const RenderedFrame& frame,
+                                        const Calibration& calibration,
+                                        std::vector<int>& seen) {
+  std::vector<DepthWindow> windows(scene.objects.size());
+  seen.assign(scene.objects.size(), 0);
+  const double metres_per_unit = 1.0 / calibration.depth_scale_per_m;
+  for (int v = 0; v < frame.object.rows; ++v) {
+    for (int u = 0; u < frame.object.cols; ++u) {
+      const int id = frame.object.at<int32_t>(v, u);
+      const uint16_t raw = frame.depth.at<uint16_t>(v, u);
+      if (id < 0 || raw == 0) continue;
+      const double depth = raw * metres_per_unit;
+      DepthWindow& window = windows[static_cast<size_t>(id)];
+      if (seen[static_cast<size_t>(id)]++ == 0) {
+        window = DepthWindow{cv::Rect(u, v, 1, 1), depth, depth};
+        continue;
+      }
+      window.pixels |= cv::Rect(u, v, 1, 1);
+      window.near_m = std::min(window.near_m, depth);
+      window.far_m = std::max(window.far_m, depth);
+    }
+  }
+  return windows;
+}
+
 // The labels of one rendered frame, writing their crops. With `object_ids` each label's id is
 // its scene object's index + 1 (a drive's objects keep their index in every frame).
 std::vector<LabelledObject> LabelFrame(OutputFolder& out,
@@ -497,17 +526,12 @@ std::vector<LabelledObject> LabelFrame(OutputFolder& out,
                                        const SynthOptions& options,
                                        bool object_ids,
                                        SynthSummary& summary) {
-  std::vector<int> seen(scene.objects.size(), 0);
-  for (int v = 0; v < frame.object.rows; ++v) {
-    for (int u = 0; u < frame.object.cols; ++u) {
-      const int id = frame.object.at<int32_t>(v, u);
-      if (id >= 0) ++seen[static_cast<size_t>(id)];
-    }
-  }
+  std::vector<int> seen;
+  const std::vector<DepthWindow> windows = VisibleWindows(scene, frame, calibration, seen);
   std::vector<LabelledObject> frame_labels;
   for (size_t o = 0; o < scene.objects.size(); ++o) {
     const Box3d bounds = scene.ObjectBounds(static_cast<int>(o));
-    const Roi roi = ProjectBoxToRgb(bounds, calibration);
+    const Roi roi = ProjectDepthWindowToRgb(windows[o], calibration);
     if (FootprintDistance(bounds) > options.label_range_m || seen[o] < options.min_label_pixels ||
         !roi.visible) {
       ++summary.unlabelled_objects;

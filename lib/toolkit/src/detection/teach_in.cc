@@ -39,12 +39,10 @@ std::string Fixed(double value, int digits) {
 FloorCandidate MakeCandidate(const PlaneFit& fit) {
   FloorCandidate candidate;
   candidate.fit = fit;
-  const Eigen::Vector3d& n = fit.plane.normal;  // Towards the camera: "up" seen from it.
-  candidate.height_m = fit.plane.offset_m;
-  // The optical axis (0, 0, 1) makes the angle asin(n . axis) with the plane.
-  candidate.pitch_deg = std::asin(std::clamp(n.z(), -1.0, 1.0)) * kDegPerRad;
-  // Up in the image is -y; a side wall's normal is along x, the ceiling's along +y.
-  candidate.roll_deg = std::atan2(n.x(), -n.y()) * kDegPerRad;
+  const PlaneAttitude attitude = AttitudeOf(fit.plane);
+  candidate.height_m = attitude.height_m;
+  candidate.pitch_deg = attitude.pitch_deg;
+  candidate.roll_deg = attitude.roll_deg;
   return candidate;
 }
 

@@ -25,6 +25,7 @@
 #include "woc/toolkit/features/recipe_set.h"
 #include "woc/toolkit/support/atomic_file.h"
 #include "woc/toolkit/support/output_folder.h"
+#include "woc/toolkit/training/html_report.h"
 #include "woc/toolkit/training/report.h"
 #include "woc/toolkit/training/train_model.h"
 
@@ -140,6 +141,7 @@ class Reproduction {
     }
     if (!options_.validation_recording.empty()) Validate();
     WriteTables();
+    WriteHtml();
     summary_.seconds = elapsed.Seconds();
     Write("reproduction.json", summary_.ToJson().dump(2) + "\n");
     work_->Finish();
@@ -300,13 +302,8 @@ class Reproduction {
     if (!recording.has_labels()) {
       summary_.validation_note = "the recording has no labels.json: no Table 3";
     }
-    const auto classifier = BundleObstacleClassifier::Load(summary_.main.model,
-                                                           options_.model_search_path,
-                                                           ClassifierOptions(),
-                                                           threads_,
-                                                           options_.engine);
+    const auto classifier = BundleObstacleClassifier::Load(summary_.main.model, BundleOptions());
     DetectionOptions detection = options_.detection;
-    detection.pipeline.size_table = classifier->classifier().bundle().size_table;
     detection.write_crops = true;
     const fs::path detect_dir = work_dir_ / "detect";
     summary_.detection =
@@ -335,16 +332,22 @@ class Reproduction {
   // the timings compare like with like. The crops are Table 3's, written by the untracked run;
   // writing them again would only cost disk time, which the pipeline's timings do not include.
   void RunTrackedDetection(const Recording& recording, DetectionOptions detection) {
-    const auto classifier = BundleObstacleClassifier::Load(summary_.main.model,
-                                                           options_.model_search_path,
-                                                           ClassifierOptions(),
-                                                           threads_,
-                                                           options_.engine);
+    const auto classifier = BundleObstacleClassifier::Load(summary_.main.model, BundleOptions());
     detection.pipeline.tracking = options_.tracker;
     detection.write_crops = false;
     LogInfo("reproduce: the validation recording again, with tracking");
     summary_.tracked_detection = RunDetection(
         recording, work_dir_ / "detect-tracked", detection, classifier, progress_, cancel_);
+  }
+
+  // The truck's classifier of the trained model: its size table, features and int8 ranges are
+  // the bundle's; the run chooses where the network's files are, the threads and the engine.
+  BundleClassifierOptions BundleOptions() const {
+    BundleClassifierOptions bundle;
+    bundle.model_search_path = options_.model_search_path;
+    bundle.threads = threads_;
+    bundle.engine = options_.engine;
+    return bundle;
   }
 
   void Write(const std::string& name, const std::string& text) {
@@ -374,6 +377,49 @@ class Reproduction {
               "` (only new or changed images are computed) and retrains the models "
               "deterministically. Full summary: `reproduction.json`.\n";
     Write("README.md", readme);
+  }
+
+  // report.html: Tables 2 and 3 beside the paper's figures, with their confusion matrices and
+  // crops, from the evaluations the reports above were written from.
+  void WriteHtml() {
+    HtmlReport report;
+    report.title = "woc reproduce";
+    report.provenance = {"computed by woc " + summary_.woc_version + " (" + summary_.woc_commit +
+                         ") from " + options_.dataset.string() +
+                         (options_.validation_recording.empty()
+                              ? std::string()
+                              : " and the recording " + options_.validation_recording.string())};
+    report.links = {"README.md", "reproduction.json"};
+    const auto section = [&](std::string title,
+                             const ModelEvaluation& evaluation,
+                             const std::map<std::string, double>& paper,
+                             const std::string& relative,
+                             const fs::path& images) {
+      report.sections.push_back({std::move(title),
+                                 &evaluation,
+                                 paper,
+                                 relative + "/" + EvaluationReportFiles::kJson,
+                                 relative + "/" + EvaluationReportFiles::kHeatmapPng,
+                                 images});
+    };
+    section("Table 2: test split",
+            summary_.main.test,
+            PaperFigures::TestAccuracyPercent(),
+            summary_.main.name + "/test",
+            options_.dataset);
+    if (summary_.validation) {
+      section("Table 3: warehouse validation split",
+              *summary_.validation,
+              PaperFigures::ValidationAccuracyPercent(),
+              summary_.main.name + "/validation",
+              work_dir_ / "detect" / "crops");
+    }
+    const HtmlReportSummary html = WriteHtmlReport(
+        report, out_->path(), [&](const std::string& relative) { return out_->Claim(relative); });
+    summary_.written.push_back(options_.out_dir / HtmlReportFiles::kPage);
+    LogInfo("reproduce: " + html.page.string() + ": " + std::to_string(html.thumbnails) +
+            " thumbnails, " + std::to_string(html.bytes) + " bytes in " +
+            std::to_string(html.seconds) + " s");
   }
 
   std::string ReadmeIntroduction() const {

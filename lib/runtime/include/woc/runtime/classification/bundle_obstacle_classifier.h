@@ -3,9 +3,8 @@
 // layer and preprocessing it was trained on) and classified by the bundle's linear SVMs with
 // the size prior of the bundle's size table.
 //
-//   Pipeline pipeline(calibration);
-//   pipeline.SetClassifier(BundleObstacleClassifier::Load("bundle/", {"models"}));
-//   FrameResult result = pipeline.Process(rgb, depth);  // obstacles[i].class_name, .scores
+// A truck does not plug it in by hand: MakeBundlePipeline (bundle_pipeline.h) loads it and gives
+// the pipeline the bundle's size table and, with tracking, the kind of its scores.
 //
 // Only obstacles with a visible ROI and at least one candidate class (from the pipeline's size
 // filter) are classified; the others keep an empty class. An obstacle whose size fits no class
@@ -22,27 +21,48 @@
 #include "woc/runtime/features/feature_extractor.h"
 #include "woc/runtime/features/model_description.h"
 #include "woc/runtime/perception/pipeline.h"
+#include "woc/runtime/perception/size_filter.h"
+#include "woc/runtime/perception/tracker.h"
 
 namespace woc {
 
+// How BundleObstacleClassifier::Load builds the classifier and its feature extractor. The
+// features themselves (network, recipe, preprocessing, int8 ranges) always come from the bundle.
+struct BundleClassifierOptions {
+  // Where the bundle's model description and network files are looked up.
+  std::vector<std::filesystem::path> model_search_path = DefaultModelSearchPath();
+  int threads = 0;                        // The extractor's threads; 0 = all cores.
+  std::optional<InferenceEngine> engine;  // Unset: the model description's "engine".
+  int batch_size = 8;                     // Crops per forward pass; more go in further passes.
+  // Replaces the bundle's size table as the classifier's size prior (and, through
+  // MakeBundlePipeline, as the pipeline's size filter). Refused by Load unless it fits the
+  // bundle (CheckSizeTableForBundle). Unset: the bundle's own table.
+  std::optional<SizeTable> size_table;
+  ClassifierOptions classifier;  // E.g. the minimum Platt probability.
+
+  // Throws UsageError naming the option for threads < 0, batch_size < 1 or a bad classifier
+  // option.
+  void Check() const;
+};
+
+// Threads: not thread-safe, since Classify runs its own feature extractor; one per pipeline
+// (Pipeline, pipeline.h). Two cameras each get their own, e.g. Load twice, or construct each from
+// a copy of one loaded Classifier (read-only, thread-safe) and its own extractor.
 class BundleObstacleClassifier : public ObstacleClassifier {
  public:
   // Throws InputError naming each differing field when the extractor's features are not the
   // bundle's.
   BundleObstacleClassifier(Classifier classifier, std::unique_ptr<FeatureExtractor> extractor);
 
-  // Loads and verifies the bundle (Classifier::Load) and makes the extractor of its features
-  // with CreateFeatureExtractorFor from `model_search_path`; a bundle trained on int8 features
-  // gets the int8 network of its calibration.
-  // `threads` is the extractor's thread count (0 = all cores); `engine` its inference engine
-  // (unset = the model description's "engine"; HOG runs none). Fails as those do, e.g. with
-  // InputError when engine kOneDnn cannot run the bundle's network.
+  // Loads and verifies the bundle (LoadModelBundle), puts options.size_table in place of its
+  // size table when given, and makes the extractor of its features with
+  // CreateFeatureExtractorFor from options.model_search_path; a bundle trained on int8 features
+  // gets the int8 network of its calibration. HOG runs no engine, so options.engine changes
+  // nothing for it. Throws UsageError for bad options, InputError naming the class when
+  // options.size_table does not fit the bundle, and fails as CreateFeatureExtractorFor does,
+  // e.g. with InputError when engine kOneDnn cannot run the bundle's network.
   static std::shared_ptr<BundleObstacleClassifier> Load(
-      const std::filesystem::path& bundle_folder,
-      const std::vector<std::filesystem::path>& model_search_path,
-      ClassifierOptions options = {},
-      int threads = 0,
-      std::optional<InferenceEngine> engine = std::nullopt);
+      const std::filesystem::path& bundle_folder, const BundleClassifierOptions& options = {});
 
   const Classifier& classifier() const { return classifier_; }
   const FeatureExtractor& extractor() const { return *extractor_; }
@@ -50,8 +70,12 @@ class BundleObstacleClassifier : public ObstacleClassifier {
   std::string engine() const { return extractor_->engine(); }
   // Why "auto" left a CNN to OpenCV (FeatureExtractor::engine_note); "" otherwise.
   std::string engine_note() const { return extractor_->engine_note(); }
+  // What the scores Classify writes are, for the tracker's fusion: kProbability when the bundle
+  // has Platt sigmoids, else kDecisionValue (vote shares or decision values).
+  ScoreKind score_kind() const;
 
-  // All eligible ROIs go through the extractor as one batch. Scores: per class the Platt
+  // All eligible ROIs go to the extractor in one call (a forward pass per batch_size of them,
+  // BundleClassifierOptions). Scores: per class the Platt
   // probability when the bundle has sigmoids, else the one-vs-one vote share (one-vs-rest: the
   // winner's decision value for the winner, 0 for the others).
   ClassificationTimings Classify(const cv::Mat& rgb, std::vector<Obstacle>& obstacles) override;

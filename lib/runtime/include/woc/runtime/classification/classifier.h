@@ -57,9 +57,11 @@ class Classifier {
   const FeatureIdentity& feature_identity() const { return bundle_.feature; }
   const ClassifierOptions& options() const { return options_; }
 
-  // The classes an obstacle of this size may be: those whose size-table range contains it,
-  // plus every class the table has no range for (it has no size constraint).
-  std::vector<int> CandidateClasses(const ObjectSize& size) const;
+  // Indices (into class_names()) of the classes the size prior allows for an obstacle of this
+  // size: those whose size-table range contains it, plus every class the table has no range for
+  // (it has no size constraint). Not SizeTable::CandidateClasses, which names only the classes
+  // with a range.
+  std::vector<int> AllowedClassIndices(const ObjectSize& size) const;
 
   // Classifies a ready 1 x D CV_32F feature vector of the bundle's features. With `size`, only
   // the candidate classes may win and "unknown" comes back when none fits. Throws InputError

@@ -41,6 +41,8 @@
 
 namespace woc {
 
+// Threads: a loaded bundle is plain data without caches; once loaded it may be read by any number
+// of threads at once (e.g. by several cameras' classifiers), as long as none modifies it.
 struct ModelBundle {
   static constexpr int kFormatVersion = 1;                       // manifest.json's layout.
   static constexpr const char* kManifestFileName = "manifest.json";
@@ -88,6 +90,15 @@ ModelBundle ParseModelBundle(std::string_view manifest, std::string_view weights
 // Reads and verifies a bundle folder (ParseModelBundle). Throws IoError naming the file when
 // the folder or one of its files cannot be read.
 ModelBundle LoadModelBundle(const std::filesystem::path& folder);
+
+// Throws InputError, naming `table_source` (where `table` comes from) and the class, unless `table`
+// can replace `bundle`'s size table: each of its classes must be a class of the bundle (a range
+// for another class could never be chosen), and each class the bundle's own table gives a range
+// must keep one (the pipeline's size filter offers only classes with a range, so a class left
+// without one would reach the classifier only beside another class).
+void CheckSizeTableForBundle(const SizeTable& table,
+                             const ModelBundle& bundle,
+                             const std::string& table_source);
 
 // weights.bin's bytes for a classifier, and back. Decoding checks the magic, layout version and
 // exact length, naming `source` in errors; the class names come from the manifest.

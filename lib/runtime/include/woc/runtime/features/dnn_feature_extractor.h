@@ -42,13 +42,13 @@ struct DnnExtractorOptions {
   // Crops per forward pass (>= 1). When a requested recipe has flip_average, each pass also
   // runs the mirror images of its crops: twice the images.
   int batch_size = 8;
-  // Threads of a forward pass; 0 = all cores. With oneDNN the count is set for the calling
-  // thread only (OpenMP's per-thread setting), so extractors on different threads may differ.
-  // OpenCV's count is process-wide: with the OpenCV engine each pass sets it
-  // (cv::setNumThreads) when it differs, so extractors used at the same time in one process
-  // must agree. Two extractors on two threads with 1 thread each is the "one network per
-  // worker" set-up (OpenCV runs only one parallel loop at a time: a second concurrent one would
-  // run serially anyway).
+  // Threads of a forward pass on oneDNN; 0 = all cores. The count is this extractor's own: it
+  // is set for the calling thread only (OpenMP's per-thread setting), so extractors on
+  // different threads may differ. The OpenCV engine has no per-instance count: its passes run
+  // on OpenCV's process-wide pool as the process's owner set it (SetLibraryThreadCount in
+  // woc/runtime/base/threading.h, the command line's --threads), which no extractor changes
+  // (OpenCV also runs one parallel loop at a time: a pass that starts while another thread's
+  // loop runs, runs serially).
   int threads = 0;
   // Inference engine; unset = the description's "engine" (model_description.h). kAuto uses
   // oneDNN where it runs every needed layer and OpenCV otherwise, and says why once per process.
@@ -89,6 +89,9 @@ std::string CanonicalRecipe(const FeatureRecipe& recipe, const ModelVariant& var
 std::string CanonicalPreprocessing(const Preprocessing& preprocessing, const ModelVariant& variant,
                                    const FeatureRecipe& recipe);
 
+// Threads: as FeatureExtractor, one per thread; extractors made from the same ResolvedModel run
+// at once on different threads, each with its own network, thread count (options.threads) and
+// oneDNN scratchpad. No pass changes process-wide settings (OpenCV's thread count among them).
 class DnnFeatureExtractor : public FeatureExtractor {
  public:
   // Loads the network from the resolved files' content (the bytes that were hashed), plans it on
@@ -145,7 +148,7 @@ class DnnFeatureExtractor : public FeatureExtractor {
   const ResolvedModel& model() const { return model_; }
   double load_seconds() const { return load_seconds_; }         // Reading the net from memory.
   double check_seconds() const { return check_seconds_; }       // The checking forward pass.
-  int threads() const { return threads_; }                      // Effective thread count.
+  int threads() const { return threads_; }  // Effective count of `threads` (oneDNN passes).
 
  private:
   struct Network;  // Holds the cv::dnn::Net, so this header does not pull in opencv2/dnn.hpp.

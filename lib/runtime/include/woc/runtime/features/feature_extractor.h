@@ -41,6 +41,9 @@ std::string ToString(const FeatureIdentity& identity);
 // field that differs.
 std::string DescribeIdentityMismatch(const FeatureIdentity& expected, const FeatureIdentity& found);
 
+// Threads: an extractor is not thread-safe (buffers, plans and counters change on each pass);
+// use one per thread, e.g. one per pipeline. Extractors share no state, so several run at once
+// on different threads; their const accessors may be read from any thread.
 class FeatureExtractor {
  public:
   virtual ~FeatureExtractor() = default;

@@ -63,8 +63,4 @@ std::unique_ptr<FeatureExtractor> CreateFeatureExtractorFor(
     std::optional<InferenceEngine> engine = std::nullopt,
     std::optional<Int8Calibration> int8 = std::nullopt);
 
-// The search path the CLI uses: each --model-dir, then ./models.
-std::vector<std::filesystem::path> DefaultModelSearchPath(
-    const std::vector<std::filesystem::path>& model_dirs);
-
 }  // namespace woc

@@ -36,6 +36,8 @@ struct HogOptions {
 // signed=0 gamma=1 l2hys=0.2 color=bgr resize=stretch interpolation=linear".
 std::string CanonicalHogParameters(const HogOptions& options);
 
+// Threads: as FeatureExtractor, one per thread; HOG runs on the calling thread (and OpenCV's
+// process-wide pool for resizing).
 class HogFeatureExtractor : public FeatureExtractor {
  public:
   // Throws UsageError when options.Check() fails.

@@ -250,6 +250,19 @@ ModelDescription ParseModelDescription(std::string_view json_text, const std::st
 // Reads and parses a description file; IoError when it cannot be read.
 ModelDescription LoadModelDescription(const std::filesystem::path& path);
 
+// The model search path: each of `model_dirs` (the caller's folders, e.g. the command line's),
+// then each folder of the environment variable WOC_MODEL_PATH (separated by ':'), then "models"
+// (relative, so in the working directory at the time of the lookup), then ShippedModelFolder()
+// when there is one. Relative folders stay relative.
+std::vector<std::filesystem::path> DefaultModelSearchPath(
+    const std::vector<std::filesystem::path>& model_dirs = {});
+
+// The model descriptions this woc ships: the source tree's models/ folder when the library runs
+// from its build tree, else <prefix>/share/woc/models of the installation the library was loaded
+// from (found from the library file's own location, so a moved installation still finds its
+// descriptions). Empty when the library's location cannot be found.
+std::filesystem::path ShippedModelFolder();
+
 // The first "<name>.json" in `search_dirs`. Throws InputError for a name that is not a plain
 // name, IoError naming the folders searched (and the descriptions found there) when none has it.
 std::filesystem::path FindModelDescription(const std::string& name,

@@ -68,7 +68,11 @@ class OneDnnNetwork {
   // Runs a N x C x H x W CV_32F blob (N >= 1, C, H, W as planned) and returns one continuous
   // CV_32F blob per output, in OpenCV's shape with N as the first dimension. `threads` is the
   // OpenMP thread count of this call (0 = all cores); it is set for the calling thread only,
-  // never for the process. The first call with a new N plans that batch size. Not thread-safe.
+  // never for the process. The first call with a new N plans that batch size. Not thread-safe:
+  // one network per thread, but any thread (not only the one that created it), and networks
+  // run at once on different threads, since each owns its stream, buffers and scratchpad (no
+  // primitive uses oneDNN's per-thread one). A oneDNN failure throws InternalError naming the
+  // step and the batch size.
   std::vector<cv::Mat> Forward(const cv::Mat& blob, int threads);
 
   // Runs `blob` as Forward() does and widens calibration->input_ranges by the largest |value|

@@ -1,5 +1,5 @@
-// The floor: RANSAC plane fit for the teach-in, and the per-frame check that the camera has not
-// moved since.
+// The floor: RANSAC plane fits (the teach-in's and the per-frame refit's), and the per-frame check
+// that the plane used still matches what the camera sees.
 #pragma once
 
 #include <Eigen/Core>
@@ -43,6 +43,14 @@ struct PlaneFit {
 // the best plane's inlier share is below options.min_inlier_share (the message gives the share).
 PlaneFit FitPlane(const std::vector<Eigen::Vector3f>& points, const PlaneFitOptions& options);
 
+// How the camera sits on a plane of its own frame (normal towards the camera).
+struct PlaneAttitude {
+  double height_m = 0;   // The camera's height above the plane (its offset).
+  double pitch_deg = 0;  // The optical axis's angle above the plane (negative: looking down).
+  double roll_deg = 0;   // The normal's sideways lean from the image's up direction (-y).
+};
+PlaneAttitude AttitudeOf(const GroundPlane& plane);
+
 struct PlaneSearchOptions {
   PlaneFitOptions ransac;  // Threshold, iterations per plane, seed (min_inlier_share unused).
   int max_planes = 8;      // Planes taken out one after another, at most.
@@ -65,7 +73,7 @@ struct PlaneSearchOptions {
 std::vector<PlaneFit> FindPlanes(const std::vector<Eigen::Vector3f>& points,
                                  const PlaneSearchOptions& options);
 
-// Whether the taught-in floor still matches what the camera sees.
+// Whether the plane used in a frame matches what the camera sees.
 enum class PlaneStatus {
   kValid,         // Enough of the expected floor region lies on the plane.
   kMoved,         // Too few points of the floor region lie on the plane: the sensor has moved.
@@ -77,11 +85,28 @@ std::string_view ToString(PlaneStatus status);
 // Parses ToString's values; throws InputError listing the valid values.
 PlaneStatus PlaneStatusFromString(std::string_view text);
 
+// Which floor a frame used (FloorTracker, woc/runtime/perception/floor_tracking.h).
+enum class FloorSource {
+  kTaught,    // The teach-in's plane (calibration.json), unchanged.
+  kCarried,   // The taught plane carried into the frame by the camera's pose.
+  kRefitted,  // Refitted on the readings near the previous frame's plane.
+  kLost       // The plane used failed the check (PlaneStatus::kMoved): no floor to trust.
+};
+
+// "taught", "carried_by_pose", "refitted", "lost".
+std::string_view ToString(FloorSource source);
+// Parses ToString's values; throws InputError listing the valid values.
+FloorSource FloorSourceFromString(std::string_view text);
+
 struct PlaneCheckOptions {
-  double min_range_m = 0.5;      // Floor region: nearest forward distance (vehicle x).
-  double max_range_m = 3.0;      // Floor region: farthest forward distance.
-  double half_width_m = 1.0;     // Floor region: lateral extent either side (|vehicle y|).
-  double near_plane_m = 0.05;    // A reading within this distance of the plane is floor.
+  double min_range_m = 0.5;    // Floor region: nearest forward distance (vehicle x).
+  double max_range_m = 3.0;    // Floor region: farthest forward distance.
+  double half_width_m = 1.0;   // Floor region: lateral extent either side (|vehicle y|).
+  double near_plane_m = 0.05;  // A reading within this distance of the plane is floor.
+  // Floor-region readings higher than this above the plane are obstacles hiding the floor (people
+  // in front of the camera) and are left out of the count: a wrong plane still shows, as the
+  // floor seen below it, or just above it near the camera.
+  double obstacle_height_m = 0.3;
   double min_floor_share = 0.4;  // Share of floor-region readings on the plane below which the
                                  // sensor is taken to have moved (obstacles lower it too).
   int min_points = 200;          // Fewer valid readings in the region: kNoFloorInView.
@@ -93,9 +118,16 @@ struct PlaneCheckOptions {
 // The outcome of one frame's check.
 struct PlaneCheck {
   PlaneStatus status = PlaneStatus::kNoFloorInView;
-  size_t region_points = 0;  // Valid readings whose pixel should see the floor region.
+  size_t region_points = 0;  // Valid readings whose pixel should see the floor region, at most
+                             // obstacle_height_m above the plane.
   size_t floor_points = 0;   // Of those, readings within near_plane_m of the plane.
   double floor_share = 0;    // floor_points / region_points (0 when there are none).
+  // The floor the frame was segmented with (set by the Pipeline; JudgePlaneCheck leaves the
+  // defaults): where it came from, the plane in the camera frame, and the vehicle frame it
+  // defines (VehicleFromCameraForPlane). Lost when status is kMoved.
+  FloorSource floor = FloorSource::kTaught;
+  GroundPlane plane;
+  RigidTransform vehicle_from_camera;
 };
 
 // Turns the counts of a frame into a PlaneCheck (status by the options' thresholds).

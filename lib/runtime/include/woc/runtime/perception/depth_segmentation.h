@@ -23,6 +23,7 @@
 #include "woc/runtime/geometry/camera.h"
 #include "woc/runtime/geometry/footprint.h"
 #include "woc/runtime/geometry/ground_plane.h"
+#include "woc/runtime/geometry/roi.h"
 
 namespace woc {
 
@@ -31,7 +32,17 @@ struct SegmentationOptions {
   double max_range_m = 5.0;          // r_m: farther points (floor-plane distance) are dropped.
   double max_height_m = 3.0;         // Points above this height (ceiling, lights) are dropped.
   double voxel_size_m = 0.05;        // Edge of the voxel grid and of the floor-plane cells.
-  double cluster_radius_m = 0.5;     // r_c: cells closer than this join one cluster.
+  double cluster_radius_m = 0.5;     // r_c: cells closer than this join one cluster (0: none).
+  // Also join cells whose readings touch in the depth image with a depth step of at most
+  // max_depth_step_m * max(1, depth^2), where at least min_image_links pixel pairs and
+  // min_image_link_share of the pixels along a cell's edge at their depth join them (ImageLinker
+  // and LinkRule in depth_segmentation_phases.h). With cluster_radius_m 0 an object is what is
+  // one surface in the depth image, so a jump in depth (a person in front of a desk or a wall)
+  // parts two objects that touch on the floor: see SceneSegmentation.
+  bool link_image_neighbours = false;
+  double max_depth_step_m = 0.02;  // At 1 m; grows with the square of the depth.
+  int min_image_links = 3;
+  double min_image_link_share = 1.0;
   int min_cluster_points = 10;       // Clusters with fewer occupied voxels are dropped.
   int min_cell_readings = 5;         // Cells (voxel columns) with fewer readings are noise; an
                                      // object 5 m away gives ~25 per cell at pixel_stride 1.
@@ -41,6 +52,14 @@ struct SegmentationOptions {
   void Check() const;
 };
 
+// The paper's segmentation is SegmentationOptions{}: clusters by distance on the floor plane
+// (r_c = 0.5 m). In a real room that joins people with each other, with desks and with walls
+// (woc found 11 % of the people in the bonn-crowd recording with it). This is the segmentation
+// for such scenes: cells joined only where their readings are one surface in the depth image
+// (87 % there; use it with RoiOptions::from_depth_pixels). It also parts furniture into pieces
+// that the size filter may pass, so it is not yet the default.
+SegmentationOptions SceneSegmentation();
+
 // One obstacle found in the depth image.
 struct Cluster {
   Box3d box;                   // Extent of its depth points in the vehicle frame, metres.
@@ -48,6 +67,9 @@ struct Cluster {
   // readings (octagons bounded by x, y, x + y and x - y): a fraction of a cell larger than the
   // readings' own rectangle.
   Footprint footprint;
+  // Its readings' window in the depth image (widened by pixel_stride - 1 to the right and
+  // below, so that skipped pixels count) and their depth range: the pipeline's RGB window.
+  DepthWindow depth_window;
   size_t point_count = 0;      // Occupied voxels (points after subsampling).
   size_t raw_point_count = 0;  // Depth readings that fell into those voxels.
   double distance_m = 0;       // Nearest floor-plane distance of a reading to the vehicle origin.
@@ -72,8 +94,9 @@ struct SegmentationResult {
 };
 
 // Segments depth frames of one calibrated camera. Construction precomputes each pixel's ray in
-// the vehicle frame; Segment reuses its buffers, so keep one segmenter per camera. Not
-// thread-safe: use one per thread.
+// the calibration's vehicle frame, SetVehicleFrame turns them into another one (a floor that
+// moved); Segment reuses its buffers, so keep one segmenter per camera. Not thread-safe: use one
+// per thread.
 class DepthSegmenter {
  public:
   // Throws InputError when the calibration or the options are invalid.
@@ -85,6 +108,14 @@ class DepthSegmenter {
   DepthSegmenter& operator=(DepthSegmenter&&) noexcept;
 
   const SegmentationOptions& options() const;
+
+  // The vehicle frame the next Segment uses: the calibration's until SetVehicleFrame.
+  const RigidTransform& vehicle_from_camera() const;
+  // Segment (and ObstaclePoints) from now on in this vehicle frame (its z = 0 the floor), with
+  // the plane check's floor region in it. Recomputes every pixel's ray (about as long as a
+  // Segment) unless the frame is within 1e-5 (metres, rotation entries) of the current one.
+  // Throws InputError when the transform is not a rotation and translation (RigidTransform::Check).
+  void SetVehicleFrame(const RigidTransform& vehicle_from_camera);
 
   // Clusters of a depth frame: CV_16UC1 of the calibration's depth size, 0 = no reading, value /
   // depth_scale_per_m = depth in metres. Throws InputError naming the expected type or size.

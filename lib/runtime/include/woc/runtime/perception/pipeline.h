@@ -25,6 +25,7 @@
 #include "woc/runtime/geometry/ground_plane.h"
 #include "woc/runtime/geometry/roi.h"
 #include "woc/runtime/perception/depth_segmentation.h"
+#include "woc/runtime/perception/floor_tracking.h"
 #include "woc/runtime/perception/obstacle.h"
 #include "woc/runtime/perception/size_filter.h"
 #include "woc/runtime/perception/tracker.h"
@@ -44,13 +45,16 @@ struct ClassificationTimings {
 class ObstacleClassifier {
  public:
   virtual ~ObstacleClassifier() = default;
-  // `rgb` is the frame's 8-bit BGR image; ROIs refer to it. Not called concurrently.
+  // `rgb` is the frame's 8-bit BGR image; ROIs refer to it. Not called concurrently: a pipeline
+  // calls it from its own thread, so an implementation need not be thread-safe, but one
+  // instance must not be given to two pipelines that run at the same time.
   virtual ClassificationTimings Classify(const cv::Mat& rgb, std::vector<Obstacle>& obstacles) = 0;
 };
 
 struct PipelineOptions {
   SegmentationOptions segmentation;                // Floor removal, range, voxels, clustering.
   PlaneCheckOptions plane_check;                   // Per-frame check that the floor is valid.
+  FloorTrackingOptions floor;                      // The floor of each frame (refit, bounds).
   RoiOptions roi;                                  // Projection of boxes into the RGB image.
   SizeTable size_table = SizeTable::PaperTable();  // Table 1 of the paper, or the user's.
   std::optional<TrackerOptions> tracking;          // Tracking on with these options; off unset.
@@ -73,7 +77,8 @@ struct FrameTimings {
 
 struct FrameResult {
   std::vector<Obstacle> obstacles;  // Nearest first.
-  PlaneCheck plane_check;           // status != kValid: warn that the sensor may have moved.
+  // The floor the frame used and its check; floor == kLost: warn that the sensor may have moved.
+  PlaneCheck plane_check;
   SegmentationStats segmentation;
   FrameTimings timings;
   // Obstacles given to the classifier in this frame (the CNN crops): without tracking every
@@ -82,8 +87,16 @@ struct FrameResult {
   size_t classified_obstacles = 0;
   std::vector<Track> tracks;        // With tracking: the tracks after this frame, in id order.
   std::vector<Track> ended_tracks;  // With tracking: the tracks this frame ended.
+  // The truck's pose the frame had: given to Process, or computed by ProcessWithCameraPose in
+  // the floor world (floor_tracking.h); unset without one.
+  std::optional<RigidTransform> world_from_vehicle;
 };
 
+// Threads: a Pipeline is not thread-safe (its segmenter, floor, tracker and classifier keep
+// per-frame state): run one pipeline per camera, each on its own thread, and call its methods
+// from that thread only. Pipelines on different threads share nothing unless given the same
+// classifier: give each its own ObstacleClassifier (e.g. a BundleObstacleClassifier with its own
+// extractor); what they may share is a loaded bundle's Classifier, which is read-only.
 class Pipeline {
  public:
   // Throws InputError when the calibration or options are invalid.
@@ -92,7 +105,9 @@ class Pipeline {
   Pipeline(Pipeline&&) noexcept;
   Pipeline& operator=(Pipeline&&) noexcept;
 
-  // Plugs in (or with nullptr removes) the classification step.
+  // Plugs in (or with nullptr removes) the classification step. The options stay as they are:
+  // for a model bundle use MakeBundlePipeline (classification/bundle_pipeline.h), which also
+  // gives the pipeline the bundle's size table and, with tracking, the kind of its scores.
   void SetClassifier(std::shared_ptr<ObstacleClassifier> classifier);
   bool has_classifier() const;
 
@@ -100,9 +115,11 @@ class Pipeline {
   const PipelineOptions& options() const;
 
   // One frame: `rgb` 8-bit BGR (CV_8UC3) of the calibration's RGB size, `depth` CV_16UC1 of its
-  // depth size. Throws InputError naming the frame and what was expected otherwise. Logs a
-  // warning when the plane check fails. With tracking, the frame's time is the previous frame's
-  // plus options().frame_interval_s (0 for the first frame), without a pose.
+  // depth size. Throws InputError naming the frame and what was expected otherwise. Without a
+  // camera pose the floor is refitted from the previous frame's (FloorTracker::Refit; the taught
+  // one with options().floor.refit off). Logs a warning when the floor is lost (the plane check
+  // finds the plane used is not the floor). With tracking, the frame's time is the previous
+  // frame's plus options().frame_interval_s (0 for the first frame), without a pose.
   FrameResult Process(const cv::Mat& rgb, const cv::Mat& depth);
   // The same at time `time_s` (seconds, increasing from frame to frame) with the truck's pose
   // (nullptr without poses; give one in every frame or in none), as Tracker::Update takes them
@@ -111,11 +128,26 @@ class Pipeline {
                       const cv::Mat& depth,
                       double time_s,
                       const RigidTransform* world_from_vehicle = nullptr);
+  // The same with the depth camera's pose instead of the truck's (world_from_camera, as
+  // groundtruth.txt gives it; give one in every frame): the taught floor is carried into the
+  // frame (FloorTracker::Carry, anchored by the first frame after construction or
+  // ResetTracking) and the tracker gets the truck's pose from this frame's vehicle frame, in the
+  // floor world, whose z is the floor's normal whatever the pose world's axes are.
+  FrameResult ProcessWithCameraPose(const cv::Mat& rgb,
+                                    const cv::Mat& depth,
+                                    double time_s,
+                                    const RigidTransform& world_from_camera);
 
-  // With tracking: forgets every track (a new recording starts); ids start again at 1.
+  // With tracking: forgets every track (a new recording starts); ids start again at 1. Also
+  // forgets the floor's anchor and its previous plane.
   void ResetTracking();
 
  private:
+  FrameResult ProcessFrame(const cv::Mat& rgb,
+                           const cv::Mat& depth,
+                           double time_s,
+                           const RigidTransform* world_from_vehicle,
+                           const RigidTransform* world_from_camera);
   // Tracking, the classification of the obstacles it picks and their fused classes.
   void ClassifyTracked(const cv::Mat& rgb,
                        double time_s,
@@ -125,6 +157,7 @@ class Pipeline {
   Calibration calibration_;
   PipelineOptions options_;
   DepthSegmenter segmenter_;
+  FloorTracker floor_;
   std::shared_ptr<ObstacleClassifier> classifier_;
   std::optional<Tracker> tracker_;
   std::optional<double> last_time_s_;

@@ -38,7 +38,8 @@ class SizeTable {
   // The range of `class_name`, or nullptr when the table has none.
   const SizeRange* Find(const std::string& class_name) const;
 
-  // Classes, in table order, whose range contains the size.
+  // Names of the classes, in table order, whose range contains the size: only classes with a
+  // range (Classifier::AllowedClassIndices also allows the classes without one).
   std::vector<std::string> CandidateClasses(double width_m, double height_m) const;
 
   // {"forklift": {"width_m": [1.0, 4.0], "height_m": [1.0, 3.0]}, ...}. A JSON object has no

@@ -115,7 +115,8 @@ struct TrackerOptions {
   int confirm_hits = 3;  // Frames in a row with a detection until a track is confirmed.
   int max_misses = 5;    // Frames in a row a confirmed track may miss before it ends.
   // Class belief.
-  ScoreKind score_kind = ScoreKind::kProbability;  // What the classifier's scores are.
+  ScoreKind score_kind = ScoreKind::kProbability;  // What the classifier's scores are
+                                                   // (MakeBundlePipeline sets the bundle's).
   double score_temperature = 0.25;                 // kDecisionValue: softmax(score / temperature).
   double min_probability = 0.02;  // Each class probability is raised to at least this.
   double max_evidence = 8;        // Clamp of a class's log evidence behind the leader (nats).
@@ -183,6 +184,8 @@ struct Track {
 // (null when not approaching), "closest_distance_m"}.
 nlohmann::json TrackToJson(const Track& track);
 
+// Threads: not thread-safe (the tracks are its state); one tracker per camera, used from one
+// thread at a time. Trackers share nothing, so several may run at once on different threads.
 class Tracker {
  public:
   // Throws InputError naming the option when the options fail Check().

@@ -1,14 +1,18 @@
 // Contact sheets for reviewing a built dataset by eye (`woc dataset review`): one HTML page per
-// class with a thumbnail per image, its id, split, source and crop box, and a link to the full
-// image. Where the source image is still at hand (the download cache, the local file or tar
-// member, verified by its SHA-256) the thumbnail shows the whole source with the crop drawn in.
-// Each page says how to reject an image: the exact line to add to the rejects file, which the
-// next `woc dataset fetch --rejects FILE` applies. Pages are plain HTML with a few lines of
-// JavaScript (ticking images collects their lines) and load nothing from the network.
+// class with a thumbnail of each image linking to the full image, a reject box, and its id,
+// split, source and crop box under a disclosure. Where the source image is still at hand (the
+// download cache, the local file or tar member, verified by its SHA-256) a small copy of it is
+// written once per photo, and hovering over a crop (or its "in source" button, or the key s)
+// shows the crop's box drawn on it. Each page says how to reject an image: the exact line to
+// add to the rejects file, which the next `woc dataset fetch --rejects FILE` applies. Ticking
+// images collects their lines in a text box; the ticks are kept in the browser's localStorage
+// (per dataset and class), so a reload keeps them. Keys: j / right arrow next, k / left arrow
+// previous, x reject, s source. The pages are self-contained (html_page.h): no network.
 //
-//   OUT/index.html         the classes with their counts per split
-//   OUT/CLASS.html         the contact sheet of a class
-//   OUT/thumbs/CLASS/ID.jpg
+//   OUT/index.html              the classes with their counts per split
+//   OUT/CLASS.html              the contact sheet of a class
+//   OUT/thumbs/CLASS/ID.jpg     the image, shrunk to thumbnail_px
+//   OUT/thumbs/sources/SHA.jpg  a source photo, shrunk to source_px
 #pragma once
 
 #include <filesystem>
@@ -24,10 +28,11 @@ struct ReviewOptions {
   std::filesystem::path out_dir;    // Where the pages go; "" = DATASET/review.
   std::filesystem::path cache_dir;  // Download cache; "" = the one in DATASET/summary.json.
   std::string rejects_file;         // Named on the pages; "" = the build's, else "rejects.txt".
-  int thumbnail_px = 200;           // Longer side of a thumbnail, pixels.
+  int thumbnail_px = 256;           // Longer side of a thumbnail (the image itself), pixels.
+  int source_px = 480;              // Longer side of a source photo's copy, pixels.
   bool force = false;               // Write beside files woc did not write in out_dir (kept).
 
-  // Throws UsageError for a thumbnail size outside 16..2048.
+  // Throws UsageError for a thumbnail size outside 16..2048 or a source size outside 16..4096.
   void Check() const;
 };
 

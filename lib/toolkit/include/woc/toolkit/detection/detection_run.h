@@ -2,7 +2,10 @@
 // the recording has labels.json, detection recall and precision against the labels.
 //
 // Output folder:
-//   frames/<stem>.json      obstacles of each frame (ObstacleToJson) and its plane check
+//   frames/<stem>.json      obstacles of each frame (ObstacleToJson) and its plane check: the
+//                           floor used ("floor": taught, carried_by_pose, refitted or lost;
+//                           "plane": normal, offset_m, height_m, pitch_deg, roll_deg in the
+//                           camera frame) and how the readings agreed with it
 //   annotated/<stem>.png    the RGB image with each ROI, its candidate classes and distance
 //   crops/<class>/<stem>_<k>.png  ROI crops; <class> is the matched label's class with labels,
 //                           else "unlabelled"
@@ -10,16 +13,18 @@
 //                           "validation" (id, class, split, path, sha256, frame, distance_m), so
 //                           `woc features OUT/crops` + `woc eval --split validation` give Table 3
 //   summary.json            DetectionSummary::ToJson
+//   report.html, report-thumbs/frames/  the run as a page to look at (detection_html.h)
 //   tracks.json             with tracking: {"frames": frames tracked, "tracks": [each track's
 //                           life (TrackLife::ToJson), in id order]}
 //
 // Tracking (DetectionOptions::pipeline.tracking set, `woc detect --track`): each frame goes to
 // the pipeline at its RGB timestamp with the truck's pose when the recording has poses
-// (recording.h; otherwise, or with use_poses off, the tracks live in the vehicle frame and the
-// summary says why). The frame JSON then adds "tracks" and "ended_tracks" (TrackToJson), the
+// (recording.h; the pipeline places the truck in the floor world from each frame's carried
+// floor; otherwise, or with use_poses off, the tracks live in the vehicle frame and the summary
+// says why). The frame JSON then adds "tracks" and "ended_tracks" (TrackToJson), the
 // obstacles their "track_id", and the annotated image each track's id, class and a velocity
-// arrow (where it will be in 1 s). With a BundleObstacleClassifier the tracker's score kind is
-// set from the bundle: probabilities when it has Platt sigmoids, decision values otherwise.
+// arrow (where it will be in 1 s). With a classifier the pipeline is MakeBundlePipeline's: the
+// size table and the tracker's score kind are the bundle's, as on the truck.
 // Against labels the summary adds the tracking metrics of tracking_metrics.h; the per-frame
 // matching is MatchDetections between the labels and the obstacles of confirmed tracks.
 // <stem> is the RGB image's file name without extension, made UTF-8 by Utf8ForJson (a byte that
@@ -38,6 +43,7 @@
 #include <string>
 #include <vector>
 
+#include "woc/runtime/classification/bundle_obstacle_classifier.h"
 #include "woc/runtime/perception/pipeline.h"
 #include "woc/toolkit/detection/recording.h"
 #include "woc/toolkit/detection/tracking_metrics.h"
@@ -50,12 +56,13 @@ namespace woc {
 constexpr const char* kValidationSplit = "validation";
 
 struct DetectionOptions {
-  PipelineOptions pipeline;     // Segmentation, plane check, ROIs and size table.
+  PipelineOptions pipeline;     // Segmentation, plane check, ROIs, size table (without a
+                                // classifier; with one the bundle's) and tracking.
   double match_iou = 0.5;       // Smallest ROI IoU at which a detection matches a label.
   bool write_annotated = true;  // Write annotated/<stem>.png.
   bool write_crops = true;      // Write crops/<class>/<stem>_<k>.png.
   int max_frames = 0;           // Process at most this many frames; 0 = all.
-  bool use_poses = true;        // With tracking: track in the world frame when there are poses.
+  bool use_poses = true;        // With poses: carry the floor by them and track in the world.
   bool force = false;           // Write beside files woc did not write in the output folder (kept).
 
   // Throws InputError naming the option when a value is out of range.
@@ -161,9 +168,11 @@ struct DetectionSummary {
   size_t obstacles = 0;
   size_t obstacles_with_candidates = 0;
   size_t crops = 0;
-  std::vector<size_t> plane_warning_frames;  // Frames whose plane check was not valid.
-  FrameTimings mean_timings;                 // Per stage, averaged over the processed frames.
-  double p95_total_ms = 0;  // 95th percentile of the frames' total time (nearest rank).
+  std::vector<size_t> plane_warning_frames;  // Frames whose floor was lost (the warnings).
+  // Frames per floor used (ToString(FloorSource): taught, carried_by_pose, refitted, lost).
+  std::map<std::string, size_t> floor_frames;
+  FrameTimings mean_timings;  // Per stage, averaged over the processed frames.
+  double p95_total_ms = 0;    // 95th percentile of the frames' total time (nearest rank).
   // With a BundleObstacleClassifier: its features (ToString(FeatureIdentity)), the inference
   // engine that computed them ("opencv" or "onednn"; "" for HOG) and, when the engine was left
   // to "auto" and OpenCV runs a network oneDNN cannot, why. All "" without a classifier.
@@ -212,7 +221,8 @@ std::vector<DetectionMatch> MatchDetections(const std::vector<LabelledObject>& l
                                             const Calibration& calibration,
                                             double min_iou);
 
-// Runs the pipeline (with `classifier` when given) over the recording and writes the output
+// Runs the pipeline (with `classifier` when given, wired by MakeBundlePipeline, so
+// options.pipeline.size_table stays at its default) over the recording and writes the output
 // folder described above; summary.json last. A frame that fails is counted with its reason and
 // skipped. Throws for a bad recording or options, IoError when the output cannot be written, and
 // CancelledError (finished frames kept) when cancelled. The output folder follows
@@ -222,7 +232,7 @@ std::vector<DetectionMatch> MatchDetections(const std::vector<LabelledObject>& l
 DetectionSummary RunDetection(const Recording& recording,
                               OutputFolder& out,
                               const DetectionOptions& options,
-                              std::shared_ptr<ObstacleClassifier> classifier = nullptr,
+                              std::shared_ptr<BundleObstacleClassifier> classifier = nullptr,
                               ProgressReporter* progress = nullptr,
                               const CancellationToken* cancel = nullptr);
 
@@ -236,7 +246,7 @@ OutputFolderOptions DetectionFolderOptions(const std::filesystem::path& recordin
 DetectionSummary RunDetection(const Recording& recording,
                               const std::filesystem::path& out_dir,
                               const DetectionOptions& options,
-                              std::shared_ptr<ObstacleClassifier> classifier = nullptr,
+                              std::shared_ptr<BundleObstacleClassifier> classifier = nullptr,
                               ProgressReporter* progress = nullptr,
                               const CancellationToken* cancel = nullptr);
 

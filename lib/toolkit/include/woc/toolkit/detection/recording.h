@@ -25,14 +25,16 @@
 // (camera frame of camera.h: x right, y down, z along the optical axis) in a world frame,
 // world_from_camera, translation in metres and rotation as a unit quaternion (qw last). The
 // camera's pose and not the vehicle's because that is what TUM recordings and visual odometry
-// give, and because a point's world position then does not depend on calibration.json: the
-// truck's pose is world_from_vehicle = world_from_camera * inverse(vehicle_from_camera) with
-// calibration.json's extrinsics. Tracking needs the world's x-y plane to be the floor (z up).
+// give, and because a point's world position then does not depend on calibration.json. The
+// world's axes may be any: `woc detect` carries the taught floor into each frame with these
+// poses and places the truck in the floor world (woc/runtime/perception/floor_tracking.h: the
+// pose world turned so that the floor seen in frame 0 is its x-y plane, z up), from each
+// frame's own vehicle frame. world_from_vehicle(i) is the truck's pose for a camera fixed on it:
+// world_from_camera * inverse(calibration.json's vehicle_from_camera), in that floor world.
 // Each frame takes the pose nearest in time to its RGB timestamp. The poses are used only when
-// every frame has one within max_time_difference_s and each truck pose's up axis is within
-// kMaxPoseTiltDeg of the world's z axis; otherwise Open keeps the recording without poses and
-// pose_note() says which frame or line failed (a trajectory with gaps or in a world that is
-// not floor-aligned must not stop detection, and tracking then runs in the vehicle frame). A
+// every frame has one within max_time_difference_s; otherwise Open keeps the recording without
+// poses and pose_note() says which frame or line failed (a trajectory with gaps must not stop
+// detection: the floor is then refitted per frame and tracking runs in the vehicle frame). A
 // malformed line is an InputError naming the file and line.
 #pragma once
 
@@ -50,10 +52,6 @@
 #include "woc/toolkit/support/image_check.h"
 
 namespace woc {
-
-// The most a truck pose's up axis may lean from the world's z axis for the poses to be used:
-// the tracker refuses more (tracker.h), since its world frame must be floor-aligned.
-inline constexpr double kMaxPoseTiltDeg = 15;
 
 // The largest rgb.txt, depth.txt, associations.txt, labels.json or groundtruth.txt Open reads
 // (InputError naming the file, from its size and before reading): an hour of 100 Hz poses is
@@ -124,8 +122,9 @@ class Recording {
   }
 
   // groundtruth.txt gave every frame a usable pose (see the top of this file).
-  bool has_poses() const { return !world_from_vehicle_.empty(); }
-  // Frame i's truck pose (world_from_vehicle, z up); nullptr when has_poses() is false.
+  bool has_poses() const { return !world_from_camera_.empty(); }
+  // Frame i's truck pose for a camera fixed on the truck (world_from_vehicle in the floor world,
+  // z up); nullptr when has_poses() is false or calibration.json has no vehicle frame yet.
   const RigidTransform* world_from_vehicle(size_t i) const;
   // Frame i's pose as groundtruth.txt gives it; nullptr when has_poses() is false.
   const RigidTransform* world_from_camera(size_t i) const;

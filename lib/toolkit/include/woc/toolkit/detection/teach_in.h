@@ -85,7 +85,8 @@ struct TeachInSummary {
 };
 
 // Reads the recording, finds the floor among the planes of the chosen frames' readings (pooled
-// in the camera frame: the camera should not move much over them), and rewrites its
+// in the camera frame: the camera should not move much over them; `woc detect` carries the
+// plane by the poses from the recording's first frame), and rewrites its
 // calibration.json atomically with ground_plane and vehicle_from_camera set (the other values
 // kept; keys woc does not know are dropped). A vehicle_from_camera already there is replaced by
 // the one the floor defines, as it always was: the floor is measured, the old frame was a guess.

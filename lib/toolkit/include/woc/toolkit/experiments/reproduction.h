@@ -15,6 +15,7 @@
 //   clutter.md
 //   reproduction.json         ReproductionSummary::ToJson: every figure the tables show
 //   <run>/test/, validation/  the full evaluation reports (report.h) of each run
+//   report.html, report-thumbs/  Tables 2 and 3 as a page with their crops (html_report.h)
 // and under work_dir the feature caches, trained models and detections, which a rerun reuses
 // (feature caches are incremental; models are retrained, deterministically).
 //
