@@ -309,5 +309,23 @@ TEST(LabelClustersTest, ImageLinksJoinCellsOnlyWithEnoughLinksAndNeverThroughNoi
   EXPECT_EQ(LabelClusters(grid, 0, LinkRule{3}).cluster_count, 2);
 }
 
+TEST(LabelClustersTest, CountsTheLinksOfACellWithManyNeighbours) {
+  // One cell linked to twelve others: more pairs than a cell keeps slots for, so some are
+  // counted apart; each must still need its own three links.
+  SegmentationOptions options = SmallGrid();
+  options.max_range_m = 2.0;
+  CellGrid grid(options);
+  const uint32_t hub = grid.Add(0.05f, 0.05f, 1.0f, 0, 0, 1.0f);
+  for (int i = 0; i < 12; ++i) {
+    const uint32_t other = grid.Add(-1.75f + 0.3f * static_cast<float>(i), 1.25f, 1.0f, 0, 0, 1.0f);
+    const int links = i == 11 ? 2 : 3;  // The last one is short of the rule.
+    for (int k = 0; k < links; ++k) grid.image_links.emplace_back(other, hub);
+  }
+  const CellLabels labels = LabelClusters(grid, 0, LinkRule{3});
+  EXPECT_EQ(labels.cluster_count, 2);
+  for (int i = 1; i <= 11; ++i) EXPECT_EQ(labels.of_cell[static_cast<size_t>(i)], 0) << i;
+  EXPECT_EQ(labels.of_cell[12], 1);
+}
+
 }  // namespace
 }  // namespace woc::segmentation

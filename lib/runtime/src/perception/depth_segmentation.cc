@@ -164,6 +164,58 @@ void JoinNearCells(const CellGrid& grid, double radius_m, CellSets& sets) {
   }
 }
 
+// The number of image links of each pair of occupied cells (by position in grid.occupied),
+// counted with the pair's first cell in a few slots: a cell touches few others in the image.
+// Pairs that find every slot of their first cell taken go to `spill`, counted by sorting.
+struct LinkCounts {
+  static constexpr uint8_t kSlots = 8;
+  struct Slot {
+    uint32_t other = 0;
+    uint32_t count = 0;
+  };
+
+  explicit LinkCounts(size_t cells) : slots(cells * kSlots), used(cells, 0) {}
+
+  void Add(uint32_t a, uint32_t b) {
+    if (a > b) std::swap(a, b);
+    Slot* first = &slots[static_cast<size_t>(a) * kSlots];
+    uint8_t& count = used[a];
+    for (uint8_t k = 0; k < count; ++k) {
+      if (first[k].other == b) {
+        ++first[k].count;
+        return;
+      }
+    }
+    if (count < kSlots) {
+      first[count++] = Slot{b, 1};
+    } else {
+      spill.emplace_back(a, b);
+    }
+  }
+
+  // Calls visit(a, b, links) once per pair.
+  template <class Visit>
+  void ForEach(Visit&& visit) {
+    for (size_t a = 0; a < used.size(); ++a) {
+      for (uint8_t k = 0; k < used[a]; ++k) {
+        const Slot& slot = slots[a * kSlots + k];
+        visit(static_cast<uint32_t>(a), slot.other, static_cast<size_t>(slot.count));
+      }
+    }
+    std::sort(spill.begin(), spill.end());
+    for (size_t i = 0; i < spill.size();) {
+      size_t j = i;
+      while (j < spill.size() && spill[j] == spill[i]) ++j;
+      visit(spill[i].first, spill[i].second, j - i);
+      i = j;
+    }
+  }
+
+  std::vector<Slot> slots;
+  std::vector<uint8_t> used;
+  std::vector<std::pair<uint32_t, uint32_t>> spill;
+};
+
 // Joins two cells that survived DropNoiseCells when enough image links join them (LinkRule):
 // one surface seen across a cell boundary gives a link per pixel along it, a hand that brushes a
 // desk or the stray readings at a depth edge only a few.
@@ -173,22 +225,17 @@ void JoinLinkedCells(const CellGrid& grid, const LinkRule& rule, CellSets& sets)
   for (size_t i = 0; i < grid.occupied.size(); ++i) {
     position[grid.occupied[i]] = static_cast<int32_t>(i);
   }
-  // Count each pair's links: ordered pairs, sorted.
-  std::vector<std::pair<uint32_t, uint32_t>> links = grid.image_links;
-  for (auto& link : links) {
-    if (link.first > link.second) std::swap(link.first, link.second);
-  }
-  std::sort(links.begin(), links.end());
-  for (size_t i = 0; i < links.size();) {
-    size_t j = i;
-    while (j < links.size() && links[j] == links[i]) ++j;
-    const auto [a, b] = links[i];
-    if (position[a] >= 0 && position[b] >= 0 &&
-        static_cast<double>(j - i) >= rule.Needed(grid.cells[a], grid.cells[b])) {
-      sets.Join(static_cast<uint32_t>(position[a]), static_cast<uint32_t>(position[b]));
+  LinkCounts counts(grid.occupied.size());
+  for (const auto& [a, b] : grid.image_links) {
+    if (position[a] >= 0 && position[b] >= 0) {
+      counts.Add(static_cast<uint32_t>(position[a]), static_cast<uint32_t>(position[b]));
     }
-    i = j;
   }
+  counts.ForEach([&](uint32_t a, uint32_t b, size_t links) {
+    const Cell& first = grid.cells[grid.occupied[a]];
+    const Cell& second = grid.cells[grid.occupied[b]];
+    if (static_cast<double>(links) >= rule.Needed(first, second)) sets.Join(a, b);
+  });
 }
 
 }  // namespace
