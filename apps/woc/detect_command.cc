@@ -121,8 +121,11 @@ class DetectCommand : public Command {
   // a --cluster-radius given on the command line stays.
   void UseSceneSegmentation() {
     SegmentationOptions& s = options_.pipeline.segmentation;
+    const SegmentationOptions scene = SceneSegmentation();
     s.link_image_neighbours = true;
-    if (cluster_radius_->count() == 0) s.cluster_radius_m = SceneSegmentation().cluster_radius_m;
+    s.fragment_voxels = scene.fragment_voxels;
+    s.fragment_radius_m = scene.fragment_radius_m;
+    if (cluster_radius_->count() == 0) s.cluster_radius_m = scene.cluster_radius_m;
     options_.pipeline.roi.from_depth_pixels = true;
   }
 

@@ -327,5 +327,35 @@ TEST(LabelClustersTest, CountsTheLinksOfACellWithManyNeighbours) {
   EXPECT_EQ(labels.of_cell[12], 1);
 }
 
+TEST(LabelClustersTest, AFragmentJoinsItsNearestLargerClusterAndNeverBridgesTwo) {
+  CellGrid grid(SmallGrid());
+  // Two clusters of two cells each (joined by image links), 50 voxels per cell, and a one-voxel
+  // fragment between them, 0.3 m from the left one and 0.4 m from the right one.
+  const auto tall_cell = [&](float x) {
+    uint32_t cell = 0;
+    for (int bin = 0; bin < 50; ++bin) {
+      cell = grid.Add(x, 0.05f, 0.05f + 0.1f * static_cast<float>(bin), 0, 0, 1.0f);
+    }
+    return cell;
+  };
+  const uint32_t a0 = tall_cell(-0.45f), a1 = tall_cell(-0.35f);
+  const uint32_t b0 = tall_cell(0.35f), b1 = tall_cell(0.45f);
+  grid.Add(-0.05f, 0.05f, 1.0f, 0, 0, 1.0f);
+  for (int k = 0; k < 3; ++k) {
+    grid.image_links.emplace_back(a0, a1);
+    grid.image_links.emplace_back(b0, b1);
+  }
+  LinkRule rule{3};
+  EXPECT_EQ(LabelClusters(grid, 0, rule).cluster_count, 3) << "no fragment rule";
+  rule.fragment_voxels = 60;
+  rule.fragment_radius_m = 0.45;  // Both clusters are in reach: only the nearer takes it.
+  const CellLabels labels = LabelClusters(grid, 0, rule);
+  ASSERT_EQ(labels.cluster_count, 2);
+  EXPECT_EQ(labels.of_cell[4], labels.of_cell[0]);
+  EXPECT_NE(labels.of_cell[4], labels.of_cell[2]);
+  rule.fragment_radius_m = 0.25;  // Out of reach of both.
+  EXPECT_EQ(LabelClusters(grid, 0, rule).cluster_count, 3);
+}
+
 }  // namespace
 }  // namespace woc::segmentation

@@ -164,6 +164,43 @@ void JoinNearCells(const CellGrid& grid, double radius_m, CellSets& sets) {
   }
 }
 
+// Joins each set of fewer than min_voxels voxels (a fragment: an arm in front of a body, the far
+// side of a box) to the one larger set with a cell nearest to one of its cells within radius_m,
+// so that a fragment never bridges two objects.
+void JoinFragments(const CellGrid& grid, double radius_m, size_t min_voxels, CellSets& sets) {
+  const size_t cell_count = grid.occupied.size();
+  std::vector<size_t> voxels(cell_count, 0);
+  for (size_t i = 0; i < cell_count; ++i) {
+    voxels[sets.Root(static_cast<uint32_t>(i))] += grid.Voxels(grid.occupied[i]);
+  }
+  CellCentres centres;
+  centres.xy.resize(2 * cell_count);
+  for (size_t i = 0; i < cell_count; ++i) {
+    centres.xy[2 * i] = grid.CentreX(grid.occupied[i]);
+    centres.xy[2 * i + 1] = grid.CentreY(grid.occupied[i]);
+  }
+  CellTree tree(2, centres, nanoflann::KDTreeSingleIndexAdaptorParams(16));
+  const float radius2 = static_cast<float>(radius_m * radius_m);
+  const nanoflann::SearchParams search(32, 0, true);
+  std::vector<std::pair<uint32_t, float>> neighbours;
+  // Per fragment root: the nearest large root and its squared distance.
+  std::vector<std::pair<uint32_t, float>> best(cell_count, {0, radius2 * 2 + 1});
+  for (size_t i = 0; i < cell_count; ++i) {
+    const uint32_t root = sets.Root(static_cast<uint32_t>(i));
+    if (voxels[root] >= min_voxels) continue;
+    tree.radiusSearch(&centres.xy[2 * i], radius2, neighbours, search);
+    for (const auto& [neighbour, distance2] : neighbours) {
+      const uint32_t other = sets.Root(neighbour);
+      if (voxels[other] < min_voxels) continue;
+      if (distance2 < best[root].second) best[root] = {other, distance2};
+      break;  // Sorted: the first large one is the nearest.
+    }
+  }
+  for (size_t root = 0; root < cell_count; ++root) {
+    if (best[root].second <= radius2) sets.Join(static_cast<uint32_t>(root), best[root].first);
+  }
+}
+
 // The number of image links of each pair of occupied cells (by position in grid.occupied),
 // counted with the pair's first cell in a few slots: a cell touches few others in the image.
 // Pairs that find every slot of their first cell taken go to `spill`, counted by sorting.
@@ -253,6 +290,9 @@ CellLabels LabelClusters(const CellGrid& grid, double cluster_radius_m, const Li
   CellSets sets(cell_count);
   if (cluster_radius_m > 0) JoinNearCells(grid, cluster_radius_m, sets);
   JoinLinkedCells(grid, rule, sets);
+  if (rule.fragment_voxels > 0) {
+    JoinFragments(grid, rule.fragment_radius_m, rule.fragment_voxels, sets);
+  }
   // A root is its set's first cell (Join keeps the smaller position), so labelling in order of
   // position numbers the clusters in the order of their first cells.
   for (size_t i = 0; i < cell_count; ++i) {
@@ -410,6 +450,12 @@ void SegmentationOptions::Check() const {
                 "a radius > 0 m (0 joins cells only with link_image_neighbours)",
                 cluster_radius_m);
   RequireOption(min_image_links >= 1, "min_image_links", "at least 1", min_image_links);
+  RequireOption(fragment_voxels >= 0, "fragment_voxels", "a voxel count >= 0", fragment_voxels);
+  RequireOption(std::isfinite(fragment_radius_m) && fragment_radius_m >= 0 &&
+                    (fragment_voxels == 0 || fragment_radius_m > 0),
+                "fragment_radius_m",
+                "a radius > 0 m (with fragment_voxels > 0)",
+                fragment_radius_m);
   RequireOption(
       std::isfinite(min_image_link_share) && min_image_link_share >= 0 && min_image_link_share <= 1,
       "min_image_link_share",
@@ -428,6 +474,8 @@ SegmentationOptions SceneSegmentation() {
   SegmentationOptions options;
   options.cluster_radius_m = 0;
   options.link_image_neighbours = true;
+  options.fragment_voxels = 100;
+  options.fragment_radius_m = 0.15;
   return options;
 }
 
@@ -556,7 +604,9 @@ DepthSegmenter::DepthSegmenter(const Calibration& calibration,
   const double focal = std::min(calibration.depth.fx, calibration.depth.fy);
   s.link_rule = {static_cast<double>(options.min_image_links),
                  options.min_image_link_share,
-                 options.voxel_size_m * focal / options.pixel_stride};
+                 options.voxel_size_m * focal / options.pixel_stride,
+                 static_cast<size_t>(options.fragment_voxels),
+                 options.fragment_radius_m};
 }
 
 DepthSegmenter::~DepthSegmenter() = default;

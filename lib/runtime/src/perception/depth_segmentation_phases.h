@@ -186,10 +186,14 @@ size_t DropNoiseCells(CellGrid& grid, int min_cell_readings);
 // How many image links two cells need to be one surface: at least min_links, and at least
 // `share` of the pixels along a cell's edge at the cells' depth (edge_pixels_at_1m / depth), since
 // a near surface gives many links per cell boundary and a far one few.
+// Sets of fewer than fragment_voxels voxels after that (0: none) join the nearest larger set
+// within fragment_radius_m on the floor, one set each (JoinFragments).
 struct LinkRule {
   double min_links = 1;
   double share = 0;
   double edge_pixels_at_1m = 0;
+  size_t fragment_voxels = 0;
+  double fragment_radius_m = 0;
 
   double Needed(const Cell& a, const Cell& b) const;
 };

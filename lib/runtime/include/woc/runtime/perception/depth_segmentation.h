@@ -43,6 +43,11 @@ struct SegmentationOptions {
   double max_depth_step_m = 0.02;  // At 1 m; grows with the square of the depth.
   int min_image_links = 3;
   double min_image_link_share = 1.0;
+  // After that, a cluster of fewer than fragment_voxels voxels (0: none; an arm parted from its
+  // body by a jump in depth, a stray piece of a desk) joins the one larger cluster with a cell
+  // nearest to one of its cells within fragment_radius_m on the floor, never two of them.
+  int fragment_voxels = 0;
+  double fragment_radius_m = 0.15;
   int min_cluster_points = 10;       // Clusters with fewer occupied voxels are dropped.
   int min_cell_readings = 5;         // Cells (voxel columns) with fewer readings are noise; an
                                      // object 5 m away gives ~25 per cell at pixel_stride 1.
@@ -55,9 +60,10 @@ struct SegmentationOptions {
 // The paper's segmentation is SegmentationOptions{}: clusters by distance on the floor plane
 // (r_c = 0.5 m). In a real room that joins people with each other, with desks and with walls
 // (woc found 11 % of the people in the bonn-crowd recording with it). This is the segmentation
-// for such scenes: cells joined only where their readings are one surface in the depth image
-// (87 % there; use it with RoiOptions::from_depth_pixels). It also parts furniture into pieces
-// that the size filter may pass, so it is not yet the default.
+// for such scenes: cells joined only where their readings are one surface in the depth image,
+// small fragments given to their nearest larger neighbour (85 % there; use it with
+// RoiOptions::from_depth_pixels). It also parts furniture into pieces that the size filter may
+// pass, so it is not yet the default.
 SegmentationOptions SceneSegmentation();
 
 // One obstacle found in the depth image.
