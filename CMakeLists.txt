@@ -56,7 +56,7 @@ woc_check_onednn_version("${WOC_DNNL_INCLUDE_DIR}")
 message(STATUS "Found oneDNN ${WOC_DNNL_VERSION}: ${WOC_DNNL_LIBRARY}")
 
 if(WOC_BUILD_TOOLKIT)
-  find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs dnn objdetect calib3d ml)
+  find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs dnn objdetect calib3d ml videoio)
   find_package(HDF5 1.10 REQUIRED COMPONENTS C CXX)
   find_package(LIBSVM 3 REQUIRED)
   find_package(CURL REQUIRED)

@@ -231,8 +231,8 @@ constexpr const char* kEngines[] = {"opencv", "onednn", "onednn-int8"};
 
 std::vector<Case> Cases() {
   std::vector<Case> cases = {
-      {"segmentation-only", "", "no classifier: the baseline"},
-      {"hog", "", "HOG, 3780-d"},
+      {"segmentation-only", "", "no classifier: the baseline", ""},
+      {"hog", "", "HOG, 3780-d", ""},
   };
   std::vector<std::pair<std::string, std::string>> networks = {
       {"caffenet", "CaffeNet to fc7, random weights, 4096-d"}};
@@ -240,7 +240,7 @@ std::vector<Case> Cases() {
     networks.push_back({"tiny-darknet", "Tiny Darknet, leaky18-meanmax, 1024-d"});
   }
   for (const auto& [model, description] : networks) {
-    for (const char* engine : kEngines) cases.push_back({model, engine, description});
+    for (const char* engine : kEngines) cases.push_back({model, engine, description, ""});
   }
   return cases;
 }

@@ -53,7 +53,9 @@ if [ "$tsan" -eq 1 ]; then
   # number of runtime frames above a throw, and which thread of ParallelFor takes the first index.
   export GTEST_FILTER="-ErrorTest.BacktraceListsTheFramesFromTheThrowerToTheStart:\
 ParallelForTest.OtherThreadsTakeNoIndexAfterTheExceptionIsCaught"
-  ctest --output-on-failure -j "$jobs" -R '^runtime/' "$@"
+  # The real SqueezeNet test runs some 700 forward passes on real weights, one thread each, and
+  # tests no thread contract: under TSan it would take most of CI's time.
+  ctest --output-on-failure -j "$jobs" -R '^runtime/' -E 'squeezenet' "$@"
   exit
 fi
 ctest --output-on-failure -j "$jobs" "$@"

@@ -48,6 +48,7 @@ woc_add_test(runtime/features/feature_extractor_factory_test
              SOURCES runtime/features/feature_extractor_factory_test.cc LIBS woc_test_networks)
 woc_add_test(runtime/features/feature_pooling_test SOURCES runtime/features/feature_pooling_test.cc LIBS woc::runtime)
 woc_add_test(runtime/features/tiny_darknet_test SOURCES runtime/features/tiny_darknet_test.cc LIBS woc_test_networks)
+woc_add_test(runtime/features/squeezenet_test SOURCES runtime/features/squeezenet_test.cc LIBS woc_test_networks)
 woc_add_test(runtime/base/utf8_for_json_test SOURCES runtime/base/utf8_for_json_test.cc LIBS woc::runtime)
 woc_add_test(runtime/features/int8_calibration_test SOURCES runtime/features/int8_calibration_test.cc LIBS woc::runtime)
 woc_add_test(runtime/features/onednn_threads_test SOURCES runtime/features/onednn_threads_test.cc
@@ -129,7 +130,11 @@ woc_add_test(toolkit/training/svm_training_test SOURCES toolkit/training/svm_tra
              LIBS woc::toolkit LIBSVM::LIBSVM opencv_ml)
 woc_add_test(toolkit/training/evaluation_test SOURCES toolkit/training/evaluation_test.cc LIBS woc::toolkit)
 woc_add_test(toolkit/training/html_report_test SOURCES toolkit/training/html_report_test.cc LIBS woc::toolkit)
+woc_add_test(toolkit/training/run_comparison_test SOURCES toolkit/training/run_comparison_test.cc
+             LIBS woc::toolkit)
 woc_add_test(toolkit/detection/detection_html_test SOURCES toolkit/detection/detection_html_test.cc
+             LIBS woc::toolkit)
+woc_add_test(toolkit/detection/drive_pictures_test SOURCES toolkit/detection/drive_pictures_test.cc
              LIBS woc::toolkit)
 woc_add_test(toolkit/support/html_page_test SOURCES toolkit/support/html_page_test.cc LIBS woc::toolkit)
 woc_add_test(toolkit/experiments/reproduction_test SOURCES toolkit/experiments/reproduction_test.cc
@@ -188,11 +193,14 @@ woc_add_test(apps/detect_command_test SOURCES apps/detect_command_test.cc
              LIBS woc::toolkit woc_test_networks)
 woc_add_test(apps/detect_floor_test SOURCES apps/detect_floor_test.cc LIBS woc::toolkit woc::synthetic)
 woc_add_test(apps/track_command_test SOURCES apps/track_command_test.cc LIBS woc::toolkit)
+woc_add_test(apps/drive_pictures_command_test SOURCES apps/drive_pictures_command_test.cc
+             LIBS woc::toolkit)
 woc_add_test(apps/calibrate_command_test SOURCES apps/calibrate_command_test.cc
              LIBS woc::toolkit)
 woc_add_test(apps/real_recording_test SOURCES apps/real_recording_test.cc LIBS woc::toolkit)
 woc_add_test(apps/demo_reproduce_command_test SOURCES apps/demo_reproduce_command_test.cc
              LIBS woc::toolkit)
+woc_add_test(apps/report_command_test SOURCES apps/report_command_test.cc LIBS woc::toolkit)
 woc_add_test(apps/non_utf8_paths_test SOURCES apps/non_utf8_paths_test.cc LIBS woc::toolkit)
 woc_add_test(apps/hostile_input_test SOURCES apps/hostile_input_test.cc LIBS woc::toolkit)
 
@@ -202,7 +210,7 @@ woc_add_test(apps/hostile_input_test SOURCES apps/hostile_input_test.cc LIBS woc
 # screenshots in build/tests/browser/<name>/ (and copies the screenshots to $WOC_SCREENS_DIR).
 find_program(WOC_PYTHON3 python3)
 if(WOC_PYTHON3)
-  foreach(page review_page report_page)
+  foreach(page review_page report_page compare_page)
     add_test(NAME browser/${page}_test
              COMMAND "${WOC_PYTHON3}" "${CMAKE_CURRENT_SOURCE_DIR}/browser/${page}_test.py"
                      --woc $<TARGET_FILE:woc> --out "${CMAKE_CURRENT_BINARY_DIR}/browser/${page}")

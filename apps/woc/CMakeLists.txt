@@ -16,6 +16,7 @@ add_library(woc_cli STATIC
   info_command.cc
   model_command.cc
   option_checks.cc
+  report_command.cc
   reproduce_command.cc
   shared_options.cc
   train_command.cc

@@ -21,6 +21,7 @@ std::unique_ptr<Command> MakeEvalCommand();
 std::unique_ptr<Command> MakeExportCommand();
 std::unique_ptr<Command> MakeReproduceCommand();
 std::unique_ptr<Command> MakeDemoCommand();
+std::unique_ptr<Command> MakeReportCommand();
 
 const std::vector<CommandSpec>& CommandTable() {
   static const std::vector<CommandSpec> table = {
@@ -97,6 +98,10 @@ const std::vector<CommandSpec>& CommandTable() {
       {"export",
        "Write a verified vehicle bundle of a trained model, or --check one",
        MakeExportCommand,
+       {}},
+      {"report",
+       "Set two runs' evaluations side by side: differences, McNemar, report.html",
+       MakeReportCommand,
        {}},
   };
   return table;

@@ -30,6 +30,9 @@ class DetectCommand : public Command {
         ->check(Interval(0, 1, "(]", "an IoU"))
         ->capture_default_str();
     app.add_flag("!--no-annotated", options_.write_annotated, "Do not write annotated images");
+    app.add_flag("!--no-video",
+                 options_.write_video,
+                 "Do not write annotated.avi (the annotated frames as a Motion-JPEG video)");
     app.add_flag("!--no-crops", options_.write_crops, "Do not write ROI crops");
     app.add_option("--max-time-difference",
                    recording_options_.max_time_difference_s,

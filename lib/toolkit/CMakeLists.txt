@@ -45,12 +45,14 @@ add_library(woc_toolkit STATIC
   src/training/platt_scaling.cc
   src/training/report.cc
   src/training/html_report.cc
+  src/training/run_comparison.cc
   src/training/svm_solvers.cc
   src/training/svm_training.cc
   src/training/train_model.cc
   # detection/: recordings, teach-in, detection runs, tracking metrics, synthetic drives
   src/detection/detection_html.cc
   src/detection/detection_run.cc
+  src/detection/drive_pictures.cc
   src/detection/recording.cc
   src/detection/synthetic_warehouse.cc
   src/detection/teach_in.cc
@@ -64,6 +66,6 @@ target_include_directories(woc_toolkit PUBLIC "${CMAKE_CURRENT_SOURCE_DIR}/inclu
 # A room's private headers (e.g. "dataset/dataset_build_internal.h") are named from src/.
 target_include_directories(woc_toolkit PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}/src")
 target_link_libraries(woc_toolkit
-  PUBLIC woc::runtime woc::synthetic opencv_ml
+  PUBLIC woc::runtime woc::synthetic opencv_ml opencv_videoio
   PRIVATE hdf5::hdf5_cpp hdf5::hdf5 LIBSVM::LIBSVM CURL::libcurl pugixml::pugixml)
 woc_set_warnings(woc_toolkit)

@@ -91,6 +91,17 @@ TEST(AtomicFileTest, RemovesTemporariesOfDeadProcessesOnly) {
   EXPECT_TRUE(std::filesystem::exists(dir / ".cache.h5.tmp-notes"));
 }
 
+TEST(AtomicFileTest, TemporariesWithTheTargetsExtensionAreTheirsToo) {
+  // OpenCV's video writer needs the name to end in .avi: .annotated.avi.tmp-PID-N.avi.
+  testing::TemporaryDirectory dir;
+  const std::string dead = std::to_string(ExitedPid());
+  testing::WriteTextFile(dir / (".annotated.avi.tmp-" + dead + "-2.avi"), "killed run");
+  testing::WriteTextFile(dir / (".annotated.avi.tmp-" + dead + "-2.mp4"), "not ours");
+  EXPECT_EQ(RemoveStaleTemporaries(dir / "annotated.avi").size(), 1u);
+  EXPECT_FALSE(std::filesystem::exists(dir / (".annotated.avi.tmp-" + dead + "-2.avi")));
+  EXPECT_TRUE(std::filesystem::exists(dir / (".annotated.avi.tmp-" + dead + "-2.mp4")));
+}
+
 TEST(AtomicFileTest, AWriteRemovesTheStaleTemporariesOfItsTarget) {
   testing::TemporaryDirectory dir;
   const auto target = dir / "summary.json";

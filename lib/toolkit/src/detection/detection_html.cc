@@ -103,6 +103,22 @@ std::string FrameStrip(const fs::path& folder,
   return html + "</div>\n";
 }
 
+// Links to the drive's video and top-down track plot (drive_pictures.h), those the run wrote.
+std::string DrivePictures(const DetectionSummary& summary) {
+  std::string html;
+  if (!summary.video.file.empty()) {
+    html += "<p><a href=\"annotated.avi\">annotated.avi</a>: the annotated frames as a video (" +
+            std::to_string(summary.video.frames) + " frames, Motion-JPEG)</p>\n";
+  }
+  if (!summary.tracks_plot.empty()) {
+    html +=
+        "<figure><a href=\"tracks_topdown.png\"><img src=\"tracks_topdown.png\" "
+        "width=\"400\" alt=\"the confirmed tracks from above\"></a><figcaption>Tracks from "
+        "above: paths, velocity arrows, ids, the truck</figcaption></figure>\n";
+  }
+  return html.empty() ? html : "<h2>The drive</h2>\n" + html;
+}
+
 constexpr char kStyle[] =
     "body{font-family:sans-serif;margin:1em 2em;background:#fafafa;color:#222}"
     "table{border-collapse:collapse;margin:.5em 0;background:#fff}"
@@ -134,7 +150,8 @@ DetectionHtmlSummary WriteDetectionHtml(const DetectionSummary& summary,
       HtmlEscape(build.version) + " (" + HtmlEscape(build.git_commit) +
       ")</li></ul>\n<p>Figures from <a href=\"summary.json\">summary.json</a>.</p>\n" +
       "<div class=\"tables\">" + RunTables(json) + EvaluationTable(json) + "</div>\n" +
-      FrameStrip(folder, annotated, claim, max_frames, &written) + "</main>\n";
+      DrivePictures(summary) + FrameStrip(folder, annotated, claim, max_frames, &written) +
+      "</main>\n";
   const std::string page = HtmlPage("woc detect", kStyle, body);
   WriteFileAtomically(claim("report.html"), page);
   written.bytes += page.size();

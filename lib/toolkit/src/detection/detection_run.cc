@@ -356,6 +356,13 @@ nlohmann::json DetectionSummary::ToJson() const {
                          {"engine", engine},
                          {"engine_note", Utf8ForJson(engine_note)},
                          {"validation_index", Utf8ForJson(validation_index)},
+                         {"video",
+                          {{"file", Utf8ForJson(video.file)},
+                           {"frames", video.frames},
+                           {"fps", video.fps},
+                           {"bytes", video.bytes},
+                           {"seconds", video.seconds}}},
+                         {"tracks_plot", Utf8ForJson(tracks_plot)},
                          {"seconds", seconds},
                          {"evaluated", evaluated}};
   if (evaluated) {
@@ -570,6 +577,7 @@ class DetectionRun {
     size_t count = recording_.size();
     if (options_.max_frames > 0) count = std::min(count, static_cast<size_t>(options_.max_frames));
     if (progress_) progress_->Start("detect frames", count);
+    if (options_.write_annotated && options_.write_video) StartVideo(count);
     for (size_t i = 0; i < count; ++i) {
       if (cancel_) {
         cancel_->ThrowIfCancelled(std::to_string(summary_.frames) + " finished frames are written");
@@ -582,6 +590,7 @@ class DetectionRun {
     AverageTimings();
     summary_.p95_total_ms = Percentile95(frame_total_ms_);
     if (summary_.tracking) FinishTracking();
+    FinishPictures();
     if (summary_.evaluated && options_.write_crops) {
       summary_.validation_index = out_.Claim("crops/index.jsonl").string();
       WriteFileAtomically(summary_.validation_index, validation_index_);
@@ -619,6 +628,7 @@ class DetectionRun {
     AddTimings(result.timings);
     frame_total_ms_.push_back(result.timings.total_ms);
     if (summary_.tracking) track_book_.Add(static_cast<int64_t>(i), TimeOf(i), result);
+    if (summary_.tracking) track_plot_.Add(TimeOf(i), result);
     ++summary_.floor_frames[std::string(ToString(result.plane_check.floor))];
     if (result.plane_check.floor == FloorSource::kLost) summary_.plane_warning_frames.push_back(i);
     summary_.obstacles += result.obstacles.size();
@@ -644,17 +654,40 @@ class DetectionRun {
     WriteFileAtomically(out_.Claim("frames/" + stem + ".json"), frame_json.dump(2) + "\n");
     if (options_.write_annotated) {
       annotated_.push_back("annotated/" + stem + ".png");
-      WritePng(out_.Claim(annotated_.back()),
-               Annotate(rgb,
-                        result.obstacles,
-                        label_windows,
-                        result.plane_check,
-                        result.tracks,
-                        calibration_));
+      const cv::Mat annotated = Annotate(
+          rgb, result.obstacles, label_windows, result.plane_check, result.tracks, calibration_);
+      WritePng(out_.Claim(annotated_.back()), annotated);
+      if (video_) video_->Add(annotated);
     }
   }
 
   double TimeOf(size_t i) const { return recording_.frames()[i].rgb_timestamp_s; }
+
+  // The video plays at the recording's own rate, taken from the frames this run processes.
+  void StartVideo(size_t count) {
+    std::vector<double> times_s;
+    for (size_t i = 0; i < count; ++i) times_s.push_back(TimeOf(i));
+    video_.emplace(out_.Claim("annotated.avi"), MedianFrameRate(times_s));
+  }
+
+  // annotated.avi into place, and with tracking tracks_topdown.png.
+  void FinishPictures() {
+    if (video_) {
+      summary_.video = video_->Finish();
+      std::error_code error;
+      // No frame was annotated: an earlier run's video of this folder would show another run.
+      if (summary_.video.file.empty()) fs::remove(out_.path() / "annotated.avi", error);
+      LogInfo("detect: annotated.avi: " + std::to_string(summary_.video.frames) + " frames, " +
+              std::to_string(summary_.video.bytes) + " bytes in " +
+              std::to_string(summary_.video.seconds) + " s");
+    }
+    if (summary_.tracking) {
+      const fs::path plot = out_.Claim("tracks_topdown.png");
+      WritePng(plot, DrawTopDownPlot(track_plot_));
+      summary_.tracks_plot = plot.string();
+    }
+  }
+
   // The camera poses carry the floor into each frame and place the truck for tracking.
   bool UsesPoses() const { return options_.use_poses && recording_.has_poses(); }
 
@@ -938,6 +971,8 @@ class DetectionRun {
   // With tracking.
   TrackBook track_book_;
   std::vector<TrackingFrame> tracking_frames_;  // With labels.
+  TrackPlot track_plot_;                        // For tracks_topdown.png.
+  std::optional<AnnotatedVideo> video_;         // annotated.avi, while it is written.
 };
 
 }  // namespace

@@ -400,7 +400,9 @@ class Reproduction {
                                  paper,
                                  relative + "/" + EvaluationReportFiles::kJson,
                                  relative + "/" + EvaluationReportFiles::kHeatmapPng,
-                                 images});
+                                 images,
+                                 nullptr,
+                                 ""});
     };
     section("Table 2: test split",
             summary_.main.test,

@@ -28,14 +28,21 @@ void SyncFile(const std::filesystem::path& path) {
   if (result != 0) throw IoError("cannot sync to disk: " + ErrnoText(), {path.string()});
 }
 
-// The process id in a name made by TemporaryPathFor for `target_name` (with or without ".old"),
+// The process id in a name made by TemporaryPathFor for `target_name` (with or without ".old",
+// or the target's own extension, which a writer that insists on it adds: OpenCV's AVI writer),
 // or 0 when `name` is not such a name.
 pid_t TemporaryOwner(const std::string& name, const std::string& target_name) {
   const std::string prefix = "." + target_name + ".tmp-";
   if (name.size() <= prefix.size() || name.compare(0, prefix.size(), prefix) != 0) return 0;
   std::string rest = name.substr(prefix.size());
-  if (rest.size() > 4 && rest.compare(rest.size() - 4, 4, ".old") == 0)
-    rest.resize(rest.size() - 4);
+  const std::string extension = std::filesystem::path(target_name).extension().string();
+  for (const std::string& suffix : {std::string(".old"), extension}) {
+    if (!suffix.empty() && rest.size() > suffix.size() &&
+        rest.compare(rest.size() - suffix.size(), suffix.size(), suffix) == 0) {
+      rest.resize(rest.size() - suffix.size());
+      break;
+    }
+  }
   const size_t dash = rest.find('-');
   if (dash == std::string::npos || dash == 0 || dash + 1 == rest.size() || dash > 9) return 0;
   for (size_t i = 0; i < rest.size(); ++i) {

@@ -14,6 +14,10 @@
 //                           `woc features OUT/crops` + `woc eval --split validation` give Table 3
 //   summary.json            DetectionSummary::ToJson
 //   report.html, report-thumbs/frames/  the run as a page to look at (detection_html.h)
+//   annotated.avi           the annotated frames as a Motion-JPEG video at the recording's
+//                           median frame rate (drive_pictures.h); not with --no-video or
+//                           --no-annotated
+//   tracks_topdown.png      with tracking: the confirmed tracks on the floor from above
 //   tracks.json             with tracking: {"frames": frames tracked, "tracks": [each track's
 //                           life (TrackLife::ToJson), in id order]}
 //
@@ -45,6 +49,7 @@
 
 #include "woc/runtime/classification/bundle_obstacle_classifier.h"
 #include "woc/runtime/perception/pipeline.h"
+#include "woc/toolkit/detection/drive_pictures.h"
 #include "woc/toolkit/detection/recording.h"
 #include "woc/toolkit/detection/tracking_metrics.h"
 #include "woc/toolkit/support/output_folder.h"
@@ -60,6 +65,7 @@ struct DetectionOptions {
                                 // classifier; with one the bundle's) and tracking.
   double match_iou = 0.5;       // Smallest ROI IoU at which a detection matches a label.
   bool write_annotated = true;  // Write annotated/<stem>.png.
+  bool write_video = true;      // With write_annotated: annotated.avi (drive_pictures.h).
   bool write_crops = true;      // Write crops/<class>/<stem>_<k>.png.
   int max_frames = 0;           // Process at most this many frames; 0 = all.
   bool use_poses = true;        // With poses: carry the floor by them and track in the world.
@@ -180,6 +186,8 @@ struct DetectionSummary {
   std::string engine;
   std::string engine_note;
   std::string validation_index;  // crops/index.jsonl when written (labels and crops), else "".
+  VideoSummary video;            // annotated.avi; video.file "" when not written.
+  std::string tracks_plot;       // tracks_topdown.png when written (with tracking), else "".
   bool evaluated = false;        // labels.json was present.
   DetectionEvaluation evaluation;
   std::optional<TrackingRunSummary> tracking;  // With tracking.
