@@ -217,6 +217,7 @@ class DetectCommand : public Command {
     OutputFolder out(out_, DetectionFolderOptions(recording_, options_, {{model_}, {size_table_}}));
     std::optional<SizeTable> size_table;
     if (!size_table_.empty()) size_table = LoadSizeTable(size_table_);
+    options_.model_folder = model_;
     std::shared_ptr<BundleObstacleClassifier> classifier;
     if (!model_.empty()) {
       // The bundle's classifier, wired into the pipeline by RunDetection as a truck wires it;

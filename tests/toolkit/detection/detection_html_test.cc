@@ -23,6 +23,7 @@ std::string ReadAll(const fs::path& path) {
 DetectionSummary MakeSummary() {
   DetectionSummary summary;
   summary.recording = "rec<1>";
+  summary.model = "bundles/aisle&3";
   summary.frames = 10;
   summary.obstacles = 7;
   summary.crops = 5;
@@ -82,6 +83,7 @@ TEST_F(DetectionHtmlTest, EveryFigureIsTheSummaryJsonValueItNames) {
   EXPECT_NE(page.find("data-unit=\"percent\">83.3<"), std::string::npos) << "recall 5 / 6";
   EXPECT_NE(page.find("data-unit=\"decimal\">12.346<"), std::string::npos) << "p95";
   EXPECT_NE(page.find("rec&lt;1&gt;"), std::string::npos) << "the recording, escaped";
+  EXPECT_NE(page.find("model: bundles/aisle&amp;3"), std::string::npos) << "the bundle";
   EXPECT_EQ(claimed_, std::vector<std::string>{"report.html"});
 }
 

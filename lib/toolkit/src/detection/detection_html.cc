@@ -146,7 +146,8 @@ DetectionHtmlSummary WriteDetectionHtml(const DetectionSummary& summary,
       "<li>recording: " +
       HtmlEscape(summary.recording) + "</li><li>features: " +
       HtmlEscape(summary.features.empty() ? "none (no model)" : summary.features) +
-      (summary.engine.empty() ? "" : ", engine " + HtmlEscape(summary.engine)) + "</li><li>woc " +
+      (summary.engine.empty() ? "" : ", engine " + HtmlEscape(summary.engine)) + "</li><li>model: " +
+      HtmlEscape(summary.model.empty() ? "none" : summary.model) + "</li><li>woc " +
       HtmlEscape(build.version) + " (" + HtmlEscape(build.git_commit) +
       ")</li></ul>\n<p>Figures from <a href=\"summary.json\">summary.json</a>.</p>\n" +
       "<div class=\"tables\">" + RunTables(json) + EvaluationTable(json) + "</div>\n" +

@@ -353,6 +353,7 @@ nlohmann::json DetectionSummary::ToJson() const {
                            {"total", mean_timings.total_ms}}},
                          {"p95_total_ms", p95_total_ms},
                          {"features", Utf8ForJson(features)},
+                         {"model", Utf8ForJson(model)},
                          {"engine", engine},
                          {"engine_note", Utf8ForJson(engine_note)},
                          {"validation_index", Utf8ForJson(validation_index)},
@@ -563,6 +564,7 @@ class DetectionRun {
         pipeline_(PipelineFor(calibration_, options, classifier)) {
     if (classifier != nullptr) {
       summary_.features = ToString(classifier->classifier().feature_identity());
+      summary_.model = options.model_folder;
       summary_.engine = classifier->engine();
       summary_.engine_note = classifier->engine_note();
     }

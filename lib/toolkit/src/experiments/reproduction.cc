@@ -305,6 +305,7 @@ class Reproduction {
     const auto classifier = BundleObstacleClassifier::Load(summary_.main.model, BundleOptions());
     DetectionOptions detection = options_.detection;
     detection.write_crops = true;
+    detection.model_folder = summary_.main.model.string();
     const fs::path detect_dir = work_dir_ / "detect";
     summary_.detection =
         RunDetection(recording, detect_dir, detection, classifier, progress_, cancel_);

@@ -70,6 +70,7 @@ struct DetectionOptions {
   int max_frames = 0;           // Process at most this many frames; 0 = all.
   bool use_poses = true;        // With poses: carry the floor by them and track in the world.
   bool force = false;           // Write beside files woc did not write in the output folder (kept).
+  std::string model_folder;     // The classifier's bundle folder, named in the summary and page.
 
   // Throws InputError naming the option when a value is out of range.
   void Check() const;
@@ -183,6 +184,7 @@ struct DetectionSummary {
   // engine that computed them ("opencv" or "onednn"; "" for HOG) and, when the engine was left
   // to "auto" and OpenCV runs a network oneDNN cannot, why. All "" without a classifier.
   std::string features;
+  std::string model;  // DetectionOptions::model_folder: the bundle that classified; "" without.
   std::string engine;
   std::string engine_note;
   std::string validation_index;  // crops/index.jsonl when written (labels and crops), else "".
