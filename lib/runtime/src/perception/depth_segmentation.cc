@@ -143,21 +143,34 @@ struct CellSets {
   std::vector<uint32_t> parent;
 };
 
+// The occupied cells' floor-plane centres, by position in grid.occupied, and a kd-tree over them.
+struct CentreIndex {
+  explicit CentreIndex(const CellGrid& grid)
+      : centres(CentresOf(grid)), tree(2, centres, nanoflann::KDTreeSingleIndexAdaptorParams(16)) {}
+
+  static CellCentres CentresOf(const CellGrid& grid) {
+    CellCentres centres;
+    centres.xy.resize(2 * grid.occupied.size());
+    for (size_t i = 0; i < grid.occupied.size(); ++i) {
+      centres.xy[2 * i] = grid.CentreX(grid.occupied[i]);
+      centres.xy[2 * i + 1] = grid.CentreY(grid.occupied[i]);
+    }
+    return centres;
+  }
+
+  CellCentres centres;
+  CellTree tree;  // Refers to `centres`, declared first.
+};
+
 // Joins the cells closer than `radius_m` on the floor (a radius search over the cell centres).
 void JoinNearCells(const CellGrid& grid, double radius_m, CellSets& sets) {
   const size_t cell_count = grid.occupied.size();
-  CellCentres centres;
-  centres.xy.resize(2 * cell_count);
-  for (size_t i = 0; i < cell_count; ++i) {
-    centres.xy[2 * i] = grid.CentreX(grid.occupied[i]);
-    centres.xy[2 * i + 1] = grid.CentreY(grid.occupied[i]);
-  }
-  CellTree tree(2, centres, nanoflann::KDTreeSingleIndexAdaptorParams(16));
+  const CentreIndex index(grid);
   const float radius2 = static_cast<float>(radius_m * radius_m);
   const nanoflann::SearchParams search(32, 0, false);
   std::vector<std::pair<uint32_t, float>> neighbours;
   for (size_t i = 0; i < cell_count; ++i) {
-    tree.radiusSearch(&centres.xy[2 * i], radius2, neighbours, search);
+    index.tree.radiusSearch(&index.centres.xy[2 * i], radius2, neighbours, search);
     for (const auto& [neighbour, distance2] : neighbours) {
       if (neighbour > i) sets.Join(static_cast<uint32_t>(i), neighbour);
     }
@@ -173,13 +186,7 @@ void JoinFragments(const CellGrid& grid, double radius_m, size_t min_voxels, Cel
   for (size_t i = 0; i < cell_count; ++i) {
     voxels[sets.Root(static_cast<uint32_t>(i))] += grid.Voxels(grid.occupied[i]);
   }
-  CellCentres centres;
-  centres.xy.resize(2 * cell_count);
-  for (size_t i = 0; i < cell_count; ++i) {
-    centres.xy[2 * i] = grid.CentreX(grid.occupied[i]);
-    centres.xy[2 * i + 1] = grid.CentreY(grid.occupied[i]);
-  }
-  CellTree tree(2, centres, nanoflann::KDTreeSingleIndexAdaptorParams(16));
+  const CentreIndex index(grid);
   const float radius2 = static_cast<float>(radius_m * radius_m);
   const nanoflann::SearchParams search(32, 0, true);
   std::vector<std::pair<uint32_t, float>> neighbours;
@@ -188,7 +195,7 @@ void JoinFragments(const CellGrid& grid, double radius_m, size_t min_voxels, Cel
   for (size_t i = 0; i < cell_count; ++i) {
     const uint32_t root = sets.Root(static_cast<uint32_t>(i));
     if (voxels[root] >= min_voxels) continue;
-    tree.radiusSearch(&centres.xy[2 * i], radius2, neighbours, search);
+    index.tree.radiusSearch(&index.centres.xy[2 * i], radius2, neighbours, search);
     for (const auto& [neighbour, distance2] : neighbours) {
       const uint32_t other = sets.Root(neighbour);
       if (voxels[other] < min_voxels) continue;
