@@ -101,10 +101,10 @@ TEST(CalibrateCommandTest, RefusesAWallAndBadRanges) {
 // The real recording, copied with its intrinsics-only calibration.json: the command finds a
 // floor near the hand-fitted 1.51 m and 17.7 degrees down.
 TEST(CalibrateCommandTest, FindsTheFloorOfTheRealRecording) {
-  const std::optional<fs::path> real = testing::RealDataDir();
-  if (!real) GTEST_SKIP() << testing::RealDataMissingMessage();
-  const fs::path source = *real / "rgbd/bonn-crowd";
-  if (!fs::is_directory(source)) GTEST_SKIP() << source << " is absent; skipped";
+  std::string why;
+  const std::optional<fs::path> found = testing::RealRecordingDir(why);
+  if (!found) GTEST_SKIP() << why;
+  const fs::path& source = *found;
   testing::TemporaryDirectory dir;
   const fs::path copy = testing::CopyRecording(source, dir / "bonn-crowd");
   const auto result = testing::RunWoc({"calibrate", copy.string(), "-q"});

@@ -173,10 +173,10 @@ TEST(DetectFloorTest, WithoutPosesTheFloorIsRefittedAndTheTaughtOneAloneIsLost) 
 // bonn-crowd: a hand-held camera in a furnished lab (../shared/realdata/README.md). Taught on its
 // first frames, the floor is found in at least 95 % of the frames, with or without its poses.
 TEST(DetectFloorTest, TheFloorOfTheRealRecordingIsRarelyLost) {
-  const std::optional<fs::path> real = testing::RealDataDir();
-  if (!real) GTEST_SKIP() << testing::RealDataMissingMessage();
-  const fs::path source = *real / "rgbd/bonn-crowd";
-  if (!fs::is_directory(source)) GTEST_SKIP() << source << " is absent; skipped";
+  std::string why;
+  const std::optional<fs::path> found = testing::RealRecordingDir(why);
+  if (!found) GTEST_SKIP() << why;
+  const fs::path& source = *found;
   testing::TemporaryDirectory dir;
   const fs::path recording = testing::CopyRecording(source, dir / "bonn");
   fs::copy_file(source / "groundtruth.txt", recording / "groundtruth.txt");

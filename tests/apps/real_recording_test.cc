@@ -43,10 +43,10 @@ HumanFigures Detect(const fs::path& recording, const fs::path& out, const std::s
 }
 
 TEST(RealRecordingTest, SceneSegmentationFindsMostPeopleWhereThePapersMergesThem) {
-  const std::optional<fs::path> real = testing::RealDataDir();
-  if (!real) GTEST_SKIP() << testing::RealDataMissingMessage();
-  const fs::path source = *real / "rgbd/bonn-crowd";
-  if (!fs::is_directory(source)) GTEST_SKIP() << source << " is absent; skipped";
+  std::string why;
+  const std::optional<fs::path> found = testing::RealRecordingDir(why);
+  if (!found) GTEST_SKIP() << why;
+  const fs::path& source = *found;
   testing::TemporaryDirectory dir;
   const fs::path copy = testing::CopyRecording(source, dir / "bonn-crowd");
   const auto calibrate = testing::RunWoc({"calibrate", copy.string(), "-q"});

@@ -7,6 +7,7 @@
 #include <cstdint>
 #include <filesystem>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <opencv2/imgcodecs.hpp>
 #include <string>
 #include <vector>
@@ -47,6 +48,22 @@ inline std::filesystem::path WriteRenderedRecording(const std::filesystem::path&
   WriteRecordingLists(folder, frames);
   WriteTextFile(folder / "calibration.json", calibration_json.dump(2) + "\n");
   return folder / "calibration.json";
+}
+
+// ../shared/realdata/rgbd/bonn-crowd, the real recording, when it is there; otherwise nullopt
+// with `why` saying what is missing, for GTEST_SKIP() << why.
+inline std::optional<std::filesystem::path> RealRecordingDir(std::string& why) {
+  const std::optional<std::filesystem::path> real = RealDataDir();
+  if (!real) {
+    why = RealDataMissingMessage();
+    return std::nullopt;
+  }
+  const std::filesystem::path folder = *real / "rgbd/bonn-crowd";
+  if (!std::filesystem::is_directory(folder)) {
+    why = folder.string() + " is absent; skipped";
+    return std::nullopt;
+  }
+  return folder;
 }
 
 // Copies a recording's lists, calibration.json, labels.json (when there) and image folders into

@@ -345,10 +345,10 @@ TEST(TeachInTest, OnlyAWallInViewIsRefused) {
 // not rewritten: the floor near what was fitted by hand on later frames (1.51 m, 17.7 degrees
 // down; the hand-held camera moves, so a few cm and degrees apart).
 TEST(TeachInTest, FindsTheFloorOfTheRealRecording) {
-  const std::optional<fs::path> real = testing::RealDataDir();
-  if (!real) GTEST_SKIP() << testing::RealDataMissingMessage();
-  const fs::path source = *real / "rgbd/bonn-crowd";
-  if (!fs::is_directory(source)) GTEST_SKIP() << source << " is absent; skipped";
+  std::string why;
+  const std::optional<fs::path> found = testing::RealRecordingDir(why);
+  if (!found) GTEST_SKIP() << why;
+  const fs::path& source = *found;
   testing::TemporaryDirectory dir;
   const fs::path copy = testing::CopyRecording(source, dir / "bonn-crowd");
   const TeachInSummary summary = TeachIn(copy, TeachInOptions());
