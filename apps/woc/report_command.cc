@@ -30,7 +30,10 @@ class ReportCommand : public Command {
 
   int Run(Console& console) override {
     // Both runs are read and compared before the folder is opened, so a refusal writes nothing.
-    const nlohmann::json comparison = CompareRuns(FindRunEvaluations(a_), FindRunEvaluations(b_));
+    // A first, then B: a refusal names the first bad run.
+    const RunFolder a = FindRunEvaluations(a_);
+    const RunFolder b = FindRunEvaluations(b_);
+    const nlohmann::json comparison = CompareRuns(a, b);
     OutputFolderOptions where;
     where.command = "report";
     where.force = force_;

@@ -238,6 +238,25 @@ TEST_F(HostileInputTest, FifosAsInputsAreRefusedWithoutBlocking) {
   EXPECT_FALSE(fs::exists(dir_ / "out" / "summary.json"));
 }
 
+// woc report reads each run's evaluation.json: nested too deep, or a FIFO, it is refused naming
+// the file, and nothing is written.
+TEST_F(HostileInputTest, WocReportRefusesHostileEvaluationFiles) {
+  const fs::path a = dir_ / "a", b = dir_ / "b";
+  fs::create_directories(a);
+  fs::create_directories(b);
+  WriteFileAtomically(a / "evaluation.json", Deep());
+  ASSERT_EQ(::mkfifo((b / "evaluation.json").c_str(), 0600), 0);
+  ExpectRefused(
+      testing::RunWoc({"report", a.string(), b.string(), "--out", (dir_ / "r").string(), "-q"}),
+      1,
+      {"evaluation.json", "nested deeper than 64 levels"});
+  ExpectRefusedInTime(
+      RunWithin({"report", b.string(), b.string(), "--out", (dir_ / "r").string(), "-q"}),
+      {1},
+      {(b / "evaluation.json").string(), "is a FIFO; expected a regular file"});
+  EXPECT_FALSE(fs::exists(dir_ / "r"));
+}
+
 // /dev/zero never ends: as a config or a manifest it is refused before a byte is read, within
 // a memory limit far below what reading it would take.
 TEST_F(HostileInputTest, DevicesAsInputsAreRefusedAtOnce) {

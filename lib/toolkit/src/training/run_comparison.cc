@@ -324,10 +324,13 @@ constexpr const char* kStyle =
 RunFolder FindRunEvaluations(const fs::path& folder) {
   RunFolder run;
   run.folder = folder;
-  if (fs::is_regular_file(folder / "reproduction.json")) {
+  // exists, not is_regular_file: a FIFO or a folder by that name goes to the reader, which
+  // refuses it naming the file, rather than being taken for no evaluation at all.
+  std::error_code error;
+  if (fs::exists(folder / "reproduction.json", error)) {
     run.kind = "reproduce";
     run.evaluations = ReproduceEvaluations(folder);
-  } else if (fs::is_regular_file(folder / EvaluationReportFiles::kJson)) {
+  } else if (fs::exists(folder / EvaluationReportFiles::kJson, error)) {
     run.kind = "eval";
     run.evaluations.push_back(ReadRunEvaluation(folder / EvaluationReportFiles::kJson, "test"));
   } else {
